@@ -1,0 +1,417 @@
+"""The Pinocchio model of the aerial manipulator and the quantities controllers consume.
+
+:class:`QuadManipModel` loads the URDF with a free-flyer root (or a spherical root at O for a
+gimbal-bench "pivot" plant) and gives:
+
+* :class:`StateLayout`: every named slice of ``q``, ``v`` and ``tau`` from Pinocchio's joint
+  metadata (never literal indices elsewhere);
+* the arm + load first moment ``S`` about O and the CoM offset ``ζc = S / m_a`` in the base
+  frame, computed by Pinocchio (not from eq. 11, which omits the elbow offset);
+* ``Γarm`` in both forms of PAPER_NOTES item 3;
+* a run-time change of the load mass (each model instance owns its own Pinocchio model, so a
+  controller's copy holds its estimate while the plant's copy holds the truth).
+
+Configuration ``q`` (free flyer): base position in the world frame [m], base orientation as
+Pinocchio's ``(x, y, z, w)`` quaternion, arm angles [rad]. Velocity ``v``: base linear and
+angular velocity in the LOCAL base frame [m/s, rad/s], arm joint rates [rad/s].
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+import pinocchio as pin
+
+from . import quaternion as quat
+from . import urdf as urdf_mod
+from .errors import ModelError, ParameterError, StateError
+from .params import GRAVITY, VehicleParams
+
+__all__ = ["StateLayout", "QuadManipModel", "ROOT_TYPES", "GAMMA_ARM_FORMS"]
+
+ROOT_TYPES = ("free_flyer", "pivot")
+"""``free_flyer``: a flying vehicle; ``pivot``: the base turns on a spherical joint at O."""
+GAMMA_ARM_FORMS = ("free_flight", "pivot")
+"""``free_flight``: ``Γarm = -(u/mT) S × e3``; ``pivot``: ``Γarm = -g S × (Rᵀ e3)``."""
+
+_E3 = np.array([0.0, 0.0, 1.0])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """3-vector cross product (14x cheaper than ``np.cross`` on small vectors)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def _link_inertia_from_urdf(urdf_xml: str, link_name: str) -> pin.Inertia:
+    """Inertia of one URDF link about its own frame (zero if it has no ``<inertial>``)."""
+    root = ElementTree.fromstring(urdf_xml)
+    link = root.find(f"link[@name='{link_name}']")
+    if link is None:
+        raise ModelError(f"the URDF has no link named {link_name!r}")
+    inertial = link.find("inertial")
+    if inertial is None:
+        return pin.Inertia.Zero()
+    mass = float(inertial.find("mass").get("value"))
+    el = inertial.find("inertia")
+    i = {k: float(el.get(k, 0.0)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    rot_inertia = np.array(
+        [[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]]
+    )
+    origin = inertial.find("origin")
+    xyz = np.zeros(3)
+    rot = np.eye(3)
+    if origin is not None:
+        xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
+        rpy = np.array([float(x) for x in origin.get("rpy", "0 0 0").split()])
+        rot = pin.rpy.rpyToMatrix(rpy)
+    return pin.SE3(rot, xyz).act(pin.Inertia(mass, np.zeros(3), rot_inertia))
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Named slices of ``q``, ``v`` and ``tau``, read from Pinocchio's joint metadata.
+
+    Attributes:
+        nq, nv: Sizes of ``q`` and ``v``.
+        root: ``free_flyer`` or ``pivot``.
+        base_position: ``q`` slice of the base position in the world [m] (empty for pivot).
+        base_quat_xyzw: ``q`` slice of the base orientation, Pinocchio order (x, y, z, w).
+        base_linear_velocity: ``v`` slice of the base velocity in the base frame [m/s].
+        base_angular_velocity: ``v`` slice of the base rate ``w`` in the base frame [rad/s].
+        base_force / base_torque: ``tau`` slices of the base wrench (base frame, about O).
+        arm_q, arm_v: slices of the arm angles [rad] and rates [rad/s]; ``arm_v`` also
+            indexes the arm joint torques in ``tau`` [N·m].
+        arm_joint_ids: Pinocchio joint ids of ``arm_yaw``, ``arm_shoulder``, ``arm_elbow``.
+        root_joint_id: Pinocchio id of the root joint (1).
+    """
+
+    nq: int
+    nv: int
+    root: str
+    base_position: slice
+    base_quat_xyzw: slice
+    base_linear_velocity: slice
+    base_angular_velocity: slice
+    base_force: slice
+    base_torque: slice
+    arm_q: slice
+    arm_v: slice
+    arm_joint_ids: tuple[int, int, int]
+    root_joint_id: int
+
+    @classmethod
+    def from_model(cls, model: pin.Model, root: str) -> StateLayout:
+        ids = []
+        for name in urdf_mod.ARM_JOINTS:
+            jid = model.getJointId(name)
+            if jid >= model.njoints:
+                raise ModelError(
+                    f"the model has no joint named {name!r}; it needs {urdf_mod.ARM_JOINTS}, "
+                    f"found {[n for n in model.names[1:]]}"
+                )
+            joint = model.joints[jid]
+            if joint.nq != 1 or joint.nv != 1 or not joint.shortname().startswith("JointModelR"):
+                raise ModelError(
+                    f"joint {name!r} must be a 1-DOF revolute joint; got {joint.shortname()}"
+                )
+            ids.append(jid)
+        idx_q = [model.joints[j].idx_q for j in ids]
+        idx_v = [model.joints[j].idx_v for j in ids]
+        if idx_q != list(range(idx_q[0], idx_q[0] + 3)) or idx_v != list(range(idx_v[0], idx_v[0] + 3)):
+            raise ModelError(f"arm joints must be consecutive in q and v; got idx_q={idx_q}")
+        root_joint = model.joints[1]
+        if root == "free_flyer":
+            if root_joint.nq != 7 or root_joint.nv != 6:
+                raise ModelError(f"root joint must be a free flyer; got {root_joint.shortname()}")
+            qi, vi = root_joint.idx_q, root_joint.idx_v
+            position = slice(qi, qi + 3)
+            quat_slice = slice(qi + 3, qi + 7)
+            lin, ang = slice(vi, vi + 3), slice(vi + 3, vi + 6)
+        else:
+            if root_joint.nq != 4 or root_joint.nv != 3:
+                raise ModelError(f"root joint must be spherical; got {root_joint.shortname()}")
+            qi, vi = root_joint.idx_q, root_joint.idx_v
+            position = slice(qi, qi)
+            quat_slice = slice(qi, qi + 4)
+            lin, ang = slice(vi, vi), slice(vi, vi + 3)
+        return cls(
+            nq=model.nq, nv=model.nv, root=root, base_position=position,
+            base_quat_xyzw=quat_slice, base_linear_velocity=lin, base_angular_velocity=ang,
+            base_force=lin, base_torque=ang,
+            arm_q=slice(idx_q[0], idx_q[0] + 3), arm_v=slice(idx_v[0], idx_v[0] + 3),
+            arm_joint_ids=tuple(ids), root_joint_id=1,
+        )
+
+
+class QuadManipModel:
+    """Pinocchio model + data of the vehicle, with the quantities the controllers need.
+
+    Build it with :meth:`from_params` (URDF generated in memory) or :meth:`from_urdf`.
+
+    Attributes:
+        model, data: Pinocchio model and data (this instance's own copies).
+        layout: Named slices of ``q``, ``v``, ``tau``.
+        params: The parameters the URDF was built from (``None`` for a foreign URDF).
+        urdf_xml: The URDF text the model was built from.
+    """
+
+    def __init__(self, urdf_xml: str, root: str = "free_flyer", params: VehicleParams | None = None):
+        if root not in ROOT_TYPES:
+            raise ParameterError(f"root must be one of {ROOT_TYPES}; got {root!r}")
+        root_joint = pin.JointModelFreeFlyer() if root == "free_flyer" else pin.JointModelSpherical()
+        try:
+            self.model = pin.buildModelFromXML(urdf_xml, root_joint)
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"the URDF could not be parsed by Pinocchio: {exc}") from exc
+        self.urdf_xml = urdf_xml
+        self.root = root
+        self.params = params
+        self.layout = StateLayout.from_model(self.model, root)
+        self.end_effector_frame_id = self.frame_id(urdf_mod.END_EFFECTOR_FRAME)
+        self.load_frame_id = self.frame_id(urdf_mod.LOAD_LINK)
+        self.base_frame_id = self.frame_id(urdf_mod.BASE_LINK)
+        for jid in range(1, self.model.njoints):
+            inertia = self.model.inertias[jid]
+            if inertia.mass <= 0.0 or np.any(np.linalg.eigvalsh(inertia.inertia) <= 0.0):
+                raise ModelError(
+                    f"body of joint {self.model.names[jid]!r} must have mass > 0 and a positive "
+                    f"definite inertia; got mass {inertia.mass} and principal moments "
+                    f"{np.linalg.eigvalsh(inertia.inertia).tolist()}"
+                )
+        self._tip_joint = self.layout.arm_joint_ids[2]
+        self._arm_root = self.layout.arm_joint_ids[0]
+        load_frame = self.model.frames[self.load_frame_id]
+        if load_frame.parentJoint != self._tip_joint:
+            raise ModelError(
+                f"the {urdf_mod.LOAD_LINK!r} link must hang on joint {urdf_mod.ARM_JOINTS[2]!r}"
+            )
+        self._load_placement = load_frame.placement
+        load_inertia = _link_inertia_from_urdf(urdf_xml, urdf_mod.LOAD_LINK)
+        self._load_mass_kg = float(load_inertia.mass)
+        # Radius of the sphere whose inertia the URDF gives (I = 2/5 m r²), kept on mass change.
+        self._load_radius_m = (
+            float(np.sqrt(load_inertia.inertia[0, 0] / (0.4 * load_inertia.mass)))
+            if load_inertia.mass > 0 and load_inertia.inertia[0, 0] > 0
+            else (params.load.radius_m if params else 0.015)
+        )
+        # The tip body without the load: Pinocchio merged the load into the elbow body.
+        self._tip_inertia_without_load = self.model.inertias[self._tip_joint] - (
+            self._load_placement.act(load_inertia)
+        )
+        self.data = self.model.createData()
+        self.gravity_m_s2 = GRAVITY
+
+    # ----------------------------------------------------------------------------- building
+    @classmethod
+    def from_params(cls, params: VehicleParams | None = None, root: str = "free_flyer"):
+        """Model of the vehicle described by ``params`` (URDF generated with yourdfpy)."""
+        params = params or VehicleParams()
+        return cls(urdf_mod.urdf_string(params), root=root, params=params)
+
+    @classmethod
+    def from_urdf(cls, path: str | Path | None = None, root: str = "free_flyer"):
+        """Model from a URDF file (default: the shipped ``urdf/quadmanip.urdf``)."""
+        path = Path(path) if path is not None else urdf_mod.default_urdf_path()
+        if not path.is_file():
+            raise ModelError(f"URDF file {str(path)!r} does not exist or is not a file")
+        params = VehicleParams() if path == urdf_mod.default_urdf_path() else None
+        return cls(path.read_text(), root=root, params=params)
+
+    def copy(self) -> QuadManipModel:
+        """An independent copy (own Pinocchio model and data), e.g. for a controller."""
+        other = copy.copy(self)
+        other.model = self.model.copy()
+        other.data = other.model.createData()
+        return other
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame id of ``name``; raises :class:`ModelError` listing known frames."""
+        fid = self.model.getFrameId(name)
+        if fid >= self.model.nframes:
+            raise ModelError(
+                f"the model has no frame named {name!r}; known frames: "
+                f"{[f.name for f in self.model.frames]}"
+            )
+        return fid
+
+    # ------------------------------------------------------------------------- properties
+    @property
+    def gravity_m_s2(self) -> float:
+        """Magnitude g of gravity [m/s²], acting along -z of the world."""
+        return float(-self.model.gravity.linear[2])
+
+    @gravity_m_s2.setter
+    def gravity_m_s2(self, g: float) -> None:
+        if not np.isfinite(g) or g < 0:
+            raise ParameterError(f"gravity must be finite and >= 0 m/s²; got {g!r}")
+        self.model.gravity.linear = np.array([0.0, 0.0, -float(g)])
+
+    @property
+    def load_mass_kg(self) -> float:
+        """Load mass this model carries [kg]."""
+        return self._load_mass_kg
+
+    def set_load_mass(self, mass_kg: float) -> None:
+        """Change the load mass [kg] of this model (>= 0); the load stays a sphere at the tip."""
+        mass_kg = float(mass_kg)
+        if not np.isfinite(mass_kg) or mass_kg < 0.0:
+            raise ParameterError(f"load mass must be finite and >= 0 kg; got {mass_kg!r}")
+        load = pin.Inertia(
+            mass_kg, np.zeros(3), np.eye(3) * 0.4 * mass_kg * self._load_radius_m**2
+        )
+        self.model.inertias[self._tip_joint] = self._tip_inertia_without_load + (
+            self._load_placement.act(load)
+        )
+        self._load_mass_kg = mass_kg
+
+    @property
+    def total_mass_kg(self) -> float:
+        """mT: body + arm + load [kg]."""
+        return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
+
+    @property
+    def arm_mass_kg(self) -> float:
+        """m_a: arm + load [kg]."""
+        return float(sum(self.model.inertias[j].mass for j in self.layout.arm_joint_ids))
+
+    @property
+    def arm_joint_limits_rad(self) -> np.ndarray:
+        """(3, 2) lower and upper arm joint limits [rad] from the URDF."""
+        sl = self.layout.arm_q
+        return np.stack(
+            [self.model.lowerPositionLimit[sl], self.model.upperPositionLimit[sl]], axis=1
+        )
+
+    # ---------------------------------------------------------------------- configurations
+    def configuration(
+        self,
+        position_world_m=(0.0, 0.0, 0.0),
+        quat_wxyz=(1.0, 0.0, 0.0, 0.0),
+        arm_angles_rad=(0.0, 0.0, 0.0),
+    ) -> np.ndarray:
+        """Pinocchio ``q`` from a base position [m], orientation ``(w, x, y, z)``, arm angles.
+
+        Raises :class:`StateError` for non-finite values or a non-unit quaternion.
+        """
+        lay = self.layout
+        q = np.zeros(lay.nq)
+        pos = np.asarray(position_world_m, dtype=float)
+        arm = np.asarray(arm_angles_rad, dtype=float)
+        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
+            raise StateError(f"base position must be 3 finite values [m]; got {position_world_m!r}")
+        if arm.shape != (3,) or not np.all(np.isfinite(arm)):
+            raise StateError(f"arm angles must be 3 finite values [rad]; got {arm_angles_rad!r}")
+        if lay.root == "free_flyer":
+            q[lay.base_position] = pos
+        q[lay.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(quat.check_unit(quat_wxyz, "base quaternion"))
+        q[lay.arm_q] = arm
+        return q
+
+    def base_quat_wxyz(self, q: np.ndarray) -> np.ndarray:
+        """Base orientation of ``q`` as ``(w, x, y, z)``."""
+        return quat.wxyz_from_pinocchio_xyzw(q[self.layout.base_quat_xyzw])
+
+    def base_rotation(self, q: np.ndarray) -> np.ndarray:
+        """Body-to-world rotation R of the base [-]."""
+        return quat.rotation_matrix(self.base_quat_wxyz(q))
+
+    def check_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Raise :class:`StateError` unless ``q``, ``v`` have the right sizes, are finite and
+        the base quaternion is unit."""
+        q, v = np.asarray(q), np.asarray(v)
+        if q.shape != (self.layout.nq,) or v.shape != (self.layout.nv,):
+            raise StateError(
+                f"q and v must have shapes ({self.layout.nq},) and ({self.layout.nv},); "
+                f"got {q.shape} and {v.shape}"
+            )
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            raise StateError(f"state must be finite; got q={q.tolist()}, v={v.tolist()}")
+        quat.check_unit(self.base_quat_wxyz(q), "base quaternion")
+
+    # ----------------------------------------------------------------- CoM quantities (eq 10)
+    def arm_first_moment(self, arm_angles_rad: np.ndarray) -> np.ndarray:
+        """``S = Σ m_i ϱ_i + m_l ϱ_l = m_a ζc`` [kg·m]: first moment of arm + load about O,
+        in the base frame, from Pinocchio (eq. 10; the base pose does not matter)."""
+        q = pin.neutral(self.model)
+        q[self.layout.arm_q] = arm_angles_rad
+        pin.centerOfMass(self.model, self.data, q)
+        j = self._arm_root
+        return self.data.mass[j] * self.data.liMi[j].act(self.data.com[j])
+
+    def arm_com_offset(self, arm_angles_rad: np.ndarray) -> np.ndarray:
+        """``ζc`` [m]: CoM of arm + load relative to O, base frame (eq. 10)."""
+        return self.arm_first_moment(arm_angles_rad) / self.arm_mass_kg
+
+    def gamma_arm(
+        self,
+        arm_angles_rad: np.ndarray,
+        thrust_N: float | None = None,
+        quat_wxyz: np.ndarray | None = None,
+        form: str = "free_flight",
+    ) -> np.ndarray:
+        """Torque of the arm on the base about O, in the base frame [N·m] (PAPER_NOTES item 3).
+
+        * ``free_flight`` (default): ``Γarm = -(u / mT) S × e3``; needs ``thrust_N`` = u [N].
+          Thrust acts at O while the composite CoM is offset by S / mT.
+        * ``pivot``: ``Γarm = -g S × (Rᵀ e3)``; needs ``quat_wxyz``. Right only for a base
+          turning on a fixed pivot at O (eq. 9 with R → Rᵀ, the first moment S and z up).
+        """
+        s = self.arm_first_moment(arm_angles_rad)
+        return self.gamma_arm_from_first_moment(s, thrust_N, quat_wxyz, form)
+
+    def gamma_arm_from_first_moment(
+        self,
+        first_moment_kg_m: np.ndarray,
+        thrust_N: float | None = None,
+        quat_wxyz: np.ndarray | None = None,
+        form: str = "free_flight",
+    ) -> np.ndarray:
+        """:meth:`gamma_arm` for a known first moment ``S`` [kg·m] (base frame)."""
+        s = first_moment_kg_m
+        if form == "free_flight":
+            if thrust_N is None:
+                raise ParameterError("the free-flight form of Γarm needs thrust_N (u [N])")
+            return -(float(thrust_N) / self.total_mass_kg) * _cross(s, _E3)
+        if form == "pivot":
+            if quat_wxyz is None:
+                raise ParameterError("the pivot form of Γarm needs quat_wxyz (base attitude)")
+            down_body = quat.rotation_matrix(quat_wxyz).T @ _E3
+            return -self.gravity_m_s2 * _cross(s, down_body)
+        raise ParameterError(f"Γarm form must be one of {GAMMA_ARM_FORMS}; got {form!r}")
+
+    # -------------------------------------------------------------------------- kinematics
+    def frame_position_world(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """World position [m] of a named frame."""
+        fid = self.frame_id(frame)
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, fid).translation.copy()
+
+    def frame_position_base(self, arm_angles_rad: np.ndarray, frame: str) -> np.ndarray:
+        """Position [m] of a named frame in the base frame, relative to O."""
+        q = pin.neutral(self.model)
+        q[self.layout.arm_q] = arm_angles_rad
+        fid = self.frame_id(frame)
+        pin.forwardKinematics(self.model, self.data, q)
+        base = self.data.oMi[self.layout.root_joint_id]
+        return base.actInv(pin.updateFramePlacement(self.model, self.data, fid)).translation.copy()
+
+    def arm_gravity_torque(self, q: np.ndarray) -> np.ndarray:
+        """Arm joint torques [N·m] that hold the arm against gravity at ``q`` (base at rest)."""
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        return g[self.layout.arm_v].copy()
+
+    def arm_inertia(self, q: np.ndarray) -> np.ndarray:
+        """(3, 3) arm block of the joint-space inertia matrix [kg·m²]."""
+        m = pin.crba(self.model, self.data, q)
+        sl = self.layout.arm_v
+        return np.triu(m)[sl, sl] + np.triu(m)[sl, sl].T - np.diag(np.diag(m)[sl])
+
+    def hover_rotor_speed_sq(self, thrust_coefficient_N_s2: float) -> float:
+        """Squared rotor speed [rad²/s²] at which four rotors carry ``mT g``."""
+        return self.total_mass_kg * self.gravity_m_s2 / (4.0 * thrust_coefficient_N_s2)

@@ -1,0 +1,223 @@
+"""The exact coupled multibody plant: Pinocchio's ABA on the free-flyer (or pivot) model.
+
+Inputs (:class:`PlantInput`): the four rotor speeds (thrust, drag and gyroscopic torques act
+on the base), the arm joint torques, and external forces given in the WORLD frame at any named
+frame or point (:class:`ExternalForce`). Inputs are held constant over a step.
+
+* :meth:`Plant.acceleration` / :meth:`Plant.derivative`: pure state derivative.
+* :meth:`Plant.step`: one step of the chosen integrator:
+
+  - ``rkmk4``: 4th-order Runge-Kutta-Munthe-Kaas on the Lie group. Stages live in the Lie
+    algebra at ``q``; the stage velocities are mapped back with the inverse of the right
+    Jacobian of ``integrate`` (``dexp⁻¹``), without which RK4 is only 2nd order in ``q`` for a
+    free flyer;
+  - ``semi_implicit_euler``: ``v⁺ = v + dt a(q, v)``, ``q⁺ = q ⊕ dt v⁺`` (1st order, cheap).
+
+The plant never changes its inputs; the true load mass is changed with
+``plant.model.set_load_mass`` and is independent of any controller's estimate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import IntegrationError, StateError
+from .model import QuadManipModel
+from .params import RotorParams
+from .rotors import Mixer, gyroscopic_torque_body
+
+__all__ = ["ExternalForce", "PlantInput", "Plant", "INTEGRATORS", "MAX_STEP_S"]
+
+INTEGRATORS = ("rkmk4", "semi_implicit_euler")
+MAX_STEP_S = 0.02
+"""Largest accepted integration step [s]: the arm's yaw joint is light and fast."""
+
+
+@dataclass(frozen=True)
+class ExternalForce:
+    """A force (and optional torque) given in the world frame, applied at a point.
+
+    Attributes:
+        force_world_N: Force in the world frame [N].
+        frame: Name of the frame the point is attached to (e.g. ``end_effector``, ``base_link``).
+        point_local_m: Point of application in that frame's coordinates [m].
+        torque_world_Nm: Pure torque in the world frame [N·m].
+    """
+
+    force_world_N: tuple[float, float, float]
+    frame: str = "end_effector"
+    point_local_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    torque_world_Nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for name in ("force_world_N", "point_local_m", "torque_world_Nm"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise StateError(f"ExternalForce.{name} must be 3 finite values; got {value!r}")
+            object.__setattr__(self, name, tuple(float(x) for x in value))
+
+
+@dataclass(frozen=True)
+class PlantInput:
+    """What acts on the plant during one step (held constant).
+
+    Attributes:
+        rotor_speed_rad_s: Speeds s_1..s_4 of the rotors [rad/s] (numbering: :mod:`rotors`).
+        arm_torque_Nm: Torques of the arm joints ``arm_yaw, arm_shoulder, arm_elbow`` [N·m].
+        external_forces: Forces in the world frame at named frames.
+    """
+
+    rotor_speed_rad_s: np.ndarray
+    arm_torque_Nm: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    external_forces: tuple[ExternalForce, ...] = ()
+
+
+class Plant:
+    """Forward dynamics of the aerial manipulator.
+
+    Args:
+        model: The plant's own :class:`QuadManipModel` (holds the true load).
+        rotors: Rotor parameters (default: those of ``model.params``).
+        integrator: One of :data:`INTEGRATORS`.
+        rotor_gyroscopic: Include the rotor gyroscopic torque of eq. (14).
+    """
+
+    def __init__(
+        self,
+        model: QuadManipModel,
+        rotors: RotorParams | None = None,
+        integrator: str = "rkmk4",
+        rotor_gyroscopic: bool = True,
+    ) -> None:
+        if integrator not in INTEGRATORS:
+            raise IntegrationError(f"integrator must be one of {INTEGRATORS}; got {integrator!r}")
+        self.model = model
+        self.rotors = rotors or (model.params.rotors if model.params else RotorParams())
+        self.mixer = Mixer(self.rotors)
+        self.integrator = integrator
+        self.rotor_gyroscopic = rotor_gyroscopic
+        self._fext = pin.StdVec_Force()
+        for _ in range(model.model.njoints):
+            self._fext.append(pin.Force.Zero())
+        self._frame_cache: dict[str, tuple[int, pin.SE3]] = {}
+
+    # ---------------------------------------------------------------------------- wrench
+    def rotor_wrench_body(self, v: np.ndarray, rotor_speed_rad_s: np.ndarray):
+        """Force [N] and torque [N·m] of the rotors on the base, base frame, about O."""
+        s = np.asarray(rotor_speed_rad_s, dtype=float)
+        wrench = self.mixer.wrench(s * s)
+        force = np.array([0.0, 0.0, wrench[0]])
+        torque = wrench[1:4].copy()
+        if self.rotor_gyroscopic:
+            w = v[self.model.layout.base_angular_velocity]
+            torque += gyroscopic_torque_body(w, s, self.rotors.rotor_inertia_kgm2)
+        return force, torque
+
+    def _frame(self, name: str) -> tuple[int, pin.SE3]:
+        if name not in self._frame_cache:
+            fid = self.model.frame_id(name)
+            frame = self.model.model.frames[fid]
+            self._frame_cache[name] = (frame.parentJoint, frame.placement)
+        return self._frame_cache[name]
+
+    def _external_forces(self, q: np.ndarray, forces: tuple[ExternalForce, ...]):
+        """Per-joint forces in each joint's LOCAL frame, or ``None`` if there are none."""
+        if not forces:
+            return None
+        model, data = self.model.model, self.model.data
+        pin.forwardKinematics(model, data, q)
+        for j in range(model.njoints):
+            self._fext[j] = pin.Force.Zero()
+        for ext in forces:
+            joint, placement = self._frame(ext.frame)
+            o_m_i = data.oMi[joint]
+            point_joint = placement.act(np.asarray(ext.point_local_m))
+            rot_t = o_m_i.rotation.T
+            f_local = rot_t @ np.asarray(ext.force_world_N)
+            tau_local = np.cross(point_joint, f_local) + rot_t @ np.asarray(ext.torque_world_Nm)
+            self._fext[joint] = self._fext[joint] + pin.Force(f_local, tau_local)
+        return self._fext
+
+    # -------------------------------------------------------------------------- dynamics
+    def generalized_force(self, v: np.ndarray, inp: PlantInput) -> np.ndarray:
+        """``tau`` of the inputs: rotor wrench on the base and arm joint torques."""
+        lay = self.model.layout
+        tau = np.zeros(lay.nv)
+        force, torque = self.rotor_wrench_body(v, inp.rotor_speed_rad_s)
+        tau[lay.base_force] = force[: lay.base_force.stop - lay.base_force.start]
+        tau[lay.base_torque] = torque
+        tau[lay.arm_v] = inp.arm_torque_Nm
+        return tau
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, inp: PlantInput) -> np.ndarray:
+        """``dv/dt`` [m/s², rad/s²] from ABA (base part: d/dt of the LOCAL twist)."""
+        tau = self.generalized_force(v, inp)
+        fext = self._external_forces(q, inp.external_forces)
+        model, data = self.model.model, self.model.data
+        if fext is None:
+            return pin.aba(model, data, q, v, tau).copy()
+        return pin.aba(model, data, q, v, tau, fext).copy()
+
+    def derivative(self, q: np.ndarray, v: np.ndarray, inp: PlantInput):
+        """The state derivative ``(dq as a tangent vector = v, dv/dt)``."""
+        return v.copy(), self.acceleration(q, v, inp)
+
+    def step(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
+        """Advance the state by ``dt_s`` [s]; returns new ``(q, v)`` (inputs are unchanged)."""
+        if not (np.isfinite(dt_s) and 0.0 < dt_s <= MAX_STEP_S):
+            raise IntegrationError(
+                f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}"
+            )
+        if self.integrator == "semi_implicit_euler":
+            v_next = v + dt_s * self.acceleration(q, v, inp)
+            return pin.integrate(self.model.model, q, dt_s * v_next), v_next
+        return self._rkmk4(q, v, inp, dt_s)
+
+    def _dexp_inv(self, q: np.ndarray, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """Solve ``J(θ) θ̇ = ξ`` with J the right Jacobian of ``integrate(q, ·)`` at θ."""
+        jac = pin.dIntegrate(self.model.model, q, theta, pin.ArgumentPosition.ARG1)
+        return np.linalg.solve(jac, xi)
+
+    def _rkmk4(self, q, v, inp, h):
+        model = self.model.model
+        k1 = v
+        a1 = self.acceleration(q, v, inp)
+        th2 = 0.5 * h * k1
+        v2 = v + 0.5 * h * a1
+        q2 = pin.integrate(model, q, th2)
+        k2 = self._dexp_inv(q, th2, v2)
+        a2 = self.acceleration(q2, v2, inp)
+        th3 = 0.5 * h * k2
+        v3 = v + 0.5 * h * a2
+        q3 = pin.integrate(model, q, th3)
+        k3 = self._dexp_inv(q, th3, v3)
+        a3 = self.acceleration(q3, v3, inp)
+        th4 = h * k3
+        v4 = v + h * a3
+        q4 = pin.integrate(model, q, th4)
+        k4 = self._dexp_inv(q, th4, v4)
+        a4 = self.acceleration(q4, v4, inp)
+        theta = (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        q_next = pin.integrate(model, q, theta)
+        v_next = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        return q_next, v_next
+
+    # ---------------------------------------------------------------------- diagnostics
+    def energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Kinetic + gravitational potential energy [J] (world frame, z up)."""
+        model, data = self.model.model, self.model.data
+        kinetic = pin.computeKineticEnergy(model, data, q, v)
+        potential = pin.computePotentialEnergy(model, data, q)
+        return float(kinetic + potential)
+
+    def momentum_world(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Linear [kg·m/s] and angular [kg·m²/s] momentum about the world origin, world frame."""
+        model, data = self.model.model, self.model.data
+        pin.forwardKinematics(model, data, q, v)
+        total = pin.Force.Zero()
+        for j in range(1, model.njoints):
+            total = total + data.oMi[j].act(model.inertias[j] * data.v[j])
+        return np.concatenate([total.linear, total.angular])

@@ -1,0 +1,236 @@
+"""Generate the aerial manipulator's URDF from :class:`~quadmanip.params.VehicleParams`.
+
+:func:`build_urdf` is the only writer of the URDF: the file shipped in ``urdf/`` is produced
+by it (``python -m quadmanip.urdf``), and a test fails if the two drift apart. Users make
+variants by passing other parameters::
+
+    from dataclasses import replace
+    from quadmanip import VehicleParams, write_urdf
+    params = VehicleParams()
+    longer = replace(params, arm=replace(params.arm, link2_length_m=0.10, link2_com_m=0.05))
+    write_urdf("long_arm.urdf", longer)
+
+Names (used by :mod:`quadmanip.model`): root link ``base_link``; revolute joints
+``arm_yaw`` (about z at the pivot), ``arm_shoulder`` and ``arm_elbow`` (axis -y of their
+parent, so a positive angle swings the arm towards +x_b at zero yaw); fixed joints to the
+massless ``end_effector`` frame at the tip of link 3 and to the ``load`` link centred there.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.dom.minidom
+from pathlib import Path
+
+import numpy as np
+import yourdfpy
+
+from .params import VehicleParams
+
+__all__ = [
+    "BASE_LINK",
+    "ARM_JOINTS",
+    "END_EFFECTOR_FRAME",
+    "LOAD_LINK",
+    "ARM_TIP_LINK",
+    "HECTOR_MESH_URI",
+    "HECTOR_MESH_SCALE",
+    "build_urdf",
+    "urdf_string",
+    "write_urdf",
+    "default_urdf_path",
+    "package_dirs",
+]
+
+BASE_LINK = "base_link"
+ARM_JOINTS = ("arm_yaw", "arm_shoulder", "arm_elbow")
+ARM_TIP_LINK = "arm_link3"
+END_EFFECTOR_FRAME = "end_effector"
+LOAD_LINK = "load"
+HECTOR_MESH_URI = (
+    "package://example-robot-data/robots/hector_description/meshes/quadrotor/quadrotor_base.dae"
+)
+HECTOR_MESH_SCALE = 0.5
+"""The hector mesh has its rotor hubs about 0.28 m from the centre; scaled to d = 0.141 m."""
+
+_REPO_URDF = Path(__file__).resolve().parent.parent / "urdf" / "quadmanip.urdf"
+
+
+def _origin(xyz=(0.0, 0.0, 0.0)) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, 3] = xyz
+    return t
+
+
+def _rod_inertia(mass: float, length: float, radius: float) -> np.ndarray:
+    """Solid cylinder along z about its centre [kg·m²]."""
+    transverse = mass * (3.0 * radius**2 + length**2) / 12.0
+    return np.diag([transverse, transverse, 0.5 * mass * radius**2])
+
+
+def _sphere_inertia(mass: float, radius: float) -> np.ndarray:
+    return np.eye(3) * 0.4 * mass * radius**2
+
+
+def _material(name: str, rgba) -> yourdfpy.Material:
+    return yourdfpy.Material(name=name, color=yourdfpy.Color(rgba=np.array(rgba, dtype=float)))
+
+
+def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
+    """The URDF of the vehicle described by ``params`` (defaults: PAPER_NOTES set).
+
+    The base link's inertial is the body alone (mass at O, principal axes along the base
+    frame); each arm link is a thin rod; the load is a sphere of ``params.load.mass_kg``.
+    """
+    p = params or VehicleParams()
+    arm, body, rotors = p.arm, p.body, p.rotors
+    r = arm.link_radius_m
+    grey, orange, blue = (
+        _material("grey", (0.55, 0.55, 0.6, 1.0)),
+        _material("orange", (0.95, 0.5, 0.1, 1.0)),
+        _material("blue", (0.15, 0.35, 0.85, 1.0)),
+    )
+    base_collision = yourdfpy.Geometry(
+        box=yourdfpy.Box(size=np.array([2.2 * rotors.arm_length_m, 2.2 * rotors.arm_length_m, 0.05]))
+    )
+    base = yourdfpy.Link(
+        name=BASE_LINK,
+        inertial=yourdfpy.Inertial(
+            origin=_origin(), mass=body.mass_kg, inertia=np.diag(body.inertia_kgm2)
+        ),
+        visuals=[
+            yourdfpy.Visual(
+                name="hector_body",
+                origin=_origin(),
+                geometry=yourdfpy.Geometry(
+                    mesh=yourdfpy.Mesh(filename=HECTOR_MESH_URI, scale=HECTOR_MESH_SCALE)
+                ),
+            )
+        ],
+        collisions=[yourdfpy.Collision(name="base_box", origin=_origin(), geometry=base_collision)],
+    )
+
+    def rod_link(name, mass, length, com, material):
+        shape = yourdfpy.Geometry(cylinder=yourdfpy.Cylinder(radius=r, length=length))
+        mid = _origin((0.0, 0.0, -0.5 * length))
+        return yourdfpy.Link(
+            name=name,
+            inertial=yourdfpy.Inertial(
+                origin=_origin((0.0, 0.0, -com)), mass=mass, inertia=_rod_inertia(mass, length, r)
+            ),
+            visuals=[yourdfpy.Visual(name=f"{name}_rod", origin=mid, geometry=shape, material=material)],
+            collisions=[yourdfpy.Collision(name=f"{name}_rod", origin=mid, geometry=shape)],
+        )
+
+    servo_radius = 0.015
+    servo_shape = yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=servo_radius))
+    link1 = yourdfpy.Link(
+        name="arm_link1",
+        inertial=yourdfpy.Inertial(
+            origin=_origin(),
+            mass=arm.yaw_servo_mass_kg,
+            inertia=_sphere_inertia(arm.yaw_servo_mass_kg, servo_radius),
+        ),
+        visuals=[yourdfpy.Visual(name="yaw_servo", origin=_origin(), geometry=servo_shape,
+                                 material=grey)],
+        collisions=[yourdfpy.Collision(name="yaw_servo", origin=_origin(), geometry=servo_shape)],
+    )
+    link2 = rod_link("arm_link2", arm.link2_mass_kg, arm.link2_length_m, arm.link2_com_m, orange)
+    link3 = rod_link(ARM_TIP_LINK, arm.link3_mass_kg, arm.link3_length_m, arm.link3_com_m, orange)
+    end_effector = yourdfpy.Link(name=END_EFFECTOR_FRAME)
+    load_shape = yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=p.load.radius_m))
+    load = yourdfpy.Link(
+        name=LOAD_LINK,
+        inertial=yourdfpy.Inertial(
+            origin=_origin(),
+            mass=p.load.mass_kg,
+            inertia=_sphere_inertia(p.load.mass_kg, p.load.radius_m),
+        ),
+        visuals=[yourdfpy.Visual(name="load_sphere", origin=_origin(), geometry=load_shape,
+                                 material=blue)],
+        collisions=[yourdfpy.Collision(name="load_sphere", origin=_origin(), geometry=load_shape)],
+    )
+
+    def revolute(name, parent, child, xyz, axis, i):
+        lower, upper = arm.joint_limits_rad[i]
+        return yourdfpy.Joint(
+            name=name, type="revolute", parent=parent, child=child, origin=_origin(xyz),
+            axis=np.array(axis, dtype=float),
+            limit=yourdfpy.Limit(
+                effort=arm.joint_effort_limit_Nm[i], velocity=arm.joint_velocity_limit_rad_s[i],
+                lower=lower, upper=upper,
+            ),
+        )
+
+    joints = [
+        revolute(ARM_JOINTS[0], BASE_LINK, "arm_link1", arm.pivot_offset_m, (0, 0, 1), 0),
+        revolute(ARM_JOINTS[1], "arm_link1", "arm_link2", (0, 0, 0), (0, -1, 0), 1),
+        revolute(ARM_JOINTS[2], "arm_link2", ARM_TIP_LINK, (0, 0, -arm.link2_length_m), (0, -1, 0), 2),
+        yourdfpy.Joint(name="end_effector_joint", type="fixed", parent=ARM_TIP_LINK,
+                       child=END_EFFECTOR_FRAME, origin=_origin((0, 0, -arm.link3_length_m))),
+        yourdfpy.Joint(name="load_joint", type="fixed", parent=END_EFFECTOR_FRAME,
+                       child=LOAD_LINK, origin=_origin()),
+    ]
+    robot = yourdfpy.Robot(
+        name=p.name,
+        links=[base, link1, link2, link3, end_effector, load],
+        joints=joints,
+        materials=[grey, orange, blue],
+    )
+    return yourdfpy.URDF(
+        robot=robot,
+        build_scene_graph=False,
+        load_meshes=False,
+        filename_handler=yourdfpy.filename_handler_null,
+    )
+
+
+def urdf_string(params: VehicleParams | None = None) -> str:
+    """The URDF XML text for ``params``."""
+    text = build_urdf(params).write_xml_string()
+    text = text.decode() if isinstance(text, bytes) else text
+    pretty = xml.dom.minidom.parseString(text).toprettyxml(indent="  ")
+    return "\n".join(line for line in pretty.splitlines() if line.strip()) + "\n"
+
+
+def write_urdf(path: str | os.PathLike, params: VehicleParams | None = None) -> Path:
+    """Write the URDF for ``params`` to ``path`` atomically (temporary name, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(urdf_string(params))
+    os.replace(tmp, path)
+    return path
+
+
+def default_urdf_path() -> Path:
+    """The shipped URDF (``urdf/quadmanip.urdf``) or, for a non-editable install, a copy
+    generated once into the user's cache directory."""
+    if _REPO_URDF.exists():
+        return _REPO_URDF
+    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "quadmanip"
+    cache.mkdir(parents=True, exist_ok=True)
+    target = cache / "quadmanip.urdf"
+    if not target.exists() or target.read_text() != urdf_string():
+        write_urdf(target)
+    return target
+
+
+def package_dirs() -> list[str]:
+    """Folders where ``package://example-robot-data/...`` mesh URIs resolve."""
+    import example_robot_data  # noqa: F401  (the cmeel package ships only data)
+
+    dirs = []
+    try:
+        import cmeel
+
+        dirs.append(str(Path(cmeel.__file__).resolve().parent.parent / "cmeel.prefix" / "share"))
+    except ImportError:
+        pass
+    import sysconfig
+
+    dirs.append(str(Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share"))
+    return [d for d in dict.fromkeys(dirs) if Path(d).is_dir()]
+
+
+if __name__ == "__main__":
+    print(write_urdf(_REPO_URDF))
