@@ -61,7 +61,11 @@ def _link_inertia_from_urdf(urdf_xml: str, link_name: str) -> pin.Inertia:
     el = inertial.find("inertia")
     i = {k: float(el.get(k, 0.0)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
     rot_inertia = np.array(
-        [[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]]
+        [
+            [i["ixx"], i["ixy"], i["ixz"]],
+            [i["ixy"], i["iyy"], i["iyz"]],
+            [i["ixz"], i["iyz"], i["izz"]],
+        ]
     )
     origin = inertial.find("origin")
     xyz = np.zeros(3)
@@ -123,7 +127,9 @@ class StateLayout:
             ids.append(jid)
         idx_q = [model.joints[j].idx_q for j in ids]
         idx_v = [model.joints[j].idx_v for j in ids]
-        if idx_q != list(range(idx_q[0], idx_q[0] + 3)) or idx_v != list(range(idx_v[0], idx_v[0] + 3)):
+        if idx_q != list(range(idx_q[0], idx_q[0] + 3)) or idx_v != list(
+            range(idx_v[0], idx_v[0] + 3)
+        ):
             raise ModelError(f"arm joints must be consecutive in q and v; got idx_q={idx_q}")
         root_joint = model.joints[1]
         if root == "free_flyer":
@@ -141,11 +147,19 @@ class StateLayout:
             quat_slice = slice(qi, qi + 4)
             lin, ang = slice(vi, vi), slice(vi, vi + 3)
         return cls(
-            nq=model.nq, nv=model.nv, root=root, base_position=position,
-            base_quat_xyzw=quat_slice, base_linear_velocity=lin, base_angular_velocity=ang,
-            base_force=lin, base_torque=ang,
-            arm_q=slice(idx_q[0], idx_q[0] + 3), arm_v=slice(idx_v[0], idx_v[0] + 3),
-            arm_joint_ids=tuple(ids), root_joint_id=1,
+            nq=model.nq,
+            nv=model.nv,
+            root=root,
+            base_position=position,
+            base_quat_xyzw=quat_slice,
+            base_linear_velocity=lin,
+            base_angular_velocity=ang,
+            base_force=lin,
+            base_torque=ang,
+            arm_q=slice(idx_q[0], idx_q[0] + 3),
+            arm_v=slice(idx_v[0], idx_v[0] + 3),
+            arm_joint_ids=tuple(ids),
+            root_joint_id=1,
         )
 
 
@@ -161,10 +175,14 @@ class QuadManipModel:
         urdf_xml: The URDF text the model was built from.
     """
 
-    def __init__(self, urdf_xml: str, root: str = "free_flyer", params: VehicleParams | None = None):
+    def __init__(
+        self, urdf_xml: str, root: str = "free_flyer", params: VehicleParams | None = None
+    ):
         if root not in ROOT_TYPES:
             raise ParameterError(f"root must be one of {ROOT_TYPES}; got {root!r}")
-        root_joint = pin.JointModelFreeFlyer() if root == "free_flyer" else pin.JointModelSpherical()
+        root_joint = (
+            pin.JointModelFreeFlyer() if root == "free_flyer" else pin.JointModelSpherical()
+        )
         try:
             self.model = pin.buildModelFromXML(urdf_xml, root_joint)
         except (RuntimeError, ValueError) as exc:
@@ -262,9 +280,7 @@ class QuadManipModel:
         mass_kg = float(mass_kg)
         if not np.isfinite(mass_kg) or mass_kg < 0.0:
             raise ParameterError(f"load mass must be finite and >= 0 kg; got {mass_kg!r}")
-        load = pin.Inertia(
-            mass_kg, np.zeros(3), np.eye(3) * 0.4 * mass_kg * self._load_radius_m**2
-        )
+        load = pin.Inertia(mass_kg, np.zeros(3), np.eye(3) * 0.4 * mass_kg * self._load_radius_m**2)
         self.model.inertias[self._tip_joint] = self._tip_inertia_without_load + (
             self._load_placement.act(load)
         )
@@ -309,7 +325,9 @@ class QuadManipModel:
             raise StateError(f"arm angles must be 3 finite values [rad]; got {arm_angles_rad!r}")
         if lay.root == "free_flyer":
             q[lay.base_position] = pos
-        q[lay.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(quat.check_unit(quat_wxyz, "base quaternion"))
+        q[lay.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(
+            quat.check_unit(quat_wxyz, "base quaternion")
+        )
         q[lay.arm_q] = arm
         return q
 

@@ -33,7 +33,9 @@ class BodyParams:
     def __post_init__(self) -> None:
         object.__setattr__(self, "mass_kg", v.positive("BodyParams", "mass_kg", self.mass_kg, "kg"))
         object.__setattr__(
-            self, "inertia_kgm2", v.principal_inertia("BodyParams", "inertia_kgm2", self.inertia_kgm2)
+            self,
+            "inertia_kgm2",
+            v.principal_inertia("BodyParams", "inertia_kgm2", self.inertia_kgm2),
         )
 
 
@@ -75,10 +77,18 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         o = "ArmParams"
-        object.__setattr__(self, "pivot_offset_m", v.vector(o, "pivot_offset_m", self.pivot_offset_m))
+        object.__setattr__(
+            self, "pivot_offset_m", v.vector(o, "pivot_offset_m", self.pivot_offset_m)
+        )
         for name in (
-            "yaw_servo_mass_kg", "link2_mass_kg", "link2_length_m", "link2_com_m",
-            "link3_mass_kg", "link3_length_m", "link3_com_m", "link_radius_m",
+            "yaw_servo_mass_kg",
+            "link2_mass_kg",
+            "link2_length_m",
+            "link2_com_m",
+            "link3_mass_kg",
+            "link3_length_m",
+            "link3_com_m",
+            "link_radius_m",
         ):
             object.__setattr__(self, name, v.positive(o, name, getattr(self, name)))
         if self.link2_com_m > self.link2_length_m:
@@ -91,7 +101,9 @@ class ArmParams:
                 f"{o}.link3_com_m = {self.link3_com_m} must lie on the link "
                 f"(<= link3_length_m = {self.link3_length_m})"
             )
-        limits = tuple(tuple(v.vector(o, "joint_limits_rad", lim, 2)) for lim in self.joint_limits_rad)
+        limits = tuple(
+            tuple(v.vector(o, "joint_limits_rad", lim, 2)) for lim in self.joint_limits_rad
+        )
         if len(limits) != 3 or any(lo >= hi for lo, hi in limits):
             raise v.ParameterError(
                 f"{o}.joint_limits_rad must be three (lower, upper) pairs with lower < upper; "
@@ -99,11 +111,13 @@ class ArmParams:
             )
         object.__setattr__(self, "joint_limits_rad", limits)
         object.__setattr__(
-            self, "joint_effort_limit_Nm",
+            self,
+            "joint_effort_limit_Nm",
             v.positive_vector(o, "joint_effort_limit_Nm", self.joint_effort_limit_Nm),
         )
         object.__setattr__(
-            self, "joint_velocity_limit_rad_s",
+            self,
+            "joint_velocity_limit_rad_s",
             v.positive_vector(o, "joint_velocity_limit_rad_s", self.joint_velocity_limit_rad_s),
         )
 
@@ -121,8 +135,12 @@ class LoadParams:
     radius_m: float = 0.015
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mass_kg", v.non_negative("LoadParams", "mass_kg", self.mass_kg, "kg"))
-        object.__setattr__(self, "radius_m", v.positive("LoadParams", "radius_m", self.radius_m, "m"))
+        object.__setattr__(
+            self, "mass_kg", v.non_negative("LoadParams", "mass_kg", self.mass_kg, "kg")
+        )
+        object.__setattr__(
+            self, "radius_m", v.positive("LoadParams", "radius_m", self.radius_m, "m")
+        )
 
 
 @dataclass(frozen=True)
@@ -147,15 +165,22 @@ class RotorParams:
 
     def __post_init__(self) -> None:
         o = "RotorParams"
-        for name in ("arm_length_m", "thrust_coefficient_N_s2", "drag_coefficient_Nm_s2",
-                     "max_speed_rad_s"):
+        for name in (
+            "arm_length_m",
+            "thrust_coefficient_N_s2",
+            "drag_coefficient_Nm_s2",
+            "max_speed_rad_s",
+        ):
             object.__setattr__(self, name, v.positive(o, name, getattr(self, name)))
         object.__setattr__(
-            self, "rotor_inertia_kgm2", v.non_negative(o, "rotor_inertia_kgm2", self.rotor_inertia_kgm2)
+            self,
+            "rotor_inertia_kgm2",
+            v.non_negative(o, "rotor_inertia_kgm2", self.rotor_inertia_kgm2),
         )
         if self.motor_time_constant_s is not None:
             object.__setattr__(
-                self, "motor_time_constant_s",
+                self,
+                "motor_time_constant_s",
                 v.positive(o, "motor_time_constant_s", self.motor_time_constant_s, "s"),
             )
 

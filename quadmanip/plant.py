@@ -168,9 +168,7 @@ class Plant:
     def step(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
         """Advance the state by ``dt_s`` [s]; returns new ``(q, v)`` (inputs are unchanged)."""
         if not (np.isfinite(dt_s) and 0.0 < dt_s <= MAX_STEP_S):
-            raise IntegrationError(
-                f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}"
-            )
+            raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
         if self.integrator == "semi_implicit_euler":
             v_next = v + dt_s * self.acceleration(q, v, inp)
             return pin.integrate(self.model.model, q, dt_s * v_next), v_next

@@ -123,20 +123,36 @@ def from_rotation_matrix(rot: np.ndarray) -> np.ndarray:
         a = m[i]
         if k[i] == 0:
             s = 2.0 * np.sqrt(1.0 + tr[i])
-            out[i] = [0.25 * s, (a[2, 1] - a[1, 2]) / s, (a[0, 2] - a[2, 0]) / s,
-                      (a[1, 0] - a[0, 1]) / s]
+            out[i] = [
+                0.25 * s,
+                (a[2, 1] - a[1, 2]) / s,
+                (a[0, 2] - a[2, 0]) / s,
+                (a[1, 0] - a[0, 1]) / s,
+            ]
         elif k[i] == 1:
             s = 2.0 * np.sqrt(1.0 + a[0, 0] - a[1, 1] - a[2, 2])
-            out[i] = [(a[2, 1] - a[1, 2]) / s, 0.25 * s, (a[0, 1] + a[1, 0]) / s,
-                      (a[0, 2] + a[2, 0]) / s]
+            out[i] = [
+                (a[2, 1] - a[1, 2]) / s,
+                0.25 * s,
+                (a[0, 1] + a[1, 0]) / s,
+                (a[0, 2] + a[2, 0]) / s,
+            ]
         elif k[i] == 2:
             s = 2.0 * np.sqrt(1.0 + a[1, 1] - a[0, 0] - a[2, 2])
-            out[i] = [(a[0, 2] - a[2, 0]) / s, (a[0, 1] + a[1, 0]) / s, 0.25 * s,
-                      (a[1, 2] + a[2, 1]) / s]
+            out[i] = [
+                (a[0, 2] - a[2, 0]) / s,
+                (a[0, 1] + a[1, 0]) / s,
+                0.25 * s,
+                (a[1, 2] + a[2, 1]) / s,
+            ]
         else:
             s = 2.0 * np.sqrt(1.0 + a[2, 2] - a[0, 0] - a[1, 1])
-            out[i] = [(a[1, 0] - a[0, 1]) / s, (a[0, 2] + a[2, 0]) / s,
-                      (a[1, 2] + a[2, 1]) / s, 0.25 * s]
+            out[i] = [
+                (a[1, 0] - a[0, 1]) / s,
+                (a[0, 2] + a[2, 0]) / s,
+                (a[1, 2] + a[2, 1]) / s,
+                0.25 * s,
+            ]
     out = positive_hemisphere(out)
     out /= np.linalg.norm(out, axis=-1, keepdims=True)
     return out.reshape(batch + (4,))

@@ -157,8 +157,9 @@ class Mixer:
         hi_sum = min(2.0 * hi13 - yaw_diff, 2.0 * hi24 + yaw_diff)
         total = np.clip(u / (2.0 * b), lo_sum, hi_sum)
         m13, m24 = (total + yaw_diff) / 2.0, (total - yaw_diff) / 2.0
-        return np.array([m13 + diff13 / 2.0, m24 + diff24 / 2.0, m13 - diff13 / 2.0,
-                         m24 - diff24 / 2.0])
+        return np.array(
+            [m13 + diff13 / 2.0, m24 + diff24 / 2.0, m13 - diff13 / 2.0, m24 - diff24 / 2.0]
+        )
 
     def torque_authority_at_thrust(self, thrust_N: float) -> np.ndarray:
         """Largest |Γ1|, |Γ2|, |Γ3| [N·m] available, each alone, at collective thrust u [N]."""

@@ -91,7 +91,9 @@ def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
         _material("blue", (0.15, 0.35, 0.85, 1.0)),
     )
     base_collision = yourdfpy.Geometry(
-        box=yourdfpy.Box(size=np.array([2.2 * rotors.arm_length_m, 2.2 * rotors.arm_length_m, 0.05]))
+        box=yourdfpy.Box(
+            size=np.array([2.2 * rotors.arm_length_m, 2.2 * rotors.arm_length_m, 0.05])
+        )
     )
     base = yourdfpy.Link(
         name=BASE_LINK,
@@ -118,7 +120,9 @@ def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
             inertial=yourdfpy.Inertial(
                 origin=_origin((0.0, 0.0, -com)), mass=mass, inertia=_rod_inertia(mass, length, r)
             ),
-            visuals=[yourdfpy.Visual(name=f"{name}_rod", origin=mid, geometry=shape, material=material)],
+            visuals=[
+                yourdfpy.Visual(name=f"{name}_rod", origin=mid, geometry=shape, material=material)
+            ],
             collisions=[yourdfpy.Collision(name=f"{name}_rod", origin=mid, geometry=shape)],
         )
 
@@ -131,8 +135,9 @@ def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
             mass=arm.yaw_servo_mass_kg,
             inertia=_sphere_inertia(arm.yaw_servo_mass_kg, servo_radius),
         ),
-        visuals=[yourdfpy.Visual(name="yaw_servo", origin=_origin(), geometry=servo_shape,
-                                 material=grey)],
+        visuals=[
+            yourdfpy.Visual(name="yaw_servo", origin=_origin(), geometry=servo_shape, material=grey)
+        ],
         collisions=[yourdfpy.Collision(name="yaw_servo", origin=_origin(), geometry=servo_shape)],
     )
     link2 = rod_link("arm_link2", arm.link2_mass_kg, arm.link2_length_m, arm.link2_com_m, orange)
@@ -146,30 +151,51 @@ def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
             mass=p.load.mass_kg,
             inertia=_sphere_inertia(p.load.mass_kg, p.load.radius_m),
         ),
-        visuals=[yourdfpy.Visual(name="load_sphere", origin=_origin(), geometry=load_shape,
-                                 material=blue)],
+        visuals=[
+            yourdfpy.Visual(
+                name="load_sphere", origin=_origin(), geometry=load_shape, material=blue
+            )
+        ],
         collisions=[yourdfpy.Collision(name="load_sphere", origin=_origin(), geometry=load_shape)],
     )
 
     def revolute(name, parent, child, xyz, axis, i):
         lower, upper = arm.joint_limits_rad[i]
         return yourdfpy.Joint(
-            name=name, type="revolute", parent=parent, child=child, origin=_origin(xyz),
+            name=name,
+            type="revolute",
+            parent=parent,
+            child=child,
+            origin=_origin(xyz),
             axis=np.array(axis, dtype=float),
             limit=yourdfpy.Limit(
-                effort=arm.joint_effort_limit_Nm[i], velocity=arm.joint_velocity_limit_rad_s[i],
-                lower=lower, upper=upper,
+                effort=arm.joint_effort_limit_Nm[i],
+                velocity=arm.joint_velocity_limit_rad_s[i],
+                lower=lower,
+                upper=upper,
             ),
         )
 
     joints = [
         revolute(ARM_JOINTS[0], BASE_LINK, "arm_link1", arm.pivot_offset_m, (0, 0, 1), 0),
         revolute(ARM_JOINTS[1], "arm_link1", "arm_link2", (0, 0, 0), (0, -1, 0), 1),
-        revolute(ARM_JOINTS[2], "arm_link2", ARM_TIP_LINK, (0, 0, -arm.link2_length_m), (0, -1, 0), 2),
-        yourdfpy.Joint(name="end_effector_joint", type="fixed", parent=ARM_TIP_LINK,
-                       child=END_EFFECTOR_FRAME, origin=_origin((0, 0, -arm.link3_length_m))),
-        yourdfpy.Joint(name="load_joint", type="fixed", parent=END_EFFECTOR_FRAME,
-                       child=LOAD_LINK, origin=_origin()),
+        revolute(
+            ARM_JOINTS[2], "arm_link2", ARM_TIP_LINK, (0, 0, -arm.link2_length_m), (0, -1, 0), 2
+        ),
+        yourdfpy.Joint(
+            name="end_effector_joint",
+            type="fixed",
+            parent=ARM_TIP_LINK,
+            child=END_EFFECTOR_FRAME,
+            origin=_origin((0, 0, -arm.link3_length_m)),
+        ),
+        yourdfpy.Joint(
+            name="load_joint",
+            type="fixed",
+            parent=END_EFFECTOR_FRAME,
+            child=LOAD_LINK,
+            origin=_origin(),
+        ),
     ]
     robot = yourdfpy.Robot(
         name=p.name,
