@@ -159,7 +159,7 @@ def from_rotation_matrix(rot: np.ndarray) -> np.ndarray:
 
 
 def from_axis_angle(axis: np.ndarray, angle_rad: np.ndarray | float) -> np.ndarray:
-    """Quaternion ``(cos(β/2), e sin(β/2))`` of a rotation by ``angle_rad`` about ``axis`` (eq. 2)."""
+    """Quaternion ``(cos(β/2), e sin(β/2))``: rotation by ``angle_rad`` about ``axis`` (eq. 2)."""
     axis = np.asarray(axis, dtype=float)
     axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
     half = 0.5 * np.asarray(angle_rad, dtype=float)[..., None]
