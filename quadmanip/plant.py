@@ -68,11 +68,14 @@ class PlantInput:
         rotor_speed_rad_s: Speeds s_1..s_4 of the rotors [rad/s] (numbering: :mod:`rotors`).
         arm_torque_Nm: Torques of the arm joints ``arm_yaw, arm_shoulder, arm_elbow`` [N·m].
         external_forces: Forces in the world frame at named frames.
+        rotor_thrust_factor: Per rotor, the fraction of its nominal thrust and drag it
+            delivers (1 = healthy; 0.7 = a rotor that lost 30 % of its thrust) [-].
     """
 
     rotor_speed_rad_s: np.ndarray
     arm_torque_Nm: np.ndarray = field(default_factory=lambda: np.zeros(3))
     external_forces: tuple[ExternalForce, ...] = ()
+    rotor_thrust_factor: np.ndarray | None = None
 
 
 class Plant:
@@ -105,10 +108,19 @@ class Plant:
         self._frame_cache: dict[str, tuple[int, pin.SE3]] = {}
 
     # ---------------------------------------------------------------------------- wrench
-    def rotor_wrench_body(self, v: np.ndarray, rotor_speed_rad_s: np.ndarray):
-        """Force [N] and torque [N·m] of the rotors on the base, base frame, about O."""
+    def rotor_wrench_body(
+        self,
+        v: np.ndarray,
+        rotor_speed_rad_s: np.ndarray,
+        rotor_thrust_factor: np.ndarray | None = None,
+    ):
+        """Force [N] and torque [N·m] of the rotors on the base, base frame, about O.
+
+        ``rotor_thrust_factor`` (4,) scales each rotor's thrust and drag (faults); ``None`` = 1.
+        """
         s = np.asarray(rotor_speed_rad_s, dtype=float)
-        wrench = self.mixer.wrench(s * s)
+        sq = s * s if rotor_thrust_factor is None else s * s * rotor_thrust_factor
+        wrench = self.mixer.wrench(sq)
         force = np.array([0.0, 0.0, wrench[0]])
         torque = wrench[1:4].copy()
         if self.rotor_gyroscopic:
@@ -146,7 +158,7 @@ class Plant:
         """``tau`` of the inputs: rotor wrench on the base and arm joint torques."""
         lay = self.model.layout
         tau = np.zeros(lay.nv)
-        force, torque = self.rotor_wrench_body(v, inp.rotor_speed_rad_s)
+        force, torque = self.rotor_wrench_body(v, inp.rotor_speed_rad_s, inp.rotor_thrust_factor)
         tau[lay.base_force] = force[: lay.base_force.stop - lay.base_force.start]
         tau[lay.base_torque] = torque
         tau[lay.arm_v] = inp.arm_torque_Nm
