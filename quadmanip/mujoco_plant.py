@@ -1,0 +1,341 @@
+"""An independent plant on MuJoCo, built from the same URDF text, for cross-checks.
+
+:class:`MujocoPlant` has the public interface of :class:`quadmanip.plant.Plant`
+(``acceleration`` and ``step`` on Pinocchio-layout ``q``, ``v``) but its dynamics and its
+integrator are MuJoCo's. The URDF is read with a ``<mujoco><compiler .../></mujoco>``
+extension: visuals discarded (``package://`` ``.dae`` meshes are not loadable by MuJoCo; the
+collision shapes are primitives), inertias taken as given (``inertiafromgeom="false"``, no
+bounds or balancing) and static bodies kept (``fusestatic="false"``), so the massless
+``end_effector`` and the ``load`` stay bodies welded to ``arm_link3`` (MuJoCo sums them into
+the composite inertia exactly as Pinocchio merges them into the elbow body).
+
+A free joint (or a ball joint for the ``pivot`` root) is added to ``base_link``; contacts and
+joint limits are disabled; no damping, armature or friction; gravity ``-g e3`` with
+``model.gravity_m_s2``; integrator RK4; the time step is set at each call.
+
+Inputs are recomputed at every RK4 stage from the stage state (the rotor force turns with the
+body, the gyroscopic torque follows ``w``, external forces follow their points): a MuJoCo
+control callback, installed only for the duration of one ``mj_forward`` / ``mj_step``, writes
+``qfrc_applied`` from :class:`~quadmanip.plant.PlantInput`. The rotor wrench comes from
+:meth:`quadmanip.plant.Plant.rotor_wrench_body` (one formula for both engines).
+
+State conversions (the only place they happen, :meth:`MujocoPlant.to_mujoco` and
+:meth:`MujocoPlant.from_mujoco`): MuJoCo's free joint stores ``qpos = (position world,
+quaternion w x y z)`` and ``qvel = (linear velocity WORLD, angular velocity LOCAL)``;
+Pinocchio stores the quaternion ``x y z w`` and the linear velocity in the LOCAL frame.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+from xml.etree import ElementTree
+
+import numpy as np
+
+from . import quaternion as quat
+from . import urdf as urdf_mod
+from .errors import IntegrationError, ModelError, ParameterError, QuadmanipError
+from .model import QuadManipModel
+from .params import RotorParams
+from .plant import MAX_STEP_S, ExternalForce, Plant, PlantInput
+
+__all__ = ["MujocoPlant", "import_mujoco", "mujoco_urdf_xml"]
+
+_COMPILER_ATTRIBUTES = {
+    "discardvisual": "true",
+    "fusestatic": "false",
+    "inertiafromgeom": "false",
+    "balanceinertia": "false",
+    "boundmass": "0",
+    "boundinertia": "0",
+    "angle": "radian",
+}
+
+
+def import_mujoco():
+    """Import and return the ``mujoco`` module, or raise a :class:`QuadmanipError` saying how
+    to install it."""
+    try:
+        import mujoco
+    except ImportError as exc:
+        raise QuadmanipError(
+            'MujocoPlant needs the MuJoCo Python bindings: pip install "quadmanip[mujoco]"'
+        ) from exc
+    return mujoco
+
+
+def mujoco_urdf_xml(urdf_xml: str) -> str:
+    """The URDF text with a ``<mujoco><compiler/></mujoco>`` element that makes MuJoCo discard
+    visuals, keep static bodies and use the URDF inertias as given."""
+    try:
+        root = ElementTree.fromstring(urdf_xml)
+    except ElementTree.ParseError as exc:
+        raise ModelError(f"the URDF is not well-formed XML: {exc}") from exc
+    for old in root.findall("mujoco"):
+        root.remove(old)
+    ext = ElementTree.Element("mujoco")
+    ElementTree.SubElement(ext, "compiler", _COMPILER_ATTRIBUTES)
+    root.insert(0, ext)
+    return ElementTree.tostring(root, encoding="unicode")
+
+
+class MujocoPlant:
+    """Forward dynamics of the aerial manipulator computed and integrated by MuJoCo.
+
+    Args:
+        model: The :class:`QuadManipModel` whose ``urdf_xml`` MuJoCo loads (its layout
+            defines ``q`` and ``v``; its load mass is copied into MuJoCo).
+        rotors: Rotor parameters (default: those of ``model.params``).
+        rotor_gyroscopic: Include the rotor gyroscopic torque of eq. (14).
+
+    Attributes:
+        mj_model, mj_data: The compiled MuJoCo model and its data.
+    """
+
+    integrator = "mujoco_rk4"
+
+    def __init__(
+        self,
+        model: QuadManipModel,
+        rotors: RotorParams | None = None,
+        rotor_gyroscopic: bool = True,
+    ) -> None:
+        mujoco = import_mujoco()
+        self._mj = mujoco
+        self.model = model
+        # Used only for its rotor wrench (mixer, drag, gyroscopic torque): one formula.
+        self._wrench_source = Plant(model, rotors=rotors, rotor_gyroscopic=rotor_gyroscopic)
+        self.rotors = self._wrench_source.rotors
+        self.rotor_gyroscopic = rotor_gyroscopic
+
+        try:
+            spec = mujoco.MjSpec.from_string(mujoco_urdf_xml(model.urdf_xml))
+        except ValueError as exc:
+            raise ModelError(f"MuJoCo could not parse the URDF: {exc}") from exc
+        base = spec.body(urdf_mod.BASE_LINK)
+        if base is None:
+            raise ModelError(f"MuJoCo found no body {urdf_mod.BASE_LINK!r} in the URDF")
+        if model.root == "free_flyer":
+            base.add_freejoint()
+        else:
+            base.add_joint(type=mujoco.mjtJoint.mjJNT_BALL, name="pivot")
+        for joint in spec.joints:
+            joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+            joint.damping = np.zeros_like(joint.damping)
+            joint.armature = 0.0
+            joint.frictionloss = 0.0
+            joint.stiffness = np.zeros_like(joint.stiffness)
+        for geom in spec.geoms:
+            geom.contype = 0
+            geom.conaffinity = 0
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+        spec.option.disableflags |= (
+            mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
+        )
+        spec.option.gravity = [0.0, 0.0, -model.gravity_m_s2]
+        self.mj_model = spec.compile()
+        self.mj_data = mujoco.MjData(self.mj_model)
+
+        m = self.mj_model
+        self._base_body = m.body(urdf_mod.BASE_LINK).id
+        root_joint = int(m.body_jntadr[self._base_body])
+        self._root_qadr = int(m.jnt_qposadr[root_joint])
+        self._root_vadr = int(m.jnt_dofadr[root_joint])
+        arm_j = [m.joint(name).id for name in urdf_mod.ARM_JOINTS]
+        self._arm_qadr = np.array([m.jnt_qposadr[j] for j in arm_j])
+        self._arm_vadr = np.array([m.jnt_dofadr[j] for j in arm_j])
+        self._load_body = m.body(urdf_mod.LOAD_LINK).id
+        mass = float(m.body_mass[self._load_body])
+        # Sphere radius of the URDF load (I = 2/5 m r²), kept on mass change like the model.
+        self._load_radius_m = (
+            float(np.sqrt(m.body_inertia[self._load_body][0] / (0.4 * mass)))
+            if mass > 0.0
+            else float(model._load_radius_m)
+        )
+        self._frames: dict[str, int] = {}
+        self._input: PlantInput | None = None
+        self._qfrc = np.zeros(m.nv)
+        self.set_load_mass(model.load_mass_kg, _update_model=False)
+
+    # ------------------------------------------------------------------------ conversions
+    def to_mujoco(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """MuJoCo ``(qpos, qvel)`` of a Pinocchio-layout state ``(q, v)``."""
+        lay = self.model.layout
+        m = self.mj_model
+        qpos, qvel = np.zeros(m.nq), np.zeros(m.nv)
+        quat_wxyz = quat.wxyz_from_pinocchio_xyzw(q[lay.base_quat_xyzw])
+        w_local = v[lay.base_angular_velocity]
+        qa, va = self._root_qadr, self._root_vadr
+        if lay.root == "free_flyer":
+            qpos[qa : qa + 3] = q[lay.base_position]
+            qpos[qa + 3 : qa + 7] = quat_wxyz
+            qvel[va : va + 3] = quat.rotation_matrix(quat_wxyz) @ v[lay.base_linear_velocity]
+            qvel[va + 3 : va + 6] = w_local
+        else:
+            qpos[qa : qa + 4] = quat_wxyz
+            qvel[va : va + 3] = w_local
+        qpos[self._arm_qadr] = q[lay.arm_q]
+        qvel[self._arm_vadr] = v[lay.arm_v]
+        return qpos, qvel
+
+    def from_mujoco(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pinocchio-layout ``(q, v)`` of a MuJoCo state ``(qpos, qvel)``."""
+        lay = self.model.layout
+        q, v = np.zeros(lay.nq), np.zeros(lay.nv)
+        qa, va = self._root_qadr, self._root_vadr
+        if lay.root == "free_flyer":
+            quat_wxyz = np.asarray(qpos[qa + 3 : qa + 7], dtype=float)
+            q[lay.base_position] = qpos[qa : qa + 3]
+            rot = quat.rotation_matrix(quat_wxyz)
+            v[lay.base_linear_velocity] = rot.T @ qvel[va : va + 3]
+            v[lay.base_angular_velocity] = qvel[va + 3 : va + 6]
+        else:
+            quat_wxyz = np.asarray(qpos[qa : qa + 4], dtype=float)
+            v[lay.base_angular_velocity] = qvel[va : va + 3]
+        q[lay.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(quat_wxyz)
+        q[lay.arm_q] = qpos[self._arm_qadr]
+        v[lay.arm_v] = qvel[self._arm_vadr]
+        return q, v
+
+    def _acceleration_from_mujoco(self, v: np.ndarray) -> np.ndarray:
+        """Pinocchio ``dv/dt`` from MuJoCo's ``qacc`` (``v`` is the Pinocchio velocity)."""
+        lay = self.model.layout
+        d = self.mj_data
+        a = np.zeros(lay.nv)
+        va = self._root_vadr
+        if lay.root == "free_flyer":
+            rot = d.xmat[self._base_body].reshape(3, 3)
+            w = v[lay.base_angular_velocity]
+            v_lin = v[lay.base_linear_velocity]
+            # d/dt (Rᵀ ṗ) = Rᵀ p̈ - w × (Rᵀ ṗ)
+            a[lay.base_linear_velocity] = rot.T @ d.qacc[va : va + 3] - np.cross(w, v_lin)
+            a[lay.base_angular_velocity] = d.qacc[va + 3 : va + 6]
+        else:
+            a[lay.base_angular_velocity] = d.qacc[va : va + 3]
+        a[lay.arm_v] = d.qacc[self._arm_vadr]
+        return a
+
+    # ----------------------------------------------------------------------------- inputs
+    def _frame(self, name: str) -> int:
+        """MuJoCo body id of a URDF link frame or joint frame."""
+        if name not in self._frames:
+            m = self.mj_model
+            body = self._mj.mj_name2id(m, self._mj.mjtObj.mjOBJ_BODY, name)
+            if body < 0:
+                joint = self._mj.mj_name2id(m, self._mj.mjtObj.mjOBJ_JOINT, name)
+                if joint < 0:
+                    bodies = [m.body(i).name for i in range(m.nbody)]
+                    raise ModelError(
+                        f"MujocoPlant has no frame named {name!r}; known bodies: {bodies}"
+                    )
+                body = int(m.jnt_bodyid[joint])  # a URDF joint frame is its child link frame
+            self._frames[name] = int(body)
+        return self._frames[name]
+
+    def _apply_inputs(self, m: Any, d: Any) -> None:
+        """Control callback: write ``qfrc_applied`` from the held input at the current stage."""
+        inp = self._input
+        if inp is None or m is None:
+            return
+        mj = self._mj
+        qfrc = self._qfrc
+        qfrc[:] = 0.0
+        _, v = self.from_mujoco(d.qpos, d.qvel)
+        force_b, torque_b = self._wrench_source.rotor_wrench_body(v, inp.rotor_speed_rad_s)
+        b = self._base_body
+        rot = d.xmat[b].reshape(3, 3)
+        mj.mj_applyFT(m, d, rot @ force_b, rot @ torque_b, d.xpos[b].copy(), b, qfrc)
+        for ext in inp.external_forces:
+            self._apply_external(m, d, ext, qfrc)
+        qfrc[self._arm_vadr] += np.asarray(inp.arm_torque_Nm, dtype=float)
+        d.qfrc_applied[:] = qfrc
+
+    def _apply_external(self, m: Any, d: Any, ext: ExternalForce, qfrc: np.ndarray) -> None:
+        body = self._frame(ext.frame)
+        rot = d.xmat[body].reshape(3, 3)
+        point = d.xpos[body] + rot @ np.asarray(ext.point_local_m)
+        self._mj.mj_applyFT(
+            m,
+            d,
+            np.asarray(ext.force_world_N, dtype=float),
+            np.asarray(ext.torque_world_Nm, dtype=float),
+            point,
+            body,
+            qfrc,
+        )
+
+    def _run(self, function, inp: PlantInput) -> None:
+        """Call ``function(m, d)`` with the input callback installed, then remove it."""
+        mj = self._mj
+        self.mj_model.opt.gravity[:] = (0.0, 0.0, -self.model.gravity_m_s2)
+        self._input = inp
+        previous = mj.get_mjcb_control()
+        mj.set_mjcb_control(self._apply_inputs)
+        try:
+            function(self.mj_model, self.mj_data)
+        finally:
+            mj.set_mjcb_control(previous)
+            self._input = None
+
+    def _set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        self.model.check_state(q, v)
+        qpos, qvel = self.to_mujoco(np.asarray(q, dtype=float), np.asarray(v, dtype=float))
+        d = self.mj_data
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        d.time = 0.0
+
+    # --------------------------------------------------------------------------- dynamics
+    def acceleration(self, q: np.ndarray, v: np.ndarray, inp: PlantInput) -> np.ndarray:
+        """``dv/dt`` in Pinocchio's layout [m/s², rad/s²] computed by MuJoCo."""
+        self._set_state(q, v)
+        self._run(self._mj.mj_forward, inp)
+        return self._acceleration_from_mujoco(np.asarray(v, dtype=float))
+
+    def step(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
+        """Advance by ``dt_s`` [s] with MuJoCo's RK4; returns new Pinocchio-layout ``(q, v)``."""
+        if not (np.isfinite(dt_s) and 0.0 < dt_s <= MAX_STEP_S):
+            raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
+        self._set_state(q, v)
+        self.mj_model.opt.timestep = float(dt_s)
+        self._run(self._mj.mj_step, inp)
+        return self.from_mujoco(self.mj_data.qpos, self.mj_data.qvel)
+
+    # ------------------------------------------------------------------------------ load
+    @property
+    def load_mass_kg(self) -> float:
+        """Load mass of the MuJoCo model [kg]."""
+        return float(self.mj_model.body_mass[self._load_body])
+
+    def set_load_mass(self, mass_kg: float, _update_model: bool = True) -> None:
+        """Change the load mass [kg] in MuJoCo and in ``self.model`` (a sphere at the tip,
+        radius kept, as :meth:`QuadManipModel.set_load_mass`)."""
+        mass_kg = float(mass_kg)
+        if not np.isfinite(mass_kg) or mass_kg < 0.0:
+            raise ParameterError(f"load mass must be finite and >= 0 kg; got {mass_kg!r}")
+        m = self.mj_model
+        m.body_mass[self._load_body] = mass_kg
+        m.body_inertia[self._load_body] = 0.4 * mass_kg * self._load_radius_m**2
+        self._mj.mj_setConst(m, self.mj_data)
+        if _update_model:
+            self.model.set_load_mass(mass_kg)
+
+    # ----------------------------------------------------------------------- diagnostics
+    def total_mass_kg(self) -> float:
+        """Total mass of the MuJoCo model [kg]."""
+        return float(np.sum(self.mj_model.body_mass))
+
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Kinetic energy [J] computed by MuJoCo (``½ qvelᵀ M qvel``)."""
+        self._set_state(q, v)
+        mj, m, d = self._mj, self.mj_model, self.mj_data
+        mj.mj_forward(m, d)
+        m_qvel = np.zeros(m.nv)
+        mj.mj_mulM(m, d, m_qvel, d.qvel)
+        return float(0.5 * d.qvel @ m_qvel)
+
+    def center_of_mass_world(self, q: np.ndarray) -> np.ndarray:
+        """World position of the centre of mass [m] computed by MuJoCo."""
+        self._set_state(q, np.zeros(self.model.layout.nv))
+        self._mj.mj_forward(self.mj_model, self.mj_data)
+        return self.mj_data.subtree_com[0].copy()
