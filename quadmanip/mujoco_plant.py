@@ -241,7 +241,9 @@ class MujocoPlant:
         qfrc = self._qfrc
         qfrc[:] = 0.0
         _, v = self.from_mujoco(d.qpos, d.qvel)
-        force_b, torque_b = self._wrench_source.rotor_wrench_body(v, inp.rotor_speed_rad_s)
+        force_b, torque_b = self._wrench_source.rotor_wrench_body(
+            v, inp.rotor_speed_rad_s, inp.rotor_thrust_factor
+        )
         b = self._base_body
         rot = d.xmat[b].reshape(3, 3)
         mj.mj_applyFT(m, d, rot @ force_b, rot @ torque_b, d.xpos[b].copy(), b, qfrc)

@@ -1,0 +1,306 @@
+"""QuadManipModel: layout, load mass, first moment S, Γarm forms, and input validation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from quadmanip import (
+    ArmParams,
+    BodyParams,
+    LoadParams,
+    ModelError,
+    ParameterError,
+    QuadManipModel,
+    RotorParams,
+    StateError,
+    VehicleParams,
+    urdf_string,
+)
+from quadmanip import quaternion as quat
+from quadmanip.urdf import ARM_JOINTS, END_EFFECTOR_FRAME
+
+N_CASES = 30
+
+
+# --------------------------------------------------------------------------------- layout
+@pytest.mark.parametrize("root", ["free_flyer", "pivot"])
+def test_layout_matches_pinocchio_metadata(root):
+    model = QuadManipModel.from_params(root=root)
+    lay, pm = model.layout, model.model
+    assert (lay.nq, lay.nv) == (pm.nq, pm.nv)
+    for k, name in enumerate(ARM_JOINTS):
+        joint = pm.joints[pm.getJointId(name)]
+        assert lay.arm_joint_ids[k] == pm.getJointId(name)
+        assert joint.idx_q == lay.arm_q.start + k and joint.idx_v == lay.arm_v.start + k
+    root_joint = pm.joints[lay.root_joint_id]
+    if root == "free_flyer":
+        assert (pm.nq, pm.nv) == (10, 9)
+        assert lay.base_position == slice(root_joint.idx_q, root_joint.idx_q + 3)
+        assert lay.base_quat_xyzw == slice(root_joint.idx_q + 3, root_joint.idx_q + 7)
+        assert lay.base_linear_velocity == slice(root_joint.idx_v, root_joint.idx_v + 3)
+        assert lay.base_angular_velocity == slice(root_joint.idx_v + 3, root_joint.idx_v + 6)
+    else:
+        assert (pm.nq, pm.nv) == (7, 6)
+        assert lay.base_quat_xyzw == slice(root_joint.idx_q, root_joint.idx_q + 4)
+        assert lay.base_angular_velocity == slice(root_joint.idx_v, root_joint.idx_v + 3)
+
+
+def test_layout_slices_mean_what_they_say(model, rng, unit_quaternion):
+    """Position slice moves the base, quaternion slice turns it, arm slice moves the arm."""
+    position, q_wxyz, angles = rng.normal(size=3), unit_quaternion(rng), rng.normal(size=3)
+    q = model.configuration(position, q_wxyz, angles)
+    pin.forwardKinematics(model.model, model.data, q)
+    base = model.data.oMi[model.layout.root_joint_id]
+    np.testing.assert_allclose(base.translation, position, atol=1e-15)
+    np.testing.assert_allclose(base.rotation, quat.rotation_matrix(q_wxyz), atol=1e-14)
+    np.testing.assert_allclose(model.base_quat_wxyz(q), q_wxyz, atol=1e-15)
+    world = model.frame_position_world(q, END_EFFECTOR_FRAME)
+    local = model.frame_position_base(angles, END_EFFECTOR_FRAME)
+    np.testing.assert_allclose(world, position + quat.rotation_matrix(q_wxyz) @ local, atol=1e-14)
+
+
+# ---------------------------------------------------------------------------- load mass
+def test_set_load_mass_is_linear_in_mass_and_first_moment(model, rng):
+    m0 = VehicleParams().mass_without_load_kg
+    for _ in range(10):
+        angles = rng.uniform(-np.pi, np.pi, 3)
+        tip = model.frame_position_base(angles, END_EFFECTOR_FRAME)
+        model.set_load_mass(0.0)
+        s0 = model.arm_first_moment(angles)
+        for ml in (0.05, 0.11, 0.3):
+            model.set_load_mass(ml)
+            assert model.load_mass_kg == ml
+            assert model.total_mass_kg == pytest.approx(m0 + ml, rel=1e-14)
+            assert model.arm_mass_kg == pytest.approx(m0 - 0.6 + ml, rel=1e-14)
+            np.testing.assert_allclose(model.arm_first_moment(angles), s0 + ml * tip, atol=1e-15)
+
+
+def test_load_inertia_follows_mass(model):
+    """The load stays a sphere of the same radius: inertia about its centre ∝ mass."""
+    tip = model.layout.arm_joint_ids[2]
+    model.set_load_mass(0.0)
+    bare = model.model.inertias[tip].copy()
+    model.set_load_mass(0.2)
+    loaded = model.model.inertias[tip]
+    placement = model.model.frames[model.load_frame_id].placement
+    sphere = pin.Inertia(
+        0.2, np.zeros(3), np.eye(3) * 0.4 * 0.2 * VehicleParams().load.radius_m ** 2
+    )
+    expected = bare + placement.act(sphere)
+    np.testing.assert_allclose(loaded.matrix(), expected.matrix(), atol=1e-15)
+
+
+def test_copy_keeps_its_own_load(model):
+    angles = np.array([0.3, 1.0, 0.5])
+    original_s = model.arm_first_moment(angles)
+    other = model.copy()
+    other.set_load_mass(0.0)
+    assert model.load_mass_kg == pytest.approx(0.11)
+    assert model.total_mass_kg == pytest.approx(0.79, rel=1e-14)
+    np.testing.assert_allclose(model.arm_first_moment(angles), original_s, atol=1e-16)
+    assert other.total_mass_kg == pytest.approx(0.68, rel=1e-14)
+    model.set_load_mass(0.5)
+    assert other.load_mass_kg == 0.0 and other.total_mass_kg == pytest.approx(0.68, rel=1e-14)
+
+
+@pytest.mark.parametrize("bad", [-0.01, float("nan"), float("inf")])
+def test_bad_load_mass(model, bad):
+    with pytest.raises(ParameterError, match="load mass"):
+        model.set_load_mass(bad)
+
+
+# ---------------------------------------------------------------- Γarm (PAPER_NOTES item 3)
+def _rigid_arm_base_acceleration(model: QuadManipModel, q: np.ndarray, tau_base: np.ndarray):
+    """Base acceleration with the arm held rigid (joint accelerations 0), base at rest:
+    the base block of ``M a = tau - h`` with the arm rows of ``a`` set to zero."""
+    lay = model.layout
+    mass = pin.crba(model.model, model.data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    h = pin.nonLinearEffects(model.model, model.data, q, np.zeros(lay.nv))
+    base = slice(0, lay.arm_v.start)
+    return np.linalg.solve(mass[base, base], tau_base - h[base])
+
+
+def test_free_flight_form_cancels_on_free_flyer(model, rng, unit_quaternion):
+    lay = model.layout
+    worst = 0.0
+    for _ in range(N_CASES):
+        model.set_load_mass(rng.uniform(0.0, 0.3))
+        angles = rng.uniform(-np.pi, np.pi, 3)
+        thrust = rng.uniform(2.0, 11.5)
+        q = model.configuration(rng.normal(size=3), unit_quaternion(rng), angles)
+        tau = np.zeros(lay.arm_v.start)
+        tau[lay.base_force] = (0.0, 0.0, thrust)
+        tau[lay.base_torque] = -model.gamma_arm(angles, thrust_N=thrust)
+        acc = _rigid_arm_base_acceleration(model, q, tau)
+        worst = max(worst, np.max(np.abs(acc[lay.base_angular_velocity])))
+        # without the compensation the base does turn (the test can fail)
+        tau[lay.base_torque] = 0.0
+        acc0 = _rigid_arm_base_acceleration(model, q, tau)
+        s = model.arm_first_moment(angles)
+        if np.hypot(s[0], s[1]) > 1e-3:
+            assert np.max(np.abs(acc0[lay.base_angular_velocity])) > 0.1
+    assert worst <= 1e-9, f"largest base angular acceleration {worst:.3e} rad/s²"
+
+
+def test_pivot_form_cancels_on_pivot_plant(pivot_model, rng, unit_quaternion):
+    model, lay = pivot_model, pivot_model.layout
+    worst = 0.0
+    for _ in range(N_CASES):
+        model.set_load_mass(rng.uniform(0.0, 0.3))
+        angles = rng.uniform(-np.pi, np.pi, 3)
+        q_wxyz = unit_quaternion(rng)
+        q = model.configuration(quat_wxyz=q_wxyz, arm_angles_rad=angles)
+        tau = -model.gamma_arm(angles, quat_wxyz=q_wxyz, form="pivot")
+        acc = _rigid_arm_base_acceleration(model, q, tau)
+        worst = max(worst, np.max(np.abs(acc[lay.base_angular_velocity])))
+    assert worst <= 1e-9, f"largest base angular acceleration {worst:.3e} rad/s²"
+
+
+def test_pivot_form_does_not_cancel_in_free_flight(model):
+    """Evidence for PAPER_NOTES item 3: eq. (9)'s gravity form is wrong for a flying base."""
+    lay = model.layout
+    angles = np.array([np.pi / 2, np.pi / 2, 0.0])  # arm horizontal along +y_b
+    thrust = model.total_mass_kg * model.gravity_m_s2
+    level = model.configuration(quat_wxyz=quat.IDENTITY_WXYZ, arm_angles_rad=angles)
+    tau = np.zeros(lay.arm_v.start)
+    tau[lay.base_force] = (0.0, 0.0, thrust)
+    # level at hover the two forms agree
+    np.testing.assert_allclose(
+        model.gamma_arm(angles, thrust_N=thrust),
+        model.gamma_arm(angles, quat_wxyz=quat.IDENTITY_WXYZ, form="pivot"),
+        atol=1e-15,
+    )
+    tau[lay.base_torque] = -model.gamma_arm(angles, quat_wxyz=quat.IDENTITY_WXYZ, form="pivot")
+    acc = _rigid_arm_base_acceleration(model, level, tau)
+    assert np.max(np.abs(acc[lay.base_angular_velocity])) <= 1e-9
+    errors = []
+    for tilt in (0.1, 0.3, 0.5):
+        q_wxyz = quat.from_axis_angle(np.array([1.0, 0.0, 0.0]), tilt)  # roll: arm tips down
+        q = model.configuration(quat_wxyz=q_wxyz, arm_angles_rad=angles)
+        tau[lay.base_torque] = -model.gamma_arm(angles, quat_wxyz=q_wxyz, form="pivot")
+        acc = _rigid_arm_base_acceleration(model, q, tau)
+        errors.append(np.linalg.norm(acc[lay.base_angular_velocity]))
+    print("pivot form on the free flyer, |dw/dt| [rad/s²] at tilt 0.1/0.3/0.5 rad:", errors)
+    assert min(errors) > 0.1, f"pivot form should leave a clear angular acceleration: {errors}"
+    assert errors[0] < errors[1] < errors[2]
+
+
+def test_gamma_arm_rejects_missing_arguments(model):
+    with pytest.raises(ParameterError, match="thrust_N"):
+        model.gamma_arm(np.zeros(3))
+    with pytest.raises(ParameterError, match="quat_wxyz"):
+        model.gamma_arm(np.zeros(3), form="pivot")
+    with pytest.raises(ParameterError, match="free_flight"):
+        model.gamma_arm(np.zeros(3), thrust_N=1.0, form="nope")
+
+
+# ------------------------------------------------------------------------- bad URDFs
+def _default_xml() -> str:
+    return urdf_string(VehicleParams())
+
+
+def test_urdf_without_arm_joints():
+    xml = _default_xml()
+    for name in ARM_JOINTS:
+        xml = xml.replace(f'name="{name}"', f'name="x_{name}"')
+    with pytest.raises(ModelError, match="arm_yaw"):
+        QuadManipModel(xml)
+
+
+def test_urdf_missing_elbow_joint():
+    xml = _default_xml().replace('name="arm_elbow"', 'name="elbow"')
+    with pytest.raises(ModelError, match="arm_elbow"):
+        QuadManipModel(xml)
+
+
+def test_urdf_without_end_effector_frame():
+    xml = _default_xml().replace('"end_effector"', '"tool"')
+    with pytest.raises(ModelError, match="end_effector"):
+        QuadManipModel(xml)
+
+
+def test_urdf_with_prismatic_arm_joint():
+    xml = _default_xml().replace(
+        '<joint name="arm_shoulder" type="revolute">',
+        '<joint name="arm_shoulder" type="prismatic">',
+    )
+    assert "prismatic" in xml
+    with pytest.raises(ModelError, match="arm_shoulder.*revolute"):
+        QuadManipModel(xml)
+
+
+def test_malformed_urdf():
+    xml = _default_xml()
+    with pytest.raises(ModelError, match="URDF"):
+        QuadManipModel(xml[: len(xml) // 2])
+
+
+def test_missing_urdf_file(tmp_path):
+    with pytest.raises(ModelError, match="does not exist"):
+        QuadManipModel.from_urdf(tmp_path / "none.urdf")
+
+
+def test_bad_root():
+    with pytest.raises(ParameterError, match="free_flyer"):
+        QuadManipModel.from_params(root="hinge")
+
+
+# ------------------------------------------------------------------------- bad states
+@pytest.mark.parametrize(
+    "bad", [(0.0, 0.0, 0.0, 0.0), (1.0, 0.2, 0.0, 0.0), (0.5, 0.5, 0.5, 0.0)], ids=str
+)
+def test_non_unit_quaternion_rejected(model, bad):
+    with pytest.raises(StateError, match="unit quaternion"):
+        model.configuration(quat_wxyz=bad)
+    q = model.configuration()
+    q[model.layout.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(np.array(bad))
+    with pytest.raises(StateError, match="unit quaternion"):
+        model.check_state(q, np.zeros(model.layout.nv))
+
+
+def test_bad_state_shapes_and_values(model):
+    q, v = model.configuration(), np.zeros(model.layout.nv)
+    with pytest.raises(StateError, match="shapes"):
+        model.check_state(q[:-1], v)
+    v[0] = np.nan
+    with pytest.raises(StateError, match="finite"):
+        model.check_state(q, v)
+    with pytest.raises(StateError, match="arm angles"):
+        model.configuration(arm_angles_rad=(0.0, 1.0))
+
+
+# ------------------------------------------------------------------ frozen parameters
+@pytest.mark.parametrize(
+    "build, field",
+    [
+        (lambda: BodyParams(mass_kg=0.0), "mass_kg"),
+        (lambda: BodyParams(mass_kg=-0.6), "mass_kg"),
+        (lambda: BodyParams(inertia_kgm2=(1e-3, 1e-3, 5e-3)), "triangle"),
+        (lambda: BodyParams(inertia_kgm2=(0.0, 1e-3, 1e-3)), "inertia_kgm2"),
+        (lambda: BodyParams(inertia_kgm2=(-1e-3, 1e-3, 1e-3)), "inertia_kgm2"),
+        (lambda: ArmParams(link2_mass_kg=0.0), "link2_mass_kg"),
+        (lambda: ArmParams(link3_mass_kg=-0.02), "link3_mass_kg"),
+        (lambda: ArmParams(yaw_servo_mass_kg=0.0), "yaw_servo_mass_kg"),
+        (lambda: ArmParams(link2_com_m=0.08), "link2_com_m"),
+        (lambda: LoadParams(mass_kg=-0.1), "mass_kg"),
+        (lambda: RotorParams(thrust_coefficient_N_s2=0.0), "thrust_coefficient"),
+        (lambda: RotorParams(max_speed_rad_s=float("nan")), "max_speed"),
+        (lambda: VehicleParams().with_load_mass(-1.0), "mass_kg"),
+    ],
+)
+def test_parameters_reject_non_physical_values(build, field):
+    with pytest.raises(ParameterError, match=field):
+        build()
+
+
+def test_parameters_are_frozen_and_accept_zero_load():
+    params = VehicleParams()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        params.body.mass_kg = 1.0  # type: ignore[misc]
+    assert LoadParams(mass_kg=0.0).mass_kg == 0.0
+    assert params.total_mass_kg == pytest.approx(0.79)
