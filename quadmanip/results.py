@@ -1,0 +1,773 @@
+"""The result of one closed-loop simulation: recorded series, diagnostics, save and load.
+
+Sample ``k`` of every series is the state at ``t_s[k]`` and the command computed from it
+(the series are decimated by ``Scenario.record_every``); ``final_q``, ``final_v`` are the
+state at ``final_t_s`` after the last step. ``q`` and ``v`` are stored in Pinocchio's layout
+(free flyer: ``q`` holds the base quaternion as ``x, y, z, w``, ``v`` the base twist in the
+LOCAL base frame); the slices are read from :class:`SeriesLayout`, never hard-coded.
+
+Files (:meth:`SimulationResult.save`): ``trajectory.npz`` (every array, exact, plus JSON
+metadata: scenario, layout, limits, versions, diagnostic) and ``trajectory.csv`` (one column
+per scalar component with a unit-bearing name, for other tools). Every file is written to a
+temporary name in the target folder and then renamed, so no half-written file is left.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from . import quaternion as quat
+from .errors import OutputError, StateError
+from .scenario import TIME_TOLERANCE_S, Scenario
+
+__all__ = [
+    "SERIES",
+    "SeriesSpec",
+    "SeriesLayout",
+    "ControlLimits",
+    "DivergenceDiagnostic",
+    "SimulationResult",
+    "collect_versions",
+    "divergence_cause",
+    "atomic_write",
+    "TRAJECTORY_NPZ",
+    "TRAJECTORY_CSV",
+]
+
+TRAJECTORY_NPZ = "trajectory.npz"
+TRAJECTORY_CSV = "trajectory.csv"
+_FORMAT = "quadmanip.SimulationResult"
+_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SeriesSpec:
+    """One recorded series besides ``t_s``, ``q``, ``v``.
+
+    Attributes:
+        name: Attribute name (unit suffix included), e.g. ``torque_cmd_Nm``.
+        components: Names of the trailing components (``()`` for a scalar per sample).
+        dtype: ``float`` or ``bool``.
+        doc: Meaning, frame and unit.
+    """
+
+    name: str
+    components: tuple[str, ...]
+    dtype: type
+    doc: str
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Trailing shape of the array (after the sample axis)."""
+        return (len(self.components),) if self.components else ()
+
+    def csv_columns(self) -> list[str]:
+        """CSV column names, e.g. ``torque_cmd_x_Nm`` or ``rotor_saturated_1``."""
+        stem, unit = self.name, ""
+        for suffix in ("_Nm", "_N", "_rad_s", "_rad", "_kg_m", "_kg", "_m_s2", "_m", "_wxyz"):
+            if self.name.endswith(suffix):
+                stem, unit = self.name[: -len(suffix)], suffix
+                break
+        if unit == "_wxyz":
+            unit = ""
+        if not self.components:
+            return [self.name]
+        return [f"{stem}_{c}{unit}" for c in self.components]
+
+
+_XYZ = ("x", "y", "z")
+_J123 = ("1", "2", "3")
+_R1234 = ("1", "2", "3", "4")
+SERIES: tuple[SeriesSpec, ...] = (
+    SeriesSpec("thrust_cmd_N", (), float, "collective thrust u commanded [N]"),
+    SeriesSpec("torque_cmd_Nm", _XYZ, float, "torque Γ commanded, base frame [N·m]"),
+    SeriesSpec("thrust_applied_N", (), float, "collective thrust the rotors produce [N]"),
+    SeriesSpec("torque_applied_Nm", _XYZ, float, "torque the rotors produce, base frame [N·m]"),
+    SeriesSpec("rotor_speed_rad_s", _R1234, float, "rotor speeds s_1..s_4 [rad/s]"),
+    SeriesSpec("rotor_saturated", _R1234, bool, "rotor demand outside [0, s_max²]"),
+    SeriesSpec("quat_desired_wxyz", ("w", "x", "y", "z"), float, "desired attitude qd"),
+    SeriesSpec("accel_cmd_m_s2", _XYZ, float, "commanded acceleration r, world [m/s²]"),
+    SeriesSpec("gamma_arm_hat_Nm", _XYZ, float, "controller's Γarm, base frame [N·m]"),
+    SeriesSpec("gamma_arm_true_Nm", _XYZ, float, "Γarm of the true plant, base frame [N·m]"),
+    SeriesSpec("first_moment_hat_kg_m", _XYZ, float, "controller's S about O, base [kg·m]"),
+    SeriesSpec("first_moment_true_kg_m", _XYZ, float, "true S about O, base frame [kg·m]"),
+    SeriesSpec("com_offset_true_m", _XYZ, float, "true composite CoM offset from O, base [m]"),
+    SeriesSpec("load_mass_estimate_kg", (), float, "controller's load estimate m̂l [kg]"),
+    SeriesSpec("load_mass_true_kg", (), float, "plant's load ml [kg]"),
+    SeriesSpec("attitude_inner_saturated", _XYZ, bool, "inner attitude saturation active"),
+    SeriesSpec("attitude_outer_saturated", _XYZ, bool, "outer attitude saturation (M_i2) active"),
+    SeriesSpec("position_saturated", _XYZ, bool, "position-loop saturation active"),
+    SeriesSpec("thrust_clamped", (), bool, "thrust u clamped to its range"),
+    SeriesSpec("arm_torque_Nm", _J123, float, "arm joint torques [N·m]"),
+    SeriesSpec("arm_reference_rad", _J123, float, "filtered arm joint references [rad]"),
+    SeriesSpec("arm_torque_saturated", _J123, bool, "arm joint torque at its effort limit"),
+)
+"""Every recorded series besides ``t_s``, ``q``, ``v`` (one attribute each, leading axis N)."""
+_SERIES_BY_NAME = {s.name: s for s in SERIES}
+_ARRAY_NAMES = ("t_s", "q", "v") + tuple(s.name for s in SERIES)
+
+
+@dataclass(frozen=True)
+class SeriesLayout:
+    """Where the parts of ``q`` and ``v`` lie, as (start, stop) index pairs.
+
+    Build it from the model with ``SeriesLayout.from_state_layout(model.layout)``.
+    """
+
+    nq: int
+    nv: int
+    root: str
+    base_position: tuple[int, int]
+    base_quat_xyzw: tuple[int, int]
+    arm_q: tuple[int, int]
+    base_linear_velocity: tuple[int, int]
+    base_angular_velocity: tuple[int, int]
+    arm_v: tuple[int, int]
+
+    def __post_init__(self) -> None:
+        for f in fields(self)[3:]:
+            value = tuple(int(x) for x in getattr(self, f.name))
+            size = self.nq if f.name in ("base_position", "base_quat_xyzw", "arm_q") else self.nv
+            if len(value) != 2 or not 0 <= value[0] <= value[1] <= size:
+                raise StateError(
+                    f"SeriesLayout.{f.name} = {value!r} must be (start, stop) within 0..{size}"
+                )
+            object.__setattr__(self, f.name, value)
+        if self.base_quat_xyzw[1] - self.base_quat_xyzw[0] != 4:
+            raise StateError(f"SeriesLayout.base_quat_xyzw = {self.base_quat_xyzw} must span 4")
+
+    @classmethod
+    def from_state_layout(cls, layout: Any) -> SeriesLayout:
+        """From a :class:`quadmanip.model.StateLayout` (its slices become index pairs)."""
+
+        def pair(s: slice) -> tuple[int, int]:
+            return (int(s.start), int(s.stop))
+
+        return cls(
+            nq=int(layout.nq),
+            nv=int(layout.nv),
+            root=str(layout.root),
+            base_position=pair(layout.base_position),
+            base_quat_xyzw=pair(layout.base_quat_xyzw),
+            arm_q=pair(layout.arm_q),
+            base_linear_velocity=pair(layout.base_linear_velocity),
+            base_angular_velocity=pair(layout.base_angular_velocity),
+            arm_v=pair(layout.arm_v),
+        )
+
+    def slice(self, name: str) -> slice:
+        """The slice of part ``name`` (a field name such as ``base_quat_xyzw``)."""
+        start, stop = getattr(self, name)
+        return slice(start, stop)
+
+    def q_csv_order(self) -> list[int]:
+        """Indices of ``q`` in CSV order: position, quaternion as (w, x, y, z), arm, rest."""
+        quat_idx = list(range(*self.base_quat_xyzw))
+        order = list(range(*self.base_position)) + quat_idx[3:] + quat_idx[:3]
+        order += list(range(*self.arm_q))
+        return order + [i for i in range(self.nq) if i not in order]
+
+    def q_columns(self) -> list[str]:
+        """CSV names of the ``q`` components, in :meth:`q_csv_order`."""
+        names = [f"q_{i}" for i in range(self.nq)]
+        for i, n in zip(range(*self.base_position), ("x_m", "y_m", "z_m"), strict=False):
+            names[i] = n
+        for i, n in zip(range(*self.base_quat_xyzw), ("qx", "qy", "qz", "qw"), strict=True):
+            names[i] = n
+        for k, i in enumerate(range(*self.arm_q)):
+            names[i] = f"theta{k + 1}_rad"
+        return [names[i] for i in self.q_csv_order()]
+
+    def v_columns(self) -> list[str]:
+        """CSV names of the ``v`` components, in storage order (base twist in base frame)."""
+        names = [f"v_{i}" for i in range(self.nv)]
+        for i, n in zip(range(*self.base_linear_velocity), _XYZ, strict=False):
+            names[i] = f"v{n}_body_m_s"
+        for i, n in zip(range(*self.base_angular_velocity), _XYZ, strict=False):
+            names[i] = f"w{n}_body_rad_s"
+        for k, i in enumerate(range(*self.arm_v)):
+            names[i] = f"theta{k + 1}_dot_rad_s"
+        return names
+
+
+@dataclass(frozen=True)
+class ControlLimits:
+    """Bounds the plots and metrics compare against.
+
+    Attributes:
+        torque_bound_Nm: Outer attitude saturation levels M_i2 per axis [N·m].
+        thrust_max_N: Largest collective thrust 4 b s_max² [N].
+    """
+
+    torque_bound_Nm: tuple[float, float, float] = (0.4053, 0.4053, 0.154)
+    thrust_max_N: float = 11.5
+
+    def __post_init__(self) -> None:
+        bound = np.asarray(self.torque_bound_Nm, dtype=float)
+        if bound.shape != (3,) or not np.all(np.isfinite(bound)) or np.any(bound <= 0):
+            raise StateError(
+                f"ControlLimits.torque_bound_Nm must be 3 finite values > 0; got "
+                f"{self.torque_bound_Nm!r}"
+            )
+        thrust = float(self.thrust_max_N)
+        if not math.isfinite(thrust) or thrust <= 0:
+            raise StateError(f"ControlLimits.thrust_max_N must be > 0; got {self.thrust_max_N!r}")
+        object.__setattr__(self, "torque_bound_Nm", tuple(float(x) for x in bound))
+        object.__setattr__(self, "thrust_max_N", thrust)
+
+
+@dataclass(frozen=True, eq=False)
+class DivergenceDiagnostic:
+    """Why and when a run was stopped.
+
+    Attributes:
+        time_s: Time of the first bad state [s].
+        cause: Human-readable cause (non-finite state, tilt, distance).
+        last_good_q, last_good_v: The last state that passed the checks.
+    """
+
+    time_s: float
+    cause: str
+    last_good_q: np.ndarray
+    last_good_v: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "time_s", float(self.time_s))
+        object.__setattr__(self, "last_good_q", np.array(self.last_good_q, dtype=float))
+        object.__setattr__(self, "last_good_v", np.array(self.last_good_v, dtype=float))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, DivergenceDiagnostic):
+            return NotImplemented
+        return (
+            _same_float(self.time_s, other.time_s)
+            and self.cause == other.cause
+            and _same_array(self.last_good_q, other.last_good_q)
+            and _same_array(self.last_good_v, other.last_good_v)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+def _same_float(a: float | None, b: float | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
+    return (
+        a.shape == b.shape
+        and a.dtype == b.dtype
+        and bool(np.array_equal(a, b, equal_nan=a.dtype.kind == "f"))
+    )
+
+
+def collect_versions() -> dict[str, str]:
+    """Versions of quadmanip, Pinocchio, NumPy and Python (for the result metadata)."""
+    from . import __version__
+
+    try:
+        import pinocchio
+
+        pin_version = str(pinocchio.__version__)
+    except ImportError:  # pragma: no cover - Pinocchio is a dependency
+        pin_version = "missing"
+    return {
+        "quadmanip": __version__,
+        "pinocchio": pin_version,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def divergence_cause(
+    scenario: Scenario, layout: SeriesLayout, t_s: float, q: np.ndarray, v: np.ndarray
+) -> str | None:
+    """Why the state ``(q, v)`` at ``t_s`` counts as diverged, or ``None`` if it does not.
+
+    Causes: a non-finite value in ``q`` or ``v``; a tilt of z_b from world z above
+    ``scenario.max_tilt_deg``; a distance from the reference position above
+    ``scenario.max_distance_m`` (free flyer only).
+    """
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        return f"non-finite state at t = {t_s:.6g} s"
+    qw = quat.wxyz_from_pinocchio_xyzw(q[layout.slice("base_quat_xyzw")])
+    r22 = float(quat.rotation_matrix(qw)[2, 2]) / max(float(np.dot(qw, qw)), 1e-300)
+    tilt = math.degrees(math.acos(min(1.0, max(-1.0, r22))))
+    if tilt > scenario.max_tilt_deg:
+        return f"tilt {tilt:.4g} deg > max_tilt_deg = {scenario.max_tilt_deg:g} at t = {t_s:.6g} s"
+    pos = q[layout.slice("base_position")]
+    if pos.size == 3:
+        dist = float(np.linalg.norm(pos - scenario.reference_at(t_s).position_world_m))
+        if dist > scenario.max_distance_m:
+            return (
+                f"distance {dist:.4g} m from the reference > max_distance_m = "
+                f"{scenario.max_distance_m:g} at t = {t_s:.6g} s"
+            )
+    return None
+
+
+@contextmanager
+def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path``; on success rename it to ``path``.
+
+    On any error the temporary file is removed, ``path`` is left as it was and an
+    :class:`OutputError` (for OS errors) or the original exception propagates.
+    """
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
+    try:
+        with os.fdopen(fd, mode) as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        with suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
+    except BaseException:
+        with suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def _json_safe(value: Any) -> Any:
+    """NaN and inf become ``None`` (JSON has no such numbers)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+@dataclass(eq=False)
+class SimulationResult:
+    """Recorded series of one run (leading axis N), the final state and diagnostics.
+
+    Build it with :meth:`allocate` and fill sample ``k`` in place (``result.q[k] = q``), or
+    pass every array. Each entry of :data:`SERIES` is an attribute of the same name.
+
+    Attributes:
+        scenario: The scenario that was run.
+        layout: Where the parts of ``q`` and ``v`` lie.
+        t_s: Sample times [s], (N,).
+        q: Configurations (N, nq), Pinocchio layout.
+        v: Velocities (N, nv), base twist in the LOCAL base frame.
+        final_t_s, final_q, final_v: State after the last step.
+        limits: Torque bounds M_i2 and the thrust bound.
+        wall_time_s: Wall-clock time of the run [s].
+        diagnostic: ``None``, or why the run was stopped early.
+        versions: Software versions (:func:`collect_versions`).
+        seed: Seed of the measurement noise (``None`` when there is none).
+    """
+
+    scenario: Scenario
+    layout: SeriesLayout
+    t_s: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    thrust_cmd_N: np.ndarray
+    torque_cmd_Nm: np.ndarray
+    thrust_applied_N: np.ndarray
+    torque_applied_Nm: np.ndarray
+    rotor_speed_rad_s: np.ndarray
+    rotor_saturated: np.ndarray
+    quat_desired_wxyz: np.ndarray
+    accel_cmd_m_s2: np.ndarray
+    gamma_arm_hat_Nm: np.ndarray
+    gamma_arm_true_Nm: np.ndarray
+    first_moment_hat_kg_m: np.ndarray
+    first_moment_true_kg_m: np.ndarray
+    com_offset_true_m: np.ndarray
+    load_mass_estimate_kg: np.ndarray
+    load_mass_true_kg: np.ndarray
+    attitude_inner_saturated: np.ndarray
+    attitude_outer_saturated: np.ndarray
+    position_saturated: np.ndarray
+    thrust_clamped: np.ndarray
+    arm_torque_Nm: np.ndarray
+    arm_reference_rad: np.ndarray
+    arm_torque_saturated: np.ndarray
+    final_t_s: float
+    final_q: np.ndarray
+    final_v: np.ndarray
+    limits: ControlLimits = field(default_factory=ControlLimits)
+    wall_time_s: float = 0.0
+    diagnostic: DivergenceDiagnostic | None = None
+    versions: dict[str, str] = field(default_factory=dict)
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.scenario, Scenario):
+            raise StateError(f"SimulationResult.scenario must be a Scenario; got {self.scenario!r}")
+        if not isinstance(self.layout, SeriesLayout):
+            raise StateError(f"SimulationResult.layout must be a SeriesLayout; got {self.layout!r}")
+        self.t_s = np.asarray(self.t_s, dtype=float)
+        if self.t_s.ndim != 1:
+            raise StateError(f"SimulationResult.t_s must be 1-D; got shape {self.t_s.shape}")
+        n = self.t_s.shape[0]
+        expected = {"t_s": (), "q": (self.layout.nq,), "v": (self.layout.nv,)}
+        expected.update({s.name: s.shape for s in SERIES})
+        for name, trailing in expected.items():
+            dtype = _SERIES_BY_NAME[name].dtype if name in _SERIES_BY_NAME else float
+            arr = np.asarray(getattr(self, name), dtype=dtype)
+            if arr.shape != (n, *trailing):
+                raise StateError(
+                    f"SimulationResult.{name} must have shape {(n, *trailing)} (N = len(t_s)); "
+                    f"got {arr.shape}"
+                )
+            setattr(self, name, arr)
+        self.final_q = np.asarray(self.final_q, dtype=float)
+        self.final_v = np.asarray(self.final_v, dtype=float)
+        if self.final_q.shape != (self.layout.nq,) or self.final_v.shape != (self.layout.nv,):
+            raise StateError(
+                f"final_q, final_v must have shapes ({self.layout.nq},), ({self.layout.nv},); "
+                f"got {self.final_q.shape}, {self.final_v.shape}"
+            )
+        self.final_t_s = float(self.final_t_s)
+        self.wall_time_s = float(self.wall_time_s)
+        self.versions = dict(self.versions)
+
+    # ------------------------------------------------------------------------- building
+    @classmethod
+    def allocate(
+        cls,
+        scenario: Scenario,
+        layout: SeriesLayout,
+        n_samples: int | None = None,
+        limits: ControlLimits | None = None,
+    ) -> SimulationResult:
+        """A result with ``n_samples`` (default ``scenario.n_samples``) rows to fill in place:
+        floats NaN, flags False, ``versions`` filled, ``seed`` from the scenario's noise."""
+        n = scenario.n_samples if n_samples is None else int(n_samples)
+        arrays: dict[str, np.ndarray] = {
+            "t_s": np.full(n, np.nan),
+            "q": np.full((n, layout.nq), np.nan),
+            "v": np.full((n, layout.nv), np.nan),
+        }
+        for s in SERIES:
+            if s.dtype is bool:
+                arrays[s.name] = np.zeros((n, *s.shape), dtype=bool)
+            else:
+                arrays[s.name] = np.full((n, *s.shape), np.nan)
+        return cls(
+            scenario=scenario,
+            layout=layout,
+            **arrays,
+            final_t_s=math.nan,
+            final_q=np.full(layout.nq, np.nan),
+            final_v=np.full(layout.nv, np.nan),
+            limits=limits or ControlLimits(),
+            versions=collect_versions(),
+            seed=scenario.noise.seed if scenario.noise.enabled else None,
+        )
+
+    def truncated(self, n_samples: int) -> SimulationResult:
+        """A copy holding only the first ``n_samples`` samples (after an early stop)."""
+        kwargs = {f.name: getattr(self, f.name) for f in fields(self)}
+        for name in _ARRAY_NAMES:
+            kwargs[name] = getattr(self, name)[:n_samples].copy()
+        return SimulationResult(**kwargs)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of recorded samples N."""
+        return int(self.t_s.shape[0])
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SimulationResult):
+            return NotImplemented
+        if (
+            self.scenario != other.scenario
+            or self.layout != other.layout
+            or self.limits != other.limits
+            or self.diagnostic != other.diagnostic
+            or self.versions != other.versions
+            or self.seed != other.seed
+            or not _same_float(self.final_t_s, other.final_t_s)
+            or not _same_float(self.wall_time_s, other.wall_time_s)
+        ):
+            return False
+        names = _ARRAY_NAMES + ("final_q", "final_v")
+        return all(_same_array(getattr(self, n), getattr(other, n)) for n in names)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    # ----------------------------------------------------------------- derived quantities
+    def position_world_m(self) -> np.ndarray:
+        """Base origin O in the world (N, 3) [m] (zeros for a pivot plant)."""
+        part = self.q[:, self.layout.slice("base_position")]
+        return part if part.shape[1] == 3 else np.zeros((self.n_samples, 3))
+
+    def quat_wxyz(self) -> np.ndarray:
+        """Base orientation (N, 4), scalar first."""
+        return quat.wxyz_from_pinocchio_xyzw(self.q[:, self.layout.slice("base_quat_xyzw")])
+
+    def rotation_matrices(self) -> np.ndarray:
+        """Body-to-world rotations (N, 3, 3)."""
+        return quat.rotation_matrix(self.quat_wxyz())
+
+    def euler_deg(self, unwrap: bool = False) -> np.ndarray:
+        """Roll, pitch, yaw (ZYX) (N, 3) [deg], for plots only; ``unwrap`` removes 360° jumps."""
+        eul = quat.euler_zyx_from_quaternion(self.quat_wxyz())
+        if unwrap and len(eul):
+            eul = np.unwrap(eul, axis=0)
+        return np.degrees(eul)
+
+    def velocity_world_m_s(self) -> np.ndarray:
+        """Velocity of O in the world frame (N, 3) [m/s]: ``R v_local``."""
+        lin = self.v[:, self.layout.slice("base_linear_velocity")]
+        if lin.shape[1] != 3:
+            return np.zeros((self.n_samples, 3))
+        return np.einsum("nij,nj->ni", self.rotation_matrices(), lin)
+
+    def angular_velocity_body_rad_s(self) -> np.ndarray:
+        """Base rate w in the base frame (N, 3) [rad/s]."""
+        return self.v[:, self.layout.slice("base_angular_velocity")]
+
+    def arm_angles_rad(self) -> np.ndarray:
+        """Arm joint angles (N, 3) [rad]."""
+        return self.q[:, self.layout.slice("arm_q")]
+
+    def arm_rates_rad_s(self) -> np.ndarray:
+        """Arm joint rates (N, 3) [rad/s]."""
+        return self.v[:, self.layout.slice("arm_v")]
+
+    def tilt_deg(self) -> np.ndarray:
+        """Angle between z_b and world z (N,) [deg]."""
+        r22 = self.rotation_matrices()[:, 2, 2]
+        return np.degrees(np.arccos(np.clip(r22, -1.0, 1.0)))
+
+    def reference_position_world_m(self) -> np.ndarray:
+        """Position reference pd at each sample (N, 3) [m]."""
+        return self.scenario.reference_series(self.t_s)[0]
+
+    def reference_yaw_rad(self) -> np.ndarray:
+        """Yaw reference ψd at each sample (N,) [rad]."""
+        return self.scenario.reference_series(self.t_s)[1]
+
+    def position_error_m(self) -> np.ndarray:
+        """Position minus reference, world frame (N, 3) [m]."""
+        return self.position_world_m() - self.reference_position_world_m()
+
+    def yaw_error_deg(self) -> np.ndarray:
+        """Yaw minus yaw reference, wrapped to [-180, 180) (N,) [deg]."""
+        err = np.radians(self.euler_deg()[:, 2]) - self.reference_yaw_rad()
+        return np.degrees((err + np.pi) % (2.0 * np.pi) - np.pi)
+
+    def arm_target_rad(self) -> np.ndarray:
+        """Arm joint targets of the scenario (steps) at each sample (N, 3) [rad]."""
+        return self.scenario.arm_target_series(self.t_s)
+
+    def all_finite(self) -> bool:
+        """True when no float array (series and final state) holds NaN or inf."""
+        names = _ARRAY_NAMES + ("final_q", "final_v")
+        arrays = (getattr(self, n) for n in names)
+        return all(bool(np.all(np.isfinite(a))) for a in arrays if a.dtype.kind == "f") and (
+            math.isfinite(self.final_t_s)
+        )
+
+    # --------------------------------------------------------------------------- metrics
+    def metrics(self, settle_time_s: float = 15.0) -> dict[str, Any]:
+        """Summary figures in SI units (see the keys below); ``None`` where undefined.
+
+        ``*_after_{settle}s`` keys use the samples with ``t_s >= settle_time_s``
+        (``None`` if there are none). ``max_abs_yaw_deg`` is the largest |ψ - ψd| over the
+        run; ``max_abs_torque_Nm`` and ``max_thrust_N`` use the applied values;
+        ``final_position_error_m`` uses the final state.
+        """
+        tag = f"after_{settle_time_s:g}s"
+        after = self.t_s >= settle_time_s - TIME_TOLERANCE_S
+        err = self.position_error_m()
+        horiz = np.linalg.norm(err[:, :2], axis=1)
+        vert = np.abs(err[:, 2])
+        tilt = self.tilt_deg()
+
+        def peak(x: np.ndarray) -> float | None:
+            return float(np.max(x)) if x.size else None
+
+        if self.final_q.size and np.all(np.isfinite(self.final_q)):
+            pos = self.final_q[self.layout.slice("base_position")]
+            ref = self.scenario.reference_at(self.final_t_s).position_world_m
+            final_error = float(np.linalg.norm(pos - ref)) if pos.size == 3 else 0.0
+        else:
+            final_error = None
+        sim_time = self.final_t_s if math.isfinite(self.final_t_s) else None
+        rtf = sim_time / self.wall_time_s if sim_time is not None and self.wall_time_s > 0 else None
+        out: dict[str, Any] = {
+            "scenario": self.scenario.name,
+            "settle_time_s": float(settle_time_s),
+            "load_mass_true_kg": float(self.load_mass_true_kg[-1]) if self.n_samples else None,
+            "load_mass_estimate_kg": (
+                float(self.load_mass_estimate_kg[-1]) if self.n_samples else None
+            ),
+            f"max_horizontal_error_m_{tag}": peak(horiz[after]),
+            f"max_vertical_error_m_{tag}": peak(vert[after]),
+            "final_position_error_m": final_error,
+            f"max_tilt_deg_{tag}": peak(tilt[after]),
+            "max_abs_yaw_deg": peak(np.abs(self.yaw_error_deg())),
+            "max_abs_torque_Nm": (
+                np.max(np.abs(self.torque_applied_Nm), axis=0).tolist() if self.n_samples else None
+            ),
+            "max_thrust_N": peak(self.thrust_applied_N),
+            "rotor_saturation_fraction": (
+                float(np.mean(np.any(self.rotor_saturated, axis=1))) if self.n_samples else None
+            ),
+            "sim_time_s": sim_time,
+            "wall_time_s": self.wall_time_s,
+            "real_time_factor": rtf,
+            "finite": self.all_finite(),
+            "diverged": self.diagnostic is not None,
+        }
+        if self.diagnostic is not None:
+            out["divergence_time_s"] = self.diagnostic.time_s
+            out["divergence_cause"] = self.diagnostic.cause
+        return out
+
+    def write_metrics_json(self, path: str | Path, settle_time_s: float = 15.0) -> Path:
+        """Write :meth:`metrics` as JSON (atomic; NaN/inf as ``null``); returns the path."""
+        path = Path(path)
+        text = json.dumps(_json_safe(self.metrics(settle_time_s)), indent=2, allow_nan=False)
+        with atomic_write(path, "w") as fh:
+            fh.write(text + "\n")
+        return path
+
+    # ------------------------------------------------------------------------ save / load
+    def _metadata(self) -> dict[str, Any]:
+        diag = None
+        if self.diagnostic is not None:
+            diag = {"time_s": self.diagnostic.time_s, "cause": self.diagnostic.cause}
+        return {
+            "format": _FORMAT,
+            "format_version": _FORMAT_VERSION,
+            "scenario": self.scenario.to_dict(),
+            "layout": asdict(self.layout),
+            "limits": asdict(self.limits),
+            "final_t_s": self.final_t_s,
+            "wall_time_s": self.wall_time_s,
+            "versions": self.versions,
+            "seed": self.seed,
+            "diagnostic": diag,
+        }
+
+    def csv_columns(self) -> list[str]:
+        """Column names of ``trajectory.csv`` (quaternion written as qw, qx, qy, qz)."""
+        cols = ["t_s"] + self.layout.q_columns() + self.layout.v_columns()
+        for s in SERIES:
+            cols += s.csv_columns()
+        return cols
+
+    def _csv_table(self) -> np.ndarray:
+        blocks = [self.t_s[:, None], self.q[:, self.layout.q_csv_order()], self.v]
+        for s in SERIES:
+            arr = getattr(self, s.name).astype(float)
+            blocks.append(arr.reshape(self.n_samples, -1))
+        return np.concatenate(blocks, axis=1)
+
+    def save(self, dir_or_path: str | Path, csv: bool = True) -> dict[str, Path]:
+        """Write ``trajectory.npz`` (and ``trajectory.csv``) atomically.
+
+        Args:
+            dir_or_path: A folder (created if missing) or a ``.npz`` path (the CSV goes
+                beside it with the same stem).
+            csv: Also write the CSV table.
+
+        Returns:
+            ``{"npz": path, "csv": path}`` of the files written.
+        """
+        target = Path(dir_or_path)
+        if target.suffix == ".npz":
+            npz_path, csv_path = target, target.with_suffix(".csv")
+        else:
+            npz_path, csv_path = target / TRAJECTORY_NPZ, target / TRAJECTORY_CSV
+        try:
+            npz_path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot create the folder {str(npz_path.parent)!r}: {exc}") from exc
+        arrays = {name: getattr(self, name) for name in _ARRAY_NAMES}
+        arrays["final_q"] = self.final_q
+        arrays["final_v"] = self.final_v
+        if self.diagnostic is not None:
+            arrays["diagnostic_last_good_q"] = self.diagnostic.last_good_q
+            arrays["diagnostic_last_good_v"] = self.diagnostic.last_good_v
+        arrays["metadata_json"] = np.array(json.dumps(self._metadata()))
+        with atomic_write(npz_path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        written = {"npz": npz_path}
+        if csv:
+            table = self._csv_table()
+            header = ",".join(self.csv_columns())
+            with atomic_write(csv_path, "w") as fh:
+                np.savetxt(fh, table, delimiter=",", header=header, comments="", fmt="%.10g")
+            written["csv"] = csv_path
+        return written
+
+    @classmethod
+    def load(cls, path: str | Path) -> SimulationResult:
+        """Read a result written by :meth:`save` (a folder or the ``.npz`` path)."""
+        path = Path(path)
+        if path.is_dir():
+            path = path / TRAJECTORY_NPZ
+        if not path.is_file():
+            raise OutputError(f"no saved result at {str(path)!r}")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError) as exc:
+            raise OutputError(f"{str(path)!r} is not a readable result file: {exc}") from exc
+        try:
+            meta = json.loads(str(arrays.pop("metadata_json")))
+        except (KeyError, json.JSONDecodeError) as exc:
+            raise OutputError(f"{str(path)!r} has no valid result metadata: {exc}") from exc
+        if meta.get("format") != _FORMAT or meta.get("format_version") != _FORMAT_VERSION:
+            raise OutputError(
+                f"{str(path)!r} has format {meta.get('format')!r} version "
+                f"{meta.get('format_version')!r}; expected {_FORMAT!r} version {_FORMAT_VERSION}"
+            )
+        diag = None
+        if meta["diagnostic"] is not None:
+            diag = DivergenceDiagnostic(
+                time_s=meta["diagnostic"]["time_s"],
+                cause=meta["diagnostic"]["cause"],
+                last_good_q=arrays.pop("diagnostic_last_good_q"),
+                last_good_v=arrays.pop("diagnostic_last_good_v"),
+            )
+        layout = meta["layout"]
+        return cls(
+            scenario=Scenario.from_dict(meta["scenario"]),
+            layout=SeriesLayout(
+                **{k: tuple(v) if isinstance(v, list) else v for k, v in layout.items()}
+            ),
+            **{name: arrays[name] for name in _ARRAY_NAMES},
+            final_t_s=meta["final_t_s"],
+            final_q=arrays["final_q"],
+            final_v=arrays["final_v"],
+            limits=ControlLimits(
+                torque_bound_Nm=tuple(meta["limits"]["torque_bound_Nm"]),
+                thrust_max_N=meta["limits"]["thrust_max_N"],
+            ),
+            wall_time_s=meta["wall_time_s"],
+            diagnostic=diag,
+            versions=meta["versions"],
+            seed=meta["seed"],
+        )

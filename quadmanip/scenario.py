@@ -1,0 +1,959 @@
+"""Simulation scenarios: frozen, validated descriptions of one closed-loop run.
+
+A :class:`Scenario` says what happens and when (references, arm moves, pushes, load and rotor
+events, sensor noise), never how it is simulated step by step (that is
+:mod:`quadmanip.simulation`). Built-in scenarios ship as TOML files in
+``quadmanip/scenarios/`` (:func:`builtin_scenarios`, :func:`load_scenario`).
+
+TOML schema (flat: top-level keys, two tables, arrays of tables for events). Every key names
+its unit; an angle given in degrees may replace any ``*_rad`` key by the same key ending in
+``_deg`` (``*_rad_s`` by ``*_deg_s``), and ``max_tilt_deg`` accepts ``max_tilt_rad``; giving
+both forms of one key is an error. Unknown keys are refused with the list of accepted ones.
+
+Top level::
+
+    base = "paper"                     # optional: a built-in scenario whose keys this one
+                                       # overrides (tables merge key by key, arrays replace)
+    name = "paper"                     # identifier (default: the file's stem)
+    description = "..."
+    duration_s = 40.0                  # simulated time [s], a whole number of steps
+    dt_s = 0.001                       # integration and control step [s], in (0, 0.02]
+    record_every = 1                   # keep one step in N in the recorded series
+    integrator = "rkmk4"               # or "semi_implicit_euler"
+    allocation = "clip"                # or "attitude_first" (rotor allocation)
+    gamma_arm_form = "free_flight"     # or "pivot" (controller's Γarm model)
+    pd_world_m = [0.0, 0.0, 1.0]       # desired position before any waypoint [m], world
+    yaw_rad = 0.0                      # desired yaw before any waypoint [rad]
+    estimate_load = true               # estimate m̂T over the window, switch at switch_time_s
+    estimator_window_start_s = 6.0     # [s]
+    estimator_window_end_s = 10.0      # [s], > start
+    switch_time_s = 10.0               # [s], >= window end
+    load_mass_true_kg = 0.110          # the plant's load at t = 0 [kg]
+    load_mass_estimate_initial_kg = 0.0  # the controller's load estimate at t = 0 [kg]
+    max_tilt_deg = 90.0                # divergence: tilt of z_b from world z [deg]
+    max_distance_m = 10.0              # divergence: distance from the reference [m]
+
+    [initial]                          # state at t = 0
+    position_world_m = [0, 0, 0]       # [m]
+    quat_wxyz = [1, 0, 0, 0]           # unit, scalar first
+    linear_velocity_world_m_s = [0, 0, 0]
+    angular_velocity_body_rad_s = [0, 0, 0]
+    arm_angles_rad = [0, 0, 0]         # or arm_angles_deg
+
+    [noise]                            # Gaussian measurement noise (zeros: none)
+    attitude_std_rad = 0.0             # per axis, small rotation [rad]
+    rate_std_rad_s = 0.0               # body rates [rad/s]
+    position_std_m = 0.0               # [m]
+    velocity_std_m_s = 0.0             # [m/s]
+    seed = 0
+
+    [[waypoints]]                      # step changes of the position/yaw reference
+    time_s = 12.0
+    position_world_m = [1, 0, 1]
+    yaw_rad = 0.0
+
+    [[arm_targets]]                    # step changes of the arm joint targets
+    time_s = 15.0
+    angles_deg = [0, 45, 45]           # or angles_rad; joint limits of ArmParams()
+
+    [[disturbances]]                   # a constant world-frame force during a time span
+    frame = "load"                     # base_link, arm_link1..3, end_effector, load
+    point_local_m = [0, 0, 0]          # point in that frame [m]
+    force_world_N = [0.5, 0, 0]        # [N], world frame
+    start_s = 30.0
+    duration_s = 0.1
+
+    [[load_mass_changes]]              # the load is dropped (0) or grasped (new mass)
+    time_s = 22.0
+    mass_kg = 0.0
+
+    [[rotor_faults]]                   # from time_s on, rotor j gives thrust_factor of its
+    time_s = 20.0                      # nominal thrust and drag (numbering: quadmanip.rotors)
+    rotor = 1
+    thrust_factor = 0.7
+
+Event times are compared with a tolerance of :data:`TIME_TOLERANCE_S`, so ``t_k = k dt``
+computed in floating point falls on the intended side of an event. Intervals are half-open:
+a disturbance acts for ``start_s <= t < start_s + duration_s``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from .errors import ScenarioError
+from .params import ArmParams
+from .plant import INTEGRATORS, MAX_STEP_S
+from .rotors import ALLOCATION_METHODS
+from .urdf import ARM_TIP_LINK, BASE_LINK, END_EFFECTOR_FRAME, LOAD_LINK
+
+__all__ = [
+    "TIME_TOLERANCE_S",
+    "DISTURBANCE_FRAMES",
+    "GAMMA_ARM_FORMS",
+    "InitialState",
+    "PositionWaypoint",
+    "ArmTarget",
+    "Disturbance",
+    "LoadMassChange",
+    "RotorFault",
+    "MeasurementNoise",
+    "Reference",
+    "ScenarioEvent",
+    "Scenario",
+    "load_scenario",
+    "builtin_scenarios",
+]
+
+TIME_TOLERANCE_S = 1e-9
+"""Tolerance [s] when comparing a sample time with an event time."""
+DISTURBANCE_FRAMES = (
+    BASE_LINK,
+    "arm_link1",
+    "arm_link2",
+    ARM_TIP_LINK,
+    END_EFFECTOR_FRAME,
+    LOAD_LINK,
+)
+"""Frames a disturbance may be attached to (URDF names)."""
+GAMMA_ARM_FORMS = ("free_flight", "pivot")
+"""Controller's Γarm model (same names as :data:`quadmanip.model.GAMMA_ARM_FORMS`)."""
+_NORM_TOL = 1e-6
+_BUILTIN_PACKAGE = "quadmanip"
+_BUILTIN_FOLDER = "scenarios"
+
+
+# ------------------------------------------------------------------------------ validators
+def _fail(where: str, value: Any, accepted: str) -> ScenarioError:
+    return ScenarioError(f"{where} = {value!r} is not accepted; expected {accepted}")
+
+
+def _number(where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise _fail(where, value, "a finite number")
+    x = float(value)
+    if not math.isfinite(x):
+        raise _fail(where, value, "a finite number (no NaN or inf)")
+    return x
+
+
+def _ranged(
+    where: str,
+    value: Any,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    unit: str = "",
+) -> float:
+    x = _number(where, value)
+    bad_lo = lo is not None and (x <= lo if lo_open else x < lo)
+    bad_hi = hi is not None and x > hi
+    if bad_lo or bad_hi:
+        left = "(" if lo_open else "["
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf)" if hi is None else f"{hi:g}]"
+        raise _fail(where, value, f"a number in {left}{lo_s}, {hi_s} {unit}".rstrip())
+    return x
+
+
+def _vector(where: str, value: Any, size: int = 3) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise _fail(where, value, f"a list of {size} finite numbers")
+    if len(value) != size:
+        raise _fail(where, value, f"a list of {size} finite numbers (got {len(value)})")
+    for i, x in enumerate(value):
+        _number(f"{where}[{i}]", x)
+    return tuple(float(x) for x in value)
+
+
+def _integer(where: str, value: Any, lo: int | None = None, hi: int | None = None) -> int:
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+    if not ok or (lo is not None and value < lo) or (hi is not None and value > hi):
+        lo_s = "-inf" if lo is None else str(lo)
+        hi_s = "inf" if hi is None else str(hi)
+        raise _fail(where, value, f"an integer in [{lo_s}, {hi_s}]")
+    return int(value)
+
+
+def _choice(where: str, value: Any, options: Sequence[str]) -> str:
+    if not isinstance(value, str) or value not in options:
+        raise _fail(where, value, f"one of {list(options)}")
+    return value
+
+
+def _boolean(where: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise _fail(where, value, "true or false")
+    return bool(value)
+
+
+def _text(where: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise _fail(where, value, "a string")
+    return value
+
+
+def _set(obj: Any, name: str, value: Any) -> None:
+    object.__setattr__(obj, name, value)
+
+
+# --------------------------------------------------------------------------- dataclasses
+@dataclass(frozen=True)
+class InitialState:
+    """State at t = 0.
+
+    Attributes:
+        position_world_m: Base origin O in the world [m].
+        quat_wxyz: Base orientation, unit quaternion (w, x, y, z), body to world.
+        linear_velocity_world_m_s: Velocity of O in the world frame [m/s].
+        angular_velocity_body_rad_s: Base rate w in the base frame [rad/s].
+        arm_angles_rad: Arm joint angles (yaw, shoulder, elbow) [rad]; zeros: hanging down.
+    """
+
+    position_world_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    linear_velocity_world_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    angular_velocity_body_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arm_angles_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        o = "InitialState"
+        for name in (
+            "position_world_m",
+            "linear_velocity_world_m_s",
+            "angular_velocity_body_rad_s",
+            "arm_angles_rad",
+        ):
+            _set(self, name, _vector(f"{o}.{name}", getattr(self, name)))
+        quat = _vector(f"{o}.quat_wxyz", self.quat_wxyz, 4)
+        norm = math.sqrt(sum(x * x for x in quat))
+        if abs(norm - 1.0) > _NORM_TOL:
+            raise ScenarioError(
+                f"{o}.quat_wxyz = {list(quat)!r} is not a unit quaternion (norm {norm:.9g}); "
+                f"expected (w, x, y, z) with | |q| - 1 | <= {_NORM_TOL:g}"
+            )
+        _set(self, "quat_wxyz", quat)
+
+
+@dataclass(frozen=True)
+class PositionWaypoint:
+    """From ``time_s`` on, the position reference is ``position_world_m`` and yaw ``yaw_rad``.
+
+    Attributes:
+        time_s: Time of the step [s].
+        position_world_m: Desired position pd in the world [m].
+        yaw_rad: Desired yaw ψd [rad].
+    """
+
+    time_s: float
+    position_world_m: tuple[float, float, float]
+    yaw_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        _set(self, "time_s", _ranged("PositionWaypoint.time_s", self.time_s, 0.0, unit="s"))
+        _set(
+            self,
+            "position_world_m",
+            _vector("PositionWaypoint.position_world_m", self.position_world_m),
+        )
+        _set(self, "yaw_rad", _number("PositionWaypoint.yaw_rad", self.yaw_rad))
+
+
+@dataclass(frozen=True)
+class ArmTarget:
+    """From ``time_s`` on, the arm joint targets are ``angles_rad`` (a step; filtered later).
+
+    Attributes:
+        time_s: Time of the step [s].
+        angles_rad: Targets of (yaw, shoulder, elbow) [rad].
+    """
+
+    time_s: float
+    angles_rad: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        _set(self, "time_s", _ranged("ArmTarget.time_s", self.time_s, 0.0, unit="s"))
+        _set(self, "angles_rad", _vector("ArmTarget.angles_rad", self.angles_rad))
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """A constant force, given in the world frame, applied at a point of a frame.
+
+    Attributes:
+        force_world_N: Force in the world frame [N].
+        start_s: Start time [s].
+        duration_s: How long it acts [s] (``start_s <= t < start_s + duration_s``).
+        frame: URDF frame the point is attached to (one of :data:`DISTURBANCE_FRAMES`).
+        point_local_m: Point of application in that frame [m].
+    """
+
+    force_world_N: tuple[float, float, float]
+    start_s: float
+    duration_s: float
+    frame: str = LOAD_LINK
+    point_local_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        o = "Disturbance"
+        _set(self, "force_world_N", _vector(f"{o}.force_world_N", self.force_world_N))
+        _set(self, "start_s", _ranged(f"{o}.start_s", self.start_s, 0.0, unit="s"))
+        _set(self, "duration_s", _ranged(f"{o}.duration_s", self.duration_s, 0.0, True, unit="s"))
+        _set(self, "frame", _choice(f"{o}.frame", self.frame, DISTURBANCE_FRAMES))
+        _set(self, "point_local_m", _vector(f"{o}.point_local_m", self.point_local_m))
+
+    @property
+    def end_s(self) -> float:
+        """Time the force stops [s]."""
+        return self.start_s + self.duration_s
+
+    def is_active(self, t_s: float) -> bool:
+        """True when ``start_s <= t_s < end_s`` (with :data:`TIME_TOLERANCE_S`)."""
+        return self.start_s - TIME_TOLERANCE_S <= t_s < self.end_s - TIME_TOLERANCE_S
+
+    def to_external_force(self):
+        """The same force as a :class:`quadmanip.plant.ExternalForce` for ``Plant.step``."""
+        from .plant import ExternalForce
+
+        return ExternalForce(
+            force_world_N=self.force_world_N, frame=self.frame, point_local_m=self.point_local_m
+        )
+
+
+@dataclass(frozen=True)
+class LoadMassChange:
+    """At ``time_s`` the plant's load becomes ``mass_kg`` (0: dropped; > 0: grasped).
+
+    Attributes:
+        time_s: Time of the change [s].
+        mass_kg: New load mass [kg], >= 0.
+    """
+
+    time_s: float
+    mass_kg: float
+
+    def __post_init__(self) -> None:
+        _set(self, "time_s", _ranged("LoadMassChange.time_s", self.time_s, 0.0, unit="s"))
+        _set(self, "mass_kg", _ranged("LoadMassChange.mass_kg", self.mass_kg, 0.0, unit="kg"))
+
+
+@dataclass(frozen=True)
+class RotorFault:
+    """From ``time_s`` on, rotor ``rotor`` gives ``thrust_factor`` of its nominal thrust.
+
+    Attributes:
+        time_s: Time the fault appears [s].
+        rotor: Rotor number 1..4 (numbering of :mod:`quadmanip.rotors`).
+        thrust_factor: Remaining fraction of thrust (and drag) in (0, 1]; 0.7 = 30 % loss.
+    """
+
+    time_s: float
+    rotor: int
+    thrust_factor: float
+
+    def __post_init__(self) -> None:
+        _set(self, "time_s", _ranged("RotorFault.time_s", self.time_s, 0.0, unit="s"))
+        _set(self, "rotor", _integer("RotorFault.rotor", self.rotor, 1, 4))
+        _set(
+            self,
+            "thrust_factor",
+            _ranged("RotorFault.thrust_factor", self.thrust_factor, 0.0, 1.0, lo_open=True),
+        )
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Zero-mean Gaussian noise on what the controller measures (zeros: perfect sensors).
+
+    Attributes:
+        attitude_std_rad: Standard deviation of a small rotation per body axis [rad].
+        rate_std_rad_s: Standard deviation of each body rate [rad/s].
+        position_std_m: Standard deviation of each position component [m].
+        velocity_std_m_s: Standard deviation of each velocity component [m/s].
+        seed: Seed of the noise generator (``numpy.random.default_rng(seed)``).
+    """
+
+    attitude_std_rad: float = 0.0
+    rate_std_rad_s: float = 0.0
+    position_std_m: float = 0.0
+    velocity_std_m_s: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        o = "MeasurementNoise"
+        for name, unit in (
+            ("attitude_std_rad", "rad"),
+            ("rate_std_rad_s", "rad/s"),
+            ("position_std_m", "m"),
+            ("velocity_std_m_s", "m/s"),
+        ):
+            _set(self, name, _ranged(f"{o}.{name}", getattr(self, name), 0.0, unit=unit))
+        _set(self, "seed", _integer(f"{o}.seed", self.seed, 0))
+
+    @property
+    def enabled(self) -> bool:
+        """True when at least one standard deviation is > 0."""
+        return any(
+            (self.attitude_std_rad, self.rate_std_rad_s, self.position_std_m, self.velocity_std_m_s)
+        )
+
+
+class Reference(NamedTuple):
+    """Position and yaw reference at one time."""
+
+    position_world_m: np.ndarray
+    """Desired position pd in the world [m], shape (3,)."""
+    yaw_rad: float
+    """Desired yaw ψd [rad]."""
+
+
+class ScenarioEvent(NamedTuple):
+    """One dated event, for plots and logs."""
+
+    time_s: float
+    kind: str
+    """``waypoint``, ``arm_target``, ``disturbance``, ``estimator_switch``, ``load_mass``,
+    ``rotor_fault``."""
+    label: str
+
+
+_EVENT_FIELDS = {
+    "waypoints": PositionWaypoint,
+    "arm_targets": ArmTarget,
+    "disturbances": Disturbance,
+    "load_mass_changes": LoadMassChange,
+    "rotor_faults": RotorFault,
+}
+_TABLE_FIELDS = {"initial": InitialState, "noise": MeasurementNoise}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop run: timing, options, initial state, references and events.
+
+    The defaults are the paper's timing and estimator (§5) with no events; the complete
+    paper scenario is ``load_scenario("paper")``. Field names and units are the TOML keys
+    documented in :mod:`quadmanip.scenario`.
+    """
+
+    name: str = "custom"
+    description: str = ""
+    duration_s: float = 40.0
+    dt_s: float = 0.001
+    record_every: int = 1
+    integrator: str = "rkmk4"
+    allocation: str = "clip"
+    gamma_arm_form: str = "free_flight"
+    initial: InitialState = field(default_factory=InitialState)
+    pd_world_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    yaw_rad: float = 0.0
+    waypoints: tuple[PositionWaypoint, ...] = ()
+    arm_targets: tuple[ArmTarget, ...] = ()
+    disturbances: tuple[Disturbance, ...] = ()
+    load_mass_changes: tuple[LoadMassChange, ...] = ()
+    rotor_faults: tuple[RotorFault, ...] = ()
+    noise: MeasurementNoise = field(default_factory=MeasurementNoise)
+    estimate_load: bool = True
+    estimator_window_start_s: float = 6.0
+    estimator_window_end_s: float = 10.0
+    switch_time_s: float = 10.0
+    load_mass_true_kg: float = 0.110
+    load_mass_estimate_initial_kg: float = 0.0
+    max_tilt_deg: float = 90.0
+    max_distance_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        o = "Scenario"
+        _set(self, "name", _text(f"{o}.name", self.name))
+        if not self.name.strip():
+            raise _fail(f"{o}.name", self.name, "a non-empty string")
+        _set(self, "description", _text(f"{o}.description", self.description))
+        dt = _ranged(f"{o}.dt_s", self.dt_s, 0.0, MAX_STEP_S, lo_open=True, unit="s")
+        _set(self, "dt_s", dt)
+        duration = _number(f"{o}.duration_s", self.duration_s)
+        if duration < dt:
+            raise _fail(f"{o}.duration_s", self.duration_s, f"a duration >= dt_s = {dt:g} s")
+        steps = round(duration / dt)
+        if abs(steps * dt - duration) > 1e-9 * max(1.0, duration):
+            raise _fail(
+                f"{o}.duration_s",
+                self.duration_s,
+                f"a whole number of steps dt_s = {dt:g} s (e.g. {steps * dt:.12g} s)",
+            )
+        _set(self, "duration_s", duration)
+        _set(self, "record_every", _integer(f"{o}.record_every", self.record_every, 1, steps))
+        _set(self, "integrator", _choice(f"{o}.integrator", self.integrator, INTEGRATORS))
+        _set(self, "allocation", _choice(f"{o}.allocation", self.allocation, ALLOCATION_METHODS))
+        _set(
+            self,
+            "gamma_arm_form",
+            _choice(f"{o}.gamma_arm_form", self.gamma_arm_form, GAMMA_ARM_FORMS),
+        )
+        for name, cls in _TABLE_FIELDS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise _fail(f"{o}.{name}", getattr(self, name), f"a {cls.__name__}")
+        _set(self, "pd_world_m", _vector(f"{o}.pd_world_m", self.pd_world_m))
+        _set(self, "yaw_rad", _number(f"{o}.yaw_rad", self.yaw_rad))
+        for name, cls in _EVENT_FIELDS.items():
+            _set(self, name, self._events(name, cls))
+        _set(self, "estimate_load", _boolean(f"{o}.estimate_load", self.estimate_load))
+        for name in ("estimator_window_start_s", "estimator_window_end_s", "switch_time_s"):
+            _set(self, name, _number(f"{o}.{name}", getattr(self, name)))
+        if self.estimate_load:
+            self._check_estimator()
+        _set(
+            self,
+            "load_mass_true_kg",
+            _ranged(f"{o}.load_mass_true_kg", self.load_mass_true_kg, 0.0, unit="kg"),
+        )
+        _set(
+            self,
+            "load_mass_estimate_initial_kg",
+            _ranged(
+                f"{o}.load_mass_estimate_initial_kg",
+                self.load_mass_estimate_initial_kg,
+                0.0,
+                unit="kg",
+            ),
+        )
+        _set(
+            self,
+            "max_tilt_deg",
+            _ranged(f"{o}.max_tilt_deg", self.max_tilt_deg, 0.0, 180.0, True, "deg"),
+        )
+        _set(
+            self,
+            "max_distance_m",
+            _ranged(f"{o}.max_distance_m", self.max_distance_m, 0.0, None, True, "m"),
+        )
+        self._check_times()
+        self.check_arm_limits(ArmParams().joint_limits_rad)
+
+    # ------------------------------------------------------------------ validation parts
+    def _events(self, name: str, cls: type) -> tuple:
+        items = getattr(self, name)
+        if isinstance(items, (str, bytes, Mapping)) or not isinstance(items, (Sequence,)):
+            raise _fail(f"Scenario.{name}", items, f"a tuple of {cls.__name__}")
+        for i, item in enumerate(items):
+            if not isinstance(item, cls):
+                raise _fail(f"Scenario.{name}[{i}]", item, f"a {cls.__name__}")
+        key = (lambda e: e.start_s) if cls is Disturbance else (lambda e: e.time_s)
+        ordered = tuple(sorted(items, key=key))
+        if cls in (PositionWaypoint, ArmTarget, LoadMassChange):
+            times = [e.time_s for e in ordered]
+            for a, b in zip(times, times[1:], strict=False):
+                if b - a <= TIME_TOLERANCE_S:
+                    raise ScenarioError(
+                        f"Scenario.{name} has two events at time_s = {b!r}; expected distinct "
+                        "times (the later one would be ambiguous)"
+                    )
+        if cls is RotorFault:
+            seen = set()
+            for e in ordered:
+                tag = (e.rotor, round(e.time_s / TIME_TOLERANCE_S))
+                if tag in seen:
+                    raise ScenarioError(
+                        f"Scenario.rotor_faults has two faults of rotor {e.rotor} at "
+                        f"time_s = {e.time_s!r}; expected one per rotor and time"
+                    )
+                seen.add(tag)
+        return ordered
+
+    def _check_estimator(self) -> None:
+        start, end, switch = (
+            self.estimator_window_start_s,
+            self.estimator_window_end_s,
+            self.switch_time_s,
+        )
+        if not 0.0 <= start <= self.duration_s:
+            raise _fail(
+                "Scenario.estimator_window_start_s",
+                start,
+                f"a time in [0, duration_s = {self.duration_s:g}] s",
+            )
+        if end <= start:
+            raise _fail(
+                "Scenario.estimator_window_end_s",
+                end,
+                f"a time > estimator_window_start_s = {start:g} s",
+            )
+        if end > self.duration_s + TIME_TOLERANCE_S:
+            raise _fail(
+                "Scenario.estimator_window_end_s",
+                end,
+                f"a time <= duration_s = {self.duration_s:g} s (or estimate_load = false)",
+            )
+        if switch < end - TIME_TOLERANCE_S or switch > self.duration_s + TIME_TOLERANCE_S:
+            raise _fail(
+                "Scenario.switch_time_s",
+                switch,
+                f"a time in [estimator_window_end_s = {end:g}, duration_s = "
+                f"{self.duration_s:g}] s (the estimate must exist before it is used)",
+            )
+
+    def _check_times(self) -> None:
+        limit = self.duration_s + TIME_TOLERANCE_S
+        for name in ("waypoints", "arm_targets", "load_mass_changes", "rotor_faults"):
+            for i, e in enumerate(getattr(self, name)):
+                if e.time_s > limit:
+                    raise _fail(
+                        f"Scenario.{name}[{i}].time_s",
+                        e.time_s,
+                        f"a time in [0, duration_s = {self.duration_s:g}] s",
+                    )
+        for i, d in enumerate(self.disturbances):
+            if d.start_s > limit:
+                raise _fail(
+                    f"Scenario.disturbances[{i}].start_s",
+                    d.start_s,
+                    f"a time in [0, duration_s = {self.duration_s:g}] s",
+                )
+            if d.end_s > limit:
+                raise _fail(
+                    f"Scenario.disturbances[{i}].duration_s",
+                    d.duration_s,
+                    f"a span ending by duration_s = {self.duration_s:g} s "
+                    f"(start_s = {d.start_s:g} s)",
+                )
+
+    def check_arm_limits(self, joint_limits_rad: Sequence[Sequence[float]]) -> None:
+        """Raise :class:`ScenarioError` if an arm angle (initial or target) is outside limits.
+
+        Args:
+            joint_limits_rad: (lower, upper) per joint [rad], e.g. ``ArmParams.joint_limits_rad``
+                (checked against the defaults on construction).
+        """
+        lims = np.asarray(joint_limits_rad, dtype=float)
+        items = [("Scenario.initial.arm_angles_rad", self.initial.arm_angles_rad)]
+        items += [
+            (f"Scenario.arm_targets[{i}].angles_rad", a.angles_rad)
+            for i, a in enumerate(self.arm_targets)
+        ]
+        for where, angles in items:
+            for j, x in enumerate(angles):
+                lo, hi = lims[j]
+                if not lo <= x <= hi:
+                    raise ScenarioError(
+                        f"{where}[{j}] = {x!r} rad ({math.degrees(x):.6g} deg) is outside the "
+                        f"joint limits; expected a value in [{lo:g}, {hi:g}] rad "
+                        f"([{math.degrees(lo):.6g}, {math.degrees(hi):.6g}] deg)"
+                    )
+
+    # ---------------------------------------------------------------------- time queries
+    @property
+    def n_steps(self) -> int:
+        """Number of integration steps ``duration_s / dt_s``."""
+        return round(self.duration_s / self.dt_s)
+
+    @property
+    def n_samples(self) -> int:
+        """Samples recorded without divergence: steps 0, record_every, ... < n_steps."""
+        return (self.n_steps - 1) // self.record_every + 1
+
+    def active_disturbances(self, t_s: float) -> tuple[Disturbance, ...]:
+        """The disturbances acting at ``t_s`` [s]."""
+        return tuple(d for d in self.disturbances if d.is_active(t_s))
+
+    def arm_target_at(self, t_s: float) -> np.ndarray:
+        """Arm joint targets [rad] (3,) at ``t_s``: the latest target, else the initial angles."""
+        angles = self.initial.arm_angles_rad
+        for a in self.arm_targets:
+            if a.time_s <= t_s + TIME_TOLERANCE_S:
+                angles = a.angles_rad
+        return np.array(angles)
+
+    def reference_at(self, t_s: float) -> Reference:
+        """Position [m] and yaw [rad] reference at ``t_s``: the latest waypoint, else pd/yaw."""
+        pos, yaw = self.pd_world_m, self.yaw_rad
+        for w in self.waypoints:
+            if w.time_s <= t_s + TIME_TOLERANCE_S:
+                pos, yaw = w.position_world_m, w.yaw_rad
+        return Reference(np.array(pos), float(yaw))
+
+    def load_mass_at(self, t_s: float) -> float:
+        """The plant's true load mass [kg] at ``t_s``."""
+        mass = self.load_mass_true_kg
+        for c in self.load_mass_changes:
+            if c.time_s <= t_s + TIME_TOLERANCE_S:
+                mass = c.mass_kg
+        return mass
+
+    def rotor_thrust_factors_at(self, t_s: float) -> np.ndarray:
+        """Thrust factor of rotors 1..4 (4,) at ``t_s``; a later fault of a rotor replaces
+        an earlier one."""
+        factors = np.ones(4)
+        for f in self.rotor_faults:
+            if f.time_s <= t_s + TIME_TOLERANCE_S:
+                factors[f.rotor - 1] = f.thrust_factor
+        return factors
+
+    def reference_series(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`reference_at`: positions (N, 3) [m] and yaw (N,) [rad]."""
+        t = np.asarray(t_s, dtype=float)
+        pos = np.tile(np.array(self.pd_world_m), (t.size, 1))
+        yaw = np.full(t.size, self.yaw_rad)
+        for w in self.waypoints:
+            on = t >= w.time_s - TIME_TOLERANCE_S
+            pos[on] = w.position_world_m
+            yaw[on] = w.yaw_rad
+        return pos, yaw
+
+    def arm_target_series(self, t_s: np.ndarray) -> np.ndarray:
+        """Vectorised :meth:`arm_target_at`: (N, 3) [rad]."""
+        t = np.asarray(t_s, dtype=float)
+        out = np.tile(np.array(self.initial.arm_angles_rad), (t.size, 1))
+        for a in self.arm_targets:
+            out[t >= a.time_s - TIME_TOLERANCE_S] = a.angles_rad
+        return out
+
+    def events(self) -> tuple[ScenarioEvent, ...]:
+        """Every dated event, sorted by time (for plots: vertical lines with labels)."""
+        ev: list[ScenarioEvent] = []
+        for w in self.waypoints:
+            ev.append(ScenarioEvent(w.time_s, "waypoint", f"pd = {list(w.position_world_m)} m"))
+        for a in self.arm_targets:
+            deg = ", ".join(f"{math.degrees(x):.0f}" for x in a.angles_rad)
+            ev.append(ScenarioEvent(a.time_s, "arm_target", f"arm ({deg})°"))
+        for d in self.disturbances:
+            mag = float(np.linalg.norm(d.force_world_N))
+            ev.append(
+                ScenarioEvent(
+                    d.start_s, "disturbance", f"{mag:g} N on {d.frame} for {d.duration_s:g} s"
+                )
+            )
+        if self.estimate_load:
+            ev.append(ScenarioEvent(self.switch_time_s, "estimator_switch", "m̂ switch"))
+        for c in self.load_mass_changes:
+            ev.append(ScenarioEvent(c.time_s, "load_mass", f"load {c.mass_kg:g} kg"))
+        for f in self.rotor_faults:
+            ev.append(
+                ScenarioEvent(f.time_s, "rotor_fault", f"rotor {f.rotor} × {f.thrust_factor:g}")
+            )
+        return tuple(sorted(ev, key=lambda e: e.time_s))
+
+    # --------------------------------------------------------------------- serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (lists, floats, strings) with the TOML keys; ``from_dict`` inverts it."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _TABLE_FIELDS:
+                out[f.name] = _plain(asdict(value))
+            elif f.name in _EVENT_FIELDS:
+                out[f.name] = [_plain(asdict(e)) for e in value]
+            else:
+                out[f.name] = _plain(value)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "scenario") -> Scenario:
+        """Build and validate from a dict with the TOML keys (``_deg`` forms accepted).
+
+        A ``base`` key names a built-in scenario whose keys this dict overrides.
+        """
+        if not isinstance(data, Mapping):
+            raise _fail(where, data, "a table of scenario keys")
+        data = dict(data)
+        base_name = data.pop("base", None)
+        accepted = [f.name for f in fields(cls)]
+        top = _normalise_keys(data, accepted, where)
+        if base_name is not None:
+            if not isinstance(base_name, str) or base_name not in builtin_scenarios():
+                raise _fail(f"{where}.base", base_name, f"one of {builtin_scenarios()}")
+            merged = _builtin(base_name).to_dict()
+            for key, value in top.items():
+                if key in _TABLE_FIELDS and isinstance(value, Mapping):
+                    sub_accepted = [f.name for f in fields(_TABLE_FIELDS[key])]
+                    value = {
+                        **merged[key],
+                        **_normalise_keys(value, sub_accepted, f"{where}.{key}"),
+                    }
+                merged[key] = value
+            top = merged
+        kwargs: dict[str, Any] = {}
+        for key, value in top.items():
+            if key in _TABLE_FIELDS:
+                kwargs[key] = _build(_TABLE_FIELDS[key], value, f"{where}.{key}")
+            elif key in _EVENT_FIELDS:
+                if not isinstance(value, Sequence) or isinstance(value, (str, bytes)):
+                    raise _fail(f"{where}.{key}", value, "an array of tables ([[...]] in TOML)")
+                kwargs[key] = tuple(
+                    _build(_EVENT_FIELDS[key], item, f"{where}.{key}[{i}]")
+                    for i, item in enumerate(value)
+                )
+            elif isinstance(value, list):
+                kwargs[key] = tuple(value)
+            else:
+                kwargs[key] = value
+        return cls(**kwargs)
+
+    def to_toml(self) -> str:
+        """TOML text that :func:`load_scenario` (or ``from_dict(tomllib.loads(...))``) reads
+        back to an equal scenario."""
+        d = self.to_dict()
+        lines = [f"# quadmanip scenario {self.name!r}"]
+        for key, value in d.items():
+            if key not in _TABLE_FIELDS and key not in _EVENT_FIELDS:
+                lines.append(f"{key} = {_toml_value(value)}")
+        for key in _TABLE_FIELDS:
+            lines += ["", f"[{key}]"] + [f"{k} = {_toml_value(v)}" for k, v in d[key].items()]
+        for key in _EVENT_FIELDS:
+            for item in d[key]:
+                lines += ["", f"[[{key}]]"] + [f"{k} = {_toml_value(v)}" for k, v in item.items()]
+        return "\n".join(lines) + "\n"
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A validated copy with some fields changed (``dataclasses.replace``)."""
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+
+# ------------------------------------------------------------------------------- helpers
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise ScenarioError(f"cannot write {value!r} ({type(value).__name__}) to TOML")
+
+
+_UNIT_ALTERNATIVES = (
+    ("_deg_s", "_rad_s", math.radians),
+    ("_deg", "_rad", math.radians),
+    ("_rad", "_deg", math.degrees),
+)
+
+
+def _convert(value: Any, func, where: str) -> Any:
+    if isinstance(value, list):
+        return [_convert(v, func, f"{where}[{i}]") for i, v in enumerate(value)]
+    return func(_number(where, value))
+
+
+def _normalise_keys(data: Mapping[str, Any], accepted: list[str], where: str) -> dict[str, Any]:
+    """Map ``_deg`` keys to their ``_rad`` field (and back), refuse unknown keys."""
+    out: dict[str, Any] = {}
+    origin: dict[str, str] = {}
+    for key, value in data.items():
+        target, conv = key, None
+        if key not in accepted:
+            for given, wanted, func in _UNIT_ALTERNATIVES:
+                if key.endswith(given) and key[: -len(given)] + wanted in accepted:
+                    target, conv = key[: -len(given)] + wanted, func
+                    break
+            else:
+                hints = [a for a in accepted if a.startswith(f"{key}_")]
+                hint = f"; did you mean {hints[0]!r}? (key names carry their unit)" if hints else ""
+                raise ScenarioError(
+                    f"unknown key {key!r} in {where}{hint}; accepted keys: {accepted} "
+                    "(and *_deg in place of *_rad)"
+                )
+        if target in out:
+            raise ScenarioError(
+                f"{where} gives both {origin[target]!r} and {key!r} (= {value!r}); "
+                "expected exactly one of them"
+            )
+        out[target] = _convert(value, conv, f"{where}.{key}") if conv else value
+        origin[target] = key
+    return out
+
+
+def _build(cls: type, data: Any, where: str):
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, Mapping):
+        raise _fail(where, data, f"a table with the keys of {cls.__name__}")
+    kwargs = _normalise_keys(data, [f.name for f in fields(cls)], where)
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in kwargs.items()}
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # a required key is missing
+        required = [
+            f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING
+        ]
+        raise ScenarioError(f"{where}: {exc}; required keys: {required}") from None
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped in ``quadmanip/scenarios/*.toml``."""
+    folder = resources.files(_BUILTIN_PACKAGE) / _BUILTIN_FOLDER
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+_BUILTIN_CACHE: dict[str, Scenario] = {}
+
+
+def _builtin(name: str) -> Scenario:
+    if name not in _BUILTIN_CACHE:
+        res = resources.files(_BUILTIN_PACKAGE) / _BUILTIN_FOLDER / f"{name}.toml"
+        _BUILTIN_CACHE[name] = _from_toml_text(res.read_text(encoding="utf-8"), name, res.name)
+    return _BUILTIN_CACHE[name]
+
+
+def _from_toml_text(text: str, default_name: str, where: str) -> Scenario:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{where}: invalid TOML: {exc}") from None
+    data.setdefault("name", default_name)
+    try:
+        return Scenario.from_dict(data, where=Path(where).name)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """A built-in scenario by name (see :func:`builtin_scenarios`) or a TOML file by path.
+
+    Raises :class:`ScenarioError` for an unknown name, a missing or unreadable file, invalid
+    TOML (with the parser's message) or an invalid scenario (naming the key and value).
+    """
+    if isinstance(path_or_name, str) and path_or_name in builtin_scenarios():
+        return copy.copy(_builtin(path_or_name))
+    path = Path(path_or_name)
+    if not path.is_file():
+        looks_like_name = (
+            isinstance(path_or_name, str) and path.suffix == "" and len(path.parts) == 1
+        )
+        if looks_like_name:
+            raise ScenarioError(
+                f"unknown scenario {str(path_or_name)!r}; built-in scenarios: "
+                f"{builtin_scenarios()}, or give the path of a TOML file"
+            )
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist or is not a file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario file {str(path)!r} cannot be read: {exc}") from None
+    return _from_toml_text(text, path.stem, str(path))
