@@ -20,6 +20,15 @@
 * the gyroscopic torque (eq. 14) is ``ΓG = Σ Jr (w × e3) (-1)^(j+1) s_j`` = ``-w × h`` with the
   rotors' angular momentum ``h = Σ SPIN_SIGN[j] Jr s_j e3``.
 
+Sign of each rotor's contribution to the body wrench (+: a larger s_j² increases it, 0: no
+effect; ``tests/test_rotors.py`` checks the mixer against this table)::
+
+    rotor   u   Γ1  Γ2  Γ3
+      1     +   0   +   +
+      2     +   +   0   -
+      3     +   0   -   +
+      4     +   -   0   -
+
 Rotor indices in arrays are 0-based (index 0 is rotor 1).
 """
 
