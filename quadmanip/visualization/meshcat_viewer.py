@@ -436,7 +436,9 @@ class LiveViewer:
             with contextlib.redirect_stdout(io.StringIO()):
                 viz.initViewer(open=False)
         except Exception:
-            proc = getattr(getattr(getattr(viz, "viewer", None), "window", None), "server_proc", None)
+            proc = getattr(
+                getattr(getattr(viz, "viewer", None), "window", None), "server_proc", None
+            )
             _stop_process(proc)
             raise
         window = viz.viewer.window

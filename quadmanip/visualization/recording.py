@@ -88,7 +88,8 @@ function quadmanipCommand(b64) {{
 {commands}
 </script>
 <script>
-// Orbit target of the camera; "#t=<seconds>" pauses the animation at that clip time (0 = first sample).
+// Orbit target of the camera; "#t=<seconds>" pauses the animation at that clip time
+// (0 = first sample).
 (function () {{
   function applyFragment() {{
     var m = /(?:^#|&)t=([-+0-9.eE]+)/.exec(window.location.hash);
