@@ -174,7 +174,7 @@ def _vector(where: str, value: Any, size: int = 3) -> tuple[float, ...]:
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
         raise _fail(where, value, f"a list of {size} finite numbers")
     if len(value) != size:
-        raise _fail(where, value, f"a list of {size} finite numbers (got {len(value)})")
+        raise _fail(where, list(value), f"a list of {size} finite numbers (got {len(value)})")
     for i, x in enumerate(value):
         _number(f"{where}[{i}]", x)
     return tuple(float(x) for x in value)
@@ -312,7 +312,11 @@ class Disturbance:
         o = "Disturbance"
         _set(self, "force_world_N", _vector(f"{o}.force_world_N", self.force_world_N))
         _set(self, "start_s", _ranged(f"{o}.start_s", self.start_s, 0.0, unit="s"))
-        _set(self, "duration_s", _ranged(f"{o}.duration_s", self.duration_s, 0.0, True, unit="s"))
+        _set(
+            self,
+            "duration_s",
+            _ranged(f"{o}.duration_s", self.duration_s, 0.0, lo_open=True, unit="s"),
+        )
         _set(self, "frame", _choice(f"{o}.frame", self.frame, DISTURBANCE_FRAMES))
         _set(self, "point_local_m", _vector(f"{o}.point_local_m", self.point_local_m))
 
