@@ -10,7 +10,8 @@ bounds or balancing) and static bodies kept (``fusestatic="false"``), so the mas
 the composite inertia exactly as Pinocchio merges them into the elbow body).
 
 A free joint (or a ball joint for the ``pivot`` root) is added to ``base_link``; contacts and
-joint limits are disabled; no damping, armature or friction; gravity ``-g e3`` with
+joint limits are disabled by option flags (the collision geoms are kept: MuJoCo would discard
+non-colliding geoms as visuals); no damping, armature or friction; gravity ``-g e3`` with
 ``model.gravity_m_s2``; integrator RK4; the time step is set at each call.
 
 Inputs are recomputed at every RK4 stage from the stage state (the rotor force turns with the
@@ -125,9 +126,6 @@ class MujocoPlant:
             joint.armature = 0.0
             joint.frictionloss = 0.0
             joint.stiffness = np.zeros_like(joint.stiffness)
-        for geom in spec.geoms:
-            geom.contype = 0
-            geom.conaffinity = 0
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
         spec.option.disableflags |= (
             mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
