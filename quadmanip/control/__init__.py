@@ -1,0 +1,60 @@
+"""Controllers: saturation, attitude law (eq. 20), position laws, flight controller, arm servo,
+and the gain certifier (Theorem 3.2 and the position chains)."""
+
+from .arm_servo import ArmServo, ArmServoGains, ArmServoOutput, ArmServoState
+from .attitude import AttitudeController, AttitudeGains, AttitudeOutput, attitude_torque
+from .certifier import CertificateRow, GainCertificate, certify_gains
+from .flight import (
+    FlightCommand,
+    FlightController,
+    FlightReference,
+    FlightState,
+    Measurement,
+    SaturationFlags,
+    measure,
+)
+from .position import (
+    POSITION_FORMS,
+    AxisGains,
+    PositionController,
+    PositionGains,
+    PositionOutput,
+    ThrustAttitude,
+    desired_attitude_and_thrust,
+    integral_for_acceleration,
+    position_acceleration,
+)
+from .saturation import Saturated, saturate, unit_saturation
+
+__all__ = [
+    "ArmServo",
+    "ArmServoGains",
+    "ArmServoOutput",
+    "ArmServoState",
+    "AttitudeController",
+    "AttitudeGains",
+    "AttitudeOutput",
+    "attitude_torque",
+    "CertificateRow",
+    "GainCertificate",
+    "certify_gains",
+    "FlightCommand",
+    "FlightController",
+    "FlightReference",
+    "FlightState",
+    "Measurement",
+    "SaturationFlags",
+    "measure",
+    "POSITION_FORMS",
+    "AxisGains",
+    "PositionController",
+    "PositionGains",
+    "PositionOutput",
+    "ThrustAttitude",
+    "desired_attitude_and_thrust",
+    "integral_for_acceleration",
+    "position_acceleration",
+    "Saturated",
+    "saturate",
+    "unit_saturation",
+]

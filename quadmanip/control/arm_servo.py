@@ -1,0 +1,136 @@
+"""Arm joint servo: critically damped reference filter + inertia-scaled PD + gravity compensation.
+
+``τ = M_arm(q) (θ̈_ref + 2 ζ ωb ė + ωb² e) + g_arm(q)``, ``e = θ_ref − θ``, clipped to the
+joint effort limits. Scaling by the arm block of the joint-space inertia (Pinocchio CRBA)
+gives every joint the same bandwidth ωb; fixed gains make the very light yaw joint
+numerically stiff (PAPER_NOTES parameter table).
+
+The servo owns a model copy holding the SAME load estimate as the flight controller (carried
+by :class:`ArmServoState`, switched with it): the arm does not know the true load.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pinocchio as pin
+
+from .. import _validate as val
+from ..model import QuadManipModel
+
+__all__ = ["ArmServoGains", "ArmServoState", "ArmServoOutput", "ArmServo"]
+
+
+@dataclass(frozen=True)
+class ArmServoGains:
+    """Servo gains.
+
+    Attributes:
+        reference_natural_frequency_rad_s: ωn [rad/s] of the critically damped reference filter.
+        bandwidth_rad_s: ωb [rad/s] of the tracking error dynamics.
+        damping_ratio: ζ [-] of the tracking error dynamics.
+    """
+
+    reference_natural_frequency_rad_s: float = 2.0
+    bandwidth_rad_s: float = 40.0
+    damping_ratio: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("reference_natural_frequency_rad_s", "bandwidth_rad_s", "damping_ratio"):
+            object.__setattr__(self, name, val.positive("ArmServoGains", name, getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class ArmServoState:
+    """Reference filter state and the load estimate.
+
+    Attributes:
+        reference_rad: Filtered joint angles θ_ref [rad].
+        reference_rate_rad_s: Their rates [rad/s].
+        load_mass_estimate_kg: Load assumed by the gravity compensation [kg].
+    """
+
+    reference_rad: np.ndarray
+    reference_rate_rad_s: np.ndarray
+    load_mass_estimate_kg: float = 0.0
+
+
+@dataclass(frozen=True)
+class ArmServoOutput:
+    """Joint torques and the reference used.
+
+    Attributes:
+        torque_Nm: (3,) joint torques after clipping [N·m].
+        reference_rad, reference_rate_rad_s, reference_accel_rad_s2: θ_ref and derivatives.
+        saturated: (3,) True where the torque was clipped to the effort limit.
+    """
+
+    torque_Nm: np.ndarray
+    reference_rad: np.ndarray
+    reference_rate_rad_s: np.ndarray
+    reference_accel_rad_s2: np.ndarray
+    saturated: np.ndarray
+
+
+class ArmServo:
+    """The arm servo (see module docstring); :meth:`compute` is pure in its outputs.
+
+    Args:
+        model: Vehicle model; the servo takes its own copy (load: the estimate in the state).
+        gains: Servo gains.
+    """
+
+    def __init__(self, model: QuadManipModel, gains: ArmServoGains | None = None) -> None:
+        self.model = model.copy()
+        self.model.set_load_mass(0.0)
+        self.gains = gains or ArmServoGains()
+        self.effort_limit_Nm = np.array(self.model.model.effortLimit[self.model.layout.arm_v])
+
+    def initial_state(self, q: np.ndarray, load_mass_estimate_kg: float = 0.0) -> ArmServoState:
+        """Reference at rest at the current arm angles of ``q``."""
+        m = val.non_negative("ArmServoState", "load_mass_estimate_kg", load_mass_estimate_kg, "kg")
+        return ArmServoState(np.array(q[self.model.layout.arm_q], dtype=float), np.zeros(3), m)
+
+    def switch_load_estimate(self, state: ArmServoState, load_mass_kg: float) -> ArmServoState:
+        """The same state with another load estimate [kg]."""
+        m = val.non_negative("ArmServo", "load_mass_kg", load_mass_kg, "kg")
+        return replace(state, load_mass_estimate_kg=m)
+
+    def compute(
+        self,
+        state: ArmServoState,
+        q: np.ndarray,
+        v: np.ndarray,
+        targets_rad: np.ndarray,
+        dt_s: float,
+    ) -> tuple[ArmServoOutput, ArmServoState]:
+        """Torques for the current filtered reference; advance the filter by ``dt_s`` [s]
+        towards ``targets_rad`` (exact discretisation of the critically damped filter)."""
+        if state.load_mass_estimate_kg != self.model.load_mass_kg:
+            self.model.set_load_mass(state.load_mass_estimate_kg)
+        lay = self.model.layout
+        wn = self.gains.reference_natural_frequency_rad_s
+        target = np.asarray(targets_rad, dtype=float)
+        x = state.reference_rad - target
+        xd = state.reference_rate_rad_s
+        accel = -wn * wn * x - 2.0 * wn * xd
+        wb, zeta = self.gains.bandwidth_rad_s, self.gains.damping_ratio
+        err = state.reference_rad - q[lay.arm_q]
+        err_rate = xd - v[lay.arm_v]
+        cmd = accel + 2.0 * zeta * wb * err_rate + wb * wb * err
+        # Arm block of the CRBA matrix (upper triangle filled by Pinocchio; same as
+        # model.arm_inertia, without copying the whole matrix) and model.arm_gravity_torque.
+        mass = pin.crba(self.model.model, self.model.data, q)[lay.arm_v, lay.arm_v]
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        gravity = pin.computeGeneralizedGravity(self.model.model, self.model.data, q)[lay.arm_v]
+        raw = mass @ cmd + gravity
+        lim = self.effort_limit_Nm
+        torque = np.minimum(np.maximum(raw, -lim), lim)
+        # exp(A dt) for A = [[0, 1], [-wn², -2 wn]] (double eigenvalue -wn).
+        decay = math.exp(-wn * dt_s)
+        x_next = decay * ((1.0 + wn * dt_s) * x + dt_s * xd)
+        xd_next = decay * (-wn * wn * dt_s * x + (1.0 - wn * dt_s) * xd)
+        out = ArmServoOutput(torque, state.reference_rad, xd, accel, np.abs(raw) > lim)
+        return out, ArmServoState(x_next + target, xd_next, state.load_mass_estimate_kg)

@@ -1,0 +1,319 @@
+"""The flight controller: position law → desired attitude and thrust → attitude law (eq. 20).
+
+The controller owns a copy of the vehicle model that carries its load ESTIMATE (never the
+plant's truth); Γ̂arm, the first moment Ŝ and m̂T come from that copy. The estimate lives in
+:class:`FlightState` and the copy follows it, so :meth:`FlightController.compute` is a pure
+function of its arguments. Sensors go through one replaceable function, :func:`measure`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .. import _validate as val
+from .. import quaternion as quat
+from ..errors import ParameterError
+from ..model import GAMMA_ARM_FORMS, QuadManipModel
+from .attitude import AttitudeGains, attitude_torque_single
+from .position import (
+    PositionGains,
+    desired_attitude_and_thrust,
+    integral_for_acceleration,
+    position_acceleration_single,
+)
+
+__all__ = [
+    "Measurement",
+    "measure",
+    "FlightReference",
+    "FlightState",
+    "SaturationFlags",
+    "FlightCommand",
+    "FlightController",
+]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the controllers read from the vehicle.
+
+    Attributes:
+        position_world_m: Base position O in the world [m].
+        velocity_world_m_s: Velocity of O in the WORLD frame [m/s].
+        quat_wxyz: Base attitude (w, x, y, z), body to world.
+        rate_body_rad_s: Body angular velocity w [rad/s], base frame.
+        arm_angles_rad: Arm joint angles [rad].
+        arm_rates_rad_s: Arm joint rates [rad/s].
+    """
+
+    position_world_m: np.ndarray
+    velocity_world_m_s: np.ndarray
+    quat_wxyz: np.ndarray
+    rate_body_rad_s: np.ndarray
+    arm_angles_rad: np.ndarray
+    arm_rates_rad_s: np.ndarray
+
+
+def measure(model: QuadManipModel, q: np.ndarray, v: np.ndarray) -> Measurement:
+    """Perfect sensors: the state itself, the base velocity converted to the world frame with R
+    (Pinocchio's ``v`` holds it in the LOCAL base frame)."""
+    lay = model.layout
+    qw = model.base_quat_wxyz(q)
+    w, x, y, z = qw
+    vx, vy, vz = v[lay.base_linear_velocity]
+    # R(q) v with R of eq. (3), written out (cheaper than building R for one vector).
+    vel = np.array(
+        [
+            (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz,
+            2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz,
+            2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz,
+        ]
+    )
+    return Measurement(
+        q[lay.base_position].copy(),
+        vel,
+        qw,
+        v[lay.base_angular_velocity].copy(),
+        q[lay.arm_q].copy(),
+        v[lay.arm_v].copy(),
+    )
+
+
+@dataclass(frozen=True)
+class FlightReference:
+    """Desired position of O in the world [m] and desired yaw ψd [rad] (ZYX)."""
+
+    position_world_m: np.ndarray
+    yaw_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class FlightState:
+    """The controller's state.
+
+    Attributes:
+        position_integral_m_s: ∫e per world axis [m·s].
+        load_mass_estimate_kg: The load mass the controller assumes [kg] (0: m̂T = m0).
+    """
+
+    position_integral_m_s: np.ndarray
+    load_mass_estimate_kg: float = 0.0
+
+
+@dataclass(frozen=True)
+class SaturationFlags:
+    """Which saturation was active in one step.
+
+    Attributes:
+        attitude_inner: (3,) σ_Mi1 active per body axis.
+        attitude_outer: (3,) σ_Mi2 active per body axis.
+        position: (3,) a saturation of the position chain active per world axis.
+        thrust_clamped: ``m̂ |f|`` lay outside the thrust range.
+    """
+
+    attitude_inner: np.ndarray
+    attitude_outer: np.ndarray
+    position: np.ndarray
+    thrust_clamped: bool
+
+
+@dataclass(frozen=True)
+class FlightCommand:
+    """Output of one step of the flight controller.
+
+    Attributes:
+        thrust_N: Collective thrust u [N].
+        torque_body_Nm: Γ (3,) [N·m], base frame.
+        quat_desired_wxyz: qd (4,).
+        accel_m_s2: r (3,) [m/s²], world frame.
+        gamma_arm_hat_Nm: Γ̂arm (3,) [N·m] from the controller's model (zero without
+            feed-forward).
+        first_moment_hat_kg_m: Ŝ (3,) [kg·m], base frame, with the estimated load.
+        com_offset_hat_m: ζ̂c = Ŝ / m̂a (3,) [m], base frame.
+        flags: Active saturations.
+    """
+
+    thrust_N: float
+    torque_body_Nm: np.ndarray
+    quat_desired_wxyz: np.ndarray
+    accel_m_s2: np.ndarray
+    gamma_arm_hat_Nm: np.ndarray
+    first_moment_hat_kg_m: np.ndarray
+    com_offset_hat_m: np.ndarray
+    flags: SaturationFlags
+
+
+class FlightController:
+    """Position and attitude control of the aerial manipulator (paper §3-4).
+
+    Args:
+        model: The vehicle model; the controller takes its OWN copy and sets its load to the
+            estimate carried by :class:`FlightState` (start: 0 kg).
+        attitude_gains: Gains of eq. (20).
+        position_gains: Gains and form of the position law.
+        thrust_max_N: Largest commanded thrust u_max [N].
+        thrust_min_N: Smallest commanded thrust u_min [N] (> 0).
+        gamma_arm_form: ``free_flight`` (the plant flies) or ``pivot`` (gimbal bench plant);
+            PAPER_NOTES item 3: the form must match the plant.
+        gamma_arm_feedforward: Use Γ̂arm in eq. (20) (False: Γ̂arm = 0).
+        measure_fn: The sensor model ``(model, q, v) -> Measurement``.
+    """
+
+    def __init__(
+        self,
+        model: QuadManipModel,
+        attitude_gains: AttitudeGains | None = None,
+        position_gains: PositionGains | None = None,
+        thrust_max_N: float = 11.5,
+        gamma_arm_form: str = "free_flight",
+        gamma_arm_feedforward: bool = True,
+        thrust_min_N: float = 0.1,
+        measure_fn: Callable[[QuadManipModel, np.ndarray, np.ndarray], Measurement] = measure,
+    ) -> None:
+        o = "FlightController"
+        if gamma_arm_form not in GAMMA_ARM_FORMS:
+            raise ParameterError(
+                f"{o}.gamma_arm_form must be one of {GAMMA_ARM_FORMS}; got {gamma_arm_form!r}"
+            )
+        self.thrust_max_N = val.positive(o, "thrust_max_N", thrust_max_N, "N")
+        self.thrust_min_N = val.positive(o, "thrust_min_N", thrust_min_N, "N")
+        if self.thrust_min_N >= self.thrust_max_N:
+            raise ParameterError(
+                f"{o}.thrust_min_N must be < thrust_max_N = {self.thrust_max_N}; got {thrust_min_N}"
+            )
+        self.model = model.copy()
+        self.model.set_load_mass(0.0)
+        self.mass_without_load_kg = self.model.total_mass_kg
+        self.attitude_gains = attitude_gains or AttitudeGains()
+        self.position_gains = position_gains or PositionGains()
+        self.gamma_arm_form = gamma_arm_form
+        self.gamma_arm_feedforward = bool(gamma_arm_feedforward)
+        self.measure_fn = measure_fn
+        self.gravity_m_s2 = self.model.gravity_m_s2
+        self._cache_masses()
+
+    def _cache_masses(self) -> None:
+        self._mass_hat_kg = self.model.total_mass_kg
+        self._arm_mass_hat_kg = self.model.arm_mass_kg
+
+    def _sync_load(self, load_mass_kg: float) -> None:
+        if load_mass_kg != self.model.load_mass_kg:
+            self.model.set_load_mass(load_mass_kg)
+            self._cache_masses()
+
+    def initial_state(self, load_mass_estimate_kg: float = 0.0) -> FlightState:
+        """Zero integrals and the given load estimate [kg]."""
+        m = val.non_negative("FlightState", "load_mass_estimate_kg", load_mass_estimate_kg, "kg")
+        return FlightState(np.zeros(3), m)
+
+    def measure(self, q: np.ndarray, v: np.ndarray) -> Measurement:
+        """The sensor model applied to the state ``(q, v)``."""
+        return self.measure_fn(self.model, q, v)
+
+    def compute(
+        self,
+        state: FlightState,
+        q: np.ndarray,
+        v: np.ndarray,
+        reference: FlightReference,
+        dt_s: float,
+    ) -> tuple[FlightCommand, FlightState]:
+        """One control step from the state ``(q, v)``; returns the command and the next state."""
+        return self.compute_from_measurement(state, self.measure(q, v), reference, dt_s)
+
+    def compute_from_measurement(
+        self,
+        state: FlightState,
+        meas: Measurement,
+        reference: FlightReference,
+        dt_s: float,
+    ) -> tuple[FlightCommand, FlightState]:
+        """:meth:`compute` for an already taken measurement."""
+        self._sync_load(state.load_mass_estimate_kg)
+        error = meas.position_world_m - reference.position_world_m
+        pos = position_acceleration_single(
+            self.position_gains, state.position_integral_m_s, error, meas.velocity_world_m_s
+        )
+        ta = desired_attitude_and_thrust(
+            pos.accel_m_s2,
+            reference.yaw_rad,
+            self._mass_hat_kg,
+            self.thrust_max_N,
+            self.gravity_m_s2,
+            self.thrust_min_N,
+        )
+        thrust = float(ta.thrust_N)
+        s_hat = self.model.arm_first_moment(meas.arm_angles_rad)
+        if self.gamma_arm_feedforward:
+            gamma_hat = self.model.gamma_arm_from_first_moment(
+                s_hat, thrust_N=thrust, quat_wxyz=meas.quat_wxyz, form=self.gamma_arm_form
+            )
+        else:
+            gamma_hat = np.zeros(3)
+        att = attitude_torque_single(
+            self.attitude_gains,
+            meas.quat_wxyz,
+            ta.quat_desired_wxyz,
+            meas.rate_body_rad_s,
+            gamma_hat,
+        )
+        clamped = bool(ta.thrust_clamped)
+        # Hold the integral while u is clamped: r is not realised there (position.py docstring).
+        integral = (
+            state.position_integral_m_s if clamped else state.position_integral_m_s + dt_s * error
+        )
+        command = FlightCommand(
+            thrust,
+            att.torque_body_Nm,
+            ta.quat_desired_wxyz,
+            pos.accel_m_s2,
+            gamma_hat,
+            s_hat,
+            s_hat / self._arm_mass_hat_kg,
+            SaturationFlags(att.inner_saturated, att.outer_saturated, pos.saturated, clamped),
+        )
+        return command, FlightState(integral, state.load_mass_estimate_kg)
+
+    def switch_load_estimate(
+        self,
+        state: FlightState,
+        load_mass_kg: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        reference: FlightReference,
+    ) -> FlightState:
+        """Change the load estimate bumplessly (PAPER_NOTES item 10).
+
+        The integrals are reset so that, at this ``(q, v)``, the new m̂T gives the same thrust
+        vector ``u b3`` as the old one: the target acceleration is ``f u_old/(m̂T_new |f|) −
+        g e3``. Without it u jumps by about ``g Δm`` (1.1 N for 0.110 kg).
+        """
+        load_mass_kg = val.non_negative("FlightController", "load_mass_kg", load_mass_kg, "kg")
+        meas = self.measure(q, v)
+        error = meas.position_world_m - reference.position_world_m
+        self._sync_load(state.load_mass_estimate_kg)
+        pos = position_acceleration_single(
+            self.position_gains, state.position_integral_m_s, error, meas.velocity_world_m_s
+        )
+        ta = desired_attitude_and_thrust(
+            pos.accel_m_s2,
+            reference.yaw_rad,
+            self._mass_hat_kg,
+            self.thrust_max_N,
+            self.gravity_m_s2,
+            self.thrust_min_N,
+        )
+        self._sync_load(load_mass_kg)
+        f_target = (float(ta.thrust_N) / self._mass_hat_kg) * ta.thrust_direction_world
+        f_target[2] -= self.gravity_m_s2
+        integral, _ = integral_for_acceleration(
+            self.position_gains, f_target, error, meas.velocity_world_m_s
+        )
+        return replace(state, position_integral_m_s=integral, load_mass_estimate_kg=load_mass_kg)
+
+    def thrust_world_N(self, command: FlightCommand) -> np.ndarray:
+        """Commanded thrust vector ``u R(qd) e3`` [N], world frame (for diagnostics)."""
+        return command.thrust_N * quat.rotation_matrix(command.quat_desired_wxyz)[:, 2]

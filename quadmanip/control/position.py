@@ -1,0 +1,344 @@
+"""Bounded position laws on three triple integrators and the desired attitude and thrust.
+
+Per axis the state is ``p = (∫e, e, v)`` with ``e = position − pd`` [m·s, m, m/s] in the
+world frame, and the output is the commanded acceleration ``r`` [m/s²] with ``|r| <= r̄``.
+With ``ς = r̄ / (a1 + a2 + a3)`` and the unit saturation σ:
+
+* ``nested`` (default; PAPER_NOTES item 8, Teel / Marchand-Hably):
+  ``z1 = v``, ``z2 = a1 e + v``, ``z3 = a1 a2 ∫e + (a1 + a2) e + v``,
+  ``r = −ς [a1 σ(z1/ς) + a2 σ(z2/ς) + a3 σ(z3/ς)]``; linear poles −a1, −a2, −a3.
+  Proof of global stability for ``a1 > a2 + a3``, ``a2 > a3``: ``ż1 = r``,
+  ``ż2 = a1 z1 + r``, ``ż3 = a1 z1 + a2 z2 + r``. At ``|z1| = ς``, ``z1 ż1 < 0`` because
+  ``a1 > a2 + a3``, so z1 enters ``[−ς, ς]`` in finite time (``|ż1| <= r̄``) and stays there;
+  then ``ż2 = −a2 σ(z2/ς) ς − a3 σ(z3/ς) ς`` and ``a2 > a3`` brings z2 into its linear zone
+  likewise; then ``ż3 = −a3 ς σ(z3/ς)`` brings z3 to 0 and the closed loop is linear and
+  Hurwitz. No state escapes in finite time since every ``ż`` grows at most linearly.
+* ``paper``: eq. (43) with the index fixes of item 8 (1/ς2, 1/ς3; level-1 saturations):
+  ``z1 = v``, ``z2 = a1 e + v``, ``z3 = a2 ∫e + e + v``, same combination; locally
+  exponentially stable (characteristic polynomial ``s³ + Σa s² + (a1 a2 + a3) s + a2 a3``).
+
+Anti-windup: the integral is a state of the chain and the proof above is global in it, so it
+needs no clamp; any clamp would change ``ż3`` and void the proof. The flight controller only
+holds the integral while the thrust is clamped, i.e. only where ``r`` is not realised and the
+chain model (hence the proof) does not apply anyway.
+
+All functions broadcast over leading batch axes ``(..., 3)`` (columns x, y, z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _validate as val
+from ..errors import ParameterError
+from .saturation import ARRAY_OPS, SCALAR_OPS, saturate
+
+__all__ = [
+    "POSITION_FORMS",
+    "AxisGains",
+    "PositionGains",
+    "PositionOutput",
+    "PositionController",
+    "position_law",
+    "position_acceleration",
+    "position_acceleration_single",
+    "thrust_attitude_law",
+    "integral_for_acceleration",
+    "ThrustAttitude",
+    "desired_attitude_and_thrust",
+]
+
+POSITION_FORMS = ("nested", "paper")
+"""``nested``: the form with a global proof (default); ``paper``: eq. (43) with index fixes."""
+
+
+@dataclass(frozen=True)
+class AxisGains:
+    """Gains of one position chain.
+
+    Attributes:
+        a1, a2, a3: Positive gains [1/s] (``nested``: the linear poles are −a1, −a2, −a3).
+        accel_limit_m_s2: r̄ [m/s²], the bound on ``|r|``.
+    """
+
+    a1: float
+    a2: float
+    a3: float
+    accel_limit_m_s2: float
+
+    def __post_init__(self) -> None:
+        for name in ("a1", "a2", "a3", "accel_limit_m_s2"):
+            object.__setattr__(self, name, val.positive("AxisGains", name, getattr(self, name)))
+
+    @property
+    def varsigma(self) -> float:
+        """``ς = r̄ / (a1 + a2 + a3)`` [m/s²] (eq. 44)."""
+        return self.accel_limit_m_s2 / (self.a1 + self.a2 + self.a3)
+
+
+@dataclass(frozen=True)
+class PositionGains:
+    """The three chains (world x, y, z) and the form of the law.
+
+    Attributes:
+        x, y, z: Gains of each axis (defaults: PAPER_NOTES parameter set).
+        form: One of :data:`POSITION_FORMS`.
+    """
+
+    x: AxisGains = AxisGains(0.8, 0.35, 0.3, 2.0)
+    y: AxisGains = AxisGains(0.8, 0.35, 0.3, 2.0)
+    z: AxisGains = AxisGains(2.1, 1.05, 1.0, 7.0)
+    form: str = "nested"
+    _arrays: dict = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "z"):
+            if not isinstance(getattr(self, name), AxisGains):
+                raise ParameterError(
+                    f"PositionGains.{name} must be an AxisGains; got {getattr(self, name)!r}"
+                )
+        if self.form not in POSITION_FORMS:
+            raise ParameterError(
+                f"PositionGains.form must be one of {POSITION_FORMS}; got {self.form!r}"
+            )
+        axes = (self.x, self.y, self.z)
+        a1 = np.array([g.a1 for g in axes])
+        a2 = np.array([g.a2 for g in axes])
+        a3 = np.array([g.a3 for g in axes])
+        arrays = {
+            "a1": a1,
+            "a2": a2,
+            "a3": a3,
+            "rbar": np.array([g.accel_limit_m_s2 for g in axes]),
+            "varsigma": np.array([g.varsigma for g in axes]),
+            "c_int": a1 * a2 if self.form == "nested" else a2.copy(),
+            "c_err": a1 + a2 if self.form == "nested" else np.ones(3),
+        }
+        for a in arrays.values():
+            a.flags.writeable = False
+        arrays["coeffs"] = tuple(
+            tuple(float(arrays[k][i]) for k in ("a1", "a2", "a3", "varsigma", "c_int", "c_err"))
+            for i in range(3)
+        )
+        object.__setattr__(self, "_arrays", arrays)
+
+    @property
+    def axes(self) -> tuple[AxisGains, AxisGains, AxisGains]:
+        """(x, y, z) gains."""
+        return (self.x, self.y, self.z)
+
+    def array(self, name: str) -> np.ndarray:
+        """Per-axis (3,) read-only array: ``a1``, ``a2``, ``a3``, ``rbar`` (r̄), ``varsigma``
+        (ς), ``c_int`` / ``c_err`` (coefficients of ∫e and e in z3)."""
+        return self._arrays[name]
+
+
+@dataclass(frozen=True)
+class PositionOutput:
+    """Result of the position law.
+
+    Attributes:
+        accel_m_s2: r (..., 3) [m/s²], world frame, ``|r_i| <= r̄_i``.
+        saturated: (..., 3) True where at least one of the three saturations of the axis is
+            active.
+    """
+
+    accel_m_s2: np.ndarray
+    saturated: np.ndarray
+
+
+def position_law(ops, gains: PositionGains, integral, error, velocity):
+    """The position law written once over a backend (:data:`SCALAR_OPS` / :data:`ARRAY_OPS`).
+
+    Arguments are 3 components each (floats or arrays); returns ``(r, saturated)`` tuples.
+    """
+    r, active = [], []
+    for i, (a1, a2, a3, vs, c_int, c_err) in enumerate(gains._arrays["coeffs"]):
+        v, e = velocity[i], error[i]
+        s1, b1 = ops.sat(v / vs, 1.0)
+        s2, b2 = ops.sat((a1 * e + v) / vs, 1.0)
+        s3, b3 = ops.sat((c_int * integral[i] + c_err * e + v) / vs, 1.0)
+        r.append(-vs * (a1 * s1 + a2 * s2 + a3 * s3))
+        active.append(b1 | b2 | b3)
+    return tuple(r), tuple(active)
+
+
+def _components(*arrays: np.ndarray):
+    arrays = [np.asarray(a, dtype=float) for a in arrays]
+    shape = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
+    return shape, [[a[..., i] for i in range(a.shape[-1])] for a in arrays]
+
+
+def _stack(parts, shape) -> np.ndarray:
+    return np.stack([np.broadcast_to(p, shape) for p in parts], axis=-1)
+
+
+def position_acceleration(
+    gains: PositionGains,
+    integral_m_s: np.ndarray,
+    error_m: np.ndarray,
+    velocity_m_s: np.ndarray,
+) -> PositionOutput:
+    """Commanded acceleration r (..., 3) [m/s²] of the chosen form (module docstring)."""
+    shape, (xi, e, v) = _components(integral_m_s, error_m, velocity_m_s)
+    r, active = position_law(ARRAY_OPS, gains, xi, e, v)
+    return PositionOutput(_stack(r, shape), _stack(active, shape))
+
+
+def position_acceleration_single(
+    gains: PositionGains,
+    integral_m_s: np.ndarray,
+    error_m: np.ndarray,
+    velocity_m_s: np.ndarray,
+) -> PositionOutput:
+    """:func:`position_acceleration` for one state (same law, Python-float backend)."""
+    r, active = position_law(
+        SCALAR_OPS,
+        gains,
+        [float(x) for x in integral_m_s],
+        [float(x) for x in error_m],
+        [float(x) for x in velocity_m_s],
+    )
+    return PositionOutput(np.array(r), np.array(active))
+
+
+def integral_for_acceleration(
+    gains: PositionGains,
+    accel_target_m_s2: np.ndarray,
+    error_m: np.ndarray,
+    velocity_m_s: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The integral state ∫e [m·s] (..., 3) for which the law returns ``accel_target_m_s2``.
+
+    Used for bumpless transfer. Returns ``(integral, exact)``: where the target is out of the
+    integral channel's reach (``|c| >= a3`` below), the integral puts z3 at the edge of its
+    linear zone and ``exact`` is False.
+    """
+    a = gains._arrays
+    vs = a["varsigma"]
+    v = np.asarray(velocity_m_s, dtype=float)
+    e = np.asarray(error_m, dtype=float)
+    s1 = saturate(v / vs, 1.0).value
+    s2 = saturate((a["a1"] * e + v) / vs, 1.0).value
+    c = -np.asarray(accel_target_m_s2) / vs - a["a1"] * s1 - a["a2"] * s2
+    ratio = c / a["a3"]
+    exact = np.abs(ratio) < 1.0
+    z3 = vs * np.clip(ratio, -1.0, 1.0)
+    return (z3 - a["c_err"] * e - v) / a["c_int"], exact
+
+
+class PositionController:
+    """The position law with frozen gains; :meth:`compute` is pure (the integral is passed)."""
+
+    def __init__(self, gains: PositionGains | None = None) -> None:
+        self.gains = gains or PositionGains()
+
+    def compute(
+        self, integral_m_s: np.ndarray, error_m: np.ndarray, velocity_m_s: np.ndarray
+    ) -> PositionOutput:
+        """See :func:`position_acceleration` (one state: the Python-float backend)."""
+        if np.ndim(error_m) == 1:
+            return position_acceleration_single(self.gains, integral_m_s, error_m, velocity_m_s)
+        return position_acceleration(self.gains, integral_m_s, error_m, velocity_m_s)
+
+
+@dataclass(frozen=True)
+class ThrustAttitude:
+    """Result of :func:`desired_attitude_and_thrust`.
+
+    Attributes:
+        thrust_N: u (...) [N], within ``[thrust_min_N, thrust_max_N]``.
+        quat_desired_wxyz: qd (..., 4) with ``R(qd) e3 = b3`` and ZYX yaw ψd.
+        thrust_direction_world: b3 (..., 3), unit.
+        thrust_clamped: (...) True where ``m̂ |f|`` lay outside the thrust range.
+    """
+
+    thrust_N: np.ndarray
+    quat_desired_wxyz: np.ndarray
+    thrust_direction_world: np.ndarray
+    thrust_clamped: np.ndarray
+
+
+def thrust_attitude_law(ops, accel, yaw, mass_hat, thrust_max, gravity, thrust_min):
+    """Desired attitude and thrust written once over a backend; see
+    :func:`desired_attitude_and_thrust`. Returns ``(u, qd, b3, clamped)`` (components)."""
+    fx, fy, fz = accel[0], accel[1], accel[2] + gravity
+    norm = ops.sqrt(fx * fx + fy * fy + fz * fz)
+    thrust, clamped = ops.clamp(mass_hat * norm, thrust_min, thrust_max)
+    tiny = ops.lt(norm, 1e-12)
+    inv = 1.0 / ops.select(tiny, 1.0, norm)
+    bx = ops.select(tiny, 0.0, fx * inv)
+    by = ops.select(tiny, 0.0, fy * inv)
+    bz = ops.select(tiny, 1.0, fz * inv)
+    cpsi, spsi = ops.cos(yaw), ops.sin(yaw)
+    px = cpsi * bx + spsi * by  # b' = Rz(−ψ) b3
+    py = -spsi * bx + cpsi * by
+    sign = ops.select(ops.lt(bz, 0.0), -1.0, 1.0)
+    theta = ops.atan2(sign * px, sign * bz)
+    phi = ops.atan2(-py, sign * ops.sqrt(px * px + bz * bz))
+    ch, sh = ops.cos(0.5 * phi), ops.sin(0.5 * phi)
+    ct, st = ops.cos(0.5 * theta), ops.sin(0.5 * theta)
+    cy, sy = ops.cos(0.5 * yaw), ops.sin(0.5 * yaw)
+    w = ch * ct * cy + sh * st * sy
+    hemi = ops.select(ops.lt(w, 0.0), -1.0, 1.0)
+    qd = (
+        hemi * w,
+        hemi * (sh * ct * cy - ch * st * sy),
+        hemi * (ch * st * cy + sh * ct * sy),
+        hemi * (ch * ct * sy - sh * st * cy),
+    )
+    return thrust, qd, (bx, by, bz), clamped
+
+
+def desired_attitude_and_thrust(
+    accel_m_s2: np.ndarray,
+    yaw_desired_rad: np.ndarray | float,
+    mass_hat_kg: np.ndarray | float,
+    thrust_max_N: float,
+    gravity_m_s2: float,
+    thrust_min_N: float = 0.1,
+) -> ThrustAttitude:
+    """Eqs. (38)-(39) rebuilt from the thrust direction (PAPER_NOTES item 9), any yaw.
+
+    ``f = r + g e3``, ``u = m̂ |f|`` clamped to ``[thrust_min_N, thrust_max_N]``,
+    ``b3 = f / |f|``. qd is ``Rz(ψd) Ry(θ) Rx(φ)`` (the ZYX convention of eq. 35) with
+    ``R(qd) e3 = b3``: writing ``b' = Rz(−ψd) b3 = (cφ sθ, −sφ, cφ cθ)`` gives θ and φ, with
+    ``cos θ >= 0`` so that the ZYX yaw of qd is exactly ψd. (Projecting the heading itself
+    orthogonally to b3 would not keep the ZYX yaw at ψd once b3 tilts off the heading plane;
+    this is the projection of the heading-plane normal, which gives b2.)
+    Degenerate case ``b' = ±e2`` (thrust horizontal, across the heading): ``θ = 0`` and
+    ``R(qd) e1`` is the heading. ``|f| = 0`` gives ``b3 = e3``. Broadcasts over batch axes;
+    a single state (``accel (3,)``, scalar yaw and mass) runs the Python-float backend.
+    """
+    r = np.asarray(accel_m_s2, dtype=float)
+    if r.shape == (3,) and np.ndim(yaw_desired_rad) == 0 and np.ndim(mass_hat_kg) == 0:
+        u, qd, b3, clamped = thrust_attitude_law(
+            SCALAR_OPS,
+            [float(x) for x in r],
+            float(yaw_desired_rad),
+            float(mass_hat_kg),
+            thrust_max_N,
+            gravity_m_s2,
+            thrust_min_N,
+        )
+        return ThrustAttitude(np.float64(u), np.array(qd), np.array(b3), np.bool_(clamped))
+    psi = np.asarray(yaw_desired_rad, dtype=float)
+    mass = np.asarray(mass_hat_kg, dtype=float)
+    shape = np.broadcast_shapes(r.shape[:-1], psi.shape, mass.shape)
+    u, qd, b3, clamped = thrust_attitude_law(
+        ARRAY_OPS,
+        [r[..., i] for i in range(3)],
+        psi,
+        mass,
+        thrust_max_N,
+        gravity_m_s2,
+        thrust_min_N,
+    )
+    return ThrustAttitude(
+        np.broadcast_to(u, shape).copy(),
+        _stack(qd, shape),
+        _stack(b3, shape),
+        np.broadcast_to(clamped, shape).copy(),
+    )

@@ -1,0 +1,93 @@
+"""Load mass from the settled thrust (PAPER_NOTES item 10).
+
+With m̂T = m0 in eq. (39), the z integrator settles where ``u (R e3)·e3 = mT g``, so averaging
+``u (R e3)·e3 / g`` over a quiet window gives m̂T and ``m̂l = m̂T − m0`` (clamped to >= 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as val
+from ..errors import ParameterError
+from .base import LoadMassEstimator
+
+__all__ = ["ThrustAverageState", "ThrustAverageEstimator"]
+
+
+@dataclass(frozen=True)
+class ThrustAverageState:
+    """Running sum of ``u (R e3)·e3 / g`` [kg] over the window, and the estimate once made.
+
+    Attributes:
+        mass_sum_kg: Sum of the samples [kg].
+        samples: Number of samples in the sum.
+        load_mass_kg: m̂l [kg] from ``switch_time_s`` on, else ``None``.
+    """
+
+    mass_sum_kg: float = 0.0
+    samples: int = 0
+    load_mass_kg: float | None = None
+
+
+class ThrustAverageEstimator(LoadMassEstimator):
+    """Average of the total mass over a time window, released at ``switch_time_s``.
+
+    Args:
+        window_s: (t_start, t_end) [s] of the averaging window, a quiet hover.
+        switch_time_s: Time [s] from which the estimate is available (>= t_end).
+        mass_without_load_kg: m0 [kg], what the controller knows.
+        gravity_m_s2: g [m/s²].
+    """
+
+    def __init__(
+        self,
+        window_s: tuple[float, float] = (6.0, 10.0),
+        switch_time_s: float = 10.0,
+        mass_without_load_kg: float = 0.68,
+        gravity_m_s2: float = 9.81,
+    ) -> None:
+        o = "ThrustAverageEstimator"
+        start, end = val.vector(o, "window_s", window_s, 2)
+        if not 0.0 <= start < end:
+            raise ParameterError(
+                f"{o}.window_s must satisfy 0 <= t_start < t_end; got {window_s!r}"
+            )
+        switch = val.finite(o, "switch_time_s", switch_time_s)
+        if switch < end:
+            raise ParameterError(
+                f"{o}.switch_time_s must be >= the window end {end} s; got {switch_time_s!r}"
+            )
+        self.window_s = (start, end)
+        self.switch_time_s = switch
+        self.mass_without_load_kg = val.positive(o, "mass_without_load_kg", mass_without_load_kg)
+        self.gravity_m_s2 = val.positive(o, "gravity_m_s2", gravity_m_s2)
+
+    def initial_state(self) -> ThrustAverageState:
+        return ThrustAverageState()
+
+    def update(
+        self, state: ThrustAverageState, t_s: float, thrust_N: float, quat_wxyz: np.ndarray
+    ) -> ThrustAverageState:
+        if state.load_mass_kg is not None:
+            return state
+        start, end = self.window_s
+        if start <= t_s < end:
+            _, x, y, _ = quat_wxyz
+            vertical = 1.0 - 2.0 * (x * x + y * y)  # (R e3)·e3
+            return ThrustAverageState(
+                state.mass_sum_kg + float(thrust_N) * float(vertical) / self.gravity_m_s2,
+                state.samples + 1,
+                None,
+            )
+        if t_s >= self.switch_time_s and state.samples > 0:
+            total = state.mass_sum_kg / state.samples
+            return ThrustAverageState(
+                state.mass_sum_kg, state.samples, max(0.0, total - self.mass_without_load_kg)
+            )
+        return state
+
+    def estimate(self, state: ThrustAverageState) -> float | None:
+        return state.load_mass_kg
