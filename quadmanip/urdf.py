@@ -243,8 +243,6 @@ def default_urdf_path() -> Path:
 
 def package_dirs() -> list[str]:
     """Folders where ``package://example-robot-data/...`` mesh URIs resolve."""
-    import example_robot_data  # noqa: F401  (the cmeel package ships only data)
-
     dirs = []
     try:
         import cmeel
