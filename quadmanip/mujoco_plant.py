@@ -153,6 +153,9 @@ class MujocoPlant:
         self._frames: dict[str, int] = {}
         self._input: PlantInput | None = None
         self._qfrc = np.zeros(m.nv)
+        self._v_stage = np.zeros(model.layout.nv)
+        w0 = self._root_vadr + (3 if model.root == "free_flyer" else 0)
+        self._w_adr = slice(w0, w0 + 3)
         self.set_load_mass(model.load_mass_kg, _update_model=False)
 
     # ------------------------------------------------------------------------ conversions
@@ -238,7 +241,9 @@ class MujocoPlant:
         mj = self._mj
         qfrc = self._qfrc
         qfrc[:] = 0.0
-        _, v = self.from_mujoco(d.qpos, d.qvel)
+        # The rotor wrench reads only the base rate w (LOCAL in both engines) from ``v``.
+        v = self._v_stage
+        v[self.model.layout.base_angular_velocity] = d.qvel[self._w_adr]
         force_b, torque_b = self._wrench_source.rotor_wrench_body(
             v, inp.rotor_speed_rad_s, inp.rotor_thrust_factor
         )
