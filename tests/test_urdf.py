@@ -80,6 +80,12 @@ def test_written_variant_loads_with_its_masses(tmp_path):
     assert model.total_mass_kg == pytest.approx(params.total_mass_kg, rel=1e-14)
     assert model.load_mass_kg == pytest.approx(0.2, rel=1e-14)
     assert model.model.nq == 10 and model.model.nv == 9
+    for angles in ([0.0, 0.0, 0.0], [0.4, -1.1, 0.7], [2.0, 0.5, -1.5]):
+        np.testing.assert_allclose(
+            model.frame_position_base(np.array(angles), END_EFFECTOR_FRAME),
+            corrected_positions(params, np.array(angles))["rhol"],
+            atol=1e-14,
+        )
 
 
 @pytest.mark.parametrize("params", [VehicleParams(), _variant()], ids=["default", "variant"])
