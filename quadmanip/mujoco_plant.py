@@ -156,7 +156,7 @@ class MujocoPlant:
         self._v_stage = np.zeros(model.layout.nv)
         w0 = self._root_vadr + (3 if model.root == "free_flyer" else 0)
         self._w_adr = slice(w0, w0 + 3)
-        self.set_load_mass(model.load_mass_kg, _update_model=False)
+        self._set_mujoco_load(model.load_mass_kg)
 
     # ------------------------------------------------------------------------ conversions
     def to_mujoco(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -312,18 +312,20 @@ class MujocoPlant:
         """Load mass of the MuJoCo model [kg]."""
         return float(self.mj_model.body_mass[self._load_body])
 
-    def set_load_mass(self, mass_kg: float, _update_model: bool = True) -> None:
+    def set_load_mass(self, mass_kg: float) -> None:
         """Change the load mass [kg] in MuJoCo and in ``self.model`` (a sphere at the tip,
         radius kept, as :meth:`QuadManipModel.set_load_mass`)."""
         mass_kg = float(mass_kg)
         if not np.isfinite(mass_kg) or mass_kg < 0.0:
             raise ParameterError(f"load mass must be finite and >= 0 kg; got {mass_kg!r}")
+        self._set_mujoco_load(mass_kg)
+        self.model.set_load_mass(mass_kg)
+
+    def _set_mujoco_load(self, mass_kg: float) -> None:
         m = self.mj_model
         m.body_mass[self._load_body] = mass_kg
         m.body_inertia[self._load_body] = 0.4 * mass_kg * self._load_radius_m**2
         self._mj.mj_setConst(m, self.mj_data)
-        if _update_model:
-            self.model.set_load_mass(mass_kg)
 
     # ----------------------------------------------------------------------- diagnostics
     def total_mass_kg(self) -> float:
