@@ -70,14 +70,15 @@ def _three(ax: Axes, t: np.ndarray, y: np.ndarray, names: tuple[str, ...], **kw)
         ax.plot(t, y[:, i], color=_XYZ_COLORS[i], label=name, linewidth=1.0, **kw)
 
 
-def _finish(axes: list[Axes], result: SimulationResult) -> None:
+def _finish(axes: list[Axes], result: SimulationResult, legend_loc: dict | None = None) -> None:
     t_end = result.final_t_s if np.isfinite(result.final_t_s) else result.scenario.duration_s
     events = result.scenario.events()
+    legend_loc = legend_loc or {}
     for i, ax in enumerate(axes):
         mark_events(ax, events, labels=(i == 0))
         ax.set_xlim(0.0, max(t_end, 1e-9))
         ax.grid(True, linewidth=0.3)
-        ax.legend(loc="upper right", fontsize=7, ncol=3)
+        ax.legend(loc=legend_loc.get(i, "upper right"), fontsize=7, ncol=3)
 
 
 def plot_fig3(result: SimulationResult, fig: Figure | None = None) -> Figure:
@@ -157,7 +158,7 @@ def plot_fig4(result: SimulationResult, fig: Figure | None = None) -> Figure:
     ax_m.set_ylabel("load mass [kg]")
     for ax in (ax_g3, ax_m):
         ax.set_xlabel("time [s]")
-    _finish([ax_arm, ax_u, ax_g1, ax_g2, ax_g3, ax_m], result)
+    _finish([ax_arm, ax_u, ax_g1, ax_g2, ax_g3, ax_m], result, {5: "center right"})
     fig.suptitle(f"{result.scenario.name}: arm, torques, thrust, load estimate (cf. Fig. 4)")
     return fig
 
