@@ -200,6 +200,9 @@ def test_npz_round_trip_is_exact_and_equality_can_fail(tmp_path):
     ]
     back = SimulationResult.load(tmp_path / "run")
     assert back == res
+    plain = tmp_path / "plain"
+    plain.write_bytes(b"")
+    assert written["npz"].stat().st_mode == plain.stat().st_mode  # not mkstemp's 0600
     assert SimulationResult.load(written["npz"]) == res
     assert back.rotor_saturated.dtype == bool and back.scenario == res.scenario
     back.q[100, 2] = np.nextafter(back.q[100, 2], 2.0)
