@@ -198,7 +198,8 @@ def certify_gains(
     lo_load, hi_load = (float(x) for x in load_mass_range_kg)
     if not (0.0 <= lo_load <= hi_load and math.isfinite(hi_load)):
         raise ParameterError(
-            f"load_mass_range_kg must be (min, max) with 0 <= min <= max; got {load_mass_range_kg!r}"
+            "load_mass_range_kg must be (min, max) with 0 <= min <= max; "
+            f"got {load_mass_range_kg!r}"
         )
     if not (math.isfinite(thrust_max_N) and thrust_max_N > 0.0):
         raise ParameterError(f"thrust_max_N must be finite and > 0 N; got {thrust_max_N!r}")
@@ -264,7 +265,7 @@ def certify_gains(
         )
 
     # Position chains ---------------------------------------------------------------------
-    for ax, gains in zip(_AXES, pos.axes):
+    for ax, gains in zip(_AXES, pos.axes, strict=True):
         rows.append(_row(ax, "a1 > a2 + a3", gains.a1, gains.a2 + gains.a3))
         rows.append(_row(ax, "a2 > a3", gains.a2, gains.a3))
     zg = pos.z
