@@ -1,0 +1,81 @@
+"""Gain certifier: passes the defaults, and each condition fails when broken on purpose."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadmanip.cli import main
+from quadmanip.control.attitude import AttitudeGains
+from quadmanip.control.certifier import certify_gains, worst_gamma_arm
+from quadmanip.control.position import AxisGains, PositionGains
+
+
+@pytest.fixture(scope="module")
+def default_certificate():
+    from quadmanip import QuadManipModel
+
+    return certify_gains(QuadManipModel.from_params())
+
+
+def _fails(cert, prefix: str) -> bool:
+    return any(r.condition.startswith(prefix) for r in cert.failures)
+
+
+def test_defaults_pass_with_warnings(default_certificate):
+    cert = default_certificate
+    assert cert.passed, cert.table()
+    # PAPER_NOTES item 7: at hover the rotors cannot deliver M_i2: warnings, not failures.
+    assert any("rotor authority" in r.condition for r in cert.warnings)
+    assert "PASSED" in cert.table()
+
+
+def test_delta_matches_the_extended_arm(model):
+    """Worst |Γarm_1,2| is the horizontal, extended arm: (u/mT) |S| with S from Pinocchio."""
+    model.set_load_mass(0.11)
+    s = model.arm_first_moment(np.array([0.0, np.pi / 2, 0.0]))
+    expected = 11.5 / model.total_mass_kg * np.linalg.norm(s)
+    delta = worst_gamma_arm(model, 0.11, 11.5)
+    assert delta[0] == pytest.approx(expected, rel=1e-6)
+    assert delta[1] == pytest.approx(expected, rel=1e-6)
+    assert delta[2] == 0.0  # free-flight form: thrust along e3 has no yaw moment
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "condition"),
+    [
+        ({"attitude_gains": AttitudeGains(rho=(10 / 3, 3.0, 2.0))}, "common kappa"),
+        ({"attitude_gains": AttitudeGains(inner_limit_Nm=(0.14, 0.15, 0.15))}, "M_i1 >= 3"),
+        ({"load_mass_range_kg": (0.0, 0.2)}, "delta_i < M_i2 - M_i1"),
+        ({"position_gains": PositionGains(x=AxisGains(0.6, 0.35, 0.3, 2.0))}, "a1 > a2 + a3"),
+        ({"position_gains": PositionGains(y=AxisGains(0.8, 0.3, 0.35, 2.0))}, "a2 > a3"),
+        (
+            {"position_gains": PositionGains(z=AxisGains(2.1, 1.05, 1.0, 5.0))},
+            "integral capacity: vs a3 > g m_l,max / m0",
+        ),
+        ({"gamma_arm_form": "pivot"}, "delta_i < M_i2 - M_i1"),
+    ],
+)
+def test_each_condition_fails_when_broken(model, kwargs, condition):
+    cert = certify_gains(model, **kwargs)
+    assert not cert.passed
+    assert _fails(cert, condition), cert.table()
+
+
+def test_cli(tmp_path, capsys):
+    assert main(["check-gains"]) == 0
+    assert "PASSED" in capsys.readouterr().out
+    bad = tmp_path / "gains.toml"
+    bad.write_text("[attitude]\ninner_limit_Nm = [0.1, 0.15, 0.15]\n")
+    assert main(["check-gains", "--params", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert "M_i1 >= 3 lambda_i rho_i" in err and "value=0.1" in err and "margin=-0.05" in err
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text("[position.z]\na4 = 1.0\n")
+    assert main(["check-gains", "--params", str(unknown)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "'a4'" in err and "a1, a2, a3, accel_limit_m_s2" in err and "\n" not in err
+    with pytest.raises(SystemExit) as exc:
+        main(["check-gains", "--load-range", "0"])
+    assert exc.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1

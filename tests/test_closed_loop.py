@@ -1,0 +1,121 @@
+"""Full coupled plant (Pinocchio ABA, RKMK4, 1 ms): take-off with an unknown load."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadmanip import Plant, QuadManipModel
+from quadmanip.closed_loop import ClosedLoop, LoopReference
+from quadmanip.control import ArmServo, AttitudeGains, FlightController, FlightReference
+from quadmanip.estimation import ThrustAverageEstimator
+
+LOAD_KG = 0.110
+DT = 1e-3
+T_END = 14.0
+
+
+@pytest.fixture(scope="module")
+def takeoff():
+    model = QuadManipModel.from_params()
+    model.set_load_mass(LOAD_KG)
+    flight = FlightController(model)
+    servo = ArmServo(model)
+    estimator = ThrustAverageEstimator(
+        (6.0, 10.0), 10.0, flight.mass_without_load_kg, model.gravity_m_s2
+    )
+    loop = ClosedLoop(Plant(model), flight, servo, estimator)
+    q = model.configuration()
+    v = np.zeros(model.layout.nv)
+    state = loop.initial_state(q, v)
+    reference = LoopReference(np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(3))
+    logs, positions, velocities = [], [], []
+    for _ in range(int(round(T_END / DT))):
+        q, v, state, log = loop.step(state, q, v, reference, DT)
+        logs.append(log)
+        positions.append(q[model.layout.base_position].copy())
+        velocities.append(flight.measure(q, v).velocity_world_m_s)
+    return model, loop, state, logs, np.array(positions), np.array(velocities)
+
+
+def test_takeoff_converges_and_estimates_the_load(takeoff):
+    model, loop, state, logs, pos, vel = takeoff
+    estimate = state.flight.load_mass_estimate_kg
+    assert state.load_switched
+    assert abs(estimate - LOAD_KG) / LOAD_KG < 0.01, estimate
+    assert state.arm_servo.load_mass_estimate_kg == estimate
+    assert np.linalg.norm(pos[-1] - [0.0, 0.0, 1.0]) < 0.01
+    assert np.linalg.norm(vel[-1]) < 0.01
+    # Converging: the error over the last second keeps shrinking.
+    err = np.abs(pos[:, 2] - 1.0)
+    assert err[-1] < err[-1000] < err[-2000]
+    # Quiet window of the estimator (6-10 s): the vehicle has settled (acceleration ~ 0).
+    t = np.array([log.time_s for log in logs])
+    window = (t >= 6.0) & (t < 10.0)
+    assert np.max(np.abs(vel[window])) < 5e-3
+    thrust = np.array([log.thrust_cmd_N for log in logs])
+    mg = model.total_mass_kg * model.gravity_m_s2
+    assert np.max(np.abs(thrust[window] - mg)) / mg < 2e-3
+
+
+def test_bounds_hold_at_every_step(takeoff):
+    model, loop, _, logs, _, _ = takeoff
+    gains = loop.flight.attitude_gains
+    smax = loop.plant.rotors.max_speed_rad_s
+    for log in logs:
+        assert 0.1 <= log.thrust_cmd_N <= 11.5
+        assert np.all(np.abs(log.torque_cmd_Nm) <= gains.outer_limit_array)
+        assert np.all((log.rotor_speed_rad_s >= 0.0) & (log.rotor_speed_rad_s <= smax))
+        assert not log.rotor_saturated.any() and not log.thrust_clamped
+        assert np.all(np.abs(log.arm_torque_Nm) <= 2.0)
+        np.testing.assert_allclose(log.thrust_applied_N, log.thrust_cmd_N, rtol=1e-12)
+
+
+def test_switch_is_bumpless(takeoff):
+    _, _, _, logs, _, _ = takeoff
+    k = next(i for i, log in enumerate(logs) if log.load_mass_estimate_kg > 0.0)
+    jumps = np.abs(np.diff([log.thrust_cmd_N for log in logs[k - 50 : k + 50]]))
+    assert np.max(jumps) < 1e-3
+    assert 10.0 < logs[k].time_s <= 10.003  # the switch time of the estimator (1 ms steps)
+
+
+def test_switch_without_reset_would_jump(model):
+    """At the same state, the reset keeps u; changing m̂T alone moves u by about g Δm."""
+    model.set_load_mass(LOAD_KG)
+    flight = FlightController(model)
+    q = model.configuration(position_world_m=(0.0, 0.0, 1.0))
+    v = np.zeros(model.layout.nv)
+    ref = FlightReference(np.array([0.0, 0.0, 1.0]), 0.0)
+    state = flight.initial_state()
+    state = type(state)(np.array([0.0, 0.0, -0.55]), 0.0)
+    before, _ = flight.compute(state, q, v, ref, DT)
+    switched = flight.switch_load_estimate(state, LOAD_KG, q, v, ref)
+    after, _ = flight.compute(switched, q, v, ref, DT)
+    naive, _ = flight.compute(type(state)(state.position_integral_m_s, LOAD_KG), q, v, ref, DT)
+    assert after.thrust_N == pytest.approx(before.thrust_N, abs=1e-9)
+    assert abs(naive.thrust_N - before.thrust_N) > 0.9
+
+
+def test_gamma_arm_hat_equals_true_with_the_true_load(model):
+    """With the right estimate the controller's Γ̂arm is the plant's free-flight Γarm."""
+    model.set_load_mass(LOAD_KG)
+    flight = FlightController(model)
+    angles = np.array([0.4, 1.2, -0.3])
+    q = model.configuration(position_world_m=(0.0, 0.0, 1.0), arm_angles_rad=angles)
+    cmd, _ = flight.compute(
+        flight.initial_state(LOAD_KG),
+        q,
+        np.zeros(model.layout.nv),
+        FlightReference(np.array([0.0, 0.0, 1.0])),
+        DT,
+    )
+    true = model.gamma_arm(angles, thrust_N=cmd.thrust_N)
+    np.testing.assert_allclose(cmd.gamma_arm_hat_Nm, true, atol=1e-15)
+    assert not np.allclose(cmd.gamma_arm_hat_Nm, 0.0)
+
+
+def test_attitude_gains_object_is_used(model):
+    flight = FlightController(
+        model, AttitudeGains(lambda_=(0.03, 0.03, 0.05), rho=(5 / 3, 5 / 3, 1))
+    )
+    assert flight.attitude_gains.kappa.tolist() == pytest.approx([0.05] * 3)
