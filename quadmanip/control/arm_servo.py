@@ -22,6 +22,8 @@ from ..model import QuadManipModel
 
 __all__ = ["ArmServoGains", "ArmServoState", "ArmServoOutput", "ArmServo"]
 
+_LOWER = np.tril_indices(3, -1)
+
 
 @dataclass(frozen=True)
 class ArmServoGains:
@@ -123,7 +125,7 @@ class ArmServo:
         # Arm block of the CRBA matrix (upper triangle filled by Pinocchio; same as
         # model.arm_inertia, without copying the whole matrix) and model.arm_gravity_torque.
         mass = pin.crba(self.model.model, self.model.data, q)[lay.arm_v, lay.arm_v]
-        mass = np.triu(mass) + np.triu(mass, 1).T
+        mass[_LOWER] = mass.T[_LOWER]
         gravity = pin.computeGeneralizedGravity(self.model.model, self.model.data, q)[lay.arm_v]
         raw = mass @ cmd + gravity
         lim = self.effort_limit_Nm

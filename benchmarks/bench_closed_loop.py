@@ -1,0 +1,77 @@
+"""Microseconds per closed-loop step (plant RKMK4 + controllers + mixer), and its parts.
+
+Run: ``python benchmarks/bench_closed_loop.py``. Prints medians of repeated timings.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from quadmanip import Plant, PlantInput, QuadManipModel
+from quadmanip.closed_loop import ClosedLoop, LoopReference
+from quadmanip.control import ArmServo, FlightController, FlightReference
+from quadmanip.estimation import ThrustAverageEstimator
+
+DT = 1e-3
+
+
+def _per_call_us(fn, calls: int = 2000, repeats: int = 5) -> float:
+    fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        samples.append((time.perf_counter() - t0) / calls * 1e6)
+    return statistics.median(samples)
+
+
+def main() -> None:
+    model = QuadManipModel.from_params()
+    model.set_load_mass(0.110)
+    plant = Plant(model)
+    flight = FlightController(model)
+    servo = ArmServo(model)
+    estimator = ThrustAverageEstimator((6.0, 10.0), 10.0, flight.mass_without_load_kg)
+    loop = ClosedLoop(plant, flight, servo, estimator)
+    q = model.configuration(arm_angles_rad=(0.3, 0.8, 0.4))
+    v = np.zeros(model.layout.nv)
+    state = loop.initial_state(q, v)
+    ref = LoopReference(np.array([0.0, 0.0, 1.0]), 0.0, np.array([0.3, 0.8, 0.4]))
+
+    # Whole step along a real trajectory (state evolves).
+    for _ in range(500):
+        q, v, state, _ = loop.step(state, q, v, ref, DT)
+    samples = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(2000):
+            q, v, state, _ = loop.step(state, q, v, ref, DT)
+        samples.append((time.perf_counter() - t0) / 2000 * 1e6)
+    step_us = statistics.median(samples)
+
+    fstate = flight.initial_state(0.11)
+    fref = FlightReference(np.array([0.0, 0.0, 1.0]), 0.0)
+    sstate = servo.initial_state(q)
+    cmd, _ = flight.compute(fstate, q, v, fref, DT)
+    mix = loop.mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm]))
+    inp = PlantInput(mix.speed_rad_s, np.zeros(3))
+    parts = {
+        "flight controller": lambda: flight.compute(fstate, q, v, fref, DT),
+        "arm servo": lambda: servo.compute(sstate, q, v, ref.arm_targets_rad, DT),
+        "mixer": lambda: loop.mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm])),
+        "plant step (rkmk4)": lambda: plant.step(q, v, inp, DT),
+    }
+    print(
+        f"closed-loop step (plant rkmk4 included): {step_us:7.1f} us "
+        f"({1e3 / step_us:.1f}x real time at 1 kHz)"
+    )
+    for name, fn in parts.items():
+        print(f"  {name:<37}: {_per_call_us(fn):7.1f} us")
+
+
+if __name__ == "__main__":
+    main()
