@@ -7,9 +7,24 @@ Layout of the package (one concept per module):
 * :mod:`quadmanip.urdf`: the URDF generator (yourdfpy) and shipped file;
 * :mod:`quadmanip.model`: Pinocchio model, state layout, CoM quantities, Γarm;
 * :mod:`quadmanip.rotors`: rotor layout, mixer, allocation, drag, gyroscopic torque, motor lag;
-* :mod:`quadmanip.plant`: forward dynamics (ABA) and the Lie-group integrators.
+* :mod:`quadmanip.plant`: forward dynamics (ABA) and the Lie-group integrators;
+* :mod:`quadmanip.mujoco_plant`: the same URDF in MuJoCo, for cross-checks;
+* :mod:`quadmanip.control`: saturation, attitude law (eq. 20), position chains (eqs. 38-44),
+  flight controller, arm servo, gain certifier (Theorem 3.2);
+* :mod:`quadmanip.estimation`: load-mass estimators;
+* :mod:`quadmanip.closed_loop`: one closed-loop step (sensors → controllers → rotors → plant);
+* :mod:`quadmanip.scenario`: scenarios as data (TOML), built-in ``paper`` and fault cases;
+* :mod:`quadmanip.simulation`: the runner, returning a :class:`SimulationResult`;
+* :mod:`quadmanip.results`, :mod:`quadmanip.targets`, :mod:`quadmanip.outputs`: results, metrics,
+  the paper's targets, run files;
+* :mod:`quadmanip.plotting`, :mod:`quadmanip.visualization`: Fig. 3 / Fig. 4, Meshcat;
+* :mod:`quadmanip.cli`: ``quadmanip run`` and ``quadmanip check-gains``.
 """
 
+from .closed_loop import ClosedLoop, LoopReference, StepLog
+from .control import AttitudeGains, PositionGains
+from .control.arm_servo import ArmServo, ArmServoGains
+from .control.flight import FlightController
 from .errors import (
     IntegrationError,
     ModelError,
@@ -22,7 +37,10 @@ from .errors import (
 from .model import QuadManipModel, StateLayout
 from .params import GRAVITY, ArmParams, BodyParams, LoadParams, RotorParams, VehicleParams
 from .plant import ExternalForce, Plant, PlantInput
+from .results import SimulationResult
 from .rotors import Mixer, MixerOutput, MotorLag
+from .scenario import Scenario, builtin_scenarios, load_scenario
+from .simulation import ControllerConfig, build_closed_loop, simulate
 from .urdf import build_urdf, default_urdf_path, urdf_string, write_urdf
 
 __version__ = "0.1.0"
@@ -47,6 +65,21 @@ __all__ = [
     "default_urdf_path",
     "urdf_string",
     "write_urdf",
+    "ClosedLoop",
+    "LoopReference",
+    "StepLog",
+    "AttitudeGains",
+    "PositionGains",
+    "ArmServo",
+    "ArmServoGains",
+    "FlightController",
+    "SimulationResult",
+    "Scenario",
+    "builtin_scenarios",
+    "load_scenario",
+    "ControllerConfig",
+    "build_closed_loop",
+    "simulate",
     "QuadmanipError",
     "ParameterError",
     "ModelError",

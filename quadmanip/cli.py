@@ -149,8 +149,90 @@ def _run_check_gains(args: argparse.Namespace) -> int:
     return 0 if cert.passed else 1
 
 
+# -------------------------------------------------------------------------------------- run
+def _add_run(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="simulate a scenario and write metrics, trajectories, figures and an animation",
+        description=(
+            "Simulate SCENARIO ('paper', another built-in name, or a TOML file) and write "
+            "metrics.json, trajectory.npz, trajectory.csv, fig3.png, fig4.png and "
+            "animation.html into DIR. Nothing is written unless the run completes."
+        ),
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="built-in name or TOML path")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    p.add_argument("--meshcat", action="store_true", help="also stream the run to Meshcat")
+    p.add_argument(
+        "--keep-open",
+        action="store_true",
+        help="with --meshcat: leave the Meshcat server running after the command ends",
+    )
+    p.add_argument("--no-animation", action="store_true", help="skip animation.html")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--check-targets",
+        action="store_true",
+        help="exit 1 when a target of the paper scenario is missed (paper scenario only)",
+    )
+    p.set_defaults(run=_run_run)
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    import json
+
+    from .outputs import check_output_dir, write_run_outputs
+    from .scenario import load_scenario
+    from .simulation import simulate
+    from .targets import check_targets, targets_table
+
+    if args.keep_open and not args.meshcat:
+        raise _UsageError("--keep-open needs --meshcat")
+    scenario = load_scenario(args.scenario)  # fails before anything is written
+    out = check_output_dir(args.out)
+    viewer = None
+    on_sample = None
+    if args.meshcat:
+        from .model import QuadManipModel
+        from .visualization import LiveViewer
+
+        viewer = LiveViewer(QuadManipModel.from_params(), keep_open=args.keep_open).start()
+        print(f"Meshcat: {viewer.url}", flush=True)
+
+        def on_sample(t_s, q):
+            viewer.display(q)
+
+    try:
+        result = simulate(scenario, progress=not args.no_progress, on_sample=on_sample)
+        if viewer is not None:
+            viewer.display(result.final_q)
+        written = write_run_outputs(result, out, animation=not args.no_animation)
+    finally:
+        if viewer is not None and not args.keep_open:
+            viewer.close()
+    metrics = result.metrics()
+    print(json.dumps(metrics, indent=2))
+    if result.diagnostic is not None:
+        print(
+            f"diverged at t = {result.diagnostic.time_s:.4g} s: {result.diagnostic.cause}",
+            file=sys.stderr,
+        )
+    missed = False
+    if scenario.name == "paper":
+        checks = check_targets(metrics)
+        print("\nTargets of the paper scenario (PAPER_NOTES parameters):")
+        print(targets_table(checks))
+        missed = not all(c.met for c in checks)
+    print("\nwrote " + ", ".join(str(p) for p in written.values()))
+    if viewer is not None and args.keep_open:
+        print(f"Meshcat server left running at {viewer.url} (pid {viewer.pid})")
+    if args.check_targets and missed:
+        return 1
+    return 0 if result.diagnostic is None else 1
+
+
 # ------------------------------------------------------------------------------------ main
-_COMMANDS = (_add_check_gains,)
+_COMMANDS = (_add_run, _add_check_gains)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .control.arm_servo import ArmServo, ArmServoState
-from .control.flight import FlightController, FlightReference, FlightState
+from .control.flight import FlightController, FlightReference, FlightState, Measurement
 from .errors import ParameterError
 from .estimation.base import LoadMassEstimator
 from .plant import ExternalForce, Plant, PlantInput
@@ -132,11 +132,15 @@ class ClosedLoop:
         self._true_model = plant.model
 
     def initial_state(
-        self, q: np.ndarray, v: np.ndarray, arm_targets: np.ndarray | None = None
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        arm_targets: np.ndarray | None = None,
+        load_mass_estimate_kg: float = 0.0,
     ) -> LoopState:
-        """State at t = 0: zero integrals, estimate 0 kg, servo reference at the arm angles of
-        ``q`` (``arm_targets`` is accepted for symmetry; the filter starts at rest), rotors at
-        the speed that carries the controller's mass."""
+        """State at t = 0: zero integrals, the given load estimate [kg] (0: m̂T = m0), servo
+        reference at the arm angles of ``q`` (``arm_targets`` is accepted for symmetry; the
+        filter starts at rest), rotors at the speed that carries the controller's mass."""
         self.plant.model.check_state(q, v)
         b = self.plant.rotors.thrust_coefficient_N_s2
         hover = np.sqrt(
@@ -144,8 +148,8 @@ class ClosedLoop:
         )
         return LoopState(
             0.0,
-            self.flight.initial_state(),
-            self.arm_servo.initial_state(q),
+            self.flight.initial_state(load_mass_estimate_kg),
+            self.arm_servo.initial_state(q, load_mass_estimate_kg),
             self.estimator.initial_state() if self.estimator is not None else None,
             np.full(4, min(hover, self.plant.rotors.max_speed_rad_s)),
         )
@@ -158,10 +162,20 @@ class ClosedLoop:
         reference: LoopReference,
         dt_s: float,
         external_forces: tuple[ExternalForce, ...] = (),
+        rotor_thrust_factor: np.ndarray | None = None,
+        measurement: Measurement | None = None,
     ) -> tuple[np.ndarray, np.ndarray, LoopState, StepLog]:
-        """Advance by ``dt_s`` [s]; returns ``(q_next, v_next, state_next, log)``."""
+        """Advance by ``dt_s`` [s]; returns ``(q_next, v_next, state_next, log)``.
+
+        Args:
+            external_forces: World-frame forces acting on the plant during the step.
+            rotor_thrust_factor: (4,) fraction of nominal thrust each rotor delivers (faults);
+                ``None``: all healthy. The controllers do not know it.
+            measurement: What the controllers read (e.g. a noisy :class:`Measurement`);
+                ``None``: perfect sensors, ``flight.measure(q, v)``.
+        """
         flight_ref = FlightReference(reference.position_world_m, reference.yaw_rad)
-        meas = self.flight.measure(q, v)
+        meas = self.flight.measure(q, v) if measurement is None else measurement
         cmd, flight_state = self.flight.compute_from_measurement(
             state.flight, meas, flight_ref, dt_s
         )
@@ -185,14 +199,20 @@ class ClosedLoop:
         if self._lag is not None:
             self._lag.speed_rad_s = np.array(state.rotor_speed_rad_s, dtype=float)
             speed = self._lag.step(speed, dt_s).copy()
-            applied = self.mixer.wrench(speed * speed)
+            applied = None
         else:
             applied = mix.wrench
+        if rotor_thrust_factor is not None or applied is None:
+            factor = 1.0 if rotor_thrust_factor is None else rotor_thrust_factor
+            applied = self.mixer.wrench(speed * speed * factor)
         q_next, v_next = self.plant.step(
-            q, v, PlantInput(speed, arm.torque_Nm, tuple(external_forces)), dt_s
+            q,
+            v,
+            PlantInput(speed, arm.torque_Nm, tuple(external_forces), rotor_thrust_factor),
+            dt_s,
         )
         true_model = self._true_model
-        s_true = true_model.arm_first_moment(meas.arm_angles_rad)
+        s_true = true_model.arm_first_moment(q[true_model.layout.arm_q])
         gamma_true = true_model.gamma_arm_from_first_moment(s_true, thrust_N=float(applied[0]))
         log = StepLog(
             state.time_s,

@@ -107,6 +107,10 @@ class Plant:
             self._fext.append(pin.Force.Zero())
         self._frame_cache: dict[str, tuple[int, pin.SE3]] = {}
 
+    def set_load_mass(self, mass_kg: float) -> None:
+        """Change the plant's TRUE load mass [kg] (controllers keep their own estimate)."""
+        self.model.set_load_mass(mass_kg)
+
     # ---------------------------------------------------------------------------- wrench
     def rotor_wrench_body(
         self,
