@@ -27,7 +27,7 @@ import pinocchio as pin
 from .errors import IntegrationError, StateError
 from .model import QuadManipModel
 from .params import RotorParams
-from .rotors import Mixer, gyroscopic_torque_body
+from .rotors import SPIN_SIGN, Mixer, gyroscopic_torque_body
 
 __all__ = ["ExternalForce", "PlantInput", "Plant", "INTEGRATORS", "MAX_STEP_S"]
 
@@ -106,6 +106,15 @@ class Plant:
         for _ in range(model.model.njoints):
             self._fext.append(pin.Force.Zero())
         self._frame_cache: dict[str, tuple[int, pin.SE3]] = {}
+        lay = model.layout
+        self._root_dim = lay.base_angular_velocity.stop - min(
+            lay.base_linear_velocity.start, lay.base_angular_velocity.start
+        )
+        jid = lay.root_joint_id
+        if model.model.joints[jid].idx_v != 0 or self._root_dim not in (3, 6):
+            raise IntegrationError(
+                "the plant needs the root joint first in v (free flyer or pivot)"
+            )
 
     def set_load_mass(self, mass_kg: float) -> None:
         """Change the plant's TRUE load mass [kg] (controllers keep their own estimate)."""
@@ -168,14 +177,41 @@ class Plant:
         tau[lay.arm_v] = inp.arm_torque_Nm
         return tau
 
-    def acceleration(self, q: np.ndarray, v: np.ndarray, inp: PlantInput) -> np.ndarray:
-        """``dv/dt`` [m/s², rad/s²] from ABA (base part: d/dt of the LOCAL twist)."""
-        tau = self.generalized_force(v, inp)
+    def _held_force(self, inp: PlantInput) -> tuple[np.ndarray, float]:
+        """The part of ``tau`` that is constant over a step (thrust, drag, arm torques) and
+        the rotors' total signed speed ``Σ (-1)^(j+1) s_j`` [rad/s] for the gyroscopic term."""
+        lay = self.model.layout
+        s = np.asarray(inp.rotor_speed_rad_s, dtype=float)
+        sq = s * s if inp.rotor_thrust_factor is None else s * s * inp.rotor_thrust_factor
+        wrench = self.mixer.wrench(sq)
+        tau = np.zeros(lay.nv)
+        if lay.base_force.stop > lay.base_force.start:
+            tau[lay.base_force.start + 2] = wrench[0]
+        tau[lay.base_torque] = wrench[1:4]
+        tau[lay.arm_v] = inp.arm_torque_Nm
+        signed = -float(SPIN_SIGN @ s) if self.rotor_gyroscopic else 0.0
+        return tau, signed
+
+    def _accel(self, q, v, tau_held, signed_speed, inp) -> np.ndarray:
+        """ABA with the held force plus the velocity-dependent gyroscopic torque (eq. 14)."""
+        if signed_speed != 0.0:
+            h = self.rotors.rotor_inertia_kgm2 * signed_speed
+            i = self.model.layout.base_torque.start
+            tau = tau_held.copy()
+            tau[i] += v[i + 1] * h  # Jr (w × e3) Σ(-1)^(j+1) s_j = h (w2, -w1, 0)
+            tau[i + 1] -= v[i] * h
+        else:
+            tau = tau_held
         fext = self._external_forces(q, inp.external_forces)
         model, data = self.model.model, self.model.data
         if fext is None:
             return pin.aba(model, data, q, v, tau).copy()
         return pin.aba(model, data, q, v, tau, fext).copy()
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, inp: PlantInput) -> np.ndarray:
+        """``dv/dt`` [m/s², rad/s²] from ABA (base part: d/dt of the LOCAL twist)."""
+        tau, signed = self._held_force(inp)
+        return self._accel(q, v, tau, signed, inp)
 
     def derivative(self, q: np.ndarray, v: np.ndarray, inp: PlantInput):
         """The state derivative ``(dq as a tangent vector = v, dv/dt)``."""
@@ -183,37 +219,44 @@ class Plant:
 
     def step(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
         """Advance the state by ``dt_s`` [s]; returns new ``(q, v)`` (inputs are unchanged)."""
-        if not (np.isfinite(dt_s) and 0.0 < dt_s <= MAX_STEP_S):
+        if not (0.0 < dt_s <= MAX_STEP_S):  # also refuses NaN
             raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
+        tau, signed = self._held_force(inp)
         if self.integrator == "semi_implicit_euler":
-            v_next = v + dt_s * self.acceleration(q, v, inp)
+            v_next = v + dt_s * self._accel(q, v, tau, signed, inp)
             return pin.integrate(self.model.model, q, dt_s * v_next), v_next
-        return self._rkmk4(q, v, inp, dt_s)
+        return self._rkmk4(q, v, inp, dt_s, tau, signed)
 
-    def _dexp_inv(self, q: np.ndarray, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """Solve ``J(θ) θ̇ = ξ`` with J the right Jacobian of ``integrate(q, ·)`` at θ."""
-        jac = pin.dIntegrate(self.model.model, q, theta, pin.ArgumentPosition.ARG1)
-        return np.linalg.solve(jac, xi)
+    def _dexp_inv(self, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """Solve ``J(θ) θ̇ = ξ`` with J the right Jacobian of ``integrate(q, ·)`` at θ.
 
-    def _rkmk4(self, q, v, inp, h):
+        J is block diagonal: the root's block is Jexp6 (free flyer, SE(3)) or Jexp3 (pivot,
+        SO(3)); the revolute joints' block is the identity. Jlog(exp(θ)) = Jexp(θ)⁻¹.
+        """
+        out = xi.copy()
+        if self._root_dim == 6:
+            out[:6] = pin.Jlog6(pin.exp6(theta[:6])) @ xi[:6]
+        else:
+            out[:3] = pin.Jlog3(pin.exp3(theta[:3])) @ xi[:3]
+        return out
+
+    def _rkmk4(self, q, v, inp, h, tau, signed):
         model = self.model.model
+        acc = self._accel
         k1 = v
-        a1 = self.acceleration(q, v, inp)
+        a1 = acc(q, v, tau, signed, inp)
         th2 = 0.5 * h * k1
         v2 = v + 0.5 * h * a1
-        q2 = pin.integrate(model, q, th2)
-        k2 = self._dexp_inv(q, th2, v2)
-        a2 = self.acceleration(q2, v2, inp)
+        k2 = self._dexp_inv(th2, v2)
+        a2 = acc(pin.integrate(model, q, th2), v2, tau, signed, inp)
         th3 = 0.5 * h * k2
         v3 = v + 0.5 * h * a2
-        q3 = pin.integrate(model, q, th3)
-        k3 = self._dexp_inv(q, th3, v3)
-        a3 = self.acceleration(q3, v3, inp)
+        k3 = self._dexp_inv(th3, v3)
+        a3 = acc(pin.integrate(model, q, th3), v3, tau, signed, inp)
         th4 = h * k3
         v4 = v + h * a3
-        q4 = pin.integrate(model, q, th4)
-        k4 = self._dexp_inv(q, th4, v4)
-        a4 = self.acceleration(q4, v4, inp)
+        k4 = self._dexp_inv(th4, v4)
+        a4 = acc(pin.integrate(model, q, th4), v4, tau, signed, inp)
         theta = (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         q_next = pin.integrate(model, q, theta)
         v_next = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)

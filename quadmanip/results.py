@@ -303,16 +303,18 @@ def divergence_cause(
     """
     q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+    if not (math.isfinite(float(q.sum())) and math.isfinite(float(v.sum()))):
         return f"non-finite state at t = {t_s:.6g} s"
-    qw = quat.wxyz_from_pinocchio_xyzw(q[layout.slice("base_quat_xyzw")])
-    r22 = float(quat.rotation_matrix(qw)[2, 2]) / max(float(np.dot(qw, qw)), 1e-300)
+    x, y, z, w = (float(c) for c in q[layout.slice("base_quat_xyzw")])
+    # R[2, 2] = 1 - 2 (x² + y²) for a unit quaternion; normalised in case it is not.
+    r22 = 1.0 - 2.0 * (x * x + y * y) / max(x * x + y * y + z * z + w * w, 1e-300)
     tilt = math.degrees(math.acos(min(1.0, max(-1.0, r22))))
     if tilt > scenario.max_tilt_deg:
         return f"tilt {tilt:.4g} deg > max_tilt_deg = {scenario.max_tilt_deg:g} at t = {t_s:.6g} s"
     pos = q[layout.slice("base_position")]
     if pos.size == 3:
-        dist = float(np.linalg.norm(pos - scenario.reference_at(t_s).position_world_m))
+        ref = scenario.reference_at(t_s).position_world_m
+        dist = math.dist(pos.tolist(), list(ref))
         if dist > scenario.max_distance_m:
             return (
                 f"distance {dist:.4g} m from the reference > max_distance_m = "
