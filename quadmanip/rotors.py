@@ -72,7 +72,8 @@ class MixerOutput:
         speed_sq_rad2_s2: Squared rotor speeds s_j² [rad²/s²], rotors 1..4, within [0, s_max²].
         speed_rad_s: Rotor speeds s_j [rad/s].
         wrench: The (u [N], Γ1, Γ2, Γ3 [N·m]) these speeds really produce (body frame).
-        saturated: Per rotor, True when its demanded s_j² lay outside [0, s_max²].
+        saturated: Per rotor, True when its demanded s_j² lay outside [0, s_max²] by more
+            than round-off (1e-12 s_max²).
         method: The allocation method that ran.
     """
 
@@ -137,7 +138,10 @@ class Mixer:
                 f"mixer demand must be 4 finite values (u [N], Γ1, Γ2, Γ3 [N·m]); got {wrench!r}"
             )
         raw = self.unclipped(wrench)
-        saturated = (raw < 0.0) | (raw > self.speed_sq_max)
+        # A demand realised by speeds on the bounds (0 or s_max²) comes back from A⁻¹ off by
+        # ~1e-16 s_max²: that round-off is not saturation.
+        tol = 1e-12 * self.speed_sq_max
+        saturated = (raw < -tol) | (raw > self.speed_sq_max + tol)
         if not saturated.any():
             sq = raw
         elif self.method == "clip":
