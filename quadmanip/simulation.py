@@ -200,10 +200,12 @@ def simulate(
         bar = tqdm(total=n_steps, desc=scenario.name, unit="step", unit_scale=True, leave=False)
     diagnostic = None
     n_recorded = 0
+    t_good = 0.0  # time [s] of the state (q, v) held: the last one that passed the checks
     wall_start = time.perf_counter()
     try:
         for k in range(n_steps):
             t = k * dt
+            t_good = t
             load_now = scenario.load_mass_at(t)
             if load_now != load_true:
                 plant.set_load_mass(load_now)
@@ -240,7 +242,7 @@ def simulate(
     if diagnostic is not None:
         result = result.truncated(n_recorded)
         result.diagnostic = diagnostic
-        result.final_t_s = float(diagnostic.time_s) - (0.0 if n_recorded == 0 else 0.0)
+        result.final_t_s = t_good  # final_q, final_v are the last good state, at t_good
     else:
         result.final_t_s = n_steps * dt
     result.final_q = np.array(q, dtype=float)
