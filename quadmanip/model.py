@@ -223,6 +223,7 @@ class QuadManipModel:
             self._load_placement.act(load_inertia)
         )
         self.data = self.model.createData()
+        self._update_masses()
         self.gravity_m_s2 = GRAVITY
 
     # ----------------------------------------------------------------------------- building
@@ -285,16 +286,23 @@ class QuadManipModel:
             self._load_placement.act(load)
         )
         self._load_mass_kg = mass_kg
+        self._update_masses()
+
+    def _update_masses(self) -> None:
+        """Cache mT and m_a (read on every control step); call after changing inertias."""
+        inertias = self.model.inertias
+        self._total_mass_kg = float(sum(inertias[j].mass for j in range(1, self.model.njoints)))
+        self._arm_mass_kg = float(sum(inertias[j].mass for j in self.layout.arm_joint_ids))
 
     @property
     def total_mass_kg(self) -> float:
         """mT: body + arm + load [kg]."""
-        return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
+        return self._total_mass_kg
 
     @property
     def arm_mass_kg(self) -> float:
         """m_a: arm + load [kg]."""
-        return float(sum(self.model.inertias[j].mass for j in self.layout.arm_joint_ids))
+        return self._arm_mass_kg
 
     @property
     def arm_joint_limits_rad(self) -> np.ndarray:
