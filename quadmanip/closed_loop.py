@@ -14,7 +14,7 @@ import numpy as np
 
 from .control.arm_servo import ArmServo, ArmServoState
 from .control.flight import FlightController, FlightReference, FlightState, Measurement
-from .errors import ParameterError
+from .errors import ParameterError, StateError
 from .estimation.base import LoadMassEstimator
 from .plant import ExternalForce, Plant, PlantInput
 from .rotors import ALLOCATION_METHODS, Mixer, MotorLag
@@ -174,6 +174,11 @@ class ClosedLoop:
             measurement: What the controllers read (e.g. a noisy :class:`Measurement`);
                 ``None``: perfect sensors, ``flight.measure(q, v)``.
         """
+        if not np.isfinite(float(q @ q + v @ v)):  # cheap test; the check names the values
+            self._true_model.check_state(q, v)
+        ref_values = (*reference.position_world_m, reference.yaw_rad, *reference.arm_targets_rad)
+        if not np.all(np.isfinite(ref_values)):
+            raise StateError(f"LoopReference must be finite; got {reference!r}")
         flight_ref = FlightReference(reference.position_world_m, reference.yaw_rad)
         meas = self.flight.measure(q, v) if measurement is None else measurement
         cmd, flight_state = self.flight.compute_from_measurement(

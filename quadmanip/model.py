@@ -202,6 +202,13 @@ class QuadManipModel:
                     f"definite inertia; got mass {inertia.mass} and principal moments "
                     f"{np.linalg.eigvalsh(inertia.inertia).tolist()}"
                 )
+            a, b, c = np.linalg.eigvalsh(inertia.inertia)  # ascending: a + b >= c suffices
+            if a + b < c * (1.0 - 1e-9):
+                raise ModelError(
+                    f"body of joint {self.model.names[jid]!r} has principal moments "
+                    f"{[a, b, c]} kg·m² that violate the triangle inequality; a physical "
+                    "inertia has I1 + I2 >= I3 for its principal moments"
+                )
         self._tip_joint = self.layout.arm_joint_ids[2]
         self._arm_root = self.layout.arm_joint_ids[0]
         load_frame = self.model.frames[self.load_frame_id]
@@ -240,7 +247,13 @@ class QuadManipModel:
         if not path.is_file():
             raise ModelError(f"URDF file {str(path)!r} does not exist or is not a file")
         params = VehicleParams() if path == urdf_mod.default_urdf_path() else None
-        return cls(path.read_text(), root=root, params=params)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ModelError(
+                f"URDF file {str(path)!r} cannot be read as UTF-8 text: {exc}"
+            ) from exc
+        return cls(text, root=root, params=params)
 
     def copy(self) -> QuadManipModel:
         """An independent copy (own Pinocchio model and data), e.g. for a controller."""

@@ -301,6 +301,7 @@ class MujocoPlant:
         """Advance by ``dt_s`` [s] with MuJoCo's RK4; returns new Pinocchio-layout ``(q, v)``."""
         if not (np.isfinite(dt_s) and 0.0 < dt_s <= MAX_STEP_S):
             raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
+        self._wrench_source.check_arguments(q, v, inp)
         self._set_state(q, v)
         self.mj_model.opt.timestep = float(dt_s)
         self._run(self._mj.mj_step, inp)

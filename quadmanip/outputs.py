@@ -33,7 +33,8 @@ def check_output_dir(out_dir: str | os.PathLike) -> Path:
     """Return ``out_dir`` as a Path if it is (or can be created as) a writable folder.
 
     Raises :class:`OutputError` if it is a file, or if it or its nearest existing parent is not
-    writable. Nothing is created.
+    writable (tried by creating and removing an empty probe folder there, since permission bits
+    do not bind every user, e.g. root, or file system, e.g. /proc). Nothing is left behind.
     """
     path = Path(out_dir)
     if path.exists() and not path.is_dir():
@@ -45,6 +46,13 @@ def check_output_dir(out_dir: str | os.PathLike) -> Path:
         probe = probe.parent
     if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
         raise OutputError(f"output folder {str(path)!r} is not writable (checked {str(probe)!r})")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".quadmanip-probe-", dir=probe))
+    except OSError as exc:
+        raise OutputError(
+            f"output folder {str(path)!r} is not writable (cannot create a folder in "
+            f"{str(probe)!r}: {exc.strerror or exc})"
+        ) from exc
     return path
 
 
@@ -62,8 +70,14 @@ def write_run_outputs(
     the PAPER_NOTES vehicle.
     """
     out = check_output_dir(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=".quadmanip-run-", dir=out))
+    created = [p for p in (out, *out.parents) if not p.exists()]  # removed again on failure
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".quadmanip-run-", dir=out))
+    except OSError as exc:
+        _remove_empty(created)
+        raise OutputError(f"cannot create the output folder {str(out)!r}: {exc}") from exc
+    done = False
     try:
         result.write_metrics_json(stage / "metrics.json")
         result.save(stage)
@@ -90,8 +104,20 @@ def write_run_outputs(
             if src.exists():
                 os.replace(src, out / name)
                 written[name] = out / name
+        done = True
         return written
     except OSError as exc:
         raise OutputError(f"cannot write the run's files into {str(out)!r}: {exc}") from exc
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        if not done:
+            _remove_empty(created)
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove the folders this call created (deepest first), if they are still empty."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return

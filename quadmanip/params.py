@@ -200,6 +200,22 @@ class VehicleParams:
     rotors: RotorParams = field(default_factory=RotorParams)
     name: str = "quadmanip"
 
+    def __post_init__(self) -> None:
+        for name, cls in (
+            ("body", BodyParams),
+            ("arm", ArmParams),
+            ("load", LoadParams),
+            ("rotors", RotorParams),
+        ):
+            if not isinstance(getattr(self, name), cls):
+                raise v.ParameterError(
+                    f"VehicleParams.{name} must be a {cls.__name__}; got {getattr(self, name)!r}"
+                )
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise v.ParameterError(
+                f"VehicleParams.name must be a non-empty string; got {self.name!r}"
+            )
+
     @property
     def mass_without_load_kg(self) -> float:
         """m0 = body + arm [kg] (what the controller knows)."""

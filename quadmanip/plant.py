@@ -19,6 +19,7 @@ The plant never changes its inputs; the true load mass is changed with
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -217,10 +218,52 @@ class Plant:
         """The state derivative ``(dq as a tangent vector = v, dv/dt)``."""
         return v.copy(), self.acceleration(q, v, inp)
 
+    def check_arguments(self, q: np.ndarray, v: np.ndarray, inp: PlantInput) -> None:
+        """Raise :class:`StateError` unless ``q``, ``v`` have the model's sizes, are finite with
+        a unit base quaternion, and the inputs are finite with the right sizes (a cheap test
+        first; the detailed one only when it fails)."""
+        lay = self.model.layout
+        speed, arm, factor = inp.rotor_speed_rad_s, inp.arm_torque_Nm, inp.rotor_thrust_factor
+        try:
+            quat_xyzw = q[lay.base_quat_xyzw]
+            total = float(q @ q + v @ v + speed @ speed + arm @ arm)
+            if factor is not None:
+                total += float(factor @ factor)
+            ok = (
+                q.shape == (lay.nq,)
+                and v.shape == (lay.nv,)
+                and speed.shape == (4,)
+                and arm.shape == (3,)
+                and (factor is None or factor.shape == (4,))
+                and math.isfinite(total)
+                and abs(float(quat_xyzw @ quat_xyzw) - 1.0) <= 1.9e-6
+            )
+        except (AttributeError, TypeError, ValueError, IndexError):
+            ok = False
+        if ok:
+            return
+        self.model.check_state(q, v)
+        for name, value in (
+            ("rotor_speed_rad_s", speed),
+            ("arm_torque_Nm", arm),
+            ("rotor_thrust_factor", factor),
+        ):
+            size = 3 if name == "arm_torque_Nm" else 4
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=float)
+            if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+                raise StateError(f"PlantInput.{name} must be {size} finite values; got {value!r}")
+
     def step(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
-        """Advance the state by ``dt_s`` [s]; returns new ``(q, v)`` (inputs are unchanged)."""
+        """Advance the state by ``dt_s`` [s]; returns new ``(q, v)`` (inputs are unchanged).
+
+        Raises :class:`IntegrationError` for a step outside ``(0, MAX_STEP_S]`` and
+        :class:`StateError` for a malformed or non-finite state or input.
+        """
         if not (0.0 < dt_s <= MAX_STEP_S):  # also refuses NaN
             raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
+        self.check_arguments(q, v, inp)
         tau, signed = self._held_force(inp)
         if self.integrator == "semi_implicit_euler":
             v_next = v + dt_s * self._accel(q, v, tau, signed, inp)

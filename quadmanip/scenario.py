@@ -945,6 +945,8 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     """
     if isinstance(path_or_name, str) and path_or_name in builtin_scenarios():
         return copy.copy(_builtin(path_or_name))
+    if not isinstance(path_or_name, (str, Path)):
+        raise _fail("scenario", path_or_name, "a Scenario, a built-in name or a TOML path")
     path = Path(path_or_name)
     if not path.is_file():
         looks_like_name = (

@@ -26,7 +26,7 @@ from .control.arm_servo import ArmServo, ArmServoGains
 from .control.attitude import AttitudeGains
 from .control.flight import FlightController, Measurement
 from .control.position import PositionGains
-from .errors import ParameterError, QuadmanipError
+from .errors import ParameterError, QuadmanipError, ScenarioError
 from .estimation.thrust_average import ThrustAverageEstimator
 from .model import QuadManipModel
 from .params import VehicleParams
@@ -35,7 +35,18 @@ from .results import ControlLimits, DivergenceDiagnostic, SeriesLayout, Simulati
 from .results import divergence_cause as _divergence_cause
 from .scenario import Scenario, load_scenario
 
-__all__ = ["ControllerConfig", "build_closed_loop", "simulate", "initial_configuration"]
+__all__ = [
+    "CERTIFIED_LOAD_RANGE_KG",
+    "ControllerConfig",
+    "build_closed_loop",
+    "check_certified_loads",
+    "simulate",
+    "initial_configuration",
+]
+
+
+CERTIFIED_LOAD_RANGE_KG = (0.0, 0.11)
+"""Load range [kg] the default gains are certified for (``certify_gains``' default)."""
 
 
 @dataclass(frozen=True)
@@ -48,6 +59,10 @@ class ControllerConfig:
         arm_servo: Reference filter and servo bandwidth of the arm.
         gamma_arm_feedforward: Feed Γ̂arm forward in eq. (20) (the paper does).
         motor_time_constant_s: First-order motor lag [s]; ``None``: none (paper).
+        certified_load_range_kg: ``(min, max)`` load masses [kg] the gains are certified for
+            (default: the range of :func:`~quadmanip.control.certifier.certify_gains`);
+            :func:`build_closed_loop` refuses a scenario whose loads (true, changed or
+            initially estimated) fall outside it. ``None``: no check (uncertified runs).
     """
 
     attitude: AttitudeGains = field(default_factory=AttitudeGains)
@@ -55,6 +70,41 @@ class ControllerConfig:
     arm_servo: ArmServoGains = field(default_factory=ArmServoGains)
     gamma_arm_feedforward: bool = True
     motor_time_constant_s: float | None = None
+    certified_load_range_kg: tuple[float, float] | None = CERTIFIED_LOAD_RANGE_KG
+
+    def __post_init__(self) -> None:
+        o = "ControllerConfig"
+        for name, cls in (
+            ("attitude", AttitudeGains),
+            ("position", PositionGains),
+            ("arm_servo", ArmServoGains),
+        ):
+            if not isinstance(getattr(self, name), cls):
+                raise ParameterError(
+                    f"{o}.{name} must be a {cls.__name__}; got {getattr(self, name)!r}"
+                )
+        if not isinstance(self.gamma_arm_feedforward, (bool, np.bool_)):
+            raise ParameterError(
+                f"{o}.gamma_arm_feedforward must be True or False; got "
+                f"{self.gamma_arm_feedforward!r}"
+            )
+        tau = self.motor_time_constant_s
+        if tau is not None and not (
+            isinstance(tau, (int, float)) and math.isfinite(tau) and tau > 0
+        ):
+            raise ParameterError(f"{o}.motor_time_constant_s must be None or > 0 s; got {tau!r}")
+        rng = self.certified_load_range_kg
+        if rng is not None:
+            try:
+                lo, hi = (float(x) for x in rng)
+            except (TypeError, ValueError):
+                lo = hi = math.nan
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+                raise ParameterError(
+                    f"{o}.certified_load_range_kg must be None or (min, max) [kg] with "
+                    f"0 <= min <= max; got {rng!r}"
+                )
+            object.__setattr__(self, "certified_load_range_kg", (lo, hi))
 
 
 PlantFactory = Callable[[QuadManipModel, str], object]
@@ -77,6 +127,32 @@ def initial_configuration(model: QuadManipModel, scenario: Scenario):
     return q, v
 
 
+def check_certified_loads(
+    scenario: Scenario, load_range_kg: tuple[float, float] | None = CERTIFIED_LOAD_RANGE_KG
+) -> None:
+    """Raise :class:`ScenarioError` if a load of ``scenario`` (the true load at t = 0, each
+    load change, the controller's initial estimate) is outside ``load_range_kg`` [kg]."""
+    if load_range_kg is None:
+        return
+    lo, hi = load_range_kg
+    loads = [
+        ("Scenario.load_mass_true_kg", scenario.load_mass_true_kg),
+        ("Scenario.load_mass_estimate_initial_kg", scenario.load_mass_estimate_initial_kg),
+    ]
+    loads += [
+        (f"Scenario.load_mass_changes[{i}].mass_kg", c.mass_kg)
+        for i, c in enumerate(scenario.load_mass_changes)
+    ]
+    for where, mass in loads:
+        if not lo <= mass <= hi:
+            raise ScenarioError(
+                f"{where} = {mass!r} kg is outside the load range the gains are certified "
+                f"for; expected a mass in [{lo:g}, {hi:g}] kg (ControllerConfig."
+                "certified_load_range_kg: certify a wider range with 'quadmanip check-gains "
+                "--load-range MIN MAX', or set it to None to run uncertified)"
+            )
+
+
 def build_closed_loop(
     scenario: Scenario,
     params: VehicleParams | None = None,
@@ -87,6 +163,11 @@ def build_closed_loop(
     controllers start from its initial estimate and never see the truth."""
     params = params or VehicleParams()
     config = config or ControllerConfig()
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"scenario must be a Scenario; got {scenario!r}")
+    if not isinstance(config, ControllerConfig):
+        raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
+    check_certified_loads(scenario, config.certified_load_range_kg)
     model = QuadManipModel.from_params(params)
     scenario.check_arm_limits(model.arm_joint_limits_rad)
     model.set_load_mass(scenario.load_mass_true_kg)
