@@ -174,7 +174,7 @@ class ClosedLoop:
             measurement: What the controllers read (e.g. a noisy :class:`Measurement`);
                 ``None``: perfect sensors, ``flight.measure(q, v)``.
         """
-        if not np.isfinite(float(q @ q + v @ v)):  # cheap test; the check names the values
+        if not np.isfinite(float(np.dot(q, q) + np.dot(v, v))):  # cheap; the check names values
             self._true_model.check_state(q, v)
         ref_values = (*reference.position_world_m, reference.yaw_rad, *reference.arm_targets_rad)
         if not np.all(np.isfinite(ref_values)):
