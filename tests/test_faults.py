@@ -3,7 +3,7 @@
 The built-in fault scenarios (checked as data in test_scenario.py) are run as short variants:
 the vehicle starts at hover at the reference with the arm where the paper timeline has it
 just before the fault, and the fault comes at 0.5 s. Their full 40 s runs are in
-``benchmarks/fault_table.py``. Physics checked: the linear momentum balance across a push
+``tests/benchmarks/fault_table.py``. Physics checked: the linear momentum balance across a push
 (the impulse reaches the plant where and how the scenario says), the rotor fault's torque
 (rotor numbering), the sign of the climb after a load drop or grasp, and, for runs built to
 diverge, that the runner stops with a finite diagnostic and a consistent result.

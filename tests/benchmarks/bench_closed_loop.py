@@ -1,6 +1,6 @@
 """Microseconds per closed-loop step (plant RKMK4 + controllers + mixer), and its parts.
 
-Run: ``python benchmarks/bench_closed_loop.py``. Prints medians of repeated timings.
+Run: ``python tests/benchmarks/bench_closed_loop.py``. Prints medians of repeated timings.
 """
 
 from __future__ import annotations

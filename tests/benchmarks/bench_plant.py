@@ -1,6 +1,6 @@
 """Cost of one plant step [µs]: Plant (rkmk4, semi_implicit_euler) and MujocoPlant (RK4).
 
-Run: ``python benchmarks/bench_plant.py [--steps N]``. Prints figures only (no assertions).
+Run: ``python tests/benchmarks/bench_plant.py [--steps N]``. Prints figures only (no assertions).
 """
 
 from __future__ import annotations

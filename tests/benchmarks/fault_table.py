@@ -7,7 +7,7 @@ after the scenario's own event [m], max tilt [deg] and max |yaw - yaw_d| [deg] o
 final load estimate [kg], fraction of steps with a saturated rotor; then the divergence
 diagnostics.
 
-Run: ``python benchmarks/fault_table.py [--workers 2]``.
+Run: ``python tests/benchmarks/fault_table.py [--workers 2]``.
 """
 
 from __future__ import annotations

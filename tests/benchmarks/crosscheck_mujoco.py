@@ -5,7 +5,7 @@ The same controllers (same gains, same 1 ms step) drive ``Plant`` (ABA, RKMK4) a
 position [m], attitude (geodesic angle between the base quaternions) [rad], arm angles [rad]
 — their time, and the wall-time ratio MuJoCo / Pinocchio measured side by side.
 
-Run: ``python benchmarks/crosscheck_mujoco.py [--duration 40]``.
+Run: ``python tests/benchmarks/crosscheck_mujoco.py [--duration 40]``.
 """
 
 from __future__ import annotations
