@@ -24,6 +24,7 @@ from . import quaternion as quat
 from .closed_loop import ClosedLoop, LoopReference
 from .control.arm_servo import ArmServo, ArmServoGains
 from .control.attitude import AttitudeGains
+from .control.certifier import DEFAULT_LOAD_RANGE_KG
 from .control.flight import FlightController, Measurement
 from .control.position import PositionGains
 from .errors import ParameterError, QuadmanipError, ScenarioError
@@ -45,7 +46,7 @@ __all__ = [
 ]
 
 
-CERTIFIED_LOAD_RANGE_KG = (0.0, 0.11)
+CERTIFIED_LOAD_RANGE_KG = DEFAULT_LOAD_RANGE_KG
 """Load range [kg] the default gains are certified for (``certify_gains``' default)."""
 
 

@@ -32,7 +32,16 @@ from ..rotors import Mixer
 from .attitude import AttitudeGains
 from .position import PositionGains
 
-__all__ = ["CertificateRow", "GainCertificate", "certify_gains", "worst_gamma_arm"]
+__all__ = [
+    "DEFAULT_LOAD_RANGE_KG",
+    "CertificateRow",
+    "GainCertificate",
+    "certify_gains",
+    "worst_gamma_arm",
+]
+
+DEFAULT_LOAD_RANGE_KG = (0.0, 0.11)
+"""Load range [kg] the PAPER_NOTES gains are certified for (up to about 0.117 kg they pass)."""
 
 _AXES = ("x", "y", "z")
 _BODY_AXES = ("roll", "pitch", "yaw")
@@ -178,7 +187,7 @@ def certify_gains(
     model: QuadManipModel,
     attitude_gains: AttitudeGains | None = None,
     position_gains: PositionGains | None = None,
-    load_mass_range_kg: tuple[float, float] = (0.0, 0.11),
+    load_mass_range_kg: tuple[float, float] = DEFAULT_LOAD_RANGE_KG,
     thrust_max_N: float = 11.5,
     rotors: RotorParams | None = None,
     gamma_arm_form: str = "free_flight",

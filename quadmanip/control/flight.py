@@ -224,14 +224,9 @@ class FlightController:
         """One control step from the state ``(q, v)``; returns the command and the next state."""
         return self.compute_from_measurement(state, self.measure(q, v), reference, dt_s)
 
-    def compute_from_measurement(
-        self,
-        state: FlightState,
-        meas: Measurement,
-        reference: FlightReference,
-        dt_s: float,
-    ) -> tuple[FlightCommand, FlightState]:
-        """:meth:`compute` for an already taken measurement."""
+    def _outer_loop(self, state: FlightState, meas: Measurement, reference: FlightReference):
+        """Position error [m], the position law's output and the thrust/attitude it asks for,
+        with the load estimate of ``state``."""
         self._sync_load(state.load_mass_estimate_kg)
         error = meas.position_world_m - reference.position_world_m
         pos = position_acceleration_single(
@@ -245,6 +240,17 @@ class FlightController:
             self.gravity_m_s2,
             self.thrust_min_N,
         )
+        return error, pos, ta
+
+    def compute_from_measurement(
+        self,
+        state: FlightState,
+        meas: Measurement,
+        reference: FlightReference,
+        dt_s: float,
+    ) -> tuple[FlightCommand, FlightState]:
+        """:meth:`compute` for an already taken measurement."""
+        error, pos, ta = self._outer_loop(state, meas, reference)
         thrust = float(ta.thrust_N)
         s_hat = self.model.arm_first_moment(meas.arm_angles_rad)
         if self.gamma_arm_feedforward:
@@ -293,19 +299,7 @@ class FlightController:
         """
         load_mass_kg = val.non_negative("FlightController", "load_mass_kg", load_mass_kg, "kg")
         meas = self.measure(q, v)
-        error = meas.position_world_m - reference.position_world_m
-        self._sync_load(state.load_mass_estimate_kg)
-        pos = position_acceleration_single(
-            self.position_gains, state.position_integral_m_s, error, meas.velocity_world_m_s
-        )
-        ta = desired_attitude_and_thrust(
-            pos.accel_m_s2,
-            reference.yaw_rad,
-            self._mass_hat_kg,
-            self.thrust_max_N,
-            self.gravity_m_s2,
-            self.thrust_min_N,
-        )
+        error, _, ta = self._outer_loop(state, meas, reference)
         self._sync_load(load_mass_kg)
         f_target = (float(ta.thrust_N) / self._mass_hat_kg) * ta.thrust_direction_world
         f_target[2] -= self.gravity_m_s2
