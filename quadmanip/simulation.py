@@ -200,6 +200,16 @@ def build_closed_loop(
     )
 
 
+def _progress_bar(total: int, desc: str):
+    """A tqdm bar: the notebook widget when ipywidgets is there, plain text otherwise."""
+    try:
+        import ipywidgets  # noqa: F401
+        from tqdm.auto import tqdm
+    except ImportError:
+        from tqdm import tqdm
+    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, leave=False)
+
+
 class _NoisySensors:
     """Gaussian noise on the measured attitude (a small body rotation), rates, position and
     velocity, from one seeded generator (deterministic for a given seed)."""
@@ -277,9 +287,7 @@ def simulate(
     next_sample_t = 0.0
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=n_steps, desc=scenario.name, unit="step", unit_scale=True, leave=False)
+        bar = _progress_bar(n_steps, scenario.name)
     diagnostic = None
     n_recorded = 0
     t_good = 0.0  # time [s] of the state (q, v) held: the last one that passed the checks

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import socket
 from pathlib import Path
 from urllib.parse import urlparse
@@ -285,3 +287,36 @@ def test_live_viewer_is_stopped_by_an_escaping_exception_even_if_kept_open(model
     assert _alive(pid)
     kept.close(force=True)
     assert not _alive(pid)
+
+
+_SHORT_TOML = 'name = "short"\nduration_s = 0.3\nestimate_load = false\n'
+
+
+@pytest.mark.parametrize("keep_open", [False, True])
+def test_cli_run_with_meshcat_stops_or_keeps_its_server(tmp_path, capsys, keep_open):
+    """``quadmanip run ... --meshcat`` streams to a live server and stops it when the command
+    ends; with ``--keep-open`` the server outlives the command (then stopped here by its pid)."""
+    from quadmanip.cli import main
+
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(_SHORT_TOML)
+    before = _children_pids()
+    argv = ["run", str(scenario), "--out", str(tmp_path / "out"), "--meshcat", "--no-progress"]
+    code = main([*argv, "--keep-open"] if keep_open else argv)
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "Meshcat: http://127.0.0.1:" in out
+    assert (tmp_path / "out" / "animation.html").is_file()
+    new = _children_pids() - before
+    try:
+        if keep_open:
+            pid = int(out.rsplit("(pid ", 1)[1].split(")")[0])
+            assert pid in new and _alive(pid), "--keep-open must leave the server running"
+        else:
+            assert not [p for p in new if _alive(p)], f"server processes left behind: {new}"
+    finally:
+        for pid in new:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+            with contextlib.suppress(ChildProcessError):
+                os.waitpid(pid, 0)
