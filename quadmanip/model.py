@@ -230,6 +230,7 @@ class QuadManipModel:
             self._load_placement.act(load_inertia)
         )
         self.data = self.model.createData()
+        self._q_work = pin.neutral(self.model)  # base at its neutral pose, arm angles set per call
         self._update_masses()
         self.gravity_m_s2 = GRAVITY
 
@@ -260,6 +261,7 @@ class QuadManipModel:
         other = copy.copy(self)
         other.model = self.model.copy()
         other.data = other.model.createData()
+        other._q_work = pin.neutral(other.model)
         return other
 
     def frame_id(self, name: str) -> int:
@@ -377,7 +379,7 @@ class QuadManipModel:
     def arm_first_moment(self, arm_angles_rad: np.ndarray) -> np.ndarray:
         """``S = Σ m_i ϱ_i + m_l ϱ_l = m_a ζc`` [kg·m]: first moment of arm + load about O,
         in the base frame, from Pinocchio (eq. 10; the base pose does not matter)."""
-        q = pin.neutral(self.model)
+        q = self._q_work
         q[self.layout.arm_q] = arm_angles_rad
         pin.centerOfMass(self.model, self.data, q)
         j = self._arm_root
