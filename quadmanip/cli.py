@@ -168,6 +168,12 @@ def _add_run(sub) -> None:
         action="store_true",
         help="with --meshcat: leave the Meshcat server running after the command ends",
     )
+    p.add_argument(
+        "--gains",
+        type=Path,
+        metavar="FILE.toml",
+        help="controller gains ([attitude], [position], [certifier]: same file as check-gains)",
+    )
     p.add_argument("--no-animation", action="store_true", help="skip animation.html")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
@@ -183,12 +189,15 @@ def _run_run(args: argparse.Namespace) -> int:
 
     from .outputs import check_output_dir, write_run_outputs
     from .scenario import load_scenario
-    from .simulation import simulate
+    from .simulation import ControllerConfig, simulate
     from .targets import check_targets, targets_table
 
     if args.keep_open and not args.meshcat:
         raise _UsageError("--keep-open needs --meshcat")
     scenario = load_scenario(args.scenario)  # fails before anything is written
+    config = None
+    if args.gains is not None:
+        config = _config_from_gains_file(args.gains, ControllerConfig)
     out = check_output_dir(args.out)
     viewer = None
     on_sample = None
@@ -203,7 +212,9 @@ def _run_run(args: argparse.Namespace) -> int:
             viewer.display(q)
 
     try:
-        result = simulate(scenario, progress=not args.no_progress, on_sample=on_sample)
+        result = simulate(
+            scenario, config=config, progress=not args.no_progress, on_sample=on_sample
+        )
         if viewer is not None:
             viewer.display(result.final_q)
         written = write_run_outputs(result, out, animation=not args.no_animation)
@@ -229,6 +240,29 @@ def _run_run(args: argparse.Namespace) -> int:
     if args.check_targets and missed:
         return 1
     return 0 if result.diagnostic is None else 1
+
+
+def _config_from_gains_file(path: Path, config_type):
+    """A controller configuration from a gains file; prints whether Theorem 3.2 certifies it
+    (an uncertified set still runs: it is the user's experiment)."""
+    from .control.certifier import DEFAULT_LOAD_RANGE_KG, certify_gains
+    from .model import QuadManipModel
+
+    gains = load_gains_toml(path)
+    load_range = tuple(gains.certifier.get("load_mass_range_kg", DEFAULT_LOAD_RANGE_KG))
+    settings = {k: v for k, v in gains.certifier.items() if k != "load_mass_range_kg"}
+    cert = certify_gains(
+        QuadManipModel.from_params(),
+        gains.attitude,
+        gains.position,
+        load_mass_range_kg=load_range,
+        **settings,
+    )
+    verdict = "certified" if cert.passed else "NOT certified (see quadmanip check-gains)"
+    print(f"gains from {path}: {verdict} for loads {load_range[0]:g}-{load_range[1]:g} kg")
+    return config_type(
+        attitude=gains.attitude, position=gains.position, certified_load_range_kg=load_range
+    )
 
 
 # ------------------------------------------------------------------------------------ main

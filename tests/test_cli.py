@@ -175,3 +175,40 @@ def test_the_installed_entry_point_reports_one_line(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "unknown scenario 'no_such'" in proc.stderr
     assert proc.stdout == "" and not (tmp_path / "o").exists()
+
+
+def test_run_with_a_gains_file_uses_those_gains(tmp_path, capsys):
+    """``--gains`` changes the controller: a stiffer attitude loop (not certified) is reported
+    as such and commands the torque of its own gains."""
+    scenario = tmp_path / "tilted.toml"
+    scenario.write_text(
+        SHORT_TOML.replace('"short"', '"tilted"').replace("0.2", "1.0")
+        + "[initial]\nquat_wxyz = [0.9961947, 0.0871557, 0.0, 0.0]\n"
+    )
+    stiff = tmp_path / "stiff.toml"
+    stiff.write_text(
+        "[attitude]\nlambda = [0.03, 0.03, 0.05]\nrho = [6.6666667, 6.6666667, 4.0]\n"
+        "inner_limit_Nm = [0.6, 0.6, 0.6]\n"
+    )
+    runs = {}
+    for name, extra in (("default", []), ("stiff", ["--gains", str(stiff)])):
+        out = tmp_path / name
+        argv = ["run", str(scenario), "--out", str(out), "--no-animation", "--no-progress"]
+        assert main(argv + extra) == 0
+        runs[name] = SimulationResult.load(out / "trajectory.npz")
+        runs[name + "_stdout"] = capsys.readouterr().out
+    assert "NOT certified" in runs["stiff_stdout"]
+    assert "gains from" not in runs["default_stdout"]
+    # At t = 0 the vehicle is at rest, arm hanging (Γarm = 0) and qd is level, so eq. (20)
+    # gives Γ1 = -λ1 ρ1 qe1: κ = 0.05 by default, 0.2 with the file's gains.
+    qe1 = 0.0871557
+    assert runs["default"].torque_cmd_Nm[0, 0] == pytest.approx(-0.05 * qe1, rel=1e-6)
+    assert runs["stiff"].torque_cmd_Nm[0, 0] == pytest.approx(-0.2 * qe1, rel=1e-6)
+
+
+def test_run_with_a_bad_gains_file(tmp_path, out_dir, capsys):
+    bad = tmp_path / "bad_gains.toml"
+    bad.write_text("[attitude]\nlambdaa = [0.1, 0.1, 0.1]\n")
+    _fails_cleanly(
+        ["run", "paper", "--out", str(out_dir), "--gains", str(bad)], capsys, out_dir, "lambdaa"
+    )
