@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -174,10 +175,12 @@ class ClosedLoop:
             measurement: What the controllers read (e.g. a noisy :class:`Measurement`);
                 ``None``: perfect sensors, ``flight.measure(q, v)``.
         """
-        if not np.isfinite(float(np.dot(q, q) + np.dot(v, v))):  # cheap; the check names values
+        if not math.isfinite(float(q @ q + v @ v)):  # cheap test; the check names the values
             self._true_model.check_state(q, v)
-        ref_values = (*reference.position_world_m, reference.yaw_rad, *reference.arm_targets_rad)
-        if not np.all(np.isfinite(ref_values)):
+        pd, arm_targets = reference.position_world_m, reference.arm_targets_rad
+        if not math.isfinite(float(np.dot(pd, pd) + np.dot(arm_targets, arm_targets))) or not (
+            math.isfinite(reference.yaw_rad)
+        ):
             raise StateError(f"LoopReference must be finite; got {reference!r}")
         flight_ref = FlightReference(reference.position_world_m, reference.yaw_rad)
         meas = self.flight.measure(q, v) if measurement is None else measurement
