@@ -265,8 +265,28 @@ def _config_from_gains_file(path: Path, config_type):
     )
 
 
+# -------------------------------------------------------------------------------- scenarios
+def _add_scenarios(sub) -> None:
+    p = sub.add_parser(
+        "scenarios",
+        help="list the built-in scenarios",
+        description="List the built-in scenarios (names usable as SCENARIO in 'quadmanip run').",
+    )
+    p.set_defaults(run=_run_scenarios)
+
+
+def _run_scenarios(args: argparse.Namespace) -> int:
+    from .scenario import builtin_scenarios, load_scenario
+
+    names = builtin_scenarios()
+    width = max(len(n) for n in names)
+    for name in names:
+        print(f"{name:<{width}}  {load_scenario(name).description}")
+    return 0
+
+
 # ------------------------------------------------------------------------------------ main
-_COMMANDS = (_add_run, _add_check_gains)
+_COMMANDS = (_add_run, _add_check_gains, _add_scenarios)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -212,3 +212,13 @@ def test_run_with_a_bad_gains_file(tmp_path, out_dir, capsys):
     _fails_cleanly(
         ["run", "paper", "--out", str(out_dir), "--gains", str(bad)], capsys, out_dir, "lambdaa"
     )
+
+
+def test_scenarios_lists_every_builtin_with_its_description(capsys):
+    from quadmanip.scenario import builtin_scenarios, load_scenario
+
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == builtin_scenarios()
+    for line, name in zip(lines, builtin_scenarios(), strict=True):
+        assert line.endswith(load_scenario(name).description)
