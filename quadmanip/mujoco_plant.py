@@ -234,7 +234,18 @@ class MujocoPlant:
         return self._frames[name]
 
     def _apply_inputs(self, m: Any, d: Any) -> None:
-        """Control callback: write ``qfrc_applied`` from the held input at the current stage."""
+        """Control callback: write ``qfrc_applied`` from the held input at the current stage.
+
+        An exception must not escape into MuJoCo (3.x aborts the process): it is kept and
+        raised again by :meth:`_run` once MuJoCo has returned.
+        """
+        try:
+            self._apply_inputs_unguarded(m, d)
+        except BaseException as exc:  # noqa: BLE001 - re-raised by _run
+            self._callback_error = exc
+            d.qfrc_applied[:] = 0.0
+
+    def _apply_inputs_unguarded(self, m: Any, d: Any) -> None:
         inp = self._input
         if inp is None or m is None:
             return
@@ -272,8 +283,11 @@ class MujocoPlant:
     def _run(self, function, inp: PlantInput) -> None:
         """Call ``function(m, d)`` with the input callback installed, then remove it."""
         mj = self._mj
+        for ext in inp.external_forces:  # unknown frames fail here, outside MuJoCo
+            self._frame(ext.frame)
         self.mj_model.opt.gravity[:] = (0.0, 0.0, -self.model.gravity_m_s2)
         self._input = inp
+        self._callback_error = None
         previous = mj.get_mjcb_control()
         mj.set_mjcb_control(self._apply_inputs)
         try:
@@ -281,6 +295,9 @@ class MujocoPlant:
         finally:
             mj.set_mjcb_control(previous)
             self._input = None
+        if self._callback_error is not None:
+            error, self._callback_error = self._callback_error, None
+            raise error
 
     def _set_state(self, q: np.ndarray, v: np.ndarray) -> None:
         self.model.check_state(q, v)
