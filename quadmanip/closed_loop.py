@@ -207,10 +207,9 @@ class ClosedLoop:
         if self._lag is not None:
             self._lag.speed_rad_s = np.array(state.rotor_speed_rad_s, dtype=float)
             speed = self._lag.step(speed, dt_s).copy()
-            applied = None
-        else:
+        if self._lag is None and rotor_thrust_factor is None:
             applied = mix.wrench
-        if rotor_thrust_factor is not None or applied is None:
+        else:  # what the lagging or faulty rotors really produce
             factor = 1.0 if rotor_thrust_factor is None else rotor_thrust_factor
             applied = self.mixer.wrench(speed * speed * factor)
         q_next, v_next = self.plant.step(

@@ -28,7 +28,7 @@ import pinocchio as pin
 from .errors import IntegrationError, StateError
 from .model import QuadManipModel
 from .params import RotorParams
-from .rotors import SPIN_SIGN, Mixer, gyroscopic_torque_body
+from .rotors import Mixer, gyroscopic_torque_from_momentum, rotor_momentum_z
 
 __all__ = ["ExternalForce", "PlantInput", "Plant", "INTEGRATORS", "MAX_STEP_S"]
 
@@ -122,6 +122,20 @@ class Plant:
         self.model.set_load_mass(mass_kg)
 
     # ---------------------------------------------------------------------------- wrench
+    def _thrust_and_drag(
+        self, rotor_speed_rad_s: np.ndarray, rotor_thrust_factor: np.ndarray | None
+    ) -> np.ndarray:
+        """(u [N], Γ1, Γ2, Γ3 [N·m]) of the rotors' thrust and drag, faults included."""
+        s = np.asarray(rotor_speed_rad_s, dtype=float)
+        sq = s * s if rotor_thrust_factor is None else s * s * rotor_thrust_factor
+        return self.mixer.wrench(sq)
+
+    def _rotor_momentum(self, rotor_speed_rad_s: np.ndarray) -> float:
+        """Rotor momentum along z_b [kg·m²/s] for eq. (14); 0 when the term is off."""
+        if not self.rotor_gyroscopic:
+            return 0.0
+        return rotor_momentum_z(rotor_speed_rad_s, self.rotors.rotor_inertia_kgm2)
+
     def rotor_wrench_body(
         self,
         v: np.ndarray,
@@ -132,14 +146,12 @@ class Plant:
 
         ``rotor_thrust_factor`` (4,) scales each rotor's thrust and drag (faults); ``None`` = 1.
         """
-        s = np.asarray(rotor_speed_rad_s, dtype=float)
-        sq = s * s if rotor_thrust_factor is None else s * s * rotor_thrust_factor
-        wrench = self.mixer.wrench(sq)
+        wrench = self._thrust_and_drag(rotor_speed_rad_s, rotor_thrust_factor)
         force = np.array([0.0, 0.0, wrench[0]])
-        torque = wrench[1:4].copy()
-        if self.rotor_gyroscopic:
-            w = v[self.model.layout.base_angular_velocity]
-            torque += gyroscopic_torque_body(w, s, self.rotors.rotor_inertia_kgm2)
+        w = v[self.model.layout.base_angular_velocity]
+        torque = wrench[1:4] + gyroscopic_torque_from_momentum(
+            w, self._rotor_momentum(rotor_speed_rad_s)
+        )
         return force, torque
 
     def _frame(self, name: str) -> tuple[int, pin.SE3]:
@@ -168,39 +180,26 @@ class Plant:
         return self._fext
 
     # -------------------------------------------------------------------------- dynamics
-    def generalized_force(self, v: np.ndarray, inp: PlantInput) -> np.ndarray:
-        """``tau`` of the inputs: rotor wrench on the base and arm joint torques."""
-        lay = self.model.layout
-        tau = np.zeros(lay.nv)
-        force, torque = self.rotor_wrench_body(v, inp.rotor_speed_rad_s, inp.rotor_thrust_factor)
-        tau[lay.base_force] = force[: lay.base_force.stop - lay.base_force.start]
-        tau[lay.base_torque] = torque
-        tau[lay.arm_v] = inp.arm_torque_Nm
-        return tau
-
     def _held_force(self, inp: PlantInput) -> tuple[np.ndarray, float]:
         """The part of ``tau`` that is constant over a step (thrust, drag, arm torques) and
-        the rotors' total signed speed ``Σ (-1)^(j+1) s_j`` [rad/s] for the gyroscopic term."""
+        the rotors' momentum along z_b [kg·m²/s] for the velocity-dependent eq. (14)."""
         lay = self.model.layout
-        s = np.asarray(inp.rotor_speed_rad_s, dtype=float)
-        sq = s * s if inp.rotor_thrust_factor is None else s * s * inp.rotor_thrust_factor
-        wrench = self.mixer.wrench(sq)
+        wrench = self._thrust_and_drag(inp.rotor_speed_rad_s, inp.rotor_thrust_factor)
         tau = np.zeros(lay.nv)
         if lay.base_force.stop > lay.base_force.start:
             tau[lay.base_force.start + 2] = wrench[0]
         tau[lay.base_torque] = wrench[1:4]
         tau[lay.arm_v] = inp.arm_torque_Nm
-        signed = -float(SPIN_SIGN @ s) if self.rotor_gyroscopic else 0.0
-        return tau, signed
+        return tau, self._rotor_momentum(inp.rotor_speed_rad_s)
 
-    def _accel(self, q, v, tau_held, signed_speed, inp) -> np.ndarray:
-        """ABA with the held force plus the velocity-dependent gyroscopic torque (eq. 14)."""
-        if signed_speed != 0.0:
-            h = self.rotors.rotor_inertia_kgm2 * signed_speed
-            i = self.model.layout.base_torque.start
+    def _accel(self, q, v, tau_held, rotor_momentum, inp) -> np.ndarray:
+        """ABA with the held force plus the gyroscopic torque at this stage's rate (eq. 14)."""
+        if rotor_momentum != 0.0:
+            lay = self.model.layout
             tau = tau_held.copy()
-            tau[i] += v[i + 1] * h  # Jr (w × e3) Σ(-1)^(j+1) s_j = h (w2, -w1, 0)
-            tau[i + 1] -= v[i] * h
+            tau[lay.base_torque] += gyroscopic_torque_from_momentum(
+                v[lay.base_angular_velocity], rotor_momentum
+            )
         else:
             tau = tau_held
         fext = self._external_forces(q, inp.external_forces)
@@ -211,8 +210,8 @@ class Plant:
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, inp: PlantInput) -> np.ndarray:
         """``dv/dt`` [m/s², rad/s²] from ABA (base part: d/dt of the LOCAL twist)."""
-        tau, signed = self._held_force(inp)
-        return self._accel(q, v, tau, signed, inp)
+        tau, momentum = self._held_force(inp)
+        return self._accel(q, v, tau, momentum, inp)
 
     def derivative(self, q: np.ndarray, v: np.ndarray, inp: PlantInput):
         """The state derivative ``(dq as a tangent vector = v, dv/dt)``."""
@@ -264,11 +263,11 @@ class Plant:
         if not (0.0 < dt_s <= MAX_STEP_S):  # also refuses NaN
             raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
         self.check_arguments(q, v, inp)
-        tau, signed = self._held_force(inp)
+        tau, momentum = self._held_force(inp)
         if self.integrator == "semi_implicit_euler":
-            v_next = v + dt_s * self._accel(q, v, tau, signed, inp)
+            v_next = v + dt_s * self._accel(q, v, tau, momentum, inp)
             return pin.integrate(self.model.model, q, dt_s * v_next), v_next
-        return self._rkmk4(q, v, inp, dt_s, tau, signed)
+        return self._rkmk4(q, v, inp, dt_s, tau, momentum)
 
     def _dexp_inv(self, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Solve ``J(θ) θ̇ = ξ`` with J the right Jacobian of ``integrate(q, ·)`` at θ.
@@ -283,23 +282,23 @@ class Plant:
             out[:3] = pin.Jlog3(pin.exp3(theta[:3])) @ xi[:3]
         return out
 
-    def _rkmk4(self, q, v, inp, h, tau, signed):
+    def _rkmk4(self, q, v, inp, h, tau, momentum):
         model = self.model.model
         acc = self._accel
         k1 = v
-        a1 = acc(q, v, tau, signed, inp)
+        a1 = acc(q, v, tau, momentum, inp)
         th2 = 0.5 * h * k1
         v2 = v + 0.5 * h * a1
         k2 = self._dexp_inv(th2, v2)
-        a2 = acc(pin.integrate(model, q, th2), v2, tau, signed, inp)
+        a2 = acc(pin.integrate(model, q, th2), v2, tau, momentum, inp)
         th3 = 0.5 * h * k2
         v3 = v + 0.5 * h * a2
         k3 = self._dexp_inv(th3, v3)
-        a3 = acc(pin.integrate(model, q, th3), v3, tau, signed, inp)
+        a3 = acc(pin.integrate(model, q, th3), v3, tau, momentum, inp)
         th4 = h * k3
         v4 = v + h * a3
         k4 = self._dexp_inv(th4, v4)
-        a4 = acc(pin.integrate(model, q, th4), v4, tau, signed, inp)
+        a4 = acc(pin.integrate(model, q, th4), v4, tau, momentum, inp)
         theta = (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         q_next = pin.integrate(model, q, theta)
         v_next = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)

@@ -49,6 +49,8 @@ __all__ = [
     "MixerOutput",
     "MotorLag",
     "gyroscopic_torque_body",
+    "gyroscopic_torque_from_momentum",
+    "rotor_momentum_z",
 ]
 
 ROTOR_POSITIONS_UNIT = np.array(
@@ -182,13 +184,26 @@ class Mixer:
         return np.array([2.0 * d * b * room, 2.0 * d * b * room, 4.0 * k * room])
 
 
+def rotor_momentum_z(speed_rad_s: np.ndarray, rotor_inertia_kgm2: float) -> float:
+    """The rotors' angular momentum along +z_b, ``h = Σ SPIN_SIGN[j] Jr s_j`` [kg·m²/s]."""
+    return rotor_inertia_kgm2 * float(np.dot(SPIN_SIGN, speed_rad_s))
+
+
+def gyroscopic_torque_from_momentum(
+    angular_velocity_body_rad_s: np.ndarray, momentum_z_kgm2_s: float
+) -> np.ndarray:
+    """``-w × (h e3)`` [N·m], body frame, for the rotors' momentum ``h`` along z_b."""
+    w, h = angular_velocity_body_rad_s, momentum_z_kgm2_s
+    return np.array([-w[1] * h, w[0] * h, 0.0])
+
+
 def gyroscopic_torque_body(
     angular_velocity_body_rad_s: np.ndarray, speed_rad_s: np.ndarray, rotor_inertia_kgm2: float
 ) -> np.ndarray:
     """Rotor gyroscopic torque on the body, eq. (14): ``Σ Jr (w × e3)(-1)^(j+1) s_j`` [N·m]."""
-    w = angular_velocity_body_rad_s
-    h = -rotor_inertia_kgm2 * float(np.dot(SPIN_SIGN, speed_rad_s))  # = Σ Jr (-1)^(j+1) s_j
-    return np.array([w[1] * h, -w[0] * h, 0.0])
+    return gyroscopic_torque_from_momentum(
+        angular_velocity_body_rad_s, rotor_momentum_z(speed_rad_s, rotor_inertia_kgm2)
+    )
 
 
 class MotorLag:

@@ -323,8 +323,8 @@ def simulate(
                 diagnostic = DivergenceDiagnostic(t + dt, cause, q, v)
                 break
             q, v, state = q_next, v_next, state_next
-            if bar is not None and k % 1000 == 999:
-                bar.update(1000)
+            if bar is not None and (k % 1000 == 999 or k == n_steps - 1):
+                bar.update(k + 1 - bar.n)
     finally:
         if bar is not None:
             bar.close()
