@@ -231,7 +231,7 @@ def _run_run(args: argparse.Namespace) -> int:
     missed = False
     if scenario.name == "paper":
         checks = check_targets(metrics)
-        print("\nTargets of the paper scenario (PAPER_NOTES parameters):")
+        print("\nTargets of the paper scenario (default parameters):")
         print(targets_table(checks))
         missed = not all(c.met for c in checks)
     print("\nwrote " + ", ".join(str(p) for p in written.values()))

@@ -7,7 +7,7 @@ gimbal-bench "pivot" plant) and gives:
   metadata (never literal indices elsewhere);
 * the arm + load first moment ``S`` about O and the CoM offset ``ζc = S / m_a`` in the base
   frame, computed by Pinocchio (not from eq. 11, which omits the elbow offset);
-* ``Γarm`` in both forms of PAPER_NOTES item 3;
+* ``Γarm`` in both forms (README, difference 3);
 * a run-time change of the load mass (each model instance owns its own Pinocchio model, so a
   controller's copy holds its estimate while the plant's copy holds the truth).
 
@@ -396,7 +396,7 @@ class QuadManipModel:
         quat_wxyz: np.ndarray | None = None,
         form: str = "free_flight",
     ) -> np.ndarray:
-        """Torque of the arm on the base about O, in the base frame [N·m] (PAPER_NOTES item 3).
+        """Torque of the arm on the base about O, in the base frame [N·m] (README, difference 3).
 
         * ``free_flight`` (default): ``Γarm = -(u / mT) S × e3``; needs ``thrust_N`` = u [N].
           Thrust acts at O while the composite CoM is offset by S / mT.

@@ -67,7 +67,7 @@ def write_run_outputs(
     ``animation.html`` (the last three optional) into ``out_dir``; returns their paths.
 
     ``model`` (a :class:`~quadmanip.model.QuadManipModel`) is used for the animation; by default
-    the PAPER_NOTES vehicle.
+    the paper's vehicle (quadmanip.params).
     """
     out = check_output_dir(out_dir)
     created = [p for p in (out, *out.parents) if not p.exists()]  # removed again on failure

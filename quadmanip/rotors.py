@@ -1,6 +1,6 @@
 """Rotors: the one place that owns the layout, the numbering and the spin directions.
 
-"+" layout, z up, body frame x forward (paper eqs 15-17 corrected, PAPER_NOTES items 1-2)::
+"+" layout, z up, body frame x forward (paper eqs 15-17 corrected, README, differences 1-2)::
 
               +x (forward)
                 rotor 3
@@ -63,7 +63,8 @@ SPIN_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])
 
 ALLOCATION_METHODS = ("clip", "attitude_first")
 """``clip``: per-rotor clipping (the paper's default); ``attitude_first``: for an infeasible
-demand keep roll/pitch first, then yaw, and give up collective thrust last (PAPER_NOTES item 7)."""
+demand keep roll/pitch first, then yaw, and give up collective thrust last
+(README, difference 7)."""
 
 
 @dataclass(frozen=True)

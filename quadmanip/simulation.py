@@ -52,7 +52,7 @@ CERTIFIED_LOAD_RANGE_KG = DEFAULT_LOAD_RANGE_KG
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Gains of the flight controller and of the arm servo (defaults: PAPER_NOTES set).
+    """Gains of the flight controller and of the arm servo (defaults: the paper's set).
 
     Attributes:
         attitude: Gains of the attitude law, eq. (20).
@@ -251,8 +251,8 @@ def simulate(
     """Run ``scenario`` (a :class:`Scenario`, a built-in name or a TOML path).
 
     Args:
-        params: The vehicle (default: PAPER_NOTES parameters).
-        config: Controller gains (default: PAPER_NOTES gains).
+        params: The vehicle (default: the paper's vehicle, quadmanip.params).
+        config: Controller gains (default: the paper's gains).
         plant_factory: ``(model, integrator) -> plant``; default: Pinocchio's ABA plant.
         progress: Show a tqdm progress bar (library calls are quiet by default).
         on_sample: Called as ``on_sample(t_s, q)`` every ``sample_period_s`` of simulated

@@ -77,7 +77,7 @@ def _material(name: str, rgba) -> yourdfpy.Material:
 
 
 def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
-    """The URDF of the vehicle described by ``params`` (defaults: PAPER_NOTES set).
+    """The URDF of the vehicle described by ``params`` (defaults: the paper's set).
 
     The base link's inertial is the body alone (mass at O, principal axes along the base
     frame); each arm link is a thin rod; the load is a sphere of ``params.load.mass_kg``.

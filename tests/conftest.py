@@ -23,7 +23,7 @@ def rng() -> np.random.Generator:
 
 @pytest.fixture
 def model() -> QuadManipModel:
-    """The default vehicle (PAPER_NOTES parameters), free-flyer root, own Pinocchio model."""
+    """The default vehicle (default parameters), free-flyer root, own Pinocchio model."""
     return QuadManipModel.from_params()
 
 

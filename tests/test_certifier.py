@@ -25,7 +25,7 @@ def _fails(cert, prefix: str) -> bool:
 def test_defaults_pass_with_warnings(default_certificate):
     cert = default_certificate
     assert cert.passed, cert.table()
-    # PAPER_NOTES item 7: at hover the rotors cannot deliver M_i2: warnings, not failures.
+    # README, difference 7: at hover the rotors cannot deliver M_i2: warnings, not failures.
     assert any("rotor authority" in r.condition for r in cert.warnings)
     assert "PASSED" in cert.table()
 

@@ -1,4 +1,4 @@
-"""Thrust-average load estimator (PAPER_NOTES item 10)."""
+"""Thrust-average load estimator (README, difference 10)."""
 
 from __future__ import annotations
 

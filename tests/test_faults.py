@@ -146,7 +146,7 @@ def test_rotor_fault_takes_thrust_from_rotor_one_only():
     assert after.sum() > 100 and before.sum() > 100
     s1_sq = res.rotor_speed_rad_s[:, 0] ** 2
     lost_thrust = 0.3 * b * s1_sq
-    # rotor 1 sits at -x (PAPER_NOTES item 2): losing thrust there lowers the pitch torque
+    # rotor 1 sits at -x (README, difference 2): losing thrust there lowers the pitch torque
     # (r1 × f e3 = (0, d f, 0)) and, its drag sign being +, the yaw torque.
     np.testing.assert_allclose(
         res.thrust_cmd_N[after] - res.thrust_applied_N[after], lost_thrust[after], rtol=1e-9

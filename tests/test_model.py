@@ -113,7 +113,7 @@ def test_bad_load_mass(model, bad):
         model.set_load_mass(bad)
 
 
-# ---------------------------------------------------------------- Γarm (PAPER_NOTES item 3)
+# ---------------------------------------------------------------- Γarm (README, difference 3)
 def _rigid_arm_base_acceleration(model: QuadManipModel, q: np.ndarray, tau_base: np.ndarray):
     """Base acceleration with the arm held rigid (joint accelerations 0), base at rest:
     the base block of ``M a = tau - h`` with the arm rows of ``a`` set to zero."""
@@ -162,7 +162,7 @@ def test_pivot_form_cancels_on_pivot_plant(pivot_model, rng, unit_quaternion):
 
 
 def test_pivot_form_does_not_cancel_in_free_flight(model):
-    """Evidence for PAPER_NOTES item 3: eq. (9)'s gravity form is wrong for a flying base."""
+    """Evidence for the README's difference 3: eq. (9)'s gravity form is wrong for a flying base."""
     lay = model.layout
     angles = np.array([np.pi / 2, np.pi / 2, 0.0])  # arm horizontal along +y_b
     thrust = model.total_mass_kg * model.gravity_m_s2

@@ -42,7 +42,7 @@ def test_mixer_is_r_cross_f_plus_drag():
     """Column j = (b, r_j × b e3 - SPIN_SIGN_j k e3): rebuilt from the geometry."""
     mixer = Mixer(ROTORS)
     b, k, d = ROTORS.thrust_coefficient_N_s2, ROTORS.drag_coefficient_Nm_s2, ROTORS.arm_length_m
-    positions = {0: (-d, 0, 0), 1: (0, d, 0), 2: (d, 0, 0), 3: (0, -d, 0)}  # PAPER_NOTES item 2
+    positions = {0: (-d, 0, 0), 1: (0, d, 0), 2: (d, 0, 0), 3: (0, -d, 0)}  # README, difference 2
     for j, r in positions.items():
         torque = np.cross(r, [0.0, 0.0, b]) - SPIN_SIGN[j] * k * np.array([0.0, 0.0, 1.0])
         np.testing.assert_allclose(mixer.matrix[:, j], np.concatenate([[b], torque]), rtol=1e-15)
@@ -184,7 +184,7 @@ def test_plant_uses_the_gyroscopic_term(model, rng):
 
 @pytest.mark.parametrize("axis", [0, 1, 2], ids=["roll", "pitch", "yaw"])
 def test_positive_torque_command_turns_vehicle_positively(model, axis):
-    """PAPER_NOTES item 2: a positive Γ_i command gives a positive rotation about the body axis."""
+    """README, difference 2: a positive Γ_i command turns the vehicle positively about that axis."""
     plant = Plant(model)
     lay = model.layout
     u = _hover_wrench(model)

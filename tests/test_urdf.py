@@ -22,7 +22,7 @@ def _u(alpha: float, theta1: float) -> np.ndarray:
 
 
 def corrected_positions(params: VehicleParams, angles: np.ndarray) -> dict[str, np.ndarray]:
-    """ϱ2, ϱ3, ϱl of PAPER_NOTES item 4 (eq. 11 with the elbow offset), plus the pivot offset."""
+    """ϱ2, ϱ3, ϱl of README, difference 4 (eq. 11 with the elbow offset), plus the pivot offset."""
     a = params.arm
     t1, t2, t3 = angles
     offset = np.asarray(a.pivot_offset_m)

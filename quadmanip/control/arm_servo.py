@@ -3,7 +3,7 @@
 ``τ = M_arm(q) (θ̈_ref + 2 ζ ωb ė + ωb² e) + g_arm(q)``, ``e = θ_ref − θ``, clipped to the
 joint effort limits. Scaling by the arm block of the joint-space inertia (Pinocchio CRBA)
 gives every joint the same bandwidth ωb; fixed gains make the very light yaw joint
-numerically stiff (PAPER_NOTES parameter table).
+numerically stiff (the defaults of quadmanip.params).
 
 The servo owns a model copy holding the SAME load estimate as the flight controller (carried
 by :class:`ArmServoState`, switched with it): the arm does not know the true load.

@@ -1,8 +1,8 @@
 """Bounded quaternion attitude law of Theorem 3.2 (paper eq. 20).
 
 ``Γi = −σ_Mi2(Γ̂arm_i + σ_Mi1(λi (wi + ρi qe_i)))`` with ``qe = qd⁻¹ ⊗ q`` taken with
-``qe0 >= 0`` (PAPER_NOTES conventions). The sign of eq. (20) is right: with an exact estimate
-``Γ̂arm = Γarm`` and an unsaturated outer level, ``Γ + Γarm = −σ_Mi1(...)`` (PAPER_NOTES item 6).
+``qe0 >= 0`` (README, conventions). The sign of eq. (20) is right: with an exact estimate
+``Γ̂arm = Γarm`` and an unsaturated outer level, ``Γ + Γarm = −σ_Mi1(...)`` (README, difference 6).
 Everything broadcasts over leading batch axes: quaternions ``(..., 4)``, vectors ``(..., 3)``.
 """
 

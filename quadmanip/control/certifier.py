@@ -1,17 +1,17 @@
 """Check a gain set against the conditions that its stability arguments need.
 
-* Theorem 3.2 (PAPER_NOTES item 6), per body axis: one common ``κ = λi ρi``;
+* Theorem 3.2 (README, difference 6), per body axis: one common ``κ = λi ρi``;
   ``M_i1 >= 3 λi ρi``; ``δi < M_i2 − M_i1`` with δi the worst ``|Γarm_i|`` over the arm's
   joint range and the allowed load range, computed with Pinocchio (grid + local refinement).
   Free-flight form ``Γarm = −(u/mT) S × e3`` at the largest thrust the controller can
   command; the pivot form ``−g S × (Rᵀ e3)`` over all attitudes when the controller uses it.
-* Position chains (PAPER_NOTES item 8), per world axis: ``a1 > a2 + a3``, ``a2 > a3``; on z
+* Position chains (README, difference 8), per world axis: ``a1 > a2 + a3``, ``a2 > a3``; on z
   the integral channel must hold the unknown-load bias, ``ς a3 > g m_l,max / m0``.
 * Thrust range: ``r̄_z < g`` (u stays > 0) and the heaviest hover thrust below u_max.
 
 Warnings (rows with ``required=False``: reported, not failures) for what the rotors and the
 thrust range cannot always deliver: at hover the rotors' torque authority is below M_i2
-(PAPER_NOTES item 7; the mixer clips and reports it, the theorem assumes Γ is applied), and
+(README, difference 7; the mixer clips and reports it, the theorem assumes Γ is applied), and
 the full acceleration authority may need more than u_max (u is then clamped and reported).
 These limit the region where the theorem applies; they do not contradict its hypotheses on
 the gains, hence warnings.
@@ -41,7 +41,7 @@ __all__ = [
 ]
 
 DEFAULT_LOAD_RANGE_KG = (0.0, 0.11)
-"""Load range [kg] the PAPER_NOTES gains are certified for (up to about 0.117 kg they pass)."""
+"""Load range [kg] the paper's gains are certified for (up to about 0.117 kg they pass)."""
 
 _AXES = ("x", "y", "z")
 _BODY_AXES = ("roll", "pitch", "yaw")

@@ -157,7 +157,7 @@ class FlightController:
         thrust_max_N: Largest commanded thrust u_max [N].
         thrust_min_N: Smallest commanded thrust u_min [N] (> 0).
         gamma_arm_form: ``free_flight`` (the plant flies) or ``pivot`` (gimbal bench plant);
-            PAPER_NOTES item 3: the form must match the plant.
+            README, difference 3: the form must match the plant.
         gamma_arm_feedforward: Use Γ̂arm in eq. (20) (False: Γ̂arm = 0).
         measure_fn: The sensor model ``(model, q, v) -> Measurement``.
     """
@@ -291,7 +291,7 @@ class FlightController:
         v: np.ndarray,
         reference: FlightReference,
     ) -> FlightState:
-        """Change the load estimate bumplessly (PAPER_NOTES item 10).
+        """Change the load estimate bumplessly (README, difference 10).
 
         The integrals are reset so that, at this ``(q, v)``, the new m̂T gives the same thrust
         vector ``u b3`` as the old one: the target acceleration is ``f u_old/(m̂T_new |f|) −

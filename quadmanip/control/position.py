@@ -4,7 +4,7 @@ Per axis the state is ``p = (∫e, e, v)`` with ``e = position − pd`` [m·s, m
 world frame, and the output is the commanded acceleration ``r`` [m/s²] with ``|r| <= r̄``.
 With ``ς = r̄ / (a1 + a2 + a3)`` and the unit saturation σ:
 
-* ``nested`` (default; PAPER_NOTES item 8, Teel / Marchand-Hably):
+* ``nested`` (default; README, difference 8, Teel / Marchand-Hably):
   ``z1 = v``, ``z2 = a1 e + v``, ``z3 = a1 a2 ∫e + (a1 + a2) e + v``,
   ``r = −ς [a1 σ(z1/ς) + a2 σ(z2/ς) + a3 σ(z3/ς)]``; linear poles −a1, −a2, −a3.
   Proof of global stability for ``a1 > a2 + a3``, ``a2 > a3``: ``ż1 = r``,
@@ -83,7 +83,7 @@ class PositionGains:
     """The three chains (world x, y, z) and the form of the law.
 
     Attributes:
-        x, y, z: Gains of each axis (defaults: PAPER_NOTES parameter set).
+        x, y, z: Gains of each axis (defaults: the paper's set).
         form: One of :data:`POSITION_FORMS`.
     """
 
@@ -300,7 +300,7 @@ def desired_attitude_and_thrust(
     gravity_m_s2: float,
     thrust_min_N: float = 0.1,
 ) -> ThrustAttitude:
-    """Eqs. (38)-(39) rebuilt from the thrust direction (PAPER_NOTES item 9), any yaw.
+    """Eqs. (38)-(39) rebuilt from the thrust direction (README, difference 9), any yaw.
 
     ``f = r + g e3``, ``u = m̂ |f|`` clamped to ``[thrust_min_N, thrust_max_N]``,
     ``b3 = f / |f|``. qd is ``Rz(ψd) Ry(θ) Rx(φ)`` (the ZYX convention of eq. 35) with

@@ -39,7 +39,7 @@ def saturate(x: np.ndarray, level: np.ndarray | float) -> Saturated:
 
 
 def unit_saturation(x: np.ndarray) -> Saturated:
-    """``σ_1(x)``: the unit saturation used by the position laws (PAPER_NOTES item 8)."""
+    """``σ_1(x)``: the unit saturation used by the position laws (README, difference 8)."""
     return saturate(x, 1.0)
 
 

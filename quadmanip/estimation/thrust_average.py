@@ -1,4 +1,4 @@
-"""Load mass from the settled thrust (PAPER_NOTES item 10).
+"""Load mass from the settled thrust (README, difference 10).
 
 With m̂T = m0 in eq. (39), the z integrator settles where ``u (R e3)·e3 = mT g``, so averaging
 ``u (R e3)·e3 / g`` over a quiet window gives m̂T and ``m̂l = m̂T − m0`` (clamped to >= 0).
