@@ -25,25 +25,69 @@ def test_reference_filter_is_the_critically_damped_step_response(model):
         )
 
 
-def test_torque_is_inverse_dynamics_on_the_reference(model, rng):
-    """On the reference (e = ė = 0) the torque is M_arm θ̈_ref + gravity (RNEA check)."""
+def test_torque_on_the_reference_gives_the_reference_acceleration_on_a_free_base(model, rng):
+    """On the reference (e = ė = 0), at rest, the torque minus gravity compensation is
+    M_eff θ̈_ref: applied to the FREE-FLYING vehicle (no gravity, no rotor wrench) it gives the
+    joints exactly θ̈_ref (ABA), while the base recoils."""
     servo = ArmServo(model)
+    m = servo.model
     for _ in range(20):
         angles = rng.uniform(-1.5, 1.5, 3)
         q = model.configuration(arm_angles_rad=angles)
-        rate = rng.normal(scale=0.3, size=3)
         v = np.zeros(model.layout.nv)
-        v[model.layout.arm_v] = rate
         state = servo.initial_state(q)
-        state = type(state)(angles.copy(), rate.copy(), 0.0)
         target = angles + rng.normal(scale=0.05, size=3)
         out, _ = servo.compute(state, q, v, target, 1e-3)
-        m = servo.model
-        a = np.zeros(model.layout.nv)
-        a[model.layout.arm_v] = out.reference_accel_rad_s2
-        # Base held (a_base = 0), no velocity terms: τ = M a + g.
-        tau = pin.rnea(m.model, m.data, q, np.zeros(model.layout.nv), a)[model.layout.arm_v]
-        np.testing.assert_allclose(out.torque_Nm, tau, atol=1e-12)
+        gravity = pin.computeGeneralizedGravity(m.model, m.data, q)[model.layout.arm_v]
+        tau = np.zeros(model.layout.nv)
+        tau[model.layout.arm_v] = out.torque_Nm - gravity
+        no_gravity = m.model.copy()
+        no_gravity.gravity.linear[:] = 0.0
+        a = pin.aba(no_gravity, no_gravity.createData(), q, v, tau)
+        np.testing.assert_allclose(a[model.layout.arm_v], out.reference_accel_rad_s2, atol=1e-9)
+        assert np.linalg.norm(a[model.layout.base_angular_velocity]) > 0.0  # the base recoils
+
+
+def _joint_error_response(model, servo, joint, arm_angles, duration_s=0.25, dt=1e-3):
+    """Free-flying vehicle without gravity or thrust, arm at rest on its reference except a
+    0.01 rad error on ``joint``: the error of that joint over time (plant: RKMK4, ABA)."""
+    from quadmanip import Plant, PlantInput
+
+    plant_model = model.copy()
+    plant_model.gravity_m_s2 = 0.0
+    servo_model = servo.model
+    servo_model.gravity_m_s2 = 0.0
+    plant = Plant(plant_model)
+    q = model.configuration((0.0, 0.0, 1.0), arm_angles_rad=arm_angles)
+    v = np.zeros(model.layout.nv)
+    state = servo.initial_state(q, load_mass_estimate_kg=model.load_mass_kg)  # load known
+    ref = np.array(arm_angles, dtype=float)
+    q[model.layout.arm_q.start + joint] -= 0.01
+    errors = []
+    for _ in range(int(round(duration_s / dt))):
+        errors.append(ref[joint] - q[model.layout.arm_q][joint])
+        out, state = servo.compute(state, q, v, ref, dt)
+        q, v = plant.step(q, v, PlantInput(np.zeros(4), out.torque_Nm), dt)
+    return np.arange(len(errors)) * dt, np.array(errors)
+
+
+def test_every_joint_has_the_designed_bandwidth_on_the_flying_vehicle(model):
+    """The measured error response of each joint on the free-flying vehicle is the designed
+    critically damped one, e(t) = e0 (1 + ωb t) exp(-ωb t) with ωb = 40 rad/s: the fitted ωb
+    is within 2 % on every joint, in two arm poses (with the fixed-base block M_aa instead, the
+    shoulder of the hanging arm already lands at 42.4 rad/s)."""
+    wb = ArmServoGains().bandwidth_rad_s
+    for pose in ((0.0, 0.0, 0.0), (0.3, 1.2, 0.6)):
+        for joint in range(3):
+            servo = ArmServo(model)
+            t, e = _joint_error_response(model, servo, joint, pose)
+            e0 = e[0]
+
+            grid = np.linspace(5.0, 300.0, 29501)  # 0.01 rad/s resolution
+            shapes = (1.0 + grid[:, None] * t) * np.exp(-grid[:, None] * t)
+            fitted = grid[np.argmin(np.sum((e - e0 * shapes) ** 2, axis=1))]
+            print(f"pose {pose} joint {joint + 1}: fitted bandwidth {fitted:.2f} rad/s")
+            assert abs(fitted - wb) < 0.02 * wb, (pose, joint, fitted)
 
 
 def test_gravity_compensation_follows_the_load_estimate(model):

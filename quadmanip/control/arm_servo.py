@@ -1,9 +1,11 @@
 """Arm joint servo: critically damped reference filter + inertia-scaled PD + gravity compensation.
 
-``τ = M_arm(q) (θ̈_ref + 2 ζ ωb ė + ωb² e) + g_arm(q)``, ``e = θ_ref − θ``, clipped to the
-joint effort limits. Scaling by the arm block of the joint-space inertia (Pinocchio CRBA)
-gives every joint the same bandwidth ωb; fixed gains make the very light yaw joint
-numerically stiff (the defaults of quadmanip.params).
+``τ = M_eff(q) (θ̈_ref + 2 ζ ωb ė + ωb² e) + g_arm(q)``, ``e = θ_ref − θ``, clipped to the
+joint effort limits. ``M_eff = ((M⁻¹)_aa)⁻¹`` is the arm's effective joint-space inertia on
+the FREE-FLYING base (the base recoils when a joint accelerates), from Pinocchio's
+``computeMinverse``: with it every joint's error dynamics have the same bandwidth ωb on the
+flying vehicle. (The fixed-base block ``M_aa`` would place the designed 40 rad/s poles between
+about 23 and 133 rad/s.) Fixed gains would make the very light yaw joint numerically stiff.
 
 The servo owns a model copy holding the SAME load estimate as the flight controller (carried
 by :class:`ArmServoState`, switched with it): the arm does not know the true load.
@@ -20,9 +22,19 @@ import pinocchio as pin
 from .. import _validate as val
 from ..model import QuadManipModel
 
-__all__ = ["ArmServoGains", "ArmServoState", "ArmServoOutput", "ArmServo"]
+__all__ = ["ArmServoGains", "ArmServoState", "ArmServoOutput", "ArmServo", "effective_arm_inertia"]
 
 _LOWER = np.tril_indices(3, -1)
+
+
+def effective_arm_inertia(model: QuadManipModel, q: np.ndarray) -> np.ndarray:
+    """``M_eff = ((M⁻¹)_aa)⁻¹`` (3, 3) [kg·m²]: the inertia the arm joints feel on the
+    free-flying base at ``q`` (torque per joint acceleration when the base is free), with the
+    load of ``model``. On a pivot root the base can only turn, and the same formula holds."""
+    lay = model.layout
+    minv = pin.computeMinverse(model.model, model.data, q)[lay.arm_v, lay.arm_v]
+    minv[_LOWER] = minv.T[_LOWER]  # Pinocchio fills the upper triangle
+    return np.linalg.inv(minv)
 
 
 @dataclass(frozen=True)
@@ -122,10 +134,7 @@ class ArmServo:
         err = state.reference_rad - q[lay.arm_q]
         err_rate = xd - v[lay.arm_v]
         cmd = accel + 2.0 * zeta * wb * err_rate + wb * wb * err
-        # Arm block of the CRBA matrix (upper triangle filled by Pinocchio; same as
-        # model.arm_inertia, without copying the whole matrix) and model.arm_gravity_torque.
-        mass = pin.crba(self.model.model, self.model.data, q)[lay.arm_v, lay.arm_v]
-        mass[_LOWER] = mass.T[_LOWER]
+        mass = effective_arm_inertia(self.model, q)
         gravity = pin.computeGeneralizedGravity(self.model.model, self.model.data, q)[lay.arm_v]
         raw = mass @ cmd + gravity
         lim = self.effort_limit_Nm
