@@ -43,7 +43,8 @@ class LoopState:
     """Everything that evolves besides ``(q, v)``.
 
     Attributes:
-        time_s: Time [s] at the start of the next step.
+        step_index: Index k of the next step; its time is ``k · dt_s`` [s], computed from the
+            index (never accumulated, so 10 000 steps of 1 ms end at exactly 10 s).
         flight: Flight controller state (integrals, load estimate).
         arm_servo: Servo state (reference filter, load estimate).
         estimator: The estimator's state (``None`` without estimator).
@@ -51,7 +52,7 @@ class LoopState:
         load_switched: True once the estimate has been switched in.
     """
 
-    time_s: float
+    step_index: int
     flight: FlightState
     arm_servo: ArmServoState
     estimator: Any
@@ -132,6 +133,19 @@ class ClosedLoop:
         self._lag = MotorLag(tau, np.zeros(4)) if tau is not None else None
         self._true_model = plant.model
 
+    def _state_vectors(self, meas: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, v)`` rebuilt from the measurement (base pose, arm angles and rates)."""
+        lay = self.plant.model.layout
+        q = np.empty(lay.nq)
+        if lay.base_position.stop > lay.base_position.start:
+            q[lay.base_position] = meas.position_world_m
+        w, x, y, z = meas.quat_wxyz
+        q[lay.base_quat_xyzw] = (x, y, z, w)
+        q[lay.arm_q] = meas.arm_angles_rad
+        v = np.zeros(lay.nv)
+        v[lay.arm_v] = meas.arm_rates_rad_s
+        return q, v
+
     def initial_state(
         self,
         q: np.ndarray,
@@ -148,7 +162,7 @@ class ClosedLoop:
             self.flight.mass_without_load_kg * self.plant.model.gravity_m_s2 / (4.0 * b)
         )
         return LoopState(
-            0.0,
+            0,
             self.flight.initial_state(load_mass_estimate_kg),
             self.arm_servo.initial_state(q, load_mass_estimate_kg),
             self.estimator.initial_state() if self.estimator is not None else None,
@@ -187,21 +201,22 @@ class ClosedLoop:
         cmd, flight_state = self.flight.compute_from_measurement(
             state.flight, meas, flight_ref, dt_s
         )
-        servo_state = state.arm_servo
+        q_meas, v_meas = self._state_vectors(meas)
+        arm, servo_state = self.arm_servo.compute(
+            state.arm_servo, q_meas, v_meas, reference.arm_targets_rad, dt_s
+        )
         est_state = state.estimator
         switched = state.load_switched
-        if self.estimator is not None:
-            est_state = self.estimator.update(est_state, state.time_s, cmd.thrust_N, meas.quat_wxyz)
+        time_s = state.step_index * dt_s
+        if self.estimator is not None:  # a new estimate is used from the next step on
+            est_state = self.estimator.update(est_state, time_s, cmd.thrust_N, meas.quat_wxyz)
             estimate = self.estimator.estimate(est_state)
             if estimate is not None and not switched:
-                flight_state = self.flight.switch_load_estimate(
-                    flight_state, estimate, q, v, flight_ref
+                flight_state = self.flight.switch_load_estimate_measured(
+                    flight_state, estimate, meas, flight_ref
                 )
                 servo_state = self.arm_servo.switch_load_estimate(servo_state, estimate)
                 switched = True
-        arm, servo_state = self.arm_servo.compute(
-            servo_state, q, v, reference.arm_targets_rad, dt_s
-        )
         mix = self.mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm]))
         speed = mix.speed_rad_s
         if self._lag is not None:
@@ -222,7 +237,7 @@ class ClosedLoop:
         s_true = true_model.arm_first_moment(q[true_model.layout.arm_q])
         gamma_true = true_model.gamma_arm_from_first_moment(s_true, thrust_N=float(applied[0]))
         log = StepLog(
-            state.time_s,
+            time_s,
             cmd.thrust_N,
             cmd.torque_body_Nm,
             float(applied[0]),
@@ -246,6 +261,6 @@ class ClosedLoop:
             arm.saturated,
         )
         next_state = LoopState(
-            state.time_s + dt_s, flight_state, servo_state, est_state, speed, switched
+            state.step_index + 1, flight_state, servo_state, est_state, speed, switched
         )
         return q_next, v_next, next_state, log

@@ -76,7 +76,18 @@ def test_switch_is_bumpless(takeoff):
     k = next(i for i, log in enumerate(logs) if log.load_mass_estimate_kg > 0.0)
     jumps = np.abs(np.diff([log.thrust_cmd_N for log in logs[k - 50 : k + 50]]))
     assert np.max(jumps) < 1e-3
-    assert 10.0 < logs[k].time_s <= 10.003  # the switch time of the estimator (1 ms steps)
+    # Times come from the step index: the estimate made at t = 10.000 s is in use from the
+    # next step on (accumulating 10 000 × 0.001 s would have given 9.999999999999897 s).
+    assert k == 10001 and logs[k].time_s == 10.001 and logs[k - 1].time_s == 10.0
+
+
+def test_estimator_window_holds_exactly_the_window_samples(takeoff):
+    """The estimate averages the 4000 samples of [6, 10) s, no more."""
+    _, loop, state, logs, _, _ = takeoff
+    est = state.estimator
+    assert est.samples == 4000
+    t = np.array([log.time_s for log in logs])
+    assert np.all(t == np.arange(len(logs)) * DT)
 
 
 def test_switch_without_reset_would_jump(model):

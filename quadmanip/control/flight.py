@@ -16,6 +16,7 @@ import numpy as np
 from .. import _validate as val
 from .. import quaternion as quat
 from ..errors import ParameterError
+from ..interfaces import Measurement
 from ..model import GAMMA_ARM_FORMS, QuadManipModel
 from .attitude import AttitudeGains, attitude_torque_single
 from .position import (
@@ -34,27 +35,6 @@ __all__ = [
     "FlightCommand",
     "FlightController",
 ]
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """What the controllers read from the vehicle.
-
-    Attributes:
-        position_world_m: Base position O in the world [m].
-        velocity_world_m_s: Velocity of O in the WORLD frame [m/s].
-        quat_wxyz: Base attitude (w, x, y, z), body to world.
-        rate_body_rad_s: Body angular velocity w [rad/s], base frame.
-        arm_angles_rad: Arm joint angles [rad].
-        arm_rates_rad_s: Arm joint rates [rad/s].
-    """
-
-    position_world_m: np.ndarray
-    velocity_world_m_s: np.ndarray
-    quat_wxyz: np.ndarray
-    rate_body_rad_s: np.ndarray
-    arm_angles_rad: np.ndarray
-    arm_rates_rad_s: np.ndarray
 
 
 def measure(model: QuadManipModel, q: np.ndarray, v: np.ndarray) -> Measurement:
@@ -297,8 +277,20 @@ class FlightController:
         vector ``u b3`` as the old one: the target acceleration is ``f u_old/(m̂T_new |f|) −
         g e3``. Without it u jumps by about ``g Δm`` (1.1 N for 0.110 kg).
         """
+        return self.switch_load_estimate_measured(
+            state, load_mass_kg, self.measure(q, v), reference
+        )
+
+    def switch_load_estimate_measured(
+        self,
+        state: FlightState,
+        load_mass_kg: float,
+        meas: Measurement,
+        reference: FlightReference,
+    ) -> FlightState:
+        """:meth:`switch_load_estimate` at an already taken measurement (what the controller
+        reads, never the true state)."""
         load_mass_kg = val.non_negative("FlightController", "load_mass_kg", load_mass_kg, "kg")
-        meas = self.measure(q, v)
         error, _, ta = self._outer_loop(state, meas, reference)
         self._sync_load(load_mass_kg)
         f_target = (float(ta.thrust_N) / self._mass_hat_kg) * ta.thrust_direction_world
