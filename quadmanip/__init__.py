@@ -12,7 +12,12 @@ Layout of the package (one concept per module):
 * :mod:`quadmanip.control`: saturation, attitude law (eq. 20), position chains (eqs. 38-44),
   flight controller, arm servo, gain certifier (Theorem 3.2);
 * :mod:`quadmanip.estimation`: load-mass estimators;
-* :mod:`quadmanip.closed_loop`: one closed-loop step (sensors → controllers → rotors → plant);
+* :mod:`quadmanip.interfaces`: the Protocols of the loop (controller, plant, sensors, load
+  estimator, event) and the data passed between them;
+* :mod:`quadmanip.sensors`, :mod:`quadmanip.events`: sensors; pushes, gusts, rotor faults, load
+  changes and noise as event objects;
+* :mod:`quadmanip.closed_loop`: controller → allocation/motors → world step, each replaceable;
+* :mod:`quadmanip.recorder`: the preallocated recorder of a run;
 * :mod:`quadmanip.scenario`: scenarios as data (TOML), built-in ``paper`` and fault cases;
 * :mod:`quadmanip.simulation`: the runner, returning a :class:`SimulationResult`;
 * :mod:`quadmanip.results`, :mod:`quadmanip.targets`, :mod:`quadmanip.outputs`: results, metrics,
@@ -22,7 +27,7 @@ Layout of the package (one concept per module):
 """
 
 from .closed_loop import ClosedLoop, LoopReference, StepLog
-from .control import AttitudeGains, PositionGains
+from .control import AttitudeGains, PaperController, PositionGains
 from .control.arm_servo import ArmServo, ArmServoGains
 from .control.flight import FlightController
 from .errors import (
@@ -34,6 +39,8 @@ from .errors import (
     ScenarioError,
     StateError,
 )
+from .events import LoadChange, Push, RotorFault, SensorNoise
+from .interfaces import Command, Controller, Measurement, Reference
 from .model import QuadManipModel, StateLayout
 from .params import GRAVITY, ArmParams, BodyParams, LoadParams, RotorParams, VehicleParams
 from .plant import ExternalForce, Plant, PlantInput
@@ -73,6 +80,15 @@ __all__ = [
     "ArmServo",
     "ArmServoGains",
     "FlightController",
+    "PaperController",
+    "Controller",
+    "Command",
+    "Measurement",
+    "Reference",
+    "Push",
+    "RotorFault",
+    "LoadChange",
+    "SensorNoise",
     "SimulationResult",
     "Scenario",
     "builtin_scenarios",

@@ -1,41 +1,38 @@
-"""One closed-loop step: sensors, flight controller, estimator, arm servo, mixer, motors, plant.
+"""The closed loop, in three replaceable parts: controller → allocation and motors → world.
+
+::
+
+    measurement ──► controller (+ load estimator) ──► Command (u, Γ, arm torques)
+                     ──► allocation (mixer) and motors ──► Actuation (rotor speeds, applied wrench)
+                     ──► world step: plant.step(q, v, PlantInput, dt) ──► (q, v)
 
 :class:`ClosedLoop` holds only components with frozen settings; everything that evolves is in
-:class:`LoopState`, passed in and returned. Each :meth:`ClosedLoop.step` returns a
-:class:`StepLog` of what was commanded, what the rotors produced and which limit was active.
+:class:`LoopState`, passed in and returned. :meth:`ClosedLoop.commands`,
+:meth:`ClosedLoop.actuate` and :meth:`ClosedLoop.world_step` are the three parts;
+:meth:`ClosedLoop.step` chains them for one step and also returns a :class:`StepLog`
+(the runner, :func:`quadmanip.simulate`, records into a preallocated recorder instead).
+
+Time is ``t = k · dt_s`` with ``k`` the step index held by the state.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .control.arm_servo import ArmServo, ArmServoState
-from .control.flight import FlightController, FlightReference, FlightState, Measurement
-from .errors import ParameterError, StateError
-from .estimation.base import LoadMassEstimator
-from .plant import ExternalForce, Plant, PlantInput
+from .errors import IntegrationError, ParameterError, StateError
+from .interfaces import Command, Controller, LoadEstimator, Measurement, Reference
+from .plant import ExternalForce, PlantInput
 from .rotors import ALLOCATION_METHODS, Mixer, MotorLag
+from .sensors import PerfectSensors
 
-__all__ = ["LoopReference", "LoopState", "StepLog", "ClosedLoop"]
+__all__ = ["LoopReference", "LoopState", "Actuation", "StepLog", "ClosedLoop"]
 
-
-@dataclass(frozen=True)
-class LoopReference:
-    """References of one step.
-
-    Attributes:
-        position_world_m: Desired position of O [m], world frame.
-        yaw_rad: Desired yaw ψd [rad].
-        arm_targets_rad: Arm joint targets [rad] (filtered by the servo).
-    """
-
-    position_world_m: np.ndarray
-    yaw_rad: float = 0.0
-    arm_targets_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
+LoopReference = Reference
+"""References of one step (alias of :class:`quadmanip.interfaces.Reference`)."""
 
 
 @dataclass(frozen=True)
@@ -45,64 +42,73 @@ class LoopState:
     Attributes:
         step_index: Index k of the next step; its time is ``k · dt_s`` [s], computed from the
             index (never accumulated, so 10 000 steps of 1 ms end at exactly 10 s).
-        flight: Flight controller state (integrals, load estimate).
-        arm_servo: Servo state (reference filter, load estimate).
+        controller: The controller's state.
         estimator: The estimator's state (``None`` without estimator).
         rotor_speed_rad_s: Rotor speeds at the start of the step (motor lag state) [rad/s].
-        load_switched: True once the estimate has been switched in.
+        load_mass_estimate_kg: The load estimate the controller uses [kg].
+        load_switched: True once the estimator has handed an estimate to the controller.
     """
 
     step_index: int
-    flight: FlightState
-    arm_servo: ArmServoState
+    controller: Any
     estimator: Any
     rotor_speed_rad_s: np.ndarray
+    load_mass_estimate_kg: float = 0.0
     load_switched: bool = False
 
 
 @dataclass(frozen=True)
-class StepLog:
-    """Record of one step (body frame for torques and first moments; world for accelerations).
+class Actuation:
+    """What the rotors do during one step.
 
-    Attributes (units in the names): commanded and applied thrust and torque (applied: what
-    the rotors' thrust and drag produce, from the mixer output); rotor speeds and which rotors
-    saturated; qd; commanded acceleration r; Γ̂arm and the true Γarm (free-flight form, plant's
-    true load, applied thrust); Ŝ and the true S; the true CoM offset of arm + load; the load
-    estimate in use; active saturations; arm torques, reference and clipped joints.
+    Attributes:
+        rotor_speed_rad_s: (4,) speeds the rotors turn at over the step [rad/s].
+        rotor_saturated: (4,) rotors whose demand was outside their range.
+        thrust_applied_N: Collective thrust the rotors produce (faults, lag included) [N].
+        torque_applied_Nm: (3,) torque the rotors' thrust and drag produce, base frame [N·m].
     """
 
-    time_s: float
-    thrust_cmd_N: float
-    torque_cmd_Nm: np.ndarray
-    thrust_applied_N: float
-    torque_applied_Nm: np.ndarray
     rotor_speed_rad_s: np.ndarray
     rotor_saturated: np.ndarray
-    quat_desired_wxyz: np.ndarray
-    accel_cmd_m_s2: np.ndarray
-    gamma_arm_hat_Nm: np.ndarray
-    gamma_arm_true_Nm: np.ndarray
-    first_moment_hat_kg_m: np.ndarray
-    first_moment_true_kg_m: np.ndarray
-    com_offset_true_m: np.ndarray
-    load_mass_estimate_kg: float
-    attitude_inner_saturated: np.ndarray
-    attitude_outer_saturated: np.ndarray
-    position_saturated: np.ndarray
-    thrust_clamped: bool
-    arm_torque_Nm: np.ndarray
-    arm_reference_rad: np.ndarray
-    arm_torque_saturated: np.ndarray
+    thrust_applied_N: float
+    torque_applied_Nm: np.ndarray
+
+
+class StepLog:
+    """Record of one step: one attribute per recorded signal of
+    :data:`quadmanip.results.SERIES` (plus ``time_s``), NaN / False where the controller
+    declares none."""
+
+    __slots__ = ("_values",)
+
+    def __init__(self, values: dict[str, Any]) -> None:
+        object.__setattr__(self, "_values", values)
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("StepLog is read-only")
+
+    def as_dict(self) -> dict[str, Any]:
+        """The values by signal name."""
+        return dict(self._values)
 
 
 class ClosedLoop:
     """The coupled closed loop.
 
     Args:
-        plant: The plant (its model holds the TRUE load).
-        flight: Flight controller (its own model copy, estimated load).
-        arm_servo: Arm servo (its own model copy, same estimate).
+        plant: The plant (its model holds the TRUE load); any
+            :class:`~quadmanip.interfaces.PlantInterface`.
+        controller: Any :class:`~quadmanip.interfaces.Controller` (its own model copy, the
+            estimated load), e.g. :class:`quadmanip.control.PaperController`.
         estimator: Load estimator, or ``None`` (the estimate then stays at its initial value).
+            Every new estimate is handed to the controller, as often as it changes.
+        sensors: What the controller reads (default: perfect sensors on the plant's layout).
         allocation: Mixer method, one of :data:`quadmanip.rotors.ALLOCATION_METHODS`.
         motor_lag: First-order motor time constant [s] (or a :class:`MotorLag` whose time
             constant is used); ``None``: rotors follow their commands at once.
@@ -110,10 +116,11 @@ class ClosedLoop:
 
     def __init__(
         self,
-        plant: Plant,
-        flight: FlightController,
-        arm_servo: ArmServo,
-        estimator: LoadMassEstimator | None = None,
+        plant: Any,
+        controller: Controller,
+        estimator: LoadEstimator | None = None,
+        *,
+        sensors: Any = None,
         allocation: str = "clip",
         motor_lag: float | MotorLag | None = None,
     ) -> None:
@@ -121,60 +128,165 @@ class ClosedLoop:
             raise ParameterError(
                 f"allocation must be one of {ALLOCATION_METHODS}; got {allocation!r}"
             )
+        for name in ("initial_state", "compute", "switch_load_estimate"):
+            if not callable(getattr(controller, name, None)):
+                raise ParameterError(
+                    f"controller must implement quadmanip.interfaces.Controller (missing "
+                    f"{name}()); got {controller!r}"
+                )
         self.plant = plant
-        self.flight = flight
-        self.arm_servo = arm_servo
+        self.controller = controller
         self.estimator = estimator
+        self.sensors = sensors if sensors is not None else PerfectSensors(plant.model.layout)
         self.allocation = allocation
         self.mixer = Mixer(plant.rotors, allocation)
         tau = motor_lag.time_constant_s if isinstance(motor_lag, MotorLag) else motor_lag
         if tau is not None and not (np.isfinite(tau) and tau > 0):
             raise ParameterError(f"motor_lag must be None or a time constant > 0 s; got {tau!r}")
-        self._lag = MotorLag(tau, np.zeros(4)) if tau is not None else None
+        self.motor_time_constant_s = tau
         self._true_model = plant.model
+        self.log_signals = tuple(getattr(controller, "log_signals", ()))
 
-    def _state_vectors(self, meas: Measurement) -> tuple[np.ndarray, np.ndarray]:
-        """``(q, v)`` rebuilt from the measurement (base pose, arm angles and rates)."""
-        lay = self.plant.model.layout
-        q = np.empty(lay.nq)
-        if lay.base_position.stop > lay.base_position.start:
-            q[lay.base_position] = meas.position_world_m
-        w, x, y, z = meas.quat_wxyz
-        q[lay.base_quat_xyzw] = (x, y, z, w)
-        q[lay.arm_q] = meas.arm_angles_rad
-        v = np.zeros(lay.nv)
-        v[lay.arm_v] = meas.arm_rates_rad_s
-        return q, v
-
+    # ------------------------------------------------------------------------------ state
     def initial_state(
         self,
         q: np.ndarray,
         v: np.ndarray,
-        arm_targets: np.ndarray | None = None,
         load_mass_estimate_kg: float = 0.0,
+        measurement: Measurement | None = None,
     ) -> LoopState:
-        """State at t = 0: zero integrals, the given load estimate [kg] (0: m̂T = m0), servo
-        reference at the arm angles of ``q`` (``arm_targets`` is accepted for symmetry; the
-        filter starts at rest), rotors at the speed that carries the controller's mass."""
-        self.plant.model.check_state(q, v)
-        b = self.plant.rotors.thrust_coefficient_N_s2
-        hover = np.sqrt(
-            self.flight.mass_without_load_kg * self.plant.model.gravity_m_s2 / (4.0 * b)
+        """State at t = 0: the controller's initial state for the given load estimate [kg]
+        (0: m̂T = m0), rotors at the speed that carries the controller's mass (or the
+        vehicle's without load when the controller does not say)."""
+        self._true_model.check_state(q, v)
+        meas = self.sensors.measure(q, v) if measurement is None else measurement
+        rotors = self.plant.rotors
+        mass = getattr(self.controller, "mass_without_load_kg", None)
+        if mass is None:
+            mass = self._true_model.total_mass_kg - self._true_model.load_mass_kg
+        hover = math.sqrt(
+            mass * self._true_model.gravity_m_s2 / (4.0 * rotors.thrust_coefficient_N_s2)
         )
+        estimator_state = self.estimator.initial_state() if self.estimator is not None else None
         return LoopState(
             0,
-            self.flight.initial_state(load_mass_estimate_kg),
-            self.arm_servo.initial_state(q, load_mass_estimate_kg),
-            self.estimator.initial_state() if self.estimator is not None else None,
-            np.full(4, min(hover, self.plant.rotors.max_speed_rad_s)),
+            self.controller.initial_state(meas, load_mass_estimate_kg),
+            estimator_state,
+            np.full(4, min(hover, rotors.max_speed_rad_s)),
+            float(load_mass_estimate_kg),
         )
+
+    # --------------------------------------------------------------------------- the parts
+    def commands(
+        self, state: LoopState, meas: Measurement, reference: Reference, dt_s: float
+    ) -> tuple[Command, LoopState]:
+        """Part 1: the controller's command from the measurement; the estimator's update.
+        A new estimate is handed to the controller (bumplessly) for the next step."""
+        command, ctrl_state = self.controller.compute(state.controller, meas, reference, dt_s)
+        est_state = state.estimator
+        estimate_kg, switched = state.load_mass_estimate_kg, state.load_switched
+        if self.estimator is not None:
+            est_state = self.estimator.update(
+                est_state, state.step_index * dt_s, command.thrust_N, meas
+            )
+            estimate = self.estimator.estimate(est_state)
+            if estimate is not None and (not switched or estimate != estimate_kg):
+                ctrl_state = self.controller.switch_load_estimate(
+                    ctrl_state, estimate, meas, reference
+                )
+                estimate_kg, switched = float(estimate), True
+        return command, LoopState(
+            state.step_index, ctrl_state, est_state, state.rotor_speed_rad_s, estimate_kg, switched
+        )
+
+    def actuate(
+        self,
+        state: LoopState,
+        command: Command,
+        dt_s: float,
+        rotor_thrust_factor: np.ndarray | None = None,
+    ) -> tuple[Actuation, LoopState]:
+        """Part 2: allocation (mixer) and motors; what the rotors really produce (lag and
+        faults included; the controller does not know the faults)."""
+        mix = self.mixer.allocate(np.array([command.thrust_N, *command.torque_body_Nm]))
+        speed = mix.speed_rad_s
+        tau = self.motor_time_constant_s
+        if tau is not None:
+            lag = MotorLag(tau, np.array(state.rotor_speed_rad_s, dtype=float))
+            speed = lag.step(speed, dt_s).copy()
+        if tau is None and rotor_thrust_factor is None:
+            applied = mix.wrench
+        else:
+            factor = 1.0 if rotor_thrust_factor is None else rotor_thrust_factor
+            applied = self.mixer.wrench(speed * speed * factor)
+        act = Actuation(speed, mix.saturated, float(applied[0]), applied[1:4])
+        next_state = LoopState(
+            state.step_index + 1,
+            state.controller,
+            state.estimator,
+            speed,
+            state.load_mass_estimate_kg,
+            state.load_switched,
+        )
+        return act, next_state
+
+    def world_step(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        command: Command,
+        actuation: Actuation,
+        dt_s: float,
+        external_forces: tuple[ExternalForce, ...] = (),
+        rotor_thrust_factor: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Part 3: the plant advances ``dt_s`` [s] under the rotors, arm torques and forces."""
+        return self.plant.step(
+            q,
+            v,
+            PlantInput(
+                actuation.rotor_speed_rad_s,
+                command.arm_torque_Nm,
+                external_forces,
+                rotor_thrust_factor,
+            ),
+            dt_s,
+        )
+
+    # --------------------------------------------------------------------------- one step
+    def check_step_arguments(
+        self, state: LoopState, q: np.ndarray, v: np.ndarray, reference: Reference, dt_s: float
+    ) -> None:
+        """Raise :class:`StateError` / :class:`IntegrationError` for a state, reference or step
+        the loop cannot take (the API boundary of :meth:`step`)."""
+        if not isinstance(state, LoopState):
+            raise StateError(f"state must be a LoopState (from initial_state); got {state!r}")
+        self._true_model.check_state(q, v)
+        if not isinstance(reference, Reference):
+            raise StateError(f"reference must be a LoopReference; got {reference!r}")
+        pd = np.asarray(reference.position_world_m, dtype=float)
+        arm = np.asarray(reference.arm_targets_rad, dtype=float)
+        yaw = reference.yaw_rad
+        if (
+            pd.shape != (3,)
+            or arm.shape != (3,)
+            or not (np.all(np.isfinite(pd)) and np.all(np.isfinite(arm)))
+            or not isinstance(yaw, (int, float, np.floating))
+            or not math.isfinite(yaw)
+        ):
+            raise StateError(
+                "LoopReference must be finite: a position (3,) [m], a yaw [rad] and arm "
+                f"targets (3,) [rad]; got {reference!r}"
+            )
+        if not (isinstance(dt_s, (int, float, np.floating)) and math.isfinite(dt_s) and dt_s > 0):
+            raise IntegrationError(f"dt_s must be a finite step > 0 s; got {dt_s!r}")
 
     def step(
         self,
         state: LoopState,
         q: np.ndarray,
         v: np.ndarray,
-        reference: LoopReference,
+        reference: Reference,
         dt_s: float,
         external_forces: tuple[ExternalForce, ...] = (),
         rotor_thrust_factor: np.ndarray | None = None,
@@ -186,81 +298,48 @@ class ClosedLoop:
             external_forces: World-frame forces acting on the plant during the step.
             rotor_thrust_factor: (4,) fraction of nominal thrust each rotor delivers (faults);
                 ``None``: all healthy. The controllers do not know it.
-            measurement: What the controllers read (e.g. a noisy :class:`Measurement`);
-                ``None``: perfect sensors, ``flight.measure(q, v)``.
+            measurement: What the controllers read; ``None``: the loop's sensors.
         """
-        if not math.isfinite(float(q @ q + v @ v)):  # cheap test; the check names the values
-            self._true_model.check_state(q, v)
-        pd, arm_targets = reference.position_world_m, reference.arm_targets_rad
-        if not math.isfinite(float(np.dot(pd, pd) + np.dot(arm_targets, arm_targets))) or not (
-            math.isfinite(reference.yaw_rad)
-        ):
-            raise StateError(f"LoopReference must be finite; got {reference!r}")
-        flight_ref = FlightReference(reference.position_world_m, reference.yaw_rad)
-        meas = self.flight.measure(q, v) if measurement is None else measurement
-        cmd, flight_state = self.flight.compute_from_measurement(
-            state.flight, meas, flight_ref, dt_s
+        self.check_step_arguments(state, q, v, reference, dt_s)
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        meas = self.sensors.measure(q, v) if measurement is None else measurement
+        command, mid = self.commands(state, meas, reference, dt_s)
+        act, next_state = self.actuate(mid, command, dt_s, rotor_thrust_factor)
+        q_next, v_next = self.world_step(
+            q, v, command, act, dt_s, tuple(external_forces), rotor_thrust_factor
         )
-        q_meas, v_meas = self._state_vectors(meas)
-        arm, servo_state = self.arm_servo.compute(
-            state.arm_servo, q_meas, v_meas, reference.arm_targets_rad, dt_s
-        )
-        est_state = state.estimator
-        switched = state.load_switched
-        time_s = state.step_index * dt_s
-        if self.estimator is not None:  # a new estimate is used from the next step on
-            est_state = self.estimator.update(est_state, time_s, cmd.thrust_N, meas.quat_wxyz)
-            estimate = self.estimator.estimate(est_state)
-            if estimate is not None and not switched:
-                flight_state = self.flight.switch_load_estimate_measured(
-                    flight_state, estimate, meas, flight_ref
-                )
-                servo_state = self.arm_servo.switch_load_estimate(servo_state, estimate)
-                switched = True
-        mix = self.mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm]))
-        speed = mix.speed_rad_s
-        if self._lag is not None:
-            self._lag.speed_rad_s = np.array(state.rotor_speed_rad_s, dtype=float)
-            speed = self._lag.step(speed, dt_s).copy()
-        if self._lag is None and rotor_thrust_factor is None:
-            applied = mix.wrench
-        else:  # what the lagging or faulty rotors really produce
-            factor = 1.0 if rotor_thrust_factor is None else rotor_thrust_factor
-            applied = self.mixer.wrench(speed * speed * factor)
-        q_next, v_next = self.plant.step(
-            q,
-            v,
-            PlantInput(speed, arm.torque_Nm, tuple(external_forces), rotor_thrust_factor),
-            dt_s,
-        )
+        values = self.log_values(state, command, act, dt_s)
         true_model = self._true_model
         s_true = true_model.arm_first_moment(q[true_model.layout.arm_q])
-        gamma_true = true_model.gamma_arm_from_first_moment(s_true, thrust_N=float(applied[0]))
-        log = StepLog(
-            time_s,
-            cmd.thrust_N,
-            cmd.torque_body_Nm,
-            float(applied[0]),
-            applied[1:4],
-            speed,
-            mix.saturated,
-            cmd.quat_desired_wxyz,
-            cmd.accel_m_s2,
-            cmd.gamma_arm_hat_Nm,
-            gamma_true,
-            cmd.first_moment_hat_kg_m,
-            s_true,
-            s_true / true_model.arm_mass_kg,
-            state.flight.load_mass_estimate_kg,
-            cmd.flags.attitude_inner,
-            cmd.flags.attitude_outer,
-            cmd.flags.position,
-            cmd.flags.thrust_clamped,
-            arm.torque_Nm,
-            arm.reference_rad,
-            arm.saturated,
+        values["first_moment_true_kg_m"] = s_true
+        values["com_offset_true_m"] = s_true / true_model.arm_mass_kg
+        values["gamma_arm_true_Nm"] = true_model.gamma_arm_from_first_moment(
+            s_true, thrust_N=act.thrust_applied_N
         )
-        next_state = LoopState(
-            state.step_index + 1, flight_state, servo_state, est_state, speed, switched
+        values["load_mass_true_kg"] = true_model.load_mass_kg
+        return q_next, v_next, next_state, StepLog(values)
+
+    def log_values(
+        self, state: LoopState, command: Command, act: Actuation, dt_s: float
+    ) -> dict[str, Any]:
+        """The recorded signals of one step (the controller's own ones by name)."""
+        from .results import SERIES
+
+        values: dict[str, Any] = {
+            s.name: (np.zeros(s.shape, dtype=bool) if s.dtype is bool else np.full(s.shape, np.nan))
+            for s in SERIES
+        }
+        values.update(
+            time_s=state.step_index * dt_s,
+            thrust_cmd_N=command.thrust_N,
+            torque_cmd_Nm=command.torque_body_Nm,
+            arm_torque_Nm=command.arm_torque_Nm,
+            thrust_applied_N=act.thrust_applied_N,
+            torque_applied_Nm=act.torque_applied_Nm,
+            rotor_speed_rad_s=act.rotor_speed_rad_s,
+            rotor_saturated=act.rotor_saturated,
+            load_mass_estimate_kg=state.load_mass_estimate_kg,
         )
-        return q_next, v_next, next_state, log
+        values.update(zip(self.log_signals, command.log, strict=True))
+        return values

@@ -116,6 +116,20 @@ SERIES: tuple[SeriesSpec, ...] = (
 """Every recorded series besides ``t_s``, ``q``, ``v`` (one attribute each, leading axis N)."""
 _SERIES_BY_NAME = {s.name: s for s in SERIES}
 _ARRAY_NAMES = ("t_s", "q", "v") + tuple(s.name for s in SERIES)
+_STATE_AND_COMMAND_NAMES = (
+    "t_s",
+    "q",
+    "v",
+    "thrust_cmd_N",
+    "torque_cmd_Nm",
+    "arm_torque_Nm",
+    "thrust_applied_N",
+    "torque_applied_Nm",
+    "rotor_speed_rad_s",
+    "load_mass_estimate_kg",
+    "load_mass_true_kg",
+)
+"""The series every run records whatever its controller (the others are the controller's)."""
 
 
 @dataclass(frozen=True)
@@ -611,9 +625,17 @@ class SimulationResult:
         return self.scenario.arm_target_series(self.t_s)
 
     def all_finite(self) -> bool:
-        """True when no float array (series and final state) holds NaN or inf."""
-        names = _ARRAY_NAMES + ("final_q", "final_v")
-        arrays = (getattr(self, n) for n in names)
+        """True when no recorded float series and no final value holds NaN or inf.
+
+        The state, commands and rotor series are always recorded; a controller's own
+        diagnostic series that is NaN throughout is one the controller does not declare
+        (:attr:`quadmanip.interfaces.Controller.log_signals`) and is not tested."""
+        arrays = [getattr(self, n) for n in _STATE_AND_COMMAND_NAMES + ("final_q", "final_v")]
+        for name in _ARRAY_NAMES:
+            if name not in _STATE_AND_COMMAND_NAMES:
+                a = getattr(self, name)
+                if a.dtype.kind == "f" and not (a.size and np.all(np.isnan(a))):
+                    arrays.append(a)
         return all(bool(np.all(np.isfinite(a))) for a in arrays if a.dtype.kind == "f") and (
             math.isfinite(self.final_t_s)
         )

@@ -1,14 +1,15 @@
-"""Play a :class:`~quadmanip.scenario.Scenario` through the closed loop.
+"""Play a :class:`~quadmanip.scenario.Scenario` through a closed loop: the runner.
 
-:func:`build_closed_loop` wires plant, flight controller, arm servo and estimator from a
-scenario, a vehicle and a controller configuration; :func:`simulate` steps it, applies the
-scenario's events (arm targets, pushes, load changes, rotor faults, sensor noise), watches for
-divergence and returns a :class:`~quadmanip.results.SimulationResult`. Plotting and animation
-read that result; they never run the simulation.
+:func:`build_closed_loop` wires plant, controller (the paper's by default) and estimator from
+a scenario, a vehicle and a controller configuration; :func:`simulate` steps it (or a loop you
+built, with any :class:`~quadmanip.interfaces.Controller`), plays the scenario's references
+and events (:mod:`quadmanip.events`) by cursor, records every kept step into a preallocated
+recorder, watches for divergence (:func:`stop_cause`) and returns a
+:class:`~quadmanip.results.SimulationResult`. Plotting and animation read that result; they
+never run the simulation.
 
-The plant is Pinocchio's by default; any object with the :class:`~quadmanip.plant.Plant`
-interface (``model``, ``rotors``, ``step``) can be given through ``plant_factory``, e.g.
-:class:`quadmanip.mujoco_plant.MujocoPlant` for a cross-check.
+The plant is Pinocchio's by default; any :class:`~quadmanip.interfaces.PlantInterface` can be
+given through ``plant_factory``, e.g. :class:`quadmanip.mujoco_plant.MujocoPlant`.
 """
 
 from __future__ import annotations
@@ -16,24 +17,27 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import quaternion as quat
-from .closed_loop import ClosedLoop, LoopReference
+from .closed_loop import ClosedLoop
 from .control.arm_servo import ArmServo, ArmServoGains
 from .control.attitude import AttitudeGains
 from .control.certifier import DEFAULT_LOAD_RANGE_KG
-from .control.flight import FlightController, Measurement
+from .control.flight import FlightController
+from .control.paper import PaperController
 from .control.position import PositionGains
 from .errors import ParameterError, QuadmanipError, ScenarioError
 from .estimation.thrust_average import ThrustAverageEstimator
+from .events import EventTimeline, World, first_step_at, scenario_events
+from .interfaces import Reference
 from .model import QuadManipModel
 from .params import VehicleParams
 from .plant import Plant
+from .recorder import Recorder, fill_truth_diagnostics
 from .results import ControlLimits, DivergenceDiagnostic, SeriesLayout, SimulationResult
-from .results import divergence_cause as _divergence_cause
 from .scenario import Scenario, load_scenario
 
 __all__ = [
@@ -43,6 +47,8 @@ __all__ = [
     "check_certified_loads",
     "simulate",
     "initial_configuration",
+    "reference_schedule",
+    "stop_cause",
 ]
 
 
@@ -109,7 +115,7 @@ class ControllerConfig:
 
 
 PlantFactory = Callable[[QuadManipModel, str], object]
-"""``plant_factory(model, integrator) -> plant`` with the Plant interface."""
+"""``plant_factory(model, integrator) -> plant`` with the plant interface."""
 
 
 def _pinocchio_plant(model: QuadManipModel, integrator: str) -> Plant:
@@ -154,14 +160,32 @@ def check_certified_loads(
             )
 
 
+def paper_controller(
+    model: QuadManipModel, scenario: Scenario, config: ControllerConfig, params: VehicleParams
+) -> PaperController:
+    """The paper's flight controller and arm servo for ``scenario`` with ``config``'s gains."""
+    flight = FlightController(
+        model,
+        config.attitude,
+        config.position,
+        thrust_max_N=params.rotors.max_thrust_N,
+        gamma_arm_form=scenario.gamma_arm_form,
+        gamma_arm_feedforward=config.gamma_arm_feedforward,
+    )
+    return PaperController(flight, ArmServo(model, config.arm_servo))
+
+
 def build_closed_loop(
     scenario: Scenario,
     params: VehicleParams | None = None,
     config: ControllerConfig | None = None,
     plant_factory: PlantFactory | None = None,
+    controller=None,
 ) -> ClosedLoop:
     """The closed loop of ``scenario``: the plant carries the scenario's true load; the
-    controllers start from its initial estimate and never see the truth."""
+    controller (default: :func:`paper_controller`; or a
+    :class:`~quadmanip.interfaces.Controller` of yours) starts from its initial estimate and
+    never sees the truth."""
     params = params or VehicleParams()
     config = config or ControllerConfig()
     if not isinstance(scenario, Scenario):
@@ -173,27 +197,22 @@ def build_closed_loop(
     scenario.check_arm_limits(model.arm_joint_limits_rad)
     model.set_load_mass(scenario.load_mass_true_kg)
     plant = (plant_factory or _pinocchio_plant)(model, scenario.integrator)
-    flight = FlightController(
-        model,
-        config.attitude,
-        config.position,
-        thrust_max_N=params.rotors.max_thrust_N,
-        gamma_arm_form=scenario.gamma_arm_form,
-        gamma_arm_feedforward=config.gamma_arm_feedforward,
-    )
-    servo = ArmServo(model, config.arm_servo)
+    if controller is None:
+        controller = paper_controller(model, scenario, config, params)
     estimator = None
     if scenario.estimate_load:
+        m0 = getattr(controller, "mass_without_load_kg", None)
+        if m0 is None:
+            m0 = model.total_mass_kg - model.load_mass_kg
         estimator = ThrustAverageEstimator(
             (scenario.estimator_window_start_s, scenario.estimator_window_end_s),
             scenario.switch_time_s,
-            flight.mass_without_load_kg,
+            m0,
             model.gravity_m_s2,
         )
     return ClosedLoop(
         plant,
-        flight,
-        servo,
+        controller,
         estimator,
         allocation=scenario.allocation,
         motor_lag=config.motor_time_constant_s,
@@ -210,32 +229,47 @@ def _progress_bar(total: int, desc: str):
     return tqdm(total=total, desc=desc, unit="step", unit_scale=True, leave=False)
 
 
-class _NoisySensors:
-    """Gaussian noise on the measured attitude (a small body rotation), rates, position and
-    velocity, from one seeded generator (deterministic for a given seed)."""
+def reference_schedule(scenario: Scenario, n_steps: int) -> tuple[list[int], list[Reference]]:
+    """The scenario's references as change points: ``(steps, references)`` with
+    ``references[i]`` in force from step ``steps[i]`` on (``steps[0] == 0``); waypoints and
+    arm targets change at the first step at or after their time."""
+    dt = scenario.dt_s
+    changes = {0}
+    for event in (*scenario.waypoints, *scenario.arm_targets):
+        k = first_step_at(event.time_s, dt, n_steps)
+        if k is not None:
+            changes.add(k)
+    steps = sorted(changes)
+    refs = []
+    for k in steps:
+        ref = scenario.reference_at(k * dt)
+        refs.append(Reference(ref.position_world_m, ref.yaw_rad, scenario.arm_target_at(k * dt)))
+    return steps, refs
 
-    def __init__(self, scenario: Scenario) -> None:
-        self.noise = scenario.noise
-        self.rng = np.random.default_rng(scenario.noise.seed)
 
-    def __call__(self, meas: Measurement) -> Measurement:
-        n, rng = self.noise, self.rng
-        att = rng.normal(0.0, n.attitude_std_rad, 3) if n.attitude_std_rad > 0 else None
-        rate = rng.normal(0.0, n.rate_std_rad_s, 3) if n.rate_std_rad_s > 0 else 0.0
-        pos = rng.normal(0.0, n.position_std_m, 3) if n.position_std_m > 0 else 0.0
-        vel = rng.normal(0.0, n.velocity_std_m_s, 3) if n.velocity_std_m_s > 0 else 0.0
-        q = meas.quat_wxyz
-        if att is not None:
-            angle = float(np.linalg.norm(att))
-            dq = quat.from_axis_angle(att, angle) if angle > 0 else quat.IDENTITY_WXYZ
-            q = quat.multiply(q, dq)
-        return replace(
-            meas,
-            quat_wxyz=q,
-            rate_body_rad_s=meas.rate_body_rad_s + rate,
-            position_world_m=meas.position_world_m + pos,
-            velocity_world_m_s=meas.velocity_world_m_s + vel,
-        )
+def stop_cause(
+    scenario: Scenario, layout: SeriesLayout, t_s: float, q, v, reference_position_world_m
+) -> str | None:
+    """Why the state ``(q, v)`` at ``t_s`` [s] counts as diverged, or ``None``: a non-finite
+    value; a tilt of z_b from world z above ``scenario.max_tilt_deg``; a distance from the
+    reference position above ``scenario.max_distance_m`` (free flyer only)."""
+    if not (math.isfinite(float(q.sum())) and math.isfinite(float(v.sum()))):
+        return f"non-finite state at t = {t_s:.6g} s"
+    x, y, z, w = q[layout.slice("base_quat_xyzw")].tolist()
+    # R[2, 2] = 1 - 2 (x² + y²) for a unit quaternion; normalised in case it is not.
+    r22 = 1.0 - 2.0 * (x * x + y * y) / max(x * x + y * y + z * z + w * w, 1e-300)
+    tilt = math.degrees(math.acos(min(1.0, max(-1.0, r22))))
+    if tilt > scenario.max_tilt_deg:
+        return f"tilt {tilt:.4g} deg > max_tilt_deg = {scenario.max_tilt_deg:g} at t = {t_s:.6g} s"
+    pos = q[layout.slice("base_position")]
+    if pos.size == 3:
+        dist = math.dist(pos.tolist(), list(reference_position_world_m))
+        if dist > scenario.max_distance_m:
+            return (
+                f"distance {dist:.4g} m from the reference > max_distance_m = "
+                f"{scenario.max_distance_m:g} at t = {t_s:.6g} s"
+            )
+    return None
 
 
 def simulate(
@@ -243,6 +277,8 @@ def simulate(
     params: VehicleParams | None = None,
     config: ControllerConfig | None = None,
     *,
+    loop: ClosedLoop | None = None,
+    events: tuple = (),
     plant_factory: PlantFactory | None = None,
     progress: bool = False,
     on_sample: Callable[[float, np.ndarray], None] | None = None,
@@ -253,6 +289,11 @@ def simulate(
     Args:
         params: The vehicle (default: the paper's vehicle, quadmanip.params).
         config: Controller gains (default: the paper's gains).
+        loop: A closed loop you built (any controller, plant, estimator, sensors); the
+            scenario then gives the timing, initial state, references and events, and its
+            true load is set on the loop's plant. Default: :func:`build_closed_loop`.
+        events: More events (objects of :mod:`quadmanip.events`, or your own with an
+            ``actions`` method), played after the scenario's own.
         plant_factory: ``(model, integrator) -> plant``; default: Pinocchio's ABA plant.
         progress: Show a tqdm progress bar (library calls are quiet by default).
         on_sample: Called as ``on_sample(t_s, q)`` every ``sample_period_s`` of simulated
@@ -267,58 +308,69 @@ def simulate(
         scenario = load_scenario(scenario)
     if not (math.isfinite(sample_period_s) and sample_period_s > 0):
         raise ParameterError(f"sample_period_s must be finite and > 0 s; got {sample_period_s!r}")
-    loop = build_closed_loop(scenario, params, config, plant_factory)
+    if loop is None:
+        loop = build_closed_loop(scenario, params, config, plant_factory)
+    elif not isinstance(loop, ClosedLoop):
+        raise ParameterError(f"loop must be a ClosedLoop; got {loop!r}")
     plant = loop.plant
     model = plant.model
+    if model.load_mass_kg != scenario.load_mass_true_kg:
+        plant.set_load_mass(scenario.load_mass_true_kg)
     layout = SeriesLayout.from_state_layout(model.layout)
-    result = SimulationResult.allocate(
-        scenario,
-        layout,
-        limits=ControlLimits(loop.flight.attitude_gains.outer_limit_Nm, plant.rotors.max_thrust_N),
+    limit = getattr(loop.controller, "torque_limit_body_Nm", None)
+    limits = ControlLimits(
+        limit if limit is not None else ControlLimits().torque_bound_Nm,
+        plant.rotors.max_thrust_N,
     )
-    q, v = initial_configuration(model, scenario)
-    state = loop.initial_state(
-        q, v, scenario.arm_target_at(0.0), scenario.load_mass_estimate_initial_kg
-    )
-    sensors = _NoisySensors(scenario) if scenario.noise.enabled else None
+    result = SimulationResult.allocate(scenario, layout, limits=limits)
+    recorder = Recorder(result, loop.log_signals)
     dt, every, n_steps = scenario.dt_s, scenario.record_every, scenario.n_steps
-    has_faults = bool(scenario.rotor_faults)
-    load_true = scenario.load_mass_at(0.0)
+    world = World(plant, loop.sensors, scenario.load_mass_true_kg)
+    timeline = EventTimeline((*scenario_events(scenario), *events), dt, n_steps)
+    ref_steps, refs = reference_schedule(scenario, n_steps + 1)
+    q, v = initial_configuration(model, scenario)
+    state = loop.initial_state(q, v, scenario.load_mass_estimate_initial_kg)
+    commands, actuate, world_step = loop.commands, loop.actuate, loop.world_step
     next_sample_t = 0.0
-    bar = None
-    if progress:
-        bar = _progress_bar(n_steps, scenario.name)
+    bar = _progress_bar(n_steps, scenario.name) if progress else None
     diagnostic = None
-    n_recorded = 0
     t_good = 0.0  # time [s] of the state (q, v) held: the last one that passed the checks
+    i_ref = 0
+    reference = refs[0]
+    next_ref = ref_steps[1] if len(ref_steps) > 1 else math.inf
     wall_start = time.perf_counter()
     try:
         for k in range(n_steps):
             t = k * dt
             t_good = t
-            load_now = scenario.load_mass_at(t)
-            if load_now != load_true:
-                plant.set_load_mass(load_now)
-                load_true = load_now
-            ref = scenario.reference_at(t)
-            reference = LoopReference(ref.position_world_m, ref.yaw_rad, scenario.arm_target_at(t))
-            forces = tuple(d.to_external_force() for d in scenario.active_disturbances(t))
-            factors = scenario.rotor_thrust_factors_at(t) if has_faults else None
-            meas = sensors(loop.flight.measure(q, v)) if sensors is not None else None
+            if k >= timeline.next_step:
+                timeline.apply(k, world)
+            if k >= next_ref:
+                i_ref += 1
+                reference = refs[i_ref]
+                next_ref = ref_steps[i_ref + 1] if i_ref + 1 < len(ref_steps) else math.inf
+            factor = world.rotor_thrust_factor
             try:
-                q_next, v_next, state_next, log = loop.step(
-                    state, q, v, reference, dt, forces, factors, meas
+                meas = world.sensors.measure(q, v)
+                command, mid = commands(state, meas, reference, dt)
+                act, state_next = actuate(mid, command, dt, factor)
+                q_next, v_next = world_step(
+                    q, v, command, act, dt, world.external_forces, factor
                 )
             except QuadmanipError as exc:  # e.g. a non-finite command: stop with a diagnostic
                 diagnostic = DivergenceDiagnostic(t, f"{type(exc).__name__}: {exc}", q, v)
                 break
             if k % every == 0:
-                result.record(n_recorded, t, q, v, log, load_true)
-                n_recorded += 1
+                recorder.write(
+                    t, q, v, command, act, state.load_mass_estimate_kg, world.load_mass_true_kg
+                )
             if on_sample is not None and t + 1e-12 >= next_sample_t:
                 on_sample(t, q)
                 next_sample_t += sample_period_s
-            cause = _divergence_cause(scenario, layout, t + dt, q_next, v_next)
+            ref_next = refs[i_ref + 1] if k + 1 >= next_ref else reference
+            cause = stop_cause(
+                scenario, layout, t + dt, q_next, v_next, ref_next.position_world_m
+            )
             if cause is not None:
                 diagnostic = DivergenceDiagnostic(t + dt, cause, q, v)
                 break
@@ -330,11 +382,12 @@ def simulate(
             bar.close()
     wall = time.perf_counter() - wall_start
     if diagnostic is not None:
-        result = result.truncated(n_recorded)
+        result = result.truncated(recorder.count)
         result.diagnostic = diagnostic
         result.final_t_s = t_good  # final_q, final_v are the last good state, at t_good
     else:
         result.final_t_s = n_steps * dt
+    fill_truth_diagnostics(result, model)
     result.final_q = np.array(q, dtype=float)
     result.final_v = np.array(v, dtype=float)
     result.wall_time_s = wall

@@ -1,7 +1,8 @@
 """The paper scenario's targets with the default parameters, checked against metrics.
 
 A prototype on the same plant reached each of them (README, the paper's scenario);
-:func:`check_targets` compares a run's :meth:`~quadmanip.results.SimulationResult.metrics` with them.
+:func:`check_targets` compares a run's
+:meth:`~quadmanip.results.SimulationResult.metrics` with them.
 """
 
 from __future__ import annotations

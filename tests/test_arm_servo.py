@@ -49,15 +49,12 @@ def test_torque_on_the_reference_gives_the_reference_acceleration_on_a_free_base
 
 
 def _joint_error_response(model, servo, joint, arm_angles, duration_s=0.25, dt=1e-3):
-    """Free-flying vehicle without gravity or thrust, arm at rest on its reference except a
+    """Free-flying vehicle (``model`` without gravity) and no thrust, arm at rest on its
+    reference except a
     0.01 rad error on ``joint``: the error of that joint over time (plant: RKMK4, ABA)."""
     from quadmanip import Plant, PlantInput
 
-    plant_model = model.copy()
-    plant_model.gravity_m_s2 = 0.0
-    servo_model = servo.model
-    servo_model.gravity_m_s2 = 0.0
-    plant = Plant(plant_model)
+    plant = Plant(model)
     q = model.configuration((0.0, 0.0, 1.0), arm_angles_rad=arm_angles)
     v = np.zeros(model.layout.nv)
     state = servo.initial_state(q, load_mass_estimate_kg=model.load_mass_kg)  # load known
@@ -79,8 +76,10 @@ def test_every_joint_has_the_designed_bandwidth_on_the_flying_vehicle(model):
     wb = ArmServoGains().bandwidth_rad_s
     for pose in ((0.0, 0.0, 0.0), (0.3, 1.2, 0.6)):
         for joint in range(3):
-            servo = ArmServo(model)
-            t, e = _joint_error_response(model, servo, joint, pose)
+            weightless = model.copy()
+            weightless.gravity_m_s2 = 0.0
+            servo = ArmServo(weightless)
+            t, e = _joint_error_response(weightless, servo, joint, pose)
             e0 = e[0]
 
             grid = np.linspace(5.0, 300.0, 29501)  # 0.01 rad/s resolution

@@ -7,7 +7,13 @@ import pytest
 
 from quadmanip import Plant, QuadManipModel
 from quadmanip.closed_loop import ClosedLoop, LoopReference
-from quadmanip.control import ArmServo, AttitudeGains, FlightController, FlightReference
+from quadmanip.control import (
+    ArmServo,
+    AttitudeGains,
+    FlightController,
+    FlightReference,
+    PaperController,
+)
 from quadmanip.estimation import ThrustAverageEstimator
 
 LOAD_KG = 0.110
@@ -24,7 +30,7 @@ def takeoff():
     estimator = ThrustAverageEstimator(
         (6.0, 10.0), 10.0, flight.mass_without_load_kg, model.gravity_m_s2
     )
-    loop = ClosedLoop(Plant(model), flight, servo, estimator)
+    loop = ClosedLoop(Plant(model), PaperController(flight, servo), estimator)
     q = model.configuration()
     v = np.zeros(model.layout.nv)
     state = loop.initial_state(q, v)
@@ -40,10 +46,10 @@ def takeoff():
 
 def test_takeoff_converges_and_estimates_the_load(takeoff):
     model, loop, state, logs, pos, vel = takeoff
-    estimate = state.flight.load_mass_estimate_kg
-    assert state.load_switched
+    estimate = state.controller.flight.load_mass_estimate_kg
+    assert state.load_switched and state.load_mass_estimate_kg == estimate
     assert abs(estimate - LOAD_KG) / LOAD_KG < 0.01, estimate
-    assert state.arm_servo.load_mass_estimate_kg == estimate
+    assert state.controller.arm_servo.load_mass_estimate_kg == estimate
     assert np.linalg.norm(pos[-1] - [0.0, 0.0, 1.0]) < 0.01
     assert np.linalg.norm(vel[-1]) < 0.01
     # Converging: the error over the last second keeps shrinking.
@@ -60,7 +66,7 @@ def test_takeoff_converges_and_estimates_the_load(takeoff):
 
 def test_bounds_hold_at_every_step(takeoff):
     model, loop, _, logs, _, _ = takeoff
-    gains = loop.flight.attitude_gains
+    gains = loop.controller.flight.attitude_gains
     smax = loop.plant.rotors.max_speed_rad_s
     for log in logs:
         assert 0.1 <= log.thrust_cmd_N <= 11.5

@@ -8,6 +8,13 @@ import pytest
 from quadmanip import quaternion as quat
 from quadmanip.errors import ParameterError
 from quadmanip.estimation import ThrustAverageEstimator
+from quadmanip.interfaces import Measurement
+
+
+def _attitude(quat_wxyz) -> Measurement:
+    """A measurement at rest at the origin with the given attitude."""
+    zero = np.zeros(3)
+    return Measurement(zero, zero, np.asarray(quat_wxyz, dtype=float), zero, zero, zero)
 
 
 def test_estimate_from_tilted_settled_thrust(rng):
@@ -20,7 +27,7 @@ def test_estimate_from_tilted_settled_thrust(rng):
         t = k * dt
         # u (R e3)·e3 = mT g plus a zero-mean oscillation; before the window: nonsense.
         u = (m0 + ml) * g / np.cos(0.2) * (1 + 0.01 * np.sin(2 * np.pi * t)) if t > 5 else 3.0
-        state = est.update(state, t, u, tilt)
+        state = est.update(state, t, u, _attitude(tilt))
         if t < 10.0:
             assert est.estimate(state) is None
     assert est.estimate(state) == pytest.approx(ml, rel=1e-4)
@@ -30,7 +37,7 @@ def test_estimate_is_clamped_at_zero():
     est = ThrustAverageEstimator((0.0, 1.0), 1.0, 0.68, 9.81)
     state = est.initial_state()
     for k in range(1100):
-        state = est.update(state, k * 1e-3, 0.5 * 0.68 * 9.81, quat.IDENTITY_WXYZ)
+        state = est.update(state, k * 1e-3, 0.5 * 0.68 * 9.81, _attitude(quat.IDENTITY_WXYZ))
     assert est.estimate(state) == 0.0
 
 

@@ -1,5 +1,6 @@
 """Controllers: saturation, attitude law (eq. 20), position laws, flight controller, arm servo,
-and the gain certifier (Theorem 3.2 and the position chains)."""
+the paper's controller on the Controller interface (:class:`PaperController`), and the gain
+certifier (Theorem 3.2 and the position chains)."""
 
 from .arm_servo import ArmServo, ArmServoGains, ArmServoOutput, ArmServoState
 from .attitude import AttitudeController, AttitudeGains, AttitudeOutput, attitude_torque
@@ -13,6 +14,7 @@ from .flight import (
     SaturationFlags,
     measure,
 )
+from .paper import PAPER_LOG_SIGNALS, PaperController, PaperControllerState
 from .position import (
     POSITION_FORMS,
     AxisGains,
@@ -45,6 +47,9 @@ __all__ = [
     "Measurement",
     "SaturationFlags",
     "measure",
+    "PAPER_LOG_SIGNALS",
+    "PaperController",
+    "PaperControllerState",
     "POSITION_FORMS",
     "AxisGains",
     "PositionController",

@@ -7,8 +7,10 @@ the FREE-FLYING base (the base recoils when a joint accelerates), from Pinocchio
 flying vehicle. (The fixed-base block ``M_aa`` would place the designed 40 rad/s poles between
 about 23 and 133 rad/s.) Fixed gains would make the very light yaw joint numerically stiff.
 
-The servo owns a model copy holding the SAME load estimate as the flight controller (carried
-by :class:`ArmServoState`, switched with it): the arm does not know the true load.
+The servo evaluates inertia and gravity at the SAME load estimate as the flight controller
+(carried by :class:`ArmServoState`, switched with it), as pure functions of ``(q, m̂_l)``
+(:class:`~quadmanip.load_dependent.LoadDependentModel`): the arm does not know the true load,
+and no model is changed.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _validate as val
+from ..load_dependent import LoadDependentModel
 from ..model import QuadManipModel
 
 __all__ = ["ArmServoGains", "ArmServoState", "ArmServoOutput", "ArmServo", "effective_arm_inertia"]
@@ -92,13 +95,14 @@ class ArmServo:
     """The arm servo (see module docstring); :meth:`compute` is pure in its outputs.
 
     Args:
-        model: Vehicle model; the servo takes its own copy (load: the estimate in the state).
+        model: Vehicle model (copied; the load estimate comes with the state).
         gains: Servo gains.
     """
 
     def __init__(self, model: QuadManipModel, gains: ArmServoGains | None = None) -> None:
-        self.model = model.copy()
+        self.model = model.copy()  # never changed: load 0, for layout and limits
         self.model.set_load_mass(0.0)
+        self.vehicle = LoadDependentModel(model)
         self.gains = gains or ArmServoGains()
         self.effort_limit_Nm = np.array(self.model.model.effortLimit[self.model.layout.arm_v])
 
@@ -122,9 +126,8 @@ class ArmServo:
     ) -> tuple[ArmServoOutput, ArmServoState]:
         """Torques for the current filtered reference; advance the filter by ``dt_s`` [s]
         towards ``targets_rad`` (exact discretisation of the critically damped filter)."""
-        if state.load_mass_estimate_kg != self.model.load_mass_kg:
-            self.model.set_load_mass(state.load_mass_estimate_kg)
         lay = self.model.layout
+        load = state.load_mass_estimate_kg
         wn = self.gains.reference_natural_frequency_rad_s
         target = np.asarray(targets_rad, dtype=float)
         x = state.reference_rad - target
@@ -134,8 +137,8 @@ class ArmServo:
         err = state.reference_rad - q[lay.arm_q]
         err_rate = xd - v[lay.arm_v]
         cmd = accel + 2.0 * zeta * wb * err_rate + wb * wb * err
-        mass = effective_arm_inertia(self.model, q)
-        gravity = pin.computeGeneralizedGravity(self.model.model, self.model.data, q)[lay.arm_v]
+        mass = self.vehicle.effective_arm_inertia(q, load)
+        gravity = self.vehicle.arm_gravity_torque(q, load)
         raw = mass @ cmd + gravity
         lim = self.effort_limit_Nm
         torque = np.minimum(np.maximum(raw, -lim), lim)

@@ -1,9 +1,10 @@
 """The flight controller: position law → desired attitude and thrust → attitude law (eq. 20).
 
-The controller owns a copy of the vehicle model that carries its load ESTIMATE (never the
-plant's truth); Γ̂arm, the first moment Ŝ and m̂T come from that copy. The estimate lives in
-:class:`FlightState` and the copy follows it, so :meth:`FlightController.compute` is a pure
-function of its arguments. Sensors go through one replaceable function, :func:`measure`.
+The controller evaluates Γ̂arm, the first moment Ŝ and m̂T at its load ESTIMATE (never the
+plant's truth), as pure functions of the arm angles and the estimate
+(:class:`~quadmanip.load_dependent.LoadDependentModel`; no model is changed). The estimate
+lives in :class:`FlightState`, so :meth:`FlightController.compute` is a pure function of its
+arguments. Sensors go through one replaceable function, :func:`measure`.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from .. import _validate as val
 from .. import quaternion as quat
 from ..errors import ParameterError
 from ..interfaces import Measurement
+from ..load_dependent import LoadDependentModel, gamma_arm
 from ..model import GAMMA_ARM_FORMS, QuadManipModel
 from .attitude import AttitudeGains, attitude_torque_single
 from .position import (
@@ -130,8 +132,8 @@ class FlightController:
     """Position and attitude control of the aerial manipulator (paper §3-4).
 
     Args:
-        model: The vehicle model; the controller takes its OWN copy and sets its load to the
-            estimate carried by :class:`FlightState` (start: 0 kg).
+        model: The vehicle model (copied, never changed; the load estimate comes with
+            :class:`FlightState`, start: 0 kg).
         attitude_gains: Gains of eq. (20).
         position_gains: Gains and form of the position law.
         thrust_max_N: Largest commanded thrust u_max [N].
@@ -164,25 +166,16 @@ class FlightController:
             raise ParameterError(
                 f"{o}.thrust_min_N must be < thrust_max_N = {self.thrust_max_N}; got {thrust_min_N}"
             )
-        self.model = model.copy()
+        self.model = model.copy()  # never changed: load 0, for layout and sensors
         self.model.set_load_mass(0.0)
-        self.mass_without_load_kg = self.model.total_mass_kg
+        self.vehicle = LoadDependentModel(model)
+        self.mass_without_load_kg = self.vehicle.mass_without_load_kg
         self.attitude_gains = attitude_gains or AttitudeGains()
         self.position_gains = position_gains or PositionGains()
         self.gamma_arm_form = gamma_arm_form
         self.gamma_arm_feedforward = bool(gamma_arm_feedforward)
         self.measure_fn = measure_fn
         self.gravity_m_s2 = self.model.gravity_m_s2
-        self._cache_masses()
-
-    def _cache_masses(self) -> None:
-        self._mass_hat_kg = self.model.total_mass_kg
-        self._arm_mass_hat_kg = self.model.arm_mass_kg
-
-    def _sync_load(self, load_mass_kg: float) -> None:
-        if load_mass_kg != self.model.load_mass_kg:
-            self.model.set_load_mass(load_mass_kg)
-            self._cache_masses()
 
     def initial_state(self, load_mass_estimate_kg: float = 0.0) -> FlightState:
         """Zero integrals and the given load estimate [kg]."""
@@ -207,7 +200,6 @@ class FlightController:
     def _outer_loop(self, state: FlightState, meas: Measurement, reference: FlightReference):
         """Position error [m], the position law's output and the thrust/attitude it asks for,
         with the load estimate of ``state``."""
-        self._sync_load(state.load_mass_estimate_kg)
         error = meas.position_world_m - reference.position_world_m
         pos = position_acceleration_single(
             self.position_gains, state.position_integral_m_s, error, meas.velocity_world_m_s
@@ -215,7 +207,7 @@ class FlightController:
         ta = desired_attitude_and_thrust(
             pos.accel_m_s2,
             reference.yaw_rad,
-            self._mass_hat_kg,
+            self.vehicle.total_mass_kg(state.load_mass_estimate_kg),
             self.thrust_max_N,
             self.gravity_m_s2,
             self.thrust_min_N,
@@ -232,10 +224,16 @@ class FlightController:
         """:meth:`compute` for an already taken measurement."""
         error, pos, ta = self._outer_loop(state, meas, reference)
         thrust = float(ta.thrust_N)
-        s_hat = self.model.arm_first_moment(meas.arm_angles_rad)
+        load = state.load_mass_estimate_kg
+        s_hat = self.vehicle.first_moment(meas.arm_angles_rad, load)
         if self.gamma_arm_feedforward:
-            gamma_hat = self.model.gamma_arm_from_first_moment(
-                s_hat, thrust_N=thrust, quat_wxyz=meas.quat_wxyz, form=self.gamma_arm_form
+            gamma_hat = gamma_arm(
+                s_hat,
+                self.vehicle.total_mass_kg(load),
+                self.gravity_m_s2,
+                thrust_N=thrust,
+                quat_wxyz=meas.quat_wxyz,
+                form=self.gamma_arm_form,
             )
         else:
             gamma_hat = np.zeros(3)
@@ -258,7 +256,7 @@ class FlightController:
             pos.accel_m_s2,
             gamma_hat,
             s_hat,
-            s_hat / self._arm_mass_hat_kg,
+            s_hat / self.vehicle.arm_mass_kg(load),
             SaturationFlags(att.inner_saturated, att.outer_saturated, pos.saturated, clamped),
         )
         return command, FlightState(integral, state.load_mass_estimate_kg)
@@ -292,8 +290,8 @@ class FlightController:
         reads, never the true state)."""
         load_mass_kg = val.non_negative("FlightController", "load_mass_kg", load_mass_kg, "kg")
         error, _, ta = self._outer_loop(state, meas, reference)
-        self._sync_load(load_mass_kg)
-        f_target = (float(ta.thrust_N) / self._mass_hat_kg) * ta.thrust_direction_world
+        mass_hat = self.vehicle.total_mass_kg(load_mass_kg)
+        f_target = (float(ta.thrust_N) / mass_hat) * ta.thrust_direction_world
         f_target[2] -= self.gravity_m_s2
         integral, _ = integral_for_acceleration(
             self.position_gains, f_target, error, meas.velocity_world_m_s

@@ -5,7 +5,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any
 
-import numpy as np
+from ..interfaces import Measurement
 
 __all__ = ["LoadMassEstimator"]
 
@@ -14,7 +14,9 @@ class LoadMassEstimator(ABC):
     """Estimates the unknown load mass m_l [kg] from the flight controller's signals.
 
     Implementations hold only frozen parameters; their state is a small frozen dataclass
-    created by :meth:`initial_state` and returned by :meth:`update`.
+    created by :meth:`initial_state` and returned by :meth:`update`. The closed loop hands
+    every new estimate to the controller, as often as :meth:`estimate` changes (an estimator
+    may run for the whole flight).
     """
 
     @abstractmethod
@@ -22,9 +24,10 @@ class LoadMassEstimator(ABC):
         """State before the first sample."""
 
     @abstractmethod
-    def update(self, state: Any, t_s: float, thrust_N: float, quat_wxyz: np.ndarray) -> Any:
+    def update(self, state: Any, t_s: float, thrust_N: float, measurement: Measurement) -> Any:
         """New state after the sample at time ``t_s`` [s] of the commanded collective thrust
-        u [N] and the measured attitude ``(w, x, y, z)``."""
+        u [N] and the measurement the controller read at that step
+        (:class:`quadmanip.interfaces.Measurement`: attitude, velocity, ...)."""
 
     @abstractmethod
     def estimate(self, state: Any) -> float | None:

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from .. import _validate as val
 from ..errors import ParameterError
+from ..interfaces import Measurement
 from .base import LoadMassEstimator
 
 __all__ = ["ThrustAverageState", "ThrustAverageEstimator"]
@@ -69,13 +68,13 @@ class ThrustAverageEstimator(LoadMassEstimator):
         return ThrustAverageState()
 
     def update(
-        self, state: ThrustAverageState, t_s: float, thrust_N: float, quat_wxyz: np.ndarray
+        self, state: ThrustAverageState, t_s: float, thrust_N: float, measurement: Measurement
     ) -> ThrustAverageState:
         if state.load_mass_kg is not None:
             return state
         start, end = self.window_s
         if start <= t_s < end:
-            _, x, y, _ = quat_wxyz
+            _, x, y, _ = measurement.quat_wxyz
             vertical = 1.0 - 2.0 * (x * x + y * y)  # (R e3)·e3
             return ThrustAverageState(
                 state.mass_sum_kg + float(thrust_N) * float(vertical) / self.gravity_m_s2,

@@ -12,7 +12,7 @@ import numpy as np
 
 from quadmanip import Plant, PlantInput, QuadManipModel
 from quadmanip.closed_loop import ClosedLoop, LoopReference
-from quadmanip.control import ArmServo, FlightController, FlightReference
+from quadmanip.control import ArmServo, FlightController, FlightReference, PaperController
 from quadmanip.estimation import ThrustAverageEstimator
 
 DT = 1e-3
@@ -36,7 +36,7 @@ def main() -> None:
     flight = FlightController(model)
     servo = ArmServo(model)
     estimator = ThrustAverageEstimator((6.0, 10.0), 10.0, flight.mass_without_load_kg)
-    loop = ClosedLoop(plant, flight, servo, estimator)
+    loop = ClosedLoop(plant, PaperController(flight, servo), estimator)
     q = model.configuration(arm_angles_rad=(0.3, 0.8, 0.4))
     v = np.zeros(model.layout.nv)
     state = loop.initial_state(q, v)

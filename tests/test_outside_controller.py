@@ -1,0 +1,83 @@
+"""A controller written outside the package flies through the same runner, results, metrics,
+plots and animation as the paper's (the Controller interface is all it needs)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import quadmanip as qm
+from quadmanip.closed_loop import ClosedLoop
+from quadmanip.interfaces import Command, Controller, Measurement, Reference
+
+MASS_KG = 0.79  # body + arm + the scenario's load: this controller is told the truth
+G = 9.81
+
+
+class HoverPD:
+    """A plain cascaded PD: position → thrust direction → attitude PD; arm joint PD.
+    No integrals, no estimator, no Γarm feed-forward; state: the number of steps taken."""
+
+    log_signals = ("accel_cmd_m_s2",)
+
+    def initial_state(self, measurement: Measurement, load_mass_estimate_kg: float) -> int:
+        return 0
+
+    def switch_load_estimate(self, state, load_mass_kg, measurement, reference):
+        return state
+
+    def compute(
+        self, state: int, measurement: Measurement, reference: Reference, dt_s: float
+    ) -> tuple[Command, int]:
+        m = measurement
+        e = m.position_world_m - reference.position_world_m
+        accel = -4.0 * e - 3.0 * m.velocity_world_m_s
+        f = MASS_KG * (accel + np.array([0.0, 0.0, G]))
+        rot = qm.quaternion.rotation_matrix(m.quat_wxyz)
+        z_body = rot[:, 2]
+        thrust = float(f @ z_body)
+        b3 = f / np.linalg.norm(f)
+        tilt_error_body = rot.T @ np.cross(z_body, b3)
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        torque = 0.5 * tilt_error_body - 0.08 * m.rate_body_rad_s
+        torque[2] = -0.05 * (yaw - reference.yaw_rad) - 0.01 * m.rate_body_rad_s[2]
+        arm = 0.2 * (reference.arm_targets_rad - m.arm_angles_rad) - 0.02 * m.arm_rates_rad_s
+        return Command(thrust, torque, arm, (accel,)), state + 1
+
+
+@pytest.fixture(scope="module")
+def flown():
+    scenario = qm.Scenario(name="outside_hover", duration_s=8.0, estimate_load=False)
+    model = qm.QuadManipModel.from_params()
+    model.set_load_mass(scenario.load_mass_true_kg)
+    controller = HoverPD()
+    assert isinstance(controller, Controller)
+    loop = ClosedLoop(qm.Plant(model), controller)
+    return scenario, qm.simulate(scenario, loop=loop)
+
+
+def test_the_outside_controller_reaches_the_set_point(flown):
+    scenario, result = flown
+    assert result.diagnostic is None
+    final = result.position_world_m()[-1]
+    assert np.linalg.norm(final - np.array(scenario.pd_world_m)) < 0.02
+    # Its own log signal is recorded; what it does not declare stays NaN.
+    assert np.all(np.isfinite(result.accel_cmd_m_s2))
+    assert np.all(np.isnan(result.gamma_arm_hat_Nm))
+    # The commands it gave are what the recorder holds, and the rotors produced them.
+    np.testing.assert_allclose(result.thrust_applied_N, result.thrust_cmd_N, rtol=1e-9)
+
+
+def test_results_metrics_plots_and_animation_work_for_it(flown, tmp_path):
+    from quadmanip.outputs import write_run_outputs
+
+    _, result = flown
+    metrics = result.metrics()
+    assert metrics["finite"] and metrics["final_position_error_m"] < 0.02
+    written = write_run_outputs(result, tmp_path / "run")
+    for name in ("metrics.json", "trajectory.npz", "fig3.png", "fig4.png", "animation.html"):
+        assert name in written and written[name].stat().st_size > 0
+    loaded = qm.SimulationResult.load(written["trajectory.npz"])
+    np.testing.assert_array_equal(loaded.q, result.q)
