@@ -237,8 +237,14 @@ class QuadManipModel:
     # ----------------------------------------------------------------------------- building
     @classmethod
     def from_params(cls, params: VehicleParams | None = None, root: str = "free_flyer"):
-        """Model of the vehicle described by ``params`` (URDF generated with yourdfpy)."""
+        """Model of the vehicle described by ``params`` (URDF generated with yourdfpy; the
+        default vehicle reads the shipped ``urdf/quadmanip.urdf``, which a test keeps equal to
+        the generator's output, so that yourdfpy is not imported)."""
         params = params or VehicleParams()
+        if params == VehicleParams():
+            shipped = urdf_mod.shipped_urdf_text()
+            if shipped is not None:
+                return cls(shipped, root=root, params=params)
         return cls(urdf_mod.urdf_string(params), root=root, params=params)
 
     @classmethod

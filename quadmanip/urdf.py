@@ -21,11 +21,14 @@ from __future__ import annotations
 import os
 import xml.dom.minidom
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
 
 from .params import VehicleParams
+
+if TYPE_CHECKING:  # yourdfpy (and trimesh, scipy) load only when a URDF is generated
+    import yourdfpy
 
 __all__ = [
     "BASE_LINK",
@@ -73,6 +76,8 @@ def _sphere_inertia(mass: float, radius: float) -> np.ndarray:
 
 
 def _material(name: str, rgba) -> yourdfpy.Material:
+    import yourdfpy
+
     return yourdfpy.Material(name=name, color=yourdfpy.Color(rgba=np.array(rgba, dtype=float)))
 
 
@@ -82,6 +87,8 @@ def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
     The base link's inertial is the body alone (mass at O, principal axes along the base
     frame); each arm link is a thin rod; the load is a sphere of ``params.load.mass_kg``.
     """
+    import yourdfpy
+
     p = params or VehicleParams()
     arm, body, rotors = p.arm, p.body, p.rotors
     r = arm.link_radius_m
@@ -226,6 +233,15 @@ def write_urdf(path: str | os.PathLike, params: VehicleParams | None = None) -> 
     tmp.write_text(urdf_string(params))
     os.replace(tmp, path)
     return path
+
+
+def shipped_urdf_text() -> str | None:
+    """The text of the shipped ``urdf/quadmanip.urdf`` (the default vehicle), or ``None``
+    when the package is installed without it."""
+    try:
+        return _REPO_URDF.read_text(encoding="utf-8")
+    except OSError:
+        return None
 
 
 def default_urdf_path() -> Path:
