@@ -285,8 +285,33 @@ def _run_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------------ bench
+def _add_bench(sub) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="measure speed figures side by side (print a table, write JSON)",
+        description="Measure import time, the paper scenario's real-time factor, the cost "
+        "of one closed-loop step by part, and the MuJoCo closed loop (see quadmanip.bench).",
+    )
+    p.add_argument("--out", type=Path, metavar="FILE.json", help="also write the figures")
+    p.add_argument("--quick", action="store_true", help="short measurements (smoke test)")
+    p.set_defaults(run=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from .bench import format_table, run_benchmark, write_json
+
+    if args.out is not None and args.out.exists() and args.out.is_dir():
+        raise _UsageError(f"--out {str(args.out)!r} is a folder; expected a JSON file path")
+    figures = run_benchmark(quick=args.quick)
+    print(format_table(figures))
+    if args.out is not None:
+        print(f"wrote {write_json(figures, args.out)}")
+    return 0
+
+
 # ------------------------------------------------------------------------------------ main
-_COMMANDS = (_add_run, _add_check_gains, _add_scenarios)
+_COMMANDS = (_add_run, _add_check_gains, _add_scenarios, _add_bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,166 @@
+"""``quadmanip bench``: speed figures measured side by side in one process, printed and saved.
+
+Figures (keys of the JSON file):
+
+* ``import_s``: wall time of ``import quadmanip`` in a fresh interpreter, minus that of an
+  interpreter that imports nothing (median of several runs) [s];
+* ``rtf_paper``: the paper scenario end to end (40 s at 1 kHz, RKMK4 on the full coupled
+  plant, recorded every step) as a real-time factor (simulated / wall time);
+* ``step_us``: one closed-loop step [µs] along the paper trajectory, split into
+  ``controller`` (sensors, controller, estimator), ``allocation`` (mixer, motors), ``plant``
+  (one RKMK4 step) and ``recording`` (writing the recorder row), plus their ``total``;
+* ``rtf_mujoco_loop``: the same closed loop stepping MuJoCo (RK4, same step, same
+  controllers) over the same stretch, and ``mujoco_to_pinocchio_wall_ratio``.
+
+The machine may be shared: compare figures measured in the same run, not across runs.
+``--quick`` shortens every measurement (for a smoke test).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+__all__ = ["run_benchmark", "format_table"]
+
+
+def _import_seconds(repeats: int) -> float:
+    def once(code: str) -> float:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True, env=os.environ.copy())
+        return time.perf_counter() - t0
+
+    bare = statistics.median(once("pass") for _ in range(repeats))
+    full = statistics.median(once("import quadmanip") for _ in range(repeats))
+    return max(0.0, full - bare)
+
+
+def _short_paper(duration_s: float):
+    from .scenario import load_scenario
+
+    paper = load_scenario("paper")
+    if duration_s >= paper.duration_s:
+        return paper
+    return paper.replace(
+        duration_s=duration_s,
+        arm_targets=tuple(a for a in paper.arm_targets if a.time_s < duration_s),
+        disturbances=tuple(d for d in paper.disturbances if d.start_s < duration_s),
+        estimate_load=paper.switch_time_s < duration_s,
+    )
+
+
+def _step_parts_us(scenario, n_steps: int) -> dict[str, float]:
+    """Per-part cost [µs] of closed-loop steps along the scenario's trajectory."""
+    import numpy as np
+
+    from .recorder import Recorder
+    from .results import SeriesLayout, SimulationResult
+    from .simulation import build_closed_loop, initial_configuration, reference_schedule
+
+    loop = build_closed_loop(scenario)
+    model = loop.plant.model
+    q, v = initial_configuration(model, scenario)
+    state = loop.initial_state(q, v, scenario.load_mass_estimate_initial_kg)
+    _, refs = reference_schedule(scenario, scenario.n_steps)
+    reference = refs[0]
+    result = SimulationResult.allocate(
+        scenario, SeriesLayout.from_state_layout(model.layout), n_samples=n_steps
+    )
+    recorder = Recorder(result, loop.log_signals)
+    dt = scenario.dt_s
+    clock = time.perf_counter
+    parts = dict.fromkeys(("controller", "allocation", "plant", "recording"), 0.0)
+    for k in range(n_steps):
+        t0 = clock()
+        meas = loop.sensors.measure(q, v)
+        command, mid = loop.commands(state, meas, reference, dt)
+        t1 = clock()
+        act, state = loop.actuate(mid, command, dt, None)
+        t2 = clock()
+        q_next, v_next = loop.world_step(q, v, command, act, dt)
+        t3 = clock()
+        recorder.write(k * dt, q, v, command, act, state.load_mass_estimate_kg, 0.11)
+        t4 = clock()
+        parts["controller"] += t1 - t0
+        parts["allocation"] += t2 - t1
+        parts["plant"] += t3 - t2
+        parts["recording"] += t4 - t3
+        q, v = q_next, v_next
+    out = {name: 1e6 * total / n_steps for name, total in parts.items()}
+    out["total"] = sum(out.values())
+    if not np.all(np.isfinite(q)):
+        raise RuntimeError("the benchmark trajectory diverged")
+    return out
+
+
+def run_benchmark(quick: bool = False) -> dict[str, Any]:
+    """Measure every figure (see the module docstring); returns them as a dict."""
+    from .simulation import simulate
+
+    figures: dict[str, Any] = {"quick": quick}
+    figures["import_s"] = _import_seconds(3 if quick else 7)
+    paper = _short_paper(4.0 if quick else 40.0)
+    t0 = time.perf_counter()
+    result = simulate(paper)
+    wall = time.perf_counter() - t0
+    figures["paper_sim_time_s"] = paper.duration_s
+    figures["paper_wall_time_s"] = wall
+    figures["rtf_paper"] = paper.duration_s / wall
+    figures["paper_finite"] = bool(result.all_finite())
+    figures["step_us"] = _step_parts_us(paper, 500 if quick else 5000)
+    try:
+        from .mujoco_plant import MujocoPlant, import_mujoco
+
+        import_mujoco()
+    except Exception as exc:  # MuJoCo is optional: say so in the figures
+        figures["rtf_mujoco_loop"] = None
+        figures["mujoco_note"] = f"not measured: {exc}"
+        return figures
+    stretch = _short_paper(2.0 if quick else 12.0)
+    t0 = time.perf_counter()
+    simulate(stretch)
+    pin_wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    simulate(stretch, plant_factory=lambda model, integrator: MujocoPlant(model))
+    mj_wall = time.perf_counter() - t0
+    figures["rtf_pinocchio_loop_same_stretch"] = stretch.duration_s / pin_wall
+    figures["rtf_mujoco_loop"] = stretch.duration_s / mj_wall
+    figures["mujoco_to_pinocchio_wall_ratio"] = mj_wall / pin_wall
+    return figures
+
+
+def format_table(figures: dict[str, Any]) -> str:
+    """The figures as an aligned text table."""
+    rows = [
+        ("import quadmanip [s]", figures.get("import_s")),
+        ("paper scenario, real-time factor", figures.get("rtf_paper")),
+    ]
+    for name, value in figures.get("step_us", {}).items():
+        rows.append((f"closed-loop step: {name} [µs]", value))
+    rows.append(("MuJoCo closed loop, real-time factor", figures.get("rtf_mujoco_loop")))
+    rows.append(
+        ("Pinocchio closed loop, same stretch", figures.get("rtf_pinocchio_loop_same_stretch"))
+    )
+    rows.append(("MuJoCo / Pinocchio wall time", figures.get("mujoco_to_pinocchio_wall_ratio")))
+    width = max(len(r[0]) for r in rows)
+    lines = []
+    for name, value in rows:
+        text = "n/a" if value is None else f"{value:.4g}"
+        lines.append(f"{name:<{width}}  {text}")
+    return "\n".join(lines)
+
+
+def write_json(figures: dict[str, Any], path: str | os.PathLike) -> Path:
+    """Write the figures to ``path`` (JSON) atomically."""
+    from .results import atomic_write
+
+    path = Path(path)
+    with atomic_write(path, "w") as handle:
+        handle.write(json.dumps(figures, indent=2) + "\n")
+    return path
