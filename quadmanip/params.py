@@ -12,10 +12,26 @@ from dataclasses import dataclass, field, replace
 
 from . import _validate as v
 
-__all__ = ["BodyParams", "ArmParams", "LoadParams", "RotorParams", "VehicleParams", "GRAVITY"]
+__all__ = [
+    "BodyParams",
+    "ArmParams",
+    "LoadParams",
+    "RotorParams",
+    "VehicleParams",
+    "GRAVITY",
+    "PAPER_TORQUE_BOUNDS_NM",
+    "PAPER_THRUST_BOUND_N",
+]
 
 GRAVITY = 9.81
 """Gravity acceleration [m/s²]; the world frame is z up, gravity is ``-GRAVITY e3``."""
+
+PAPER_TORQUE_BOUNDS_NM = (0.4053, 0.4053, 0.154)
+"""The paper's bounds (§5) on |Γ1|, |Γ2|, |Γ3| [N·m], body frame: the default outer attitude
+saturation levels M_i2 and the torque targets."""
+
+PAPER_THRUST_BOUND_N = 11.5
+"""The paper's bound (§5) on the collective thrust u [N]: the default largest command."""
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ import numpy as np
 
 from . import quaternion as quat
 from .errors import OutputError, StateError
+from .params import PAPER_THRUST_BOUND_N, PAPER_TORQUE_BOUNDS_NM
 from .scenario import TIME_TOLERANCE_S, Scenario
 
 __all__ = [
@@ -224,8 +225,8 @@ class ControlLimits:
         thrust_max_N: Largest collective thrust 4 b s_max² [N].
     """
 
-    torque_bound_Nm: tuple[float, float, float] = (0.4053, 0.4053, 0.154)
-    thrust_max_N: float = 11.5
+    torque_bound_Nm: tuple[float, float, float] = PAPER_TORQUE_BOUNDS_NM
+    thrust_max_N: float = PAPER_THRUST_BOUND_N
 
     def __post_init__(self) -> None:
         bound = np.asarray(self.torque_bound_Nm, dtype=float)

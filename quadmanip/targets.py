@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from .params import PAPER_THRUST_BOUND_N, PAPER_TORQUE_BOUNDS_NM
+
 __all__ = ["Target", "PAPER_TARGETS", "TargetCheck", "check_targets", "targets_table"]
 
 
@@ -31,8 +33,8 @@ PAPER_TARGETS: tuple[Target, ...] = (
     Target("max_tilt_deg_after_15s", 5.0, "tilt after 15 s [deg]"),
     Target("max_abs_yaw_deg", 10.0, "|yaw| over the whole run [deg]"),
     Target("final_position_error_m", 0.01, "position error at the end [m]"),
-    Target("max_abs_torque_Nm", (0.4053, 0.4053, 0.154), "|Γ| at every step [N·m]"),
-    Target("max_thrust_N", 11.5, "u at every step [N]"),
+    Target("max_abs_torque_Nm", PAPER_TORQUE_BOUNDS_NM, "|Γ| at every step [N·m]"),
+    Target("max_thrust_N", PAPER_THRUST_BOUND_N, "u at every step [N]"),
     Target("finite", 1.0, "no NaN or inf", relation="=="),
 )
 

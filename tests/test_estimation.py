@@ -43,6 +43,6 @@ def test_estimate_is_clamped_at_zero():
 
 def test_validation():
     with pytest.raises(ParameterError, match="window"):
-        ThrustAverageEstimator((5.0, 4.0), 10.0)
+        ThrustAverageEstimator((5.0, 4.0), 10.0, 0.68)
     with pytest.raises(ParameterError, match="switch_time_s"):
-        ThrustAverageEstimator((6.0, 10.0), 9.0)
+        ThrustAverageEstimator((6.0, 10.0), 9.0, 0.68)

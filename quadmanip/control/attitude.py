@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _validate as val
+from ..params import PAPER_TORQUE_BOUNDS_NM
 from .saturation import ARRAY_OPS, SCALAR_OPS
 
 __all__ = [
@@ -39,7 +40,7 @@ class AttitudeGains:
     lambda_: tuple[float, float, float] = (0.015, 0.015, 0.025)
     rho: tuple[float, float, float] = (10.0 / 3.0, 10.0 / 3.0, 2.0)
     inner_limit_Nm: tuple[float, float, float] = (0.15, 0.15, 0.15)
-    outer_limit_Nm: tuple[float, float, float] = (0.4053, 0.4053, 0.154)
+    outer_limit_Nm: tuple[float, float, float] = PAPER_TORQUE_BOUNDS_NM
     _arrays: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..model import GAMMA_ARM_FORMS, QuadManipModel
-from ..params import RotorParams
+from ..params import PAPER_THRUST_BOUND_N, RotorParams
 from ..rotors import Mixer
 from .attitude import AttitudeGains
 from .position import PositionGains
@@ -188,7 +188,7 @@ def certify_gains(
     attitude_gains: AttitudeGains | None = None,
     position_gains: PositionGains | None = None,
     load_mass_range_kg: tuple[float, float] = DEFAULT_LOAD_RANGE_KG,
-    thrust_max_N: float = 11.5,
+    thrust_max_N: float = PAPER_THRUST_BOUND_N,
     rotors: RotorParams | None = None,
     gamma_arm_form: str = "free_flight",
     grid_points: int = 17,

@@ -20,6 +20,7 @@ from ..errors import ParameterError
 from ..interfaces import Measurement
 from ..load_dependent import LoadDependentModel, gamma_arm
 from ..model import GAMMA_ARM_FORMS, QuadManipModel
+from ..params import PAPER_THRUST_BOUND_N
 from .attitude import AttitudeGains, attitude_torque_single
 from .position import (
     PositionGains,
@@ -149,7 +150,7 @@ class FlightController:
         model: QuadManipModel,
         attitude_gains: AttitudeGains | None = None,
         position_gains: PositionGains | None = None,
-        thrust_max_N: float = 11.5,
+        thrust_max_N: float = PAPER_THRUST_BOUND_N,
         gamma_arm_form: str = "free_flight",
         gamma_arm_feedforward: bool = True,
         thrust_min_N: float = 0.1,

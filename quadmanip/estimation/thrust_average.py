@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from .. import _validate as val
 from ..errors import ParameterError
 from ..interfaces import Measurement
+from ..params import GRAVITY
 from .base import LoadMassEstimator
 
 __all__ = ["ThrustAverageState", "ThrustAverageEstimator"]
@@ -43,10 +44,10 @@ class ThrustAverageEstimator(LoadMassEstimator):
 
     def __init__(
         self,
-        window_s: tuple[float, float] = (6.0, 10.0),
-        switch_time_s: float = 10.0,
-        mass_without_load_kg: float = 0.68,
-        gravity_m_s2: float = 9.81,
+        window_s: tuple[float, float],
+        switch_time_s: float,
+        mass_without_load_kg: float,
+        gravity_m_s2: float = GRAVITY,
     ) -> None:
         o = "ThrustAverageEstimator"
         start, end = val.vector(o, "window_s", window_s, 2)

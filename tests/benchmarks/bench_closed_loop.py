@@ -35,7 +35,7 @@ def main() -> None:
     plant = Plant(model)
     flight = FlightController(model)
     servo = ArmServo(model)
-    estimator = ThrustAverageEstimator((6.0, 10.0), 10.0, flight.mass_without_load_kg)
+    estimator = ThrustAverageEstimator((6.0, 10.0), 10.0, flight.mass_without_load_kg, 9.81)
     loop = ClosedLoop(plant, PaperController(flight, servo), estimator)
     q = model.configuration(arm_angles_rad=(0.3, 0.8, 0.4))
     v = np.zeros(model.layout.nv)
