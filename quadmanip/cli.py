@@ -162,11 +162,22 @@ def _add_run(sub) -> None:
     )
     p.add_argument("scenario", metavar="SCENARIO", help="built-in name or TOML path")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
-    p.add_argument("--meshcat", action="store_true", help="also stream the run to Meshcat")
+    p.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="also show the run live in Meshcat (open the printed URL; the camera follows "
+        "the vehicle)",
+    )
+    p.add_argument(
+        "--speed",
+        type=float,
+        metavar="S",
+        help="with --meshcat: playback speed, times real time (default 1)",
+    )
     p.add_argument(
         "--keep-open",
         action="store_true",
-        help="with --meshcat: leave the Meshcat server running after the command ends",
+        help="with --meshcat: keep the Meshcat server answering after the run, until Ctrl-C",
     )
     p.add_argument(
         "--gains",
@@ -192,34 +203,39 @@ def _run_run(args: argparse.Namespace) -> int:
     from .simulation import ControllerConfig, simulate
     from .targets import check_targets, targets_table
 
-    if args.keep_open and not args.meshcat:
-        raise _UsageError("--keep-open needs --meshcat")
+    for option, value in (("--keep-open", args.keep_open), ("--speed", args.speed)):
+        if value not in (None, False) and not args.meshcat:
+            raise _UsageError(f"{option} needs --meshcat")
     scenario = load_scenario(args.scenario)  # fails before anything is written
     config = None
     if args.gains is not None:
         config = _config_from_gains_file(args.gains, ControllerConfig)
     out = check_output_dir(args.out)
     viewer = None
-    on_sample = None
     if args.meshcat:
         from .model import QuadManipModel
         from .visualization import LiveViewer
 
-        viewer = LiveViewer(QuadManipModel.from_params(), keep_open=args.keep_open).start()
-        print(f"Meshcat: {viewer.url}", flush=True)
-
-        def on_sample(t_s, q):
-            viewer.display(q)
-
+        speed = 1.0 if args.speed is None else args.speed
+        viewer = LiveViewer(QuadManipModel.from_params(), speed=speed).start()
+        print(f"Meshcat: {viewer.url} (playback at {speed:g}x real time)", flush=True)
     try:
         result = simulate(
-            scenario, config=config, progress=not args.no_progress, on_sample=on_sample
+            scenario,
+            config=config,
+            progress=not args.no_progress,
+            on_sample=None if viewer is None else viewer.on_sample,
         )
         if viewer is not None:
-            viewer.display(result.final_q)
+            viewer.on_sample(result.final_t_s, result.final_q)
         written = write_run_outputs(result, out, animation=not args.no_animation)
-    finally:
-        if viewer is not None and not args.keep_open:
+    except BaseException:
+        if viewer is not None:
+            viewer.close()
+        raise
+    if viewer is not None:
+        print(viewer.pace_report())
+        if not args.keep_open:
             viewer.close()
     metrics = result.metrics()
     print(json.dumps(metrics, indent=2))
@@ -236,7 +252,7 @@ def _run_run(args: argparse.Namespace) -> int:
         missed = not all(c.met for c in checks)
     print("\nwrote " + ", ".join(str(p) for p in written.values()))
     if viewer is not None and args.keep_open:
-        print(f"Meshcat server left running at {viewer.url} (pid {viewer.pid})")
+        viewer.serve_until_interrupted()  # until Ctrl-C, then stops the server
     if args.check_targets and missed:
         return 1
     return 0 if result.diagnostic is None else 1

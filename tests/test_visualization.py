@@ -17,8 +17,11 @@ from quadmanip import QuadManipModel, quaternion
 from quadmanip.errors import OutputError, ParameterError, StateError
 from quadmanip.urdf import HECTOR_MESH_SCALE
 from quadmanip.visualization import (
+    CENTRED_NODES,
+    FOLLOW_OFFSET_WORLD_M,
     ROBOT_NODE,
     TRAIL_NODE,
+    CameraView,
     LiveViewer,
     animation_html,
     decode_commands,
@@ -95,7 +98,7 @@ def test_animation_has_one_keyframe_per_frame_and_follows_kinematics(model, page
     visual = pin.buildGeomFromUrdfString(
         model.model, model.urdf_xml, pin.GeometryType.VISUAL, package_dirs=_package_dirs()
     )
-    assert set(clips) == {_node(g.name) for g in visual.geometryObjects}
+    assert set(clips) == {_node(g.name) for g in visual.geometryObjects} | set(CENTRED_NODES)
     for clip in clips.values():
         assert clip["fps"] == FPS
         for track in clip["tracks"]:
@@ -173,17 +176,65 @@ def test_resampled_orientation_follows_the_geodesic(model):
             assert min(np.linalg.norm(got - exact), np.linalg.norm(got + exact)) < 1e-9
 
 
-def test_camera_looks_at_the_vehicle(model):
-    t, q = hover_series(model)
-    page = animation_html(model, t, q)
-    start, end = q[:, :3].min(axis=0), q[:, :3].max(axis=0)
+def _camera_target_and_position(page: str) -> tuple[np.ndarray, np.ndarray]:
+    """Orbit target and camera position of a page, in three.js y-up coordinates [m]."""
     (cam,) = _commands_of(page, "set_property", "/Cameras/default/rotated/<object>")
-    x, y, z = (0.5 * (start + end)).tolist()
     marker = "var target = ["
     target = np.array(page[page.index(marker) + len(marker) :].split("]")[0].split(","), float)
+    return target, np.array(cam["value"], float)
+
+
+def test_camera_follows_the_vehicle(model):
+    """By default every frame is drawn centred on the base: the frames holding the scene
+    (robot, trail, grid, axes) are shifted by -p(t), one key per frame, and the camera looks
+    at the origin from the follow offset (front right, slightly above)."""
+    t, q = hover_series(model)
+    page = animation_html(model, t, q)
+    target, position = _camera_target_and_position(page)
+    np.testing.assert_allclose(target, [0.0, 0.0, 0.0], atol=1e-12)
+    x, y, z = FOLLOW_OFFSET_WORLD_M
+    np.testing.assert_allclose(position, [x, z, -y], atol=1e-12)  # three.js y-up coordinates
+    elevation_deg = np.degrees(np.arcsin(z / np.linalg.norm(FOLLOW_OFFSET_WORLD_M)))
+    assert 10.0 < elevation_deg < 40.0, "seen from slightly above"
+    (anim,) = _commands_of(page, "set_animation")
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    for node in CENTRED_NODES:
+        (track,) = clips[node]["tracks"]
+        assert track["name"] == ".position"
+        shift = np.array([k["value"] for k in track["keys"]])
+        np.testing.assert_allclose(shift, -q[:, :3], atol=1e-12)
+        (tf,) = _commands_of(page, "set_transform", node)  # the frame before the clip loads
+        np.testing.assert_allclose(np.array(tf["matrix"]).reshape(4, 4).T[:3, 3], -q[0, :3])
+
+
+def test_camera_framing_the_whole_path_without_follow(model):
+    t, q = hover_series(model)
+    page = animation_html(model, t, q, follow=False)
+    start, end = q[:, :3].min(axis=0), q[:, :3].max(axis=0)
+    target, position = _camera_target_and_position(page)
+    x, y, z = (0.5 * (start + end)).tolist()
     np.testing.assert_allclose(target, [x, z, -y], atol=1e-12)  # three.js y-up coordinates
-    distance = np.linalg.norm(np.array(cam["value"]) - target)
-    assert 0.5 < distance < 3.0
+    assert 0.5 < np.linalg.norm(position - target) < 3.0
+    assert not any(c.get("path") in CENTRED_NODES for c in decode_commands(page))
+
+
+def test_player_bar_reads_the_simulated_time(model):
+    t, q = hover_series(model)
+    page = animation_html(model, t + 12.5, q)
+    for element in ('id="quadmanip-play"', 'id="quadmanip-slider"', 'id="quadmanip-clock"'):
+        assert element in page
+    assert "t = 12.50 s" in page and "var startTime = 12.5;" in page
+    assert 'id="quadmanip-player"' not in static_scene_html(model, q[0])
+
+
+def test_camera_view_is_validated():
+    for bad in ((0.0, 0.0), (0.0, float("nan"), 1.0)):
+        with pytest.raises(ParameterError, match="offset_world_m"):
+            CameraView((0.0, 0.0, 0.0), bad)
+    with pytest.raises(ParameterError, match="must not be zero"):
+        CameraView((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ParameterError, match="distance_m"):
+        CameraView.following(-1.0)
 
 
 def test_write_animation_html_is_atomic(model, tmp_path):
@@ -292,28 +343,23 @@ def test_live_viewer_is_stopped_by_an_escaping_exception_even_if_kept_open(model
 _SHORT_TOML = 'name = "short"\nduration_s = 0.3\nestimate_load = false\n'
 
 
-@pytest.mark.parametrize("keep_open", [False, True])
-def test_cli_run_with_meshcat_stops_or_keeps_its_server(tmp_path, capsys, keep_open):
+def test_cli_run_with_meshcat_stops_its_server(tmp_path, capsys):
     """``quadmanip run ... --meshcat`` streams to a live server and stops it when the command
-    ends; with ``--keep-open`` the server outlives the command (then stopped here by its pid)."""
+    ends (``--keep-open`` is tested as a user runs it, in test_live_viewer.py)."""
     from quadmanip.cli import main
 
     scenario = tmp_path / "short.toml"
     scenario.write_text(_SHORT_TOML)
     before = _children_pids()
     argv = ["run", str(scenario), "--out", str(tmp_path / "out"), "--meshcat", "--no-progress"]
-    code = main([*argv, "--keep-open"] if keep_open else argv)
+    code = main([*argv, "--speed", "4"])
     out = capsys.readouterr().out
     assert code == 0
-    assert "Meshcat: http://127.0.0.1:" in out
+    assert "Meshcat: http://127.0.0.1:" in out and "playback at 4x real time asked" in out
     assert (tmp_path / "out" / "animation.html").is_file()
     new = _children_pids() - before
     try:
-        if keep_open:
-            pid = int(out.rsplit("(pid ", 1)[1].split(")")[0])
-            assert pid in new and _alive(pid), "--keep-open must leave the server running"
-        else:
-            assert not [p for p in new if _alive(p)], f"server processes left behind: {new}"
+        assert not [p for p in new if _alive(p)], f"server processes left behind: {new}"
     finally:
         for pid in new:
             with contextlib.suppress(ProcessLookupError):

@@ -1,11 +1,14 @@
-"""Meshcat scenes of the vehicle with ``pinocchio.visualize.MeshcatVisualizer``.
+"""Meshcat pages of the vehicle with ``pinocchio.visualize.MeshcatVisualizer``.
 
 * :func:`animation_html` / :func:`write_animation_html`: a self-contained HTML page of a
-  flight (Meshcat animation controls, vehicle mesh, arm, load, trail of the base path),
-  recorded in-process by :class:`~quadmanip.visualization.recording.RecordingWindow`: no
-  server, no port. ``page.html#t=2.5`` opens it paused at clip time 2.5 s.
+  flight (vehicle mesh, arm, load, trail of the base path), recorded in-process by
+  :class:`~quadmanip.visualization.recording.RecordingWindow`: no server, no port. The camera
+  follows the vehicle (see :mod:`quadmanip.visualization.camera`); a play/pause button, a time
+  slider and the simulated time are on the page. ``page.html#t=2.5`` opens it paused at clip
+  time 2.5 s.
 * :func:`static_scene_html` / :func:`show_model_inline`: one configuration, for notebooks.
-* :class:`LiveViewer`: a real Meshcat server for interactive use, stopped by its own pid.
+
+The live server is :class:`quadmanip.visualization.live.LiveViewer`.
 
 The geometry is the URDF's visual model, built by
 ``pin.buildGeomFromUrdfString(..., pin.GeometryType.VISUAL, package_dirs=urdf.package_dirs())``;
@@ -15,10 +18,7 @@ the base visual is the hector quadrotor Collada mesh of example-robot-data, scal
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
-import subprocess
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,20 +31,21 @@ from .. import quaternion as quat
 from ..errors import ModelError, OutputError, ParameterError, StateError
 from ..model import QuadManipModel
 from ..urdf import package_dirs
+from .camera import CENTRED_NODES, CameraView, set_centre
 from .recording import RecordingWindow
 
 __all__ = [
     "ROBOT_NODE",
     "TRAIL_NODE",
-    "CameraView",
     "ResampledSeries",
     "resample",
     "build_visual_model",
+    "base_positions",
+    "check_series",
     "animation_html",
     "write_animation_html",
     "static_scene_html",
     "show_model_inline",
-    "LiveViewer",
 ]
 
 ROBOT_NODE = "quadmanip"
@@ -53,10 +54,6 @@ TRAIL_NODE = "trail"
 """Meshcat path of the line through the base positions."""
 
 _TRAIL_COLOR = 0xE0156B
-_VEHICLE_HALF_SPAN_M = 0.3
-"""Half the extent [m] kept around the base path when framing the camera (mesh + arm)."""
-_VERTICAL_FOV_RAD = np.deg2rad(75.0)
-"""Meshcat's default camera: a perspective camera with a 75° vertical field of view."""
 
 
 # --------------------------------------------------------------------------- inputs
@@ -77,7 +74,9 @@ class ResampledSeries:
     fps: float
 
 
-def _check_series(model: QuadManipModel, t_s, q) -> tuple[np.ndarray, np.ndarray]:
+def check_series(model: QuadManipModel, t_s, q) -> tuple[np.ndarray, np.ndarray]:
+    """``(t_s, q)`` as float arrays after checking shapes, finiteness, order and unit
+    quaternions (:class:`~quadmanip.errors.StateError` naming the first bad value)."""
     t = np.asarray(t_s, dtype=float)
     qs = np.asarray(q, dtype=float)
     nq = model.layout.nq
@@ -124,7 +123,7 @@ def resample(model: QuadManipModel, t_s, q, fps: float = 30.0) -> ResampledSerie
     A sample that falls on a frame time is reproduced exactly.
     """
     fps = _check_fps(fps)
-    t, qs = _check_series(model, t_s, q)
+    t, qs = check_series(model, t_s, q)
     lay = model.layout
     count = int(np.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
     clip = np.arange(count) / fps
@@ -164,48 +163,6 @@ def _threejs_xyzw(rotation: np.ndarray) -> list[float]:
     """three.js quaternion order (x, y, z, w) of a rotation matrix."""
     w, x, y, z = quat.from_rotation_matrix(rotation)
     return [float(x), float(y), float(z), float(w)]
-
-
-@dataclass(frozen=True)
-class CameraView:
-    """Where the Meshcat camera looks from.
-
-    Attributes:
-        target_world_m: Point the camera orbits and looks at (world frame) [m].
-        offset_world_m: Camera position relative to the target (world frame, z up) [m].
-    """
-
-    target_world_m: tuple[float, float, float]
-    offset_world_m: tuple[float, float, float]
-
-    @classmethod
-    def framing(cls, base_positions_world_m: np.ndarray) -> CameraView:
-        """A view of the whole base path (plus the vehicle's span) from the front-right,
-        slightly above; the target is the centre of the path's bounding box."""
-        p = np.asarray(base_positions_world_m, dtype=float).reshape(-1, 3)
-        lo, hi = p.min(axis=0), p.max(axis=0)
-        centre = 0.5 * (lo + hi)
-        half = 0.5 * float(np.max(hi - lo)) + _VEHICLE_HALF_SPAN_M
-        distance = max(0.75, 1.15 * half / np.tan(0.5 * _VERTICAL_FOV_RAD))
-        direction = np.array([0.75, 0.55, 0.37])
-        offset = distance * direction / np.linalg.norm(direction)
-        return cls(tuple(float(x) for x in centre), tuple(float(x) for x in offset))
-
-    def apply(self, viewer: Any) -> None:
-        """Place the camera of a ``meshcat.Visualizer``.
-
-        Meshcat 0.3.2 orbits the world origin and has no command to move the orbit target:
-        a page recorded by :class:`RecordingWindow` sets it from
-        ``window.camera_target_world_m``; a live viewer keeps the origin as target.
-        """
-        position = np.add(self.target_world_m, self.offset_world_m)
-        if isinstance(viewer.window, RecordingWindow):
-            viewer.window.camera_target_world_m = self.target_world_m
-        else:
-            position = np.asarray(self.offset_world_m, dtype=float)
-        x, y, z = (float(c) for c in position)
-        # The camera's parent frame is three.js' y-up world: (x, y, z) -> (x, z, -y).
-        viewer["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
 
 
 class _Scene:
@@ -263,11 +220,18 @@ class _Scene:
             mg.Line(mg.PointsGeometry(points), mg.LineBasicMaterial(color=_TRAIL_COLOR))
         )
 
-    def animate(self, series: ResampledSeries) -> None:
+    def animate(self, series: ResampledSeries, centres_world_m: np.ndarray | None) -> None:
+        """Animate the visuals along ``series``; with ``centres_world_m`` (F, 3) [m], also
+        the frames :data:`~quadmanip.visualization.camera.CENTRED_NODES` (the scene is
+        drawn centred on those points, one per frame)."""
         from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
         tracks: dict[str, dict[str, AnimationTrack]] = {}
         frames = list(range(series.q.shape[0]))
+        if centres_world_m is not None:
+            shift = [[float(-c) for c in p] for p in centres_world_m]
+            for node in CENTRED_NODES:
+                tracks[node] = {"position": AnimationTrack("position", "vector3", frames, shift)}
         for qk in series.q:
             for name, pos, rot, scale in self.placements(qk):
                 t = tracks.setdefault(
@@ -289,7 +253,8 @@ class _Scene:
         self.viewer.set_animation(anim, play=True, repetitions=1)
 
 
-def _base_positions(model: QuadManipModel, q: np.ndarray) -> np.ndarray:
+def base_positions(model: QuadManipModel, q: np.ndarray) -> np.ndarray:
+    """(N, 3) base positions (world frame) [m] of configurations ``q`` (N, nq) or (nq,)."""
     q = np.atleast_2d(q)
     sl = model.layout.base_position
     if sl.stop == sl.start:  # pivot root: O stays at the world origin
@@ -308,6 +273,7 @@ def animation_html(
     *,
     camera: CameraView | None = None,
     show_robot: bool = True,
+    follow: bool = True,
 ) -> str:
     """A self-contained HTML page animating the configurations ``q`` at times ``t_s``.
 
@@ -318,20 +284,33 @@ def animation_html(
         fps: Frame rate of the animation [1/s]; the series is resampled to it.
         trail: Draw a line through the base positions at the frame times.
         title: Page title, also shown in the page's corner.
-        camera: Camera placement; default :meth:`CameraView.framing` of the base path.
+        camera: Camera placement. With ``follow`` only its ``offset_world_m`` is used (from
+            the vehicle's base); default :meth:`CameraView.following`. Without ``follow``,
+            default :meth:`CameraView.framing` of the whole base path.
         show_robot: ``False`` hides the robot (a reference picture of the bare scene).
+        follow: The camera follows the vehicle: every frame is drawn centred on the base
+            position (see :mod:`quadmanip.visualization.camera`), so the vehicle stays at
+            the centre of the view, seen from slightly above.
 
-    The page has Meshcat's animation controls (Open Controls → Animations) and plays once on
-    load; ``page.html#t=<seconds>`` pauses it at that clip time (clip time 0 is ``t_s[0]``).
+    The page plays once on load. A bar at its bottom has a play/pause button, a time slider
+    and the simulated time ``t = ... s`` (``t_s`` of the frame shown); Meshcat's own controls
+    stay under Open Controls. ``page.html#t=<seconds>`` pauses it at that clip time (clip
+    time 0 is ``t_s[0]``).
     """
     series = resample(model, t_s, q, fps)
     scene = _Scene(model, title or "quadmanip animation", title is not None, show_robot)
-    base = _base_positions(model, series.q)
+    scene.window.player_start_time_s = float(series.time_s[0])
+    base = base_positions(model, series.q)
     scene.viz.display(series.q[0])
     if trail:
         scene.trail(base)
-    (camera or CameraView.framing(base)).apply(scene.viewer)
-    scene.animate(series)
+    if follow:
+        view = CameraView((0.0, 0.0, 0.0), (camera or CameraView.following()).offset_world_m)
+        set_centre(scene.viewer, base[0])
+    else:
+        view = camera or CameraView.framing(base)
+    view.apply(scene.viewer)
+    scene.animate(series, base if follow else None)
     return scene.viewer.static_html()
 
 
@@ -367,13 +346,24 @@ def static_scene_html(
     title: str | None = None,
     *,
     camera: CameraView | None = None,
+    follow: bool = True,
 ) -> str:
-    """A self-contained HTML page of one configuration ``q`` (no animation, no trail)."""
+    """A self-contained HTML page of one configuration ``q`` (no animation, no trail).
+
+    ``camera`` and ``follow`` as in :func:`animation_html`: by default the view is centred
+    on the vehicle's base, seen from :meth:`CameraView.following`.
+    """
     qq = np.asarray(q, dtype=float)
-    _check_series(model, [0.0], qq.reshape(1, -1) if qq.ndim == 1 else qq)
+    check_series(model, [0.0], qq.reshape(1, -1) if qq.ndim == 1 else qq)
     scene = _Scene(model, title or "quadmanip", title is not None, show_robot=True)
     scene.viz.display(qq)
-    (camera or CameraView.framing(_base_positions(model, qq))).apply(scene.viewer)
+    base = base_positions(model, qq)
+    if follow:
+        view = CameraView((0.0, 0.0, 0.0), (camera or CameraView.following()).offset_world_m)
+        set_centre(scene.viewer, base[0])
+    else:
+        view = camera or CameraView.framing(base)
+    view.apply(scene.viewer)
     return scene.viewer.static_html()
 
 
@@ -391,135 +381,3 @@ def show_model_inline(model: QuadManipModel, q: np.ndarray, height_px: int = 400
         f'<iframe srcdoc="{srcdoc}" style="width: 100%; height: 100%; border: none"></iframe>'
         "</div>"
     )
-
-
-# ------------------------------------------------------------------------- live server
-class LiveViewer:
-    """A live Meshcat server (``python -m meshcat.servers.zmqserver``) showing the vehicle.
-
-    Use it as a context manager; the server is stopped by its own pid on exit (terminate,
-    wait, kill if needed) unless ``keep_open=True``; it is always stopped when an exception
-    escapes the ``with`` block or the start fails::
-
-        with LiveViewer(model) as viewer:
-            print(viewer.url)
-            viewer.display(q)
-
-    Args:
-        model: The vehicle.
-        keep_open: Leave the server running after a normal exit (stop it with :meth:`close`
-            and ``force=True``, or it ends with this Python process).
-        timeout_s: Reply timeout of the server for each command [s].
-    """
-
-    def __init__(self, model: QuadManipModel, keep_open: bool = False, timeout_s: float = 10.0):
-        if not np.isfinite(timeout_s) or timeout_s <= 0:
-            raise ParameterError(f"timeout_s must be finite and > 0 [s]; got {timeout_s!r}")
-        self.model = model
-        self.keep_open = bool(keep_open)
-        self.timeout_s = float(timeout_s)
-        self._viz = None
-        self._proc: subprocess.Popen | None = None
-        self._url: str | None = None
-
-    # ------------------------------------------------------------------ lifecycle
-    def start(self) -> LiveViewer:
-        """Start the server and load the robot (no browser is opened)."""
-        if self._viz is not None:
-            return self
-        import zmq
-        from pinocchio.visualize import MeshcatVisualizer
-
-        visual_model = build_visual_model(self.model)
-        viz = MeshcatVisualizer(self.model.model, None, visual_model)
-        try:
-            with contextlib.redirect_stdout(io.StringIO()):
-                viz.initViewer(open=False)
-        except Exception:
-            proc = getattr(
-                getattr(getattr(viz, "viewer", None), "window", None), "server_proc", None
-            )
-            _stop_process(proc)
-            raise
-        window = viz.viewer.window
-        self._proc = window.server_proc
-        self._url = window.web_url
-        self._viz = viz
-        try:
-            window.zmq_socket.setsockopt(zmq.RCVTIMEO, int(1000 * self.timeout_s))
-            window.zmq_socket.setsockopt(zmq.SNDTIMEO, int(1000 * self.timeout_s))
-            window.zmq_socket.setsockopt(zmq.LINGER, 0)
-            viz.loadViewerModel(rootNodeName=ROBOT_NODE)
-            q0 = pin.neutral(self.model.model)
-            viz.display(q0)
-            CameraView.framing(_base_positions(self.model, q0)).apply(viz.viewer)
-        except Exception:
-            self.close(force=True)
-            raise
-        return self
-
-    def __enter__(self) -> LiveViewer:
-        return self.start()
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        self.close(force=exc_type is not None)
-
-    def close(self, force: bool = True) -> None:
-        """Stop the server (unless ``keep_open`` and not ``force``) and drop the client."""
-        if self.keep_open and not force:
-            return
-        viz, self._viz = self._viz, None
-        if viz is not None:
-            with contextlib.suppress(Exception):
-                viz.viewer.window.zmq_socket.close(linger=0)
-        _stop_process(self._proc)
-
-    # ------------------------------------------------------------------ use
-    @property
-    def url(self) -> str:
-        """Browser address of the scene (``http://127.0.0.1:<port>/static/``)."""
-        if self._url is None:
-            raise StateError("the LiveViewer has not been started; use `with LiveViewer(m):`")
-        return self._url
-
-    @property
-    def pid(self) -> int | None:
-        """Process id of the Meshcat server (``None`` before start)."""
-        return None if self._proc is None else self._proc.pid
-
-    @property
-    def running(self) -> bool:
-        """Whether the server process is alive."""
-        return self._proc is not None and self._proc.poll() is None
-
-    @property
-    def visualizer(self):
-        """The underlying ``pinocchio.visualize.MeshcatVisualizer``."""
-        if self._viz is None:
-            raise StateError("the LiveViewer is not running")
-        return self._viz
-
-    def display(self, q: np.ndarray) -> None:
-        """Show configuration ``q`` (nq,) in the live scene."""
-        qq = np.asarray(q, dtype=float)
-        if qq.shape != (self.model.layout.nq,):
-            raise StateError(f"q must have shape ({self.model.layout.nq},); got {qq.shape}")
-        _check_series(self.model, [0.0], qq.reshape(1, -1))
-        self.visualizer.display(qq)
-
-
-def _stop_process(proc: subprocess.Popen | None, grace_s: float = 3.0) -> None:
-    """Terminate ``proc`` (by its pid), wait, kill if it does not end; close its pipes."""
-    if proc is None:
-        return
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=grace_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=grace_s)
-    for stream in (proc.stdout, proc.stderr, proc.stdin):
-        if stream is not None:
-            with contextlib.suppress(Exception):
-                stream.close()

@@ -9,7 +9,9 @@ base64 msgpack blob decoded synchronously, in tree order, with the animation las
 
 The page also reads its URL fragment: ``page.html#t=1.25`` pauses the animation at clip
 time 1.25 s (clip time 0 is the first sample), which makes a given instant reproducible
-(links, screenshots).
+(links, screenshots). A page with an animation can carry a player bar
+(:attr:`RecordingWindow.player_start_time_s`): a play/pause button, a time slider and the
+simulated time of the frame shown, visible on load.
 """
 
 from __future__ import annotations
@@ -69,11 +71,20 @@ body {{ margin: 0; }}
   position: absolute; left: 10px; top: 8px; z-index: 10; pointer-events: none;
   font: 15px sans-serif; color: #ffffff; text-shadow: 0 0 3px #000000;
 }}
+#quadmanip-player {{
+  position: absolute; left: 10px; right: 10px; bottom: 10px; z-index: 10;
+  display: flex; align-items: center; gap: 12px; padding: 6px 10px;
+  background: rgba(255, 255, 255, 0.85); border-radius: 6px; font: 15px sans-serif;
+}}
+#quadmanip-play {{ font: 15px sans-serif; min-width: 6em; }}
+#quadmanip-slider {{ flex: 1; }}
+#quadmanip-clock {{ font: bold 16px monospace; min-width: 9em; text-align: right; }}
 </style>
 </head>
 <body>
 <div id="meshcat-pane"></div>
 {caption}
+{player}
 <script>
 {meshcat_js}
 </script>
@@ -110,8 +121,53 @@ function quadmanipCommand(b64) {{
   window.addEventListener("hashchange", applyFragment);
 }})();
 </script>
-</body>
+{player_js}</body>
 </html>
+"""
+
+_PLAYER = """<div id="quadmanip-player">
+<button id="quadmanip-play" type="button">pause</button>
+<input id="quadmanip-slider" type="range" min="0" max="0" step="any" value="0"
+  aria-label="animation time">
+<span id="quadmanip-clock">t = {start:.2f} s</span>
+</div>"""
+
+_PLAYER_JS = """<script>
+// Player bar: play/pause, time slider (clip time) and the simulated time of the frame shown.
+(function () {{
+  var animator = viewer.animator;
+  var button = document.getElementById("quadmanip-play");
+  var slider = document.getElementById("quadmanip-slider");
+  var clock = document.getElementById("quadmanip-clock");
+  var startTime = {start};
+  var dragging = false;
+  slider.max = String(animator.duration);
+  function show() {{
+    var t = Math.max(0, Math.min(animator.duration, animator.time));
+    if (!dragging) {{ slider.value = String(t); }}
+    clock.textContent = "t = " + (startTime + t).toFixed(2) + " s";
+    button.textContent = animator.playing ? "\u275a\u275a pause" : "\u25b6 play";
+    window.requestAnimationFrame(show);
+  }}
+  button.addEventListener("click", function () {{
+    if (animator.playing) {{
+      animator.pause();
+    }} else {{
+      if (animator.time >= animator.duration) {{ animator.reset(); }}
+      animator.play();
+    }}
+  }});
+  slider.addEventListener("input", function () {{
+    dragging = true;
+    var t = parseFloat(slider.value);
+    animator.pause();
+    animator.seek(t);
+    animator.display_progress(t);
+  }});
+  slider.addEventListener("change", function () {{ dragging = false; }});
+  show();
+}})();
+</script>
 """
 
 _COMMAND_JS = 'quadmanipCommand("{}");\n'
@@ -129,6 +185,9 @@ class RecordingWindow:
         camera_target_world_m: Point the camera looks at and orbits (world frame) [m];
             ``None`` keeps Meshcat's default (the origin). Meshcat 0.3.2 has no command for
             it, so the page sets its orbit controls once the commands have run.
+        player_start_time_s: ``None``: no player bar. Otherwise the page shows a player bar
+            (play/pause, time slider, clock) and its clock reads this time [s] plus the
+            animation's clip time.
     """
 
     server_proc = None
@@ -142,6 +201,7 @@ class RecordingWindow:
         self.animation: bytes | None = None
         self.command_count = 0
         self.camera_target_world_m: tuple[float, float, float] | None = None
+        self.player_start_time_s: float | None = None
 
     # The subset of ViewerWindow's interface that meshcat.Visualizer uses.
     def send(self, command: Any) -> None:
@@ -206,7 +266,14 @@ class RecordingWindow:
         if self.camera_target_world_m is not None:
             x, y, z = (float(c) for c in self.camera_target_world_m)
             target = json.dumps([x, z, -y])  # three.js is y-up: (x, y, z) -> (x, z, -y)
+        player = player_js = ""
+        if self.player_start_time_s is not None:
+            start = float(self.player_start_time_s)
+            player = _PLAYER.format(start=start)
+            player_js = _PLAYER_JS.format(start=json.dumps(start))
         return _PAGE.format(
+            player=player,
+            player_js=player_js,
             camera_target=target,
             title=html.escape(self.title),
             caption=caption,

@@ -1,0 +1,130 @@
+"""Where the Meshcat camera looks from, and how it follows the vehicle.
+
+Meshcat 0.3.2's camera is a three.js perspective camera (75° vertical field of view) driven
+by orbit controls whose target stays at the world origin: the browser re-aims the camera at
+the origin on every render, and there is no command to move the target. Moving the frame
+``/Cameras/default`` therefore only translates the camera while it keeps looking at the
+origin; it does not keep a flying vehicle in view.
+
+What keeps the vehicle at the centre is the reverse move: the scene is drawn **centred on the
+vehicle**. The frames that hold the world's content, :data:`CENTRED_NODES` (``/meshcat``,
+under which the robot, its trail and anything drawn with the visualizer live, and Meshcat's
+``/Grid`` and ``/Axes``), are all translated by ``-p``, where ``p`` is the base position
+(world frame) [m]. Relative positions are unchanged, so the picture is exactly what a camera
+translating with the vehicle sees: the ground grid and the trail move past, the vehicle stays
+where the orbit target is, and the camera keeps its offset (seen from slightly above, front
+right, :data:`FOLLOW_OFFSET_WORLD_M`). Dragging the view orbits about the vehicle.
+
+The live viewer sets those transforms at every sample; an animation page carries them as
+animation tracks, one key per frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError
+from .recording import RecordingWindow
+
+__all__ = [
+    "CENTRED_NODES",
+    "FOLLOW_DISTANCE_M",
+    "FOLLOW_OFFSET_WORLD_M",
+    "CameraView",
+    "centring_matrix",
+    "set_centre",
+]
+
+CENTRED_NODES = ("/meshcat", "/Grid", "/Axes")
+"""Meshcat frames translated by ``-p`` to draw the scene centred on the point ``p``."""
+
+_VEHICLE_HALF_SPAN_M = 0.3
+"""Half the extent [m] kept around the base path when framing the camera (mesh + arm)."""
+_VERTICAL_FOV_RAD = np.deg2rad(75.0)
+"""Meshcat's default camera: a perspective camera with a 75° vertical field of view."""
+_VIEW_DIRECTION = np.array([0.75, 0.55, 0.37]) / np.linalg.norm([0.75, 0.55, 0.37])
+"""From the target towards the camera: front right, 21.7° above the horizontal."""
+
+FOLLOW_DISTANCE_M = 0.8
+"""Distance [m] from the vehicle's base to a following camera: the vehicle (about 0.6 m
+with the arm hanging, 0.9 m with it stretched) fills about a third of the view's height."""
+FOLLOW_OFFSET_WORLD_M = tuple(float(c) for c in FOLLOW_DISTANCE_M * _VIEW_DIRECTION)
+"""Camera position relative to the vehicle's base (world frame, z up) [m] when following."""
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """Where the Meshcat camera looks from.
+
+    Attributes:
+        target_world_m: Point the camera orbits and looks at (world frame) [m].
+        offset_world_m: Camera position relative to the target (world frame, z up) [m].
+    """
+
+    target_world_m: tuple[float, float, float]
+    offset_world_m: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        for name in ("target_world_m", "offset_world_m"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise ParameterError(f"{name} must be 3 finite numbers [m]; got {value!r}")
+        if np.linalg.norm(self.offset_world_m) <= 0.0:
+            raise ParameterError("offset_world_m must not be zero: the camera needs a distance")
+
+    @classmethod
+    def framing(cls, base_positions_world_m: np.ndarray) -> CameraView:
+        """A view of the whole base path (plus the vehicle's span) from the front-right,
+        slightly above; the target is the centre of the path's bounding box."""
+        p = np.asarray(base_positions_world_m, dtype=float).reshape(-1, 3)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        half = 0.5 * float(np.max(hi - lo)) + _VEHICLE_HALF_SPAN_M
+        distance = max(0.75, 1.15 * half / np.tan(0.5 * _VERTICAL_FOV_RAD))
+        offset = distance * _VIEW_DIRECTION
+        return cls(tuple(float(x) for x in centre), tuple(float(x) for x in offset))
+
+    @classmethod
+    def following(cls, distance_m: float = FOLLOW_DISTANCE_M) -> CameraView:
+        """The view of a camera following the vehicle: ``distance_m`` [m] from the base,
+        front right, slightly above; its target is the vehicle (the origin of the centred
+        scene, see the module docstring)."""
+        d = float(distance_m)
+        if not np.isfinite(d) or d <= 0.0:
+            raise ParameterError(f"distance_m must be a finite number > 0 [m]; got {distance_m!r}")
+        return cls((0.0, 0.0, 0.0), tuple(float(c) for c in d * _VIEW_DIRECTION))
+
+    def apply(self, viewer: Any) -> None:
+        """Place the camera of a ``meshcat.Visualizer``.
+
+        Meshcat 0.3.2 orbits the world origin and has no command to move the orbit target:
+        a page recorded by :class:`RecordingWindow` sets it from
+        ``window.camera_target_world_m``; a live viewer keeps the origin as target.
+        """
+        position = np.add(self.target_world_m, self.offset_world_m)
+        if isinstance(viewer.window, RecordingWindow):
+            viewer.window.camera_target_world_m = self.target_world_m
+        else:
+            position = np.asarray(self.offset_world_m, dtype=float)
+        x, y, z = (float(c) for c in position)
+        # The camera's parent frame is three.js' y-up world: (x, y, z) -> (x, z, -y).
+        viewer["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
+
+
+def centring_matrix(centre_world_m: np.ndarray) -> np.ndarray:
+    """The 4x4 homogeneous transform (a translation by ``-centre_world_m`` [m]) that the
+    frames :data:`CENTRED_NODES` get to draw the scene centred on ``centre_world_m``."""
+    m = np.eye(4)
+    m[:3, 3] = -np.asarray(centre_world_m, dtype=float).reshape(3)
+    return m
+
+
+def set_centre(viewer: Any, centre_world_m: np.ndarray) -> None:
+    """Draw the scene of the ``meshcat.Visualizer`` ``viewer`` centred on ``centre_world_m``
+    (world frame) [m]: the camera's orbit target is then that point."""
+    m = centring_matrix(centre_world_m)
+    for node in CENTRED_NODES:
+        viewer[node].set_transform(m)

@@ -1,0 +1,391 @@
+"""The live Meshcat viewer: a real Meshcat server showing the vehicle while it flies.
+
+* :class:`LiveViewer` starts ``python -m meshcat.servers.zmqserver`` (its own process, stopped
+  by its own pid), loads the robot, and shows configurations as they come. The camera follows
+  the vehicle (the scene is drawn centred on its base, see
+  :mod:`quadmanip.visualization.camera`) and the simulated time is written in the view's top
+  centre (a text texture on a plane attached to the camera).
+* :meth:`LiveViewer.on_sample` is the ``on_sample(t_s, q)`` callback of
+  :func:`quadmanip.simulate`: it paces the stream with a :class:`RealTimePacer` (real time by
+  default, ``speed`` times faster) before showing the sample.
+* :meth:`LiveViewer.serve_until_interrupted` keeps the server answering after a run until the
+  user presses Ctrl-C, then stops it.
+
+``quadmanip run SCENARIO --out DIR --meshcat [--speed S] [--keep-open]`` uses all three.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import io
+import math
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import IO, Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ParameterError, StateError
+from ..model import QuadManipModel
+from .camera import CameraView, set_centre
+from .meshcat_viewer import ROBOT_NODE, base_positions, build_visual_model, check_series
+
+__all__ = ["CLOCK_NODE", "LiveViewer", "RealTimePacer", "check_speed"]
+
+CLOCK_NODE = "/Cameras/default/rotated/<object>/quadmanip_clock"
+"""Meshcat path of the simulated-time text, a child of the camera (it stays in view)."""
+
+_CLOCK_DISTANCE_M = 0.5
+"""Distance [m] of the clock's plane in front of the camera (closer than the vehicle)."""
+_CLOCK_SIZE_M = 0.3
+"""Side [m] of the clock's square plane (its 256 px canvas holds one line of text)."""
+_CLOCK_HEIGHT_M = 0.30
+"""Height [m] of the clock's text above the view's centre line, at ``_CLOCK_DISTANCE_M``
+(the top of the view is 0.5 m · tan 37.5° = 0.38 m up)."""
+_CLOCK_FONT_PX = 36
+
+
+def check_speed(speed: Any) -> float:
+    """``speed`` as a float if it is a finite number > 0 (times real time), else a
+    :class:`~quadmanip.errors.ParameterError` naming the value."""
+    try:
+        value = float(speed)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(speed, bool) or not math.isfinite(value) or value <= 0.0:
+        raise ParameterError(
+            f"speed must be a finite number > 0 (playback speed, times real time); got {speed!r}"
+        )
+    return value
+
+
+class RealTimePacer:
+    """Holds back a stream of samples so that they are shown at ``speed`` times real time.
+
+    The first sample passed to :meth:`wait` fixes the origin (its simulated time and the wall
+    clock then); each later sample at simulated time ``t_s`` waits until the wall clock has
+    advanced ``(t_s - t_first) / speed`` seconds. A sample that is already late (the
+    simulation is slower than requested) does not wait.
+
+    Args:
+        speed: Playback speed, times real time (1.0: real time).
+        clock: Wall clock [s] (``time.monotonic``).
+        sleep: Sleep function [s] (``time.sleep``).
+    """
+
+    def __init__(
+        self,
+        speed: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.speed = check_speed(speed)
+        self._clock = clock
+        self._sleep = sleep
+        self._origin: tuple[float, float] | None = None  # (sim time [s], wall time [s])
+        self._last: tuple[float, float] | None = None
+
+    def wait(self, t_s: float) -> None:
+        """Sleep until the sample at simulated time ``t_s`` [s] is due."""
+        now = self._clock()
+        if self._origin is None:
+            self._origin = (float(t_s), now)
+        else:
+            due = self._origin[1] + (float(t_s) - self._origin[0]) / self.speed
+            if due > now:
+                self._sleep(due - now)
+                now = self._clock()
+        self._last = (float(t_s), now)
+
+    @property
+    def wall_per_sim(self) -> float:
+        """Wall time elapsed over simulated time elapsed since the first sample (1/speed when
+        the pace is kept; ``nan`` before two samples)."""
+        if self._origin is None or self._last is None or self._last[0] <= self._origin[0]:
+            return math.nan
+        return (self._last[1] - self._origin[1]) / (self._last[0] - self._origin[0])
+
+
+class LiveViewer:
+    """A live Meshcat server (``python -m meshcat.servers.zmqserver``) showing the vehicle.
+
+    Use it as a context manager; the server is stopped by its own pid on exit (terminate,
+    wait, kill if needed) unless ``keep_open=True``; it is always stopped when an exception
+    escapes the ``with`` block or the start fails::
+
+        with LiveViewer(model) as viewer:
+            print(viewer.url)
+            viewer.display(q, t_s=0.0)
+
+    Args:
+        model: The vehicle.
+        keep_open: Leave the server running after a normal exit of the ``with`` block (stop
+            it with :meth:`close` and ``force=True`` or :meth:`serve_until_interrupted`;
+            otherwise it ends with this Python process).
+        timeout_s: Reply timeout of the server for each command [s].
+        speed: Playback speed of :meth:`on_sample`, times real time; ``None``: as fast as the
+            samples come.
+        follow: The camera follows the vehicle (scene centred on the base).
+        show_time: Write the simulated time passed to :meth:`display` in the view.
+        camera: Camera offset from the vehicle (``offset_world_m``) when following; default
+            :meth:`CameraView.following`.
+    """
+
+    def __init__(
+        self,
+        model: QuadManipModel,
+        keep_open: bool = False,
+        timeout_s: float = 10.0,
+        *,
+        speed: float | None = 1.0,
+        follow: bool = True,
+        show_time: bool = True,
+        camera: CameraView | None = None,
+    ):
+        if not np.isfinite(timeout_s) or timeout_s <= 0:
+            raise ParameterError(f"timeout_s must be finite and > 0 [s]; got {timeout_s!r}")
+        self.model = model
+        self.keep_open = bool(keep_open)
+        self.timeout_s = float(timeout_s)
+        self.pacer = None if speed is None else RealTimePacer(speed)
+        self.follow = bool(follow)
+        self.show_time = bool(show_time)
+        self.camera = camera or CameraView.following()
+        self._viz = None
+        self._proc: subprocess.Popen | None = None
+        self._url: str | None = None
+        self._drains: list[threading.Thread] = []
+        self.server_log: collections.deque[str] = collections.deque(maxlen=50)
+        """The last lines the server wrote (stdout and stderr), for diagnostics."""
+        self._clock_text: str | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> LiveViewer:
+        """Start the server and load the robot (no browser is opened)."""
+        if self._viz is not None:
+            return self
+        import zmq
+        from pinocchio.visualize import MeshcatVisualizer
+
+        visual_model = build_visual_model(self.model)
+        viz = MeshcatVisualizer(self.model.model, None, visual_model)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                viz.initViewer(open=False)
+        except Exception:
+            proc = getattr(
+                getattr(getattr(viz, "viewer", None), "window", None), "server_proc", None
+            )
+            _stop_process(proc)
+            raise
+        window = viz.viewer.window
+        self._proc = window.server_proc
+        self._url = window.web_url
+        self._viz = viz
+        try:
+            self._drain_server_output()
+            window.zmq_socket.setsockopt(zmq.RCVTIMEO, int(1000 * self.timeout_s))
+            window.zmq_socket.setsockopt(zmq.SNDTIMEO, int(1000 * self.timeout_s))
+            window.zmq_socket.setsockopt(zmq.LINGER, 0)
+            viz.loadViewerModel(rootNodeName=ROBOT_NODE)
+            q0 = pin.neutral(self.model.model)
+            if self.follow:
+                CameraView((0.0, 0.0, 0.0), self.camera.offset_world_m).apply(viz.viewer)
+            else:
+                CameraView.framing(base_positions(self.model, q0)).apply(viz.viewer)
+            if self.show_time:
+                _place_clock(viz.viewer)
+            self.display(q0)
+        except Exception:
+            self.close(force=True)
+            raise
+        return self
+
+    def _drain_server_output(self) -> None:
+        """Read the server's stdout and stderr as it writes them (a pipe that nobody reads
+        fills up and blocks the server); the last lines are kept in :attr:`server_log`."""
+        proc = self._proc
+        if proc is None:
+            return
+        for stream in (proc.stdout, proc.stderr):
+            if stream is None:
+                continue
+            thread = threading.Thread(
+                target=_drain, args=(stream, self.server_log), daemon=True, name="meshcat-log"
+            )
+            thread.start()
+            self._drains.append(thread)
+
+    def __enter__(self) -> LiveViewer:
+        return self.start()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(force=exc_type is not None)
+
+    def close(self, force: bool = True) -> None:
+        """Stop the server (unless ``keep_open`` and not ``force``) and drop the client."""
+        if self.keep_open and not force:
+            return
+        viz, self._viz = self._viz, None
+        if viz is not None:
+            with contextlib.suppress(Exception):
+                viz.viewer.window.zmq_socket.close(linger=0)
+        _stop_process(self._proc, self._drains)
+        self._drains = []
+
+    def serve_until_interrupted(self, stream: IO[str] | None = None) -> int:
+        """Keep the server answering until Ctrl-C (SIGINT; also SIGTERM, SIGHUP), then stop
+        it by its pid. Says so on ``stream`` (default ``sys.stdout``). Returns 0, or the
+        server's exit code if it ended on its own."""
+        out = stream if stream is not None else sys.stdout
+        if not self.running:
+            raise StateError("the Meshcat server is not running; nothing to keep open")
+        print(
+            f"Meshcat server still running at {self.url} (pid {self.pid}); "
+            "press Ctrl-C to stop it.",
+            file=out,
+            flush=True,
+        )
+        code = 0
+        with _signals_as_keyboard_interrupt((signal.SIGTERM, signal.SIGHUP)):
+            try:
+                assert self._proc is not None
+                code = self._proc.wait()
+            except KeyboardInterrupt:
+                code = 0
+            finally:
+                self.close(force=True)
+        print("Meshcat server stopped.", file=out, flush=True)
+        return code
+
+    # ------------------------------------------------------------------ use
+    @property
+    def url(self) -> str:
+        """Browser address of the scene (``http://127.0.0.1:<port>/static/``)."""
+        if self._url is None:
+            raise StateError("the LiveViewer has not been started; use `with LiveViewer(m):`")
+        return self._url
+
+    @property
+    def pid(self) -> int | None:
+        """Process id of the Meshcat server (``None`` before start)."""
+        return None if self._proc is None else self._proc.pid
+
+    @property
+    def running(self) -> bool:
+        """Whether the server process is alive."""
+        return self._proc is not None and self._proc.poll() is None
+
+    @property
+    def visualizer(self):
+        """The underlying ``pinocchio.visualize.MeshcatVisualizer``."""
+        if self._viz is None:
+            raise StateError("the LiveViewer is not running")
+        return self._viz
+
+    def display(self, q: np.ndarray, t_s: float | None = None) -> None:
+        """Show configuration ``q`` (nq,) in the live scene; with ``t_s`` [s], write that
+        simulated time in the view."""
+        qq = np.asarray(q, dtype=float)
+        if qq.shape != (self.model.layout.nq,):
+            raise StateError(f"q must have shape ({self.model.layout.nq},); got {qq.shape}")
+        check_series(self.model, [0.0], qq.reshape(1, -1))
+        viz = self.visualizer
+        viz.display(qq)
+        if self.follow:
+            set_centre(viz.viewer, base_positions(self.model, qq)[0])
+        if self.show_time and t_s is not None:
+            t = float(t_s)
+            if not math.isfinite(t):
+                raise StateError(f"t_s must be a finite time [s]; got {t_s!r}")
+            text = f"t = {t:.1f} s"
+            if text != self._clock_text:
+                _write_clock(viz.viewer, text)
+                self._clock_text = text
+
+    def pace_report(self) -> str:
+        """One line: the playback speed asked for and the one kept (wall time over simulated
+        time since the first sample; slower when the simulation cannot keep up)."""
+        if self.pacer is None:
+            return "Meshcat: played as fast as the simulation ran (no pacing)"
+        ratio = self.pacer.wall_per_sim
+        kept = "n/a" if not math.isfinite(ratio) or ratio <= 0 else f"{1.0 / ratio:.3g}x"
+        return (
+            f"Meshcat: playback at {self.pacer.speed:g}x real time asked, {kept} kept "
+            f"(wall/sim = {ratio:.3f})"
+        )
+
+    def on_sample(self, t_s: float, q: np.ndarray) -> None:
+        """The ``on_sample(t_s, q)`` callback of :func:`quadmanip.simulate`: wait until the
+        sample is due (:attr:`pacer`), then show it with its time."""
+        if self.pacer is not None:
+            self.pacer.wait(t_s)
+        self.display(q, t_s)
+
+
+# ---------------------------------------------------------------------------- clock text
+def _place_clock(viewer: Any) -> None:
+    """Put the clock's frame in front of the camera, at the top centre of the view."""
+    m = np.eye(4)
+    m[:3, 3] = [0.0, _CLOCK_HEIGHT_M, -_CLOCK_DISTANCE_M]  # camera frame: looks along -z
+    viewer[CLOCK_NODE].set_transform(m)
+
+
+def _write_clock(viewer: Any, text: str) -> None:
+    """Draw ``text`` on the clock's plane."""
+    from .hud import text_object
+
+    viewer[CLOCK_NODE].set_object(text_object(text, _CLOCK_SIZE_M, _CLOCK_FONT_PX))
+
+
+# ---------------------------------------------------------------------------- processes
+def _drain(stream: IO[bytes], log: collections.deque[str]) -> None:
+    with contextlib.suppress(Exception):
+        for line in iter(stream.readline, b""):
+            log.append(line.decode("utf-8", "replace").rstrip())
+
+
+@contextlib.contextmanager
+def _signals_as_keyboard_interrupt(signals: tuple[int, ...]):
+    """Within the block, these signals raise KeyboardInterrupt like Ctrl-C (main thread
+    only; elsewhere the handlers are left alone)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = {s: signal.signal(s, interrupt) for s in signals}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _stop_process(
+    proc: subprocess.Popen | None, drains: list[threading.Thread] | None = None, grace_s=3.0
+) -> None:
+    """Terminate ``proc`` (by its pid), wait, kill if it does not end; close its pipes."""
+    if proc is None:
+        return
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=grace_s)
+    for thread in drains or ():
+        thread.join(timeout=1.0)
+    for stream in (proc.stdout, proc.stderr, proc.stdin):
+        if stream is not None:
+            with contextlib.suppress(Exception):
+                stream.close()
