@@ -1,93 +1,159 @@
-"""Render the animation page in headless Chromium and check the pictures.
+"""Render the animation pages in headless Chromium and check the pictures a user sees.
 
 How the time is set: the page reads its URL fragment, ``page.html#t=<seconds>`` pauses the
 Meshcat animation at that clip time (``viewer.animator.seek``). Each picture is one
 Chromium run on ``file:///.../page.html#t=...`` with a new empty profile, software WebGL
 (SwiftShader), networking disabled and a virtual time budget, so it is reproducible.
 
-Checks: the vehicle is in the picture (its dark body, orange arm and blue load appear near
-the centre, compared with the same page with the robot hidden); two clip times give
-different pictures; the picture at clip time t equals that of a static page of q(t).
-Chromium must be installed (CI runs .ci/install_chromium.sh): its absence is a failure.
+Where the vehicle is: the same page with the robot hidden (a copy of the page that hides
+``/meshcat/quadmanip`` after loading) gives the bare scene; the pixels that differ are the
+vehicle's.
+
+* The real output of ``quadmanip run paper`` (run once for this module): at t = 0, 20 and
+  40 s the vehicle fills a clear share of the frame and sits in its central half; the player
+  bar (play/pause, time slider, simulated time) is visible on load.
+* A made-up hover clip: the vehicle's colours, the arm below the body, two clip times give
+  different pictures, and the picture at clip time t is that of a static page of q(t).
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
-import signal
+import re
 import subprocess
+import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
+from chromium import HEIGHT, WIDTH, dump_dom, screenshot
 
 from quadmanip import QuadManipModel, quaternion
-from quadmanip.visualization import CameraView, animation_html, static_scene_html
+from quadmanip.visualization import animation_html, static_scene_html
 
-WIDTH, HEIGHT = 900, 650
 FPS = 30.0
 T_LATER_S = 1.0
-TIMEOUT_S = 120.0
+PAPER_TIMES_S = (0.0, 20.0, 40.0)
+PLAYER_BAR_PX = 56
+"""Height [px] of the bottom strip holding the player bar."""
+MIN_SHARE = 0.02
+"""Least share of the frame's pixels the vehicle must cover."""
+
+_HIDE_ROBOT = (
+    '<script>viewer.set_property(["meshcat", "quadmanip"], "visible", false);'
+    "viewer.set_dirty();</script>\n</body>"
+)
 
 
-def chromium_executable() -> str:
-    """The Chromium to use: ``$QUADMANIP_CHROMIUM``, else ``chromium`` on the PATH."""
-    path = os.environ.get("QUADMANIP_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
-    if not (Path(path).is_file() and os.access(path, os.X_OK)):
-        pytest.fail(
-            f"headless Chromium is required for this test and {path!r} is not an executable: "
-            "run .ci/install_chromium.sh (installs Debian's `chromium` with apt-get), "
-            "or set QUADMANIP_CHROMIUM to a Chromium executable"
-        )
-    return path
+def robot_hidden_copy(page: Path, out: Path) -> Path:
+    """A copy of ``page`` that hides the robot once the scene is loaded."""
+    text = page.read_text(encoding="utf-8")
+    assert text.count("</body>") == 1
+    out.write_text(text.replace("</body>", _HIDE_ROBOT), encoding="utf-8")
+    return out
 
 
-def screenshot(page: Path, fragment: str, out: Path) -> np.ndarray:
-    """Render ``page`` (with URL ``fragment``) to ``out``; returns its RGB pixels."""
-    profile = out.with_suffix(".profile")
-    profile.mkdir()
-    cmd = [
-        chromium_executable(),
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--use-angle=swiftshader",
-        "--enable-unsafe-swiftshader",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        "--no-first-run",
-        "--proxy-server=127.0.0.1:9",  # nothing but file:// can load
-        f"--user-data-dir={profile}",
-        f"--window-size={WIDTH},{HEIGHT}",
-        "--virtual-time-budget=5000",
-        f"--screenshot={out}",
-        page.resolve().as_uri() + fragment,
-    ]
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+def changed(a: np.ndarray, b: np.ndarray, threshold: int = 60) -> np.ndarray:
+    """Pixels whose RGB values differ by more than ``threshold`` (sum of |Δ|)."""
+    return np.abs(a - b).sum(axis=-1) > threshold
+
+
+def vehicle_figures(mask: np.ndarray) -> dict[str, float]:
+    """Share of the frame the vehicle covers, its centroid's offset from the frame centre
+    (fractions of width and height) and the share of its pixels in the central half (the
+    middle half of the width times the middle half of the height)."""
+    rows, cols = np.nonzero(mask)
+    central = mask[HEIGHT // 4 : 3 * HEIGHT // 4, WIDTH // 4 : 3 * WIDTH // 4].sum()
+    return {
+        "share": float(mask.sum()) / (WIDTH * HEIGHT),
+        "dx": (cols.mean() - WIDTH / 2) / WIDTH if cols.size else float("nan"),
+        "dy": (rows.mean() - HEIGHT / 2) / HEIGHT if rows.size else float("nan"),
+        "central": float(central) / max(int(mask.sum()), 1),
+    }
+
+
+def shoot(jobs: dict[str, tuple[Path, str]], folder: Path) -> dict[str, np.ndarray]:
+    """Screenshots of ``{key: (page, fragment)}``, two Chromium runs at a time."""
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {
+            key: pool.submit(screenshot, page, frag, folder / f"{key}.png")
+            for key, (page, frag) in jobs.items()
+        }
+        return {key: f.result() for key, f in futures.items()}
+
+
+# ------------------------------------------------------------------ the real paper output
+@pytest.fixture(scope="module")
+def paper_page(tmp_path_factory) -> Path:
+    """``animation.html`` of ``quadmanip run paper`` (run as a user runs it)."""
+    out = tmp_path_factory.mktemp("paper_run") / "paper"
+    proc = subprocess.run(
+        [sys.executable, "-m", "quadmanip", "run", "paper", "--out", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
-    try:
-        _, err = proc.communicate(timeout=TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        pytest.fail(f"chromium did not finish within {TIMEOUT_S} s rendering {page.name}")
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)  # helpers left in its process group
-        shutil.rmtree(profile, ignore_errors=True)
-    if proc.returncode != 0 or not out.exists():
-        pytest.fail(f"chromium failed ({proc.returncode}) on {page.name}: {err.decode()[-2000:]}")
-    pixels = np.asarray(Image.open(out).convert("RGB"), dtype=int)
-    assert pixels.shape == (HEIGHT, WIDTH, 3)
-    return pixels
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    page = out / "animation.html"
+    assert page.is_file(), sorted(p.name for p in out.iterdir())
+    return page
 
 
+@pytest.fixture(scope="module")
+def paper_pictures(paper_page, tmp_path_factory) -> dict[str, np.ndarray]:
+    folder = tmp_path_factory.mktemp("paper_pictures")
+    hidden = robot_hidden_copy(paper_page, folder / "hidden.html")
+    jobs = {}
+    for t in PAPER_TIMES_S:
+        jobs[f"t{t:g}"] = (paper_page, f"#t={t:g}")
+        jobs[f"hidden_t{t:g}"] = (hidden, f"#t={t:g}")
+    return shoot(jobs, folder)
+
+
+@pytest.mark.parametrize("t_s", PAPER_TIMES_S)
+def test_paper_animation_keeps_the_vehicle_large_and_central(paper_pictures, t_s):
+    shown, hidden = paper_pictures[f"t{t_s:g}"], paper_pictures[f"hidden_t{t_s:g}"]
+    mask = changed(shown, hidden)
+    fig = vehicle_figures(mask)
+    print(
+        f"t = {t_s:g} s: vehicle share {100 * fig['share']:.2f} % of the frame, centroid "
+        f"offset ({100 * fig['dx']:+.1f} %, {100 * fig['dy']:+.1f} %) of (width, height), "
+        f"{100 * fig['central']:.1f} % of its pixels in the central half"
+    )
+    assert fig["share"] > MIN_SHARE, f"the vehicle covers only {100 * fig['share']:.2f} %"
+    assert abs(fig["dx"]) < 0.125 and abs(fig["dy"]) < 0.125, fig
+    assert fig["central"] > 0.9, fig
+    rows, cols = np.nonzero(mask)
+    assert rows.min() > 0 and cols.min() > 0 and cols.max() < WIDTH - 1, "vehicle cut off"
+
+
+def test_paper_animation_frames_differ_with_time(paper_pictures):
+    """The pictures at 0, 20 and 40 s are different instants (the arm moves at 15-25 s)."""
+    for a, b in (("t0", "t20"), ("t20", "t40")):
+        assert changed(paper_pictures[a], paper_pictures[b]).sum() > 1000, (a, b)
+
+
+def test_paper_animation_shows_its_player_bar_on_load(paper_pictures):
+    bar = paper_pictures["t20"][HEIGHT - PLAYER_BAR_PX :]
+    light = (bar.min(axis=-1) > 190).mean()
+    assert light > 0.5, f"no light player bar at the bottom of the page ({light:.2f} light)"
+    dark_text = (bar.max(axis=-1) < 90).sum()
+    assert dark_text > 200, "no button label or time written in the player bar"
+
+
+def test_paper_animation_player_reads_the_time(paper_page, tmp_path):
+    """The page's own player: paused at 20 s by ``#t=20`` it says so, button, slider and
+    clock; left to play (5 s of virtual time) its clock has advanced."""
+    dom = dump_dom(paper_page, "#t=20", tmp_path)
+    assert re.search(r'id="quadmanip-clock"[^>]*>t = 20\.00 s<', dom), "clock at t = 20 s"
+    assert re.search(r'id="quadmanip-play"[^>]*>\u25b6 play<', dom), "a play button when paused"
+    playing = dump_dom(paper_page, "", tmp_path)
+    clock = re.search(r'id="quadmanip-clock"[^>]*>t = ([0-9.]+) s<', playing)
+    assert clock and float(clock.group(1)) > 0.5, "the clock does not advance while playing"
+    assert re.search(r'id="quadmanip-play"[^>]*>\u275a\u275a pause<', playing)
+
+
+# ------------------------------------------------------------------ a made-up hover clip
 def hover_series(model: QuadManipModel):
     """Hover at 1 m while the arm swings out (2 s on the frame grid)."""
     t = np.arange(int(2.0 * FPS) + 1) / FPS
@@ -109,12 +175,11 @@ def pictures(tmp_path_factory) -> dict[str, np.ndarray]:
     folder = tmp_path_factory.mktemp("browser")
     model = QuadManipModel.from_params()
     t, q = hover_series(model)
-    camera = CameraView.framing(q[:, model.layout.base_position])
     later = int(round(T_LATER_S * FPS))
-    pages = {
-        "animation": animation_html(model, t, q, FPS, trail=False, camera=camera),
-        "hidden": animation_html(model, t, q, FPS, trail=False, camera=camera, show_robot=False),
-        "static_later": static_scene_html(model, q[later], camera=camera),
+    pages = {  # the default camera: following the vehicle
+        "animation": animation_html(model, t, q, FPS, trail=False),
+        "hidden": animation_html(model, t, q, FPS, trail=False, show_robot=False),
+        "static_later": static_scene_html(model, q[later]),
     }
     paths = {}
     for name, html in pages.items():
@@ -126,17 +191,7 @@ def pictures(tmp_path_factory) -> dict[str, np.ndarray]:
         "later": (paths["animation"], f"#t={T_LATER_S}"),
         "static_later": (paths["static_later"], ""),
     }
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {
-            key: pool.submit(screenshot, page, frag, folder / f"{key}.png")
-            for key, (page, frag) in jobs.items()
-        }
-        return {key: f.result() for key, f in futures.items()}
-
-
-def changed(a: np.ndarray, b: np.ndarray, threshold: int = 60) -> np.ndarray:
-    """Pixels whose RGB values differ by more than ``threshold`` (sum of |Δ|)."""
-    return np.abs(a - b).sum(axis=-1) > threshold
+    return shoot(jobs, folder)
 
 
 def vehicle_colours(img: np.ndarray, where: np.ndarray) -> dict[str, int]:
@@ -157,7 +212,7 @@ def test_vehicle_is_visible_at_the_centre(pictures):
     rows, cols = np.nonzero(mask)
     centre = np.array([HEIGHT / 2, WIDTH / 2])
     assert np.linalg.norm([rows.mean(), cols.mean()] - centre) < 100, "vehicle not centred"
-    # Its span is about 0.4 m in a view about 1.1 m high: not a dot and not the whole view.
+    # Its span is about 0.45 m in a view about 1.2 m high: not a dot, not the whole view.
     assert 60 < cols.max() - cols.min() < 0.8 * WIDTH
     colours, background = vehicle_colours(shown, mask), vehicle_colours(hidden, mask)
     assert colours["body"] > 500 and colours["arm"] > 40 and colours["load"] > 20, colours
@@ -176,7 +231,9 @@ def test_two_clip_times_give_different_pictures(pictures):
 
 def test_picture_at_a_clip_time_is_the_configuration_at_that_time(pictures):
     """``#t=1.0`` shows q(1.0): the animated page matches a static page of q(1.0)."""
-    same = changed(pictures["later"], pictures["static_later"]).sum()
-    moved = changed(pictures["t0"], pictures["later"]).sum()
+    later, static = pictures["later"][:-PLAYER_BAR_PX], pictures["static_later"][:-PLAYER_BAR_PX]
+    first = pictures["t0"][:-PLAYER_BAR_PX]
+    same = changed(later, static).sum()
+    moved = changed(first, later).sum()
     assert same < 0.05 * moved, f"{same} pixels differ from q({T_LATER_S}) (moved: {moved})"
-    assert changed(pictures["t0"], pictures["static_later"]).sum() > 0.5 * moved
+    assert changed(first, static).sum() > 0.5 * moved

@@ -48,9 +48,10 @@ _VERTICAL_FOV_RAD = np.deg2rad(75.0)
 _VIEW_DIRECTION = np.array([0.75, 0.55, 0.37]) / np.linalg.norm([0.75, 0.55, 0.37])
 """From the target towards the camera: front right, 21.7° above the horizontal."""
 
-FOLLOW_DISTANCE_M = 0.8
-"""Distance [m] from the vehicle's base to a following camera: the vehicle (about 0.6 m
-with the arm hanging, 0.9 m with it stretched) fills about a third of the view's height."""
+FOLLOW_DISTANCE_M = 0.6
+"""Distance [m] from the vehicle's base to a following camera. The view is then about 0.9 m
+high at the vehicle; the vehicle (0.45 m across the rotors) spans about 30 % of the width of
+a 900 x 650 px window and covers about 2.5 % of its pixels."""
 FOLLOW_OFFSET_WORLD_M = tuple(float(c) for c in FOLLOW_DISTANCE_M * _VIEW_DIRECTION)
 """Camera position relative to the vehicle's base (world frame, z up) [m] when following."""
 
