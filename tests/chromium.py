@@ -100,29 +100,10 @@ def screenshot(page: Path, fragment: str, out: Path, extra_flags: tuple[str, ...
     return _pixels(out)
 
 
-def dump_dom(page: Path, fragment: str, workdir: Path) -> str:
-    """The page's DOM (serialised HTML) after it ran for a virtual 5 s."""
-    profile = Path(tempfile.mkdtemp(prefix="chromium-", dir=workdir))
-    cmd = [
-        chromium_executable(),
-        *_FLAGS,
-        f"--user-data-dir={profile}",
-        "--virtual-time-budget=5000",
-        "--dump-dom",
-        page.resolve().as_uri() + fragment,
-    ]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, timeout=TIMEOUT_S, start_new_session=True)
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
-    if proc.returncode != 0:
-        pytest.fail(f"chromium --dump-dom failed ({proc.returncode}): {proc.stderr[-2000:]}")
-    return proc.stdout.decode("utf-8", "replace")
-
-
 class LiveBrowser:
     """A headless Chromium driven over the DevTools protocol: open a URL, take screenshots
-    while the page keeps running (a live Meshcat page never finishes loading)."""
+    while the page keeps running (a live Meshcat page never finishes loading), or step a
+    page through URL fragments and take a screenshot of each once it has rendered."""
 
     def __init__(self, workdir: Path) -> None:
         self.workdir = workdir
@@ -173,7 +154,16 @@ class LiveBrowser:
         """Open ``url``, then take a screenshot ``at_s[i]`` seconds after opening it."""
         return asyncio.run(self._capture(url, sorted(at_s)))
 
-    async def _capture(self, url: str, at_s: list[float]) -> list[np.ndarray]:
+    def step_fragments(
+        self, page: Path, fragments: list[str], probe_js: str, settle_s: float = 1.0
+    ) -> list[tuple[np.ndarray, object]]:
+        """Open ``page`` (``file://``) without a fragment, let it run ``settle_s`` seconds,
+        then set each of ``fragments`` in turn (``location.hash``). After the load and after
+        each fragment, once two more frames have been drawn: a screenshot and the value of
+        the JavaScript expression ``probe_js``. Returns ``1 + len(fragments)`` pairs."""
+        return asyncio.run(self._step(page.resolve().as_uri(), fragments, probe_js, settle_s))
+
+    async def _session(self):
         from tornado.websocket import websocket_connect
 
         ws = await websocket_connect(self._page_websocket(), max_message_size=64 << 20)
@@ -190,22 +180,61 @@ class LiveBrowser:
                     assert "error" not in reply, reply
                     return reply["result"]
 
+        await call(
+            "Emulation.setDeviceMetricsOverride",
+            width=WIDTH,
+            height=HEIGHT,
+            deviceScaleFactor=1,
+            mobile=False,
+        )
+        await call("Page.enable")
+        return ws, call
+
+    @staticmethod
+    async def _shot(call) -> np.ndarray:
+        result = await call("Page.captureScreenshot", format="png")
+        return _pixels(base64.b64decode(result["data"]))
+
+    async def _capture(self, url: str, at_s: list[float]) -> list[np.ndarray]:
+        ws, call = await self._session()
         try:
-            await call(
-                "Emulation.setDeviceMetricsOverride",
-                width=WIDTH,
-                height=HEIGHT,
-                deviceScaleFactor=1,
-                mobile=False,
-            )
-            await call("Page.enable")
             opened = time.monotonic()
             await call("Page.navigate", url=url)
             shots = []
             for t in at_s:
                 await asyncio.sleep(max(0.0, opened + t - time.monotonic()))
-                result = await call("Page.captureScreenshot", format="png")
-                shots.append(_pixels(base64.b64decode(result["data"])))
+                shots.append(await self._shot(call))
             return shots
+        finally:
+            ws.close()
+
+    async def _step(self, url: str, fragments: list[str], probe_js: str, settle_s: float):
+        ws, call = await self._session()
+
+        async def evaluate(expression: str):
+            result = await call(
+                "Runtime.evaluate", expression=expression, awaitPromise=True, returnByValue=True
+            )
+            assert "exceptionDetails" not in result, result
+            return result["result"].get("value")
+
+        two_frames = "new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))"
+        try:
+            await call("Page.navigate", url=url)
+            deadline = time.monotonic() + TIMEOUT_S
+            while await evaluate("document.readyState") != "complete":
+                assert time.monotonic() < deadline, f"{url} did not load"
+                await asyncio.sleep(0.2)
+            await asyncio.sleep(settle_s)
+            await evaluate(two_frames)
+            out = [(await self._shot(call), await evaluate(probe_js))]
+            for fragment in fragments:
+                await evaluate(
+                    "new Promise(r => { window.addEventListener('hashchange', r, {once: true});"
+                    f" window.location.hash = {json.dumps(fragment)}; }})"
+                )
+                await evaluate(two_frames)
+                out.append((await self._shot(call), await evaluate(probe_js)))
+            return out
         finally:
             ws.close()

@@ -9,9 +9,10 @@ Where the vehicle is: the same page with the robot hidden (a copy of the page th
 ``/meshcat/quadmanip`` after loading) gives the bare scene; the pixels that differ are the
 vehicle's.
 
-* The real output of ``quadmanip run paper`` (run once for this module): at t = 0, 20 and
-  40 s the vehicle fills a clear share of the frame and sits in its central half; the player
-  bar (play/pause, time slider, simulated time) is visible on load.
+* The real output of ``quadmanip run paper`` (run once for this module), stepped through
+  ``#t=0``, ``#t=20``, ``#t=40`` in one Chromium over the DevTools protocol: the vehicle fills
+  a clear share of the frame and sits in its central half at each time; the player bar
+  (play/pause, time slider, simulated time) is visible on load and reads the time.
 * A made-up hover clip: the vehicle's colours, the arm below the body, two clip times give
   different pictures, and the picture at clip time t is that of a static page of q(t).
 """
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from chromium import HEIGHT, WIDTH, dump_dom, screenshot
+from chromium import HEIGHT, WIDTH, LiveBrowser, screenshot
 
 from quadmanip import QuadManipModel, quaternion
 from quadmanip.visualization import animation_html, static_scene_html
@@ -99,15 +100,38 @@ def paper_page(tmp_path_factory) -> Path:
     return page
 
 
+_PLAYER_PROBE = (
+    "['quadmanip-clock', 'quadmanip-play', 'quadmanip-slider'].map(function (id) {"
+    " var e = document.getElementById(id); return e === null ? null :"
+    " (id === 'quadmanip-slider' ? e.value : e.textContent); })"
+)
+
+
 @pytest.fixture(scope="module")
-def paper_pictures(paper_page, tmp_path_factory) -> dict[str, np.ndarray]:
+def paper_views(paper_page, tmp_path_factory) -> dict[str, tuple[np.ndarray, list]]:
+    """Screenshots and player texts (clock, button, slider value) of the paper page and of
+    its robot-hidden copy: playing 1 s after load, then at ``#t=0``, ``#t=20``, ``#t=40``
+    (one Chromium per page, the two in parallel)."""
     folder = tmp_path_factory.mktemp("paper_pictures")
     hidden = robot_hidden_copy(paper_page, folder / "hidden.html")
-    jobs = {}
-    for t in PAPER_TIMES_S:
-        jobs[f"t{t:g}"] = (paper_page, f"#t={t:g}")
-        jobs[f"hidden_t{t:g}"] = (hidden, f"#t={t:g}")
-    return shoot(jobs, folder)
+    fragments = [f"#t={t:g}" for t in PAPER_TIMES_S]
+
+    def views(page: Path):
+        with LiveBrowser(folder) as browser:
+            return browser.step_fragments(page, fragments, _PLAYER_PROBE)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        shown, bare = pool.submit(views, paper_page), pool.submit(views, hidden)
+        shown, bare = shown.result(), bare.result()
+    out = {"playing": shown[0], "hidden_playing": bare[0]}
+    for t, view, bare_view in zip(PAPER_TIMES_S, shown[1:], bare[1:], strict=True):
+        out[f"t{t:g}"], out[f"hidden_t{t:g}"] = view, bare_view
+    return out
+
+
+@pytest.fixture(scope="module")
+def paper_pictures(paper_views) -> dict[str, np.ndarray]:
+    return {key: pixels for key, (pixels, _) in paper_views.items()}
 
 
 @pytest.mark.parametrize("t_s", PAPER_TIMES_S)
@@ -134,23 +158,25 @@ def test_paper_animation_frames_differ_with_time(paper_pictures):
 
 
 def test_paper_animation_shows_its_player_bar_on_load(paper_pictures):
-    bar = paper_pictures["t20"][HEIGHT - PLAYER_BAR_PX :]
+    bar = paper_pictures["playing"][HEIGHT - PLAYER_BAR_PX :]
     light = (bar.min(axis=-1) > 190).mean()
     assert light > 0.5, f"no light player bar at the bottom of the page ({light:.2f} light)"
     dark_text = (bar.max(axis=-1) < 90).sum()
     assert dark_text > 200, "no button label or time written in the player bar"
 
 
-def test_paper_animation_player_reads_the_time(paper_page, tmp_path):
-    """The page's own player: paused at 20 s by ``#t=20`` it says so, button, slider and
-    clock; left to play (5 s of virtual time) its clock has advanced."""
-    dom = dump_dom(paper_page, "#t=20", tmp_path)
-    assert re.search(r'id="quadmanip-clock"[^>]*>t = 20\.00 s<', dom), "clock at t = 20 s"
-    assert re.search(r'id="quadmanip-play"[^>]*>\u25b6 play<', dom), "a play button when paused"
-    playing = dump_dom(paper_page, "", tmp_path)
-    clock = re.search(r'id="quadmanip-clock"[^>]*>t = ([0-9.]+) s<', playing)
-    assert clock and float(clock.group(1)) > 0.5, "the clock does not advance while playing"
-    assert re.search(r'id="quadmanip-play"[^>]*>\u275a\u275a pause<', playing)
+def test_paper_animation_player_reads_the_time(paper_views):
+    """Playing after load, the player offers pause and its clock runs; paused by ``#t=T``
+    it offers play, its slider is at T and its clock reads the simulated time T."""
+    clock, button, _ = paper_views["playing"][1]
+    assert button == "\u275a\u275a pause", button
+    running = re.fullmatch(r"t = ([0-9.]+) s", clock)
+    assert running and float(running.group(1)) > 0.0, clock
+    for t in PAPER_TIMES_S:
+        clock, button, slider = paper_views[f"t{t:g}"][1]
+        shown = min(t, 39.967)  # the last frame of the 30 fps clip is at 39.967 s
+        assert clock == f"t = {shown:.2f} s" and button == "\u25b6 play", (t, clock, button)
+        assert abs(float(slider) - t) < 0.04, (t, slider)
 
 
 # ------------------------------------------------------------------ a made-up hover clip
