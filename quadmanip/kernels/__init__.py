@@ -1,0 +1,130 @@
+"""Per-step kernels of the closed loop, written once: compiled by numba, or plain Python.
+
+Every kernel in this package is a plain Python function on floats (scalars, tuples of floats, or
+float64 numpy arrays indexed element by element). The decorator :func:`kernel` compiles it with
+``numba.njit(cache=True)`` when numba is importable (the optional extra ``quadmanip[fast]``) and
+returns it unchanged otherwise, so both paths run the SAME code.
+
+Which path runs is decided once, at import, by the environment variable ``QUADMANIP_KERNELS``:
+
+* ``auto`` (default): compiled when numba is importable, plain Python otherwise;
+* ``fast``: compiled; importing this package raises :class:`KernelError` without numba;
+* ``pure``: plain Python even when numba is installed.
+
+:data:`ACTIVE` says which path is running (``"fast"`` or ``"pure"``). Compiled kernels are
+cached on disk (``cache=True``), so a second process loads them instead of compiling. numba
+writes the cache next to the sources when that folder is writable and otherwise in the folder
+``NUMBA_CACHE_DIR``; when neither is usable (an installed package in a read-only
+``site-packages`` and no ``NUMBA_CACHE_DIR``), this package sets ``NUMBA_CACHE_DIR`` to
+``~/.cache/quadmanip/numba`` (or a folder in the temporary directory) before importing numba.
+
+Arguments of compiled kernels: pass floats and tuples of floats (not ints), or C-contiguous
+float64 arrays; each new combination of argument types is compiled (and cached) once.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
+from ..errors import QuadmanipError
+
+__all__ = ["ACTIVE", "MODES", "ENV_VAR", "KernelError", "kernel", "numba_version", "cache_dir",
+           "python_function"]
+
+ENV_VAR = "QUADMANIP_KERNELS"
+"""Name of the environment variable that selects the path (read once, at import)."""
+MODES = ("auto", "fast", "pure")
+"""Accepted values of ``QUADMANIP_KERNELS``."""
+
+F = TypeVar("F", bound=Callable)
+
+
+class KernelError(QuadmanipError):
+    """The requested kernel path cannot be used (bad ``QUADMANIP_KERNELS``, numba missing)."""
+
+
+def _requested_mode() -> str:
+    mode = os.environ.get(ENV_VAR, "auto").strip().lower() or "auto"
+    if mode not in MODES:
+        raise KernelError(f"{ENV_VAR} must be one of {MODES}; got {os.environ.get(ENV_VAR)!r}")
+    return mode
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=folder, prefix=".probe", delete=True)
+        probe.close()
+        return True
+    except OSError:
+        return False
+
+
+def _ensure_cache_dir() -> str | None:
+    """Make sure numba has a writable cache folder; return the folder used (None: in-tree)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return os.environ["NUMBA_CACHE_DIR"]
+    here = Path(__file__).resolve().parent
+    if _writable(here / "__pycache__"):
+        return None  # numba's default: __pycache__ next to the sources
+    for folder in (
+        Path.home() / ".cache" / "quadmanip" / "numba",
+        Path(tempfile.gettempdir()) / f"quadmanip-numba-{getattr(os, 'getuid', lambda: 0)()}",
+    ):
+        if _writable(folder):
+            os.environ["NUMBA_CACHE_DIR"] = str(folder)
+            return str(folder)
+    return None  # numba then runs without a disk cache (it warns)
+
+
+def _load() -> tuple[str, object | None, str | None]:
+    mode = _requested_mode()
+    if mode == "pure":
+        return "pure", None, None
+    cache = _ensure_cache_dir()
+    try:
+        import numba
+    except ImportError as exc:
+        if mode == "fast":
+            raise KernelError(
+                f"{ENV_VAR}=fast needs numba (pip install 'quadmanip[fast]'); "
+                f"importing it failed: {exc}"
+            ) from exc
+        return "pure", None, None
+    if cache is not None and getattr(numba.config, "CACHE_DIR", "") != cache:
+        numba.config.CACHE_DIR = cache  # numba was imported before us
+    return "fast", numba, cache
+
+
+ACTIVE, _numba, _cache = _load()
+"""``"fast"`` (numba-compiled kernels) or ``"pure"`` (the same kernels as plain Python)."""
+
+
+def numba_version() -> str | None:
+    """Version of the numba that compiles the kernels, ``None`` on the pure path."""
+    return None if _numba is None else str(_numba.__version__)
+
+
+def cache_dir() -> str | None:
+    """Folder of the compiled-kernel cache when it is not numba's in-tree default."""
+    return _cache
+
+
+def kernel(func: F) -> F:
+    """Compile ``func`` with ``numba.njit(cache=True)`` on the fast path; identity otherwise.
+
+    The function must be plain Python on floats, tuples and float64 arrays (nopython mode):
+    no objects, no dataclasses, no numpy calls on small arrays.
+    """
+    if _numba is None:
+        return func
+    return _numba.njit(cache=True)(func)
+
+
+def python_function(func: Callable) -> Callable:
+    """The plain-Python function behind a kernel (the kernel itself on the pure path)."""
+    return getattr(func, "py_func", func)

@@ -1,0 +1,188 @@
+"""Control-law kernels: attitude law eq. (20), position laws, desired attitude and thrust, Γ̂arm.
+
+The same laws as :mod:`quadmanip.control.attitude`, :mod:`quadmanip.control.position` and
+:meth:`quadmanip.model.QuadManipModel.gamma_arm_from_first_moment`, on floats and tuples (see
+:mod:`quadmanip.kernels`). Quaternions are ``(w, x, y, z)``; gains are passed as tuples, e.g.
+``AttitudeGains().lambda_`` or ``PositionGains()._arrays["coeffs"]`` (per axis
+``(a1, a2, a3, ς, c_int, c_err)``, :func:`position_coefficients`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from . import kernel
+
+__all__ = [
+    "position_coefficients",
+    "saturate",
+    "attitude_law",
+    "position_law",
+    "integral_for_acceleration",
+    "desired_attitude_and_thrust",
+    "gamma_arm_free_flight",
+    "gamma_arm_pivot",
+]
+
+
+def position_coefficients(gains) -> tuple:
+    """Per-axis ``(a1, a2, a3, ς, c_int, c_err)`` of a :class:`PositionGains` (its form
+    included: ``c_int``/``c_err`` are the coefficients of ∫e and e in z3)."""
+    return gains._arrays["coeffs"]
+
+
+@kernel
+def saturate(x, level):
+    """``(σ_M(x), active)`` of Definition 3.1 for a float ``x`` and level ``M > 0``."""
+    if x > level:
+        return level, True
+    if x < -level:
+        return -level, True
+    return x, False
+
+
+@kernel
+def attitude_law(q, qd, rate_body_rad_s, gamma_arm_hat_Nm, lambda_, rho, inner_limit_Nm,
+                 outer_limit_Nm):
+    """Eq. (20): ``Γi = −σ_Mi2(Γ̂arm_i + σ_Mi1(λi (wi + ρi qe_i)))``, ``qe = qd⁻¹ ⊗ q``.
+
+    Args: attitude q and desired attitude qd ``(w, x, y, z)``; body rate w [rad/s]; Γ̂arm
+    [N·m] (base frame); gains λ [N·m·s/rad], ρ [rad/s], levels M_i1, M_i2 [N·m] (3 each).
+    Returns ``(torque_body_Nm, qe, inner_saturated, outer_saturated)``: 3-tuple of floats,
+    4-tuple (``qe0 >= 0``), 3-tuples of bools.
+    """
+    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
+    d0, d1, d2, d3 = qd[0], qd[1], qd[2], qd[3]
+    e0 = d0 * q0 + d1 * q1 + d2 * q2 + d3 * q3
+    e1 = d0 * q1 - d1 * q0 - d2 * q3 + d3 * q2
+    e2 = d0 * q2 + d1 * q3 - d2 * q0 - d3 * q1
+    e3 = d0 * q3 - d1 * q2 + d2 * q1 - d3 * q0
+    sign = -1.0 if e0 < 0.0 else 1.0
+    e0, e1, e2, e3 = sign * e0, sign * e1, sign * e2, sign * e3
+    w, gh = rate_body_rad_s, gamma_arm_hat_Nm
+    lam, rho_, m1, m2 = lambda_, rho, inner_limit_Nm, outer_limit_Nm
+    in0, a0 = saturate(lam[0] * (w[0] + rho_[0] * e1), m1[0])
+    in1, a1 = saturate(lam[1] * (w[1] + rho_[1] * e2), m1[1])
+    in2, a2 = saturate(lam[2] * (w[2] + rho_[2] * e3), m1[2])
+    out0, b0 = saturate(gh[0] + in0, m2[0])
+    out1, b1 = saturate(gh[1] + in1, m2[1])
+    out2, b2 = saturate(gh[2] + in2, m2[2])
+    return (-out0, -out1, -out2), (e0, e1, e2, e3), (a0, a1, a2), (b0, b1, b2)
+
+
+@kernel
+def _position_axis(c, integral, e, v):
+    a1, a2, a3, vs, c_int, c_err = c[0], c[1], c[2], c[3], c[4], c[5]
+    s1, b1 = saturate(v / vs, 1.0)
+    s2, b2 = saturate((a1 * e + v) / vs, 1.0)
+    s3, b3 = saturate((c_int * integral + c_err * e + v) / vs, 1.0)
+    return -vs * (a1 * s1 + a2 * s2 + a3 * s3), b1 or b2 or b3
+
+
+@kernel
+def position_law(coeffs, integral_m_s, error_m, velocity_m_s):
+    """The bounded position law (both forms; :mod:`quadmanip.control.position`).
+
+    Args: ``coeffs`` per axis ``(a1, a2, a3, ς, c_int, c_err)`` (:func:`position_coefficients`);
+    ∫e [m·s], e = position − pd [m], velocity [m/s], world frame (3 each).
+    Returns ``(accel_m_s2, saturated)``: r [m/s²] (world frame) and per axis whether one of its
+    three saturations was active.
+    """
+    r0, s0 = _position_axis(coeffs[0], integral_m_s[0], error_m[0], velocity_m_s[0])
+    r1, s1 = _position_axis(coeffs[1], integral_m_s[1], error_m[1], velocity_m_s[1])
+    r2, s2 = _position_axis(coeffs[2], integral_m_s[2], error_m[2], velocity_m_s[2])
+    return (r0, r1, r2), (s0, s1, s2)
+
+
+@kernel
+def _integral_axis(c, target, e, v):
+    a1, a2, a3, vs, c_int, c_err = c[0], c[1], c[2], c[3], c[4], c[5]
+    s1 = min(max(v / vs, -1.0), 1.0)
+    s2 = min(max((a1 * e + v) / vs, -1.0), 1.0)
+    ratio = (-target / vs - a1 * s1 - a2 * s2) / a3
+    exact = abs(ratio) < 1.0
+    z3 = vs * min(max(ratio, -1.0), 1.0)
+    return (z3 - c_err * e - v) / c_int, exact
+
+
+@kernel
+def integral_for_acceleration(coeffs, accel_target_m_s2, error_m, velocity_m_s):
+    """The integral ∫e [m·s] for which :func:`position_law` returns ``accel_target_m_s2``
+    (bumpless load switch; ``quadmanip.control.position.integral_for_acceleration``).
+
+    Returns ``(integral_m_s, exact)``: where the target is out of the integral channel's reach,
+    z3 is put at the edge of its linear zone and ``exact`` is False.
+    """
+    i0, x0 = _integral_axis(coeffs[0], accel_target_m_s2[0], error_m[0], velocity_m_s[0])
+    i1, x1 = _integral_axis(coeffs[1], accel_target_m_s2[1], error_m[1], velocity_m_s[1])
+    i2, x2 = _integral_axis(coeffs[2], accel_target_m_s2[2], error_m[2], velocity_m_s[2])
+    return (i0, i1, i2), (x0, x1, x2)
+
+
+@kernel
+def desired_attitude_and_thrust(accel_m_s2, yaw_rad, mass_hat_kg, thrust_max_N, gravity_m_s2,
+                                thrust_min_N):
+    """Eqs. (38)-(39) rebuilt from the thrust direction (README, difference 9), any yaw.
+
+    ``f = r + g e3`` (world frame), ``u = m̂ |f|`` clamped to ``[thrust_min_N, thrust_max_N]``,
+    ``b3 = f / |f|`` (``e3`` when ``|f| < 1e-12``), qd = ``Rz(ψd) Ry(θ) Rx(φ)`` with
+    ``R(qd) e3 = b3`` and ``qd0 >= 0`` (``quadmanip.control.position.desired_attitude_and_thrust``).
+    Returns ``(thrust_N, qd, b3, thrust_clamped)``.
+    """
+    fx, fy, fz = accel_m_s2[0], accel_m_s2[1], accel_m_s2[2] + gravity_m_s2
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    thrust = mass_hat_kg * norm
+    clamped = False
+    if thrust > thrust_max_N:
+        thrust, clamped = thrust_max_N, True
+    elif thrust < thrust_min_N:
+        thrust, clamped = thrust_min_N, True
+    if norm < 1e-12:
+        bx, by, bz = 0.0, 0.0, 1.0
+    else:
+        inv = 1.0 / norm
+        bx, by, bz = fx * inv, fy * inv, fz * inv
+    cpsi, spsi = math.cos(yaw_rad), math.sin(yaw_rad)
+    px = cpsi * bx + spsi * by  # b' = Rz(−ψ) b3
+    py = -spsi * bx + cpsi * by
+    sign = -1.0 if bz < 0.0 else 1.0
+    theta = math.atan2(sign * px, sign * bz)
+    phi = math.atan2(-py, sign * math.sqrt(px * px + bz * bz))
+    ch, sh = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
+    w = ch * ct * cy + sh * st * sy
+    hemi = -1.0 if w < 0.0 else 1.0
+    qd = (
+        hemi * w,
+        hemi * (sh * ct * cy - ch * st * sy),
+        hemi * (ch * st * cy + sh * ct * sy),
+        hemi * (ch * ct * sy - sh * st * cy),
+    )
+    return thrust, qd, (bx, by, bz), clamped
+
+
+@kernel
+def gamma_arm_free_flight(first_moment_kg_m, thrust_N, total_mass_kg):
+    """``Γarm = −(u / mT) S × e3`` [N·m], base frame (README, difference 3): the free-flight
+    form, from the first moment S [kg·m] (base frame), thrust u [N] and total mass mT [kg]."""
+    s = first_moment_kg_m
+    k = -(thrust_N / total_mass_kg)
+    return (k * s[1], k * -s[0], k * 0.0)
+
+
+@kernel
+def gamma_arm_pivot(first_moment_kg_m, quat_wxyz, gravity_m_s2):
+    """``Γarm = −g S × (Rᵀ e3)`` [N·m], base frame: the form of a base turning on a fixed pivot
+    at O (README, difference 3); ``quat_wxyz`` is the base attitude, g [m/s²]."""
+    s = first_moment_kg_m
+    w, x, y, z = quat_wxyz[0], quat_wxyz[1], quat_wxyz[2], quat_wxyz[3]
+    dx = 2 * (x * z - w * y)  # Rᵀ e3 = third row of R
+    dy = 2 * (y * z + w * x)
+    dz = 1 - 2 * (x * x + y * y)
+    g = -gravity_m_s2
+    return (
+        g * (s[1] * dz - s[2] * dy),
+        g * (s[2] * dx - s[0] * dz),
+        g * (s[0] * dy - s[1] * dx),
+    )

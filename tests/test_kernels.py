@@ -1,0 +1,245 @@
+"""Kernels of the control laws, mixer, motor lag, servo and estimator equal the existing code.
+
+Each kernel runs on the active path (``quadmanip.kernels.ACTIVE``: compiled by numba, or plain
+Python) and is compared with the module it restates, on random inputs, to 1e-12 relative;
+boolean flags must be identical, and each case set hits both values of every flag.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from quadmanip import quaternion as quat
+from quadmanip.control.arm_servo import ArmServo, ArmServoGains, ArmServoState
+from quadmanip.control.attitude import AttitudeGains, attitude_torque_single
+from quadmanip.control.position import (
+    AxisGains,
+    PositionGains,
+    desired_attitude_and_thrust,
+    integral_for_acceleration,
+    position_acceleration_single,
+)
+from quadmanip.estimation.thrust_average import ThrustAverageEstimator
+from quadmanip.kernels import control as kc
+from quadmanip.kernels import estimation as ke
+from quadmanip.kernels import quaternion as kq
+from quadmanip.kernels import rotors as kr
+from quadmanip.kernels.arm_servo import arm_servo
+from quadmanip.params import RotorParams
+from quadmanip.rotors import Mixer, MotorLag, rotor_momentum_z
+
+REL = 1e-12
+
+
+def assert_rel(actual, expected, rel: float = REL) -> None:
+    """``max |actual − expected| <= rel · max |expected|`` (elementwise arrays, any shape)."""
+    a, e = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+    assert a.shape == e.shape, (a.shape, e.shape)
+    scale = max(float(np.max(np.abs(e))), 1e-300)
+    err = float(np.max(np.abs(a - e)))
+    assert err <= rel * scale, f"error {err:.3e} > {rel:g} × {scale:.3e}: {a} vs {e}"
+
+
+def unit_quat(rng) -> np.ndarray:
+    q = rng.normal(size=4)
+    return q / np.linalg.norm(q)
+
+
+def t(x) -> tuple:
+    """A tuple of Python floats (the kernels' preferred argument)."""
+    return tuple(float(v) for v in x)
+
+
+def test_quaternion_kernels(rng):
+    for _ in range(200):
+        p, q, vec = unit_quat(rng), unit_quat(rng), rng.normal(size=3) * 10
+        assert_rel(kq.quat_multiply(t(p), t(q)), quat.multiply(p, q))
+        rot = quat.rotation_matrix(q)
+        assert_rel(kq.quat_rotate(t(q), t(vec)), rot @ vec)
+        assert_rel(kq.quat_rotate_inverse(t(q), t(vec)), rot.T @ vec)
+        assert_rel(kq.quat_error(t(q), t(p)), quat.error_quaternion(q, p))
+    # arrays are accepted as well as tuples
+    assert_rel(kq.quat_multiply(p, q), quat.multiply(p, q))
+
+
+def test_attitude_law_kernel(rng):
+    gains = AttitudeGains()
+    flags = set()
+    for i in range(400):
+        q, qd = unit_quat(rng), unit_quat(rng)
+        if i % 2:  # small errors: unsaturated inner level
+            qd = quat.multiply(q, quat.from_axis_angle(rng.normal(size=3), 0.02))
+        w = rng.normal(size=3) * (0.3 if i % 2 else 8.0)
+        gh = rng.normal(size=3) * (0.05 if i % 3 else 0.5)
+        ref = attitude_torque_single(gains, q, qd, w, gh)
+        torque, qe, inner, outer = kc.attitude_law(
+            t(q), t(qd), t(w), t(gh), gains.lambda_, gains.rho, gains.inner_limit_Nm,
+            gains.outer_limit_Nm,
+        )
+        assert_rel(torque, ref.torque_body_Nm)
+        assert_rel(qe, ref.error_quat_wxyz)
+        assert inner == tuple(bool(x) for x in ref.inner_saturated)
+        assert outer == tuple(bool(x) for x in ref.outer_saturated)
+        flags.update(inner + outer)
+        assert all(abs(torque[j]) <= gains.outer_limit_Nm[j] for j in range(3))
+    assert flags == {True, False}
+
+
+@pytest.mark.parametrize("form", ["nested", "paper"])
+def test_position_law_and_integral_reset_kernels(rng, form):
+    gains = PositionGains(
+        AxisGains(0.8, 0.35, 0.3, 2.0), AxisGains(0.9, 0.4, 0.2, 2.5),
+        AxisGains(2.1, 1.05, 1.0, 7.0), form=form,
+    )
+    coeffs = kc.position_coefficients(gains)
+    seen_sat, seen_exact = set(), set()
+    for i in range(400):
+        scale = 0.05 if i % 2 else 3.0
+        xi, e, v = (rng.normal(size=3) * scale for _ in range(3))
+        ref = position_acceleration_single(gains, xi, e, v)
+        r, sat = kc.position_law(coeffs, t(xi), t(e), t(v))
+        assert_rel(r, ref.accel_m_s2)
+        assert sat == tuple(bool(x) for x in ref.saturated)
+        seen_sat.update(sat)
+        target = rng.normal(size=3) * (0.3 if i % 2 else 5.0)
+        ref_int, ref_exact = integral_for_acceleration(gains, target, e, v)
+        integral, exact = kc.integral_for_acceleration(coeffs, t(target), t(e), t(v))
+        assert_rel(integral, ref_int)
+        assert exact == tuple(bool(x) for x in ref_exact)
+        seen_exact.update(exact)
+        if all(exact):  # the reset integral reproduces the target through the law
+            assert_rel(kc.position_law(coeffs, integral, t(e), t(v))[0], target, 1e-9)
+    assert seen_sat == {True, False} and seen_exact == {True, False}
+
+
+def test_desired_attitude_and_thrust_kernel(rng):
+    clamped_seen = set()
+    cases = [(np.array([0.0, 0.0, -9.81]), 0.3, 0.7)]  # |f| = 0: b3 = e3
+    for i in range(400):
+        accel = rng.normal(size=3) * (1.0 if i % 2 else 12.0)
+        cases.append((accel, float(rng.uniform(-4, 4)), float(rng.uniform(0.5, 1.2))))
+    cases.append((np.array([0.0, 12.0, -9.81]), 0.0, 0.8))  # thrust across the heading
+    for accel, yaw, mass in cases:
+        ref = desired_attitude_and_thrust(accel, yaw, mass, 11.5, 9.81, 0.1)
+        u, qd, b3, clamped = kc.desired_attitude_and_thrust(t(accel), yaw, mass, 11.5, 9.81, 0.1)
+        assert_rel([u], [float(ref.thrust_N)])
+        assert_rel(qd, ref.quat_desired_wxyz)
+        assert_rel(b3, ref.thrust_direction_world)
+        assert clamped == bool(ref.thrust_clamped)
+        clamped_seen.add(clamped)
+    assert clamped_seen == {True, False}
+
+
+@pytest.mark.parametrize("form", ["free_flight", "pivot"])
+def test_gamma_arm_kernels(model, rng, form):
+    for _ in range(100):
+        model.set_load_mass(float(rng.uniform(0.0, 0.2)))
+        s = model.arm_first_moment(rng.uniform(-1.5, 1.5, 3))
+        u, qw = float(rng.uniform(0.5, 11.5)), unit_quat(rng)
+        ref = model.gamma_arm_from_first_moment(s, thrust_N=u, quat_wxyz=qw, form=form)
+        if form == "free_flight":
+            got = kc.gamma_arm_free_flight(t(s), u, model.total_mass_kg)
+        else:
+            got = kc.gamma_arm_pivot(t(s), t(qw), model.gravity_m_s2)
+        assert_rel(got, ref)
+
+
+@pytest.mark.parametrize("method", ["clip", "attitude_first"])
+def test_mixer_kernel(rng, method):
+    rotors = RotorParams()
+    mixer = Mixer(rotors, method)
+    b, k, d = rotors.thrust_coefficient_N_s2, rotors.drag_coefficient_Nm_s2, rotors.arm_length_m
+    smax = rotors.max_speed_rad_s**2
+    seen = set()
+    for i in range(400):
+        wrench = np.array([rng.uniform(0.5, 12.0), *(rng.normal(size=3) * [0.3, 0.3, 0.05])])
+        if i % 2:
+            wrench[1:] *= 0.05  # feasible demands
+        ref = mixer.allocate(wrench)
+        sq, speed, applied, sat = kr.mixer_allocate(t(wrench), b, k, d, smax,
+                                                    method == "attitude_first")
+        assert sat == tuple(bool(x) for x in ref.saturated)
+        seen.update(sat)
+        assert_rel(sq, ref.speed_sq_rad2_s2)
+        assert_rel(speed, ref.speed_rad_s)
+        assert_rel(applied, ref.wrench)
+        assert_rel(kr.mixer_wrench(sq, b, k, d), mixer.wrench(np.array(sq)))
+        assert_rel(kr.mixer_unclipped(t(wrench), b, k, d), mixer.unclipped(wrench))
+        s = rng.uniform(0, 700, 4)
+        assert_rel([kr.rotor_momentum(t(s), rotors.rotor_inertia_kgm2)],
+                   [rotor_momentum_z(s, rotors.rotor_inertia_kgm2)])
+    assert seen == {True, False}
+
+
+@pytest.mark.parametrize("time_constant_s", [None, 0.02])
+def test_motor_lag_kernel(rng, time_constant_s):
+    start = rng.uniform(200, 600, 4)
+    lag = MotorLag(time_constant_s, start)
+    speed = t(start)
+    for _ in range(50):
+        cmd = rng.uniform(200, 600, 4)
+        ref = lag.step(cmd, 1e-3)
+        speed = kr.motor_lag_step(speed, t(cmd), 1e-3, time_constant_s or 0.0)
+        assert_rel(speed, ref)
+
+
+def test_arm_servo_kernel(model, rng):
+    servo = ArmServo(model, ArmServoGains(2.0, 40.0, 0.9))
+    g = servo.gains
+    lay = model.layout
+    limit = t(servo.effort_limit_Nm)
+    flags = set()
+    for i in range(200):
+        load = float(rng.uniform(0.0, 0.2))
+        qw = unit_quat(rng)
+        q = model.configuration(rng.normal(size=3), qw, rng.uniform(-1.5, 1.5, 3))
+        v = rng.normal(size=lay.nv) * (0.2 if i % 2 else 3.0)
+        state = ArmServoState(rng.uniform(-1.5, 1.5, 3), rng.normal(size=3), load)
+        targets = rng.uniform(-1.5, 1.5, 3)
+        out, nxt = servo.compute(state, q, v, targets, 1e-3)
+        # the servo's own model now holds the estimate: its CRBA block and gravity torques
+        m = pin.crba(servo.model.model, servo.model.data, q)[lay.arm_v, lay.arm_v]
+        grav = pin.computeGeneralizedGravity(servo.model.model, servo.model.data, q)[lay.arm_v]
+        torque, sat, acc, ref_next, rate_next = arm_servo(
+            t(state.reference_rad), t(state.reference_rate_rad_s), t(targets), t(q[lay.arm_q]),
+            t(v[lay.arm_v]), t(np.triu(m).ravel()), t(grav), limit,
+            g.reference_natural_frequency_rad_s, g.bandwidth_rad_s, g.damping_ratio, 1e-3,
+        )
+        assert_rel(torque, out.torque_Nm)
+        assert sat == tuple(bool(x) for x in out.saturated)
+        flags.update(sat)
+        assert_rel(acc, out.reference_accel_rad_s2)
+        assert_rel(ref_next, nxt.reference_rad)
+        assert_rel(rate_next, nxt.reference_rate_rad_s)
+    assert flags == {True, False}
+
+
+def test_thrust_average_kernel(rng):
+    est = ThrustAverageEstimator(window_s=(0.01, 0.03), switch_time_s=0.04)
+    state = est.initial_state()
+    kstate = (0.0, 0, False, 0.0)
+    released = False
+    for step in range(60):
+        t_s = step * 1e-3
+        u, qw = float(rng.uniform(7.0, 9.0)), unit_quat(rng)
+        state = est.update(state, t_s, u, qw)
+        kstate = ke.thrust_average_update(*kstate, t_s, u, t(qw), 0.01, 0.03, 0.04,
+                                          est.mass_without_load_kg, est.gravity_m_s2)
+        assert_rel([kstate[0]], [state.mass_sum_kg])
+        assert kstate[1] == state.samples
+        assert kstate[2] == (state.load_mass_kg is not None)
+        if kstate[2]:
+            assert_rel([kstate[3]], [state.load_mass_kg])
+            released = True
+    assert released and state.samples == 20
+
+
+def test_saturate_kernel():
+    assert kc.saturate(2.0, 1.5) == (1.5, True)
+    assert kc.saturate(-2.0, 1.5) == (-1.5, True)
+    assert kc.saturate(0.25, 1.5) == (0.25, False)
+    assert math.isnan(kc.saturate(float("nan"), 1.0)[0])
