@@ -1,0 +1,144 @@
+"""The kernel RKMK4 step (``rkmk4_step_fast``) equals ``Plant.step`` (rkmk4) to 1e-12.
+
+``Plant.step`` maps stage velocities with ``pin.Jlog6``, which loses up to ~1e-8 for stage
+rotation angles between ~1.2e-4 and 3e-3 rad (body rates of ~0.1-6 rad/s at 1 ms), while the
+kernels are exact there (tests/test_kernels_lie.py). So the kernel step is compared with
+``Plant.step`` itself for rates outside that band, and, for every rate, with ``Plant.step``
+whose dexp⁻¹ is replaced by the exact one (same algorithm, same ABA calls).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadmanip import ExternalForce, Plant, PlantInput, QuadManipModel
+from quadmanip.errors import IntegrationError, StateError
+from quadmanip.kernels import lie
+from quadmanip.kernels.plant_step import rkmk4_step_fast
+
+
+def rel_err(actual, expected) -> float:
+    a, e = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+    return float(np.max(np.abs(a - e)) / max(float(np.max(np.abs(e))), 1.0))
+
+
+class ExactDexpPlant(Plant):
+    """``Plant`` with an exact dexp⁻¹ (the kernels', checked against a 50-digit reference)."""
+
+    def _dexp_inv(self, theta, xi):
+        out = xi.copy()
+        if self._root_dim == 6:
+            out[:6] = lie.dexp_inv_se3(tuple(theta[:6]), tuple(xi[:6]))
+        else:
+            out[:3] = lie.dexp_inv_so3(tuple(theta[:3]), tuple(xi[:3]))
+        return out
+
+
+class RecordingPlant(Plant):
+    """``Plant`` that records the rotation angle [rad] of every stage it maps with Jlog."""
+
+    def _dexp_inv(self, theta, xi):
+        dim = self._root_dim
+        self.stage_angles_rad.append(float(np.linalg.norm(theta[dim - 3 : dim])))
+        return super()._dexp_inv(theta, xi)
+
+
+JLOG_BAND_RAD = (1.2e-4, 3e-3)
+"""Stage rotation angles where pin.Jlog6 / pin.Jlog3 lose accuracy (up to ~1e-8)."""
+
+
+def random_case(model: QuadManipModel, rng, rate_scale: float):
+    lay = model.layout
+    quat = rng.normal(size=4)
+    position = rng.normal(size=3) if model.root == "free_flyer" else (0.0, 0.0, 0.0)
+    q = model.configuration(position, quat / np.linalg.norm(quat), rng.uniform(-1.5, 1.5, 3))
+    v = rng.normal(size=lay.nv)
+    w = rng.normal(size=3)
+    v[lay.base_angular_velocity] = w / np.linalg.norm(w) * rate_scale
+    v[lay.arm_v] *= 2.0
+    factor = rng.uniform(0.5, 1.0, 4) if rng.uniform() < 0.6 else None
+    inp = PlantInput(rng.uniform(200.0, 700.0, 4), rng.normal(size=3) * 0.2, (), factor)
+    return q, v, inp
+
+
+def make_plant(cls, root: str, gyroscopic: bool, load_kg: float):
+    model = QuadManipModel.from_params(root=root)
+    model.set_load_mass(load_kg)
+    return cls(model, rotor_gyroscopic=gyroscopic)
+
+
+@pytest.mark.parametrize("root", ["free_flyer", "pivot"])
+@pytest.mark.parametrize("gyroscopic", [True, False])
+def test_equals_plant_step_outside_the_jlog6_band(rng, root, gyroscopic):
+    plant = make_plant(RecordingPlant, root, gyroscopic, float(rng.uniform(0.0, 0.2)))
+    factors = compared = 0
+    for i in range(160):
+        dt = 1e-3 if i % 3 else 2e-3
+        # stage angles h/2 |w| .. h |w| mostly outside the band
+        rate = rng.uniform(0.0, 0.02) if i % 2 else rng.uniform(3.5e-3 / dt, 30.0)
+        q, v, inp = random_case(plant.model, rng, rate)
+        plant.stage_angles_rad = []
+        q_ref, v_ref = plant.step(q, v, inp, dt)
+        if any(JLOG_BAND_RAD[0] <= a <= JLOG_BAND_RAD[1] for a in plant.stage_angles_rad):
+            continue  # the next test covers these
+        compared += 1
+        factors += inp.rotor_thrust_factor is not None
+        q_new, v_new = rkmk4_step_fast(plant, q, v, inp, dt)
+        assert rel_err(q_new, q_ref) < 1e-12 and rel_err(v_new, v_ref) < 1e-12, (i, rate)
+        assert q_new.shape == q.shape and v_new.shape == v.shape
+    assert compared >= 100 and 0 < factors < compared
+
+
+@pytest.mark.parametrize("root", ["free_flyer", "pivot"])
+def test_equals_the_rkmk4_of_plant_with_exact_dexp_inv_at_every_rate(rng, root):
+    plant = make_plant(ExactDexpPlant, root, True, 0.11)
+    for rate in np.concatenate([np.logspace(-3, 1.5, 60), [0.24, 0.5, 1.0, 3.0, 6.0]]):
+        q, v, inp = random_case(plant.model, rng, float(rate))
+        q_ref, v_ref = plant.step(q, v, inp, 1e-3)
+        q_new, v_new = rkmk4_step_fast(plant, q, v, inp, 1e-3)
+        assert rel_err(q_new, q_ref) < 1e-12 and rel_err(v_new, v_ref) < 1e-12, rate
+    # and Plant.step (pin.Jlog6) is within its error bound of both, in the band too
+    plain = Plant(plant.model)
+    q, v, inp = random_case(plant.model, rng, 0.3)
+    q_plain = plain.step(q, v, inp, 1e-3)[0]
+    assert rel_err(q_plain, rkmk4_step_fast(plant, q, v, inp, 1e-3)[0]) < 1e-10
+
+
+def test_a_trajectory_stays_with_plant_step(model, rng):
+    """2000 steps of a spinning, swinging vehicle: the two integrators stay together."""
+    plant = Plant(model)
+    q, v, inp = random_case(model, rng, 0.02)
+    qa, va, qb, vb = q, v, q, v
+    for _ in range(2000):
+        qa, va = plant.step(qa, va, inp, 1e-3)
+        qb, vb = rkmk4_step_fast(plant, qb, vb, inp, 1e-3, check=False)
+    assert rel_err(qb, qa) < 1e-9 and rel_err(vb, va) < 1e-9
+    assert rel_err(qb, q) > 1e-2  # it really moved
+
+
+def test_external_forces_and_other_integrators_take_the_slow_path(model, rng):
+    plant = Plant(model)
+    q, v, inp = random_case(model, rng, 0.02)
+    push = PlantInput(inp.rotor_speed_rad_s, inp.arm_torque_Nm,
+                      (ExternalForce((0.5, 0.0, 0.0), "end_effector"),), None)
+    for a, b in zip(rkmk4_step_fast(plant, q, v, push, 1e-3), plant.step(q, v, push, 1e-3),
+                    strict=True):
+        assert np.array_equal(a, b)
+    euler = Plant(model, integrator="semi_implicit_euler")
+    for a, b in zip(rkmk4_step_fast(euler, q, v, inp, 1e-3), euler.step(q, v, inp, 1e-3),
+                    strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_bad_input_is_refused_like_plant_step(model, rng):
+    plant = Plant(model)
+    q, v, inp = random_case(model, rng, 0.02)
+    with pytest.raises(IntegrationError, match="time step"):
+        rkmk4_step_fast(plant, q, v, inp, 0.5)
+    bad_v = v.copy()
+    bad_v[0] = np.nan
+    with pytest.raises(StateError):
+        rkmk4_step_fast(plant, q, bad_v, inp, 1e-3)
+    with pytest.raises(StateError, match="rotor_speed"):
+        rkmk4_step_fast(plant, q, v, PlantInput(np.ones(3), inp.arm_torque_Nm), 1e-3)
