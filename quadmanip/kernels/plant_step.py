@@ -37,6 +37,7 @@ from .rotors import mixer_wrench
 __all__ = [
     "held_force",
     "stage_torque",
+    "rkmk4_begin",
     "integrate_config",
     "rkmk4_stage",
     "rkmk4_final",
@@ -45,11 +46,17 @@ __all__ = [
 
 
 @kernel
-def held_force(speed_rad_s, thrust_factor, arm_torque_Nm, b, k, d, root_dim, tau_out):
-    """Write into ``tau_out`` (size nv) the generalized force held over a step: rotor thrust
-    (free flyer only) and drag torques of ``speed² · thrust_factor`` on the base (body frame),
-    the arm joint torques [N·m] after the root, zeros elsewhere."""
+def held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim, tau_out):
+    """Write into ``tau_out`` (size nv) the generalized force held over a step and return the
+    rotors' momentum along z_b [kg·m²/s] (eq. 14).
+
+    ``tau_out``: rotor thrust (free flyer only) and drag torques of ``speed² · thrust_factor``
+    on the base (body frame), the arm joint torques [N·m] after the root, zeros elsewhere.
+    ``rotor_coeffs = (b, k, d, Jr)``: thrust coefficient [N·s²], drag coefficient [N·m·s²],
+    arm length [m], rotor inertia [kg·m²] (0 to leave the gyroscopic torque out).
+    """
     s, f = speed_rad_s, thrust_factor
+    b, k, d, jr = rotor_coeffs[0], rotor_coeffs[1], rotor_coeffs[2], rotor_coeffs[3]
     sq = (s[0] * s[0] * f[0], s[1] * s[1] * f[1], s[2] * s[2] * f[2], s[3] * s[3] * f[3])
     u, g1, g2, g3 = mixer_wrench(sq, b, k, d)
     for i in range(len(tau_out)):
@@ -62,6 +69,7 @@ def held_force(speed_rad_s, thrust_factor, arm_torque_Nm, b, k, d, root_dim, tau
     tau_out[ang0 + 2] = g3
     for i in range(len(arm_torque_Nm)):
         tau_out[root_dim + i] = arm_torque_Nm[i]
+    return jr * (-s[0] + s[1] - s[2] + s[3])
 
 
 @kernel
@@ -76,6 +84,16 @@ def stage_torque(v, tau_held, momentum_z_kgm2_s, root_dim, tau_out):
         tau_out[ang0] = tau_held[ang0] + -v[ang0 + 1] * h
         tau_out[ang0 + 1] = tau_held[ang0 + 1] + v[ang0] * h
         tau_out[ang0 + 2] = tau_held[ang0 + 2] + 0.0
+
+
+@kernel
+def rkmk4_begin(v, speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim, tau_held,
+                tau_out):
+    """:func:`held_force` into ``tau_held``, then the first stage's ``tau_out``
+    (:func:`stage_torque` at ``v``); returns the rotors' momentum [kg·m²/s]."""
+    h = held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim, tau_held)
+    stage_torque(v, tau_held, h, root_dim, tau_out)
+    return h
 
 
 @kernel
@@ -97,13 +115,15 @@ def integrate_config(q, theta, root_dim, q_out):
 
 @kernel
 def rkmk4_stage(q, v, k_prev, a_prev, c, tau_held, momentum_z_kgm2_s, root_dim,
-                q_out, v_out, k_out, tau_out):
+                q_out, v_out, k_out, tau_out, a_store):
     """One RKMK4 stage from the previous stage's ``(k, a)`` and the coefficient ``c`` [s]
     (``h/2`` or ``h``): ``θ = c k_prev``, ``v_out = v + c a_prev``, ``q_out = q ⊕ θ``,
     ``k_out = dexp⁻¹(θ) v_out`` (identity on the revolute joints) and ``tau_out`` (the held
-    force plus the gyroscopic torque at ``v_out``)."""
+    force plus the gyroscopic torque at ``v_out``); ``a_prev`` is copied to ``a_store`` (ABA's
+    output buffer is overwritten by the next call)."""
     nv = len(v)
     for i in range(nv):
+        a_store[i] = a_prev[i]
         v_out[i] = v[i] + c * a_prev[i]
     if root_dim == 6:
         th = (c * k_prev[0], c * k_prev[1], c * k_prev[2], c * k_prev[3], c * k_prev[4],
@@ -132,12 +152,12 @@ def rkmk4_stage(q, v, k_prev, a_prev, c, tau_held, momentum_z_kgm2_s, root_dim,
 
 
 @kernel
-def rkmk4_final(q, v, k1, k2, k3, k4, a1, a2, a3, a4, h, root_dim, q_out, v_out, theta_out):
-    """``theta_out = h/6 (k1 + 2 k2 + 2 k3 + k4)``, ``q_out = q ⊕ theta_out``,
+def rkmk4_final(q, v, k2, k3, k4, a1, a2, a3, a4, h, root_dim, q_out, v_out, theta_out):
+    """``theta_out = h/6 (k1 + 2 k2 + 2 k3 + k4)`` with ``k1 = v``, ``q_out = q ⊕ theta_out``,
     ``v_out = v + h/6 (a1 + 2 a2 + 2 a3 + a4)`` (``h`` [s])."""
     w = h / 6.0
     for i in range(len(v)):
-        theta_out[i] = w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        theta_out[i] = w * (v[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         v_out[i] = v[i] + w * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
     integrate_config(q, theta_out, root_dim, q_out)
 
@@ -152,27 +172,35 @@ class _Context:
         model = plant.model
         self.model, self.data = model.model, model.data
         self.root_dim = int(plant._root_dim)
-        self.nv = model.layout.nv
+        self.nq, self.nv = model.layout.nq, model.layout.nv
         rotors = plant.rotors
-        self.jr = float(rotors.rotor_inertia_kgm2)
-        nq, nv = model.layout.nq, model.layout.nv
-        if _PURE:  # Python lists are read and written faster than arrays by plain Python
+        self.rotors = rotors
+        coeffs = (
+            float(rotors.thrust_coefficient_N_s2),
+            float(rotors.drag_coefficient_Nm_s2),
+            float(rotors.arm_length_m),
+            float(rotors.rotor_inertia_kgm2),
+        )
+        self.coeffs = {True: coeffs, False: (*coeffs[:3], 0.0)}  # gyroscopic on / off
+        nq, nv = self.nq, self.nv
+        if _PURE:  # plain Python reads and writes lists faster than arrays
+            self.coeffs = {key: list(c) for key, c in self.coeffs.items()}
+
             def vec(n: int):
                 return [0.0] * n
+
+            self.ones = [1.0, 1.0, 1.0, 1.0]
         else:
-            vec = np.empty
+            self.coeffs = {key: np.array(c) for key, c in self.coeffs.items()}
+            vec = np.zeros
+            self.ones = np.ones(4)
         self.tau_held = vec(nv)
         self.tau = [vec(nv) for _ in range(4)]
         self.q_stage = [vec(nq) for _ in range(3)]
         self.v_stage = [vec(nv) for _ in range(3)]
         self.k = [vec(nv) for _ in range(3)]
+        self.a = [vec(nv) for _ in range(3)]
         self.theta = vec(nv)
-        self.ones = (1.0, 1.0, 1.0, 1.0)
-        self.b_k_d = (
-            float(rotors.thrust_coefficient_N_s2),
-            float(rotors.drag_coefficient_Nm_s2),
-            float(rotors.arm_length_m),
-        )
 
 
 _CONTEXTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -180,7 +208,7 @@ _CONTEXTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 def _context(plant) -> _Context:
     ctx = _CONTEXTS.get(plant)
-    if ctx is None:
+    if ctx is None or ctx.rotors is not plant.rotors:
         ctx = _CONTEXTS[plant] = _Context(plant)
     return ctx
 
@@ -192,7 +220,8 @@ def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check
     rotor thrust factors and the gyroscopic torque are handled here; steps with external
     forces, and plants with another integrator, are handed to ``plant.step``.
     ``check=False`` skips the argument checks of ``Plant.step`` (hot loops that validated
-    their inputs once). Returns new arrays ``(q_next, v_next)``.
+    their inputs once; the arrays must then be float64). Returns new arrays
+    ``(q_next, v_next)``.
     """
     if inp.external_forces or plant.integrator != "rkmk4":
         return plant.step(q, v, inp, dt_s)
@@ -205,42 +234,39 @@ def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check
         plant.check_arguments(q, v, inp)
     ctx = _context(plant)
     model, data, rd = ctx.model, ctx.data, ctx.root_dim
-    b, kd, d = ctx.b_k_d
     h = float(dt_s)
-    speed = inp.rotor_speed_rad_s
-    factor = ctx.ones if inp.rotor_thrust_factor is None else inp.rotor_thrust_factor
-    momentum = ctx.jr * float(-speed[0] + speed[1] - speed[2] + speed[3]) if (
-        plant.rotor_gyroscopic
-    ) else 0.0
-    tau_held, tau, qs, vs, ks = ctx.tau_held, ctx.tau, ctx.q_stage, ctx.v_stage, ctx.k
+    c = 0.5 * h
+    factor = inp.rotor_thrust_factor
+    coeffs = ctx.coeffs[bool(plant.rotor_gyroscopic)]
+    tau_held, tau, qs, vs, ks, acc = ctx.tau_held, ctx.tau, ctx.q_stage, ctx.v_stage, ctx.k, ctx.a
     aba = pin.aba
     if _PURE:
+        arr = np.array
         qi, vi = q.tolist(), v.tolist()
-        held_force(speed.tolist(), factor if factor is ctx.ones else factor.tolist(),
-                   inp.arm_torque_Nm.tolist(), b, kd, d, rd, tau_held)
-        stage_torque(vi, tau_held, momentum, rd, tau[0])
-        a1 = aba(model, data, q, v, np.array(tau[0])).tolist()
-        rkmk4_stage(qi, vi, vi, a1, 0.5 * h, tau_held, momentum, rd, qs[0], vs[0], ks[0], tau[1])
-        a2 = aba(model, data, np.array(qs[0]), np.array(vs[0]), np.array(tau[1])).tolist()
-        rkmk4_stage(qi, vi, ks[0], a2, 0.5 * h, tau_held, momentum, rd, qs[1], vs[1], ks[1],
-                    tau[2])
-        a3 = aba(model, data, np.array(qs[1]), np.array(vs[1]), np.array(tau[2])).tolist()
-        rkmk4_stage(qi, vi, ks[1], a3, h, tau_held, momentum, rd, qs[2], vs[2], ks[2], tau[3])
-        a4 = aba(model, data, np.array(qs[2]), np.array(vs[2]), np.array(tau[3])).tolist()
-        q_next, v_next = [0.0] * len(qi), [0.0] * len(vi)
-        rkmk4_final(qi, vi, vi, ks[0], ks[1], ks[2], a1, a2, a3, a4, h, rd, q_next, v_next,
+        mom = rkmk4_begin(vi, inp.rotor_speed_rad_s.tolist(),
+                          ctx.ones if factor is None else factor.tolist(),
+                          inp.arm_torque_Nm.tolist(), coeffs, rd, tau_held, tau[0])
+        a = aba(model, data, q, v, arr(tau[0])).tolist()
+        rkmk4_stage(qi, vi, vi, a, c, tau_held, mom, rd, qs[0], vs[0], ks[0], tau[1], acc[0])
+        a = aba(model, data, arr(qs[0]), arr(vs[0]), arr(tau[1])).tolist()
+        rkmk4_stage(qi, vi, ks[0], a, c, tau_held, mom, rd, qs[1], vs[1], ks[1], tau[2], acc[1])
+        a = aba(model, data, arr(qs[1]), arr(vs[1]), arr(tau[2])).tolist()
+        rkmk4_stage(qi, vi, ks[1], a, h, tau_held, mom, rd, qs[2], vs[2], ks[2], tau[3], acc[2])
+        a = aba(model, data, arr(qs[2]), arr(vs[2]), arr(tau[3])).tolist()
+        q_next, v_next = [0.0] * ctx.nq, [0.0] * ctx.nv
+        rkmk4_final(qi, vi, ks[0], ks[1], ks[2], acc[0], acc[1], acc[2], a, h, rd, q_next, v_next,
                     ctx.theta)
-        return np.array(q_next), np.array(v_next)
-    arm = inp.arm_torque_Nm
-    held_force(speed, factor, arm, b, kd, d, rd, tau_held)
-    stage_torque(v, tau_held, momentum, rd, tau[0])
-    a1 = aba(model, data, q, v, tau[0]).copy()
-    rkmk4_stage(q, v, v, a1, 0.5 * h, tau_held, momentum, rd, qs[0], vs[0], ks[0], tau[1])
-    a2 = aba(model, data, qs[0], vs[0], tau[1]).copy()
-    rkmk4_stage(q, v, ks[0], a2, 0.5 * h, tau_held, momentum, rd, qs[1], vs[1], ks[1], tau[2])
-    a3 = aba(model, data, qs[1], vs[1], tau[2]).copy()
-    rkmk4_stage(q, v, ks[1], a3, h, tau_held, momentum, rd, qs[2], vs[2], ks[2], tau[3])
-    a4 = aba(model, data, qs[2], vs[2], tau[3])
-    q_next, v_next = np.empty(len(q)), np.empty(len(v))
-    rkmk4_final(q, v, v, ks[0], ks[1], ks[2], a1, a2, a3, a4, h, rd, q_next, v_next, ctx.theta)
+        return arr(q_next), arr(v_next)
+    mom = rkmk4_begin(v, inp.rotor_speed_rad_s, ctx.ones if factor is None else factor,
+                      inp.arm_torque_Nm, coeffs, rd, tau_held, tau[0])
+    a = aba(model, data, q, v, tau[0])
+    rkmk4_stage(q, v, v, a, c, tau_held, mom, rd, qs[0], vs[0], ks[0], tau[1], acc[0])
+    a = aba(model, data, qs[0], vs[0], tau[1])
+    rkmk4_stage(q, v, ks[0], a, c, tau_held, mom, rd, qs[1], vs[1], ks[1], tau[2], acc[1])
+    a = aba(model, data, qs[1], vs[1], tau[2])
+    rkmk4_stage(q, v, ks[1], a, h, tau_held, mom, rd, qs[2], vs[2], ks[2], tau[3], acc[2])
+    a = aba(model, data, qs[2], vs[2], tau[3])
+    q_next, v_next = np.empty(ctx.nq), np.empty(ctx.nv)
+    rkmk4_final(q, v, ks[0], ks[1], ks[2], acc[0], acc[1], acc[2], a, h, rd, q_next, v_next,
+                ctx.theta)
     return q_next, v_next
