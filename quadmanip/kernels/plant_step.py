@@ -7,10 +7,12 @@ gyroscopic torque at each stage's rate, the final combination):
 
 * :func:`held_force`: the part of ``tau`` constant over a step (thrust, drag, arm torques);
 * :func:`stage_torque`: ``tau`` of a stage, with the rotors' gyroscopic torque (eq. 14);
-* :func:`rkmk4_stage`: ``θ = c k``, ``v_s = v + c a``, ``q_s = q ⊕ θ``, ``k_s = dexp⁻¹(θ) v_s``
-  and ``tau_s``;
-* :func:`rkmk4_final`: ``q⁺ = q ⊕ h/6 (k1 + 2 k2 + 2 k3 + k4)``, ``v⁺ = v + h/6 (a1 + ...)``;
-* :func:`integrate_config`: ``q ⊕ θ`` of the whole configuration (root + revolute joints).
+* :func:`integrate_config`: ``q ⊕ θ`` of the whole configuration (root + revolute joints);
+* :func:`rkmk4_begin`, :func:`rkmk4_stage`, :func:`rkmk4_final`: a step in three kernels
+  (held force and first torque; ``θ = c k``, ``v_s = v + c a``, ``q_s = q ⊕ θ``,
+  ``k_s = dexp⁻¹(θ) v_s`` and ``tau_s`` of stages 2-4; ``q⁺ = q ⊕ h/6 (k1 + 2 k2 + 2 k3 + k4)``,
+  ``v⁺ = v + h/6 (a1 + ...)``) sharing one work array of :data:`WORK_ROWS` rows, so that each
+  compiled call takes few arguments.
 
 The root joint comes first in ``q`` and ``v`` (``Plant`` checks it): ``root_dim`` is 6 for a
 free flyer (``q = (p, quat_xyzw, arm)``, ``v = (v_lin, w, arm rates)``, body frame) and 3 for
@@ -42,6 +44,7 @@ __all__ = [
     "rkmk4_stage",
     "rkmk4_final",
     "rkmk4_step_fast",
+    "WORK_ROWS",
 ]
 
 
@@ -87,16 +90,6 @@ def stage_torque(v, tau_held, momentum_z_kgm2_s, root_dim, tau_out):
 
 
 @kernel
-def rkmk4_begin(v, speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim, tau_held,
-                tau_out):
-    """:func:`held_force` into ``tau_held``, then the first stage's ``tau_out``
-    (:func:`stage_torque` at ``v``); returns the rotors' momentum [kg·m²/s]."""
-    h = held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim, tau_held)
-    stage_torque(v, tau_held, h, root_dim, tau_out)
-    return h
-
-
-@kernel
 def integrate_config(q, theta, root_dim, q_out):
     """``q_out = q ⊕ theta`` (``pin.integrate``): Lie-group root, vector-space revolute joints."""
     if root_dim == 6:
@@ -113,15 +106,52 @@ def integrate_config(q, theta, root_dim, q_out):
         q_out[nq_root + i] = q[nq_root + i] + theta[root_dim + i]
 
 
+# Rows of the work array ``W`` (shape (WORK_ROWS, nq), nq = nv + 1 for both roots) shared by
+# rkmk4_begin / rkmk4_stage / rkmk4_final: one array argument instead of a dozen.
+ROW_Q, ROW_V, ROW_TAU_HELD = 0, 1, 2
+ROW_TAU = 3  # 3..6: tau of stages 1..4
+ROW_Q_STAGE = 7  # 7..9: q of stages 2..4
+ROW_V_STAGE = 10  # 10..12: v of stages 2..4
+ROW_K = 13  # 13..15: k of stages 2..4 (k1 = v)
+ROW_A = 16  # 16..18: ABA output of stages 1..3
+ROW_THETA = 19
+ROW_SCALARS = 20  # (rotor momentum [kg·m²/s], root_dim, nv)
+WORK_ROWS = 21
+
+
 @kernel
-def rkmk4_stage(q, v, k_prev, a_prev, c, tau_held, momentum_z_kgm2_s, root_dim,
-                q_out, v_out, k_out, tau_out, a_store):
-    """One RKMK4 stage from the previous stage's ``(k, a)`` and the coefficient ``c`` [s]
-    (``h/2`` or ``h``): ``θ = c k_prev``, ``v_out = v + c a_prev``, ``q_out = q ⊕ θ``,
-    ``k_out = dexp⁻¹(θ) v_out`` (identity on the revolute joints) and ``tau_out`` (the held
-    force plus the gyroscopic torque at ``v_out``); ``a_prev`` is copied to ``a_store`` (ABA's
-    output buffer is overwritten by the next call)."""
+def rkmk4_begin(work, q, v, speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim):
+    """Start a step: copy ``q``, ``v`` into ``work``, write the held force
+    (:func:`held_force`) and the first stage's torque (:func:`stage_torque` at ``v``)."""
     nv = len(v)
+    wq, wv = work[ROW_Q], work[ROW_V]
+    for i in range(nv + 1):
+        wq[i] = q[i]
+    for i in range(nv):
+        wv[i] = v[i]
+    h = held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim,
+                   work[ROW_TAU_HELD])
+    stage_torque(v, work[ROW_TAU_HELD], h, root_dim, work[ROW_TAU])
+    sc = work[ROW_SCALARS]
+    sc[0] = h
+    sc[1] = root_dim
+    sc[2] = nv
+
+
+@kernel
+def rkmk4_stage(work, a_prev, stage, c):
+    """RKMK4 stage ``stage + 1`` (``stage`` = 1, 2, 3) from the previous stage's ABA output
+    ``a_prev`` and the coefficient ``c`` [s] (``h/2``, ``h/2``, ``h``): ``θ = c k_prev``,
+    ``v_s = v + c a_prev``, ``q_s = q ⊕ θ``, ``k_s = dexp⁻¹(θ) v_s`` (identity on the revolute
+    joints) and the stage's ``tau`` (held force plus the gyroscopic torque at ``v_s``), all in
+    ``work``; ``a_prev`` is kept there (ABA's output buffer is overwritten by the next call)."""
+    sc = work[ROW_SCALARS]
+    momentum, root_dim, nv = sc[0], int(sc[1]), int(sc[2])
+    q, v = work[ROW_Q], work[ROW_V]
+    k_prev = v if stage == 1 else work[ROW_K + stage - 2]
+    a_store = work[ROW_A + stage - 1]
+    q_out, v_out = work[ROW_Q_STAGE + stage - 1], work[ROW_V_STAGE + stage - 1]
+    k_out = work[ROW_K + stage - 1]
     for i in range(nv):
         a_store[i] = a_prev[i]
         v_out[i] = v[i] + c * a_prev[i]
@@ -148,31 +178,38 @@ def rkmk4_stage(q, v, k_prev, a_prev, c, tau_held, momentum_z_kgm2_s, root_dim,
     for i in range(nv - root_dim):
         q_out[nq_root + i] = q[nq_root + i] + c * k_prev[root_dim + i]
         k_out[root_dim + i] = v_out[root_dim + i]
-    stage_torque(v_out, tau_held, momentum_z_kgm2_s, root_dim, tau_out)
+    stage_torque(v_out, work[ROW_TAU_HELD], momentum, root_dim, work[ROW_TAU + stage])
 
 
 @kernel
-def rkmk4_final(q, v, k2, k3, k4, a1, a2, a3, a4, h, root_dim, q_out, v_out, theta_out):
-    """``theta_out = h/6 (k1 + 2 k2 + 2 k3 + k4)`` with ``k1 = v``, ``q_out = q ⊕ theta_out``,
-    ``v_out = v + h/6 (a1 + 2 a2 + 2 a3 + a4)`` (``h`` [s])."""
+def rkmk4_final(work, a4, h, q_out, v_out):
+    """End a step: ``θ = h/6 (k1 + 2 k2 + 2 k3 + k4)`` (k1 = v), ``q_out = q ⊕ θ``,
+    ``v_out = v + h/6 (a1 + 2 a2 + 2 a3 + a4)`` (``h`` [s]; a4: the last ABA output)."""
+    sc = work[ROW_SCALARS]
+    root_dim, nv = int(sc[1]), int(sc[2])
+    v, theta = work[ROW_V], work[ROW_THETA]
+    k2, k3, k4 = work[ROW_K], work[ROW_K + 1], work[ROW_K + 2]
+    a1, a2, a3 = work[ROW_A], work[ROW_A + 1], work[ROW_A + 2]
     w = h / 6.0
-    for i in range(len(v)):
-        theta_out[i] = w * (v[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    for i in range(nv):
+        theta[i] = w * (v[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         v_out[i] = v[i] + w * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
-    integrate_config(q, theta_out, root_dim, q_out)
+    integrate_config(work[ROW_Q], theta[:nv], root_dim, q_out)
 
 
 _PURE = ACTIVE == "pure"
 
 
 class _Context:
-    """Per-plant constants and work buffers of :func:`rkmk4_step_fast`."""
+    """Per-plant constants and the work array of :func:`rkmk4_step_fast`."""
 
     def __init__(self, plant) -> None:
         model = plant.model
         self.model, self.data = model.model, model.data
         self.root_dim = int(plant._root_dim)
         self.nq, self.nv = model.layout.nq, model.layout.nv
+        if self.nq != self.nv + 1:
+            raise ValueError(f"expected nq = nv + 1; got nq={self.nq}, nv={self.nv}")
         rotors = plant.rotors
         self.rotors = rotors
         coeffs = (
@@ -181,26 +218,20 @@ class _Context:
             float(rotors.arm_length_m),
             float(rotors.rotor_inertia_kgm2),
         )
-        self.coeffs = {True: coeffs, False: (*coeffs[:3], 0.0)}  # gyroscopic on / off
+        gyro_off = (*coeffs[:3], 0.0)
         nq, nv = self.nq, self.nv
         if _PURE:  # plain Python reads and writes lists faster than arrays
-            self.coeffs = {key: list(c) for key, c in self.coeffs.items()}
-
-            def vec(n: int):
-                return [0.0] * n
-
+            self.coeffs = {True: list(coeffs), False: list(gyro_off)}
+            self.work = [[0.0] * nq for _ in range(WORK_ROWS)]
             self.ones = [1.0, 1.0, 1.0, 1.0]
         else:
-            self.coeffs = {key: np.array(c) for key, c in self.coeffs.items()}
-            vec = np.zeros
+            self.coeffs = {True: np.array(coeffs), False: np.array(gyro_off)}
+            self.work = np.zeros((WORK_ROWS, nq))
             self.ones = np.ones(4)
-        self.tau_held = vec(nv)
-        self.tau = [vec(nv) for _ in range(4)]
-        self.q_stage = [vec(nq) for _ in range(3)]
-        self.v_stage = [vec(nv) for _ in range(3)]
-        self.k = [vec(nv) for _ in range(3)]
-        self.a = [vec(nv) for _ in range(3)]
-        self.theta = vec(nv)
+            w = self.work  # views handed to pin.aba
+            self.q_stage = [w[ROW_Q_STAGE + i] for i in range(3)]
+            self.v_stage = [w[ROW_V_STAGE + i, :nv] for i in range(3)]
+            self.tau = [w[ROW_TAU + i, :nv] for i in range(4)]
 
 
 _CONTEXTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -233,40 +264,36 @@ def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check
             raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
         plant.check_arguments(q, v, inp)
     ctx = _context(plant)
-    model, data, rd = ctx.model, ctx.data, ctx.root_dim
+    model, data, work = ctx.model, ctx.data, ctx.work
     h = float(dt_s)
     c = 0.5 * h
     factor = inp.rotor_thrust_factor
     coeffs = ctx.coeffs[bool(plant.rotor_gyroscopic)]
-    tau_held, tau, qs, vs, ks, acc = ctx.tau_held, ctx.tau, ctx.q_stage, ctx.v_stage, ctx.k, ctx.a
     aba = pin.aba
     if _PURE:
-        arr = np.array
-        qi, vi = q.tolist(), v.tolist()
-        mom = rkmk4_begin(vi, inp.rotor_speed_rad_s.tolist(),
-                          ctx.ones if factor is None else factor.tolist(),
-                          inp.arm_torque_Nm.tolist(), coeffs, rd, tau_held, tau[0])
-        a = aba(model, data, q, v, arr(tau[0])).tolist()
-        rkmk4_stage(qi, vi, vi, a, c, tau_held, mom, rd, qs[0], vs[0], ks[0], tau[1], acc[0])
-        a = aba(model, data, arr(qs[0]), arr(vs[0]), arr(tau[1])).tolist()
-        rkmk4_stage(qi, vi, ks[0], a, c, tau_held, mom, rd, qs[1], vs[1], ks[1], tau[2], acc[1])
-        a = aba(model, data, arr(qs[1]), arr(vs[1]), arr(tau[2])).tolist()
-        rkmk4_stage(qi, vi, ks[1], a, h, tau_held, mom, rd, qs[2], vs[2], ks[2], tau[3], acc[2])
-        a = aba(model, data, arr(qs[2]), arr(vs[2]), arr(tau[3])).tolist()
-        q_next, v_next = [0.0] * ctx.nq, [0.0] * ctx.nv
-        rkmk4_final(qi, vi, ks[0], ks[1], ks[2], acc[0], acc[1], acc[2], a, h, rd, q_next, v_next,
-                    ctx.theta)
+        arr, nv = np.array, ctx.nv
+        rkmk4_begin(work, q.tolist(), v.tolist(), inp.rotor_speed_rad_s.tolist(),
+                    ctx.ones if factor is None else factor.tolist(), inp.arm_torque_Nm.tolist(),
+                    coeffs, ctx.root_dim)
+        a = aba(model, data, q, v, arr(work[ROW_TAU][:nv])).tolist()
+        for stage in (1, 2, 3):
+            rkmk4_stage(work, a, stage, h if stage == 3 else c)
+            a = aba(model, data, arr(work[ROW_Q_STAGE + stage - 1]),
+                    arr(work[ROW_V_STAGE + stage - 1][:nv]),
+                    arr(work[ROW_TAU + stage][:nv])).tolist()
+        q_next, v_next = [0.0] * ctx.nq, [0.0] * nv
+        rkmk4_final(work, a, h, q_next, v_next)
         return arr(q_next), arr(v_next)
-    mom = rkmk4_begin(v, inp.rotor_speed_rad_s, ctx.ones if factor is None else factor,
-                      inp.arm_torque_Nm, coeffs, rd, tau_held, tau[0])
+    qs, vs, tau = ctx.q_stage, ctx.v_stage, ctx.tau
+    rkmk4_begin(work, q, v, inp.rotor_speed_rad_s, ctx.ones if factor is None else factor,
+                inp.arm_torque_Nm, coeffs, ctx.root_dim)
     a = aba(model, data, q, v, tau[0])
-    rkmk4_stage(q, v, v, a, c, tau_held, mom, rd, qs[0], vs[0], ks[0], tau[1], acc[0])
+    rkmk4_stage(work, a, 1, c)
     a = aba(model, data, qs[0], vs[0], tau[1])
-    rkmk4_stage(q, v, ks[0], a, c, tau_held, mom, rd, qs[1], vs[1], ks[1], tau[2], acc[1])
+    rkmk4_stage(work, a, 2, c)
     a = aba(model, data, qs[1], vs[1], tau[2])
-    rkmk4_stage(q, v, ks[1], a, h, tau_held, mom, rd, qs[2], vs[2], ks[2], tau[3], acc[2])
+    rkmk4_stage(work, a, 3, h)
     a = aba(model, data, qs[2], vs[2], tau[3])
     q_next, v_next = np.empty(ctx.nq), np.empty(ctx.nv)
-    rkmk4_final(q, v, ks[0], ks[1], ks[2], acc[0], acc[1], acc[2], a, h, rd, q_next, v_next,
-                ctx.theta)
+    rkmk4_final(work, a, h, q_next, v_next)
     return q_next, v_next

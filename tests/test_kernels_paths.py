@@ -1,0 +1,168 @@
+"""The two kernel paths give the same numbers; the path switch and the disk cache work.
+
+The test process runs the active path (``quadmanip.kernels.ACTIVE``); a subprocess runs the
+other one (``QUADMANIP_KERNELS=pure`` or ``fast``) on the same inputs, and every output must
+agree to 1e-12 relative (most are bit-identical). Without numba there is no other path: then
+``QUADMANIP_KERNELS=fast`` must fail with a one-line :class:`KernelError`.
+
+Run as a script (``python tests/test_kernels_paths.py``) this file prints the outputs of the
+path selected by the environment as JSON.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+HAS_NUMBA = importlib.util.find_spec("numba") is not None
+
+
+def outputs() -> dict:
+    """Every kernel on seeded random inputs, and 200 kernel RKMK4 steps: name -> floats."""
+    from quadmanip import Plant, PlantInput, QuadManipModel
+    from quadmanip.control.attitude import AttitudeGains
+    from quadmanip.control.position import PositionGains
+    from quadmanip.kernels import ACTIVE, lie
+    from quadmanip.kernels import control as kc
+    from quadmanip.kernels import estimation as ke
+    from quadmanip.kernels import quaternion as kq
+    from quadmanip.kernels import rotors as kr
+    from quadmanip.kernels.arm_servo import arm_servo
+    from quadmanip.kernels.plant_step import rkmk4_step_fast
+
+    rng = np.random.default_rng(7)
+
+    def tup(n, scale=1.0):
+        return tuple(float(x) for x in rng.normal(size=n) * scale)
+
+    def unit():
+        q = rng.normal(size=4)
+        return tuple(float(x) for x in q / np.linalg.norm(q))
+
+    def flat(x):
+        if isinstance(x, (tuple, list)):
+            return [y for item in x for y in flat(item)]
+        return [float(x)]
+
+    att = AttitudeGains()
+    coeffs = kc.position_coefficients(PositionGains())
+    b, k, d, smax = 5.87e-6, 1.57e-7, 0.141, 700.0**2
+    out: dict[str, list[float]] = {"active": [1.0 if ACTIVE == "fast" else 0.0]}
+
+    def add(name, value):
+        out.setdefault(name, []).extend(flat(value))
+
+    for _ in range(50):
+        add("quat", (kq.quat_multiply(unit(), unit()), kq.quat_rotate(unit(), tup(3)),
+                     kq.quat_rotate_inverse(unit(), tup(3)), kq.quat_error(unit(), unit())))
+        add("attitude", kc.attitude_law(unit(), unit(), tup(3, 3.0), tup(3, 0.3), att.lambda_,
+                                        att.rho, att.inner_limit_Nm, att.outer_limit_Nm))
+        add("position", kc.position_law(coeffs, tup(3), tup(3), tup(3)))
+        add("integral", kc.integral_for_acceleration(coeffs, tup(3, 3.0), tup(3), tup(3)))
+        add("thrust", kc.desired_attitude_and_thrust(tup(3, 5.0), float(rng.normal()), 0.79,
+                                                     11.5, 9.81, 0.1))
+        add("gamma", (kc.gamma_arm_free_flight(tup(3), 8.0, 0.79),
+                      kc.gamma_arm_pivot(tup(3), unit(), 9.81)))
+        wrench = (float(rng.uniform(1, 12)), *tup(3, 0.2))
+        add("mixer", (kr.mixer_allocate(wrench, b, k, d, smax, False),
+                      kr.mixer_allocate(wrench, b, k, d, smax, True)))
+        add("lag", kr.motor_lag_step(tup(4, 100.0), tup(4, 100.0), 1e-3, 0.02))
+        add("servo", arm_servo(tup(3), tup(3), tup(3), tup(3), tup(3), tup(9, 0.01), tup(3),
+                               (0.5, 0.5, 0.5), 2.0, 40.0, 1.0, 1e-3))
+        add("estimator", ke.thrust_average_update(3.0, 4, False, 0.0, 7.0, 8.0, unit(), 6.0,
+                                                  10.0, 10.0, 0.68, 9.81))
+        twist = tup(6, float(np.exp(rng.uniform(-9, 1))))
+        add("lie", (lie.exp6(twist), lie.dexp_inv_se3(twist, tup(6)),
+                    lie.integrate_free_flyer((*tup(3), *unit()), twist),
+                    lie.integrate_so3(unit(), twist[3:]), lie.dexp_inv_so3(twist[3:], tup(3))))
+    model = QuadManipModel.from_params()
+    plant = Plant(model)
+    q = model.configuration((0.0, 0.0, 1.0), unit(), (0.3, 0.8, -0.5))
+    v = rng.normal(size=model.layout.nv)
+    inp = PlantInput(rng.uniform(300, 500, 4), rng.normal(size=3) * 0.1, (),
+                     rng.uniform(0.7, 1.0, 4))
+    for _ in range(200):
+        q, v = rkmk4_step_fast(plant, q, v, inp, 1e-3, check=False)
+    add("plant", (q.tolist(), v.tolist()))
+    return out
+
+
+def run_path(mode: str, extra_env: dict | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, QUADMANIP_KERNELS=mode, PYTHONPATH=str(ROOT))
+    env.update(extra_env or {})
+    return subprocess.run([sys.executable, __file__], env=env, capture_output=True, text=True,
+                          timeout=900)
+
+
+def test_the_other_path_gives_the_same_numbers():
+    from quadmanip.kernels import ACTIVE
+
+    here = outputs()
+    if not HAS_NUMBA:
+        res = run_path("fast")
+        assert res.returncode != 0
+        assert "QUADMANIP_KERNELS=fast needs numba" in res.stderr.strip().splitlines()[-1]
+        return
+    other = "pure" if ACTIVE == "fast" else "fast"
+    res = run_path(other)
+    assert res.returncode == 0, res.stderr
+    there = json.loads(res.stdout.strip().splitlines()[-1])
+    assert there["active"] != here["active"]  # the two processes really ran different paths
+    assert set(there) == set(here)
+    identical = 0
+    for name, values in here.items():
+        if name == "active":
+            continue
+        a, b = np.array(values), np.array(there[name])
+        assert a.shape == b.shape, name
+        scale = max(float(np.max(np.abs(a))), 1e-300)
+        assert float(np.max(np.abs(a - b))) <= 1e-12 * scale, name
+        identical += int(np.array_equal(a, b))
+    assert identical >= 2  # most groups are bit-identical; libm may differ in the last bit
+
+
+def test_bad_mode_is_refused_with_one_line():
+    res = run_path("turbo")
+    assert res.returncode != 0
+    last = res.stderr.strip().splitlines()[-1]
+    assert "QUADMANIP_KERNELS must be one of ('auto', 'fast', 'pure'); got 'turbo'" in last
+
+
+def test_active_path_follows_the_environment():
+    from quadmanip import kernels
+
+    mode = os.environ.get("QUADMANIP_KERNELS", "auto")
+    expected = "pure" if mode == "pure" or not HAS_NUMBA else "fast"
+    assert kernels.ACTIVE == expected
+    assert (kernels.numba_version() is None) == (expected == "pure")
+    # the plain-Python function behind a kernel is the code the compiled path compiles
+    assert kernels.python_function(kernels.control.saturate)(3.0, 1.0) == (1.0, True)
+
+
+@pytest.mark.skipif(not HAS_NUMBA, reason="the disk cache exists only on the compiled path")
+def test_compiled_kernels_are_loaded_from_the_disk_cache(tmp_path):
+    code = (
+        "from quadmanip.kernels import control as kc\n"
+        "kc.saturate(2.0, 1.0)\n"
+        "s = kc.saturate.stats\n"
+        "print(s.cache_hits.most_common(1), sum(s.cache_misses.values()))\n"
+    )
+    env = dict(os.environ, QUADMANIP_KERNELS="fast", PYTHONPATH=str(ROOT),
+               NUMBA_CACHE_DIR=str(tmp_path))
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=300, check=True).stdout for _ in range(2)]
+    assert runs[0].strip().endswith(" 1")  # first process: compiled (a cache miss)
+    assert runs[1].strip().endswith(" 0") and "1)" in runs[1]  # second: loaded, no compile
+    assert any(p.suffix == ".nbi" for p in tmp_path.rglob("*"))
+
+
+if __name__ == "__main__":
+    print(json.dumps(outputs()))
