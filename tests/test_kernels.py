@@ -243,3 +243,74 @@ def test_saturate_kernel():
     assert kc.saturate(-2.0, 1.5) == (-1.5, True)
     assert kc.saturate(0.25, 1.5) == (0.25, False)
     assert math.isnan(kc.saturate(float("nan"), 1.0)[0])
+
+
+@pytest.mark.parametrize(
+    ("form", "gamma_form", "feedforward"),
+    [("nested", "free_flight", True), ("paper", "pivot", True), ("nested", "free_flight", False)],
+)
+def test_flight_control_kernel_equals_the_flight_controller(model, rng, form, gamma_form,
+                                                            feedforward):
+    from quadmanip.control.flight import FlightController, FlightReference, FlightState, measure
+    from quadmanip.kernels.flight import (
+        FLIGHT_INPUTS,
+        FLIGHT_OUTPUTS,
+        IN,
+        OUT,
+        flight_control,
+        flight_params,
+    )
+
+    ctrl = FlightController(model, AttitudeGains(outer_limit_Nm=(0.2, 0.2, 0.05)),
+                            position_gains=PositionGains(form=form),
+                            gamma_arm_form=gamma_form, gamma_arm_feedforward=feedforward)
+    params = flight_params(ctrl.attitude_gains, ctrl.position_gains, ctrl.thrust_max_N,
+                           ctrl.thrust_min_N, ctrl.gravity_m_s2, gamma_form, feedforward)
+    flags = {"clamped": set(), "outer": set(), "pos": set()}
+    for i in range(150):
+        q = model.configuration(rng.normal(size=3), unit_quat(rng), rng.uniform(-1.5, 1.5, 3))
+        v = rng.normal(size=model.layout.nv) * (0.2 if i % 2 else 4.0)
+        meas = measure(model, q, v)
+        ref = FlightReference(meas.position_world_m + rng.normal(size=3) * 0.5,
+                              float(rng.uniform(-3, 3)))
+        state = FlightState(rng.normal(size=3) * 0.3, float(rng.uniform(0.0, 0.2)))
+        dt = 1e-3
+        cmd, nxt = ctrl.compute_from_measurement(state, meas, ref, dt)
+        inp = np.zeros(FLIGHT_INPUTS)
+        inp[IN["position_world_m"]] = meas.position_world_m
+        inp[IN["velocity_world_m_s"]] = meas.velocity_world_m_s
+        inp[IN["quat_wxyz"]] = meas.quat_wxyz
+        inp[IN["rate_body_rad_s"]] = meas.rate_body_rad_s
+        inp[IN["position_desired_world_m"]] = ref.position_world_m
+        inp[IN["yaw_desired_rad"]] = ref.yaw_rad
+        inp[IN["position_integral_m_s"]] = state.position_integral_m_s
+        inp[IN["first_moment_hat_kg_m"]] = cmd.first_moment_hat_kg_m
+        inp[IN["mass_hat_kg"]] = ctrl._mass_hat_kg
+        inp[IN["arm_mass_hat_kg"]] = ctrl._arm_mass_hat_kg
+        inp[IN["dt_s"]] = dt
+        out = np.zeros(FLIGHT_OUTPUTS)
+        if isinstance(params, list):  # pure path: lists
+            out_list = out.tolist()
+            flight_control(params, inp.tolist(), out_list)
+            out = np.array(out_list)
+        else:
+            flight_control(params, inp, out)
+        assert_rel([out[OUT["thrust_N"]]], [cmd.thrust_N])
+        assert_rel(out[OUT["torque_body_Nm"]], cmd.torque_body_Nm)
+        assert_rel(out[OUT["quat_desired_wxyz"]], cmd.quat_desired_wxyz)
+        assert_rel(out[OUT["accel_m_s2"]], cmd.accel_m_s2)
+        if feedforward:
+            assert_rel(out[OUT["gamma_arm_hat_Nm"]], cmd.gamma_arm_hat_Nm)
+        else:
+            assert not np.any(out[OUT["gamma_arm_hat_Nm"]]) and not np.any(cmd.gamma_arm_hat_Nm)
+        assert_rel(out[OUT["position_integral_next_m_s"]], nxt.position_integral_m_s)
+        assert_rel(out[OUT["com_offset_hat_m"]], cmd.com_offset_hat_m)
+        f = cmd.flags
+        assert np.array_equal(out[OUT["attitude_inner_saturated"]] == 1.0, f.attitude_inner)
+        assert np.array_equal(out[OUT["attitude_outer_saturated"]] == 1.0, f.attitude_outer)
+        assert np.array_equal(out[OUT["position_saturated"]] == 1.0, f.position)
+        assert (out[OUT["thrust_clamped"]] == 1.0) == f.thrust_clamped
+        flags["clamped"].add(f.thrust_clamped)
+        flags["outer"].update(bool(x) for x in f.attitude_outer)
+        flags["pos"].update(bool(x) for x in f.position)
+    assert all(s == {True, False} for s in flags.values()), flags

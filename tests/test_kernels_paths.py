@@ -36,6 +36,12 @@ def outputs() -> dict:
     from quadmanip.kernels import quaternion as kq
     from quadmanip.kernels import rotors as kr
     from quadmanip.kernels.arm_servo import arm_servo
+    from quadmanip.kernels.flight import (
+        FLIGHT_INPUTS,
+        FLIGHT_OUTPUTS,
+        flight_control,
+        flight_params,
+    )
     from quadmanip.kernels.plant_step import rkmk4_step_fast
 
     rng = np.random.default_rng(7)
@@ -56,6 +62,7 @@ def outputs() -> dict:
     coeffs = kc.position_coefficients(PositionGains())
     b, k, d, smax = 5.87e-6, 1.57e-7, 0.141, 700.0**2
     out: dict[str, list[float]] = {"active": [1.0 if ACTIVE == "fast" else 0.0]}
+    params = flight_params(att, PositionGains(), 11.5, 0.1, 9.81)
 
     def add(name, value):
         out.setdefault(name, []).extend(flat(value))
@@ -79,6 +86,12 @@ def outputs() -> dict:
                                (0.5, 0.5, 0.5), 2.0, 40.0, 1.0, 1e-3))
         add("estimator", ke.thrust_average_update(3.0, 4, False, 0.0, 7.0, 8.0, unit(), 6.0,
                                                   10.0, 10.0, 0.68, 9.81))
+        inp = list(tup(FLIGHT_INPUTS))
+        inp[6:10] = unit()
+        inp[23], inp[24], inp[25] = 0.79, 0.2, 1e-3
+        res = [0.0] * FLIGHT_OUTPUTS if ACTIVE == "pure" else np.zeros(FLIGHT_OUTPUTS)
+        flight_control(params, inp if ACTIVE == "pure" else np.array(inp), res)
+        add("flight", list(res))
         twist = tup(6, float(np.exp(rng.uniform(-9, 1))))
         add("lie", (lie.exp6(twist), lie.dexp_inv_se3(twist, tup(6)),
                     lie.integrate_free_flyer((*tup(3), *unit()), twist),

@@ -30,12 +30,18 @@ def _cases():
     from quadmanip import Plant, PlantInput, QuadManipModel
     from quadmanip.control.attitude import AttitudeGains
     from quadmanip.control.position import PositionGains
+    from quadmanip.kernels import ACTIVE, lie
     from quadmanip.kernels import control as kc
     from quadmanip.kernels import estimation as ke
-    from quadmanip.kernels import lie
     from quadmanip.kernels import quaternion as kq
     from quadmanip.kernels import rotors as kr
     from quadmanip.kernels.arm_servo import arm_servo
+    from quadmanip.kernels.flight import (
+        FLIGHT_INPUTS,
+        FLIGHT_OUTPUTS,
+        flight_control,
+        flight_params,
+    )
     from quadmanip.kernels.plant_step import integrate_config, rkmk4_step_fast
 
     q4 = (0.99, 0.05, -0.08, 0.1)
@@ -61,6 +67,13 @@ def _cases():
     hover = np.sqrt(model.hover_rotor_speed_sq(b))
     inp = PlantInput(hover * np.array([1.01, 0.99, 1.0, 1.0]), model.arm_gravity_torque(q))
     theta = 1e-3 * v
+    fparams = flight_params(att, PositionGains(), 11.5, 0.1, 9.81)
+    finp = [0.1, -0.2, 1.0, 0.05, 0.0, -0.1, *q4, *w3, 0.0, 0.0, 1.0, 0.3, 0.01, 0.02, 0.0,
+            0.01, -0.02, -0.05, 0.79, 0.2, 1e-3]
+    assert len(finp) == FLIGHT_INPUTS
+    fout = [0.0] * FLIGHT_OUTPUTS
+    if ACTIVE != "pure":
+        finp, fout = np.array(finp), np.array(fout)
     q_out = np.empty(lay.nq)
 
     return [
@@ -82,6 +95,7 @@ def _cases():
             v3, w3, v3, w3, v3, inertia, v3, (1.0, 1.0, 1.0), 2.0, 40.0, 1.0, 1e-3)),
         ("thrust_average_update", lambda: ke.thrust_average_update(
             5.0, 10, False, 0.0, 7.0, 8.5, q4, 6.0, 10.0, 10.0, 0.68, 9.81)),
+        ("flight_control (whole law)", lambda: flight_control(fparams, finp, fout)),
         ("exp6", lambda: lie.exp6(twist)),
         ("integrate_free_flyer", lambda: lie.integrate_free_flyer(
             (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), twist)),
