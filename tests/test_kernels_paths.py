@@ -151,13 +151,29 @@ def test_bad_mode_is_refused_with_one_line():
 
 def test_active_path_follows_the_environment():
     from quadmanip import kernels
+    from quadmanip.kernels import control
 
     mode = os.environ.get("QUADMANIP_KERNELS", "auto")
     expected = "pure" if mode == "pure" or not HAS_NUMBA else "fast"
     assert kernels.ACTIVE == expected
     assert (kernels.numba_version() is None) == (expected == "pure")
     # the plain-Python function behind a kernel is the code the compiled path compiles
-    assert kernels.python_function(kernels.control.saturate)(3.0, 1.0) == (1.0, True)
+    assert kernels.python_function(control.saturate)(3.0, 1.0) == (1.0, True)
+
+
+def test_cache_folder_falls_back_when_the_package_folder_is_read_only(tmp_path, monkeypatch):
+    from quadmanip import kernels
+
+    package_cache = Path(kernels.__file__).resolve().parent / "__pycache__"
+    real = kernels._writable
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.setattr(kernels, "_writable", lambda d: d != package_cache and real(d))
+    chosen = kernels._ensure_cache_dir()
+    assert chosen == str(tmp_path / ".cache" / "quadmanip" / "numba")
+    assert os.environ["NUMBA_CACHE_DIR"] == chosen and Path(chosen).is_dir()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
+    assert kernels._ensure_cache_dir() == str(tmp_path / "mine")  # the user's choice wins
 
 
 @pytest.mark.skipif(not HAS_NUMBA, reason="the disk cache exists only on the compiled path")

@@ -79,8 +79,8 @@ def held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim
 def stage_torque(v, tau_held, momentum_z_kgm2_s, root_dim, tau_out):
     """``tau_out = tau_held + ΓG(w)`` with the gyroscopic torque ``−w × (h e3)`` of the rotors'
     momentum ``h`` [kg·m²/s] at the rate ``w`` [rad/s] of ``v`` (eq. 14; none when h = 0)."""
-    for i in range(len(tau_out)):
-        tau_out[i] = tau_held[i]
+    n = len(tau_out)
+    tau_out[:n] = tau_held[:n]
     if momentum_z_kgm2_s != 0.0:
         ang0 = 3 if root_dim == 6 else 0
         h = momentum_z_kgm2_s
@@ -152,19 +152,17 @@ def rkmk4_stage(work, a_prev, stage, c):
     a_store = work[ROW_A + stage - 1]
     q_out, v_out = work[ROW_Q_STAGE + stage - 1], work[ROW_V_STAGE + stage - 1]
     k_out = work[ROW_K + stage - 1]
+    a_store[:nv] = a_prev[:nv]
     for i in range(nv):
-        a_store[i] = a_prev[i]
         v_out[i] = v[i] + c * a_prev[i]
     if root_dim == 6:
         th = (c * k_prev[0], c * k_prev[1], c * k_prev[2], c * k_prev[3], c * k_prev[4],
               c * k_prev[5])
         e = exp6(th)
-        r = _compose(q, e, True)
-        for i in range(7):
-            q_out[i] = r[i]
-        kk = _dexp_inv_se3_given(th, v_out, e[0], e[1], e[2])
-        for i in range(6):
-            k_out[i] = kk[i]
+        (q_out[0], q_out[1], q_out[2], q_out[3], q_out[4], q_out[5],
+         q_out[6]) = _compose(q, e, True)
+        (k_out[0], k_out[1], k_out[2], k_out[3], k_out[4],
+         k_out[5]) = _dexp_inv_se3_given(th, v_out, e[0], e[1], e[2])
         nq_root = 7
     else:
         th3 = (c * k_prev[0], c * k_prev[1], c * k_prev[2])

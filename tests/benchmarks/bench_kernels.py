@@ -5,7 +5,8 @@ chosen once per process (``QUADMANIP_KERNELS``), so the script runs itself twice
 ``QUADMANIP_KERNELS=pure`` and ``=fast``, and prints one table: each kernel, the kernel RKMK4
 plant step (``rkmk4_step_fast``) and today's ``Plant.step``. Then the start-up cost: a
 process that compiles every kernel into an empty cache, and a second one that loads them from
-that cache. Figures only (min over repeats: the machine is shared), no assertions.
+that cache. Figures only, no assertions: CPU time of the process (``time.process_time``), min
+over 7 samples, so that other jobs on a shared machine inflate the figures less.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def _cases():
     """(name, callable) pairs: one realistic call of each kernel, arguments built once."""
     import numpy as np
+    import pinocchio as pin
 
     from quadmanip import Plant, PlantInput, QuadManipModel
     from quadmanip.control.attitude import AttitudeGains
@@ -67,6 +69,7 @@ def _cases():
     hover = np.sqrt(model.hover_rotor_speed_sq(b))
     inp = PlantInput(hover * np.array([1.01, 0.99, 1.0, 1.0]), model.arm_gravity_torque(q))
     theta = 1e-3 * v
+    tau_zero = np.zeros(lay.nv)
     fparams = flight_params(att, PositionGains(), 11.5, 0.1, 9.81)
     finp = [0.1, -0.2, 1.0, 0.05, 0.0, -0.1, *q4, *w3, 0.0, 0.0, 1.0, 0.3, 0.01, 0.02, 0.0,
             0.01, -0.02, -0.05, 0.79, 0.2, 1e-3]
@@ -101,6 +104,8 @@ def _cases():
             (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), twist)),
         ("dexp_inv_se3 (Jlog6·ξ)", lambda: lie.dexp_inv_se3(twist, xi)),
         ("integrate_config (array)", lambda: integrate_config(q, theta, 6, q_out)),
+        ("4 × pin.aba (reference)", lambda: [
+            pin.aba(model.model, model.data, q, v, tau_zero) for _ in range(4)]),
         ("rkmk4_step_fast", lambda: rkmk4_step_fast(plant, q, v, inp, 1e-3, check=False)),
         ("Plant.step (today)", lambda: plant.step(q, v, inp, 1e-3)),
     ]
@@ -112,8 +117,8 @@ def _measure(number: int) -> dict:
     out = {"active": ACTIVE, "us": {}}
     for name, call in _cases():
         call()  # compile / load from the cache
-        reps = max(1, number // 10) if name in ("rkmk4_step_fast", "Plant.step (today)") else number
-        best = min(timeit.repeat(call, number=reps, repeat=7))
+        reps = max(1, number // 10) if name.startswith(("rkmk4", "Plant", "4 ×")) else number
+        best = min(timeit.repeat(call, number=reps, repeat=7, timer=time.process_time))
         out["us"][name] = best / reps * 1e6
     return out
 
@@ -124,7 +129,7 @@ def _startup() -> dict:
     import quadmanip.kernels  # noqa: F401
 
     t_import = time.perf_counter() - start
-    for _, call in _cases()[:-2]:
+    for _, call in _cases()[:-3]:
         call()
     return {"import_s": t_import, "first_calls_s": time.perf_counter() - start - t_import}
 
@@ -157,7 +162,7 @@ def main() -> None:
     except subprocess.CalledProcessError as exc:
         fast = None
         print(f"(no compiled path: {exc.stderr.strip().splitlines()[-1]})")
-    print("µs per call (min of 7 samples):")
+    print("µs per call (process CPU time, min of 7 samples):")
     print(f"{'kernel':<30}{'pure':>10}{'compiled':>10}{'speed-up':>10}")
     for name, us in pure["us"].items():
         f = fast["us"][name] if fast else float("nan")
