@@ -142,3 +142,19 @@ def test_bad_input_is_refused_like_plant_step(model, rng):
         rkmk4_step_fast(plant, q, bad_v, inp, 1e-3)
     with pytest.raises(StateError, match="rotor_speed"):
         rkmk4_step_fast(plant, q, v, PlantInput(np.ones(3), inp.arm_torque_Nm), 1e-3)
+
+
+def test_fast_rkmk4_stepper_equals_the_plant_input_form(model, rng):
+    from quadmanip.kernels.plant_step import FastRKMK4
+
+    plant = Plant(model)
+    stepper = FastRKMK4(plant)
+    for _ in range(20):
+        q, v, inp = random_case(model, rng, float(rng.uniform(0, 5)))
+        q_ref, v_ref = plant.step(q, v, inp, 1e-3)
+        q_new, v_new = stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, 1e-3,
+                                    inp.rotor_thrust_factor)
+        assert np.array_equal(q_new, rkmk4_step_fast(plant, q, v, inp, 1e-3)[0])
+        assert rel_err(q_new, q_ref) < 1e-10 and rel_err(v_new, v_ref) < 1e-10
+    with pytest.raises(IntegrationError, match="rkmk4"):
+        FastRKMK4(Plant(model, integrator="semi_implicit_euler"))

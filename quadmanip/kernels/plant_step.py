@@ -23,6 +23,8 @@ about 1e-11 there and to round-off elsewhere.
 
 External forces and the ``semi_implicit_euler`` integrator stay on the slow path:
 :func:`rkmk4_step_fast` hands such steps to ``Plant.step`` (same answer, no speed-up).
+:class:`FastRKMK4` is the driver without ``PlantInput`` (explicit arrays, no checks), for a
+closed loop that validates its inputs once.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ __all__ = [
     "rkmk4_stage",
     "rkmk4_final",
     "rkmk4_step_fast",
+    "FastRKMK4",
     "WORK_ROWS",
 ]
 
@@ -198,16 +201,28 @@ def rkmk4_final(work, a4, h, q_out, v_out):
 _PURE = ACTIVE == "pure"
 
 
-class _Context:
-    """Per-plant constants and the work array of :func:`rkmk4_step_fast`."""
+class FastRKMK4:
+    """RKMK4 steps of one ``Plant`` (``rkmk4``, no external forces) with kernels around
+    ``pin.aba``: the plant's own model and data (its true load), rotor parameters and
+    ``rotor_gyroscopic`` setting. Holds the work array; not reentrant (one per thread).
+
+    Raises :class:`quadmanip.errors.IntegrationError` for a plant with another integrator.
+    """
 
     def __init__(self, plant) -> None:
+        from ..errors import IntegrationError
+
+        if plant.integrator != "rkmk4":
+            raise IntegrationError(
+                f"FastRKMK4 needs a plant with integrator 'rkmk4'; got {plant.integrator!r}"
+            )
         model = plant.model
+        self.plant = plant
         self.model, self.data = model.model, model.data
         self.root_dim = int(plant._root_dim)
         self.nq, self.nv = model.layout.nq, model.layout.nv
         if self.nq != self.nv + 1:
-            raise ValueError(f"expected nq = nv + 1; got nq={self.nq}, nv={self.nv}")
+            raise IntegrationError(f"expected nq = nv + 1; got nq={self.nq}, nv={self.nv}")
         rotors = plant.rotors
         self.rotors = rotors
         coeffs = (
@@ -217,29 +232,61 @@ class _Context:
             float(rotors.rotor_inertia_kgm2),
         )
         gyro_off = (*coeffs[:3], 0.0)
-        nq, nv = self.nq, self.nv
+        nq = self.nq
         if _PURE:  # plain Python reads and writes lists faster than arrays
-            self.coeffs = {True: list(coeffs), False: list(gyro_off)}
-            self.work = [[0.0] * nq for _ in range(WORK_ROWS)]
-            self.ones = [1.0, 1.0, 1.0, 1.0]
+            self._coeffs = {True: list(coeffs), False: list(gyro_off)}
+            self._work = [[0.0] * nq for _ in range(WORK_ROWS)]
+            self._ones = [1.0, 1.0, 1.0, 1.0]
         else:
-            self.coeffs = {True: np.array(coeffs), False: np.array(gyro_off)}
-            self.work = np.zeros((WORK_ROWS, nq))
-            self.ones = np.ones(4)
-            w = self.work  # views handed to pin.aba
-            self.q_stage = [w[ROW_Q_STAGE + i] for i in range(3)]
-            self.v_stage = [w[ROW_V_STAGE + i, :nv] for i in range(3)]
-            self.tau = [w[ROW_TAU + i, :nv] for i in range(4)]
+            self._coeffs = {True: np.array(coeffs), False: np.array(gyro_off)}
+            self._work = np.zeros((WORK_ROWS, nq))
+            self._ones = np.ones(4)
+            w, nv = self._work, self.nv  # views handed to pin.aba
+            self._q_stage = [w[ROW_Q_STAGE + i] for i in range(3)]
+            self._v_stage = [w[ROW_V_STAGE + i, :nv] for i in range(3)]
+            self._tau = [w[ROW_TAU + i, :nv] for i in range(4)]
+
+    def step(self, q: np.ndarray, v: np.ndarray, rotor_speed_rad_s: np.ndarray,
+             arm_torque_Nm: np.ndarray, dt_s: float, rotor_thrust_factor: np.ndarray | None = None):
+        """One RKMK4 step of ``dt_s`` [s] from ``(q, v)`` with the rotor speeds [rad/s], arm
+        joint torques [N·m] and per-rotor thrust factors [-] held (float64 arrays, unchecked:
+        validate at the boundary). Returns new arrays ``(q_next, v_next)``."""
+        model, data, work = self.model, self.data, self._work
+        h = float(dt_s)
+        c = 0.5 * h
+        coeffs = self._coeffs[bool(self.plant.rotor_gyroscopic)]
+        aba = pin.aba
+        if _PURE:
+            arr, nv = np.array, self.nv
+            rkmk4_begin(work, q.tolist(), v.tolist(), rotor_speed_rad_s.tolist(),
+                        self._ones if rotor_thrust_factor is None else rotor_thrust_factor.tolist(),
+                        arm_torque_Nm.tolist(), coeffs, self.root_dim)
+            a = aba(model, data, q, v, arr(work[ROW_TAU][:nv])).tolist()
+            for stage in (1, 2, 3):
+                rkmk4_stage(work, a, stage, h if stage == 3 else c)
+                a = aba(model, data, arr(work[ROW_Q_STAGE + stage - 1]),
+                        arr(work[ROW_V_STAGE + stage - 1][:nv]),
+                        arr(work[ROW_TAU + stage][:nv])).tolist()
+            q_next, v_next = [0.0] * self.nq, [0.0] * nv
+            rkmk4_final(work, a, h, q_next, v_next)
+            return arr(q_next), arr(v_next)
+        qs, vs, tau = self._q_stage, self._v_stage, self._tau
+        rkmk4_begin(work, q, v, rotor_speed_rad_s,
+                    self._ones if rotor_thrust_factor is None else rotor_thrust_factor,
+                    arm_torque_Nm, coeffs, self.root_dim)
+        a = aba(model, data, q, v, tau[0])
+        rkmk4_stage(work, a, 1, c)
+        a = aba(model, data, qs[0], vs[0], tau[1])
+        rkmk4_stage(work, a, 2, c)
+        a = aba(model, data, qs[1], vs[1], tau[2])
+        rkmk4_stage(work, a, 3, h)
+        a = aba(model, data, qs[2], vs[2], tau[3])
+        q_next, v_next = np.empty(self.nq), np.empty(self.nv)
+        rkmk4_final(work, a, h, q_next, v_next)
+        return q_next, v_next
 
 
-_CONTEXTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _context(plant) -> _Context:
-    ctx = _CONTEXTS.get(plant)
-    if ctx is None or ctx.rotors is not plant.rotors:
-        ctx = _CONTEXTS[plant] = _Context(plant)
-    return ctx
+_STEPPERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check: bool = True):
@@ -250,7 +297,7 @@ def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check
     forces, and plants with another integrator, are handed to ``plant.step``.
     ``check=False`` skips the argument checks of ``Plant.step`` (hot loops that validated
     their inputs once; the arrays must then be float64). Returns new arrays
-    ``(q_next, v_next)``.
+    ``(q_next, v_next)``. (:class:`FastRKMK4` is the same without ``PlantInput``.)
     """
     if inp.external_forces or plant.integrator != "rkmk4":
         return plant.step(q, v, inp, dt_s)
@@ -261,37 +308,8 @@ def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check
         if not (0.0 < dt_s <= MAX_STEP_S):
             raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
         plant.check_arguments(q, v, inp)
-    ctx = _context(plant)
-    model, data, work = ctx.model, ctx.data, ctx.work
-    h = float(dt_s)
-    c = 0.5 * h
-    factor = inp.rotor_thrust_factor
-    coeffs = ctx.coeffs[bool(plant.rotor_gyroscopic)]
-    aba = pin.aba
-    if _PURE:
-        arr, nv = np.array, ctx.nv
-        rkmk4_begin(work, q.tolist(), v.tolist(), inp.rotor_speed_rad_s.tolist(),
-                    ctx.ones if factor is None else factor.tolist(), inp.arm_torque_Nm.tolist(),
-                    coeffs, ctx.root_dim)
-        a = aba(model, data, q, v, arr(work[ROW_TAU][:nv])).tolist()
-        for stage in (1, 2, 3):
-            rkmk4_stage(work, a, stage, h if stage == 3 else c)
-            a = aba(model, data, arr(work[ROW_Q_STAGE + stage - 1]),
-                    arr(work[ROW_V_STAGE + stage - 1][:nv]),
-                    arr(work[ROW_TAU + stage][:nv])).tolist()
-        q_next, v_next = [0.0] * ctx.nq, [0.0] * nv
-        rkmk4_final(work, a, h, q_next, v_next)
-        return arr(q_next), arr(v_next)
-    qs, vs, tau = ctx.q_stage, ctx.v_stage, ctx.tau
-    rkmk4_begin(work, q, v, inp.rotor_speed_rad_s, ctx.ones if factor is None else factor,
-                inp.arm_torque_Nm, coeffs, ctx.root_dim)
-    a = aba(model, data, q, v, tau[0])
-    rkmk4_stage(work, a, 1, c)
-    a = aba(model, data, qs[0], vs[0], tau[1])
-    rkmk4_stage(work, a, 2, c)
-    a = aba(model, data, qs[1], vs[1], tau[2])
-    rkmk4_stage(work, a, 3, h)
-    a = aba(model, data, qs[2], vs[2], tau[3])
-    q_next, v_next = np.empty(ctx.nq), np.empty(ctx.nv)
-    rkmk4_final(work, a, h, q_next, v_next)
-    return q_next, v_next
+    stepper = _STEPPERS.get(plant)
+    if stepper is None or stepper.rotors is not plant.rotors:
+        stepper = _STEPPERS[plant] = FastRKMK4(plant)
+    return stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s,
+                        inp.rotor_thrust_factor)
