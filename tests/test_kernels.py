@@ -314,3 +314,34 @@ def test_flight_control_kernel_equals_the_flight_controller(model, rng, form, ga
         flags["outer"].update(bool(x) for x in f.attitude_outer)
         flags["pos"].update(bool(x) for x in f.position)
     assert all(s == {True, False} for s in flags.values()), flags
+
+
+@pytest.mark.parametrize("root", ["free_flyer", "pivot"])
+def test_measure_into_equals_measure(rng, root):
+    from quadmanip import QuadManipModel
+    from quadmanip.control.flight import measure
+    from quadmanip.kernels.flight import FLIGHT_INPUTS, IN, measure_into
+
+    model = QuadManipModel.from_params(root=root)
+    for _ in range(50):
+        position = rng.normal(size=3) if root == "free_flyer" else (0.0, 0.0, 0.0)
+        q = model.configuration(position, unit_quat(rng), rng.uniform(-1.5, 1.5, 3))
+        v = rng.normal(size=model.layout.nv)
+        if root == "free_flyer":
+            meas = measure(model, q, v)
+            quat_ref, rate_ref = meas.quat_wxyz, meas.rate_body_rad_s
+        else:  # (measure() itself needs a free flyer)
+            quat_ref = model.base_quat_wxyz(q)
+            rate_ref = v[model.layout.base_angular_velocity]
+        inp = [0.0] * FLIGHT_INPUTS
+        measure_into(q.tolist(), v.tolist(), 6 if root == "free_flyer" else 3, inp)
+        arr = np.empty(FLIGHT_INPUTS)
+        measure_into(q, v, 6 if root == "free_flyer" else 3, arr)  # arrays too
+        for got in (np.array(inp), arr):
+            assert_rel(got[IN["quat_wxyz"]], quat_ref)
+            assert_rel(got[IN["rate_body_rad_s"]], rate_ref)
+            if root == "free_flyer":
+                assert_rel(got[IN["position_world_m"]], meas.position_world_m)
+                assert_rel(got[IN["velocity_world_m_s"]], meas.velocity_world_m_s)
+            else:
+                assert not np.any(got[0:6])
