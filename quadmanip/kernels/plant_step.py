@@ -1,0 +1,315 @@
+"""RKMK4 plant step with kernels for everything but Pinocchio's ABA (``Plant.step``, ``rkmk4``).
+
+``pin.aba`` has to be called from Python between the stages, so one RKMK4 step is a Python
+driver, :func:`rkmk4_step_fast`, that calls ABA four times and the kernels below for all the
+rest (held force, stage configurations on the Lie group, ``dexp⁻¹`` of the stage velocities,
+gyroscopic torque at each stage's rate, the final combination):
+
+* :func:`held_force`: the part of ``tau`` constant over a step (thrust, drag, arm torques);
+* :func:`stage_torque`: ``tau`` of a stage, with the rotors' gyroscopic torque (eq. 14);
+* :func:`integrate_config`: ``q ⊕ θ`` of the whole configuration (root + revolute joints);
+* :func:`rkmk4_begin`, :func:`rkmk4_stage`, :func:`rkmk4_final`: a step in three kernels
+  (held force and first torque; ``θ = c k``, ``v_s = v + c a``, ``q_s = q ⊕ θ``,
+  ``k_s = dexp⁻¹(θ) v_s`` and ``tau_s`` of stages 2-4; ``q⁺ = q ⊕ h/6 (k1 + 2 k2 + 2 k3 + k4)``,
+  ``v⁺ = v + h/6 (a1 + ...)``) sharing one work array of :data:`WORK_ROWS` rows, so that each
+  compiled call takes few arguments.
+
+The root joint comes first in ``q`` and ``v`` (``Plant`` checks it): ``root_dim`` is 6 for a
+free flyer (``q = (p, quat_xyzw, arm)``, ``v = (v_lin, w, arm rates)``, body frame) and 3 for
+the pivot (``q = (quat_xyzw, arm)``, ``v = (w, arm rates)``). The Lie-group parts are exact
+(:mod:`quadmanip.kernels.lie`); ``Plant.step`` uses ``pin.Jlog6``, which loses up to ~1e-8 in
+``dexp⁻¹`` for stage rotation angles between ~1.2e-4 and 3e-3 rad, so the two steps agree to
+about 1e-11 there and to round-off elsewhere.
+
+External forces and the ``semi_implicit_euler`` integrator stay on the slow path:
+:func:`rkmk4_step_fast` hands such steps to ``Plant.step`` (same answer, no speed-up).
+:class:`FastRKMK4` is the driver without ``PlantInput`` (explicit arrays, no checks), for a
+closed loop that validates its inputs once.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+import pinocchio as pin
+
+from . import ACTIVE, kernel
+from .lie import _compose, _dexp_inv_se3_given, dexp_inv_so3, exp6, integrate_so3
+from .rotors import mixer_wrench
+
+__all__ = [
+    "held_force",
+    "stage_torque",
+    "rkmk4_begin",
+    "integrate_config",
+    "rkmk4_stage",
+    "rkmk4_final",
+    "rkmk4_step_fast",
+    "FastRKMK4",
+    "WORK_ROWS",
+]
+
+
+@kernel
+def held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim, tau_out):
+    """Write into ``tau_out`` (size nv) the generalized force held over a step and return the
+    rotors' momentum along z_b [kg·m²/s] (eq. 14).
+
+    ``tau_out``: rotor thrust (free flyer only) and drag torques of ``speed² · thrust_factor``
+    on the base (body frame), the arm joint torques [N·m] after the root, zeros elsewhere.
+    ``rotor_coeffs = (b, k, d, Jr)``: thrust coefficient [N·s²], drag coefficient [N·m·s²],
+    arm length [m], rotor inertia [kg·m²] (0 to leave the gyroscopic torque out).
+    """
+    s, f = speed_rad_s, thrust_factor
+    b, k, d, jr = rotor_coeffs[0], rotor_coeffs[1], rotor_coeffs[2], rotor_coeffs[3]
+    sq = (s[0] * s[0] * f[0], s[1] * s[1] * f[1], s[2] * s[2] * f[2], s[3] * s[3] * f[3])
+    u, g1, g2, g3 = mixer_wrench(sq, b, k, d)
+    for i in range(len(tau_out)):
+        tau_out[i] = 0.0
+    ang0 = 3 if root_dim == 6 else 0
+    if root_dim == 6:
+        tau_out[2] = u
+    tau_out[ang0] = g1
+    tau_out[ang0 + 1] = g2
+    tau_out[ang0 + 2] = g3
+    for i in range(len(arm_torque_Nm)):
+        tau_out[root_dim + i] = arm_torque_Nm[i]
+    return jr * (-s[0] + s[1] - s[2] + s[3])
+
+
+@kernel
+def stage_torque(v, tau_held, momentum_z_kgm2_s, root_dim, tau_out):
+    """``tau_out = tau_held + ΓG(w)`` with the gyroscopic torque ``−w × (h e3)`` of the rotors'
+    momentum ``h`` [kg·m²/s] at the rate ``w`` [rad/s] of ``v`` (eq. 14; none when h = 0)."""
+    n = len(tau_out)
+    tau_out[:n] = tau_held[:n]
+    if momentum_z_kgm2_s != 0.0:
+        ang0 = 3 if root_dim == 6 else 0
+        h = momentum_z_kgm2_s
+        tau_out[ang0] = tau_held[ang0] + -v[ang0 + 1] * h
+        tau_out[ang0 + 1] = tau_held[ang0 + 1] + v[ang0] * h
+        tau_out[ang0 + 2] = tau_held[ang0 + 2] + 0.0
+
+
+@kernel
+def integrate_config(q, theta, root_dim, q_out):
+    """``q_out = q ⊕ theta`` (``pin.integrate``): Lie-group root, vector-space revolute joints."""
+    if root_dim == 6:
+        r = _compose(q, exp6(theta), True)
+        for i in range(7):
+            q_out[i] = r[i]
+        nq_root = 7
+    else:
+        r4 = integrate_so3(q, theta)
+        for i in range(4):
+            q_out[i] = r4[i]
+        nq_root = 4
+    for i in range(len(theta) - root_dim):
+        q_out[nq_root + i] = q[nq_root + i] + theta[root_dim + i]
+
+
+# Rows of the work array ``W`` (shape (WORK_ROWS, nq), nq = nv + 1 for both roots) shared by
+# rkmk4_begin / rkmk4_stage / rkmk4_final: one array argument instead of a dozen.
+ROW_Q, ROW_V, ROW_TAU_HELD = 0, 1, 2
+ROW_TAU = 3  # 3..6: tau of stages 1..4
+ROW_Q_STAGE = 7  # 7..9: q of stages 2..4
+ROW_V_STAGE = 10  # 10..12: v of stages 2..4
+ROW_K = 13  # 13..15: k of stages 2..4 (k1 = v)
+ROW_A = 16  # 16..18: ABA output of stages 1..3
+ROW_THETA = 19
+ROW_SCALARS = 20  # (rotor momentum [kg·m²/s], root_dim, nv)
+WORK_ROWS = 21
+
+
+@kernel
+def rkmk4_begin(work, q, v, speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim):
+    """Start a step: copy ``q``, ``v`` into ``work``, write the held force
+    (:func:`held_force`) and the first stage's torque (:func:`stage_torque` at ``v``)."""
+    nv = len(v)
+    wq, wv = work[ROW_Q], work[ROW_V]
+    for i in range(nv + 1):
+        wq[i] = q[i]
+    for i in range(nv):
+        wv[i] = v[i]
+    h = held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim,
+                   work[ROW_TAU_HELD])
+    stage_torque(v, work[ROW_TAU_HELD], h, root_dim, work[ROW_TAU])
+    sc = work[ROW_SCALARS]
+    sc[0] = h
+    sc[1] = root_dim
+    sc[2] = nv
+
+
+@kernel
+def rkmk4_stage(work, a_prev, stage, c):
+    """RKMK4 stage ``stage + 1`` (``stage`` = 1, 2, 3) from the previous stage's ABA output
+    ``a_prev`` and the coefficient ``c`` [s] (``h/2``, ``h/2``, ``h``): ``θ = c k_prev``,
+    ``v_s = v + c a_prev``, ``q_s = q ⊕ θ``, ``k_s = dexp⁻¹(θ) v_s`` (identity on the revolute
+    joints) and the stage's ``tau`` (held force plus the gyroscopic torque at ``v_s``), all in
+    ``work``; ``a_prev`` is kept there (ABA's output buffer is overwritten by the next call)."""
+    sc = work[ROW_SCALARS]
+    momentum, root_dim, nv = sc[0], int(sc[1]), int(sc[2])
+    q, v = work[ROW_Q], work[ROW_V]
+    k_prev = v if stage == 1 else work[ROW_K + stage - 2]
+    a_store = work[ROW_A + stage - 1]
+    q_out, v_out = work[ROW_Q_STAGE + stage - 1], work[ROW_V_STAGE + stage - 1]
+    k_out = work[ROW_K + stage - 1]
+    a_store[:nv] = a_prev[:nv]
+    for i in range(nv):
+        v_out[i] = v[i] + c * a_prev[i]
+    if root_dim == 6:
+        th = (c * k_prev[0], c * k_prev[1], c * k_prev[2], c * k_prev[3], c * k_prev[4],
+              c * k_prev[5])
+        e = exp6(th)
+        (q_out[0], q_out[1], q_out[2], q_out[3], q_out[4], q_out[5],
+         q_out[6]) = _compose(q, e, True)
+        (k_out[0], k_out[1], k_out[2], k_out[3], k_out[4],
+         k_out[5]) = _dexp_inv_se3_given(th, v_out, e[0], e[1], e[2])
+        nq_root = 7
+    else:
+        th3 = (c * k_prev[0], c * k_prev[1], c * k_prev[2])
+        r4 = integrate_so3(q, th3)
+        for i in range(4):
+            q_out[i] = r4[i]
+        k3 = dexp_inv_so3(th3, v_out)
+        for i in range(3):
+            k_out[i] = k3[i]
+        nq_root = 4
+    for i in range(nv - root_dim):
+        q_out[nq_root + i] = q[nq_root + i] + c * k_prev[root_dim + i]
+        k_out[root_dim + i] = v_out[root_dim + i]
+    stage_torque(v_out, work[ROW_TAU_HELD], momentum, root_dim, work[ROW_TAU + stage])
+
+
+@kernel
+def rkmk4_final(work, a4, h, q_out, v_out):
+    """End a step: ``θ = h/6 (k1 + 2 k2 + 2 k3 + k4)`` (k1 = v), ``q_out = q ⊕ θ``,
+    ``v_out = v + h/6 (a1 + 2 a2 + 2 a3 + a4)`` (``h`` [s]; a4: the last ABA output)."""
+    sc = work[ROW_SCALARS]
+    root_dim, nv = int(sc[1]), int(sc[2])
+    v, theta = work[ROW_V], work[ROW_THETA]
+    k2, k3, k4 = work[ROW_K], work[ROW_K + 1], work[ROW_K + 2]
+    a1, a2, a3 = work[ROW_A], work[ROW_A + 1], work[ROW_A + 2]
+    w = h / 6.0
+    for i in range(nv):
+        theta[i] = w * (v[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        v_out[i] = v[i] + w * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
+    integrate_config(work[ROW_Q], theta[:nv], root_dim, q_out)
+
+
+_PURE = ACTIVE == "pure"
+
+
+class FastRKMK4:
+    """RKMK4 steps of one ``Plant`` (``rkmk4``, no external forces) with kernels around
+    ``pin.aba``: the plant's own model and data (its true load), rotor parameters and
+    ``rotor_gyroscopic`` setting. Holds the work array; not reentrant (one per thread).
+
+    Raises :class:`quadmanip.errors.IntegrationError` for a plant with another integrator.
+    """
+
+    def __init__(self, plant) -> None:
+        from ..errors import IntegrationError
+
+        if plant.integrator != "rkmk4":
+            raise IntegrationError(
+                f"FastRKMK4 needs a plant with integrator 'rkmk4'; got {plant.integrator!r}"
+            )
+        model = plant.model
+        self.plant = plant
+        self.model, self.data = model.model, model.data
+        self.root_dim = int(plant._root_dim)
+        self.nq, self.nv = model.layout.nq, model.layout.nv
+        if self.nq != self.nv + 1:
+            raise IntegrationError(f"expected nq = nv + 1; got nq={self.nq}, nv={self.nv}")
+        rotors = plant.rotors
+        self.rotors = rotors
+        coeffs = (
+            float(rotors.thrust_coefficient_N_s2),
+            float(rotors.drag_coefficient_Nm_s2),
+            float(rotors.arm_length_m),
+            float(rotors.rotor_inertia_kgm2),
+        )
+        gyro_off = (*coeffs[:3], 0.0)
+        nq = self.nq
+        if _PURE:  # plain Python reads and writes lists faster than arrays
+            self._coeffs = {True: list(coeffs), False: list(gyro_off)}
+            self._work = [[0.0] * nq for _ in range(WORK_ROWS)]
+            self._ones = [1.0, 1.0, 1.0, 1.0]
+        else:
+            self._coeffs = {True: np.array(coeffs), False: np.array(gyro_off)}
+            self._work = np.zeros((WORK_ROWS, nq))
+            self._ones = np.ones(4)
+            w, nv = self._work, self.nv  # views handed to pin.aba
+            self._q_stage = [w[ROW_Q_STAGE + i] for i in range(3)]
+            self._v_stage = [w[ROW_V_STAGE + i, :nv] for i in range(3)]
+            self._tau = [w[ROW_TAU + i, :nv] for i in range(4)]
+
+    def step(self, q: np.ndarray, v: np.ndarray, rotor_speed_rad_s: np.ndarray,
+             arm_torque_Nm: np.ndarray, dt_s: float, rotor_thrust_factor: np.ndarray | None = None):
+        """One RKMK4 step of ``dt_s`` [s] from ``(q, v)`` with the rotor speeds [rad/s], arm
+        joint torques [N·m] and per-rotor thrust factors [-] held (float64 arrays, unchecked:
+        validate at the boundary). Returns new arrays ``(q_next, v_next)``."""
+        model, data, work = self.model, self.data, self._work
+        h = float(dt_s)
+        c = 0.5 * h
+        coeffs = self._coeffs[bool(self.plant.rotor_gyroscopic)]
+        aba = pin.aba
+        if _PURE:
+            arr, nv = np.array, self.nv
+            rkmk4_begin(work, q.tolist(), v.tolist(), rotor_speed_rad_s.tolist(),
+                        self._ones if rotor_thrust_factor is None else rotor_thrust_factor.tolist(),
+                        arm_torque_Nm.tolist(), coeffs, self.root_dim)
+            a = aba(model, data, q, v, arr(work[ROW_TAU][:nv])).tolist()
+            for stage in (1, 2, 3):
+                rkmk4_stage(work, a, stage, h if stage == 3 else c)
+                a = aba(model, data, arr(work[ROW_Q_STAGE + stage - 1]),
+                        arr(work[ROW_V_STAGE + stage - 1][:nv]),
+                        arr(work[ROW_TAU + stage][:nv])).tolist()
+            q_next, v_next = [0.0] * self.nq, [0.0] * nv
+            rkmk4_final(work, a, h, q_next, v_next)
+            return arr(q_next), arr(v_next)
+        qs, vs, tau = self._q_stage, self._v_stage, self._tau
+        rkmk4_begin(work, q, v, rotor_speed_rad_s,
+                    self._ones if rotor_thrust_factor is None else rotor_thrust_factor,
+                    arm_torque_Nm, coeffs, self.root_dim)
+        a = aba(model, data, q, v, tau[0])
+        rkmk4_stage(work, a, 1, c)
+        a = aba(model, data, qs[0], vs[0], tau[1])
+        rkmk4_stage(work, a, 2, c)
+        a = aba(model, data, qs[1], vs[1], tau[2])
+        rkmk4_stage(work, a, 3, h)
+        a = aba(model, data, qs[2], vs[2], tau[3])
+        q_next, v_next = np.empty(self.nq), np.empty(self.nv)
+        rkmk4_final(work, a, h, q_next, v_next)
+        return q_next, v_next
+
+
+_STEPPERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check: bool = True):
+    """``plant.step(q, v, inp, dt_s)`` for a ``rkmk4`` plant, with kernels around ``pin.aba``.
+
+    Same inputs and outputs as :meth:`quadmanip.plant.Plant.step`: rotor speeds, arm torques,
+    rotor thrust factors and the gyroscopic torque are handled here; steps with external
+    forces, and plants with another integrator, are handed to ``plant.step``.
+    ``check=False`` skips the argument checks of ``Plant.step`` (hot loops that validated
+    their inputs once; the arrays must then be float64). Returns new arrays
+    ``(q_next, v_next)``. (:class:`FastRKMK4` is the same without ``PlantInput``.)
+    """
+    if inp.external_forces or plant.integrator != "rkmk4":
+        return plant.step(q, v, inp, dt_s)
+    if check:
+        from ..errors import IntegrationError
+        from ..plant import MAX_STEP_S
+
+        if not (0.0 < dt_s <= MAX_STEP_S):
+            raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
+        plant.check_arguments(q, v, inp)
+    stepper = _STEPPERS.get(plant)
+    if stepper is None or stepper.rotors is not plant.rotors:
+        stepper = _STEPPERS[plant] = FastRKMK4(plant)
+    return stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s,
+                        inp.rotor_thrust_factor)
