@@ -4,27 +4,47 @@
   [m] with their reference, velocities [m/s] in the world frame;
 * :func:`plot_fig4`: the paper's Fig. 4: arm joint angles [deg] with their references, the
   torques Γ1..Γ3 [N·m] with the bounds ±M_i2, the thrust u [N] with its bound, and the load
-  estimate against the truth [kg].
+  estimate against the truth [kg], with the estimate forming over the estimation window
+  (:func:`running_load_estimate`).
 
 Both mark the scenario's events (:meth:`quadmanip.scenario.Scenario.events`) with vertical
-lines whose ``gid`` is ``"event:<kind>"``. Figures are built on :class:`matplotlib.figure.Figure`
-with the Agg canvas, so no display and no pyplot state are needed; pass ``fig=plt.figure()``
-to draw into an interactive figure instead.
+lines whose ``gid`` is ``"event:<kind>"``, and a stopped run's divergence with a red line
+(``gid = "divergence"``) and its cause in the title. Every legend sits outside its axes, on
+the right, so no legend covers data. A run that stopped at its first step (one sample, or
+none) still plots: what was recorded is drawn with markers, and events after the stop are
+left out. Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, so no
+display and no pyplot state are needed; pass ``fig=plt.figure()`` to draw into an
+interactive figure instead.
 """
 
 from __future__ import annotations
 
+import math
+import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
+from .params import GRAVITY, VehicleParams
 from .results import SimulationResult, atomic_write
-from .scenario import ScenarioEvent
+from .scenario import TIME_TOLERANCE_S, ScenarioEvent
 
-__all__ = ["plot_fig3", "plot_fig4", "save_figure", "mark_events", "EVENT_COLORS"]
+__all__ = [
+    "plot_fig3",
+    "plot_fig4",
+    "save_figure",
+    "mark_events",
+    "running_load_estimate",
+    "RunningLoadEstimate",
+    "EVENT_COLORS",
+    "DIVERGENCE_COLOR",
+    "PLOT_LIMIT",
+]
 
 EVENT_COLORS = {
     "waypoint": "tab:gray",
@@ -35,7 +55,15 @@ EVENT_COLORS = {
     "rotor_fault": "black",
 }
 """Colour of the vertical line of each event kind."""
+DIVERGENCE_COLOR = "red"
+"""Colour of the solid vertical line at the time a stopped run diverged."""
+PLOT_LIMIT = 1e200
+"""Values of larger magnitude are not drawn (the renderer overflows near 1e308); a note in the
+axes says how many were left out."""
 _XYZ_COLORS = ("tab:blue", "tab:orange", "tab:green")
+_M0_MISMATCH_KG = 1e-4
+"""Above this gap [kg] between the recorded estimate and the default vehicle's, m0 is
+recovered from the estimate (the run flew another vehicle)."""
 
 
 def _figure(fig: Figure | None, size: tuple[float, float]) -> Figure:
@@ -65,36 +93,213 @@ def mark_events(ax: Axes, events: tuple[ScenarioEvent, ...], labels: bool = Fals
             )
 
 
+# ------------------------------------------------------------------------ load estimate
+@dataclass(frozen=True)
+class RunningLoadEstimate:
+    """The thrust-average load estimate as it forms over the estimation window.
+
+    Attributes:
+        t_s: Times [s] of the recorded samples inside ``[t_start, t_end)`` (shape (K,)).
+        sample_load_mass_kg: Per sample, ``u (R e3)·e3 / g − m0`` [kg] (K,).
+        running_load_mass_kg: Running mean of the samples so far, ``mean − m0`` [kg] (K,);
+            its last value is the estimate released at ``switch_time_s`` (before the clamp
+            at 0 kg) when every step was recorded.
+        mass_without_load_kg: m0 [kg] used.
+        mass_source: Where m0 came from: ``"given"``, ``"default vehicle"`` or
+            ``"recovered from the switched estimate"``.
+    """
+
+    t_s: np.ndarray
+    sample_load_mass_kg: np.ndarray
+    running_load_mass_kg: np.ndarray
+    mass_without_load_kg: float
+    mass_source: str
+
+
+def _switched_estimate_kg(result: SimulationResult) -> float | None:
+    """The recorded estimate after ``switch_time_s``, or ``None`` if no sample follows it."""
+    after = result.t_s > result.scenario.switch_time_s + TIME_TOLERANCE_S
+    if not np.any(after):
+        return None
+    value = float(result.load_mass_estimate_kg[after][-1])
+    return value if math.isfinite(value) else None
+
+
+def running_load_estimate(
+    result: SimulationResult, mass_without_load_kg: float | None = None
+) -> RunningLoadEstimate:
+    """Rebuild the estimate of :class:`~quadmanip.estimation.ThrustAverageEstimator` forming.
+
+    The estimator averages ``u (R e3)·e3 / g`` over the samples with ``t_start <= t < t_end``
+    and releases ``m̂l = mean − m0`` (clamped at 0 kg) at ``switch_time_s``. This replays it
+    on the recorded series: ``thrust_cmd_N`` (u [N]), the base attitude (``(R e3)·e3 =
+    1 − 2 (x² + y²)`` of the recorded quaternion), g = :data:`quadmanip.params.GRAVITY` and the
+    scenario's window, with the window membership of
+    :meth:`quadmanip.scenario.Disturbance.is_active` (times ``t_k = k dt`` compared with
+    :data:`~quadmanip.scenario.TIME_TOLERANCE_S`).
+
+    ``m0`` [kg]: ``mass_without_load_kg`` if given; otherwise the default vehicle's
+    (:attr:`quadmanip.params.VehicleParams.mass_without_load_kg`, the vehicle of
+    :func:`quadmanip.simulate` without ``params``), unless the recorded switched estimate is
+    above 0 kg (not clamped) and differs from ``window mean − m0`` by more than 0.1 g: then
+    the run flew another vehicle, and ``m0 = window mean − m̂l`` is recovered from the
+    estimate. ``mass_source`` says which.
+
+    The replay is exact for a run recorded at every step with perfect sensors; with
+    ``record_every > 1`` it averages the recorded samples only, and with sensor noise the
+    estimator saw the measured attitude, not the recorded true one.
+    """
+    sc = result.scenario
+    start, end = sc.estimator_window_start_s, sc.estimator_window_end_s
+    t = result.t_s
+    inside = (t >= start - TIME_TOLERANCE_S) & (t < end - TIME_TOLERANCE_S)
+    if not sc.estimate_load:
+        inside[:] = False
+    quat_wxyz = result.quat_wxyz()[inside]
+    x, y = quat_wxyz[:, 1], quat_wxyz[:, 2]
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging run may hold 1e308
+        vertical = 1.0 - 2.0 * (x * x + y * y)  # (R e3)·e3
+        total_kg = result.thrust_cmd_N[inside] * vertical / GRAVITY
+        running_total_kg = np.cumsum(total_kg) / np.arange(1, total_kg.size + 1)
+    if mass_without_load_kg is not None:
+        m0, source = float(mass_without_load_kg), "given"
+    else:
+        m0, source = VehicleParams().mass_without_load_kg, "default vehicle"
+        switched = _switched_estimate_kg(result) if total_kg.size else None
+        if switched is not None and switched > 0.0:
+            recovered = float(running_total_kg[-1]) - switched
+            if math.isfinite(recovered) and abs(recovered - m0) > _M0_MISMATCH_KG:
+                m0, source = recovered, "recovered from the switched estimate"
+    with np.errstate(invalid="ignore"):
+        return RunningLoadEstimate(
+            t_s=t[inside].copy(),
+            sample_load_mass_kg=total_kg - m0,
+            running_load_mass_kg=running_total_kg - m0,
+            mass_without_load_kg=m0,
+            mass_source=source,
+        )
+
+
+# ------------------------------------------------------------------------------ helpers
+def _run_end_s(result: SimulationResult) -> float:
+    """Last time [s] the run reached: its end, or the divergence time of a stopped run."""
+    ends = [0.0]
+    if result.n_samples and math.isfinite(float(result.t_s[-1])):
+        ends.append(float(result.t_s[-1]))
+    if math.isfinite(result.final_t_s):
+        ends.append(result.final_t_s)
+    if result.diagnostic is not None and math.isfinite(result.diagnostic.time_s):
+        ends.append(result.diagnostic.time_s)
+    return max(ends)
+
+
+def _time_range_s(result: SimulationResult) -> tuple[float, float]:
+    """Time axis [s]: 0 to :func:`_run_end_s` (at least one step wide).
+
+    A stopped run gets a margin of 3 % on the right so its divergence line stays visible, and
+    a run of at most one sample one on the left too, so its lone dot is not on the spine.
+    """
+    end = max(_run_end_s(result), result.scenario.dt_s)
+    start = 0.0
+    if result.diagnostic is not None:
+        end *= 1.03
+    if result.n_samples <= 1:
+        start = -0.03 * end
+    return start, end
+
+
+def _line_style(result: SimulationResult) -> dict:
+    """A lone sample is drawn as a dot (a line through one point is invisible)."""
+    return {"marker": "o", "markersize": 3} if result.n_samples == 1 else {}
+
+
 def _three(ax: Axes, t: np.ndarray, y: np.ndarray, names: tuple[str, ...], **kw) -> None:
     for i, name in enumerate(names):
-        ax.plot(t, y[:, i], color=_XYZ_COLORS[i], label=name, linewidth=1.0, **kw)
+        _plot(ax, t, y[:, i], color=_XYZ_COLORS[i], label=name, linewidth=1.0, **kw)
 
 
-def _finish(axes: list[Axes], result: SimulationResult, legend_loc: dict | None = None) -> None:
-    t_end = result.final_t_s if np.isfinite(result.final_t_s) else result.scenario.duration_s
-    events = result.scenario.events()
-    legend_loc = legend_loc or {}
+def _plot(ax: Axes, t: np.ndarray, y: np.ndarray, **kw) -> Line2D:
+    """``ax.plot(t, y)`` leaving out values beyond ±:data:`PLOT_LIMIT` (counted on the line)."""
+    y = np.asarray(y, dtype=float)
+    with np.errstate(invalid="ignore"):
+        out = np.abs(y) > PLOT_LIMIT
+    (line,) = ax.plot(t, np.where(out, np.nan, y), **kw)
+    line._quadmanip_hidden = int(np.count_nonzero(out))  # type: ignore[attr-defined]
+    return line
+
+
+def _legend_outside(ax: Axes) -> None:
+    """The legend to the right of ``ax``, outside it (constrained layout makes room).
+
+    Its title counts the values :func:`_plot` left out, if any (the run's files keep them).
+    """
+    hidden = sum(getattr(line, "_quadmanip_hidden", 0) for line in ax.get_lines())
+    legend = ax.legend(
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        borderaxespad=0.0,
+        fontsize=7,
+        ncol=1,
+        frameon=True,
+        title=f"{hidden} value{'s' * (hidden != 1)} beyond\n±{PLOT_LIMIT:.0e} not drawn"
+        if hidden
+        else None,
+        title_fontsize=7,
+    )
+    legend.get_title().set_color(DIVERGENCE_COLOR)
+
+
+def _finish(axes: list[Axes], result: SimulationResult) -> None:
+    t_start, t_end = _time_range_s(result)
+    events = tuple(e for e in result.scenario.events() if e.time_s <= t_end + TIME_TOLERANCE_S)
+    diag = result.diagnostic
     for i, ax in enumerate(axes):
         mark_events(ax, events, labels=(i == 0))
-        ax.set_xlim(0.0, max(t_end, 1e-9))
+        if diag is not None and math.isfinite(diag.time_s):
+            line = ax.axvline(diag.time_s, color=DIVERGENCE_COLOR, linewidth=1.4)
+            line.set_gid("divergence")
+            line.set_label(f"diverged at {diag.time_s:.6g} s")
+        if result.n_samples == 0:
+            ax.text(
+                0.5,
+                0.3,
+                "no sample recorded",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color=DIVERGENCE_COLOR,
+            )
+        ax.set_xlim(t_start, t_end)
         ax.grid(True, linewidth=0.3)
-        ax.legend(loc=legend_loc.get(i, "upper right"), fontsize=7, ncol=3)
+        _legend_outside(ax)
 
 
+def _title(fig: Figure, result: SimulationResult, what: str) -> None:
+    title = f"{result.scenario.name}: {what}"
+    diag = result.diagnostic
+    if diag is not None:
+        cause = textwrap.shorten(diag.cause, width=200, placeholder=" …")
+        title += "\n" + textwrap.fill(f"stopped at t = {diag.time_s:.6g} s: {cause}", width=110)
+    fig.suptitle(title, fontsize=11 if diag is None else 9)
+
+
+# ------------------------------------------------------------------------------ figures
 def plot_fig3(result: SimulationResult, fig: Figure | None = None) -> Figure:
     """The paper's Fig. 3: attitude, rates, position and velocity over time.
 
     Axes (top to bottom): roll, pitch, yaw [deg] (ZYX, yaw unwrapped); body rates w [rad/s];
-    position [m] with the reference dashed; world-frame velocity [m/s].
+    position [m] with the reference dashed; world-frame velocity [m/s]. Legends are outside
+    the axes, on the right.
     """
-    fig = _figure(fig, (8.0, 9.0))
+    fig = _figure(fig, (9.0, 9.0))
     axes = list(fig.subplots(4, 1, sharex=True, squeeze=True))
     t = result.t_s
-    _three(axes[0], t, result.euler_deg(unwrap=True), ("roll φ", "pitch θ", "yaw ψ"))
+    kw = _line_style(result)
+    _three(axes[0], t, result.euler_deg(unwrap=True), ("roll φ", "pitch θ", "yaw ψ"), **kw)
     axes[0].set_ylabel("Euler angles [deg]")
-    _three(axes[1], t, result.angular_velocity_body_rad_s(), ("ω1", "ω2", "ω3"))
+    _three(axes[1], t, result.angular_velocity_body_rad_s(), ("ω1", "ω2", "ω3"), **kw)
     axes[1].set_ylabel("body rates [rad/s]")
-    _three(axes[2], t, result.position_world_m(), ("x", "y", "z"))
+    _three(axes[2], t, result.position_world_m(), ("x", "y", "z"), **kw)
     _three(
         axes[2],
         t,
@@ -102,28 +307,195 @@ def plot_fig3(result: SimulationResult, fig: Figure | None = None) -> Figure:
         ("x ref", "y ref", "z ref"),
         linestyle="--",
         alpha=0.7,
+        **kw,
     )
     axes[2].set_ylabel("position [m]")
-    _three(axes[3], t, result.velocity_world_m_s(), ("vx", "vy", "vz"))
+    _three(axes[3], t, result.velocity_world_m_s(), ("vx", "vy", "vz"), **kw)
     axes[3].set_ylabel("velocity (world) [m/s]")
     axes[3].set_xlabel("time [s]")
     _finish(axes, result)
-    fig.suptitle(f"{result.scenario.name}: attitude, rates, position, velocity (cf. Fig. 3)")
+    _title(fig, result, "attitude, rates, position, velocity (cf. Fig. 3)")
     return fig
+
+
+def _window_zoom_range_s(result: SimulationResult) -> tuple[float, float]:
+    """Time range [s] of the zoom: the window to the switch, with a margin of 10 %."""
+    sc = result.scenario
+    start, switch = sc.estimator_window_start_s, sc.switch_time_s
+    margin = 0.1 * (switch - start)
+    return max(0.0, start - margin), min(sc.duration_s, switch + margin)
+
+
+def _plot_load(ax: Axes, result: SimulationResult, kw: dict) -> None:
+    """Load axes: the estimate forming over the window, the switched estimate, the truth."""
+    t = result.t_s
+    sc = result.scenario
+    if sc.estimate_load:
+        start, end = sc.estimator_window_start_s, sc.estimator_window_end_s
+        span = ax.axvspan(start, end, color="tab:green", alpha=0.1, linewidth=0)
+        span.set_label(f"window [{start:g}, {end:g}) s")
+        run = running_load_estimate(result)
+        if run.t_s.size:
+            line = _plot(
+                ax,
+                run.t_s,
+                run.running_load_mass_kg,
+                color="tab:green",
+                linewidth=1.8,
+                label="running window mean",
+                **kw,
+            )
+            line.set_gid("running_estimate")
+    _plot(
+        ax,
+        t,
+        result.load_mass_estimate_kg,
+        color="tab:blue",
+        linewidth=1.0,
+        label="m̂l estimate",
+        **kw,
+    )
+    _plot(
+        ax,
+        t,
+        result.load_mass_true_kg,
+        color="k",
+        linestyle="--",
+        linewidth=1.0,
+        label="ml true",
+        **kw,
+    )
+    ax.set_ylabel("load mass [kg]")
+
+
+def _plot_window_zoom(ax: Axes, result: SimulationResult, kw: dict) -> None:
+    """The estimation window magnified: per-sample mass, its running mean, estimate, truth."""
+    sc = result.scenario
+    ax.set_ylabel("load mass [kg]")
+    ax.set_xlabel("time [s]")
+    if not sc.estimate_load:
+        ax.set_title("no load estimation in this scenario", fontsize=9)
+        ax.set_xlim(*_time_range_s(result))
+        return
+    lo, hi = _window_zoom_range_s(result)
+    ax.set_title(
+        f"estimation window, magnified: m̂l = mean of u (R e3)·e3 / g − m0 over "
+        f"[{sc.estimator_window_start_s:g}, {sc.estimator_window_end_s:g}) s, "
+        f"released at {sc.switch_time_s:g} s",
+        fontsize=9,
+    )
+    ax.axvspan(
+        sc.estimator_window_start_s,
+        sc.estimator_window_end_s,
+        color="tab:green",
+        alpha=0.1,
+        linewidth=0,
+    )
+    run = running_load_estimate(result)
+    shown: list[np.ndarray] = []
+    if run.t_s.size:
+        _plot(
+            ax,
+            run.t_s,
+            run.sample_load_mass_kg,
+            color="tab:olive",
+            linewidth=0.5,
+            alpha=0.8,
+            label="u (R e3)·e3 / g − m0 per sample",
+            **kw,
+        )
+        _plot(
+            ax,
+            run.t_s,
+            run.running_load_mass_kg,
+            color="tab:green",
+            linewidth=1.8,
+            label=f"running mean (m0 = {run.mass_without_load_kg:.6g} kg, {run.mass_source})",
+            **kw,
+        )
+        shown += [run.sample_load_mass_kg, run.running_load_mass_kg]
+    t = result.t_s
+    near = (t >= lo - TIME_TOLERANCE_S) & (t <= hi + TIME_TOLERANCE_S)
+    _plot(
+        ax,
+        t[near],
+        result.load_mass_estimate_kg[near],
+        color="tab:blue",
+        linewidth=1.0,
+        label="m̂l estimate",
+        **kw,
+    )
+    _plot(
+        ax,
+        t[near],
+        result.load_mass_true_kg[near],
+        color="k",
+        linestyle="--",
+        linewidth=1.0,
+        label="ml true",
+        **kw,
+    )
+    shown.append(result.load_mass_true_kg[near])
+    switched = _switched_estimate_kg(result)
+    if switched is not None:
+        shown.append(np.array([switched]))
+    values = np.concatenate(shown) if shown else np.empty(0)
+    values = values[np.isfinite(values) & (np.abs(values) <= PLOT_LIMIT)]
+    if values.size:
+        v_lo, v_hi = float(values.min()), float(values.max())
+        pad = 0.1 * (v_hi - v_lo) if v_hi > v_lo else max(1e-6, 0.01 * abs(v_hi))
+        ax.set_ylim(v_lo - pad, v_hi + pad)
+    if not run.t_s.size:
+        t_end = _run_end_s(result)
+        reached = t_end >= sc.estimator_window_start_s - TIME_TOLERANCE_S
+        ax.text(
+            0.5,
+            0.5,
+            "no sample recorded in the estimation window"
+            if reached
+            else f"the run stopped at t = {t_end:.6g} s, before the estimation window",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            color=DIVERGENCE_COLOR,
+        )
+    reached = _run_end_s(result) + TIME_TOLERANCE_S
+    events = tuple(e for e in sc.events() if lo <= e.time_s <= min(hi, reached))
+    mark_events(ax, events)
+    diag = result.diagnostic
+    if diag is not None and lo <= diag.time_s <= hi:
+        line = ax.axvline(diag.time_s, color=DIVERGENCE_COLOR, linewidth=1.4)
+        line.set_gid("divergence")
+        line.set_label(f"diverged at {diag.time_s:.6g} s")
+    ax.set_xlim(lo, hi)
+    ax.grid(True, linewidth=0.3)
+    _legend_outside(ax)
 
 
 def plot_fig4(result: SimulationResult, fig: Figure | None = None) -> Figure:
     """The paper's Fig. 4: arm joints, torques with bounds, thrust with bound, load estimate.
 
     Axes (row by row): joint angles [deg] with references dashed; thrust u [N] with its bound;
-    Γ1, Γ2, Γ3 [N·m] commanded (solid) and applied (thin) with ±M_i2 dashed; load mass
-    estimate and truth [kg].
+    Γ1, Γ2, Γ3 [N·m] commanded (solid) and applied (thin) with ±M_i2 dashed; load mass [kg]:
+    the estimate m̂l, the truth, the estimation window shaded and the running window mean;
+    last, across the figure, the estimation window magnified: the per-sample
+    ``u (R e3)·e3 / g − m0`` and its running mean (:func:`running_load_estimate`), the
+    estimate and the truth. Legends are outside the axes, on the right.
     """
-    fig = _figure(fig, (11.0, 8.0))
-    grid = fig.subplots(3, 2, sharex=True)
-    ax_arm, ax_u, ax_g1, ax_g2, ax_g3, ax_m = grid.ravel()
+    fig = _figure(fig, (13.0, 10.5))
+    axd = fig.subplot_mosaic(
+        [["arm", "u"], ["g1", "g2"], ["g3", "m"], ["zoom", "zoom"]],
+        height_ratios=[1.0, 1.0, 1.0, 0.9],
+    )
+    ax_arm, ax_u, ax_g1, ax_g2, ax_g3, ax_m = (axd[k] for k in ("arm", "u", "g1", "g2", "g3", "m"))
+    main = [ax_arm, ax_u, ax_g1, ax_g2, ax_g3, ax_m]
+    for ax in main[1:]:
+        ax.sharex(ax_arm)
+    for ax in main[:4]:
+        ax.tick_params(labelbottom=False)
     t = result.t_s
-    _three(ax_arm, t, np.degrees(result.arm_angles_rad()), ("θ1", "θ2", "θ3"))
+    kw = _line_style(result)
+    _three(ax_arm, t, np.degrees(result.arm_angles_rad()), ("θ1", "θ2", "θ3"), **kw)
     _three(
         ax_arm,
         t,
@@ -131,35 +503,50 @@ def plot_fig4(result: SimulationResult, fig: Figure | None = None) -> Figure:
         ("θ1 ref", "θ2 ref", "θ3 ref"),
         linestyle="--",
         alpha=0.7,
+        **kw,
     )
     ax_arm.set_ylabel("arm joint angles [deg]")
-    ax_u.plot(t, result.thrust_cmd_N, color="tab:blue", linewidth=1.0, label="u command")
-    ax_u.plot(t, result.thrust_applied_N, color="tab:cyan", linewidth=0.6, label="u applied")
+    _plot(ax_u, t, result.thrust_cmd_N, color="tab:blue", linewidth=1.0, label="u command", **kw)
+    _plot(
+        ax_u, t, result.thrust_applied_N, color="tab:cyan", linewidth=0.6, label="u applied", **kw
+    )
     bound = ax_u.axhline(result.limits.thrust_max_N, color="k", linestyle="--", linewidth=0.8)
     bound.set_gid("bound")
     bound.set_label(f"bound {result.limits.thrust_max_N:.4g} N")
     ax_u.set_ylabel("thrust u [N]")
     for i, ax in enumerate((ax_g1, ax_g2, ax_g3)):
         m2 = result.limits.torque_bound_Nm[i]
-        ax.plot(t, result.torque_cmd_Nm[:, i], color=_XYZ_COLORS[i], linewidth=1.0, label="command")
-        ax.plot(
-            t, result.torque_applied_Nm[:, i], color="k", linewidth=0.5, alpha=0.6, label="applied"
+        _plot(
+            ax,
+            t,
+            result.torque_cmd_Nm[:, i],
+            color=_XYZ_COLORS[i],
+            linewidth=1.0,
+            label="command",
+            **kw,
+        )
+        _plot(
+            ax,
+            t,
+            result.torque_applied_Nm[:, i],
+            color="k",
+            linewidth=0.5,
+            alpha=0.6,
+            label="applied",
+            **kw,
         )
         for sign in (1.0, -1.0):
             line = ax.axhline(sign * m2, color="k", linestyle="--", linewidth=0.8)
             line.set_gid("bound")
             if sign > 0:
-                line.set_label(f"±M{i + 1}2 = ±{m2:.4g}")
+                line.set_label(f"±M{i + 1}2 = ±{m2:.4g} N·m")
         ax.set_ylabel(f"Γ{i + 1} [N·m]")
-    ax_m.plot(t, result.load_mass_estimate_kg, color="tab:blue", linewidth=1.0, label="m̂l estimate")
-    ax_m.plot(
-        t, result.load_mass_true_kg, color="k", linestyle="--", linewidth=1.0, label="ml true"
-    )
-    ax_m.set_ylabel("load mass [kg]")
+    _plot_load(ax_m, result, kw)
     for ax in (ax_g3, ax_m):
         ax.set_xlabel("time [s]")
-    _finish([ax_arm, ax_u, ax_g1, ax_g2, ax_g3, ax_m], result, {5: "center right"})
-    fig.suptitle(f"{result.scenario.name}: arm, torques, thrust, load estimate (cf. Fig. 4)")
+    _finish(main, result)
+    _plot_window_zoom(axd["zoom"], result, kw)
+    _title(fig, result, "arm, torques, thrust, load estimate (cf. Fig. 4)")
     return fig
 
 

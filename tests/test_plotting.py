@@ -1,14 +1,28 @@
-"""Figures: axes, lines, labels, bounds and event markers of a synthetic result."""
+"""Figures: axes, lines, labels, bounds and event markers; legends off the data of a real
+paper run; the load estimate forming over its window; runs that stop at their first step."""
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
+
 import numpy as np
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.path import Path as MplPath
 
+import quadmanip
 from quadmanip import quaternion as quat
 from quadmanip.errors import OutputError
-from quadmanip.plotting import plot_fig3, plot_fig4, save_figure
+from quadmanip.params import GRAVITY
+from quadmanip.plotting import (
+    PLOT_LIMIT,
+    plot_fig3,
+    plot_fig4,
+    running_load_estimate,
+    save_figure,
+)
 from quadmanip.results import ControlLimits, SeriesLayout, SimulationResult
 from quadmanip.scenario import (
     ArmTarget,
@@ -109,9 +123,12 @@ def test_fig4_bounds_references_and_events():
         "Γ2 [N·m]",
         "Γ3 [N·m]",
         "load mass [kg]",
+        "load mass [kg]",  # the estimation window, magnified
     ]
-    for ax in axes:
+    for ax in axes[:6]:
         assert _event_lines(ax) == EXPECTED_EVENTS
+    assert _event_lines(axes[6]) == {("event:estimator_switch", 3.5)}
+    assert axes[6].get_xlim() == pytest.approx((1.85, 3.65))
     for i, ax in enumerate(axes[2:5]):
         bounds = sorted(
             float(ln.get_ydata()[0]) for ln in ax.get_lines() if ln.get_gid() == "bound"
@@ -146,3 +163,230 @@ def test_save_figure_failure_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="renderer crashed"):
         save_figure(fig, tmp_path / "fig3.png")
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ legends never cover data
+def _extreme_features(line) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Display points of a line's extremes (every sample at its min or max, the first and the
+    last) and the drawn segments joining consecutive extreme samples (a bound line is one)."""
+    xy = np.asarray(line.get_xydata(), dtype=float)
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    if len(xy) == 0:
+        return np.empty((0, 2)), []
+    disp = line.get_transform().transform(xy)
+    flag = (xy[:, 1] == xy[:, 1].max()) | (xy[:, 1] == xy[:, 1].min())
+    flag[[0, -1]] = True
+    idx = np.flatnonzero(flag)
+    runs = np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1)
+    segments = [disp[[r[0], r[-1]]] for r in runs if len(r) > 1]
+    return disp[idx], segments
+
+
+def _legend_boxes(fig: Figure):
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    legends = [ax.get_legend() for ax in fig.get_axes() if ax.get_legend() is not None]
+    return [leg.get_window_extent(renderer) for leg in legends + list(fig.legends)]
+
+
+def _legend_overlaps(fig: Figure) -> list[str]:
+    """Every (axes, line) whose extreme points or extreme segments fall in a legend box."""
+    boxes = _legend_boxes(fig)
+    hits = []
+    for i, ax in enumerate(fig.get_axes()):
+        for line in ax.get_lines():
+            points, segments = _extreme_features(line)
+            for box in boxes:
+                inside = any(box.contains(x, y) for x, y in points)
+                crossed = any(MplPath(seg).intersects_bbox(box, filled=False) for seg in segments)
+                if inside or crossed:
+                    hits.append(f"axes {i} ({ax.get_ylabel()}): {line.get_label()}")
+    return hits
+
+
+def _legend_crossings(fig: Figure) -> list[str]:
+    """Every (axes, line) whose drawn path enters a legend box at all."""
+    boxes = _legend_boxes(fig)
+    hits = []
+    for i, ax in enumerate(fig.get_axes()):
+        for line in ax.get_lines():
+            path = line.get_transform().transform_path(line.get_path())
+            if any(path.intersects_bbox(box, filled=False) for box in boxes):
+                hits.append(f"axes {i} ({ax.get_ylabel()}): {line.get_label()}")
+    return hits
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    """The paper scenario as users run it (recorded every step), once for this module."""
+    result = quadmanip.simulate("paper")
+    assert result.diagnostic is None and result.scenario.record_every == 1
+    return result
+
+
+def test_overlap_check_finds_a_legend_on_data():
+    fig = Figure(figsize=(4, 3))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    t = np.linspace(0.0, 1.0, 101)
+    ax.plot(t, np.where(t > 0.9, 1.0, 0.0), label="step to the top right")
+    ax.axhline(0.5, label="bound")
+    ax.legend(loc="upper right")
+    assert _legend_overlaps(fig) == ["axes 0 (): step to the top right"]
+    ax.legend(loc="center")
+    assert "axes 0 (): bound" in _legend_overlaps(fig)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    assert _legend_overlaps(fig) == [] and _legend_crossings(fig) == []
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("plot", [plot_fig3, plot_fig4], ids=["fig3", "fig4"])
+def test_legends_cover_no_data_of_the_paper_run(paper_run, plot):
+    fig = plot(paper_run)
+    lines = [ln for ax in fig.get_axes() for ln in ax.get_lines()]
+    series = [ln for ln in lines if not str(ln.get_gid()).startswith("event:")]
+    assert len(_legend_boxes(fig)) == len(fig.get_axes()) and len(series) >= 15
+    assert _legend_overlaps(fig) == []
+    assert _legend_crossings(fig) == []
+    # what the legends once covered is drawn: the 8.6° yaw peak at 30 s, the yaw-rate spike
+    if plot is plot_fig3:
+        (yaw,) = [ln for ln in fig.get_axes()[0].get_lines() if ln.get_label() == "yaw ψ"]
+        k = int(np.argmax(yaw.get_ydata()))
+        assert 8.0 < yaw.get_ydata()[k] < 9.5 and 30.0 < yaw.get_xdata()[k] < 31.5
+
+
+# ------------------------------------------------------------ the load estimate forming
+def _first_switched_time_s(result) -> float:
+    est = result.load_mass_estimate_kg
+    return float(result.t_s[np.flatnonzero(est != est[0])[0]])
+
+
+def test_running_estimate_ends_at_the_switched_estimate(paper_run):
+    res = paper_run
+    run = running_load_estimate(res)
+    sc = res.scenario
+    assert run.mass_source == "default vehicle" and run.mass_without_load_kg == 0.68
+    # one sample per step of [6, 10) s: t = k dt for k = 6000 .. 9999
+    assert run.t_s.size == 4000
+    assert run.t_s[0] == pytest.approx(6.0) and run.t_s[-1] == pytest.approx(10.0 - sc.dt_s)
+    quat_wxyz = res.quat_wxyz()[6000:10000]
+    vertical = 1.0 - 2.0 * (quat_wxyz[:, 1] ** 2 + quat_wxyz[:, 2] ** 2)
+    samples = res.thrust_cmd_N[6000:10000] * vertical / GRAVITY - 0.68
+    np.testing.assert_allclose(run.sample_load_mass_kg, samples, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        run.running_load_mass_kg[[0, 99]], [samples[0], samples[:100].mean()]
+    )
+    switched = float(res.load_mass_estimate_kg[-1])
+    assert abs(switched - 0.110) < 1e-3
+    end = float(run.running_load_mass_kg[-1])
+    assert abs(end - switched) < 1e-7
+    if _first_switched_time_s(res) > sc.switch_time_s + 1.5 * sc.dt_s:
+        pytest.xfail(
+            "the estimator's window uses time accumulated in floating point, not t = k dt: "
+            "it averages 4001 samples for [6, 10) s and switches one step late; running end "
+            f"- switched = {end - switched:.3g} kg"
+        )
+    assert abs(end - switched) < 1e-9
+
+
+def test_fig4_draws_the_running_estimate(paper_run):
+    fig = plot_fig4(paper_run)
+    run = running_load_estimate(paper_run)
+    load, zoom = fig.get_axes()[5:7]
+    (line,) = [ln for ln in load.get_lines() if ln.get_gid() == "running_estimate"]
+    np.testing.assert_array_equal(line.get_xdata(), run.t_s)
+    np.testing.assert_array_equal(line.get_ydata(), run.running_load_mass_kg)
+    labels = [ln.get_label() for ln in zoom.get_lines()]
+    assert "u (R e3)·e3 / g − m0 per sample" in labels
+    assert "running mean (m0 = 0.68 kg, default vehicle)" in labels
+    lo, hi = zoom.get_ylim()  # magnified around the estimate, the truth and the samples
+    assert lo < float(run.sample_load_mass_kg.min()) and hi > 0.110 and hi - lo < 1e-3
+
+
+def test_running_estimate_m0_sources():
+    res = _result()  # thrust 7.75 N, level: every sample is 7.75 / g - m0
+    per_sample = 7.75 / GRAVITY
+    given = running_load_estimate(res, mass_without_load_kg=0.6)
+    assert given.mass_source == "given"
+    np.testing.assert_allclose(given.running_load_mass_kg, per_sample - 0.6, atol=1e-12)
+    assert given.t_s[0] == pytest.approx(2.0) and given.t_s[-1] == pytest.approx(2.98)
+    # recorded estimate 0.1098 kg is not 7.75/g - 0.68: another vehicle, m0 from the estimate
+    rec = running_load_estimate(res)
+    assert rec.mass_source == "recovered from the switched estimate"
+    assert rec.mass_without_load_kg == pytest.approx(per_sample - 0.1098, abs=1e-12)
+    assert rec.running_load_mass_kg[-1] == pytest.approx(0.1098, abs=1e-12)
+    # clamped at 0 kg: nothing to recover, the default vehicle's m0
+    res.load_mass_estimate_kg[:] = 0.0
+    clamped = running_load_estimate(res)
+    assert clamped.mass_source == "default vehicle" and clamped.mass_without_load_kg == 0.68
+
+
+# ------------------------------------------------------------- runs that stop at once
+def _stopped_at_first_step(kind: str):
+    """A legal paper scenario that stops at its first step (diagnostic at t = dt)."""
+    sc = quadmanip.load_scenario("paper")
+    if kind == "too_far":  # starts 1 m below the set point, allowed 0.5 m
+        sc = sc.replace(max_distance_m=0.5)
+    else:  # spins at 1e300 rad/s: the first step is not finite
+        sc = sc.replace(
+            initial=dataclasses.replace(sc.initial, angular_velocity_body_rad_s=(1e300, 0, 0))
+        )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the plant's overflow, not the plots'
+        res = quadmanip.simulate(sc)
+    assert res.n_samples == 1 and res.diagnostic is not None
+    assert res.diagnostic.time_s == sc.dt_s
+    return res
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize(("kind", "n_samples"), [("too_far", 1), ("too_far", 0), ("spinning", 1)])
+def test_a_run_stopped_at_its_first_step_plots(tmp_path, kind, n_samples):
+    res = _stopped_at_first_step(kind)
+    res = res if n_samples == 1 else res.truncated(0)
+    t_div = res.diagnostic.time_s
+    for plot, name in ((plot_fig3, "fig3.png"), (plot_fig4, "fig4.png")):
+        fig = plot(res)
+        path = save_figure(fig, tmp_path / name)
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"stopped at t = 0.001 s: {res.diagnostic.cause}" in fig.get_suptitle()
+        for ax in fig.get_axes()[:6] if plot is plot_fig4 else fig.get_axes():
+            lo, hi = ax.get_xlim()
+            assert lo < 0.0 < t_div < hi < 0.002  # the time of the run, not the scenario's 40 s
+            (div,) = [ln for ln in ax.get_lines() if ln.get_gid() == "divergence"]
+            assert div.get_xdata()[0] == t_div
+            assert _event_lines(ax) == set()  # every event comes after the stop
+            data = [ln for ln in ax.get_lines() if ln.get_gid() is None]
+            assert data and all(len(ln.get_xdata()) == n_samples for ln in data)
+            if n_samples == 1:
+                assert all(ln.get_marker() == "o" for ln in data)  # a lone dot is visible
+            else:
+                assert "no sample recorded" in [t.get_text() for t in ax.texts]
+        assert _legend_overlaps(fig) == []
+    zoom = fig.get_axes()[6]
+    assert "before the estimation window" in " ".join(t.get_text() for t in zoom.texts)
+    if kind == "spinning" and n_samples == 1:  # ω1 = 1e300 rad/s is left out, and said so
+        rates = plot_fig3(res).get_axes()[1]
+        assert rates.get_legend().get_title().get_text().startswith("1 value beyond")
+
+
+@pytest.mark.filterwarnings("error")
+def test_extreme_and_non_finite_values_plot(tmp_path):
+    res = _result()
+    res.q[5:, 0] = 1.7e308  # x position
+    res.v[7:, 3] = -1e308  # ω1
+    res.thrust_cmd_N[10:] = np.inf
+    res.torque_cmd_Nm[3:, 1] = np.nan
+    res.load_mass_estimate_kg[:] = 1e300  # within the drawable range: drawn
+    for plot in (plot_fig3, plot_fig4):
+        fig = plot(res)
+        save_figure(fig, tmp_path / "fig.png")
+        titles = {ax.get_ylabel(): ax.get_legend().get_title().get_text() for ax in fig.axes}
+        if plot is plot_fig3:
+            assert titles["position [m]"] == f"{res.n_samples - 5} values beyond\n±1e+200 not drawn"
+            assert titles["body rates [rad/s]"].startswith(f"{res.n_samples - 7} values")
+            assert titles["Euler angles [deg]"] == ""
+        else:
+            assert titles["thrust u [N]"].startswith(f"{res.n_samples - 10} values")
+            assert titles["Γ2 [N·m]"] == ""  # NaN is a gap, not an overflow
+    assert PLOT_LIMIT == 1e200
