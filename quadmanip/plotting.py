@@ -74,23 +74,35 @@ def _figure(fig: Figure | None, size: tuple[float, float]) -> Figure:
 
 
 def mark_events(ax: Axes, events: tuple[ScenarioEvent, ...], labels: bool = False) -> None:
-    """Draw one vertical dotted line per event (``gid = "event:<kind>"``), optionally labelled."""
+    """Draw one vertical dotted line per event (``gid = "event:<kind>"``), optionally labelled.
+
+    Events at the same time share one label (their texts joined by " + "), so none is
+    printed over another.
+    """
     for ev in events:
         color = EVENT_COLORS.get(ev.kind, "tab:gray")
         line = ax.axvline(ev.time_s, color=color, linestyle=":", linewidth=0.9, alpha=0.8)
         line.set_gid(f"event:{ev.kind}")
-        if labels:
-            ax.text(
-                ev.time_s,
-                1.01,
-                ev.label,
-                transform=ax.get_xaxis_transform(),
-                rotation=60,
-                fontsize=6,
-                color=color,
-                ha="left",
-                va="bottom",
-            )
+    if not labels:
+        return
+    groups: list[list[ScenarioEvent]] = []
+    for ev in sorted(events, key=lambda e: e.time_s):
+        if groups and abs(ev.time_s - groups[-1][0].time_s) <= TIME_TOLERANCE_S:
+            groups[-1].append(ev)
+        else:
+            groups.append([ev])
+    for group in groups:
+        ax.text(
+            group[0].time_s,
+            1.01,
+            " + ".join(ev.label for ev in group),
+            transform=ax.get_xaxis_transform(),
+            rotation=60,
+            fontsize=6,
+            color=EVENT_COLORS.get(group[0].kind, "tab:gray"),
+            ha="left",
+            va="bottom",
+        )
 
 
 # ------------------------------------------------------------------------ load estimate

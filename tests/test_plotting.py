@@ -18,6 +18,7 @@ from quadmanip.errors import OutputError
 from quadmanip.params import GRAVITY
 from quadmanip.plotting import (
     PLOT_LIMIT,
+    mark_events,
     plot_fig3,
     plot_fig4,
     running_load_estimate,
@@ -30,6 +31,7 @@ from quadmanip.scenario import (
     LoadMassChange,
     RotorFault,
     Scenario,
+    ScenarioEvent,
 )
 
 LAYOUT = SeriesLayout(10, 9, "free_flyer", (0, 3), (3, 7), (7, 10), (0, 3), (3, 6), (6, 9))
@@ -141,6 +143,22 @@ def test_fig4_bounds_references_and_events():
     load = {ln.get_label(): ln for ln in axes[5].get_lines()}
     assert load["ml true"].get_ydata()[0] == pytest.approx(0.110)
     assert load["m̂l estimate"].get_ydata()[-1] == pytest.approx(0.1098)
+
+
+def test_events_at_one_time_share_one_label():
+    fig = Figure()
+    ax = fig.subplots()
+    events = (
+        ScenarioEvent(20.0, "arm_target", "arm (90, 90, 0)°"),
+        ScenarioEvent(20.0, "rotor_fault", "rotor 1 × 0.7"),
+        ScenarioEvent(25.0, "arm_target", "arm (270, 90, 0)°"),
+    )
+    mark_events(ax, events, labels=True)
+    assert len(_event_lines(ax)) == 3 and len(ax.get_lines()) == 3
+    assert [t.get_text() for t in ax.texts] == [
+        "arm (90, 90, 0)° + rotor 1 × 0.7",
+        "arm (270, 90, 0)°",
+    ]
 
 
 def test_save_figure_writes_a_png_atomically(tmp_path):
