@@ -1,13 +1,20 @@
 """What a controller needs to know of the vehicle, as pure functions of ``(q, m̂_l)``.
 
 A controller never knows the true load: it evaluates the first moment S, the arm's gravity
-torques and inertia at its ESTIMATE m̂_l. All three are affine in the load mass (the load is a
-sphere of fixed radius at the tip, so its spatial inertia is proportional to its mass):
-``X(q, m) = X(q, 0) + m (X(q, 1 kg) − X(q, 0))``. :class:`LoadDependentModel` holds two frozen
-copies of the vehicle model (load 0 and 1 kg), never changed after construction, and gives
-every quantity for any estimate without mutating a model: the plant's model alone holds the
-true load. Pinocchio's work buffers (``pin.Data``) are per thread, so the functions are
-reentrant; the affine form evaluates for many vehicles (many estimates) at once.
+torques and inertia at its ESTIMATE m̂_l. :class:`LoadDependentModel` gives every quantity for
+any estimate without changing a model that anyone else uses: the plant's model alone holds the
+true load.
+
+* The single-vehicle path evaluates each quantity with one Pinocchio call on a frozen copy of
+  the vehicle carrying exactly that load (built once per estimate value, kept in a small
+  cache, never changed afterwards).
+* All three quantities are affine in the load mass (the load is a sphere of fixed radius at
+  the tip, so its spatial inertia is proportional to its mass):
+  ``X(q, m) = X(q, 0) + m (X(q, 1 kg) − X(q, 0))``. The ``*_affine`` methods use that form,
+  which evaluates for many estimates (many vehicles) from two frozen models; a test checks
+  that both forms agree.
+
+Pinocchio's work buffers (``pin.Data``) are per thread, so the functions are reentrant.
 """
 
 from __future__ import annotations
@@ -62,16 +69,34 @@ def gamma_arm(
 _LOWER = np.tril_indices(3, -1)
 
 
-class _Buffers(threading.local):
-    def __init__(self, models: tuple[pin.Model, pin.Model]) -> None:
-        self.data = tuple(m.createData() for m in models)
+_CACHE_SIZE = 8
+"""Frozen models kept per LoadDependentModel (one per load estimate value)."""
+
+
+class _Frozen:
+    """A frozen copy of the vehicle at one load, with per-thread Pinocchio data."""
+
+    def __init__(self, model: QuadManipModel, load_mass_kg: float) -> None:
+        copy = model.copy()
+        copy.set_load_mass(load_mass_kg)
+        self.model = copy.model
+        self.total_mass_kg = copy.total_mass_kg
+        self.arm_mass_kg = copy.arm_mass_kg
+        self._local = threading.local()
+
+    @property
+    def data(self) -> pin.Data:
+        data = getattr(self._local, "data", None)
+        if data is None:
+            data = self._local.data = self.model.createData()
+        return data
 
 
 class LoadDependentModel:
     """Load-dependent quantities of ``model``'s vehicle at any load estimate.
 
     Args:
-        model: The vehicle (its own load is ignored; it is copied, never changed).
+        model: The vehicle (copied; its own load is ignored and it is never changed).
 
     Attributes:
         mass_without_load_kg: m0 [kg], body and arm.
@@ -81,68 +106,94 @@ class LoadDependentModel:
     """
 
     def __init__(self, model: QuadManipModel) -> None:
-        empty, unit = model.copy(), model.copy()
-        empty.set_load_mass(0.0)
-        unit.set_load_mass(1.0)
-        self._models = (empty.model, unit.model)
-        self._buffers = _Buffers(self._models)
+        self._source = model.copy()
+        self._lock = threading.Lock()
+        self._cache: dict[float, _Frozen] = {}
+        empty, unit = self.at(0.0), _Frozen(self._source, 1.0)
+        self._affine = (empty, unit)
         self.layout = model.layout
         self.mass_without_load_kg = empty.total_mass_kg
         self.arm_mass_without_load_kg = empty.arm_mass_kg
-        self.gravity_m_s2 = empty.gravity_m_s2
+        self.gravity_m_s2 = model.gravity_m_s2
         self._arm_root = model.layout.arm_joint_ids[0]
         self._q_neutral = pin.neutral(empty.model)
-        self.urdf_xml = model.urdf_xml
-        self.params = model.params
+        self._arm_q = model.layout.arm_q
+        self._arm_v = model.layout.arm_v
+
+    def at(self, load_mass_kg: float) -> _Frozen:
+        """The frozen vehicle model carrying ``load_mass_kg`` [kg] (cached)."""
+        frozen = self._cache.get(load_mass_kg)
+        if frozen is None:
+            with self._lock:
+                frozen = self._cache.get(load_mass_kg)
+                if frozen is None:
+                    frozen = _Frozen(self._source, float(load_mass_kg))
+                    if len(self._cache) >= _CACHE_SIZE:
+                        self._cache.pop(next(iter(self._cache)))
+                    self._cache[load_mass_kg] = frozen
+        return frozen
 
     def total_mass_kg(self, load_mass_kg: float) -> float:
         """m̂T = m0 + m̂_l [kg]."""
-        return self.mass_without_load_kg + load_mass_kg
+        return self.at(load_mass_kg).total_mass_kg
 
     def arm_mass_kg(self, load_mass_kg: float) -> float:
         """Arm + load mass [kg]."""
-        return self.arm_mass_without_load_kg + load_mass_kg
+        return self.at(load_mass_kg).arm_mass_kg
 
-    def _first_moment(self, which: int, q: np.ndarray) -> np.ndarray:
-        model, data = self._models[which], self._buffers.data[which]
-        pin.centerOfMass(model, data, q)
+    # ------------------------------------------------------- one vehicle: exact, one call each
+    def _first_moment(self, frozen: _Frozen, arm_angles_rad: np.ndarray) -> np.ndarray:
+        q = self._q_neutral.copy()
+        q[self._arm_q] = arm_angles_rad
+        data = frozen.data
+        pin.centerOfMass(frozen.model, data, q)
         j = self._arm_root
         return data.mass[j] * data.liMi[j].act(data.com[j])
 
     def first_moment(self, arm_angles_rad: np.ndarray, load_mass_kg: float) -> np.ndarray:
         """``S = m_a ζc`` [kg·m] of arm + load (mass ``load_mass_kg``) about O, base frame
         (eq. 10; the base pose does not matter)."""
-        q = self._q_neutral.copy()
-        q[self.layout.arm_q] = arm_angles_rad
-        s0 = self._first_moment(0, q)
-        if load_mass_kg == 0.0:
-            return s0
-        return s0 + load_mass_kg * (self._first_moment(1, q) - s0)
+        return self._first_moment(self.at(load_mass_kg), arm_angles_rad)
 
     def arm_gravity_torque(self, q: np.ndarray, load_mass_kg: float) -> np.ndarray:
         """Arm joint torques [N·m] that hold the arm against gravity at ``q`` (base at rest)."""
-        sl = self.layout.arm_v
-        g0 = pin.computeGeneralizedGravity(self._models[0], self._buffers.data[0], q)[sl]
-        if load_mass_kg == 0.0:
-            return g0.copy()
-        g1 = pin.computeGeneralizedGravity(self._models[1], self._buffers.data[1], q)[sl]
-        return g0 + load_mass_kg * (g1 - g0)
-
-    def mass_matrix(self, q: np.ndarray, load_mass_kg: float) -> np.ndarray:
-        """Joint-space inertia matrix M(q) (nv, nv) [SI] with the given load."""
-        m0 = pin.crba(self._models[0], self._buffers.data[0], q)
-        m0 = np.triu(m0) + np.triu(m0, 1).T
-        if load_mass_kg == 0.0:
-            return m0
-        m1 = pin.crba(self._models[1], self._buffers.data[1], q)
-        m1 = np.triu(m1) + np.triu(m1, 1).T
-        return m0 + load_mass_kg * (m1 - m0)
+        frozen = self.at(load_mass_kg)
+        return pin.computeGeneralizedGravity(frozen.model, frozen.data, q)[self._arm_v]
 
     def effective_arm_inertia(self, q: np.ndarray, load_mass_kg: float) -> np.ndarray:
         """``M_eff = ((M⁻¹)_aa)⁻¹`` (3, 3) [kg·m²]: the inertia the arm joints feel on the
-        free-flying base (Schur complement of the base block)."""
-        m = self.mass_matrix(q, load_mass_kg)
-        a = self.layout.arm_v
+        free-flying base at ``q`` (torque per joint acceleration when the base is free)."""
+        frozen = self.at(load_mass_kg)
+        minv = pin.computeMinverse(frozen.model, frozen.data, q)[self._arm_v, self._arm_v]
+        minv[_LOWER] = minv.T[_LOWER]  # Pinocchio fills the upper triangle
+        return np.linalg.inv(minv)
+
+    # ------------------------------------------------------------ the affine form in m̂_l
+    def first_moment_affine(self, arm_angles_rad: np.ndarray, load_mass_kg) -> np.ndarray:
+        """:meth:`first_moment` as ``S(q, 0) + m (S(q, 1) − S(q, 0))``; ``load_mass_kg`` may
+        be an array (N,) of estimates for one pose (result (N, 3))."""
+        empty, unit = self._affine
+        s0 = self._first_moment(empty, arm_angles_rad)
+        s1 = self._first_moment(unit, arm_angles_rad)
+        return s0 + np.multiply.outer(np.asarray(load_mass_kg, dtype=float), s1 - s0)
+
+    def arm_gravity_torque_affine(self, q: np.ndarray, load_mass_kg) -> np.ndarray:
+        """:meth:`arm_gravity_torque` in the affine form (``load_mass_kg`` may be an array)."""
+        g = [pin.computeGeneralizedGravity(f.model, f.data, q)[self._arm_v] for f in self._affine]
+        return g[0] + np.multiply.outer(np.asarray(load_mass_kg, dtype=float), g[1] - g[0])
+
+    def mass_matrix_affine(self, q: np.ndarray, load_mass_kg: float) -> np.ndarray:
+        """Joint-space inertia matrix M(q) (nv, nv) with the given load, affine form."""
+        mats = []
+        for f in self._affine:
+            m = pin.crba(f.model, f.data, q)
+            mats.append(np.triu(m) + np.triu(m, 1).T)
+        return mats[0] + load_mass_kg * (mats[1] - mats[0])
+
+    def effective_arm_inertia_affine(self, q: np.ndarray, load_mass_kg: float) -> np.ndarray:
+        """:meth:`effective_arm_inertia` from the affine M (Schur complement of the base)."""
+        m = self.mass_matrix_affine(q, load_mass_kg)
+        a = self._arm_v
         b = slice(0, a.start)
         m_aa, m_ab, m_bb = m[a, a], m[a, b], m[b, b]
         return m_aa - m_ab @ np.linalg.solve(m_bb, m_ab.T)
