@@ -19,26 +19,36 @@ angular velocity in the LOCAL base frame [m/s, rad/s], arm joint rates [rad/s].
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
 
+from . import _validate as val
 from . import quaternion as quat
 from . import urdf as urdf_mod
 from .errors import ModelError, ParameterError, StateError
 from .params import GRAVITY, VehicleParams
 
-__all__ = ["StateLayout", "QuadManipModel", "ROOT_TYPES", "GAMMA_ARM_FORMS"]
+__all__ = ["StateLayout", "QuadManipModel", "ROOT_TYPES", "GAMMA_ARM_FORMS", "MAX_LOAD_MASS_KG"]
 
 ROOT_TYPES = ("free_flyer", "pivot")
 """``free_flyer``: a flying vehicle; ``pivot``: the base turns on a spherical joint at O."""
 GAMMA_ARM_FORMS = ("free_flight", "pivot")
 """``free_flight``: ``Γarm = -(u/mT) S × e3``; ``pivot``: ``Γarm = -g S × (Rᵀ e3)``."""
 
+MAX_LOAD_MASS_KG = 1000.0
+"""Largest load mass :meth:`QuadManipModel.set_load_mass` accepts [kg] (a bound against
+overflow, far above anything a small aerial manipulator lifts)."""
+_QUAT_NORM_SQ_TOL = 1.9e-6
+"""Tolerance on ``|q_quat|² - 1`` of the fast state check (about ``|q| - 1`` <= 1e-6)."""
+
 _E3 = np.array([0.0, 0.0, 1.0])
+_F64 = np.dtype(np.float64)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -48,18 +58,59 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def _link_inertia_from_urdf(urdf_xml: str, link_name: str) -> pin.Inertia:
-    """Inertia of one URDF link about its own frame (zero if it has no ``<inertial>``)."""
-    root = ElementTree.fromstring(urdf_xml)
-    link = root.find(f"link[@name='{link_name}']")
-    if link is None:
-        raise ModelError(f"the URDF has no link named {link_name!r}")
-    inertial = link.find("inertial")
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _urdf_numbers(link: str, what: str, text: str | None, size: int) -> np.ndarray:
+    """``size`` finite numbers from a URDF attribute, or :class:`ModelError` naming the link."""
+    try:
+        values = np.array([float(x) for x in (text or "").split()])
+    except ValueError:
+        values = np.array([])
+    if values.shape != (size,) or not np.all(np.isfinite(values)):
+        raise ModelError(
+            f"link {link}: <inertial> {what} = {text!r} is not accepted; expected {size} "
+            "finite number(s)"
+        )
+    return values
+
+
+def _parse_inertial(link_el: ElementTree.Element, owner: str = "") -> pin.Inertia | None:
+    """Inertia of one URDF ``<link>`` about its own frame, ``None`` if it has no
+    ``<inertial>``; raises :class:`ModelError` naming the link and what is missing or wrong
+    (a ``<mass value>`` >= 0 kg, an ``<inertia>`` with the six finite moments [kg·m²] forming
+    a positive semi-definite matrix, an ``<origin>`` of 3 + 3 finite numbers)."""
+    name = link_el.get("name")
+    inertial = link_el.find("inertial")
     if inertial is None:
-        return pin.Inertia.Zero()
-    mass = float(inertial.find("mass").get("value"))
+        return None
+    name_shown = f"{name!r}{owner}"
+    mass_el = inertial.find("mass")
+    if mass_el is None or mass_el.get("value") is None:
+        raise ModelError(
+            f"link {name_shown}: <inertial> has no <mass value=...>; expected a mass >= 0 kg"
+        )
+    mass = float(_urdf_numbers(name_shown, "mass value", mass_el.get("value"), 1)[0])
+    if mass < 0.0:
+        raise ModelError(
+            f"link {name_shown}: <inertial> mass {mass!r} kg is not accepted; "
+            "expected a mass >= 0 kg"
+        )
     el = inertial.find("inertia")
-    i = {k: float(el.get(k, 0.0)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    if el is None:
+        raise ModelError(
+            f"link {name_shown}: <inertial> has no <inertia>; expected <inertia ixx=.. ixy=.. "
+            "ixz=.. iyy=.. iyz=.. izz=..> [kg·m²]"
+        )
+    missing = [k for k in _INERTIA_KEYS if el.get(k) is None]
+    if missing:
+        raise ModelError(
+            f"link {name_shown}: <inertia> lacks {missing}; expected all of {list(_INERTIA_KEYS)} "
+            "[kg·m²]"
+        )
+    i = {
+        k: float(_urdf_numbers(name_shown, f"inertia {k}", el.get(k), 1)[0]) for k in _INERTIA_KEYS
+    }
     rot_inertia = np.array(
         [
             [i["ixx"], i["ixy"], i["ixz"]],
@@ -67,14 +118,50 @@ def _link_inertia_from_urdf(urdf_xml: str, link_name: str) -> pin.Inertia:
             [i["ixz"], i["iyz"], i["izz"]],
         ]
     )
+    eig = np.linalg.eigvalsh(rot_inertia)
+    if eig[0] < -1e-12 * max(1.0, float(np.max(np.abs(eig)))):
+        raise ModelError(
+            f"link {name_shown}: <inertia> {i} has principal moments {eig.tolist()} kg·m²; "
+            "expected moments >= 0 (a positive definite inertia, or zeros for a massless link)"
+        )
     origin = inertial.find("origin")
     xyz = np.zeros(3)
     rot = np.eye(3)
     if origin is not None:
-        xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
-        rpy = np.array([float(x) for x in origin.get("rpy", "0 0 0").split()])
+        xyz = _urdf_numbers(name_shown, "origin xyz", origin.get("xyz", "0 0 0"), 3)
+        rpy = _urdf_numbers(name_shown, "origin rpy", origin.get("rpy", "0 0 0"), 3)
         rot = pin.rpy.rpyToMatrix(rpy)
     return pin.SE3(rot, xyz).act(pin.Inertia(mass, np.zeros(3), rot_inertia))
+
+
+def _check_urdf_inertials(urdf_xml: str) -> ElementTree.Element:
+    """Parse the URDF text and validate every link's ``<inertial>`` (see
+    :func:`_parse_inertial`); returns the XML root. Raises :class:`ModelError`."""
+    if not isinstance(urdf_xml, str):
+        raise ModelError(f"the URDF must be XML text (str); got {type(urdf_xml).__name__}")
+    try:
+        root = ElementTree.fromstring(urdf_xml)
+    except ElementTree.ParseError as exc:
+        raise ModelError(f"the URDF could not be parsed as XML: {exc}") from None
+    carriers = {
+        joint.find("child").get("link"): joint.get("name")
+        for joint in root.iter("joint")
+        if joint.find("child") is not None
+    }
+    for link in root.iter("link"):
+        joint = carriers.get(link.get("name"))
+        _parse_inertial(link, f" (carried by joint {joint!r})" if joint else "")
+    return root
+
+
+def _link_inertia_from_urdf(urdf_xml: str, link_name: str) -> pin.Inertia:
+    """Inertia of one URDF link about its own frame (zero if it has no ``<inertial>``)."""
+    root = ElementTree.fromstring(urdf_xml)
+    link = root.find(f"link[@name='{link_name}']")
+    if link is None:
+        raise ModelError(f"the URDF has no link named {link_name!r}")
+    inertia = _parse_inertial(link, "")
+    return pin.Inertia.Zero() if inertia is None else inertia
 
 
 @dataclass(frozen=True)
@@ -183,6 +270,7 @@ class QuadManipModel:
         root_joint = (
             pin.JointModelFreeFlyer() if root == "free_flyer" else pin.JointModelSpherical()
         )
+        _check_urdf_inertials(urdf_xml)  # before Pinocchio, which skips a bad <inertial>
         try:
             self.model = pin.buildModelFromXML(urdf_xml, root_joint)
         except (RuntimeError, ValueError) as exc:
@@ -292,10 +380,14 @@ class QuadManipModel:
         return self._load_mass_kg
 
     def set_load_mass(self, mass_kg: float) -> None:
-        """Change the load mass [kg] of this model (>= 0); the load stays a sphere at the tip."""
-        mass_kg = float(mass_kg)
-        if not np.isfinite(mass_kg) or mass_kg < 0.0:
-            raise ParameterError(f"load mass must be finite and >= 0 kg; got {mass_kg!r}")
+        """Change the load mass [kg] of this model, in ``[0, MAX_LOAD_MASS_KG]``; the load stays
+        a sphere at the tip. Raises :class:`ParameterError` for anything else (a string, a
+        bool, ``None``, an array, NaN, a negative or huge mass)."""
+        if mass_kg.__class__ is not float or not 0.0 <= mass_kg <= MAX_LOAD_MASS_KG:
+            accepted = f"a number in [0, {MAX_LOAD_MASS_KG:g}] kg"
+            mass_kg = val.real("load mass", mass_kg, accepted)
+            if not 0.0 <= mass_kg <= MAX_LOAD_MASS_KG:
+                raise ParameterError(f"load mass must be {accepted}; got {mass_kg!r}")
         load = pin.Inertia(mass_kg, np.zeros(3), np.eye(3) * 0.4 * mass_kg * self._load_radius_m**2)
         self.model.inertias[self._tip_joint] = self._tip_inertia_without_load + (
             self._load_placement.act(load)
@@ -363,17 +455,63 @@ class QuadManipModel:
         return quat.rotation_matrix(self.base_quat_wxyz(q))
 
     def check_state(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Raise :class:`StateError` unless ``q``, ``v`` have the right sizes, are finite and
-        the base quaternion is unit."""
-        q, v = np.asarray(q), np.asarray(v)
-        if q.shape != (self.layout.nq,) or v.shape != (self.layout.nv,):
-            raise StateError(
-                f"q and v must have shapes ({self.layout.nq},) and ({self.layout.nv},); "
-                f"got {q.shape} and {v.shape}"
-            )
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            raise StateError(f"state must be finite; got q={q.tolist()}, v={v.tolist()}")
+        """Raise :class:`StateError` unless ``q``, ``v`` are arrays (or lists) of real numbers
+        with the right sizes, finite, and the base quaternion is unit."""
+        self.as_state(q, v)
+
+    def as_state(self, q: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, v)`` as float arrays after the checks of :meth:`check_state`.
+
+        Cheap on the hot path: float64 arrays of the right shapes pass one finiteness test
+        (``q·q + v·v``) and one quaternion-norm test, and are returned as they are (no copy);
+        anything else (lists, ints, wrong shapes, NaN) gets the detailed check, which converts
+        array-likes and raises :class:`StateError` naming the value and what is accepted.
+        """
+        lay = self.layout
+        try:
+            if q.shape == (lay.nq,) and v.shape == (lay.nv,) and q.dtype is v.dtype is _F64:
+                quat_xyzw = q[lay.base_quat_xyzw]
+                if math.isfinite(float(q @ q + v @ v)) and (
+                    abs(float(quat_xyzw @ quat_xyzw) - 1.0) <= _QUAT_NORM_SQ_TOL
+                ):
+                    return q, v
+        except (AttributeError, TypeError, ValueError):
+            pass
+        shapes = f"q and v must be arrays of shapes ({lay.nq},) and ({lay.nv},) of real numbers"
+        q = val.array(f"{shapes}; q", q, (lay.nq,), StateError, check_finite=False)
+        v = val.array(f"{shapes}; v", v, (lay.nv,), StateError, check_finite=False)
+        for name, arr, sl in (("q", q, self._q_parts()), ("v", v, self._v_parts())):
+            if not np.all(np.isfinite(arr)):
+                bad = [part for part, s in sl if not np.all(np.isfinite(arr[s]))]
+                raise StateError(
+                    f"state must be finite; {name} = {arr.tolist()} has NaN or inf in "
+                    f"{', '.join(f'{name}[{b}]' for b in bad)}"
+                )
         quat.check_unit(self.base_quat_wxyz(q), "base quaternion")
+        return q, v
+
+    def _q_parts(self) -> list[tuple[str, slice]]:
+        lay = self.layout
+        return [
+            ("base_position", lay.base_position),
+            ("base_quat_xyzw", lay.base_quat_xyzw),
+            ("arm_q", lay.arm_q),
+        ]
+
+    def _v_parts(self) -> list[tuple[str, slice]]:
+        lay = self.layout
+        return [
+            ("base_linear_velocity", lay.base_linear_velocity),
+            ("base_angular_velocity", lay.base_angular_velocity),
+            ("arm_v", lay.arm_v),
+        ]
+
+    def state_parts(self, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:
+        """Named, non-empty parts of ``q`` and ``v`` (``q[base_position]``, ``v[arm_v]``...),
+        for messages that say which part of a state is wrong."""
+        out = {f"q[{n}]": q[s] for n, s in self._q_parts() if s.stop > s.start}
+        out.update({f"v[{n}]": v[s] for n, s in self._v_parts() if s.stop > s.start})
+        return out
 
     # ----------------------------------------------------------------- CoM quantities (eq 10)
     def arm_first_moment(self, arm_angles_rad: np.ndarray) -> np.ndarray:

@@ -21,20 +21,42 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from . import _validate as val
 from .errors import IntegrationError, StateError
 from .model import QuadManipModel
 from .params import RotorParams
 from .rotors import Mixer, gyroscopic_torque_from_momentum, rotor_momentum_z
 
-__all__ = ["ExternalForce", "PlantInput", "Plant", "INTEGRATORS", "MAX_STEP_S"]
+__all__ = [
+    "ExternalForce",
+    "PlantInput",
+    "Plant",
+    "INTEGRATORS",
+    "MAX_STEP_S",
+    "check_time_step",
+]
 
 INTEGRATORS = ("rkmk4", "semi_implicit_euler")
 MAX_STEP_S = 0.02
 """Largest accepted integration step [s]: the arm's yaw joint is light and fast."""
+_F64 = np.dtype(np.float64)
+
+
+def check_time_step(dt_s: Any) -> float:
+    """``dt_s`` as a float in ``(0, MAX_STEP_S]`` [s], or :class:`IntegrationError` naming the
+    value (strings, bools, None, arrays, NaN, inf, <= 0 and too large are refused)."""
+    if dt_s.__class__ is float and 0.0 < dt_s <= MAX_STEP_S:  # the hot path
+        return dt_s
+    accepted = f"a number in (0, {MAX_STEP_S}] s"
+    x = val.real("time step", dt_s, accepted, IntegrationError)
+    if not 0.0 < x <= MAX_STEP_S:
+        raise IntegrationError(f"time step must be {accepted}; got {dt_s!r}")
+    return x
 
 
 @dataclass(frozen=True)
@@ -55,10 +77,10 @@ class ExternalForce:
 
     def __post_init__(self) -> None:
         for name in ("force_world_N", "point_local_m", "torque_world_Nm"):
-            value = np.asarray(getattr(self, name), dtype=float)
-            if value.shape != (3,) or not np.all(np.isfinite(value)):
-                raise StateError(f"ExternalForce.{name} must be 3 finite values; got {value!r}")
+            value = val.array(f"ExternalForce.{name}", getattr(self, name), (3,), StateError)
             object.__setattr__(self, name, tuple(float(x) for x in value))
+        if not isinstance(self.frame, str):
+            raise StateError(f"ExternalForce.frame must be a frame name (str); got {self.frame!r}")
 
 
 @dataclass(frozen=True)
@@ -77,6 +99,50 @@ class PlantInput:
     arm_torque_Nm: np.ndarray = field(default_factory=lambda: np.zeros(3))
     external_forces: tuple[ExternalForce, ...] = ()
     rotor_thrust_factor: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        """Array-likes of the right shape become float arrays; anything else raises
+        :class:`StateError` (finiteness is checked by :meth:`Plant.step`, cheaply)."""
+        speed, arm, factor = self.rotor_speed_rad_s, self.arm_torque_Nm, self.rotor_thrust_factor
+        forces = self.external_forces
+        if (
+            speed.__class__ is np.ndarray
+            and speed.dtype is _F64
+            and speed.shape == (4,)
+            and arm.__class__ is np.ndarray
+            and arm.dtype is _F64
+            and arm.shape == (3,)
+            and (factor is None or (factor.__class__ is np.ndarray and factor.shape == (4,)))
+            and forces.__class__ is tuple
+            and all(f.__class__ is ExternalForce for f in forces)
+        ):
+            if factor is None or factor.dtype is _F64:
+                return
+        object.__setattr__(
+            self,
+            "rotor_speed_rad_s",
+            val.array("PlantInput.rotor_speed_rad_s", speed, (4,), StateError, "[rad/s]", False),
+        )
+        object.__setattr__(
+            self,
+            "arm_torque_Nm",
+            val.array("PlantInput.arm_torque_Nm", arm, (3,), StateError, "[N·m]", False),
+        )
+        if factor is not None:
+            object.__setattr__(
+                self,
+                "rotor_thrust_factor",
+                val.array("PlantInput.rotor_thrust_factor", factor, (4,), StateError, "", False),
+            )
+        if (
+            isinstance(forces, (str, bytes, dict, ExternalForce))
+            or not hasattr(forces, "__iter__")
+            or not all(isinstance(f, ExternalForce) for f in forces)
+        ):
+            raise StateError(
+                f"PlantInput.external_forces must be a tuple of ExternalForce; got {forces!r}"
+            )
+        object.__setattr__(self, "external_forces", tuple(forces))
 
 
 class Plant:
@@ -217,57 +283,69 @@ class Plant:
         """The state derivative ``(dq as a tangent vector = v, dv/dt)``."""
         return v.copy(), self.acceleration(q, v, inp)
 
-    def check_arguments(self, q: np.ndarray, v: np.ndarray, inp: PlantInput) -> None:
-        """Raise :class:`StateError` unless ``q``, ``v`` have the model's sizes, are finite with
-        a unit base quaternion, and the inputs are finite with the right sizes (a cheap test
-        first; the detailed one only when it fails)."""
-        lay = self.model.layout
+    def check_arguments(
+        self, q: np.ndarray, v: np.ndarray, inp: PlantInput
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, v)`` as float arrays, or :class:`StateError` unless they have the model's
+        sizes, are finite with a unit base quaternion, ``inp`` is a :class:`PlantInput` and
+        its inputs are finite (a cheap test first; the detailed one only when it fails)."""
+        if inp.__class__ is not PlantInput:
+            raise StateError(f"the plant input must be a PlantInput; got {type(inp).__name__}")
+        q, v = self.model.as_state(q, v)
         speed, arm, factor = inp.rotor_speed_rad_s, inp.arm_torque_Nm, inp.rotor_thrust_factor
-        try:
-            quat_xyzw = q[lay.base_quat_xyzw]
-            total = float(q @ q + v @ v + speed @ speed + arm @ arm)
-            if factor is not None:
-                total += float(factor @ factor)
-            ok = (
-                q.shape == (lay.nq,)
-                and v.shape == (lay.nv,)
-                and speed.shape == (4,)
-                and arm.shape == (3,)
-                and (factor is None or factor.shape == (4,))
-                and math.isfinite(total)
-                and abs(float(quat_xyzw @ quat_xyzw) - 1.0) <= 1.9e-6
-            )
-        except (AttributeError, TypeError, ValueError, IndexError):
-            ok = False
-        if ok:
-            return
-        self.model.check_state(q, v)
-        for name, value in (
-            ("rotor_speed_rad_s", speed),
-            ("arm_torque_Nm", arm),
-            ("rotor_thrust_factor", factor),
-        ):
-            size = 3 if name == "arm_torque_Nm" else 4
-            if value is None:
-                continue
-            arr = np.asarray(value, dtype=float)
-            if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-                raise StateError(f"PlantInput.{name} must be {size} finite values; got {value!r}")
+        total = float(speed @ speed + arm @ arm)
+        if factor is not None:
+            total += float(factor @ factor)
+        if not math.isfinite(total):
+            for name, value in (
+                ("rotor_speed_rad_s", speed),
+                ("arm_torque_Nm", arm),
+                ("rotor_thrust_factor", factor),
+            ):
+                if value is not None and not np.all(np.isfinite(value)):
+                    raise StateError(f"PlantInput.{name} must be finite; got {value.tolist()!r}")
+        return q, v
 
     def step(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
         """Advance the state by ``dt_s`` [s]; returns new ``(q, v)`` (inputs are unchanged).
 
-        Raises :class:`IntegrationError` for a step outside ``(0, MAX_STEP_S]`` and
+        ``q``, ``v`` may be float arrays or array-likes (lists) of the model's sizes.
+        Raises :class:`IntegrationError` for a step that is not a number in
+        ``(0, MAX_STEP_S]`` or whose result is not finite (the dynamics overflowed: the
+        message names the parts that blew up and the largest inputs), and
         :class:`StateError` for a malformed or non-finite state or input.
         """
-        if not (0.0 < dt_s <= MAX_STEP_S):  # also refuses NaN
-            raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
-        self.check_arguments(q, v, inp)
-        tau, momentum = self._held_force(inp)
-        if self.integrator == "semi_implicit_euler":
-            v_next = v + dt_s * self._accel(q, v, tau, momentum, inp)
-            return pin.integrate(self.model.model, q, dt_s * v_next), v_next
-        return self._rkmk4(q, v, inp, dt_s, tau, momentum)
+        dt_s = check_time_step(dt_s)
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below
+            q, v = self.check_arguments(q, v, inp)
+            tau, momentum = self._held_force(inp)
+            if self.integrator == "semi_implicit_euler":
+                v_next = v + dt_s * self._accel(q, v, tau, momentum, inp)
+                q_next = pin.integrate(self.model.model, q, dt_s * v_next)
+            else:
+                q_next, v_next = self._rkmk4(q, v, inp, dt_s, tau, momentum)
+            finite = math.isfinite(float(q_next @ q_next + v_next @ v_next))
+        if not finite and not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(v_next))):
+            raise IntegrationError(self._blow_up_message(q, v, inp, dt_s, q_next, v_next))
+        return q_next, v_next
+
+    def _blow_up_message(self, q, v, inp: PlantInput, dt_s: float, q_next, v_next) -> str:
+        """Which parts of the state became non-finite, and the largest inputs of the step."""
+        after = self.model.state_parts(q_next, v_next)
+        before = self.model.state_parts(q, v)
+        bad = [name for name, part in after.items() if not np.all(np.isfinite(part))]
+        largest = ", ".join(
+            f"max|{name}| = {float(np.max(np.abs(part))):.3g}" for name, part in before.items()
+        )
+        forces = [np.max(np.abs(f.force_world_N)) for f in inp.external_forces]
+        return (
+            f"Plant.step ({self.integrator}, dt_s = {dt_s:g} s) produced a non-finite "
+            f"{', '.join(bad)}: the dynamics overflowed. The step started from {largest}; "
+            f"max rotor speed {float(np.max(np.abs(inp.rotor_speed_rad_s))):.3g} rad/s, "
+            f"max arm torque {float(np.max(np.abs(inp.arm_torque_Nm))):.3g} N·m"
+            + (f", max external force {max(forces):.3g} N" if forces else "")
+            + ". Expected a state and inputs of physical size."
+        )
 
     def _dexp_inv(self, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Solve ``J(θ) θ̇ = ξ`` with J the right Jacobian of ``integrate(q, ·)`` at θ.

@@ -12,7 +12,8 @@ both forms of one key is an error. Unknown keys are refused with the list of acc
 
 Top level::
 
-    base = "paper"                     # optional: a built-in scenario whose keys this one
+    base = "paper"                     # optional: a built-in scenario (or the path of a TOML
+                                       # file, relative to this one) whose keys this one
                                        # overrides (tables merge key by key, arrays replace)
     name = "paper"                     # identifier (default: the file's stem)
     description = "..."
@@ -103,6 +104,14 @@ from .urdf import ARM_TIP_LINK, BASE_LINK, END_EFFECTOR_FRAME, LOAD_LINK
 
 __all__ = [
     "TIME_TOLERANCE_S",
+    "Bound",
+    "BOUNDS",
+    "MAX_DURATION_S",
+    "MAX_STEPS",
+    "MAX_RECORDED_SAMPLES",
+    "RECORDED_BYTES_PER_SAMPLE",
+    "MAX_POSITION_M",
+    "MAX_ANGLE_RAD",
     "DISTURBANCE_FRAMES",
     "GAMMA_ARM_FORMS",
     "InitialState",
@@ -133,6 +142,93 @@ DISTURBANCE_FRAMES = (
 GAMMA_ARM_FORMS = ("free_flight", "pivot")
 """Controller's Γarm model (same names as :data:`quadmanip.model.GAMMA_ARM_FORMS`)."""
 _NORM_TOL = 1e-6
+
+
+class Bound(NamedTuple):
+    """Accepted closed range ``[lo, hi]`` (``(lo, hi]`` when ``lo_open``) of one numeric
+    scenario key; for a vector key it applies to every component."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    lo_open: bool = False
+
+    def describe(self) -> str:
+        """``(0, 0.02] s``-style text, with the degrees for a ``rad`` unit."""
+        left = "(" if self.lo_open else "["
+        text = f"{left}{self.lo:g}, {self.hi:g}] {self.unit}".rstrip()
+        if self.unit.startswith("rad") and math.isfinite(self.hi):
+            deg = self.unit.replace("rad", "deg", 1)
+            text += f" ({left}{math.degrees(self.lo):g}, {math.degrees(self.hi):g}] {deg})"
+        return text
+
+
+MAX_DURATION_S = 1e5
+"""Longest accepted ``duration_s`` [s] (about 28 h of flight); every time key is bounded by it."""
+MAX_STEPS = 100_000_000
+"""Most integration steps ``duration_s / dt_s`` a scenario may ask for (1e5 s at 1 ms)."""
+MAX_RECORDED_SAMPLES = 4_000_000
+"""Most recorded samples ``n_samples`` (about 2 GB of memory): raise ``record_every`` for
+longer runs."""
+RECORDED_BYTES_PER_SAMPLE = 520
+"""Memory one recorded sample takes in :class:`quadmanip.results.SimulationResult` [bytes]
+(an estimate for the refusal message; a test pins it to the real allocation)."""
+MAX_POSITION_M = 1e4
+"""Largest accepted |component| of a position (initial, set point, waypoint) [m]."""
+MAX_ANGLE_RAD = 2.0 * math.pi
+"""Largest accepted |angle| of a yaw or an arm angle [rad] (one turn either way)."""
+_TIME = Bound(0.0, MAX_DURATION_S, "s")
+
+BOUNDS: dict[str, Bound] = {
+    # top level
+    "Scenario.duration_s": Bound(0.0, MAX_DURATION_S, "s", lo_open=True),
+    "Scenario.dt_s": Bound(0.0, MAX_STEP_S, "s", lo_open=True),
+    "Scenario.record_every": Bound(1, MAX_STEPS),
+    "Scenario.pd_world_m": Bound(-MAX_POSITION_M, MAX_POSITION_M, "m"),
+    "Scenario.yaw_rad": Bound(-MAX_ANGLE_RAD, MAX_ANGLE_RAD, "rad"),
+    "Scenario.estimator_window_start_s": _TIME,
+    "Scenario.estimator_window_end_s": _TIME,
+    "Scenario.switch_time_s": _TIME,
+    "Scenario.load_mass_true_kg": Bound(0.0, 100.0, "kg"),
+    "Scenario.load_mass_estimate_initial_kg": Bound(0.0, 100.0, "kg"),
+    "Scenario.max_tilt_deg": Bound(0.0, 180.0, "deg", lo_open=True),
+    "Scenario.max_distance_m": Bound(0.0, 1e5, "m", lo_open=True),
+    # [initial]
+    "InitialState.position_world_m": Bound(-MAX_POSITION_M, MAX_POSITION_M, "m"),
+    "InitialState.quat_wxyz": Bound(-1.0 - _NORM_TOL, 1.0 + _NORM_TOL),
+    "InitialState.linear_velocity_world_m_s": Bound(-1e3, 1e3, "m/s"),
+    "InitialState.angular_velocity_body_rad_s": Bound(-100.0, 100.0, "rad/s"),
+    "InitialState.arm_angles_rad": Bound(-MAX_ANGLE_RAD, MAX_ANGLE_RAD, "rad"),
+    # [noise]
+    "MeasurementNoise.attitude_std_rad": Bound(0.0, 1.0, "rad"),
+    "MeasurementNoise.rate_std_rad_s": Bound(0.0, 100.0, "rad/s"),
+    "MeasurementNoise.position_std_m": Bound(0.0, 100.0, "m"),
+    "MeasurementNoise.velocity_std_m_s": Bound(0.0, 100.0, "m/s"),
+    "MeasurementNoise.seed": Bound(0, 2**63 - 1),
+    # [[waypoints]]
+    "PositionWaypoint.time_s": _TIME,
+    "PositionWaypoint.position_world_m": Bound(-MAX_POSITION_M, MAX_POSITION_M, "m"),
+    "PositionWaypoint.yaw_rad": Bound(-MAX_ANGLE_RAD, MAX_ANGLE_RAD, "rad"),
+    # [[arm_targets]]
+    "ArmTarget.time_s": _TIME,
+    "ArmTarget.angles_rad": Bound(-MAX_ANGLE_RAD, MAX_ANGLE_RAD, "rad"),
+    # [[disturbances]]
+    "Disturbance.force_world_N": Bound(-1e3, 1e3, "N"),
+    "Disturbance.start_s": _TIME,
+    "Disturbance.duration_s": Bound(0.0, MAX_DURATION_S, "s", lo_open=True),
+    "Disturbance.point_local_m": Bound(-10.0, 10.0, "m"),
+    # [[load_mass_changes]]
+    "LoadMassChange.time_s": _TIME,
+    "LoadMassChange.mass_kg": Bound(0.0, 100.0, "kg"),
+    # [[rotor_faults]]
+    "RotorFault.time_s": _TIME,
+    "RotorFault.rotor": Bound(1, 4),
+    "RotorFault.thrust_factor": Bound(0.0, 1.0, lo_open=True),
+}
+"""The one table of accepted ranges of every numeric scenario key, ``"Class.field"`` ->
+:class:`Bound`. Event times must also lie in ``[0, duration_s]`` and the estimator's times
+obey their order; arm angles must also lie within the joint limits; loads must also lie in
+the range the gains are certified for (checked by :func:`quadmanip.simulate`)."""
 _BUILTIN_PACKAGE = "quadmanip"
 _BUILTIN_FOLDER = "scenarios"
 
@@ -158,16 +254,42 @@ def _ranged(
     hi: float | None = None,
     lo_open: bool = False,
     unit: str = "",
+    bound: Bound | None = None,
 ) -> float:
     x = _number(where, value)
     bad_lo = lo is not None and (x <= lo if lo_open else x < lo)
     bad_hi = hi is not None and x > hi
     if bad_lo or bad_hi:
+        if bound is not None:
+            raise _fail(where, value, f"a number in {bound.describe()}")
         left = "(" if lo_open else "["
         lo_s = "-inf" if lo is None else f"{lo:g}"
         hi_s = "inf)" if hi is None else f"{hi:g}]"
         raise _fail(where, value, f"a number in {left}{lo_s}, {hi_s} {unit}".rstrip())
     return x
+
+
+def _bounded(owner: str, name: str, value: Any) -> float:
+    """A number within ``BOUNDS[owner.name]``."""
+    b = BOUNDS[f"{owner}.{name}"]
+    return _ranged(f"{owner}.{name}", value, b.lo, b.hi, b.lo_open, b.unit, b)
+
+
+def _bounded_vector(owner: str, name: str, value: Any, size: int = 3) -> tuple[float, ...]:
+    """A vector of ``size`` numbers, each within ``BOUNDS[owner.name]``."""
+    where = f"{owner}.{name}"
+    b = BOUNDS[where]
+    out = _vector(where, value, size)
+    for i, x in enumerate(out):
+        _ranged(f"{where}[{i}]", x, b.lo, b.hi, b.lo_open, b.unit, b)
+    return out
+
+
+def _bounded_integer(owner: str, name: str, value: Any, hi: int | None = None) -> int:
+    """An integer within ``BOUNDS[owner.name]`` (and <= ``hi`` when given)."""
+    b = BOUNDS[f"{owner}.{name}"]
+    top = int(b.hi) if hi is None else min(int(b.hi), hi)
+    return _integer(f"{owner}.{name}", value, int(b.lo), top)
 
 
 def _vector(where: str, value: Any, size: int = 3) -> tuple[float, ...]:
@@ -238,8 +360,8 @@ class InitialState:
             "angular_velocity_body_rad_s",
             "arm_angles_rad",
         ):
-            _set(self, name, _vector(f"{o}.{name}", getattr(self, name)))
-        quat = _vector(f"{o}.quat_wxyz", self.quat_wxyz, 4)
+            _set(self, name, _bounded_vector(o, name, getattr(self, name)))
+        quat = _bounded_vector(o, "quat_wxyz", self.quat_wxyz, 4)
         norm = math.sqrt(sum(x * x for x in quat))
         if abs(norm - 1.0) > _NORM_TOL:
             raise ScenarioError(
@@ -264,13 +386,12 @@ class PositionWaypoint:
     yaw_rad: float = 0.0
 
     def __post_init__(self) -> None:
-        _set(self, "time_s", _ranged("PositionWaypoint.time_s", self.time_s, 0.0, unit="s"))
+        o = "PositionWaypoint"
+        _set(self, "time_s", _bounded(o, "time_s", self.time_s))
         _set(
-            self,
-            "position_world_m",
-            _vector("PositionWaypoint.position_world_m", self.position_world_m),
+            self, "position_world_m", _bounded_vector(o, "position_world_m", self.position_world_m)
         )
-        _set(self, "yaw_rad", _number("PositionWaypoint.yaw_rad", self.yaw_rad))
+        _set(self, "yaw_rad", _bounded(o, "yaw_rad", self.yaw_rad))
 
 
 @dataclass(frozen=True)
@@ -286,8 +407,8 @@ class ArmTarget:
     angles_rad: tuple[float, float, float]
 
     def __post_init__(self) -> None:
-        _set(self, "time_s", _ranged("ArmTarget.time_s", self.time_s, 0.0, unit="s"))
-        _set(self, "angles_rad", _vector("ArmTarget.angles_rad", self.angles_rad))
+        _set(self, "time_s", _bounded("ArmTarget", "time_s", self.time_s))
+        _set(self, "angles_rad", _bounded_vector("ArmTarget", "angles_rad", self.angles_rad))
 
 
 @dataclass(frozen=True)
@@ -310,15 +431,11 @@ class Disturbance:
 
     def __post_init__(self) -> None:
         o = "Disturbance"
-        _set(self, "force_world_N", _vector(f"{o}.force_world_N", self.force_world_N))
-        _set(self, "start_s", _ranged(f"{o}.start_s", self.start_s, 0.0, unit="s"))
-        _set(
-            self,
-            "duration_s",
-            _ranged(f"{o}.duration_s", self.duration_s, 0.0, lo_open=True, unit="s"),
-        )
+        _set(self, "force_world_N", _bounded_vector(o, "force_world_N", self.force_world_N))
+        _set(self, "start_s", _bounded(o, "start_s", self.start_s))
+        _set(self, "duration_s", _bounded(o, "duration_s", self.duration_s))
         _set(self, "frame", _choice(f"{o}.frame", self.frame, DISTURBANCE_FRAMES))
-        _set(self, "point_local_m", _vector(f"{o}.point_local_m", self.point_local_m))
+        _set(self, "point_local_m", _bounded_vector(o, "point_local_m", self.point_local_m))
 
     @property
     def end_s(self) -> float:
@@ -351,8 +468,8 @@ class LoadMassChange:
     mass_kg: float
 
     def __post_init__(self) -> None:
-        _set(self, "time_s", _ranged("LoadMassChange.time_s", self.time_s, 0.0, unit="s"))
-        _set(self, "mass_kg", _ranged("LoadMassChange.mass_kg", self.mass_kg, 0.0, unit="kg"))
+        _set(self, "time_s", _bounded("LoadMassChange", "time_s", self.time_s))
+        _set(self, "mass_kg", _bounded("LoadMassChange", "mass_kg", self.mass_kg))
 
 
 @dataclass(frozen=True)
@@ -370,13 +487,9 @@ class RotorFault:
     thrust_factor: float
 
     def __post_init__(self) -> None:
-        _set(self, "time_s", _ranged("RotorFault.time_s", self.time_s, 0.0, unit="s"))
-        _set(self, "rotor", _integer("RotorFault.rotor", self.rotor, 1, 4))
-        _set(
-            self,
-            "thrust_factor",
-            _ranged("RotorFault.thrust_factor", self.thrust_factor, 0.0, 1.0, lo_open=True),
-        )
+        _set(self, "time_s", _bounded("RotorFault", "time_s", self.time_s))
+        _set(self, "rotor", _bounded_integer("RotorFault", "rotor", self.rotor))
+        _set(self, "thrust_factor", _bounded("RotorFault", "thrust_factor", self.thrust_factor))
 
 
 @dataclass(frozen=True)
@@ -399,14 +512,9 @@ class MeasurementNoise:
 
     def __post_init__(self) -> None:
         o = "MeasurementNoise"
-        for name, unit in (
-            ("attitude_std_rad", "rad"),
-            ("rate_std_rad_s", "rad/s"),
-            ("position_std_m", "m"),
-            ("velocity_std_m_s", "m/s"),
-        ):
-            _set(self, name, _ranged(f"{o}.{name}", getattr(self, name), 0.0, unit=unit))
-        _set(self, "seed", _integer(f"{o}.seed", self.seed, 0))
+        for name in ("attitude_std_rad", "rate_std_rad_s", "position_std_m", "velocity_std_m_s"):
+            _set(self, name, _bounded(o, name, getattr(self, name)))
+        _set(self, "seed", _bounded_integer(o, "seed", self.seed))
 
     @property
     def enabled(self) -> bool:
@@ -486,9 +594,9 @@ class Scenario:
         if not self.name.strip():
             raise _fail(f"{o}.name", self.name, "a non-empty string")
         _set(self, "description", _text(f"{o}.description", self.description))
-        dt = _ranged(f"{o}.dt_s", self.dt_s, 0.0, MAX_STEP_S, lo_open=True, unit="s")
+        dt = _bounded(o, "dt_s", self.dt_s)
         _set(self, "dt_s", dt)
-        duration = _number(f"{o}.duration_s", self.duration_s)
+        duration = _bounded(o, "duration_s", self.duration_s)
         if duration < dt:
             raise _fail(f"{o}.duration_s", self.duration_s, f"a duration >= dt_s = {dt:g} s")
         steps = round(duration / dt)
@@ -498,8 +606,25 @@ class Scenario:
                 self.duration_s,
                 f"a whole number of steps dt_s = {dt:g} s (e.g. {steps * dt:.12g} s)",
             )
+        if steps > MAX_STEPS:
+            raise _fail(
+                f"{o}.duration_s",
+                self.duration_s,
+                f"at most {MAX_STEPS:.3g} steps of dt_s = {dt:g} s (asked for {steps:.3g} steps)",
+            )
         _set(self, "duration_s", duration)
-        _set(self, "record_every", _integer(f"{o}.record_every", self.record_every, 1, steps))
+        every = _bounded_integer(o, "record_every", self.record_every, steps)
+        _set(self, "record_every", every)
+        samples = (steps - 1) // every + 1
+        if samples > MAX_RECORDED_SAMPLES:
+            need = -(-(steps - 1) // (MAX_RECORDED_SAMPLES - 1))
+            raise ScenarioError(
+                f"{o}.duration_s = {duration:g} s at dt_s = {dt:g} s with record_every = "
+                f"{every} records {samples:.3g} samples (about "
+                f"{samples * RECORDED_BYTES_PER_SAMPLE / 1e9:.3g} GB of memory); expected at "
+                f"most {MAX_RECORDED_SAMPLES:.3g} samples: set record_every >= {need} or "
+                "shorten the run"
+            )
         _set(self, "integrator", _choice(f"{o}.integrator", self.integrator, INTEGRATORS))
         _set(self, "allocation", _choice(f"{o}.allocation", self.allocation, ALLOCATION_METHODS))
         _set(
@@ -510,40 +635,22 @@ class Scenario:
         for name, cls in _TABLE_FIELDS.items():
             if not isinstance(getattr(self, name), cls):
                 raise _fail(f"{o}.{name}", getattr(self, name), f"a {cls.__name__}")
-        _set(self, "pd_world_m", _vector(f"{o}.pd_world_m", self.pd_world_m))
-        _set(self, "yaw_rad", _number(f"{o}.yaw_rad", self.yaw_rad))
+        _set(self, "pd_world_m", _bounded_vector(o, "pd_world_m", self.pd_world_m))
+        _set(self, "yaw_rad", _bounded(o, "yaw_rad", self.yaw_rad))
         for name, cls in _EVENT_FIELDS.items():
             _set(self, name, self._events(name, cls))
         _set(self, "estimate_load", _boolean(f"{o}.estimate_load", self.estimate_load))
         for name in ("estimator_window_start_s", "estimator_window_end_s", "switch_time_s"):
-            _set(self, name, _number(f"{o}.{name}", getattr(self, name)))
+            _set(self, name, _bounded(o, name, getattr(self, name)))
         if self.estimate_load:
             self._check_estimator()
-        _set(
-            self,
+        for name in (
             "load_mass_true_kg",
-            _ranged(f"{o}.load_mass_true_kg", self.load_mass_true_kg, 0.0, unit="kg"),
-        )
-        _set(
-            self,
             "load_mass_estimate_initial_kg",
-            _ranged(
-                f"{o}.load_mass_estimate_initial_kg",
-                self.load_mass_estimate_initial_kg,
-                0.0,
-                unit="kg",
-            ),
-        )
-        _set(
-            self,
             "max_tilt_deg",
-            _ranged(f"{o}.max_tilt_deg", self.max_tilt_deg, 0.0, 180.0, True, "deg"),
-        )
-        _set(
-            self,
             "max_distance_m",
-            _ranged(f"{o}.max_distance_m", self.max_distance_m, 0.0, None, True, "m"),
-        )
+        ):
+            _set(self, name, _bounded(o, name, getattr(self, name)))
         self._check_times()
         self.check_arm_limits(ArmParams().joint_limits_rad)
 
@@ -764,21 +871,29 @@ class Scenario:
         return out
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], where: str = "scenario") -> Scenario:
+    def from_dict(
+        cls,
+        data: Mapping[str, Any],
+        where: str = "scenario",
+        base_dir: str | Path | None = None,
+    ) -> Scenario:
         """Build and validate from a dict with the TOML keys (``_deg`` forms accepted).
 
-        A ``base`` key names a built-in scenario whose keys this dict overrides.
+        A ``base`` key names a built-in scenario, or the path of a TOML scenario file
+        (relative to ``base_dir``, default the current folder), whose keys this dict
+        overrides. A base may have its own base; a chain that comes back to a scenario
+        already in it is refused with the chain.
         """
-        if not isinstance(data, Mapping):
-            raise _fail(where, data, "a table of scenario keys")
-        data = dict(data)
-        base_name = data.pop("base", None)
+        folder = Path.cwd() if base_dir is None else Path(base_dir)
+        return _from_dict_chain(data, where, folder, ())
+
+    @classmethod
+    def _build_merged(cls, data: Mapping[str, Any], where: str, base: Scenario | None):
+        """Validate ``data`` (no ``base`` key) over the keys of ``base`` (if any)."""
         accepted = [f.name for f in fields(cls)]
         top = _normalise_keys(data, accepted, where)
-        if base_name is not None:
-            if not isinstance(base_name, str) or base_name not in builtin_scenarios():
-                raise _fail(f"{where}.base", base_name, f"one of {builtin_scenarios()}")
-            merged = _builtin(base_name).to_dict()
+        if base is not None:
+            merged = base.to_dict()
             for key, value in top.items():
                 if key in _TABLE_FIELDS and isinstance(value, Mapping):
                     sub_accepted = [f.name for f in fields(_TABLE_FIELDS[key])]
@@ -915,26 +1030,93 @@ def builtin_scenarios() -> list[str]:
     return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+MAX_BASE_DEPTH = 16
+"""Longest accepted chain of ``base`` scenarios."""
 _BUILTIN_CACHE: dict[str, Scenario] = {}
+_Chain = tuple[tuple[str, str], ...]
+"""The scenarios being loaded, outermost first: (identity, name shown in messages)."""
 
 
-def _builtin(name: str) -> Scenario:
+def _chain_text(chain: _Chain, last: str) -> str:
+    return " -> ".join([shown for _, shown in chain] + [last])
+
+
+def _builtin(name: str, chain: _Chain = ()) -> Scenario:
     if name not in _BUILTIN_CACHE:
         res = resources.files(_BUILTIN_PACKAGE) / _BUILTIN_FOLDER / f"{name}.toml"
-        _BUILTIN_CACHE[name] = _from_toml_text(res.read_text(encoding="utf-8"), name, res.name)
+        chain = chain + ((f"builtin:{name}", name),)
+        _BUILTIN_CACHE[name] = _from_toml_text(
+            res.read_text(encoding="utf-8"), name, res.name, Path(str(res)).parent, chain
+        )
     return _BUILTIN_CACHE[name]
 
 
-def _from_toml_text(text: str, default_name: str, where: str) -> Scenario:
+def _resolve_base(base: Any, where: str, base_dir: Path, chain: _Chain) -> Scenario:
+    """The scenario a ``base`` key names: a built-in name or a TOML file (relative paths
+    from ``base_dir``); refuses cycles and chains longer than :data:`MAX_BASE_DEPTH`."""
+    names = builtin_scenarios()
+    if not isinstance(base, str) or not base.strip():
+        raise _fail(f"{where}.base", base, f"one of {names} or the path of a TOML file")
+    is_name = base in names and Path(base).suffix == "" and len(Path(base).parts) == 1
+    if is_name:
+        ident, shown = f"builtin:{base}", base
+    else:
+        path = Path(base).expanduser()
+        path = path if path.is_absolute() else base_dir / path
+        if not path.is_file():
+            raise _fail(
+                f"{where}.base",
+                base,
+                f"one of {names} or the path of a TOML file (no file {str(path)!r})",
+            )
+        ident, shown = f"file:{path.resolve()}", base
+    known = [i for i, _ in chain]
+    if ident in known:
+        raise ScenarioError(
+            f"{where}.base = {base!r} makes a cycle of base scenarios: "
+            f"{_chain_text(chain, shown)}; expected a chain that ends at a scenario without "
+            "a base"
+        )
+    if len(chain) >= MAX_BASE_DEPTH:
+        raise ScenarioError(
+            f"{where}.base = {base!r}: the chain of base scenarios "
+            f"{_chain_text(chain, shown)} is longer than {MAX_BASE_DEPTH}; expected at most "
+            f"{MAX_BASE_DEPTH} levels"
+        )
+    if is_name:
+        return _builtin(base, chain)
+    return _from_file(path, chain + ((ident, shown),))
+
+
+def _from_dict_chain(data: Any, where: str, base_dir: Path, chain: _Chain) -> Scenario:
+    if not isinstance(data, Mapping):
+        raise _fail(where, data, "a table of scenario keys")
+    data = dict(data)
+    base_name = data.pop("base", None)
+    base = None if base_name is None else _resolve_base(base_name, where, base_dir, chain)
+    return Scenario._build_merged(data, where, base)
+
+
+def _from_toml_text(
+    text: str, default_name: str, where: str, base_dir: Path, chain: _Chain = ()
+) -> Scenario:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{where}: invalid TOML: {exc}") from None
     data.setdefault("name", default_name)
     try:
-        return Scenario.from_dict(data, where=Path(where).name)
+        return _from_dict_chain(data, Path(where).name, base_dir, chain)
     except ScenarioError as exc:
         raise ScenarioError(f"{where}: {exc}") from None
+
+
+def _from_file(path: Path, chain: _Chain) -> Scenario:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario file {str(path)!r} cannot be read: {exc}") from None
+    return _from_toml_text(text, path.stem, str(path), path.parent, chain)
 
 
 def load_scenario(path_or_name: str | Path) -> Scenario:
@@ -958,8 +1140,4 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
                 f"{builtin_scenarios()}, or give the path of a TOML file"
             )
         raise ScenarioError(f"scenario file {str(path)!r} does not exist or is not a file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} cannot be read: {exc}") from None
-    return _from_toml_text(text, path.stem, str(path))
+    return _from_file(path, ((f"file:{path.resolve()}", str(path)),))

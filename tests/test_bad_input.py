@@ -219,24 +219,29 @@ def test_plant_step_refuses_a_bad_state(plants, case):
 
 
 @pytest.mark.parametrize(
-    ("inp", "needle"),
+    ("make_input", "needle"),
     [
-        (PlantInput(np.array([500.0, math.nan, 500.0, 500.0])), "rotor_speed_rad_s.*nan"),
-        (PlantInput(np.full(3, 500.0)), "rotor_speed_rad_s must be 4"),
-        (PlantInput(np.full(4, 500.0), np.array([0.0, math.inf, 0.0])), "arm_torque_Nm.*inf"),
+        (lambda: PlantInput(np.array([500.0, math.nan, 500.0, 500.0])), "rotor_speed_rad_s.*nan"),
+        (lambda: PlantInput(np.full(3, 500.0)), r"rotor_speed_rad_s must be .*shape \(4,\)"),
         (
-            PlantInput(np.full(4, 500.0), rotor_thrust_factor=np.array([1.0, math.nan, 1, 1])),
+            lambda: PlantInput(np.full(4, 500.0), np.array([0.0, math.inf, 0.0])),
+            "arm_torque_Nm.*inf",
+        ),
+        (
+            lambda: PlantInput(
+                np.full(4, 500.0), rotor_thrust_factor=np.array([1.0, math.nan, 1, 1])
+            ),
             "rotor_thrust_factor.*nan",
         ),
     ],
     ids=["nan_speed", "three_speeds", "inf_arm_torque", "nan_fault_factor"],
 )
-def test_plant_step_refuses_a_bad_input(plants, inp, needle):
+def test_plant_step_refuses_a_bad_input(plants, make_input, needle):
     model, engines = plants
     q, v = model.configuration((0.0, 0.0, 1.0)), np.zeros(model.layout.nv)
     for plant in engines:
         with pytest.raises(StateError, match=needle):
-            plant.step(q, v, inp, 1e-3)
+            plant.step(q, v, make_input(), 1e-3)
 
 
 @pytest.mark.parametrize("dt", [0.0, -1e-3, MAX_STEP_S * 1.01, 0.1, math.nan, math.inf])
