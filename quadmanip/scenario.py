@@ -617,7 +617,7 @@ class Scenario:
         _set(self, "record_every", every)
         samples = (steps - 1) // every + 1
         if samples > MAX_RECORDED_SAMPLES:
-            need = -(-(steps - 1) // (MAX_RECORDED_SAMPLES - 1))
+            need = (steps - 1) // MAX_RECORDED_SAMPLES + 1
             raise ScenarioError(
                 f"{o}.duration_s = {duration:g} s at dt_s = {dt:g} s with record_every = "
                 f"{every} records {samples:.3g} samples (about "

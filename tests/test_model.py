@@ -21,6 +21,7 @@ from quadmanip import (
     urdf_string,
 )
 from quadmanip import quaternion as quat
+from quadmanip.model import MAX_LOAD_MASS_KG
 from quadmanip.urdf import ARM_JOINTS, END_EFFECTOR_FRAME
 
 N_CASES = 30
@@ -304,3 +305,102 @@ def test_parameters_are_frozen_and_accept_zero_load():
         params.body.mass_kg = 1.0  # type: ignore[misc]
     assert LoadParams(mass_kg=0.0).mass_kg == 0.0
     assert params.total_mass_kg == pytest.approx(0.79)
+
+
+# --------------------------------------------------------- wrong-typed API arguments
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "abc",
+        "0.1",
+        None,
+        True,
+        [0.1],
+        (0.1,),
+        np.array([0.1, 0.2]),
+        {},
+        1e300,
+        -1,
+        MAX_LOAD_MASS_KG * 1.01,
+    ],
+    ids=repr,
+)
+def test_set_load_mass_refuses_what_is_not_a_mass(model, bad):
+    before = (model.load_mass_kg, model.total_mass_kg)
+    with pytest.raises(ParameterError, match=r"load mass must be a number in \[0, 1000\] kg; got"):
+        model.set_load_mass(bad)
+    assert (model.load_mass_kg, model.total_mass_kg) == before  # nothing half-changed
+
+
+@pytest.mark.parametrize("good", [0, 2, 0.25, np.float32(0.25), np.float64(0.25), np.array(0.25)])
+def test_set_load_mass_accepts_real_numbers_of_any_numeric_type(model, good):
+    model.set_load_mass(good)
+    assert model.load_mass_kg == pytest.approx(float(good)) and type(model.load_mass_kg) is float
+
+
+def test_as_state_converts_array_likes_and_refuses_the_rest(model):
+    q, v = model.configuration((0.0, 0.0, 1.0)), np.zeros(model.layout.nv)
+    q2, v2 = model.as_state(list(q), tuple(v.astype(int)))
+    assert q2.dtype == v2.dtype == np.float64 and np.array_equal(q2, q) and np.array_equal(v2, v)
+    assert model.as_state(q, v)[0] is q  # the hot path does not copy
+    for bad_q, bad_v, needle in [
+        (["a"] * model.layout.nq, v, "q and v must be arrays of shapes"),
+        (q, None, r"v must be .*got None"),
+        (q, [True] * model.layout.nv, "real numbers"),
+        (q, np.zeros((model.layout.nv, 1)), r"shape \(9, 1\)"),
+        (q, "0" * model.layout.nv, "str"),
+        (q, np.r_[v[:-1], np.inf], r"finite.*v\[arm_v\]"),
+    ]:
+        with pytest.raises(StateError, match=needle):
+            model.check_state(bad_q, bad_v)
+
+
+# -------------------------------------------------------------- URDF <inertial> elements
+_LOAD_INERTIAL = (
+    '<mass value="0.11"/>\n      <inertia ixx="9.9e-06" ixy="0.0" ixz="0.0" iyy="9.9e-06" '
+    'iyz="0.0" izz="9.9e-06"/>'
+)
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (('<mass value="0.11"/>', ""), r"'load'.*has no <mass value=\.\.\.>"),
+        (('<mass value="0.11"/>', "<mass/>"), r"'load'.*has no <mass value"),
+        (('<mass value="0.11"/>', '<mass value="abc"/>'), r"'load'.*mass value = 'abc'"),
+        (('<mass value="0.11"/>', '<mass value="nan"/>'), r"'load'.*mass value = 'nan'"),
+        (('<mass value="0.11"/>', '<mass value="-0.11"/>'), r"'load'.*mass -0.11 kg.*>= 0 kg"),
+        ((_LOAD_INERTIAL.split("\n")[1].strip(), ""), r"'load'.*has no <inertia>"),
+        (('iyz="0.0" izz="9.9e-06"', 'iyz="0.0"'), r"'load'.*lacks \['izz'\]"),
+        (('ixx="9.9e-06" ixy', 'ixx="-9.9e-06" ixy'), r"'load'.*principal moments.*-9.9e-06"),
+    ],
+    ids=[
+        "no_mass",
+        "mass_without_value",
+        "mass_abc",
+        "mass_nan",
+        "negative_mass",
+        "no_inertia",
+        "no_izz",
+        "negative_moment",
+    ],
+)
+def test_urdf_load_inertial_that_is_missing_or_wrong(edit, needle, capfd):
+    xml = urdf_string(VehicleParams())
+    start = xml.index('<link name="load">')
+    assert _LOAD_INERTIAL in xml[start:] and edit[0] in xml[start:]
+    bad = xml[:start] + xml[start:].replace(edit[0], edit[1], 1)
+    with pytest.raises(ModelError, match=needle) as exc:
+        QuadManipModel(bad)
+    assert "load_joint" in str(exc.value) and "\n" not in str(exc.value)
+    assert capfd.readouterr().err == ""  # refused before Pinocchio's parser prints anything
+
+
+def test_urdf_inertial_origin_must_be_three_numbers():
+    xml = urdf_string(VehicleParams())
+    start = xml.index('<link name="load">')
+    bad = xml[:start] + xml[start:].replace('xyz="0.0 0.0 0.0"', 'xyz="0 0"', 1)
+    with pytest.raises(ModelError, match=r"'load'.*origin xyz = '0 0'.*3 finite"):
+        QuadManipModel(bad)
+    with pytest.raises(ModelError, match="XML text"):
+        QuadManipModel(b"<robot/>")

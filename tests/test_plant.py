@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from quadmanip import ExternalForce, IntegrationError, Plant, PlantInput
+from quadmanip import ExternalForce, IntegrationError, Plant, PlantInput, StateError
 from quadmanip.plant import INTEGRATORS
 
 NO_ROTORS = PlantInput(np.zeros(4))
@@ -153,3 +156,111 @@ def test_step_rejects_bad_time_step(model):
             plant.step(q, v, NO_ROTORS, dt)
     with pytest.raises(IntegrationError, match="rkmk4"):
         Plant(model, integrator="euler")
+
+
+# --------------------------------------------------- the API boundary of Plant.step
+def _hover_input(model) -> PlantInput:
+    hover = np.sqrt(model.hover_rotor_speed_sq(Plant(model).rotors.thrust_coefficient_N_s2))
+    return PlantInput(np.full(4, hover), model.arm_gravity_torque(model.configuration()))
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_step_accepts_array_likes_and_gives_the_same_state(model, integrator):
+    plant = Plant(model, integrator=integrator)
+    q, v, inp = _tumbling_start(model)
+    q_ref, v_ref = plant.step(q, v, inp, 1e-3)
+    listed = PlantInput(list(inp.rotor_speed_rad_s), tuple(inp.arm_torque_Nm))
+    q1, v1 = plant.step(list(q), v.tolist(), listed, np.float64(1e-3))
+    assert isinstance(q1, np.ndarray) and isinstance(v1, np.ndarray)
+    assert np.array_equal(q1, q_ref) and np.array_equal(v1, v_ref)
+
+
+@pytest.mark.parametrize(
+    "dt", ["0.001", None, True, [1e-3], np.array([1e-3]), 0.0, -1e-3, 0.021, math.nan, math.inf]
+)
+def test_step_refuses_a_time_step_that_is_not_a_number_of_seconds(model, dt):
+    plant = Plant(model)
+    q, v = model.configuration(), np.zeros(model.layout.nv)
+    with pytest.raises(IntegrationError, match=r"time step must be a number in \(0, 0.02\] s; got"):
+        plant.step(q, v, NO_ROTORS, dt)
+
+
+def test_step_refuses_wrong_shapes_and_types_by_name(model):
+    plant = Plant(model)
+    q, v = model.configuration(), np.zeros(model.layout.nv)
+    cases = [
+        ((q[:-1], v, NO_ROTORS), r"shapes \(10,\) and \(9,\).*shape \(9,\)"),
+        ((q, np.zeros(10), NO_ROTORS), r"v must be .*shape \(10,\)"),
+        ((q, np.zeros((9, 1)), NO_ROTORS), r"shape \(9, 1\)"),
+        ((list("abcdefghij"), v, NO_ROTORS), "real numbers"),
+        ((q, v, "rotors"), "must be a PlantInput; got str"),
+        ((q, v, None), "must be a PlantInput; got NoneType"),
+    ]
+    for args, needle in cases:
+        with pytest.raises(StateError, match=needle):
+            plant.step(*args, 1e-3)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"rotor_speed_rad_s": "abcd"}, r"rotor_speed_rad_s .*shape \(4,\).*'abcd'"),
+        ({"rotor_speed_rad_s": None}, "rotor_speed_rad_s .*None"),
+        ({"rotor_speed_rad_s": [True] * 4}, "rotor_speed_rad_s .*real numbers"),
+        ({"rotor_speed_rad_s": np.ones(5)}, r"rotor_speed_rad_s .*shape \(5,\)"),
+        ({"rotor_speed_rad_s": np.ones(4), "arm_torque_Nm": [1.0, 2.0]}, "arm_torque_Nm"),
+        ({"rotor_speed_rad_s": np.ones(4), "rotor_thrust_factor": "x"}, "rotor_thrust_factor"),
+        ({"rotor_speed_rad_s": np.ones(4), "external_forces": [1]}, "external_forces"),
+        (
+            {"rotor_speed_rad_s": np.ones(4), "external_forces": ExternalForce((1.0, 0, 0))},
+            "external_forces must be a tuple",
+        ),
+    ],
+)
+def test_plant_input_refuses_wrong_types_when_built(kwargs, needle):
+    with pytest.raises(StateError, match=needle):
+        PlantInput(**kwargs)
+
+
+def test_external_force_refuses_wrong_types():
+    with pytest.raises(StateError, match="force_world_N"):
+        ExternalForce("abc")
+    with pytest.raises(StateError, match="frame must be a frame name"):
+        ExternalForce((1.0, 0.0, 0.0), frame=3)
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize(
+    ("part", "value", "blown"),
+    [
+        ("base_angular_velocity", 1e200, "v[base_angular_velocity]"),
+        ("base_angular_velocity", 1e150, "v[base_angular_velocity]"),
+        ("arm_v", 1e200, "v[arm_v]"),
+        ("rotor_speed_rad_s", 1e200, "v[base_linear_velocity]"),
+    ],
+)
+def test_a_step_whose_result_is_not_finite_raises_naming_what_blew_up(
+    model, integrator, part, value, blown
+):
+    """Finite but absurd inputs used to return NaN silently: the step must raise."""
+    plant = Plant(model, integrator=integrator)
+    q, v = model.configuration((0.0, 0.0, 1.0)), np.zeros(model.layout.nv)
+    inp = _hover_input(model)
+    if part == "rotor_speed_rad_s":
+        inp = PlantInput(np.full(4, value), inp.arm_torque_Nm)
+    else:
+        v[getattr(model.layout, part)] = value
+    with pytest.raises(IntegrationError, match=re.escape(blown)) as exc:
+        plant.step(q, v, inp, 1e-3)
+    message = str(exc.value)
+    assert "non-finite" in message and f"{value:.3g}" in message and "\n" not in message
+
+
+def test_large_but_finite_states_still_step(model):
+    """The cheap finiteness test may overflow (|v|² > 1e308) for a finite state: the detailed
+    check must then accept it rather than refuse a legal value."""
+    plant = Plant(model, integrator="semi_implicit_euler")
+    q, v = model.configuration((0.0, 0.0, 1.0)), np.zeros(model.layout.nv)
+    v[model.layout.base_linear_velocity] = (1e160, 0.0, 0.0)
+    q1, v1 = plant.step(q, v, NO_ROTORS, 1e-3)
+    assert np.all(np.isfinite(q1)) and v1[0] == pytest.approx(1e160)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
+import typing
 
 import numpy as np
 import pytest
@@ -12,6 +15,7 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from quadmanip import scenario as scenario_mod
 from quadmanip.errors import ScenarioError
 from quadmanip.params import ArmParams
 from quadmanip.scenario import (
@@ -23,6 +27,9 @@ from quadmanip.scenario import (
     PositionWaypoint,
     RotorFault,
     Scenario,
+    BOUNDS,
+    MAX_RECORDED_SAMPLES,
+    RECORDED_BYTES_PER_SAMPLE,
     builtin_scenarios,
     load_scenario,
 )
@@ -384,3 +391,214 @@ def test_derived_file_overrides_tables_key_by_key(tmp_path):
     sc = load_scenario(path)
     assert sc.name == "noisy" and sc.noise == MeasurementNoise(position_std_m=0.01)
     assert sc.arm_targets == load_scenario("paper").arm_targets
+
+
+# ------------------------------------------------- hostile values in every numeric key
+HOSTILE = [1e300, -1e300, 1e20, math.nan, math.inf, -math.inf, "x", True, [], {}, None]
+_EVENT_TEMPLATES = {
+    "waypoints": {"time_s": 1.0, "position_world_m": [0.0, 0.0, 1.0]},
+    "arm_targets": {"time_s": 1.0, "angles_rad": [0.0, 0.5, 0.0]},
+    "disturbances": {"force_world_N": [0.1, 0.0, 0.0], "start_s": 1.0, "duration_s": 0.1},
+    "load_mass_changes": {"time_s": 1.0, "mass_kg": 0.1},
+    "rotor_faults": {"time_s": 1.0, "rotor": 1, "thrust_factor": 0.9},
+}
+_VECTOR_DEFAULTS = {"quat_wxyz": [1.0, 0.0, 0.0, 0.0]}
+
+
+def _numeric_fields(cls) -> list[tuple[str, bool]]:
+    """(name, is_vector) of every int / float / tuple-of-float field of a dataclass, read from
+    its type hints (so a key added later is covered without editing this test)."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        hint = hints[f.name]
+        if hint in (int, float):
+            out.append((f.name, False))
+        elif typing.get_origin(hint) is tuple and typing.get_args(hint)[0] in (int, float):
+            out.append((f.name, True))
+    return out
+
+
+def _schema_keys() -> list[tuple[str, str, str, bool]]:
+    """(table or "" for top level, class name, field, is_vector) over the whole schema."""
+    keys = [("", "Scenario", n, vec) for n, vec in _numeric_fields(Scenario)]
+    for table, cls in {**scenario_mod._TABLE_FIELDS, **scenario_mod._EVENT_FIELDS}.items():
+        keys += [(table, cls.__name__, n, vec) for n, vec in _numeric_fields(cls)]
+    return keys
+
+
+def _with_value(table: str, key: str, value, component: int | None) -> dict:
+    d = {"name": "hostile", "duration_s": 2.0, "estimate_load": False}
+    if table in _EVENT_TEMPLATES:
+        target = dict(_EVENT_TEMPLATES[table])
+        d[table] = [target]
+    elif table:
+        target = d.setdefault(table, {})
+    else:
+        target = d
+    if component is not None:
+        vec = list(target.get(key, _VECTOR_DEFAULTS.get(key, [0.0, 0.0, 0.0])))
+        vec[component] = value
+        value = vec
+    target[key] = value
+    return d
+
+
+def test_every_numeric_key_of_the_schema_has_one_bound():
+    keys = {f"{cls}.{name}" for _, cls, name, _ in _schema_keys()}
+    assert len(keys) >= 36
+    assert keys == set(BOUNDS), keys ^ set(BOUNDS)
+    for name, b in BOUNDS.items():
+        assert b.lo < b.hi and math.isfinite(b.lo) and math.isfinite(b.hi), name
+
+
+_VECTOR_KEYS = {f"{cls}.{name}" for _, cls, name, vec in _schema_keys() if vec}
+_HOSTILE_CASES = [
+    pytest.param(
+        table, cls, key, comp, value, id=f"{cls}.{key}{'' if comp is None else '[0]'}={value!r}"
+    )
+    for table, cls, key, vec in _schema_keys()
+    for comp in ([None, 0] if vec else [None])
+    for value in HOSTILE
+]
+
+
+@pytest.mark.parametrize(("table", "cls", "key", "component", "value"), _HOSTILE_CASES)
+def test_hostile_value_in_any_numeric_key_is_refused_by_name(table, cls, key, component, value):
+    """Every hostile value of every numeric key ends in a ScenarioError naming the key (and,
+    for a magnitude, the accepted range), never in another exception or an accepted value."""
+    data = _with_value(table, key, value, component)
+    with pytest.raises(ScenarioError) as exc:
+        Scenario.from_dict(data)
+    message = str(exc.value)
+    assert key in message and "\n" not in message
+    whole_vector = component is None and f"{cls}.{key}" in _VECTOR_KEYS
+    if isinstance(value, float) and math.isfinite(value) and not whole_vector:
+        accepted = [BOUNDS[f"{cls}.{key}"].describe(), "an integer in [", "duration_s = 2 s"]
+        assert any(text in message for text in accepted), message
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("yaw_deg", 1e300), ("yaw_deg", "x"), ("yaw_deg", [1e300]), ("max_tilt_rad", 1e300)],
+)
+def test_hostile_values_given_in_the_other_unit_are_refused(key, value):
+    with pytest.raises(ScenarioError, match=key.split("_")[0]):
+        Scenario.from_dict(_minimal(**{key: value}))
+
+
+def test_values_on_the_bounds_are_accepted_and_just_outside_refused():
+    """The table is what is enforced: each bound is legal, the next float beyond is not."""
+    for table, cls, key, vec in _schema_keys():
+        b = BOUNDS[f"{cls}.{key}"]
+        if cls == "RotorFault" and key == "rotor" or key == "seed" or key == "record_every":
+            continue  # integers: covered by the integer tests
+        if (
+            "time_s" in key
+            or "start_s" in key
+            or key in ("duration_s", "dt_s")
+            or key.endswith("window_start_s")
+        ):
+            continue  # times are also bounded by duration_s (checked below)
+        if key in ("quat_wxyz", "arm_angles_rad", "angles_rad"):
+            continue  # unit norm / joint limits are stricter than the table
+        outside = np.nextafter(b.hi, math.inf)
+        with pytest.raises(ScenarioError, match=re.escape(key)):
+            Scenario.from_dict(_with_value(table, key, outside, 0 if vec else None))
+        sc = Scenario.from_dict(_with_value(table, key, b.hi, 0 if vec else None))
+        assert isinstance(sc, Scenario)
+
+
+def test_a_long_recording_is_refused_up_front_with_its_memory_estimate():
+    with pytest.raises(ScenarioError, match=r"duration_s = 100000 s.*GB.*record_every >= 25"):
+        Scenario(duration_s=1e5, estimate_load=False)
+    sc = Scenario(duration_s=1e5, estimate_load=False, record_every=25, dt_s=0.001)
+    assert sc.n_samples <= MAX_RECORDED_SAMPLES
+    with pytest.raises(ScenarioError, match=r"duration_s = 1e\+300.*\(0, 100000\] s"):
+        Scenario(duration_s=1e300, estimate_load=False)
+    with pytest.raises(ScenarioError, match="steps"):
+        Scenario(duration_s=1e4, dt_s=1e-5, record_every=10**6, estimate_load=False)
+
+
+def test_the_recording_memory_estimate_matches_the_real_allocation():
+    from quadmanip import QuadManipModel
+    from quadmanip.results import SeriesLayout, SimulationResult
+
+    sc = Scenario(duration_s=1.0, estimate_load=False)
+    layout = SeriesLayout.from_state_layout(QuadManipModel.from_params().layout)
+    result = SimulationResult.allocate(sc, layout)
+    arrays = [v for v in vars(result).values() if isinstance(v, np.ndarray) and v.ndim >= 1]
+    per_sample = sum(a.nbytes for a in arrays if len(a) == sc.n_samples) / sc.n_samples
+    assert 0.75 * per_sample <= RECORDED_BYTES_PER_SAMPLE <= 1.25 * per_sample, per_sample
+
+
+def test_extreme_but_legal_values_run_cleanly():
+    """Values on the table's bounds simulate to a result (or a clean divergence diagnostic),
+    never an overflow or an exception."""
+    from quadmanip import simulate
+
+    sc = Scenario(
+        name="extreme",
+        duration_s=0.05,
+        estimate_load=False,
+        initial=InitialState(
+            position_world_m=(1e4, -1e4, 1e4),
+            linear_velocity_world_m_s=(1e3, 0.0, 0.0),
+            angular_velocity_body_rad_s=(100.0, -100.0, 100.0),
+        ),
+        pd_world_m=(1e4, -1e4, 1e4),
+        yaw_rad=2 * math.pi,
+        disturbances=(Disturbance((1e3, -1e3, 1e3), 0.0, 0.05, point_local_m=(10.0, 0, 0)),),
+        noise=MeasurementNoise(1.0, 100.0, 100.0, 100.0, 2**63 - 1),
+        max_distance_m=1e5,
+    )
+    result = simulate(sc, progress=False)
+    assert result.n_samples >= 1
+    assert np.all(np.isfinite(result.q[: result.n_samples]))
+
+
+# ------------------------------------------------------------ base chains between files
+def test_base_may_be_a_toml_file_relative_to_the_including_file(tmp_path):
+    (tmp_path / "parent.toml").write_text('base = "paper"\nload_mass_true_kg = 0.1\n')
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "child.toml").write_text('base = "../parent.toml"\n[noise]\nposition_std_m = 0.01\n')
+    sc = load_scenario(sub / "child.toml")
+    assert sc.name == "child" and sc.load_mass_true_kg == 0.1
+    assert sc.noise.position_std_m == 0.01
+    assert sc.arm_targets == load_scenario("paper").arm_targets
+    assert Scenario.from_dict({"base": "parent.toml"}, base_dir=tmp_path).name == "parent"
+
+
+@pytest.mark.parametrize(
+    ("files", "start", "chain"),
+    [
+        ({"a.toml": "a.toml"}, "a.toml", "a.toml -> a.toml"),
+        ({"a.toml": "b.toml", "b.toml": "a.toml"}, "a.toml", "a.toml -> b.toml -> a.toml"),
+        (
+            {"a.toml": "b.toml", "b.toml": "c.toml", "c.toml": "b.toml"},
+            "a.toml",
+            "a.toml -> b.toml -> c.toml -> b.toml",
+        ),
+    ],
+    ids=["self", "two", "tail"],
+)
+def test_a_cycle_of_base_files_is_refused_with_the_chain(
+    tmp_path, monkeypatch, files, start, chain
+):
+    for name, base in files.items():
+        (tmp_path / name).write_text(f'base = "{base}"\n')
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ScenarioError, match=re.escape(f"cycle of base scenarios: {chain}")):
+        load_scenario(start)
+
+
+def test_a_too_long_base_chain_and_a_missing_base_file_are_refused(tmp_path):
+    for i in range(20):
+        (tmp_path / f"s{i}.toml").write_text(f'base = "s{i + 1}.toml"\n')
+    (tmp_path / "s20.toml").write_text('base = "paper"\n')
+    with pytest.raises(ScenarioError, match="longer than 16"):
+        load_scenario(tmp_path / "s0.toml")
+    (tmp_path / "lost.toml").write_text('base = "nowhere.toml"\n')
+    with pytest.raises(ScenarioError, match=r"base = 'nowhere.toml'.*no file"):
+        load_scenario(tmp_path / "lost.toml")
