@@ -19,6 +19,9 @@ from quadmanip import scenario as scenario_mod
 from quadmanip.errors import ScenarioError
 from quadmanip.params import ArmParams
 from quadmanip.scenario import (
+    BOUNDS,
+    MAX_RECORDED_SAMPLES,
+    RECORDED_BYTES_PER_SAMPLE,
     ArmTarget,
     Disturbance,
     InitialState,
@@ -27,9 +30,6 @@ from quadmanip.scenario import (
     PositionWaypoint,
     RotorFault,
     Scenario,
-    BOUNDS,
-    MAX_RECORDED_SAMPLES,
-    RECORDED_BYTES_PER_SAMPLE,
     builtin_scenarios,
     load_scenario,
 )
