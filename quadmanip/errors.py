@@ -41,4 +41,5 @@ class OutputError(QuadmanipError, OSError):
 
 
 class IntegrationError(QuadmanipError, ValueError):
-    """An integrator setting (method, time step) is not accepted."""
+    """An integrator setting (method, time step) is not accepted, or a step's result is not
+    finite (the dynamics overflowed: the message names the parts of the state that did)."""

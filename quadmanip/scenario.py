@@ -83,6 +83,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from importlib import resources
@@ -1097,13 +1098,31 @@ def _from_dict_chain(data: Any, where: str, base_dir: Path, chain: _Chain) -> Sc
     return Scenario._build_merged(data, where, base)
 
 
+_TOML_LINE = re.compile(r"\(at line (\d+), column \d+\)")
+
+
+def _toml_error_text(text: str, exc: Exception) -> str:
+    """The parser's message, plus the offending line and, for a key given twice, its name."""
+    message = str(exc)
+    found = _TOML_LINE.search(message)
+    if found is None:
+        return message
+    lines = text.splitlines()
+    number = int(found.group(1))
+    line = lines[number - 1].strip() if 0 < number <= len(lines) else ""
+    if "Cannot overwrite a value" in message and "=" in line:
+        key = line.split("=", 1)[0].strip()
+        return f"key {key!r} is given twice (line {number}: {line!r}); expected each key once"
+    return f"{message}: {line!r}" if line else message
+
+
 def _from_toml_text(
     text: str, default_name: str, where: str, base_dir: Path, chain: _Chain = ()
 ) -> Scenario:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{where}: invalid TOML: {exc}") from None
+        raise ScenarioError(f"{where}: invalid TOML: {_toml_error_text(text, exc)}") from None
     data.setdefault("name", default_name)
     try:
         return _from_dict_chain(data, Path(where).name, base_dir, chain)

@@ -602,3 +602,15 @@ def test_a_too_long_base_chain_and_a_missing_base_file_are_refused(tmp_path):
     (tmp_path / "lost.toml").write_text('base = "nowhere.toml"\n')
     with pytest.raises(ScenarioError, match=r"base = 'nowhere.toml'.*no file"):
         load_scenario(tmp_path / "lost.toml")
+
+
+def test_a_key_given_twice_is_named(tmp_path):
+    path = tmp_path / "twice.toml"
+    path.write_text(
+        'base = "paper"\nduration_s = 10.0\nload_mass_true_kg = 0.1\nduration_s = 20.0\n'
+    )
+    with pytest.raises(ScenarioError, match=r"key 'duration_s' is given twice \(line 4"):
+        load_scenario(path)
+    path.write_text('base = "paper"\n[noise]\nseed = 1\n[noise]\nseed = 2\n')
+    with pytest.raises(ScenarioError, match=r"invalid TOML: .*line 4.*'\[noise\]'"):
+        load_scenario(path)
