@@ -332,6 +332,8 @@ class QuadManipModel:
     @classmethod
     def from_urdf(cls, path: str | Path | None = None, root: str = "free_flyer"):
         """Model from a URDF file (default: the shipped ``urdf/quadmanip.urdf``)."""
+        if path is not None and not isinstance(path, (str, Path)):
+            raise ModelError(f"URDF path must be a str or Path; got {path!r}")
         path = Path(path) if path is not None else urdf_mod.default_urdf_path()
         if not path.is_file():
             raise ModelError(f"URDF file {str(path)!r} does not exist or is not a file")
@@ -354,7 +356,7 @@ class QuadManipModel:
 
     def frame_id(self, name: str) -> int:
         """Pinocchio frame id of ``name``; raises :class:`ModelError` listing known frames."""
-        fid = self.model.getFrameId(name)
+        fid = self.model.getFrameId(name) if isinstance(name, str) else self.model.nframes
         if fid >= self.model.nframes:
             raise ModelError(
                 f"the model has no frame named {name!r}; known frames: "
@@ -370,7 +372,8 @@ class QuadManipModel:
 
     @gravity_m_s2.setter
     def gravity_m_s2(self, g: float) -> None:
-        if not np.isfinite(g) or g < 0:
+        g = val.real("gravity", g, "a finite number >= 0 m/s²")
+        if g < 0:
             raise ParameterError(f"gravity must be finite and >= 0 m/s²; got {g!r}")
         self.model.gravity.linear = np.array([0.0, 0.0, -float(g)])
 
@@ -432,12 +435,9 @@ class QuadManipModel:
         """
         lay = self.layout
         q = np.zeros(lay.nq)
-        pos = np.asarray(position_world_m, dtype=float)
-        arm = np.asarray(arm_angles_rad, dtype=float)
-        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
-            raise StateError(f"base position must be 3 finite values [m]; got {position_world_m!r}")
-        if arm.shape != (3,) or not np.all(np.isfinite(arm)):
-            raise StateError(f"arm angles must be 3 finite values [rad]; got {arm_angles_rad!r}")
+        pos = val.array("base position", position_world_m, (3,), StateError, "[m]")
+        arm = self._arm_angles(arm_angles_rad)
+        quat_wxyz = val.array("base quaternion (w, x, y, z)", quat_wxyz, (4,), StateError)
         if lay.root == "free_flyer":
             q[lay.base_position] = pos
         q[lay.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(
@@ -518,7 +518,11 @@ class QuadManipModel:
         """``S = Σ m_i ϱ_i + m_l ϱ_l = m_a ζc`` [kg·m]: first moment of arm + load about O,
         in the base frame, from Pinocchio (eq. 10; the base pose does not matter)."""
         q = self._q_work
-        q[self.layout.arm_q] = arm_angles_rad
+        try:
+            q[self.layout.arm_q] = arm_angles_rad
+        except (ValueError, TypeError):
+            self._arm_angles(arm_angles_rad)  # raises naming the value
+            raise
         pin.centerOfMass(self.model, self.data, q)
         j = self._arm_root
         return self.data.mass[j] * self.data.liMi[j].act(self.data.com[j])
@@ -556,7 +560,9 @@ class QuadManipModel:
         if form == "free_flight":
             if thrust_N is None:
                 raise ParameterError("the free-flight form of Γarm needs thrust_N (u [N])")
-            return -(float(thrust_N) / self.total_mass_kg) * _cross(s, _E3)
+            if thrust_N.__class__ is not float:
+                thrust_N = val.real("thrust_N", thrust_N, "a finite number [N]", StateError)
+            return -(thrust_N / self.total_mass_kg) * _cross(s, _E3)
         if form == "pivot":
             if quat_wxyz is None:
                 raise ParameterError("the pivot form of Γarm needs quat_wxyz (base attitude)")
@@ -568,13 +574,13 @@ class QuadManipModel:
     def frame_position_world(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position [m] of a named frame."""
         fid = self.frame_id(frame)
-        pin.forwardKinematics(self.model, self.data, q)
+        pin.forwardKinematics(self.model, self.data, self._configuration_array(q))
         return pin.updateFramePlacement(self.model, self.data, fid).translation.copy()
 
     def frame_position_base(self, arm_angles_rad: np.ndarray, frame: str) -> np.ndarray:
         """Position [m] of a named frame in the base frame, relative to O."""
         q = pin.neutral(self.model)
-        q[self.layout.arm_q] = arm_angles_rad
+        q[self.layout.arm_q] = self._arm_angles(arm_angles_rad)
         fid = self.frame_id(frame)
         pin.forwardKinematics(self.model, self.data, q)
         base = self.data.oMi[self.layout.root_joint_id]
@@ -582,15 +588,27 @@ class QuadManipModel:
 
     def arm_gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """Arm joint torques [N·m] that hold the arm against gravity at ``q`` (base at rest)."""
-        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        g = pin.computeGeneralizedGravity(self.model, self.data, self._configuration_array(q))
         return g[self.layout.arm_v].copy()
 
     def arm_inertia(self, q: np.ndarray) -> np.ndarray:
         """(3, 3) arm block of the joint-space inertia matrix [kg·m²]."""
-        m = pin.crba(self.model, self.data, q)
+        m = pin.crba(self.model, self.data, self._configuration_array(q))
         sl = self.layout.arm_v
         return np.triu(m)[sl, sl] + np.triu(m)[sl, sl].T - np.diag(np.diag(m)[sl])
 
     def hover_rotor_speed_sq(self, thrust_coefficient_N_s2: float) -> float:
         """Squared rotor speed [rad²/s²] at which four rotors carry ``mT g``."""
-        return self.total_mass_kg * self.gravity_m_s2 / (4.0 * thrust_coefficient_N_s2)
+        k = val.real("thrust_coefficient_N_s2", thrust_coefficient_N_s2, "a number > 0 [N·s²]")
+        if k <= 0.0:
+            raise ParameterError(f"thrust_coefficient_N_s2 must be > 0 N·s²; got {k!r}")
+        return self.total_mass_kg * self.gravity_m_s2 / (4.0 * k)
+
+    # ---------------------------------------------------------------- argument checks
+    def _configuration_array(self, q: Any) -> np.ndarray:
+        """``q`` as a finite float array of shape (nq,), or :class:`StateError`."""
+        return val.array("q (configuration)", q, (self.layout.nq,), StateError)
+
+    def _arm_angles(self, arm_angles_rad: Any) -> np.ndarray:
+        """Arm angles as a finite float array of shape (3,) [rad], or :class:`StateError`."""
+        return val.array("arm angles", arm_angles_rad, (3,), StateError, "[rad]")

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _validate as val
-from .errors import IntegrationError, StateError
+from .errors import IntegrationError, ModelError, ParameterError, StateError
 from .model import QuadManipModel
 from .params import RotorParams
 from .rotors import Mixer, gyroscopic_torque_from_momentum, rotor_momentum_z
@@ -162,8 +162,16 @@ class Plant:
         integrator: str = "rkmk4",
         rotor_gyroscopic: bool = True,
     ) -> None:
-        if integrator not in INTEGRATORS:
+        if not isinstance(integrator, str) or integrator not in INTEGRATORS:
             raise IntegrationError(f"integrator must be one of {INTEGRATORS}; got {integrator!r}")
+        if not isinstance(model, QuadManipModel):
+            raise ModelError(f"Plant needs a QuadManipModel; got {type(model).__name__}")
+        if rotors is not None and not isinstance(rotors, RotorParams):
+            raise ParameterError(f"rotors must be a RotorParams or None; got {rotors!r}")
+        if not isinstance(rotor_gyroscopic, (bool, np.bool_)):
+            raise ParameterError(
+                f"rotor_gyroscopic must be True or False; got {rotor_gyroscopic!r}"
+            )
         self.model = model
         self.rotors = rotors or (model.params.rotors if model.params else RotorParams())
         self.mixer = Mixer(self.rotors)
@@ -276,11 +284,13 @@ class Plant:
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, inp: PlantInput) -> np.ndarray:
         """``dv/dt`` [m/s², rad/s²] from ABA (base part: d/dt of the LOCAL twist)."""
+        q, v = self.check_arguments(q, v, inp)
         tau, momentum = self._held_force(inp)
         return self._accel(q, v, tau, momentum, inp)
 
     def derivative(self, q: np.ndarray, v: np.ndarray, inp: PlantInput):
         """The state derivative ``(dq as a tangent vector = v, dv/dt)``."""
+        q, v = self.check_arguments(q, v, inp)
         return v.copy(), self.acceleration(q, v, inp)
 
     def check_arguments(
@@ -385,6 +395,7 @@ class Plant:
     # ---------------------------------------------------------------------- diagnostics
     def energy(self, q: np.ndarray, v: np.ndarray) -> float:
         """Kinetic + gravitational potential energy [J] (world frame, z up)."""
+        q, v = self.model.as_state(q, v)
         model, data = self.model.model, self.model.data
         kinetic = pin.computeKineticEnergy(model, data, q, v)
         potential = pin.computePotentialEnergy(model, data, q)
@@ -392,6 +403,7 @@ class Plant:
 
     def momentum_world(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Linear [kg·m/s] and angular [kg·m²/s] momentum about the world origin, world frame."""
+        q, v = self.model.as_state(q, v)
         model, data = self.model.model, self.model.data
         pin.forwardKinematics(model, data, q, v)
         total = pin.Force.Zero()

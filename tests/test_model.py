@@ -404,3 +404,25 @@ def test_urdf_inertial_origin_must_be_three_numbers():
         QuadManipModel(bad)
     with pytest.raises(ModelError, match="XML text"):
         QuadManipModel(b"<robot/>")
+
+
+def test_model_methods_refuse_wrong_types_with_state_or_parameter_errors(model):
+    q = model.configuration((0.0, 0.0, 1.0))
+    cases = [
+        (lambda: model.configuration("abc"), StateError, "base position"),
+        (lambda: model.configuration((0, 0, 1), "abcd"), StateError, "base quaternion"),
+        (lambda: model.arm_first_moment("abc"), StateError, "arm angles"),
+        (lambda: model.arm_first_moment([1.0, 2.0]), StateError, r"arm angles.*shape \(2,\)"),
+        (lambda: model.gamma_arm([0, 0, 0], thrust_N="x"), StateError, "thrust_N"),
+        (lambda: model.frame_position_world(q, 5), ModelError, "no frame named 5"),
+        (lambda: model.arm_gravity_torque(q[:3]), StateError, r"shape \(10,\)"),
+        (lambda: model.arm_inertia(None), StateError, "q"),
+        (lambda: model.hover_rotor_speed_sq("a"), ParameterError, "thrust_coefficient"),
+        (lambda: model.hover_rotor_speed_sq(0.0), ParameterError, "> 0"),
+        (lambda: setattr(model, "gravity_m_s2", "x"), ParameterError, "gravity"),
+        (lambda: QuadManipModel.from_urdf(123), ModelError, "str or Path"),
+    ]
+    for call, error, needle in cases:
+        with pytest.raises(error, match=needle):
+            call()
+    assert np.allclose(model.frame_position_world(list(q), "base_link"), (0.0, 0.0, 1.0))

@@ -264,3 +264,21 @@ def test_large_but_finite_states_still_step(model):
     v[model.layout.base_linear_velocity] = (1e160, 0.0, 0.0)
     q1, v1 = plant.step(q, v, NO_ROTORS, 1e-3)
     assert np.all(np.isfinite(q1)) and v1[0] == pytest.approx(1e160)
+
+
+def test_plant_constructor_and_diagnostics_refuse_wrong_types(model):
+    from quadmanip import ModelError, ParameterError
+
+    with pytest.raises(ModelError, match="needs a QuadManipModel; got str"):
+        Plant("model")
+    with pytest.raises(ParameterError, match="rotors must be a RotorParams"):
+        Plant(model, rotors="fast")
+    with pytest.raises(IntegrationError, match="integrator must be one of"):
+        Plant(model, integrator=["rkmk4"])
+    plant = Plant(model)
+    q, v = model.configuration((0.0, 0.0, 1.0)), np.zeros(model.layout.nv)
+    assert plant.energy(list(q), list(v)) == pytest.approx(plant.energy(q, v))
+    with pytest.raises(StateError, match="shapes"):
+        plant.energy(q[:4], v)
+    with pytest.raises(StateError, match="PlantInput"):
+        plant.acceleration(q, v, [1.0, 2.0, 3.0, 4.0])
