@@ -749,7 +749,12 @@ class Scenario:
             joint_limits_rad: (lower, upper) per joint [rad], e.g. ``ArmParams.joint_limits_rad``
                 (checked against the defaults on construction).
         """
-        lims = np.asarray(joint_limits_rad, dtype=float)
+        try:
+            lims = np.asarray(joint_limits_rad, dtype=float)
+        except (TypeError, ValueError):
+            lims = np.zeros(0)
+        if lims.shape != (3, 2) or not np.all(np.isfinite(lims)):
+            raise _fail("joint_limits_rad", joint_limits_rad, "3 (lower, upper) pairs [rad]")
         items = [("Scenario.initial.arm_angles_rad", self.initial.arm_angles_rad)]
         items += [
             (f"Scenario.arm_targets[{i}].angles_rad", a.angles_rad)
@@ -885,6 +890,8 @@ class Scenario:
         overrides. A base may have its own base; a chain that comes back to a scenario
         already in it is refused with the chain.
         """
+        if base_dir is not None and not isinstance(base_dir, (str, Path)):
+            raise _fail(f"{where} base_dir", base_dir, "a folder path (str or Path) or None")
         folder = Path.cwd() if base_dir is None else Path(base_dir)
         return _from_dict_chain(data, where, folder, ())
 
@@ -940,6 +947,12 @@ class Scenario:
         """A validated copy with some fields changed (``dataclasses.replace``)."""
         import dataclasses
 
+        accepted = [f.name for f in fields(self)]
+        unknown = [k for k in changes if k not in accepted]
+        if unknown:
+            raise ScenarioError(
+                f"Scenario.replace: unknown field(s) {unknown}; accepted fields: {accepted}"
+            )
         return dataclasses.replace(self, **changes)
 
 

@@ -614,3 +614,13 @@ def test_a_key_given_twice_is_named(tmp_path):
     path.write_text('base = "paper"\n[noise]\nseed = 1\n[noise]\nseed = 2\n')
     with pytest.raises(ScenarioError, match=r"invalid TOML: .*line 4.*'\[noise\]'"):
         load_scenario(path)
+
+
+def test_api_misuse_of_scenario_helpers_gets_scenario_errors():
+    sc = Scenario(duration_s=1.0, estimate_load=False)
+    with pytest.raises(ScenarioError, match=r"unknown field\(s\) \['durations'\]"):
+        sc.replace(durations=2.0)
+    with pytest.raises(ScenarioError, match="joint_limits_rad"):
+        sc.check_arm_limits("abc")
+    with pytest.raises(ScenarioError, match="base_dir"):
+        Scenario.from_dict({"base": "paper"}, base_dir=3)
