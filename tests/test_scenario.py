@@ -624,3 +624,30 @@ def test_api_misuse_of_scenario_helpers_gets_scenario_errors():
         sc.check_arm_limits("abc")
     with pytest.raises(ScenarioError, match="base_dir"):
         Scenario.from_dict({"base": "paper"}, base_dir=3)
+
+
+@pytest.mark.parametrize(
+    "key",
+    [
+        "name",
+        "description",
+        "integrator",
+        "allocation",
+        "gamma_arm_form",
+        "estimate_load",
+        "initial",
+        "noise",
+        "waypoints",
+        "disturbances",
+        "base",
+    ],
+)
+def test_hostile_values_in_non_numeric_keys_are_refused_or_legal(key):
+    for value in [*HOSTILE, 5, "", " ", [1], [{}], {"x": 1}]:
+        data = {"name": "h", "duration_s": 2.0, "estimate_load": False, key: value}
+        try:
+            sc = Scenario.from_dict(data)
+        except ScenarioError as exc:
+            assert "\n" not in str(exc)
+            continue
+        assert isinstance(sc, Scenario) and Scenario.from_dict(sc.to_dict()) == sc
