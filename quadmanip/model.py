@@ -471,12 +471,12 @@ class QuadManipModel:
         try:
             if q.shape == (lay.nq,) and v.shape == (lay.nv,) and q.dtype is v.dtype is _F64:
                 quat_xyzw = q[lay.base_quat_xyzw]
-                if math.isfinite(float(q @ q + v @ v)) and (
-                    abs(float(quat_xyzw @ quat_xyzw) - 1.0) <= _QUAT_NORM_SQ_TOL
+                if math.isfinite(float(q.dot(q) + v.dot(v))) and (
+                    abs(float(quat_xyzw.dot(quat_xyzw)) - 1.0) <= _QUAT_NORM_SQ_TOL
                 ):
                     return q, v
-        except (AttributeError, TypeError, ValueError):
-            pass
+        except (AttributeError, TypeError, ValueError, RuntimeWarning):
+            pass  # RuntimeWarning: an overflow of the cheap test under "-W error"
         shapes = f"q and v must be arrays of shapes ({lay.nq},) and ({lay.nv},) of real numbers"
         q = val.array(f"{shapes}; q", q, (lay.nq,), StateError, check_finite=False)
         v = val.array(f"{shapes}; v", v, (lay.nv,), StateError, check_finite=False)

@@ -45,6 +45,11 @@ INTEGRATORS = ("rkmk4", "semi_implicit_euler")
 MAX_STEP_S = 0.02
 """Largest accepted integration step [s]: the arm's yaw joint is light and fast."""
 _F64 = np.dtype(np.float64)
+_QUIET_SUM_SQ = 1e16
+"""Below this sum of squares of a step's state and inputs (every |x| < 1e8) a step cannot
+overflow, so :meth:`Plant.step` runs it without silencing NumPy's overflow warnings."""
+_QUAT_NORM_SQ_TOL = 1.9e-6
+"""Tolerance on ``|q_quat|² - 1`` of the fast check (about ``| |q| - 1 | <= 1e-6``)."""
 
 
 def check_time_step(dt_s: Any) -> float:
@@ -114,7 +119,7 @@ class PlantInput:
             and arm.shape == (3,)
             and (factor is None or (factor.__class__ is np.ndarray and factor.shape == (4,)))
             and forces.__class__ is tuple
-            and all(f.__class__ is ExternalForce for f in forces)
+            and (not forces or all(f.__class__ is ExternalForce for f in forces))
         ):
             if factor is None or factor.dtype is _F64:
                 return
@@ -182,6 +187,8 @@ class Plant:
             self._fext.append(pin.Force.Zero())
         self._frame_cache: dict[str, tuple[int, pin.SE3]] = {}
         lay = model.layout
+        self._quat_slice = lay.base_quat_xyzw
+        self._q_shape, self._v_shape = (lay.nq,), (lay.nv,)
         self._root_dim = lay.base_angular_velocity.stop - min(
             lay.base_linear_velocity.start, lay.base_angular_velocity.start
         )
@@ -303,9 +310,9 @@ class Plant:
             raise StateError(f"the plant input must be a PlantInput; got {type(inp).__name__}")
         q, v = self.model.as_state(q, v)
         speed, arm, factor = inp.rotor_speed_rad_s, inp.arm_torque_Nm, inp.rotor_thrust_factor
-        total = float(speed @ speed + arm @ arm)
+        total = float(speed.dot(speed) + arm.dot(arm))
         if factor is not None:
-            total += float(factor @ factor)
+            total += float(factor.dot(factor))
         if not math.isfinite(total):
             for name, value in (
                 ("rotor_speed_rad_s", speed),
@@ -325,19 +332,51 @@ class Plant:
         message names the parts that blew up and the largest inputs), and
         :class:`StateError` for a malformed or non-finite state or input.
         """
-        dt_s = check_time_step(dt_s)
-        with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below
-            q, v = self.check_arguments(q, v, inp)
-            tau, momentum = self._held_force(inp)
-            if self.integrator == "semi_implicit_euler":
-                v_next = v + dt_s * self._accel(q, v, tau, momentum, inp)
-                q_next = pin.integrate(self.model.model, q, dt_s * v_next)
-            else:
-                q_next, v_next = self._rkmk4(q, v, inp, dt_s, tau, momentum)
-            finite = math.isfinite(float(q_next @ q_next + v_next @ v_next))
-        if not finite and not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(v_next))):
+        if dt_s.__class__ is not float or not 0.0 < dt_s <= MAX_STEP_S:
+            dt_s = check_time_step(dt_s)
+        # One cheap test of the common case: float arrays of the right shapes, every entry
+        # of moderate size (|x| < 1e8: no overflow is possible in one step) and a unit base
+        # quaternion. Anything else gets the detailed checks and runs with overflow silenced
+        # (a non-finite result is reported below in any case).
+        try:
+            speed, arm, factor = inp.rotor_speed_rad_s, inp.arm_torque_Nm, inp.rotor_thrust_factor
+            quat = q[self._quat_slice]
+            total = float(q.dot(q) + v.dot(v) + speed.dot(speed) + arm.dot(arm))
+            if factor is not None:
+                total += float(factor.dot(factor))
+            quiet = (
+                total < _QUIET_SUM_SQ
+                and inp.__class__ is PlantInput
+                and not inp.external_forces
+                and q.shape == self._q_shape
+                and v.shape == self._v_shape
+                and q.dtype is v.dtype is _F64
+                and abs(float(quat.dot(quat)) - 1.0) <= _QUAT_NORM_SQ_TOL
+            )
+        except (AttributeError, TypeError, ValueError, IndexError, RuntimeWarning):
+            quiet = False  # RuntimeWarning: an overflow of the test itself under "-W error"
+        if quiet:
+            q_next, v_next = self._integrate(q, v, inp, dt_s)
+            try:
+                if math.isfinite(float(q_next.dot(q_next) + v_next.dot(v_next))):
+                    return q_next, v_next
+            except RuntimeWarning:  # an overflow of the test under "-W error": check in detail
+                pass
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                q, v = self.check_arguments(q, v, inp)
+                q_next, v_next = self._integrate(q, v, inp, dt_s)
+        if not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(v_next))):
             raise IntegrationError(self._blow_up_message(q, v, inp, dt_s, q_next, v_next))
         return q_next, v_next
+
+    def _integrate(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
+        """One step of the chosen integrator on checked arguments."""
+        tau, momentum = self._held_force(inp)
+        if self.integrator == "semi_implicit_euler":
+            v_next = v + dt_s * self._accel(q, v, tau, momentum, inp)
+            return pin.integrate(self.model.model, q, dt_s * v_next), v_next
+        return self._rkmk4(q, v, inp, dt_s, tau, momentum)
 
     def _blow_up_message(self, q, v, inp: PlantInput, dt_s: float, q_next, v_next) -> str:
         """Which parts of the state became non-finite, and the largest inputs of the step."""

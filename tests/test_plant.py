@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -254,6 +255,10 @@ def test_a_step_whose_result_is_not_finite_raises_naming_what_blew_up(
         plant.step(q, v, inp, 1e-3)
     message = str(exc.value)
     assert "non-finite" in message and f"{value:.3g}" in message and "\n" not in message
+    with warnings.catch_warnings():  # the same error when warnings are errors (-W error)
+        warnings.simplefilter("error")
+        with pytest.raises(IntegrationError, match=re.escape(blown)):
+            plant.step(q, v, inp, 1e-3)
 
 
 def test_large_but_finite_states_still_step(model):
