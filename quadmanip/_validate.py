@@ -48,7 +48,10 @@ def real(
     and ``accepted`` (strings, bools, None, sequences and NaN/inf are refused)."""
     if not is_real(value):
         raise error(f"{what} must be {accepted}; got {value!r} ({type(value).__name__})")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an int beyond the float range
+        x = math.inf
     if not math.isfinite(x):
         raise error(f"{what} must be {accepted}; got {value!r}")
     return x
@@ -61,7 +64,10 @@ def finite(owner: str, name: str, value: float) -> float:
         raise ParameterError(
             f"{owner}.{name} must be a finite number; got {value!r} ({type(value).__name__})"
         )
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an int beyond the float range
+        x = math.inf
     if not math.isfinite(x):
         raise ParameterError(f"{owner}.{name} must be a finite number; got {value!r}")
     return x
@@ -98,7 +104,10 @@ def vector(owner: str, name: str, value: Sequence[float], size: int = 3) -> tupl
     if not isinstance(value, (str, bytes, dict)) and _ndim(value) == 1:
         items = list(value)
         if all(is_real(x) for x in items):
-            arr = np.array([float(x) for x in items])
+            try:
+                arr = np.array([float(x) for x in items])
+            except OverflowError:  # an int beyond the float range
+                arr = np.full(len(items), math.inf)
     if arr is None or arr.shape != (size,):
         raise ParameterError(
             f"{owner}.{name} must have {size} components (finite numbers); got {value!r}"

@@ -73,6 +73,12 @@ Top level::
     rotor = 1
     thrust_factor = 0.7
 
+Every numeric key has an accepted range in the one table :data:`BOUNDS` (positions within
+±1e4 m, times within [0, duration_s], forces within ±1e3 N, noise standard deviations
+bounded, ...); a value outside it is refused with the key and the range. A run must also fit
+in memory: at most :data:`MAX_RECORDED_SAMPLES` recorded samples (raise ``record_every``)
+and :data:`MAX_STEPS` steps.
+
 Event times are compared with a tolerance of :data:`TIME_TOLERANCE_S`, so ``t_k = k dt``
 computed in floating point falls on the intended side of an event. Intervals are half-open:
 a disturbance acts for ``start_s <= t < start_s + duration_s``.
@@ -242,7 +248,10 @@ def _fail(where: str, value: Any, accepted: str) -> ScenarioError:
 def _number(where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise _fail(where, value, "a finite number")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:  # an int beyond the float range
+        x = math.inf
     if not math.isfinite(x):
         raise _fail(where, value, "a finite number (no NaN or inf)")
     return x

@@ -320,6 +320,7 @@ def test_parameters_are_frozen_and_accept_zero_load():
         np.array([0.1, 0.2]),
         {},
         1e300,
+        10**400,
         -1,
         MAX_LOAD_MASS_KG * 1.01,
     ],

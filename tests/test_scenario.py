@@ -394,7 +394,7 @@ def test_derived_file_overrides_tables_key_by_key(tmp_path):
 
 
 # ------------------------------------------------- hostile values in every numeric key
-HOSTILE = [1e300, -1e300, 1e20, math.nan, math.inf, -math.inf, "x", True, [], {}, None]
+HOSTILE = [1e300, -1e300, 1e20, math.nan, math.inf, -math.inf, "x", True, [], {}, None, 10**400]
 _EVENT_TEMPLATES = {
     "waypoints": {"time_s": 1.0, "position_world_m": [0.0, 0.0, 1.0]},
     "arm_targets": {"time_s": 1.0, "angles_rad": [0.0, 0.5, 0.0]},
