@@ -143,6 +143,11 @@ def _check_urdf_inertials(urdf_xml: str) -> ElementTree.Element:
         root = ElementTree.fromstring(urdf_xml)
     except ElementTree.ParseError as exc:
         raise ModelError(f"the URDF could not be parsed as XML: {exc}") from None
+    if root.tag != "robot" or not root.get("name"):
+        raise ModelError(
+            f"the URDF could not be parsed: expected a <robot name=...> root element; got "
+            f"<{root.tag}> with attributes {dict(root.attrib)}"
+        )
     carriers = {
         joint.find("child").get("link"): joint.get("name")
         for joint in root.iter("joint")
@@ -327,6 +332,8 @@ class QuadManipModel:
     def from_params(cls, params: VehicleParams | None = None, root: str = "free_flyer"):
         """Model of the vehicle described by ``params`` (URDF generated with yourdfpy)."""
         params = params or VehicleParams()
+        if not isinstance(params, VehicleParams):
+            raise ParameterError(f"params must be a VehicleParams or None; got {params!r}")
         return cls(urdf_mod.urdf_string(params), root=root, params=params)
 
     @classmethod
@@ -566,6 +573,7 @@ class QuadManipModel:
         if form == "pivot":
             if quat_wxyz is None:
                 raise ParameterError("the pivot form of Γarm needs quat_wxyz (base attitude)")
+            quat_wxyz = val.array("quat_wxyz", quat_wxyz, (4,), StateError)
             down_body = quat.rotation_matrix(quat_wxyz).T @ _E3
             return -self.gravity_m_s2 * _cross(s, down_body)
         raise ParameterError(f"Γarm form must be one of {GAMMA_ARM_FORMS}; got {form!r}")

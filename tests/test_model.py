@@ -427,3 +427,15 @@ def test_model_methods_refuse_wrong_types_with_state_or_parameter_errors(model):
         with pytest.raises(error, match=needle):
             call()
     assert np.allclose(model.frame_position_world(list(q), "base_link"), (0.0, 0.0, 1.0))
+
+
+def test_model_construction_refuses_what_is_not_a_urdf_or_parameters(model, capfd):
+    with pytest.raises(ParameterError, match="params must be a VehicleParams"):
+        QuadManipModel.from_params("x")
+    with pytest.raises(ModelError, match=r"could not be parsed.*<robot name=\.\.\.>"):
+        QuadManipModel("<robot/>")
+    with pytest.raises(ModelError, match="could not be parsed as XML"):
+        QuadManipModel("<robot name='r'>")
+    assert capfd.readouterr().err == ""  # refused before Pinocchio's parser prints
+    with pytest.raises(StateError, match="quat_wxyz"):
+        model.gamma_arm([0.0, 0.0, 0.0], quat_wxyz="abcd", form="pivot")
