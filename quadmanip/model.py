@@ -19,26 +19,36 @@ angular velocity in the LOCAL base frame [m/s, rad/s], arm joint rates [rad/s].
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
 
+from . import _validate as val
 from . import quaternion as quat
 from . import urdf as urdf_mod
 from .errors import ModelError, ParameterError, StateError
 from .params import GRAVITY, VehicleParams
 
-__all__ = ["StateLayout", "QuadManipModel", "ROOT_TYPES", "GAMMA_ARM_FORMS"]
+__all__ = ["StateLayout", "QuadManipModel", "ROOT_TYPES", "GAMMA_ARM_FORMS", "MAX_LOAD_MASS_KG"]
 
 ROOT_TYPES = ("free_flyer", "pivot")
 """``free_flyer``: a flying vehicle; ``pivot``: the base turns on a spherical joint at O."""
 GAMMA_ARM_FORMS = ("free_flight", "pivot")
 """``free_flight``: ``Γarm = -(u/mT) S × e3``; ``pivot``: ``Γarm = -g S × (Rᵀ e3)``."""
 
+MAX_LOAD_MASS_KG = 1000.0
+"""Largest load mass :meth:`QuadManipModel.set_load_mass` accepts [kg] (a bound against
+overflow, far above anything a small aerial manipulator lifts)."""
+_QUAT_NORM_SQ_TOL = 1.9e-6
+"""Tolerance on ``|q_quat|² - 1`` of the fast state check (about ``|q| - 1`` <= 1e-6)."""
+
 _E3 = np.array([0.0, 0.0, 1.0])
+_F64 = np.dtype(np.float64)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -48,18 +58,59 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def _link_inertia_from_urdf(urdf_xml: str, link_name: str) -> pin.Inertia:
-    """Inertia of one URDF link about its own frame (zero if it has no ``<inertial>``)."""
-    root = ElementTree.fromstring(urdf_xml)
-    link = root.find(f"link[@name='{link_name}']")
-    if link is None:
-        raise ModelError(f"the URDF has no link named {link_name!r}")
-    inertial = link.find("inertial")
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _urdf_numbers(link: str, what: str, text: str | None, size: int) -> np.ndarray:
+    """``size`` finite numbers from a URDF attribute, or :class:`ModelError` naming the link."""
+    try:
+        values = np.array([float(x) for x in (text or "").split()])
+    except ValueError:
+        values = np.array([])
+    if values.shape != (size,) or not np.all(np.isfinite(values)):
+        raise ModelError(
+            f"link {link}: <inertial> {what} = {text!r} is not accepted; expected {size} "
+            "finite number(s)"
+        )
+    return values
+
+
+def _parse_inertial(link_el: ElementTree.Element, owner: str = "") -> pin.Inertia | None:
+    """Inertia of one URDF ``<link>`` about its own frame, ``None`` if it has no
+    ``<inertial>``; raises :class:`ModelError` naming the link and what is missing or wrong
+    (a ``<mass value>`` >= 0 kg, an ``<inertia>`` with the six finite moments [kg·m²] forming
+    a positive semi-definite matrix, an ``<origin>`` of 3 + 3 finite numbers)."""
+    name = link_el.get("name")
+    inertial = link_el.find("inertial")
     if inertial is None:
-        return pin.Inertia.Zero()
-    mass = float(inertial.find("mass").get("value"))
+        return None
+    name_shown = f"{name!r}{owner}"
+    mass_el = inertial.find("mass")
+    if mass_el is None or mass_el.get("value") is None:
+        raise ModelError(
+            f"link {name_shown}: <inertial> has no <mass value=...>; expected a mass >= 0 kg"
+        )
+    mass = float(_urdf_numbers(name_shown, "mass value", mass_el.get("value"), 1)[0])
+    if mass < 0.0:
+        raise ModelError(
+            f"link {name_shown}: <inertial> mass {mass!r} kg is not accepted; "
+            "expected a mass >= 0 kg"
+        )
     el = inertial.find("inertia")
-    i = {k: float(el.get(k, 0.0)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    if el is None:
+        raise ModelError(
+            f"link {name_shown}: <inertial> has no <inertia>; expected <inertia ixx=.. ixy=.. "
+            "ixz=.. iyy=.. iyz=.. izz=..> [kg·m²]"
+        )
+    missing = [k for k in _INERTIA_KEYS if el.get(k) is None]
+    if missing:
+        raise ModelError(
+            f"link {name_shown}: <inertia> lacks {missing}; expected all of {list(_INERTIA_KEYS)} "
+            "[kg·m²]"
+        )
+    i = {
+        k: float(_urdf_numbers(name_shown, f"inertia {k}", el.get(k), 1)[0]) for k in _INERTIA_KEYS
+    }
     rot_inertia = np.array(
         [
             [i["ixx"], i["ixy"], i["ixz"]],
@@ -67,14 +118,55 @@ def _link_inertia_from_urdf(urdf_xml: str, link_name: str) -> pin.Inertia:
             [i["ixz"], i["iyz"], i["izz"]],
         ]
     )
+    eig = np.linalg.eigvalsh(rot_inertia)
+    if eig[0] < -1e-12 * max(1.0, float(np.max(np.abs(eig)))):
+        raise ModelError(
+            f"link {name_shown}: <inertia> {i} has principal moments {eig.tolist()} kg·m²; "
+            "expected moments >= 0 (a positive definite inertia, or zeros for a massless link)"
+        )
     origin = inertial.find("origin")
     xyz = np.zeros(3)
     rot = np.eye(3)
     if origin is not None:
-        xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()])
-        rpy = np.array([float(x) for x in origin.get("rpy", "0 0 0").split()])
+        xyz = _urdf_numbers(name_shown, "origin xyz", origin.get("xyz", "0 0 0"), 3)
+        rpy = _urdf_numbers(name_shown, "origin rpy", origin.get("rpy", "0 0 0"), 3)
         rot = pin.rpy.rpyToMatrix(rpy)
     return pin.SE3(rot, xyz).act(pin.Inertia(mass, np.zeros(3), rot_inertia))
+
+
+def _check_urdf_inertials(urdf_xml: str) -> ElementTree.Element:
+    """Parse the URDF text and validate every link's ``<inertial>`` (see
+    :func:`_parse_inertial`); returns the XML root. Raises :class:`ModelError`."""
+    if not isinstance(urdf_xml, str):
+        raise ModelError(f"the URDF must be XML text (str); got {type(urdf_xml).__name__}")
+    try:
+        root = ElementTree.fromstring(urdf_xml)
+    except ElementTree.ParseError as exc:
+        raise ModelError(f"the URDF could not be parsed as XML: {exc}") from None
+    if root.tag != "robot" or not root.get("name"):
+        raise ModelError(
+            f"the URDF could not be parsed: expected a <robot name=...> root element; got "
+            f"<{root.tag}> with attributes {dict(root.attrib)}"
+        )
+    carriers = {
+        joint.find("child").get("link"): joint.get("name")
+        for joint in root.iter("joint")
+        if joint.find("child") is not None
+    }
+    for link in root.iter("link"):
+        joint = carriers.get(link.get("name"))
+        _parse_inertial(link, f" (carried by joint {joint!r})" if joint else "")
+    return root
+
+
+def _link_inertia_from_urdf(urdf_xml: str, link_name: str) -> pin.Inertia:
+    """Inertia of one URDF link about its own frame (zero if it has no ``<inertial>``)."""
+    root = ElementTree.fromstring(urdf_xml)
+    link = root.find(f"link[@name='{link_name}']")
+    if link is None:
+        raise ModelError(f"the URDF has no link named {link_name!r}")
+    inertia = _parse_inertial(link, "")
+    return pin.Inertia.Zero() if inertia is None else inertia
 
 
 @dataclass(frozen=True)
@@ -183,6 +275,7 @@ class QuadManipModel:
         root_joint = (
             pin.JointModelFreeFlyer() if root == "free_flyer" else pin.JointModelSpherical()
         )
+        _check_urdf_inertials(urdf_xml)  # before Pinocchio, which skips a bad <inertial>
         try:
             self.model = pin.buildModelFromXML(urdf_xml, root_joint)
         except (RuntimeError, ValueError) as exc:
@@ -241,6 +334,8 @@ class QuadManipModel:
         default vehicle reads the shipped ``urdf/quadmanip.urdf``, which a test keeps equal to
         the generator's output, so that yourdfpy is not imported)."""
         params = params or VehicleParams()
+        if not isinstance(params, VehicleParams):
+            raise ParameterError(f"params must be a VehicleParams or None; got {params!r}")
         if params == VehicleParams():
             shipped = urdf_mod.shipped_urdf_text()
             if shipped is not None:
@@ -250,6 +345,8 @@ class QuadManipModel:
     @classmethod
     def from_urdf(cls, path: str | Path | None = None, root: str = "free_flyer"):
         """Model from a URDF file (default: the shipped ``urdf/quadmanip.urdf``)."""
+        if path is not None and not isinstance(path, (str, Path)):
+            raise ModelError(f"URDF path must be a str or Path; got {path!r}")
         path = Path(path) if path is not None else urdf_mod.default_urdf_path()
         if not path.is_file():
             raise ModelError(f"URDF file {str(path)!r} does not exist or is not a file")
@@ -272,7 +369,7 @@ class QuadManipModel:
 
     def frame_id(self, name: str) -> int:
         """Pinocchio frame id of ``name``; raises :class:`ModelError` listing known frames."""
-        fid = self.model.getFrameId(name)
+        fid = self.model.getFrameId(name) if isinstance(name, str) else self.model.nframes
         if fid >= self.model.nframes:
             raise ModelError(
                 f"the model has no frame named {name!r}; known frames: "
@@ -288,7 +385,8 @@ class QuadManipModel:
 
     @gravity_m_s2.setter
     def gravity_m_s2(self, g: float) -> None:
-        if not np.isfinite(g) or g < 0:
+        g = val.real("gravity", g, "a finite number >= 0 m/s²")
+        if g < 0:
             raise ParameterError(f"gravity must be finite and >= 0 m/s²; got {g!r}")
         self.model.gravity.linear = np.array([0.0, 0.0, -float(g)])
 
@@ -298,10 +396,14 @@ class QuadManipModel:
         return self._load_mass_kg
 
     def set_load_mass(self, mass_kg: float) -> None:
-        """Change the load mass [kg] of this model (>= 0); the load stays a sphere at the tip."""
-        mass_kg = float(mass_kg)
-        if not np.isfinite(mass_kg) or mass_kg < 0.0:
-            raise ParameterError(f"load mass must be finite and >= 0 kg; got {mass_kg!r}")
+        """Change the load mass [kg] of this model, in ``[0, MAX_LOAD_MASS_KG]``; the load stays
+        a sphere at the tip. Raises :class:`ParameterError` for anything else (a string, a
+        bool, ``None``, an array, NaN, a negative or huge mass)."""
+        if mass_kg.__class__ is not float or not 0.0 <= mass_kg <= MAX_LOAD_MASS_KG:
+            accepted = f"a number in [0, {MAX_LOAD_MASS_KG:g}] kg"
+            mass_kg = val.real("load mass", mass_kg, accepted)
+            if not 0.0 <= mass_kg <= MAX_LOAD_MASS_KG:
+                raise ParameterError(f"load mass must be {accepted}; got {mass_kg!r}")
         load = pin.Inertia(mass_kg, np.zeros(3), np.eye(3) * 0.4 * mass_kg * self._load_radius_m**2)
         self.model.inertias[self._tip_joint] = self._tip_inertia_without_load + (
             self._load_placement.act(load)
@@ -346,12 +448,9 @@ class QuadManipModel:
         """
         lay = self.layout
         q = np.zeros(lay.nq)
-        pos = np.asarray(position_world_m, dtype=float)
-        arm = np.asarray(arm_angles_rad, dtype=float)
-        if pos.shape != (3,) or not np.all(np.isfinite(pos)):
-            raise StateError(f"base position must be 3 finite values [m]; got {position_world_m!r}")
-        if arm.shape != (3,) or not np.all(np.isfinite(arm)):
-            raise StateError(f"arm angles must be 3 finite values [rad]; got {arm_angles_rad!r}")
+        pos = val.array("base position", position_world_m, (3,), StateError, "[m]")
+        arm = self._arm_angles(arm_angles_rad)
+        quat_wxyz = val.array("base quaternion (w, x, y, z)", quat_wxyz, (4,), StateError)
         if lay.root == "free_flyer":
             q[lay.base_position] = pos
         q[lay.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(
@@ -369,24 +468,74 @@ class QuadManipModel:
         return quat.rotation_matrix(self.base_quat_wxyz(q))
 
     def check_state(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Raise :class:`StateError` unless ``q``, ``v`` have the right sizes, are finite and
-        the base quaternion is unit."""
-        q, v = np.asarray(q), np.asarray(v)
-        if q.shape != (self.layout.nq,) or v.shape != (self.layout.nv,):
-            raise StateError(
-                f"q and v must have shapes ({self.layout.nq},) and ({self.layout.nv},); "
-                f"got {q.shape} and {v.shape}"
-            )
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            raise StateError(f"state must be finite; got q={q.tolist()}, v={v.tolist()}")
+        """Raise :class:`StateError` unless ``q``, ``v`` are arrays (or lists) of real numbers
+        with the right sizes, finite, and the base quaternion is unit."""
+        self.as_state(q, v)
+
+    def as_state(self, q: Any, v: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, v)`` as float arrays after the checks of :meth:`check_state`.
+
+        Cheap on the hot path: float64 arrays of the right shapes pass one finiteness test
+        (``q·q + v·v``) and one quaternion-norm test, and are returned as they are (no copy);
+        anything else (lists, ints, wrong shapes, NaN) gets the detailed check, which converts
+        array-likes and raises :class:`StateError` naming the value and what is accepted.
+        """
+        lay = self.layout
+        try:
+            if q.shape == (lay.nq,) and v.shape == (lay.nv,) and q.dtype is v.dtype is _F64:
+                quat_xyzw = q[lay.base_quat_xyzw]
+                if math.isfinite(float(q.dot(q) + v.dot(v))) and (
+                    abs(float(quat_xyzw.dot(quat_xyzw)) - 1.0) <= _QUAT_NORM_SQ_TOL
+                ):
+                    return q, v
+        except (AttributeError, TypeError, ValueError, RuntimeWarning):
+            pass  # RuntimeWarning: an overflow of the cheap test under "-W error"
+        shapes = f"q and v must be arrays of shapes ({lay.nq},) and ({lay.nv},) of real numbers"
+        q = val.array(f"{shapes}; q", q, (lay.nq,), StateError, check_finite=False)
+        v = val.array(f"{shapes}; v", v, (lay.nv,), StateError, check_finite=False)
+        for name, arr, sl in (("q", q, self._q_parts()), ("v", v, self._v_parts())):
+            if not np.all(np.isfinite(arr)):
+                bad = [part for part, s in sl if not np.all(np.isfinite(arr[s]))]
+                raise StateError(
+                    f"state must be finite; {name} = {arr.tolist()} has NaN or inf in "
+                    f"{', '.join(f'{name}[{b}]' for b in bad)}"
+                )
         quat.check_unit(self.base_quat_wxyz(q), "base quaternion")
+        return q, v
+
+    def _q_parts(self) -> list[tuple[str, slice]]:
+        lay = self.layout
+        return [
+            ("base_position", lay.base_position),
+            ("base_quat_xyzw", lay.base_quat_xyzw),
+            ("arm_q", lay.arm_q),
+        ]
+
+    def _v_parts(self) -> list[tuple[str, slice]]:
+        lay = self.layout
+        return [
+            ("base_linear_velocity", lay.base_linear_velocity),
+            ("base_angular_velocity", lay.base_angular_velocity),
+            ("arm_v", lay.arm_v),
+        ]
+
+    def state_parts(self, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:
+        """Named, non-empty parts of ``q`` and ``v`` (``q[base_position]``, ``v[arm_v]``...),
+        for messages that say which part of a state is wrong."""
+        out = {f"q[{n}]": q[s] for n, s in self._q_parts() if s.stop > s.start}
+        out.update({f"v[{n}]": v[s] for n, s in self._v_parts() if s.stop > s.start})
+        return out
 
     # ----------------------------------------------------------------- CoM quantities (eq 10)
     def arm_first_moment(self, arm_angles_rad: np.ndarray) -> np.ndarray:
         """``S = Σ m_i ϱ_i + m_l ϱ_l = m_a ζc`` [kg·m]: first moment of arm + load about O,
         in the base frame, from Pinocchio (eq. 10; the base pose does not matter)."""
         q = self._q_work
-        q[self.layout.arm_q] = arm_angles_rad
+        try:
+            q[self.layout.arm_q] = arm_angles_rad
+        except (ValueError, TypeError):
+            self._arm_angles(arm_angles_rad)  # raises naming the value
+            raise
         pin.centerOfMass(self.model, self.data, q)
         j = self._arm_root
         return self.data.mass[j] * self.data.liMi[j].act(self.data.com[j])
@@ -424,10 +573,13 @@ class QuadManipModel:
         if form == "free_flight":
             if thrust_N is None:
                 raise ParameterError("the free-flight form of Γarm needs thrust_N (u [N])")
-            return -(float(thrust_N) / self.total_mass_kg) * _cross(s, _E3)
+            if thrust_N.__class__ is not float:
+                thrust_N = val.real("thrust_N", thrust_N, "a finite number [N]", StateError)
+            return -(thrust_N / self.total_mass_kg) * _cross(s, _E3)
         if form == "pivot":
             if quat_wxyz is None:
                 raise ParameterError("the pivot form of Γarm needs quat_wxyz (base attitude)")
+            quat_wxyz = val.array("quat_wxyz", quat_wxyz, (4,), StateError)
             down_body = quat.rotation_matrix(quat_wxyz).T @ _E3
             return -self.gravity_m_s2 * _cross(s, down_body)
         raise ParameterError(f"Γarm form must be one of {GAMMA_ARM_FORMS}; got {form!r}")
@@ -436,13 +588,13 @@ class QuadManipModel:
     def frame_position_world(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position [m] of a named frame."""
         fid = self.frame_id(frame)
-        pin.forwardKinematics(self.model, self.data, q)
+        pin.forwardKinematics(self.model, self.data, self._configuration_array(q))
         return pin.updateFramePlacement(self.model, self.data, fid).translation.copy()
 
     def frame_position_base(self, arm_angles_rad: np.ndarray, frame: str) -> np.ndarray:
         """Position [m] of a named frame in the base frame, relative to O."""
         q = pin.neutral(self.model)
-        q[self.layout.arm_q] = arm_angles_rad
+        q[self.layout.arm_q] = self._arm_angles(arm_angles_rad)
         fid = self.frame_id(frame)
         pin.forwardKinematics(self.model, self.data, q)
         base = self.data.oMi[self.layout.root_joint_id]
@@ -450,15 +602,27 @@ class QuadManipModel:
 
     def arm_gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """Arm joint torques [N·m] that hold the arm against gravity at ``q`` (base at rest)."""
-        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        g = pin.computeGeneralizedGravity(self.model, self.data, self._configuration_array(q))
         return g[self.layout.arm_v].copy()
 
     def arm_inertia(self, q: np.ndarray) -> np.ndarray:
         """(3, 3) arm block of the joint-space inertia matrix [kg·m²]."""
-        m = pin.crba(self.model, self.data, q)
+        m = pin.crba(self.model, self.data, self._configuration_array(q))
         sl = self.layout.arm_v
         return np.triu(m)[sl, sl] + np.triu(m)[sl, sl].T - np.diag(np.diag(m)[sl])
 
     def hover_rotor_speed_sq(self, thrust_coefficient_N_s2: float) -> float:
         """Squared rotor speed [rad²/s²] at which four rotors carry ``mT g``."""
-        return self.total_mass_kg * self.gravity_m_s2 / (4.0 * thrust_coefficient_N_s2)
+        k = val.real("thrust_coefficient_N_s2", thrust_coefficient_N_s2, "a number > 0 [N·s²]")
+        if k <= 0.0:
+            raise ParameterError(f"thrust_coefficient_N_s2 must be > 0 N·s²; got {k!r}")
+        return self.total_mass_kg * self.gravity_m_s2 / (4.0 * k)
+
+    # ---------------------------------------------------------------- argument checks
+    def _configuration_array(self, q: Any) -> np.ndarray:
+        """``q`` as a finite float array of shape (nq,), or :class:`StateError`."""
+        return val.array("q (configuration)", q, (self.layout.nq,), StateError)
+
+    def _arm_angles(self, arm_angles_rad: Any) -> np.ndarray:
+        """Arm angles as a finite float array of shape (3,) [rad], or :class:`StateError`."""
+        return val.array("arm angles", arm_angles_rad, (3,), StateError, "[rad]")
