@@ -23,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from .errors import IntegrationError, ParameterError, StateError
+from . import _validate as val
+from .errors import ParameterError, StateError
 from .interfaces import Command, Controller, LoadEstimator, Measurement, Reference
-from .plant import ExternalForce, PlantInput
+from .plant import ExternalForce, PlantInput, check_time_step
 from .rotors import ALLOCATION_METHODS, Mixer, MotorLag
 from .sensors import PerfectSensors
 
@@ -255,31 +256,51 @@ class ClosedLoop:
 
     # --------------------------------------------------------------------------- one step
     def check_step_arguments(
-        self, state: LoopState, q: np.ndarray, v: np.ndarray, reference: Reference, dt_s: float
-    ) -> None:
-        """Raise :class:`StateError` / :class:`IntegrationError` for a state, reference or step
-        the loop cannot take (the API boundary of :meth:`step`)."""
+        self,
+        state: LoopState,
+        q: Any,
+        v: Any,
+        reference: Reference,
+        dt_s: Any,
+        external_forces: Any = (),
+        rotor_thrust_factor: Any = None,
+        measurement: Any = None,
+    ) -> tuple[np.ndarray, np.ndarray, float, tuple[ExternalForce, ...], np.ndarray | None]:
+        """The arguments of :meth:`step` checked and converted at the API boundary:
+        ``(q, v, dt_s, external_forces, rotor_thrust_factor)``; raises :class:`StateError` /
+        :class:`IntegrationError` naming a value the loop cannot take."""
         if not isinstance(state, LoopState):
             raise StateError(f"state must be a LoopState (from initial_state); got {state!r}")
-        self._true_model.check_state(q, v)
+        dt_s = check_time_step(dt_s)
+        q, v = self._true_model.as_state(q, v)
         if not isinstance(reference, Reference):
             raise StateError(f"reference must be a LoopReference; got {reference!r}")
-        pd = np.asarray(reference.position_world_m, dtype=float)
-        arm = np.asarray(reference.arm_targets_rad, dtype=float)
-        yaw = reference.yaw_rad
-        if (
-            pd.shape != (3,)
-            or arm.shape != (3,)
-            or not (np.all(np.isfinite(pd)) and np.all(np.isfinite(arm)))
-            or not isinstance(yaw, (int, float, np.floating))
-            or not math.isfinite(yaw)
-        ):
-            raise StateError(
-                "LoopReference must be finite: a position (3,) [m], a yaw [rad] and arm "
-                f"targets (3,) [rad]; got {reference!r}"
+        try:
+            val.array(
+                "LoopReference.position_world_m", reference.position_world_m, (3,), StateError
             )
-        if not (isinstance(dt_s, (int, float, np.floating)) and math.isfinite(dt_s) and dt_s > 0):
-            raise IntegrationError(f"dt_s must be a finite step > 0 s; got {dt_s!r}")
+            val.array("LoopReference.arm_targets_rad", reference.arm_targets_rad, (3,), StateError)
+            val.real("LoopReference.yaw_rad", reference.yaw_rad, "a finite angle [rad]", StateError)
+        except StateError as exc:
+            raise StateError(f"LoopReference must be finite: {exc}; got {reference!r}") from None
+        if measurement is not None and not isinstance(measurement, Measurement):
+            raise StateError(f"measurement must be a Measurement or None; got {measurement!r}")
+        if rotor_thrust_factor is not None:
+            rotor_thrust_factor = val.array(
+                "rotor_thrust_factor", rotor_thrust_factor, (4,), StateError
+            )
+            if np.any(rotor_thrust_factor < 0.0) or np.any(rotor_thrust_factor > 1.0):
+                raise StateError(
+                    f"rotor_thrust_factor must lie in [0, 1] per rotor; got "
+                    f"{rotor_thrust_factor.tolist()}"
+                )
+        if isinstance(external_forces, ExternalForce):
+            external_forces = (external_forces,)
+        forces = tuple(external_forces)
+        for i, force in enumerate(forces):
+            if not isinstance(force, ExternalForce):
+                raise StateError(f"external_forces[{i}] must be an ExternalForce; got {force!r}")
+        return q, v, dt_s, forces, rotor_thrust_factor
 
     def step(
         self,
@@ -300,14 +321,14 @@ class ClosedLoop:
                 ``None``: all healthy. The controllers do not know it.
             measurement: What the controllers read; ``None``: the loop's sensors.
         """
-        self.check_step_arguments(state, q, v, reference, dt_s)
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
+        q, v, dt_s, external_forces, rotor_thrust_factor = self.check_step_arguments(
+            state, q, v, reference, dt_s, external_forces, rotor_thrust_factor, measurement
+        )
         meas = self.sensors.measure(q, v) if measurement is None else measurement
         command, mid = self.commands(state, meas, reference, dt_s)
         act, next_state = self.actuate(mid, command, dt_s, rotor_thrust_factor)
         q_next, v_next = self.world_step(
-            q, v, command, act, dt_s, tuple(external_forces), rotor_thrust_factor
+            q, v, command, act, dt_s, external_forces, rotor_thrust_factor
         )
         values = self.log_values(state, command, act, dt_s)
         true_model = self._true_model
