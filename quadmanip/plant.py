@@ -186,6 +186,7 @@ class Plant:
         for _ in range(model.model.njoints):
             self._fext.append(pin.Force.Zero())
         self._frame_cache: dict[str, tuple[int, pin.SE3]] = {}
+        self._fast_rkmk4 = None
         lay = model.layout
         self._quat_slice = lay.base_quat_xyzw
         self._q_shape, self._v_shape = (lay.nq,), (lay.nv,)
@@ -371,7 +372,21 @@ class Plant:
         return q_next, v_next
 
     def _integrate(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
-        """One step of the chosen integrator on checked arguments."""
+        """One step of the chosen integrator on checked arguments.
+
+        RKMK4 steps without external forces run in the kernel driver
+        :class:`quadmanip.kernels.plant_step.FastRKMK4` (the same scheme with an exact
+        ``dexp⁻¹``, compiled when numba is there; Pinocchio's ABA still gives the dynamics);
+        the other steps run here."""
+        if self.integrator == "rkmk4" and not inp.external_forces:
+            fast = self._fast_rkmk4
+            if fast is None or fast.rotors is not self.rotors:
+                from .kernels.plant_step import FastRKMK4
+
+                fast = self._fast_rkmk4 = FastRKMK4(self)
+            return fast.step(
+                q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s, inp.rotor_thrust_factor
+            )
         tau, momentum = self._held_force(inp)
         if self.integrator == "semi_implicit_euler":
             v_next = v + dt_s * self._accel(q, v, tau, momentum, inp)
@@ -400,13 +415,17 @@ class Plant:
         """Solve ``J(θ) θ̇ = ξ`` with J the right Jacobian of ``integrate(q, ·)`` at θ.
 
         J is block diagonal: the root's block is Jexp6 (free flyer, SE(3)) or Jexp3 (pivot,
-        SO(3)); the revolute joints' block is the identity. Jlog(exp(θ)) = Jexp(θ)⁻¹.
+        SO(3)); the revolute joints' block is the identity. Jlog(exp(θ)) = Jexp(θ)⁻¹, from the
+        exact closed forms of :mod:`quadmanip.kernels.lie` (``pin.Jlog6`` loses up to ~1e-8
+        for rotation angles between ~1.2e-4 and 3e-3 rad, which a 1 ms step meets).
         """
+        from .kernels.lie import dexp_inv_se3, dexp_inv_so3
+
         out = xi.copy()
         if self._root_dim == 6:
-            out[:6] = pin.Jlog6(pin.exp6(theta[:6])) @ xi[:6]
+            out[:6] = dexp_inv_se3(theta[:6], xi[:6])
         else:
-            out[:3] = pin.Jlog3(pin.exp3(theta[:3])) @ xi[:3]
+            out[:3] = dexp_inv_so3(theta[:3], xi[:3])
         return out
 
     def _rkmk4(self, q, v, inp, h, tau, momentum):

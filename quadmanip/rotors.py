@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError, StateError
+from .kernels.rotors import mixer_allocate
 from .params import RotorParams
 
 __all__ = [
@@ -120,6 +121,7 @@ class Mixer:
         self.inverse = np.linalg.inv(a)
         self.speed_sq_max = rotors.max_speed_rad_s**2
         self._b, self._k, self._d = b, k, d
+        self._first = method == "attitude_first"
 
     def wrench(self, speed_sq_rad2_s2: np.ndarray) -> np.ndarray:
         """(u [N], Γ1, Γ2, Γ3 [N·m]) of squared speeds (..., 4); thrust and drag only."""
@@ -140,41 +142,15 @@ class Mixer:
             raise StateError(
                 f"mixer demand must be 4 finite values (u [N], Γ1, Γ2, Γ3 [N·m]); got {wrench!r}"
             )
-        raw = self.unclipped(wrench)
-        # A demand realised by speeds on the bounds (0 or s_max²) comes back from A⁻¹ off by
-        # ~1e-16 s_max²: that round-off is not saturation.
-        tol = 1e-12 * self.speed_sq_max
-        saturated = (raw < -tol) | (raw > self.speed_sq_max + tol)
-        if not saturated.any():
-            sq = raw
-        elif self.method == "clip":
-            sq = np.clip(raw, 0.0, self.speed_sq_max)
-        else:
-            sq = self._attitude_first(wrench)
-        sq = np.clip(sq, 0.0, self.speed_sq_max)  # round-off only
-        return MixerOutput(sq, np.sqrt(sq), self.wrench(sq), saturated, self.method)
-
-    def _attitude_first(self, wrench: np.ndarray) -> np.ndarray:
-        """Exact prioritised allocation: roll/pitch, then yaw, then collective thrust.
-
-        With m13 = (s1² + s3²)/2 and m24 = (s2² + s4²)/2: Γ2 sets s1² - s3², Γ1 sets
-        s2² - s4², Γ3 = 2k (m13 - m24) and u = 2b (m13 + m24). Each pair mean has a feasible
-        interval once its difference is fixed; yaw and then thrust are clipped to what is left.
-        """
-        b, k, d, smax = self._b, self._k, self._d, self.speed_sq_max
-        u, g1, g2, g3 = wrench
-        diff13, diff24 = g2 / (d * b), g1 / (d * b)
-        scale = min(1.0, smax / max(abs(diff13), abs(diff24), 1e-300))
-        diff13, diff24 = diff13 * scale, diff24 * scale
-        lo13, hi13 = abs(diff13) / 2.0, smax - abs(diff13) / 2.0
-        lo24, hi24 = abs(diff24) / 2.0, smax - abs(diff24) / 2.0
-        yaw_diff = np.clip(g3 / (2.0 * k), lo13 - hi24, hi13 - lo24)
-        lo_sum = max(2.0 * lo13 - yaw_diff, 2.0 * lo24 + yaw_diff)
-        hi_sum = min(2.0 * hi13 - yaw_diff, 2.0 * hi24 + yaw_diff)
-        total = np.clip(u / (2.0 * b), lo_sum, hi_sum)
-        m13, m24 = (total + yaw_diff) / 2.0, (total - yaw_diff) / 2.0
-        return np.array(
-            [m13 + diff13 / 2.0, m24 + diff24 / 2.0, m13 - diff13 / 2.0, m24 - diff24 / 2.0]
+        # The kernel (compiled when numba is there) clips or prioritises, and flags a rotor
+        # whose demanded s² lies outside [0, s_max²] by more than 1e-12 s_max² (a demand
+        # realised on the bounds comes back from A⁻¹ off by ~1e-16 s_max²: not saturation).
+        u, g1, g2, g3 = wrench.tolist()
+        sq, speed, produced, saturated = mixer_allocate(
+            (u, g1, g2, g3), self._b, self._k, self._d, self.speed_sq_max, self._first
+        )
+        return MixerOutput(
+            np.array(sq), np.array(speed), np.array(produced), np.array(saturated), self.method
         )
 
     def torque_authority_at_thrust(self, thrust_N: float) -> np.ndarray:

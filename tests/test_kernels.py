@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from quadmanip import quaternion as quat
@@ -24,6 +23,7 @@ from quadmanip.control.position import (
     position_acceleration_single,
 )
 from quadmanip.estimation.thrust_average import ThrustAverageEstimator
+from quadmanip.interfaces import Measurement
 from quadmanip.kernels import control as kc
 from quadmanip.kernels import estimation as ke
 from quadmanip.kernels import quaternion as kq
@@ -201,14 +201,26 @@ def test_arm_servo_kernel(model, rng):
         state = ArmServoState(rng.uniform(-1.5, 1.5, 3), rng.normal(size=3), load)
         targets = rng.uniform(-1.5, 1.5, 3)
         out, nxt = servo.compute(state, q, v, targets, 1e-3)
-        # the servo's own model now holds the estimate: its CRBA block and gravity torques
-        m = pin.crba(servo.model.model, servo.model.data, q)[lay.arm_v, lay.arm_v]
-        grav = pin.computeGeneralizedGravity(servo.model.model, servo.model.data, q)[lay.arm_v]
+        # the inputs the servo gives its kernel: effective inertia and gravity at the estimate
+        m = servo.vehicle.effective_arm_inertia(q, load)
+        grav = servo.vehicle.arm_gravity_torque(q, load)
         torque, sat, acc, ref_next, rate_next = arm_servo(
             t(state.reference_rad), t(state.reference_rate_rad_s), t(targets), t(q[lay.arm_q]),
             t(v[lay.arm_v]), t(np.triu(m).ravel()), t(grav), limit,
             g.reference_natural_frequency_rad_s, g.bandwidth_rad_s, g.damping_ratio, 1e-3,
         )
+        # ... and the law written in numpy, independently of the kernel
+        wn, wb, zeta, h = 2.0, 40.0, 0.9, 1e-3
+        x = state.reference_rad - targets
+        xd = state.reference_rate_rad_s
+        accel = -wn * wn * x - 2.0 * wn * xd
+        err = state.reference_rad - q[lay.arm_q]
+        cmd = accel + 2 * zeta * wb * (xd - v[lay.arm_v]) + wb * wb * err
+        raw = m @ cmd + grav
+        assert_rel(out.torque_Nm, np.clip(raw, -servo.effort_limit_Nm, servo.effort_limit_Nm))
+        assert_rel(out.reference_accel_rad_s2, accel)
+        decay = np.exp(-wn * h)
+        assert_rel(nxt.reference_rad, decay * ((1 + wn * h) * x + h * xd) + targets)
         assert_rel(torque, out.torque_Nm)
         assert sat == tuple(bool(x) for x in out.saturated)
         flags.update(sat)
@@ -219,14 +231,17 @@ def test_arm_servo_kernel(model, rng):
 
 
 def test_thrust_average_kernel(rng):
-    est = ThrustAverageEstimator(window_s=(0.01, 0.03), switch_time_s=0.04)
+    est = ThrustAverageEstimator(
+        window_s=(0.01, 0.03), switch_time_s=0.04, mass_without_load_kg=0.68
+    )
     state = est.initial_state()
     kstate = (0.0, 0, False, 0.0)
     released = False
     for step in range(60):
         t_s = step * 1e-3
         u, qw = float(rng.uniform(7.0, 9.0)), unit_quat(rng)
-        state = est.update(state, t_s, u, qw)
+        zero = np.zeros(3)
+        state = est.update(state, t_s, u, Measurement(zero, zero, np.asarray(qw), zero, zero, zero))
         kstate = ke.thrust_average_update(*kstate, t_s, u, t(qw), 0.01, 0.03, 0.04,
                                           est.mass_without_load_kg, est.gravity_m_s2)
         assert_rel([kstate[0]], [state.mass_sum_kg])
@@ -251,21 +266,19 @@ def test_saturate_kernel():
 )
 def test_flight_control_kernel_equals_the_flight_controller(model, rng, form, gamma_form,
                                                             feedforward):
+    """The FlightController (which runs the kernel) against the array-backend laws of
+    quadmanip.control (position chains, desired attitude, Γarm, eq. 20) written in numpy."""
+    from quadmanip.control.attitude import attitude_torque_single
     from quadmanip.control.flight import FlightController, FlightReference, FlightState, measure
-    from quadmanip.kernels.flight import (
-        FLIGHT_INPUTS,
-        FLIGHT_OUTPUTS,
-        IN,
-        OUT,
-        flight_control,
-        flight_params,
+    from quadmanip.control.position import (
+        desired_attitude_and_thrust,
+        position_acceleration_single,
     )
+    from quadmanip.load_dependent import gamma_arm
 
     ctrl = FlightController(model, AttitudeGains(outer_limit_Nm=(0.2, 0.2, 0.05)),
                             position_gains=PositionGains(form=form),
                             gamma_arm_form=gamma_form, gamma_arm_feedforward=feedforward)
-    params = flight_params(ctrl.attitude_gains, ctrl.position_gains, ctrl.thrust_max_N,
-                           ctrl.thrust_min_N, ctrl.gravity_m_s2, gamma_form, feedforward)
     flags = {"clamped": set(), "outer": set(), "pos": set()}
     for i in range(150):
         q = model.configuration(rng.normal(size=3), unit_quat(rng), rng.uniform(-1.5, 1.5, 3))
@@ -273,43 +286,43 @@ def test_flight_control_kernel_equals_the_flight_controller(model, rng, form, ga
         meas = measure(model, q, v)
         ref = FlightReference(meas.position_world_m + rng.normal(size=3) * 0.5,
                               float(rng.uniform(-3, 3)))
-        state = FlightState(rng.normal(size=3) * 0.3, float(rng.uniform(0.0, 0.2)))
+        load = float(rng.uniform(0.0, 0.2))
+        state = FlightState(rng.normal(size=3) * 0.3, load)
         dt = 1e-3
         cmd, nxt = ctrl.compute_from_measurement(state, meas, ref, dt)
-        inp = np.zeros(FLIGHT_INPUTS)
-        inp[IN["position_world_m"]] = meas.position_world_m
-        inp[IN["velocity_world_m_s"]] = meas.velocity_world_m_s
-        inp[IN["quat_wxyz"]] = meas.quat_wxyz
-        inp[IN["rate_body_rad_s"]] = meas.rate_body_rad_s
-        inp[IN["position_desired_world_m"]] = ref.position_world_m
-        inp[IN["yaw_desired_rad"]] = ref.yaw_rad
-        inp[IN["position_integral_m_s"]] = state.position_integral_m_s
-        inp[IN["first_moment_hat_kg_m"]] = cmd.first_moment_hat_kg_m
-        inp[IN["mass_hat_kg"]] = ctrl._mass_hat_kg
-        inp[IN["arm_mass_hat_kg"]] = ctrl._arm_mass_hat_kg
-        inp[IN["dt_s"]] = dt
-        out = np.zeros(FLIGHT_OUTPUTS)
-        if isinstance(params, list):  # pure path: lists
-            out_list = out.tolist()
-            flight_control(params, inp.tolist(), out_list)
-            out = np.array(out_list)
-        else:
-            flight_control(params, inp, out)
-        assert_rel([out[OUT["thrust_N"]]], [cmd.thrust_N])
-        assert_rel(out[OUT["torque_body_Nm"]], cmd.torque_body_Nm)
-        assert_rel(out[OUT["quat_desired_wxyz"]], cmd.quat_desired_wxyz)
-        assert_rel(out[OUT["accel_m_s2"]], cmd.accel_m_s2)
+        error = meas.position_world_m - ref.position_world_m
+        pos = position_acceleration_single(
+            ctrl.position_gains, state.position_integral_m_s, error, meas.velocity_world_m_s
+        )
+        mass = ctrl.vehicle.total_mass_kg(load)
+        ta = desired_attitude_and_thrust(pos.accel_m_s2, ref.yaw_rad, mass, ctrl.thrust_max_N,
+                                         ctrl.gravity_m_s2, ctrl.thrust_min_N)
+        s_hat = ctrl.vehicle.first_moment(meas.arm_angles_rad, load)
+        gamma = (
+            gamma_arm(s_hat, mass, ctrl.gravity_m_s2, float(ta.thrust_N), meas.quat_wxyz,
+                      gamma_form)
+            if feedforward
+            else np.zeros(3)
+        )
+        att = attitude_torque_single(ctrl.attitude_gains, meas.quat_wxyz, ta.quat_desired_wxyz,
+                                     meas.rate_body_rad_s, gamma)
+        clamped = bool(ta.thrust_clamped)
+        integral = state.position_integral_m_s + (0.0 if clamped else dt) * error
+        assert_rel([cmd.thrust_N], [float(ta.thrust_N)])
+        assert_rel(cmd.torque_body_Nm, att.torque_body_Nm)
+        assert_rel(cmd.quat_desired_wxyz, ta.quat_desired_wxyz)
+        assert_rel(cmd.accel_m_s2, pos.accel_m_s2)
         if feedforward:
-            assert_rel(out[OUT["gamma_arm_hat_Nm"]], cmd.gamma_arm_hat_Nm)
+            assert_rel(cmd.gamma_arm_hat_Nm, gamma)
         else:
-            assert not np.any(out[OUT["gamma_arm_hat_Nm"]]) and not np.any(cmd.gamma_arm_hat_Nm)
-        assert_rel(out[OUT["position_integral_next_m_s"]], nxt.position_integral_m_s)
-        assert_rel(out[OUT["com_offset_hat_m"]], cmd.com_offset_hat_m)
+            assert not np.any(cmd.gamma_arm_hat_Nm)
+        assert_rel(nxt.position_integral_m_s, integral)
+        assert_rel(cmd.com_offset_hat_m, s_hat / ctrl.vehicle.arm_mass_kg(load))
         f = cmd.flags
-        assert np.array_equal(out[OUT["attitude_inner_saturated"]] == 1.0, f.attitude_inner)
-        assert np.array_equal(out[OUT["attitude_outer_saturated"]] == 1.0, f.attitude_outer)
-        assert np.array_equal(out[OUT["position_saturated"]] == 1.0, f.position)
-        assert (out[OUT["thrust_clamped"]] == 1.0) == f.thrust_clamped
+        assert np.array_equal(f.attitude_inner, att.inner_saturated)
+        assert np.array_equal(f.attitude_outer, att.outer_saturated)
+        assert np.array_equal(f.position, pos.saturated)
+        assert f.thrust_clamped == clamped
         flags["clamped"].add(f.thrust_clamped)
         flags["outer"].update(bool(x) for x in f.attitude_outer)
         flags["pos"].update(bool(x) for x in f.position)

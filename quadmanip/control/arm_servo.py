@@ -15,13 +15,13 @@ and no model is changed.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
 from .. import _validate as val
+from ..kernels import arm_servo as _kservo
 from ..load_dependent import LoadDependentModel
 from ..model import QuadManipModel
 
@@ -128,23 +128,28 @@ class ArmServo:
         towards ``targets_rad`` (exact discretisation of the critically damped filter)."""
         lay = self.model.layout
         load = state.load_mass_estimate_kg
-        wn = self.gains.reference_natural_frequency_rad_s
-        target = np.asarray(targets_rad, dtype=float)
-        x = state.reference_rad - target
-        xd = state.reference_rate_rad_s
-        accel = -wn * wn * x - 2.0 * wn * xd
-        wb, zeta = self.gains.bandwidth_rad_s, self.gains.damping_ratio
-        err = state.reference_rad - q[lay.arm_q]
-        err_rate = xd - v[lay.arm_v]
-        cmd = accel + 2.0 * zeta * wb * err_rate + wb * wb * err
         mass = self.vehicle.effective_arm_inertia(q, load)
         gravity = self.vehicle.arm_gravity_torque(q, load)
-        raw = mass @ cmd + gravity
-        lim = self.effort_limit_Nm
-        torque = np.minimum(np.maximum(raw, -lim), lim)
-        # exp(A dt) for A = [[0, 1], [-wn², -2 wn]] (double eigenvalue -wn).
-        decay = math.exp(-wn * dt_s)
-        x_next = decay * ((1.0 + wn * dt_s) * x + dt_s * xd)
-        xd_next = decay * (-wn * wn * dt_s * x + (1.0 - wn * dt_s) * xd)
-        out = ArmServoOutput(torque, state.reference_rad, xd, accel, np.abs(raw) > lim)
-        return out, ArmServoState(x_next + target, xd_next, state.load_mass_estimate_kg)
+        g = self.gains
+        torque, saturated, accel, ref_next, rate_next = _kservo.arm_servo(
+            state.reference_rad,
+            state.reference_rate_rad_s,
+            np.asarray(targets_rad, dtype=float),
+            q[lay.arm_q],
+            v[lay.arm_v],
+            mass.ravel(),
+            gravity,
+            self.effort_limit_Nm,
+            g.reference_natural_frequency_rad_s,
+            g.bandwidth_rad_s,
+            g.damping_ratio,
+            float(dt_s),
+        )
+        out = ArmServoOutput(
+            np.array(torque),
+            state.reference_rad,
+            state.reference_rate_rad_s,
+            np.array(accel),
+            np.array(saturated),
+        )
+        return out, ArmServoState(np.array(ref_next), np.array(rate_next), load)

@@ -15,13 +15,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import _validate as val
+from .. import kernels as _kernels
 from .. import quaternion as quat
 from ..errors import ParameterError
 from ..interfaces import Measurement
-from ..load_dependent import LoadDependentModel, gamma_arm
+from ..kernels import flight as _kflight
+from ..load_dependent import LoadDependentModel
 from ..model import GAMMA_ARM_FORMS, QuadManipModel
 from ..params import PAPER_THRUST_BOUND_N
-from .attitude import AttitudeGains, attitude_torque_single
+from .attitude import AttitudeGains
 from .position import (
     PositionGains,
     desired_attitude_and_thrust,
@@ -177,6 +179,15 @@ class FlightController:
         self.gamma_arm_feedforward = bool(gamma_arm_feedforward)
         self.measure_fn = measure_fn
         self.gravity_m_s2 = self.model.gravity_m_s2
+        self._kernel_params = _kflight.flight_params(
+            self.attitude_gains,
+            self.position_gains,
+            self.thrust_max_N,
+            self.thrust_min_N,
+            self.gravity_m_s2,
+            self.gamma_arm_form,
+            self.gamma_arm_feedforward,
+        )
 
     def initial_state(self, load_mass_estimate_kg: float = 0.0) -> FlightState:
         """Zero integrals and the given load estimate [kg]."""
@@ -222,45 +233,44 @@ class FlightController:
         reference: FlightReference,
         dt_s: float,
     ) -> tuple[FlightCommand, FlightState]:
-        """:meth:`compute` for an already taken measurement."""
-        error, pos, ta = self._outer_loop(state, meas, reference)
-        thrust = float(ta.thrust_N)
+        """:meth:`compute` for an already taken measurement.
+
+        One call of the kernel :func:`quadmanip.kernels.flight.flight_control` (position law,
+        desired attitude and thrust, Γ̂arm, eq. 20, integral held while u is clamped), the
+        same laws as :mod:`.position` and :mod:`.attitude`, compiled when numba is there."""
         load = state.load_mass_estimate_kg
+        frozen = self.vehicle.at(load)
         s_hat = self.vehicle.first_moment(meas.arm_angles_rad, load)
-        if self.gamma_arm_feedforward:
-            gamma_hat = gamma_arm(
-                s_hat,
-                self.vehicle.total_mass_kg(load),
-                self.gravity_m_s2,
-                thrust_N=thrust,
-                quat_wxyz=meas.quat_wxyz,
-                form=self.gamma_arm_form,
-            )
+        inp = (
+            meas.position_world_m.tolist()
+            + meas.velocity_world_m_s.tolist()
+            + meas.quat_wxyz.tolist()
+            + meas.rate_body_rad_s.tolist()
+            + np.asarray(reference.position_world_m, dtype=float).tolist()
+            + [float(reference.yaw_rad)]
+            + state.position_integral_m_s.tolist()
+            + s_hat.tolist()
+            + [frozen.total_mass_kg, frozen.arm_mass_kg, float(dt_s)]
+        )
+        if _kernels.ACTIVE == "pure":
+            out_list = [0.0] * _kflight.FLIGHT_OUTPUTS
+            _kflight.flight_control(self._kernel_params, inp, out_list)
+            out = np.array(out_list)
         else:
-            gamma_hat = np.zeros(3)
-        att = attitude_torque_single(
-            self.attitude_gains,
-            meas.quat_wxyz,
-            ta.quat_desired_wxyz,
-            meas.rate_body_rad_s,
-            gamma_hat,
-        )
-        clamped = bool(ta.thrust_clamped)
-        # Hold the integral while u is clamped: r is not realised there (position.py docstring).
-        integral = (
-            state.position_integral_m_s if clamped else state.position_integral_m_s + dt_s * error
-        )
+            out = np.empty(_kflight.FLIGHT_OUTPUTS)
+            _kflight.flight_control(self._kernel_params, np.array(inp), out)
+        flags = out[20:30] != 0.0
         command = FlightCommand(
-            thrust,
-            att.torque_body_Nm,
-            ta.quat_desired_wxyz,
-            pos.accel_m_s2,
-            gamma_hat,
+            float(out[0]),
+            out[1:4],
+            out[4:8],
+            out[8:11],
+            out[11:14],
             s_hat,
-            s_hat / self.vehicle.arm_mass_kg(load),
-            SaturationFlags(att.inner_saturated, att.outer_saturated, pos.saturated, clamped),
+            out[30:33],
+            SaturationFlags(flags[0:3], flags[3:6], flags[6:9], bool(flags[9])),
         )
-        return command, FlightState(integral, state.load_mass_estimate_kg)
+        return command, FlightState(out[14:17], load)
 
     def switch_load_estimate(
         self,
