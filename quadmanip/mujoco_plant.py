@@ -18,7 +18,7 @@ Inputs are recomputed at every RK4 stage from the stage state (the rotor force t
 body, the gyroscopic torque follows ``w``, external forces follow their points): a MuJoCo
 control callback, installed only for the duration of one ``mj_forward`` / ``mj_step``, writes
 ``qfrc_applied`` from :class:`~quadmanip.plant.PlantInput`. The rotor wrench comes from
-:meth:`quadmanip.plant.Plant.rotor_wrench_body` (one formula for both engines).
+:func:`quadmanip.rotors.rotor_wrench_body` (one formula for both engines).
 
 State conversions (the only place they happen, :meth:`MujocoPlant.to_mujoco` and
 :meth:`MujocoPlant.from_mujoco`): MuJoCo's free joint stores ``qpos = (position world,
@@ -28,6 +28,7 @@ Pinocchio stores the quaternion ``x y z w`` and the linear velocity in the LOCAL
 
 from __future__ import annotations
 
+import math
 from typing import Any
 from xml.etree import ElementTree
 
@@ -38,7 +39,8 @@ from . import urdf as urdf_mod
 from .errors import IntegrationError, ModelError, ParameterError, QuadmanipError
 from .model import QuadManipModel
 from .params import RotorParams
-from .plant import MAX_STEP_S, ExternalForce, Plant, PlantInput
+from .plant import ExternalForce, PlantInput, check_plant_arguments, check_time_step
+from .rotors import Mixer, rotor_wrench_body
 
 __all__ = ["MujocoPlant", "import_mujoco", "mujoco_urdf_xml"]
 
@@ -104,9 +106,8 @@ class MujocoPlant:
         mujoco = import_mujoco()
         self._mj = mujoco
         self.model = model
-        # Used only for its rotor wrench (mixer, drag, gyroscopic torque): one formula.
-        self._wrench_source = Plant(model, rotors=rotors, rotor_gyroscopic=rotor_gyroscopic)
-        self.rotors = self._wrench_source.rotors
+        self.rotors = rotors or (model.params.rotors if model.params else RotorParams())
+        self.mixer = Mixer(self.rotors)
         self.rotor_gyroscopic = rotor_gyroscopic
 
         try:
@@ -255,8 +256,12 @@ class MujocoPlant:
         # The rotor wrench reads only the base rate w (LOCAL in both engines) from ``v``.
         v = self._v_stage
         v[self.model.layout.base_angular_velocity] = d.qvel[self._w_adr]
-        force_b, torque_b = self._wrench_source.rotor_wrench_body(
-            v, inp.rotor_speed_rad_s, inp.rotor_thrust_factor
+        force_b, torque_b = rotor_wrench_body(
+            self.mixer,
+            v[self.model.layout.base_angular_velocity],
+            inp.rotor_speed_rad_s,
+            inp.rotor_thrust_factor,
+            self.rotor_gyroscopic,
         )
         b = self._base_body
         rot = d.xmat[b].reshape(3, 3)
@@ -316,13 +321,18 @@ class MujocoPlant:
 
     def step(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
         """Advance by ``dt_s`` [s] with MuJoCo's RK4; returns new Pinocchio-layout ``(q, v)``."""
-        if not (np.isfinite(dt_s) and 0.0 < dt_s <= MAX_STEP_S):
-            raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
-        self._wrench_source.check_arguments(q, v, inp)
+        dt_s = check_time_step(dt_s)
+        q, v = check_plant_arguments(self.model, q, v, inp)
         self._set_state(q, v)
         self.mj_model.opt.timestep = float(dt_s)
         self._run(self._mj.mj_step, inp)
-        return self.from_mujoco(self.mj_data.qpos, self.mj_data.qvel)
+        q_next, v_next = self.from_mujoco(self.mj_data.qpos, self.mj_data.qvel)
+        if not math.isfinite(float(q_next.dot(q_next) + v_next.dot(v_next))):
+            raise IntegrationError(
+                f"the MuJoCo step gave a non-finite state (q = {q_next.tolist()}, "
+                f"v = {v_next.tolist()}) from q = {q.tolist()}, v = {v.tolist()}"
+            )
+        return q_next, v_next
 
     # ------------------------------------------------------------------------------ load
     @property

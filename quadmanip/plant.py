@@ -30,7 +30,7 @@ from . import _validate as val
 from .errors import IntegrationError, ModelError, ParameterError, StateError
 from .model import QuadManipModel
 from .params import RotorParams
-from .rotors import Mixer, gyroscopic_torque_from_momentum, rotor_momentum_z
+from .rotors import Mixer, gyroscopic_torque_from_momentum, rotor_momentum_z, rotor_wrench_body
 
 __all__ = [
     "ExternalForce",
@@ -62,6 +62,31 @@ def check_time_step(dt_s: Any) -> float:
     if not 0.0 < x <= MAX_STEP_S:
         raise IntegrationError(f"time step must be {accepted}; got {dt_s!r}")
     return x
+
+
+def check_plant_arguments(
+    model: QuadManipModel, q: Any, v: Any, inp: PlantInput
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, v)`` as float arrays, or :class:`StateError` unless they have ``model``'s sizes,
+    are finite with a unit base quaternion, ``inp`` is a :class:`PlantInput` and its inputs
+    are finite (a cheap test first; the detailed one only when it fails). Shared by every
+    plant (Pinocchio, MuJoCo)."""
+    if inp.__class__ is not PlantInput:
+        raise StateError(f"the plant input must be a PlantInput; got {type(inp).__name__}")
+    q, v = model.as_state(q, v)
+    speed, arm, factor = inp.rotor_speed_rad_s, inp.arm_torque_Nm, inp.rotor_thrust_factor
+    total = float(speed.dot(speed) + arm.dot(arm))
+    if factor is not None:
+        total += float(factor.dot(factor))
+    if not math.isfinite(total):
+        for name, value in (
+            ("rotor_speed_rad_s", speed),
+            ("arm_torque_Nm", arm),
+            ("rotor_thrust_factor", factor),
+        ):
+            if value is not None and not np.all(np.isfinite(value)):
+                raise StateError(f"PlantInput.{name} must be finite; got {value.tolist()!r}")
+    return q, v
 
 
 @dataclass(frozen=True)
@@ -224,17 +249,16 @@ class Plant:
         rotor_speed_rad_s: np.ndarray,
         rotor_thrust_factor: np.ndarray | None = None,
     ):
-        """Force [N] and torque [N·m] of the rotors on the base, base frame, about O.
-
-        ``rotor_thrust_factor`` (4,) scales each rotor's thrust and drag (faults); ``None`` = 1.
-        """
-        wrench = self._thrust_and_drag(rotor_speed_rad_s, rotor_thrust_factor)
-        force = np.array([0.0, 0.0, wrench[0]])
-        w = v[self.model.layout.base_angular_velocity]
-        torque = wrench[1:4] + gyroscopic_torque_from_momentum(
-            w, self._rotor_momentum(rotor_speed_rad_s)
+        """Force [N] and torque [N·m] of the rotors on the base, base frame, about O
+        (:func:`quadmanip.rotors.rotor_wrench_body`); ``rotor_thrust_factor`` (4,) scales each
+        rotor's thrust and drag (faults); ``None`` = 1."""
+        return rotor_wrench_body(
+            self.mixer,
+            v[self.model.layout.base_angular_velocity],
+            rotor_speed_rad_s,
+            rotor_thrust_factor,
+            self.rotor_gyroscopic,
         )
-        return force, torque
 
     def _frame(self, name: str) -> tuple[int, pin.SE3]:
         if name not in self._frame_cache:
@@ -304,25 +328,8 @@ class Plant:
     def check_arguments(
         self, q: np.ndarray, v: np.ndarray, inp: PlantInput
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(q, v)`` as float arrays, or :class:`StateError` unless they have the model's
-        sizes, are finite with a unit base quaternion, ``inp`` is a :class:`PlantInput` and
-        its inputs are finite (a cheap test first; the detailed one only when it fails)."""
-        if inp.__class__ is not PlantInput:
-            raise StateError(f"the plant input must be a PlantInput; got {type(inp).__name__}")
-        q, v = self.model.as_state(q, v)
-        speed, arm, factor = inp.rotor_speed_rad_s, inp.arm_torque_Nm, inp.rotor_thrust_factor
-        total = float(speed.dot(speed) + arm.dot(arm))
-        if factor is not None:
-            total += float(factor.dot(factor))
-        if not math.isfinite(total):
-            for name, value in (
-                ("rotor_speed_rad_s", speed),
-                ("arm_torque_Nm", arm),
-                ("rotor_thrust_factor", factor),
-            ):
-                if value is not None and not np.all(np.isfinite(value)):
-                    raise StateError(f"PlantInput.{name} must be finite; got {value.tolist()!r}")
-        return q, v
+        """:func:`check_plant_arguments` for this plant's model."""
+        return check_plant_arguments(self.model, q, v, inp)
 
     def step(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
         """Advance the state by ``dt_s`` [s]; returns new ``(q, v)`` (inputs are unchanged).

@@ -49,6 +49,7 @@ __all__ = [
     "Mixer",
     "MixerOutput",
     "MotorLag",
+    "rotor_wrench_body",
     "gyroscopic_torque_body",
     "gyroscopic_torque_from_momentum",
     "rotor_momentum_z",
@@ -203,3 +204,23 @@ class MotorLag:
             alpha = np.exp(-dt_s / self.time_constant_s)
             self.speed_rad_s = cmd + (self.speed_rad_s - cmd) * alpha
         return self.speed_rad_s
+
+
+def rotor_wrench_body(
+    mixer: Mixer,
+    rate_body_rad_s: np.ndarray,
+    rotor_speed_rad_s: np.ndarray,
+    rotor_thrust_factor: np.ndarray | None = None,
+    gyroscopic: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Force [N] and torque [N·m] of the rotors on the base, base frame, about O: thrust and
+    drag of ``speed² · rotor_thrust_factor`` (faults; ``None`` = 1) and, when ``gyroscopic``,
+    the rotors' gyroscopic torque at the body rate ``rate_body_rad_s`` (eq. 14). One formula
+    for every engine (Pinocchio and MuJoCo plants)."""
+    s = np.asarray(rotor_speed_rad_s, dtype=float)
+    sq = s * s if rotor_thrust_factor is None else s * s * rotor_thrust_factor
+    wrench = mixer.wrench(sq)
+    momentum = rotor_momentum_z(s, mixer.rotors.rotor_inertia_kgm2) if gyroscopic else 0.0
+    force = np.array([0.0, 0.0, wrench[0]])
+    torque = wrench[1:4] + gyroscopic_torque_from_momentum(rate_body_rad_s, momentum)
+    return force, torque
