@@ -43,8 +43,9 @@ def _cases():
         FLIGHT_OUTPUTS,
         flight_control,
         flight_params,
+        measure_into,
     )
-    from quadmanip.kernels.plant_step import integrate_config, rkmk4_step_fast
+    from quadmanip.kernels.plant_step import FastRKMK4, integrate_config, rkmk4_step_fast
 
     q4 = (0.99, 0.05, -0.08, 0.1)
     n = sum(x * x for x in q4) ** 0.5
@@ -79,6 +80,9 @@ def _cases():
         finp, fout = np.array(finp), np.array(fout)
     q_out = np.empty(lay.nq)
 
+    loop_step = _closed_loop_sketch(model, plant, q, v, fparams, FastRKMK4(plant), measure_into,
+                                    flight_control, ke.thrust_average_update, arm_servo,
+                                    kr.mixer_allocate, ACTIVE)
     return [
         ("quat_multiply", lambda: kq.quat_multiply(q4, qd4)),
         ("quat_rotate", lambda: kq.quat_rotate(q4, v3)),
@@ -108,7 +112,54 @@ def _cases():
             pin.aba(model.model, model.data, q, v, tau_zero) for _ in range(4)]),
         ("rkmk4_step_fast", lambda: rkmk4_step_fast(plant, q, v, inp, 1e-3, check=False)),
         ("Plant.step (today)", lambda: plant.step(q, v, inp, 1e-3)),
+        ("closed-loop step (sketch)", loop_step),
     ]
+
+
+def _closed_loop_sketch(model, plant, q, v, fparams, stepper, measure_into, flight_control,
+                        thrust_average_update, arm_servo, mixer_allocate, active):
+    """One closed-loop step composed of kernels (sensors, flight law, estimator, arm servo with
+    Pinocchio's CRBA and gravity, mixer, plant): an estimate of what the kernels allow, not the
+    package's ClosedLoop (no log, no events)."""
+    import numpy as np
+    import pinocchio as pin
+
+    from quadmanip.kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS
+
+    ctrl_model = model.copy()
+    lay = model.layout
+    rotors = plant.rotors
+    b, k, d = rotors.thrust_coefficient_N_s2, rotors.drag_coefficient_Nm_s2, rotors.arm_length_m
+    smax = rotors.max_speed_rad_s**2
+    pure = active == "pure"
+    finp = [0.0] * FLIGHT_INPUTS if pure else np.zeros(FLIGHT_INPUTS)
+    fout = [0.0] * FLIGHT_OUTPUTS if pure else np.zeros(FLIGHT_OUTPUTS)
+    finp[13:16] = [0.0, 0.0, 1.0] if pure else np.array([0.0, 0.0, 1.0])
+    finp[23], finp[24], finp[25] = ctrl_model.total_mass_kg, ctrl_model.arm_mass_kg, 1e-3
+    limit = tuple(float(x) for x in ctrl_model.model.effortLimit[lay.arm_v])
+    servo_state = [(0.3, 0.8, -0.5), (0.0, 0.0, 0.0)]
+    est = [0.0, 0, False, 0.0]
+    cm, cd = ctrl_model.model, ctrl_model.data
+    arm_q, arm_v = lay.arm_q, lay.arm_v
+
+    def step():
+        measure_into(q.tolist() if pure else q, v.tolist() if pure else v, 6, finp)
+        s_hat = ctrl_model.arm_first_moment(q[arm_q])
+        finp[20:23] = s_hat.tolist() if pure else s_hat
+        flight_control(fparams, finp, fout)
+        est[:] = thrust_average_update(*est, 7.0, fout[0], finp[6:10], 6.0, 10.0, 10.0,
+                                       0.68, 9.81)
+        mass = pin.crba(cm, cd, q)[arm_v, arm_v]
+        grav = pin.computeGeneralizedGravity(cm, cd, q)[arm_v]
+        torque, _, _, ref_next, rate_next = arm_servo(
+            servo_state[0], servo_state[1], (0.3, 0.8, -0.5), tuple(q[arm_q].tolist()),
+            tuple(v[arm_v].tolist()), tuple(mass.ravel().tolist()), tuple(grav.tolist()), limit,
+            2.0, 40.0, 1.0, 1e-3)
+        servo_state[0], servo_state[1] = ref_next, rate_next
+        _, speed, _, _ = mixer_allocate(tuple(fout[0:4]), b, k, d, smax, False)
+        return stepper.step(q, v, np.array(speed), np.array(torque), 1e-3)
+
+    return step
 
 
 def _measure(number: int) -> dict:
@@ -117,7 +168,7 @@ def _measure(number: int) -> dict:
     out = {"active": ACTIVE, "us": {}}
     for name, call in _cases():
         call()  # compile / load from the cache
-        reps = max(1, number // 10) if name.startswith(("rkmk4", "Plant", "4 ×")) else number
+        reps = number // 10 if name.startswith(("rkmk4", "Plant", "4 ×", "closed")) else number
         best = min(timeit.repeat(call, number=reps, repeat=7, timer=time.process_time))
         out["us"][name] = best / reps * 1e6
     return out
@@ -129,7 +180,9 @@ def _startup() -> dict:
     import quadmanip.kernels  # noqa: F401
 
     t_import = time.perf_counter() - start
-    for _, call in _cases()[:-3]:
+    for name, call in _cases():
+        if name.startswith(("4 ×", "Plant", "closed")):
+            continue
         call()
     return {"import_s": t_import, "first_calls_s": time.perf_counter() - start - t_import}
 
