@@ -11,7 +11,6 @@ path selected by the environment as JSON.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -22,7 +21,12 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HAS_NUMBA = importlib.util.find_spec("numba") is not None
+try:
+    import numba  # noqa: F401
+
+    HAS_NUMBA = True
+except ImportError:
+    HAS_NUMBA = False
 
 
 def outputs() -> dict:
@@ -108,8 +112,13 @@ def outputs() -> dict:
     return out
 
 
+def _pythonpath() -> str:
+    """This tree first, then the caller's PYTHONPATH."""
+    return os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+
+
 def run_path(mode: str, extra_env: dict | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ, QUADMANIP_KERNELS=mode, PYTHONPATH=str(ROOT))
+    env = dict(os.environ, QUADMANIP_KERNELS=mode, PYTHONPATH=_pythonpath())
     env.update(extra_env or {})
     return subprocess.run([sys.executable, __file__], env=env, capture_output=True, text=True,
                           timeout=900)
@@ -184,7 +193,7 @@ def test_compiled_kernels_are_loaded_from_the_disk_cache(tmp_path):
         "s = kc.saturate.stats\n"
         "print(s.cache_hits.most_common(1), sum(s.cache_misses.values()))\n"
     )
-    env = dict(os.environ, QUADMANIP_KERNELS="fast", PYTHONPATH=str(ROOT),
+    env = dict(os.environ, QUADMANIP_KERNELS="fast", PYTHONPATH=_pythonpath(),
                NUMBA_CACHE_DIR=str(tmp_path))
     runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                            text=True, timeout=300, check=True).stdout for _ in range(2)]
