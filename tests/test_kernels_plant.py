@@ -158,3 +158,39 @@ def test_fast_rkmk4_stepper_equals_the_plant_input_form(model, rng):
         assert rel_err(q_new, q_ref) < 1e-10 and rel_err(v_new, v_ref) < 1e-10
     with pytest.raises(IntegrationError, match="rkmk4"):
         FastRKMK4(Plant(model, integrator="semi_implicit_euler"))
+
+
+class KernelPlant(Plant):
+    """``Plant`` whose steps without external forces run :func:`rkmk4_step_fast`."""
+
+    def step(self, q, v, inp, dt_s):
+        if inp.external_forces:
+            return super().step(q, v, inp, dt_s)
+        return rkmk4_step_fast(self, q, v, inp, dt_s)
+
+
+def test_closed_loop_with_the_kernel_plant_flies_like_plant():
+    """The paper's events compressed into 3 s (arm move, load estimate switched in, rotor
+    fault, push on the load: external forces take the slow path): the closed loop with the
+    kernel plant records the same flight as with ``Plant`` (to the dexp⁻¹ accuracy of
+    ``pin.Jlog6``)."""
+    from dataclasses import replace
+
+    from quadmanip.scenario import ArmTarget, Disturbance, RotorFault, load_scenario
+    from quadmanip.simulation import simulate
+
+    scenario = replace(
+        load_scenario("paper"), duration_s=3.0, estimator_window_start_s=1.0,
+        estimator_window_end_s=2.0, switch_time_s=2.0,
+        arm_targets=(ArmTarget(1.0, (0.3, 0.6, 0.3)),),
+        rotor_faults=(RotorFault(2.2, 1, 0.85),),
+        disturbances=(Disturbance((0.5, 0.0, 0.0), 2.6, 0.1, "load"),),
+    )
+    ref = simulate(scenario)
+    new = simulate(scenario, plant_factory=lambda m, integ: KernelPlant(m, integrator=integ))
+    assert ref.diagnostic is None and new.diagnostic is None
+    for field in ("q", "v", "thrust_cmd_N", "torque_cmd_Nm"):
+        a, b = getattr(ref, field), getattr(new, field)
+        assert a.shape == b.shape and len(a) >= 3000
+        assert rel_err(b, a) < 1e-10, field
+    assert rel_err(new.q[-1], new.q[0]) > 1e-3  # it flew
