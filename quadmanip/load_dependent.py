@@ -68,14 +68,7 @@ def gamma_arm(
 
 
 
-def _inverse_symmetric_3(m: np.ndarray) -> np.ndarray:
-    """Inverse of the symmetric positive definite 3×3 matrix whose upper triangle is ``m``'s
-    (Pinocchio fills only that), by cofactors."""
-    (a, b, c), (_, d, e), (_, _, f) = m.tolist()
-    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
-    det = a * c00 + b * c01 + c * c02
-    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
-    return np.array([[c00, c01, c02], [c01, c11, c12], [c02, c12, c22]]) / det
+_LOWER = np.tril_indices(3, -1)
 
 
 _CACHE_SIZE = 8
@@ -174,7 +167,8 @@ class LoadDependentModel:
         free-flying base at ``q`` (torque per joint acceleration when the base is free)."""
         frozen = self.at(load_mass_kg)
         minv = pin.computeMinverse(frozen.model, frozen.data, q)[self._arm_v, self._arm_v]
-        return _inverse_symmetric_3(minv)
+        minv[_LOWER] = minv.T[_LOWER]  # Pinocchio fills the upper triangle
+        return np.linalg.inv(minv)
 
     # ------------------------------------------------------------ the affine form in m̂_l
     def first_moment_affine(self, arm_angles_rad: np.ndarray, load_mass_kg) -> np.ndarray:

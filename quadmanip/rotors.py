@@ -39,7 +39,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError, StateError
-from .kernels.rotors import mixer_allocate
 from .params import RotorParams
 
 __all__ = [
@@ -123,6 +122,9 @@ class Mixer:
         self.speed_sq_max = rotors.max_speed_rad_s**2
         self._b, self._k, self._d = b, k, d
         self._first = method == "attitude_first"
+        from .kernels.rotors import mixer_allocate  # numba loads with the first mixer
+
+        self._allocate = mixer_allocate
 
     def wrench(self, speed_sq_rad2_s2: np.ndarray) -> np.ndarray:
         """(u [N], Γ1, Γ2, Γ3 [N·m]) of squared speeds (..., 4); thrust and drag only."""
@@ -147,7 +149,7 @@ class Mixer:
         # whose demanded s² lies outside [0, s_max²] by more than 1e-12 s_max² (a demand
         # realised on the bounds comes back from A⁻¹ off by ~1e-16 s_max²: not saturation).
         u, g1, g2, g3 = wrench.tolist()
-        sq, speed, produced, saturated = mixer_allocate(
+        sq, speed, produced, saturated = self._allocate(
             (u, g1, g2, g3), self._b, self._k, self._d, self.speed_sq_max, self._first
         )
         return MixerOutput(

@@ -21,7 +21,6 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _validate as val
-from ..kernels import arm_servo as _kservo
 from ..load_dependent import LoadDependentModel
 from ..model import QuadManipModel
 
@@ -103,6 +102,9 @@ class ArmServo:
         self.model = model.copy()  # never changed: load 0, for layout and limits
         self.model.set_load_mass(0.0)
         self.vehicle = LoadDependentModel(model)
+        from ..kernels.arm_servo import arm_servo  # numba loads with the first servo
+
+        self._kernel = arm_servo
         self.gains = gains or ArmServoGains()
         self.effort_limit_Nm = np.array(self.model.model.effortLimit[self.model.layout.arm_v])
 
@@ -131,7 +133,7 @@ class ArmServo:
         mass = self.vehicle.effective_arm_inertia(q, load)
         gravity = self.vehicle.arm_gravity_torque(q, load)
         g = self.gains
-        torque, saturated, accel, ref_next, rate_next = _kservo.arm_servo(
+        torque, saturated, accel, ref_next, rate_next = self._kernel(
             state.reference_rad,
             state.reference_rate_rad_s,
             np.asarray(targets_rad, dtype=float),

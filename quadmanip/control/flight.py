@@ -15,11 +15,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import _validate as val
-from .. import kernels as _kernels
 from .. import quaternion as quat
 from ..errors import ParameterError
 from ..interfaces import Measurement
-from ..kernels import flight as _kflight
 from ..load_dependent import LoadDependentModel
 from ..model import GAMMA_ARM_FORMS, QuadManipModel
 from ..params import PAPER_THRUST_BOUND_N
@@ -179,7 +177,11 @@ class FlightController:
         self.gamma_arm_feedforward = bool(gamma_arm_feedforward)
         self.measure_fn = measure_fn
         self.gravity_m_s2 = self.model.gravity_m_s2
-        self._kernel_params = _kflight.flight_params(
+        from .. import kernels  # numba (when installed) loads with the first controller
+        from ..kernels import flight as kernel_flight
+
+        self._kernel_flight, self._kernel_pure = kernel_flight, kernels.ACTIVE == "pure"
+        self._kernel_params = kernel_flight.flight_params(
             self.attitude_gains,
             self.position_gains,
             self.thrust_max_N,
@@ -252,13 +254,14 @@ class FlightController:
             + s_hat.tolist()
             + [frozen.total_mass_kg, frozen.arm_mass_kg, float(dt_s)]
         )
-        if _kernels.ACTIVE == "pure":
-            out_list = [0.0] * _kflight.FLIGHT_OUTPUTS
-            _kflight.flight_control(self._kernel_params, inp, out_list)
+        kf = self._kernel_flight
+        if self._kernel_pure:
+            out_list = [0.0] * kf.FLIGHT_OUTPUTS
+            kf.flight_control(self._kernel_params, inp, out_list)
             out = np.array(out_list)
         else:
-            out = np.empty(_kflight.FLIGHT_OUTPUTS)
-            _kflight.flight_control(self._kernel_params, np.array(inp), out)
+            out = np.empty(kf.FLIGHT_OUTPUTS)
+            kf.flight_control(self._kernel_params, np.array(inp), out)
         flags = out[20:30] != 0.0
         command = FlightCommand(
             float(out[0]),
