@@ -2,19 +2,27 @@
 
 Each command is one ``_add_<name>`` function that registers its sub-parser and one
 ``_run_<name>`` function; :func:`main` only dispatches. Exit codes: 0 success, 1 the command
-ran and found a failure (e.g. a gain condition), 2 bad arguments or input files.
+ran and found a failure (e.g. a gain condition, a diverged run), 2 bad arguments or input
+files, 130 interrupted (Ctrl-C), 141 the reader of the output went away (``| head``).
+
+Bad input is turned into a :class:`~quadmanip.errors.QuadmanipError` where it is read (the
+scenario and gains parsers name the key and what is accepted); any other exception is a bug
+and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from .errors import QuadmanipError
 
-__all__ = ["main", "load_gains_toml", "GainsFile"]
+__all__ = ["main", "load_gains_toml", "GainsFile", "builtin_gains_path"]
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -41,6 +49,7 @@ _ATTITUDE_KEYS = {
 }
 _AXIS_KEYS = ("a1", "a2", "a3", "accel_limit_m_s2")
 _CERTIFIER_KEYS = ("load_mass_range_kg", "thrust_max_N", "gamma_arm_form")
+_BUILTIN_GAINS = ("paper",)
 
 
 def _check_keys(table: dict, accepted: Sequence[str], where: str) -> None:
@@ -49,6 +58,28 @@ def _check_keys(table: dict, accepted: Sequence[str], where: str) -> None:
             raise _UsageError(
                 f"unknown key {key!r} in [{where}]; accepted keys: {', '.join(accepted)}"
             )
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _number(value: Any, where: str) -> float:
+    if not _is_number(value):
+        raise _UsageError(f"{where} must be a number; got {value!r}")
+    return float(value)
+
+
+def _numbers(value: Any, size: int, where: str) -> tuple[float, ...]:
+    if not (isinstance(value, list) and len(value) == size and all(map(_is_number, value))):
+        raise _UsageError(f"{where} must be a list of {size} numbers; got {value!r}")
+    return tuple(float(x) for x in value)
+
+
+def _text(value: Any, where: str) -> str:
+    if not isinstance(value, str):
+        raise _UsageError(f"{where} must be a string; got {value!r}")
+    return value
 
 
 class GainsFile:
@@ -60,29 +91,98 @@ class GainsFile:
         self.certifier = certifier
 
 
+def builtin_gains_path(name: str) -> Path:
+    """Path of a gains file shipped with quadmanip (``"paper"``: the paper's gains)."""
+    from importlib import resources
+
+    if name not in _BUILTIN_GAINS:
+        raise _UsageError(f"no built-in gains {name!r}; built-in: {', '.join(_BUILTIN_GAINS)}")
+    return Path(str(resources.files("quadmanip") / "gains" / f"{name}.toml"))
+
+
+def _duplicate_key(text: str) -> str | None:
+    """The first key assigned twice in the same table of ``text`` (a line-based scan used only
+    to name the key after tomllib reported an overwrite)."""
+    import re
+
+    seen: set[tuple[str, str]] = set()
+    table = ""
+    for line in text.splitlines():
+        stripped = line.strip()
+        header = re.match(r"^\[\[?\s*([^\]]+?)\s*\]\]?", stripped)
+        if header:
+            table = header.group(1).replace(" ", "")
+            continue
+        assign = re.match(r"^([A-Za-z0-9_.\-\"' ]+?)\s*=", stripped)
+        if assign:
+            key = assign.group(1).replace(" ", "").replace('"', "").replace("'", "")
+            if (table, key) in seen:
+                return f"{table}.{key}" if table else key
+            seen.add((table, key))
+    return None
+
+
+def _read_toml(path: Path, what: str) -> dict:
+    """The TOML table of the file ``path``; one-line :class:`_UsageError` when it cannot be
+    read, is not UTF-8 or not valid TOML (a duplicated key is named)."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise _UsageError(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise _UsageError(
+            f"{what} {str(path)!r} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start}); save it as UTF-8"
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        detail = str(exc)
+        if detail.startswith("Cannot overwrite a value"):
+            key = _duplicate_key(text)
+            if key is not None:
+                detail = f"key {key!r} is defined twice ({detail})"
+        raise _UsageError(f"{what} {str(path)!r} is not valid TOML: {detail}") from None
+
+
 def load_gains_toml(path: str | Path) -> GainsFile:
-    """Read ``[attitude]``, ``[position]`` (``form``, ``[position.x|y|z]`` with ``a1``, ``a2``,
-    ``a3``, ``accel_limit_m_s2``) and ``[certifier]`` tables; missing keys keep the defaults,
-    unknown keys are an error naming the key and the accepted ones."""
+    """Read a gains file (schema: ``quadmanip/gains/paper.toml``, the paper's gains).
+
+    Tables ``[attitude]`` (``lambda``, ``rho``, ``inner_limit_Nm``, ``outer_limit_Nm``: 3
+    numbers each, roll/pitch/yaw), ``[position]`` (``form``; ``[position.x|y|z]`` with
+    numbers ``a1``, ``a2``, ``a3``, ``accel_limit_m_s2``) and ``[certifier]``
+    (``load_mass_range_kg = [min, max]``, ``thrust_max_N``, ``gamma_arm_form``). Missing keys
+    keep the defaults; an unknown key, a value of the wrong type or shape, a non-UTF-8 file or
+    a duplicated key raise a :class:`QuadmanipError` naming the key and what is accepted.
+    ``path`` may also be the name of a built-in gains file (``"paper"``).
+    """
+    path = Path(path)
+    if not path.exists() and str(path) in _BUILTIN_GAINS:
+        path = builtin_gains_path(str(path))
+    data = _read_toml(path, "gains file")
+    try:
+        return _gains_from_table(data)
+    except _UsageError as exc:
+        raise _UsageError(f"gains file {str(path)!r}: {exc}") from None
+
+
+def _gains_from_table(data: dict) -> GainsFile:
     from dataclasses import replace
 
     from .control.attitude import AttitudeGains
     from .control.position import PositionGains
 
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise _UsageError(f"cannot read gains file {str(path)!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise _UsageError(f"gains file {str(path)!r} is not valid TOML: {exc}") from None
     _check_keys(data, ("attitude", "position", "certifier"), "top level")
     for name, table in data.items():
         if not isinstance(table, dict):
             raise _UsageError(f"{name!r} must be a table ([{name}]); got {table!r}")
     att_table = data.get("attitude", {})
     _check_keys(att_table, tuple(_ATTITUDE_KEYS), "attitude")
-    attitude = AttitudeGains(**{_ATTITUDE_KEYS[k]: v for k, v in att_table.items()})
+    attitude = AttitudeGains(
+        **{_ATTITUDE_KEYS[k]: _numbers(v, 3, f"[attitude] {k}") for k, v in att_table.items()}
+    )
     pos_table = dict(data.get("position", {}))
     _check_keys(pos_table, ("form", "x", "y", "z"), "position")
     position = PositionGains()
@@ -92,11 +192,21 @@ def load_gains_toml(path: str | Path) -> GainsFile:
         if not isinstance(sub, dict):
             raise _UsageError(f"position.{ax} must be a table ([position.{ax}]); got {sub!r}")
         _check_keys(sub, _AXIS_KEYS, f"position.{ax}")
-        axes[ax] = replace(getattr(position, ax), **sub)
-    position = PositionGains(**axes, form=pos_table.get("form", position.form))
-    cert = data.get("certifier", {})
+        values = {k: _number(v, f"[position.{ax}] {k}") for k, v in sub.items()}
+        axes[ax] = replace(getattr(position, ax), **values)
+    form = _text(pos_table.get("form", position.form), "[position] form")
+    position = PositionGains(**axes, form=form)
+    cert = dict(data.get("certifier", {}))
     _check_keys(cert, _CERTIFIER_KEYS, "certifier")
-    return GainsFile(attitude, position, dict(cert))
+    if "load_mass_range_kg" in cert:
+        cert["load_mass_range_kg"] = _numbers(
+            cert["load_mass_range_kg"], 2, "[certifier] load_mass_range_kg ([min, max] in kg)"
+        )
+    if "thrust_max_N" in cert:
+        cert["thrust_max_N"] = _number(cert["thrust_max_N"], "[certifier] thrust_max_N")
+    if "gamma_arm_form" in cert:
+        cert["gamma_arm_form"] = _text(cert["gamma_arm_form"], "[certifier] gamma_arm_form")
+    return GainsFile(attitude, position, cert)
 
 
 # ------------------------------------------------------------------------------ check-gains
@@ -106,7 +216,13 @@ def _add_check_gains(sub) -> None:
         help="check the gains against Theorem 3.2 and the position-chain conditions",
         description="Print the gain certificate; exit 1 when a required condition fails.",
     )
-    p.add_argument("--params", type=Path, help="TOML file with [attitude], [position] gains")
+    p.add_argument(
+        "--gains",
+        metavar="FILE.toml",
+        help="gains file ([attitude], [position], [certifier]; 'paper' for the shipped "
+        "example, quadmanip/gains/paper.toml); default: the paper's gains",
+    )
+    p.add_argument("--params", dest="gains", help=argparse.SUPPRESS)  # older name of --gains
     p.add_argument(
         "--load-range",
         nargs=2,
@@ -127,8 +243,8 @@ def _run_check_gains(args: argparse.Namespace) -> int:
 
     settings: dict = {}
     attitude = position = None
-    if args.params is not None:
-        gains = load_gains_toml(args.params)
+    if args.gains is not None:
+        gains = load_gains_toml(args.gains)
         attitude, position, settings = gains.attitude, gains.position, gains.certifier
     if args.load_range is not None:
         settings["load_mass_range_kg"] = tuple(args.load_range)
@@ -136,8 +252,6 @@ def _run_check_gains(args: argparse.Namespace) -> int:
         settings["thrust_max_N"] = args.thrust_max
     if args.gamma_arm_form is not None:
         settings["gamma_arm_form"] = args.gamma_arm_form
-    if "load_mass_range_kg" in settings:
-        settings["load_mass_range_kg"] = tuple(settings["load_mass_range_kg"])
     cert = certify_gains(QuadManipModel.from_params(), attitude, position, **settings)
     print(cert.table())
     for row in cert.failures:
@@ -156,8 +270,11 @@ def _add_run(sub) -> None:
         help="simulate a scenario and write metrics, trajectories, figures and an animation",
         description=(
             "Simulate SCENARIO ('paper', another built-in name, or a TOML file) and write "
-            "metrics.json, trajectory.npz, trajectory.csv, fig3.png, fig4.png and "
-            "animation.html into DIR. Nothing is written unless the run completes."
+            "metrics.json, trajectory.npz, fig3.png, fig4.png, animation.html (and "
+            "trajectory.csv with --csv) into DIR. DIR holds one run: the files of a previous "
+            "run there are replaced all or nothing, and those this run does not write are "
+            "removed. Nothing is written unless the run completes (a run that diverges writes "
+            "its diagnostic and files)."
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO", help="built-in name or TOML path")
@@ -174,6 +291,29 @@ def _add_run(sub) -> None:
         metavar="FILE.toml",
         help="controller gains ([attitude], [position], [certifier]: same file as check-gains)",
     )
+    rec = p.add_mutually_exclusive_group()
+    rec.add_argument(
+        "--record-every",
+        type=int,
+        metavar="N",
+        help="record one step in N (default: the scenario's record_every; the paper: every "
+        "step); metrics and figures use the recorded samples",
+    )
+    rec.add_argument(
+        "--record-period",
+        type=float,
+        metavar="SECONDS",
+        help="record every SECONDS of simulated time (a whole number of steps)",
+    )
+    p.add_argument(
+        "--save-period",
+        type=float,
+        metavar="SECONDS",
+        help="period of the samples written to trajectory.npz/.csv (default 0.01 s, or the "
+        "recording period when longer; 0: every recorded sample)",
+    )
+    p.add_argument("--csv", action="store_true", help="also write trajectory.csv")
+    p.add_argument("--no-figures", action="store_true", help="skip fig3.png and fig4.png")
     p.add_argument("--no-animation", action="store_true", help="skip animation.html")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
@@ -195,6 +335,9 @@ def _run_run(args: argparse.Namespace) -> int:
     if args.keep_open and not args.meshcat:
         raise _UsageError("--keep-open needs --meshcat")
     scenario = load_scenario(args.scenario)  # fails before anything is written
+    scenario = _with_recording(scenario, args.record_every, args.record_period)
+    save_every = _save_every(scenario, args.save_period)
+    _check_recording_fits(scenario)
     config = None
     if args.gains is not None:
         config = _config_from_gains_file(args.gains, ControllerConfig)
@@ -213,11 +356,23 @@ def _run_run(args: argparse.Namespace) -> int:
 
     try:
         result = simulate(
-            scenario, config=config, progress=not args.no_progress, on_sample=on_sample
+            scenario,
+            config=config,
+            progress=not args.no_progress,
+            on_sample=_STATE.clocked(on_sample),
         )
+        _STATE.time_s = result.final_t_s
         if viewer is not None:
             viewer.display(result.final_q)
-        written = write_run_outputs(result, out, animation=not args.no_animation)
+        written = write_run_outputs(
+            result,
+            out,
+            animation=not args.no_animation,
+            figures=not args.no_figures,
+            csv=args.csv,
+            save_every=save_every,
+        )
+        _STATE.written = True
     finally:
         if viewer is not None and not args.keep_open:
             viewer.close()
@@ -225,7 +380,7 @@ def _run_run(args: argparse.Namespace) -> int:
     print(json.dumps(metrics, indent=2))
     if result.diagnostic is not None:
         print(
-            f"diverged at t = {result.diagnostic.time_s:.4g} s: {result.diagnostic.cause}",
+            f"stopped at t = {result.diagnostic.time_s:.6g} s: {result.diagnostic.cause}",
             file=sys.stderr,
         )
     missed = False
@@ -240,6 +395,82 @@ def _run_run(args: argparse.Namespace) -> int:
     if args.check_targets and missed:
         return 1
     return 0 if result.diagnostic is None else 1
+
+
+class _RunState:
+    """What an interrupted command can report: the simulated time reached [s] and whether
+    the run's files are in place."""
+
+    def __init__(self) -> None:
+        self.time_s: float | None = None
+        self.written = False
+
+    def clocked(self, on_sample):
+        """``on_sample`` (or nothing) wrapped to remember the simulated time it is called at."""
+
+        def tick(t_s, q):
+            self.time_s = float(t_s)
+            if on_sample is not None:
+                on_sample(t_s, q)
+
+        return tick
+
+
+_STATE = _RunState()
+
+
+def _whole_steps(period_s: float, step_s: float, option: str) -> int:
+    """``period_s`` as a whole number >= 1 of ``step_s``, or a usage error naming ``option``."""
+    if not (math.isfinite(period_s) and period_s > 0):
+        raise _UsageError(f"{option} {period_s!r}: expected a period > 0 s")
+    n = round(period_s / step_s)
+    if n < 1 or abs(n * step_s - period_s) > 1e-9 * max(1.0, period_s):
+        raise _UsageError(
+            f"{option} {period_s!r}: expected a whole multiple of {step_s:g} s "
+            f"(e.g. {max(n, 1) * step_s:.12g} s)"
+        )
+    return int(n)
+
+
+def _with_recording(scenario, record_every: int | None, record_period_s: float | None):
+    """The scenario with the recording period of ``--record-every`` / ``--record-period``."""
+    if record_period_s is not None:
+        record_every = _whole_steps(record_period_s, scenario.dt_s, "--record-period")
+    if record_every is None:
+        return scenario
+    if not 1 <= record_every <= scenario.n_steps:
+        raise _UsageError(
+            f"--record-every {record_every}: expected a number of steps in 1..{scenario.n_steps}"
+        )
+    return scenario.replace(record_every=record_every)
+
+
+def _save_every(scenario, save_period_s: float | None) -> int:
+    """Recorded samples per saved sample for ``--save-period`` (default 0.01 s)."""
+    from .outputs import DEFAULT_SAVE_PERIOD_S
+
+    record_period_s = scenario.dt_s * scenario.record_every
+    if save_period_s is None:
+        return max(1, int(DEFAULT_SAVE_PERIOD_S / record_period_s + 1e-9))
+    if save_period_s == 0:
+        return 1
+    return _whole_steps(save_period_s, record_period_s, "--save-period")
+
+
+def _check_recording_fits(scenario) -> None:
+    """Refuse, before simulating, a recording larger than ``RECORDING_LIMIT_BYTES``."""
+    from .model import QuadManipModel
+    from .results import RECORDING_LIMIT_BYTES, estimate_recording_bytes
+
+    layout = QuadManipModel.from_params().layout
+    need = estimate_recording_bytes(scenario, layout.nq, layout.nv)
+    if need > RECORDING_LIMIT_BYTES:
+        raise _UsageError(
+            f"duration_s = {scenario.duration_s:g} s recorded every {scenario.record_every} "
+            f"step(s) of {scenario.dt_s:g} s needs about {need / 1e9:.3g} GB of memory, above "
+            f"the limit of {RECORDING_LIMIT_BYTES / 1e9:.3g} GB; record fewer samples "
+            "(--record-every N, or record_every in the scenario) or shorten duration_s"
+        )
 
 
 def _config_from_gains_file(path: Path, config_type):
@@ -291,22 +522,43 @@ _COMMANDS = (_add_run, _add_check_gains, _add_scenarios)
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with one sub-parser per command."""
+    from . import __version__
+
     parser = _Parser(prog="quadmanip", description="Quadrotor with a 3-joint arm.")
+    parser.add_argument("--version", action="version", version=f"quadmanip {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add in _COMMANDS:
         add(sub)
     return parser
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's last flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no file descriptor (e.g. captured by a test)
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    global _STATE
+    _STATE = _RunState()
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
-        return int(args.run(args))
+        args = parser.parse_args(argv)
+        code = int(args.run(args))
+        sys.stdout.flush()
+        return code
     except QuadmanipError as exc:
         print(f"quadmanip {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
-    except TypeError as exc:  # a wrong value type in a TOML file reaching a dataclass
-        print(f"quadmanip {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        where = "" if _STATE.time_s is None else f" at t = {_STATE.time_s:.6g} s"
+        done = "the run's files were written" if _STATE.written else "nothing written"
+        print(f"interrupted{where}; {done}", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # the reader went away (e.g. `quadmanip scenarios | head -2`)
+        _silence_stdout()
+        return 141

@@ -19,7 +19,8 @@ import math
 import os
 import platform
 import tempfile
-from collections.abc import Iterator
+import zipfile
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, suppress
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -28,7 +29,7 @@ from typing import IO, Any
 import numpy as np
 
 from . import quaternion as quat
-from .errors import OutputError, StateError
+from .errors import OutputError, QuadmanipError, StateError
 from .scenario import TIME_TOLERANCE_S, Scenario
 
 __all__ = [
@@ -43,6 +44,8 @@ __all__ = [
     "atomic_write",
     "TRAJECTORY_NPZ",
     "TRAJECTORY_CSV",
+    "RECORDING_LIMIT_BYTES",
+    "estimate_recording_bytes",
 ]
 
 TRAJECTORY_NPZ = "trajectory.npz"
@@ -675,16 +678,24 @@ class SimulationResult:
             out["divergence_cause"] = self.diagnostic.cause
         return out
 
-    def write_metrics_json(self, path: str | Path, settle_time_s: float = 15.0) -> Path:
-        """Write :meth:`metrics` as JSON (atomic; NaN/inf as ``null``); returns the path."""
+    def write_metrics_json(
+        self,
+        path: str | Path,
+        settle_time_s: float = 15.0,
+        extra: dict[str, Any] | None = None,
+    ) -> Path:
+        """Write :meth:`metrics` (and the keys of ``extra``, e.g. the run's ``run_files``) as
+        JSON (atomic; NaN/inf as ``null``); returns the path."""
         path = Path(path)
-        text = json.dumps(_json_safe(self.metrics(settle_time_s)), indent=2, allow_nan=False)
+        data = self.metrics(settle_time_s)
+        data.update(extra or {})
+        text = json.dumps(_json_safe(data), indent=2, allow_nan=False)
         with atomic_write(path, "w") as fh:
             fh.write(text + "\n")
         return path
 
     # ------------------------------------------------------------------------ save / load
-    def _metadata(self) -> dict[str, Any]:
+    def _metadata(self, save_every: int = 1, run_files: Sequence[str] = ()) -> dict[str, Any]:
         diag = None
         if self.diagnostic is not None:
             diag = {"time_s": self.diagnostic.time_s, "cause": self.diagnostic.cause}
@@ -699,6 +710,11 @@ class SimulationResult:
             "versions": self.versions,
             "seed": self.seed,
             "diagnostic": diag,
+            # The file keeps recorded samples 0, save_every, 2 save_every, ... of the run
+            # (the run itself recorded every scenario.record_every steps).
+            "save_every": int(save_every),
+            "recorded_samples": self.n_samples,
+            "run_files": list(run_files),
         }
 
     def csv_columns(self) -> list[str]:
@@ -708,24 +724,41 @@ class SimulationResult:
             cols += s.csv_columns()
         return cols
 
-    def _csv_table(self) -> np.ndarray:
-        blocks = [self.t_s[:, None], self.q[:, self.layout.q_csv_order()], self.v]
+    def _csv_table(self, every: int = 1) -> np.ndarray:
+        rows = slice(None, None, every)
+        n = len(self.t_s[rows])
+        blocks = [self.t_s[rows, None], self.q[rows][:, self.layout.q_csv_order()], self.v[rows]]
         for s in SERIES:
-            arr = getattr(self, s.name).astype(float)
-            blocks.append(arr.reshape(self.n_samples, -1))
+            arr = getattr(self, s.name)[rows].astype(float)
+            blocks.append(arr.reshape(n, math.prod(s.shape)))  # explicit width: N may be 0
         return np.concatenate(blocks, axis=1)
 
-    def save(self, dir_or_path: str | Path, csv: bool = True) -> dict[str, Path]:
+    def save(
+        self,
+        dir_or_path: str | Path,
+        csv: bool = True,
+        every: int = 1,
+        run_files: Sequence[str] = (),
+    ) -> dict[str, Path]:
         """Write ``trajectory.npz`` (and ``trajectory.csv``) atomically.
 
         Args:
             dir_or_path: A folder (created if missing) or a ``.npz`` path (the CSV goes
                 beside it with the same stem).
             csv: Also write the CSV table.
+            every: Keep recorded samples ``0, every, 2 every, ...`` in the files (the final
+                state and the diagnostic are always kept); the metadata says so
+                (``save_every``, ``recorded_samples``). 1 keeps every sample: the file then
+                loads back to an equal result.
+            run_files: Names of the files of the run this trajectory belongs to, stored in
+                the metadata (see :func:`quadmanip.outputs.write_run_outputs`).
 
         Returns:
             ``{"npz": path, "csv": path}`` of the files written.
         """
+        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+            raise OutputError(f"every must be a whole number >= 1; got {every!r}")
+        every = int(every)
         target = Path(dir_or_path)
         if target.suffix == ".npz":
             npz_path, csv_path = target, target.with_suffix(".csv")
@@ -735,18 +768,18 @@ class SimulationResult:
             npz_path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError(f"cannot create the folder {str(npz_path.parent)!r}: {exc}") from exc
-        arrays = {name: getattr(self, name) for name in _ARRAY_NAMES}
+        arrays = {name: getattr(self, name)[::every] for name in _ARRAY_NAMES}
         arrays["final_q"] = self.final_q
         arrays["final_v"] = self.final_v
         if self.diagnostic is not None:
             arrays["diagnostic_last_good_q"] = self.diagnostic.last_good_q
             arrays["diagnostic_last_good_v"] = self.diagnostic.last_good_v
-        arrays["metadata_json"] = np.array(json.dumps(self._metadata()))
+        arrays["metadata_json"] = np.array(json.dumps(self._metadata(every, run_files)))
         with atomic_write(npz_path, "wb") as fh:
             np.savez_compressed(fh, **arrays)
         written = {"npz": npz_path}
         if csv:
-            table = self._csv_table()
+            table = self._csv_table(every)
             header = ",".join(self.csv_columns())
             with atomic_write(csv_path, "w") as fh:
                 np.savetxt(fh, table, delimiter=",", header=header, comments="", fmt="%.10g")
@@ -755,26 +788,46 @@ class SimulationResult:
 
     @classmethod
     def load(cls, path: str | Path) -> SimulationResult:
-        """Read a result written by :meth:`save` (a folder or the ``.npz`` path)."""
+        """Read a result written by :meth:`save` (a folder or the ``.npz`` path).
+
+        Raises :class:`OutputError` naming the file when it is missing, not an npz archive,
+        or not a quadmanip result (no or malformed metadata, missing arrays).
+        """
         path = Path(path)
         if path.is_dir():
             path = path / TRAJECTORY_NPZ
         if not path.is_file():
             raise OutputError(f"no saved result at {str(path)!r}")
         try:
-            with np.load(path, allow_pickle=False) as data:
+            data = np.load(path, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise ValueError("a single array, not an npz archive")
+            with data:
                 arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise OutputError(f"{str(path)!r} is not a readable result file: {exc}") from exc
         try:
             meta = json.loads(str(arrays.pop("metadata_json")))
         except (KeyError, json.JSONDecodeError) as exc:
-            raise OutputError(f"{str(path)!r} has no valid result metadata: {exc}") from exc
+            raise OutputError(
+                f"{str(path)!r} is not a quadmanip result: no valid metadata_json ({exc})"
+            ) from exc
+        if not isinstance(meta, dict):
+            raise OutputError(f"{str(path)!r} is not a quadmanip result: metadata is not a table")
         if meta.get("format") != _FORMAT or meta.get("format_version") != _FORMAT_VERSION:
             raise OutputError(
                 f"{str(path)!r} has format {meta.get('format')!r} version "
                 f"{meta.get('format_version')!r}; expected {_FORMAT!r} version {_FORMAT_VERSION}"
             )
+        try:
+            return cls._from_arrays(meta, arrays)
+        except KeyError as exc:
+            raise OutputError(f"{str(path)!r} is an incomplete result: {exc} is missing") from exc
+        except (QuadmanipError, TypeError, ValueError) as exc:
+            raise OutputError(f"{str(path)!r} is a malformed result: {exc}") from exc
+
+    @classmethod
+    def _from_arrays(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> SimulationResult:
         diag = None
         if meta["diagnostic"] is not None:
             diag = DivergenceDiagnostic(
@@ -802,3 +855,18 @@ class SimulationResult:
             versions=meta["versions"],
             seed=meta["seed"],
         )
+
+
+RECORDING_LIMIT_BYTES = 4_000_000_000
+"""Largest in-memory recording [bytes] ``quadmanip run`` accepts (4 GB): above it, record
+fewer samples (``record_every``) or simulate a shorter ``duration_s``."""
+
+
+def estimate_recording_bytes(scenario: Scenario, nq: int, nv: int) -> int:
+    """Memory [bytes] the recorded series of ``scenario`` take: ``scenario.n_samples`` rows
+    of ``t_s``, ``q`` (nq), ``v`` (nv) and every :data:`SERIES` entry (8 bytes per float,
+    1 per flag). The CSV and figures need about as much again while they are written."""
+    per_sample = 8 * (1 + int(nq) + int(nv))
+    for s in SERIES:
+        per_sample += np.dtype(s.dtype).itemsize * math.prod(s.shape)
+    return int(scenario.n_samples) * per_sample

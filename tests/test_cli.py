@@ -157,12 +157,15 @@ def test_a_good_run_replaces_only_its_own_files(tmp_path, out_dir, capsys):
     captured = capsys.readouterr()
     assert code == 0, captured.err
     names = sorted(p.name for p in out_dir.iterdir())
-    assert names == sorted({*RUN_FILES, "notes.txt"} - {"animation.html"}), names
+    # No CSV unless --csv; no animation with --no-animation.
+    assert names == sorted({*RUN_FILES, "notes.txt"} - {"animation.html", "trajectory.csv"})
     assert (out_dir / "notes.txt").read_text() == "mine"
     metrics = json.loads((out_dir / "metrics.json").read_text())
     result = SimulationResult.load(out_dir)
     assert metrics["diverged"] is False and metrics["sim_time_s"] == pytest.approx(0.2)
-    assert result.n_samples == 200 and np.all(np.isfinite(result.q))
+    # Recorded at every step (1 ms), saved every 10 ms by default.
+    assert result.n_samples == 20 and np.all(np.isfinite(result.q))
+    assert np.allclose(np.diff(result.t_s), 0.01)
 
 
 def test_the_installed_entry_point_reports_one_line(tmp_path):

@@ -100,17 +100,54 @@ class GainCertificate:
         return min(rows, key=lambda r: r.margin)
 
     def table(self) -> str:
-        """A fixed-width text table of all rows."""
+        """A fixed-width text table in two parts: the required conditions (Theorem 3.2, the
+        position chains, the thrust range: each must hold) and the advisory rows (what the
+        rotors and u_max can deliver: a negative margin narrows where the theorem applies but
+        does not fail the certificate). Numbers print without a sign on zero."""
         head = f"{'axis':<6} {'condition':<58} {'value':>10} {'bound':>10} {'margin':>10}  status"
-        lines = [head, "-" * len(head)]
-        for r in self.rows:
-            status = "ok" if r.holds else ("FAIL" if r.required else "warning")
-            lines.append(
-                f"{r.axis:<6} {r.condition:<58} {r.value:>10.4g} {r.bound:>10.4g} "
-                f"{r.margin:>10.4g}  {status}"
+        rule = "-" * len(head)
+        required = [r for r in self.rows if r.required]
+        advisory = [r for r in self.rows if not r.required]
+        lines = [
+            "Required conditions (Theorem 3.2, position chains, thrust range): each must hold",
+            head,
+            rule,
+        ]
+        lines += [_table_line(r, "holds" if r.holds else "FAILS") for r in required]
+        if advisory:
+            lines += [
+                "",
+                "Advisory (rotor and thrust authority): not conditions of the theorem; a "
+                "negative margin",
+                "narrows the region where it applies (the mixer clips and reports it)",
+                head,
+                rule,
+            ]
+            lines += [_table_line(r, "ok" if r.holds else "exceeded") for r in advisory]
+        n_failed, n_exceeded = len(self.failures), len(self.warnings)
+        if self.passed:
+            verdict = f"certificate: PASSED (all {len(required)} required conditions hold"
+        else:
+            verdict = (
+                f"certificate: FAILED ({n_failed} of {len(required)} required conditions fail"
             )
-        lines.append("certificate: " + ("PASSED" if self.passed else "FAILED"))
+        if advisory:
+            verdict += f"; {n_exceeded} of {len(advisory)} advisory rows exceeded"
+        lines.append(verdict + ")")
         return "\n".join(lines)
+
+
+def _number(x: float) -> str:
+    """``x`` to 4 significant digits in 10 characters, never ``-0``."""
+    text = f"{x:>10.4g}"
+    return text.replace("-0", " 0") if float(text) == 0.0 else text
+
+
+def _table_line(r: CertificateRow, status: str) -> str:
+    return (
+        f"{r.axis:<6} {r.condition:<58} {_number(r.value)} {_number(r.bound)} "
+        f"{_number(r.margin)}  {status}"
+    )
 
 
 def _row(axis, condition, value, bound, strict=True, required=True, greater=True):
