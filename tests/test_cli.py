@@ -6,16 +6,23 @@
 from __future__ import annotations
 
 import json
+import os
+import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import quadmanip
 from quadmanip.cli import main
 from quadmanip.outputs import RUN_FILES
-from quadmanip.results import SimulationResult
+from quadmanip.results import SERIES, SeriesLayout, SimulationResult
+
+REPO = Path(quadmanip.__file__).resolve().parents[1]  # the package under test, for subprocesses
 
 SHORT_TOML = """\
 name = "short"
@@ -225,3 +232,216 @@ def test_scenarios_lists_every_builtin_with_its_description(capsys):
     assert [line.split()[0] for line in lines] == builtin_scenarios()
     for line, name in zip(lines, builtin_scenarios(), strict=True):
         assert line.endswith(load_scenario(name).description)
+
+
+# ------------------------------------------------------------------ recording and CSV options
+def test_record_every_record_period_and_csv(tmp_path, capsys):
+    toml = tmp_path / "short.toml"
+    toml.write_text(SHORT_TOML)
+    base = ["run", str(toml), "--no-progress", "--no-animation", "--no-figures"]
+    loaded = {}
+    for name, extra in (
+        ("every", ["--record-every", "4", "--save-period", "0"]),
+        ("period", ["--record-period", "0.004", "--save-period", "0", "--csv"]),
+        ("saved", ["--record-every", "2", "--save-period", "0.01"]),
+    ):
+        assert main([*base, "--out", str(tmp_path / name), *extra]) == 0
+        loaded[name] = SimulationResult.load(tmp_path / name)
+    capsys.readouterr()
+    assert loaded["every"].n_samples == 50 and loaded["every"].scenario.record_every == 4
+    np.testing.assert_allclose(np.diff(loaded["every"].t_s), 0.004)
+    np.testing.assert_array_equal(loaded["period"].q, loaded["every"].q)
+    table = np.loadtxt(tmp_path / "period" / "trajectory.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(table[:, 0], loaded["period"].t_s)
+    assert not (tmp_path / "every" / "trajectory.csv").exists()
+    assert loaded["saved"].n_samples == 20  # recorded every 2 ms, saved every 10 ms
+    np.testing.assert_allclose(np.diff(loaded["saved"].t_s), 0.01)
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--record-period", "0.0015"], "--record-period 0.0015"),
+        (["--record-period", "-1"], "--record-period -1"),
+        (["--record-every", "0"], "--record-every 0"),
+        (["--record-every", "2", "--save-period", "0.003"], "--save-period 0.003"),
+        (["--record-every", "2", "--record-period", "0.002"], "not allowed with"),
+    ],
+)
+def test_bad_recording_periods(tmp_path, out_dir, capsys, extra, needle):
+    toml = tmp_path / "short.toml"
+    toml.write_text(SHORT_TOML)
+    argv = ["run", str(toml), "--out", str(out_dir), *extra]
+    if "not allowed with" in needle:  # argparse's own mutual-exclusion error
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2 and needle in capsys.readouterr().err
+        return
+    _fails_cleanly(argv, capsys, out_dir, needle)
+
+
+# --------------------------------------------------------------------------- clean failures
+def test_a_recording_too_large_for_memory_is_refused_before_simulating(tmp_path, out_dir, capsys):
+    from quadmanip.model import QuadManipModel
+    from quadmanip.results import estimate_recording_bytes
+    from quadmanip.scenario import load_scenario
+
+    toml = tmp_path / "long.toml"
+    toml.write_text('base = "paper"\nduration_s = 1e5\n')
+    err = _fails_cleanly(["run", str(toml), "--out", str(out_dir)], capsys, out_dir, "GB")
+    assert "duration_s = 100000 s" in err and "--record-every" in err and "51.3 GB" in err
+    # The estimate is what the recording really takes (exact on a short scenario).
+    layout = QuadManipModel.from_params().layout
+    (tmp_path / "s.toml").write_text(SHORT_TOML)
+    short = load_scenario(tmp_path / "s.toml").replace(record_every=3)
+    result = SimulationResult.allocate(short, SeriesLayout.from_state_layout(layout))
+    arrays = [result.t_s, result.q, result.v] + [getattr(result, s.name) for s in SERIES]
+    assert estimate_recording_bytes(short, layout.nq, layout.nv) == sum(a.nbytes for a in arrays)
+
+
+def test_an_over_long_out_component_exits_2_with_one_line(tmp_path, capsys):
+    out = tmp_path / ("a" * 300)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    with pytest.raises(OSError):
+        out.exists()  # the file system refuses the name itself
+    code = main(["run", "paper", "--out", str(out / "sub")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err and "300 bytes" in err and "255" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@pytest.mark.parametrize(
+    ("content", "needles"),
+    [
+        (b"[attitude]\n# caf\xe9\nlambda = [0.1, 0.1, 0.1]\n", ["not UTF-8", "0xe9"]),
+        (b'[attitude]\nlambda = ["a", "b", "c"]\n', ["[attitude] lambda", "3 numbers"]),
+        (b"[attitude]\nrho = [1.0, 2.0]\n", ["[attitude] rho", "3 numbers"]),
+        (b"[certifier]\nload_mass_range_kg = [0.1]\n", ["load_mass_range_kg", "2 numbers"]),
+        (b'[certifier]\nload_mass_range_kg = "ab"\n', ["load_mass_range_kg", "'ab'"]),
+        (b'[certifier]\nthrust_max_N = "x"\n', ["thrust_max_N", "a number", "'x'"]),
+        (b"[position.z]\na1 = true\n", ["[position.z] a1", "a number"]),
+        (b"[position]\nform = 3\n", ["[position] form", "a string"]),
+        (b"[attitude]\nrho = [1, 1, 1]\nlambda = [1, 1, 1]\nrho = [2, 2, 2]\n", ["'attitude.rho'"]),
+        (b"thrust = 1\nthrust = 2\n", ["'thrust'", "defined twice"]),
+    ],
+)
+def test_a_bad_gains_file_names_the_key_in_both_commands(
+    tmp_path, out_dir, capsys, content, needles
+):
+    gains = tmp_path / "gains.toml"
+    gains.write_bytes(content)
+    for command in (["check-gains"], ["run", "paper", "--out", str(out_dir)]):
+        before = _snapshot(out_dir)
+        code = main([*command, "--gains", str(gains)])
+        captured = capsys.readouterr()
+        err = captured.err.strip()
+        assert code == 2, captured
+        assert "\n" not in err and "Traceback" not in err, err
+        assert all(n in err for n in needles), err
+        assert _snapshot(out_dir) == before
+
+
+def test_a_bug_inside_the_run_is_not_reported_as_bad_input(tmp_path, monkeypatch):
+    import quadmanip.simulation
+
+    def buggy(*args, **kwargs):
+        raise TypeError("unsupported operand type(s) for +: 'NoneType' and 'float'")
+
+    monkeypatch.setattr(quadmanip.simulation, "simulate", buggy)
+    with pytest.raises(TypeError, match="NoneType"):
+        main(["run", "paper", "--out", str(tmp_path / "o"), "--no-progress"])
+
+
+def test_a_run_that_diverges_at_its_first_step_writes_its_diagnostic(tmp_path, capsys):
+    """The paper's scenario (later events) with a 0.5 m distance limit: the vehicle starts
+    1 m from its set point, so the run stops after its first step. Exit 1, the diagnostic on
+    stderr, the files written (figures: see the plotting tests)."""
+    toml = tmp_path / "tight.toml"
+    toml.write_text('base = "paper"\nname = "tight"\nmax_distance_m = 0.5\n')
+    out = tmp_path / "out"
+    code = main(["run", str(toml), "--out", str(out), "--no-progress", "--no-figures"])
+    captured = capsys.readouterr()
+    assert code == 1, captured.err
+    assert "Traceback" not in captured.err
+    assert "stopped at t = 0.001 s: distance 1 m from the reference > max_distance_m = 0.5" in (
+        captured.err
+    )
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["diverged"] is True and metrics["divergence_time_s"] == pytest.approx(0.001)
+    result = SimulationResult.load(out)
+    assert result.n_samples == 1 and result.diagnostic is not None
+    assert sorted(metrics["run_files"]) == sorted(p.name for p in out.iterdir())
+
+
+def _wait_for(path: Path, text: str, timeout_s: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(errors="replace"):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{text!r} never appeared in {path}")
+
+
+def test_ctrl_c_during_a_run_prints_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "out"
+    stderr = tmp_path / "stderr.txt"
+    with open(stderr, "w") as err_file:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "quadmanip", "run", "paper", "--out", str(out)],
+            env={**os.environ, "PYTHONPATH": str(REPO)},
+            stdout=subprocess.PIPE,
+            stderr=err_file,
+            # As in a terminal: SIGINT raises KeyboardInterrupt (a background job in a
+            # non-interactive shell would otherwise inherit SIGINT ignored).
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        )
+        try:
+            _wait_for(stderr, "paper")  # the progress bar: the simulation is running
+            time.sleep(2.0)
+            proc.send_signal(signal.SIGINT)
+            stdout, _ = proc.communicate(timeout=60)
+        finally:
+            proc.kill()
+            proc.wait()
+    text = stderr.read_text()
+    lines = [s for s in re.split(r"[\r\n]", text) if s.strip()]
+    assert proc.returncode == 130, text
+    assert "Traceback" not in text and stdout == b""
+    assert re.fullmatch(r"interrupted at t = \d+(\.\d+)? s; nothing written", lines[-1]), text
+    assert 0 < float(lines[-1].split("= ")[1].split(" s")[0]) < 40
+    assert not out.exists()
+
+
+def test_scenarios_into_a_closed_pipe_prints_no_broken_pipe_error(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the first line is written
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "quadmanip", "scenarios"],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            env=env,
+            timeout=120,
+        )
+    finally:
+        os.close(write_end)
+    assert proc.stderr == b"", proc.stderr.decode()
+    assert proc.returncode == 141
+    shell = subprocess.run(
+        ["bash", "-c", f"{sys.executable} -m quadmanip scenarios | head -2"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert shell.stderr == "" and len(shell.stdout.splitlines()) == 2, shell
+
+
+def test_version(capsys):
+    import quadmanip
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"quadmanip {quadmanip.__version__}"

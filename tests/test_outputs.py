@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import quadmanip
 import quadmanip.outputs as outputs
 from quadmanip.cli import main
 from quadmanip.errors import OutputError
@@ -25,7 +26,7 @@ from quadmanip.results import SimulationResult
 from quadmanip.scenario import Scenario
 from quadmanip.simulation import simulate
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(quadmanip.__file__).resolve().parents[1]  # the package under test, for subprocesses
 SHORT = Scenario(name="short", duration_s=0.2, estimate_load=False)
 
 
