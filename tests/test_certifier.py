@@ -79,3 +79,66 @@ def test_cli(tmp_path, capsys):
         main(["check-gains", "--load-range", "0"])
     assert exc.value.code == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_table_separates_required_conditions_from_advisory_rows(default_certificate):
+    """Every row above the advisory heading is a condition that must hold (and does, since
+    the certificate passes); every row below is advisory; no number prints as -0."""
+    import re
+
+    text = default_certificate.table()
+    lines = text.splitlines()
+    assert lines[0].startswith("Required conditions") and "must hold" in lines[0]
+    split = next(i for i, line in enumerate(lines) if line.startswith("Advisory"))
+    required = [line for line in lines[:split] if line.endswith(("holds", "FAILS"))]
+    advisory = [line for line in lines[split:] if line.endswith(("ok", "exceeded"))]
+    assert len(required) == sum(r.required for r in default_certificate.rows)
+    assert len(advisory) == sum(not r.required for r in default_certificate.rows)
+    assert all(line.endswith("holds") for line in required)
+    assert all(float(line.split()[-2]) >= 0 for line in required)  # margins above: none < 0
+    assert all(float(line.split()[-2]) < 0 for line in advisory if line.endswith("exceeded"))
+    assert re.search(r"(^|\s)-0(\s|$)", text) is None, text
+    assert "rotor authority" in "\n".join(advisory) and "rotor authority" not in "\n".join(
+        required
+    )
+    assert lines[-1] == (
+        f"certificate: PASSED (all {len(required)} required conditions hold; "
+        f"{len(default_certificate.warnings)} of {len(advisory)} advisory rows exceeded)"
+    )
+
+
+def test_the_shipped_paper_gains_file_is_the_default_and_both_commands_take_gains(
+    tmp_path, capsys
+):
+    import inspect
+
+    from quadmanip.cli import build_parser, builtin_gains_path, load_gains_toml
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+
+    path = builtin_gains_path("paper")
+    assert path.is_file() and path.parent.name == "gains"
+    package_data = tomllib.loads((path.parents[2] / "pyproject.toml").read_text())["tool"][
+        "setuptools"
+    ]["package-data"]["quadmanip"]
+    assert "gains/*.toml" in package_data  # shipped in the wheel
+    gains = load_gains_toml(path)
+    assert gains.attitude == AttitudeGains() and gains.position == PositionGains()
+    defaults = inspect.signature(certify_gains).parameters
+    assert gains.certifier == {k: defaults[k].default for k in gains.certifier}
+    assert set(gains.certifier) == {"load_mass_range_kg", "thrust_max_N", "gamma_arm_form"}
+    assert load_gains_toml("paper").attitude == gains.attitude  # `--gains paper`
+
+    assert main(["check-gains", "--gains", "paper"]) == 0
+    by_name = capsys.readouterr().out
+    assert main(["check-gains", "--params", str(path)]) == 0  # older name, still accepted
+    assert capsys.readouterr().out == by_name
+    parser = build_parser()
+    for command in ("run", "check-gains"):
+        with pytest.raises(SystemExit):
+            parser.parse_args([command, "--help"])
+        helptext = capsys.readouterr().out
+        assert "--gains" in helptext and "--params" not in helptext

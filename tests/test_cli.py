@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -21,6 +22,11 @@ import quadmanip
 from quadmanip.cli import main
 from quadmanip.outputs import RUN_FILES
 from quadmanip.results import SERIES, SeriesLayout, SimulationResult
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 REPO = Path(quadmanip.__file__).resolve().parents[1]  # the package under test, for subprocesses
 
@@ -445,3 +451,89 @@ def test_version(capsys):
         main(["--version"])
     assert exc.value.code == 0
     assert capsys.readouterr().out.strip() == f"quadmanip {quadmanip.__version__}"
+
+
+# --------------------------------------------------------------------------- installation
+def _requirement_closure(requirements: list[str]) -> set[str]:
+    """Normalised names of ``requirements`` and everything they require (installed
+    metadata, markers evaluated for this interpreter, no extras)."""
+    from importlib import metadata
+
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    todo, seen = list(requirements), set()
+    while todo:
+        req = Requirement(todo.pop())
+        name = canonicalize_name(req.name)
+        if name in seen or (req.marker is not None and not req.marker.evaluate({"extra": ""})):
+            continue
+        seen.add(name)
+        try:
+            todo += metadata.requires(req.name) or []
+        except metadata.PackageNotFoundError:
+            pass
+    return seen
+
+
+def _imported_modules(files) -> set[str]:
+    """Top-level modules imported by ``files``, except those imported under
+    ``try: ... except ImportError`` (optional) or for another Python version."""
+    import ast
+
+    found: set[str] = set()
+    for path in files:
+        tree = ast.parse(Path(path).read_text())
+        optional = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Try) and any(
+                isinstance(h.type, ast.Name) and h.type.id in ("ImportError", "ModuleNotFoundError")
+                for h in node.handlers
+            ):
+                fallback = [stmt for h in node.handlers for stmt in h.body]
+                optional |= {id(n) for stmt in node.body + fallback for n in ast.walk(stmt)}
+            if isinstance(node, ast.If) and "version_info" in ast.unparse(node.test):
+                optional |= {id(n) for stmt in node.orelse for n in ast.walk(stmt)}
+        for node in ast.walk(tree):
+            if id(node) in optional:
+                continue
+            if isinstance(node, ast.Import):
+                found |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                found.add(node.module.split(".")[0])
+    return found - set(sys.stdlib_module_names) - {"quadmanip", "__future__"}
+
+
+@functools.lru_cache(maxsize=1)
+def _packages_distributions() -> dict[str, list[str]]:
+    from importlib import metadata
+
+    return metadata.packages_distributions()
+
+
+def _distributions(module: str) -> set[str]:
+    from packaging.utils import canonicalize_name
+
+    overrides = {"pinocchio": {"pin"}}  # installed by cmeel outside site-packages' top level
+    dists = overrides.get(module) or set(_packages_distributions().get(module, []))
+    return {canonicalize_name(d) for d in dists}
+
+
+def test_the_plain_install_runs_and_the_dev_extra_tests():
+    """`pip install -e .` must bring every module the package imports (so that
+    `quadmanip run paper` works without the test tools; MuJoCo is the optional `mujoco`
+    extra), and `.[dev]` every module the tests import."""
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    runtime = _requirement_closure(project["dependencies"])
+    dev = _requirement_closure(project["dependencies"] + project["optional-dependencies"]["dev"])
+    for tool in ("mujoco", "pytest", "hypothesis", "ruff", "nbclient"):
+        assert tool not in runtime, f"{tool} is a test tool, not a dependency of quadmanip run"
+    package_files = [p for p in (REPO / "quadmanip").rglob("*.py") if p.name != "mujoco_plant.py"]
+    for module in sorted(_imported_modules(package_files)):
+        assert _distributions(module) & runtime, f"quadmanip imports {module}: not a dependency"
+    for module in sorted(_imported_modules((REPO / "tests").rglob("*.py"))):
+        assert _distributions(module) & dev, f"the tests import {module}: not in the dev extra"
+    ci = (REPO / ".ci" / "run").read_text()
+    plain, run, full = (ci.index(s) for s in ('install --quiet -e .\n', "quadmanip run paper",
+                                              'install --quiet -e ".[dev]"'))
+    assert plain < run < full, "CI runs the paper right after the plain install, then tests"
