@@ -322,3 +322,73 @@ def test_divergence_cause():
     bad = v.copy()
     bad[4] = np.inf
     assert "non-finite" in divergence_cause(sc, LAYOUT, 2.0, q, bad)
+
+
+def test_zero_samples_save_load_and_metrics(tmp_path):
+    """A run stopped before its first sample: the CSV has its header only, the npz loads
+    back equal, the metrics say so (None where undefined)."""
+    res = _circle_result().truncated(0)
+    res.final_t_s, res.final_q, res.final_v = (
+        0.0,
+        np.r_[0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0],
+        np.zeros(9),
+    )
+    res.diagnostic = DivergenceDiagnostic(
+        0.0, "StateError: non-finite command", res.final_q, res.final_v
+    )
+    written = res.save(tmp_path / "run")
+    assert written["csv"].read_text().splitlines() == [",".join(res.csv_columns())]
+    back = SimulationResult.load(tmp_path / "run")
+    assert back == res and back.n_samples == 0
+    metrics = back.metrics()
+    assert metrics["diverged"] is True and metrics["max_thrust_N"] is None
+    assert metrics["final_position_error_m"] == pytest.approx(1.0)  # pd = (0, 0, 1)
+
+
+def _npz_with(path, **arrays):
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("make", "needle"),
+    [
+        (lambda p: p.write_bytes(b"just some bytes"), "not a readable result file"),
+        (lambda p: np.save(open(p, "wb"), np.zeros(3)), "not an npz archive"),
+        (lambda p: p.write_bytes(b"PK\x03\x04 broken zip"), "not a readable result file"),
+        (lambda p: _npz_with(p, q=np.zeros(3)), "no valid metadata_json"),
+        (lambda p: _npz_with(p, metadata_json=np.array("[1, 2]")), "metadata is not a table"),
+        (
+            lambda p: _npz_with(
+                p,
+                metadata_json=np.array(
+                    json.dumps({"format": "quadmanip.SimulationResult", "format_version": 1})
+                ),
+            ),
+            "incomplete result",
+        ),
+    ],
+)
+def test_loading_a_file_that_is_not_a_result_names_it(tmp_path, make, needle):
+    path = tmp_path / "thing.npz"
+    make(path)
+    with pytest.raises(OutputError, match=needle) as exc:
+        SimulationResult.load(path)
+    assert "thing.npz" in str(exc.value)
+
+
+def test_a_result_with_a_missing_array_or_bad_scenario_is_refused(tmp_path):
+    res = _circle_result()
+    written = res.save(tmp_path / "run", csv=False)
+    with np.load(written["npz"]) as data:
+        arrays = {k: data[k] for k in data.files}
+    partial = dict(arrays)
+    del partial["torque_cmd_Nm"]
+    with pytest.raises(OutputError, match="incomplete result: 'torque_cmd_Nm' is missing"):
+        SimulationResult.load(_npz_with(tmp_path / "partial.npz", **partial))
+    meta = json.loads(str(arrays["metadata_json"]))
+    meta["scenario"]["dt_s"] = "fast"
+    broken = {**arrays, "metadata_json": np.array(json.dumps(meta))}
+    with pytest.raises(OutputError, match="malformed result"):
+        SimulationResult.load(_npz_with(tmp_path / "broken.npz", **broken))
