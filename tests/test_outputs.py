@@ -119,8 +119,8 @@ def test_a_failing_move_at_any_point_leaves_the_old_run_untouched(
             return real_replace(src, dst)
 
         monkeypatch.setattr(os, "replace", failing_replace)
-        try:
-            write_run_outputs(short_result, out, animation=False, csv=False)
+        try:  # the new run: two files (metrics, npz) replace the previous six
+            write_run_outputs(short_result, out, animation=False, figures=False, csv=False)
         except OutputError as exc:
             assert "Input/output error" in str(exc)
             assert _snapshot(out) == before, f"failure at os.replace call {n}"
@@ -130,8 +130,8 @@ def test_a_failing_move_at_any_point_leaves_the_old_run_untouched(
         break
     else:
         pytest.fail("the run never succeeded")
-    assert n > 6, "the failure must have hit the swap itself (old and new moves)"
-    names = ["metrics.json", "trajectory.npz", "fig3.png", "fig4.png"]
+    assert n > 9, "the failures must have hit every move of the swap (6 old, 2 new)"
+    names = ["metrics.json", "trajectory.npz"]
     assert sorted(p.name for p in out.iterdir()) == sorted([*names, "notes.txt"])
 
 
