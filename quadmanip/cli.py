@@ -380,7 +380,7 @@ def _run_run(args: argparse.Namespace) -> int:
     print(json.dumps(metrics, indent=2))
     if result.diagnostic is not None:
         print(
-            f"stopped at t = {result.diagnostic.time_s:.6g} s: {result.diagnostic.cause}",
+            f"diverged at t = {result.diagnostic.time_s:.6g} s: {result.diagnostic.cause}",
             file=sys.stderr,
         )
     missed = False

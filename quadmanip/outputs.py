@@ -3,7 +3,7 @@
 :func:`write_run_outputs` renders every file of a run (metrics, trajectory, figures,
 animation) into a hidden staging folder ``.quadmanip-run-<pid>-<random>`` inside the
 destination, then swaps the sets: the previous run's files (every name in :data:`RUN_FILES`
-and every name its ``metrics.json`` lists under ``run_files``) are moved aside into the
+and every name its ``trajectory.npz`` metadata lists under ``run_files``) are moved into the
 staging folder, the new files are moved in, and only then is the old set deleted. If any
 move fails the moves are undone, so the folder holds either the whole new run or the old
 one untouched; files that are not a run's (your notes, other folders) are never touched.
@@ -21,13 +21,14 @@ import os
 import re
 import shutil
 import tempfile
+import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from .errors import OutputError
-from .results import SimulationResult
+from .results import TRAJECTORY_NPZ, SimulationResult
 
 __all__ = [
     "RUN_FILES",
@@ -35,6 +36,7 @@ __all__ = [
     "DEFAULT_SAVE_PERIOD_S",
     "check_output_dir",
     "remove_stale_staging",
+    "run_files",
     "write_run_outputs",
 ]
 
@@ -158,14 +160,22 @@ def remove_stale_staging(out_dir: str | os.PathLike) -> list[Path]:
     return removed
 
 
+def run_files(out_dir: str | os.PathLike) -> list[str] | None:
+    """The names of the files of the run in ``out_dir``, as its ``trajectory.npz`` metadata
+    lists them (``run_files``); ``None`` when there is no readable run there."""
+    try:
+        with np.load(Path(out_dir) / TRAJECTORY_NPZ, allow_pickle=False) as data:
+            listed = json.loads(str(data["metadata_json"]))["run_files"]
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+        return None  # missing or unreadable: no run of ours
+    return listed if isinstance(listed, list) else None
+
+
 def _previous_run_files(out: Path) -> list[str]:
     """Names of the files of the run now in ``out``: :data:`RUN_FILES` and what its
-    ``metrics.json`` lists under ``run_files`` (plain names only)."""
+    metadata lists under ``run_files`` (plain names only)."""
     names = list(RUN_FILES)
-    try:
-        listed = json.loads((out / "metrics.json").read_text(encoding="utf-8"))["run_files"]
-    except (OSError, ValueError, KeyError, TypeError):
-        listed = []
+    listed = run_files(out) or []
     if isinstance(listed, list):
         for name in listed:
             if isinstance(name, str) and _PLAIN_NAME.fullmatch(name) and name not in names:
@@ -224,9 +234,10 @@ def write_run_outputs(
     """Write the files of one run into ``out_dir`` (replacing the previous run there, all or
     nothing) and return their paths by name.
 
-    Files: ``metrics.json`` (:meth:`SimulationResult.metrics` of every recorded sample, plus
-    ``run_files``: the names of this run's files), ``trajectory.npz`` (recorded samples
-    ``0, save_every, ...``; see :meth:`SimulationResult.save`), ``trajectory.csv`` (with
+    Files: ``metrics.json`` (:meth:`SimulationResult.metrics` of every recorded sample),
+    ``trajectory.npz`` (recorded samples ``0, save_every, ...``, see
+    :meth:`SimulationResult.save`; its metadata lists the run's files under ``run_files``,
+    :func:`run_files`), ``trajectory.csv`` (with
     ``csv``), ``fig3.png`` and ``fig4.png`` (with ``figures``, when there is at least one
     sample), ``animation.html`` (with ``animation``; the last good state when there is no
     sample). ``model`` (a :class:`~quadmanip.model.QuadManipModel`) is used for the
@@ -247,7 +258,7 @@ def write_run_outputs(
     names += ["animation.html"] * bool(animation)
     done = False
     try:
-        result.write_metrics_json(stage / "metrics.json", extra={"run_files": names})
+        result.write_metrics_json(stage / "metrics.json")
         result.save(stage, csv=csv, every=save_every, run_files=names)
         if figures:
             from .plotting import plot_fig3, plot_fig4, save_figure

@@ -678,18 +678,10 @@ class SimulationResult:
             out["divergence_cause"] = self.diagnostic.cause
         return out
 
-    def write_metrics_json(
-        self,
-        path: str | Path,
-        settle_time_s: float = 15.0,
-        extra: dict[str, Any] | None = None,
-    ) -> Path:
-        """Write :meth:`metrics` (and the keys of ``extra``, e.g. the run's ``run_files``) as
-        JSON (atomic; NaN/inf as ``null``); returns the path."""
+    def write_metrics_json(self, path: str | Path, settle_time_s: float = 15.0) -> Path:
+        """Write :meth:`metrics` as JSON (atomic; NaN/inf as ``null``); returns the path."""
         path = Path(path)
-        data = self.metrics(settle_time_s)
-        data.update(extra or {})
-        text = json.dumps(_json_safe(data), indent=2, allow_nan=False)
+        text = json.dumps(_json_safe(self.metrics(settle_time_s)), indent=2, allow_nan=False)
         with atomic_write(path, "w") as fh:
             fh.write(text + "\n")
         return path

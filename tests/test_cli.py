@@ -20,7 +20,7 @@ import pytest
 
 import quadmanip
 from quadmanip.cli import main
-from quadmanip.outputs import RUN_FILES
+from quadmanip.outputs import RUN_FILES, run_files
 from quadmanip.results import SERIES, SeriesLayout, SimulationResult
 
 if sys.version_info >= (3, 11):
@@ -369,14 +369,14 @@ def test_a_run_that_diverges_at_its_first_step_writes_its_diagnostic(tmp_path, c
     captured = capsys.readouterr()
     assert code == 1, captured.err
     assert "Traceback" not in captured.err
-    assert "stopped at t = 0.001 s: distance 1 m from the reference > max_distance_m = 0.5" in (
+    assert "diverged at t = 0.001 s: distance 1 m from the reference > max_distance_m = 0.5" in (
         captured.err
     )
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["diverged"] is True and metrics["divergence_time_s"] == pytest.approx(0.001)
     result = SimulationResult.load(out)
     assert result.n_samples == 1 and result.diagnostic is not None
-    assert sorted(metrics["run_files"]) == sorted(p.name for p in out.iterdir())
+    assert sorted(run_files(out)) == sorted(p.name for p in out.iterdir())
 
 
 def _wait_for(path: Path, text: str, timeout_s: float = 120.0) -> None:

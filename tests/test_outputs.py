@@ -21,7 +21,13 @@ import quadmanip
 import quadmanip.outputs as outputs
 from quadmanip.cli import main
 from quadmanip.errors import OutputError
-from quadmanip.outputs import RUN_FILES, STAGING_PREFIX, remove_stale_staging, write_run_outputs
+from quadmanip.outputs import (
+    RUN_FILES,
+    STAGING_PREFIX,
+    remove_stale_staging,
+    run_files,
+    write_run_outputs,
+)
 from quadmanip.results import SimulationResult
 from quadmanip.scenario import Scenario
 from quadmanip.simulation import simulate
@@ -57,13 +63,16 @@ def test_a_rerun_removes_the_previous_runs_files_and_lists_its_own(tmp_path, sho
     out = tmp_path / "out"
     write_run_outputs(short_result, out, animation=True, csv=True)
     (out / "notes.txt").write_text("mine")
-    first = json.loads((out / "metrics.json").read_text())["run_files"]
-    assert sorted(first) == sorted(RUN_FILES)
+    assert sorted(run_files(out)) == sorted(RUN_FILES)
     # A file a (future) run wrote and listed in its metadata is the run's too.
     (out / "extra_plot.png").write_bytes(b"old")
-    meta = json.loads((out / "metrics.json").read_text())
+    with np.load(out / "trajectory.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays["metadata_json"]))
     meta["run_files"].append("extra_plot.png")
-    (out / "metrics.json").write_text(json.dumps(meta))
+    arrays["metadata_json"] = np.array(json.dumps(meta))
+    with open(out / "trajectory.npz", "wb") as fh:
+        np.savez(fh, **arrays)
 
     written = write_run_outputs(short_result, out, animation=False, csv=False)
 
@@ -71,9 +80,8 @@ def test_a_rerun_removes_the_previous_runs_files_and_lists_its_own(tmp_path, sho
     assert sorted(written) == sorted(expected)
     assert sorted(p.name for p in out.iterdir()) == sorted([*expected, "notes.txt"])
     assert (out / "notes.txt").read_text() == "mine"
-    assert json.loads((out / "metrics.json").read_text())["run_files"] == expected
-    with np.load(out / "trajectory.npz") as data:
-        assert json.loads(str(data["metadata_json"]))["run_files"] == expected
+    assert run_files(out) == expected
+    assert "run_files" not in json.loads((out / "metrics.json").read_text())  # metrics only
 
 
 def test_an_old_file_that_cannot_be_replaced_leaves_the_old_run_untouched(tmp_path, capsys):
@@ -271,7 +279,7 @@ def test_the_default_paper_run_folder_is_small_with_unchanged_metrics_figures_an
     assert result.n_samples == 40000  # every step recorded
     metrics = json.loads((out / "metrics.json").read_text())
     expected = json.loads(json.dumps(result.metrics()))
-    assert {k: v for k, v in metrics.items() if k != "run_files"} == expected
+    assert metrics == expected
     t, q = seen["animation"]
     np.testing.assert_array_equal(t, result.t_s)
     np.testing.assert_array_equal(q, result.q)
