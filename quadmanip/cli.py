@@ -274,7 +274,7 @@ def _add_run(sub) -> None:
             "trajectory.csv with --csv) into DIR. DIR holds one run: the files of a previous "
             "run there are replaced all or nothing, and those this run does not write are "
             "removed. Nothing is written unless the run completes (a run that diverges writes "
-            "its diagnostic and files)."
+            "its diagnostic and files; Ctrl-C writes nothing and exits 130)."
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO", help="built-in name or TOML path")
@@ -289,7 +289,8 @@ def _add_run(sub) -> None:
         "--gains",
         type=Path,
         metavar="FILE.toml",
-        help="controller gains ([attitude], [position], [certifier]: same file as check-gains)",
+        help="controller gains file ([attitude], [position], [certifier]; 'paper' for the "
+        "shipped example; the same file as check-gains --gains)",
     )
     rec = p.add_mutually_exclusive_group()
     rec.add_argument(
