@@ -29,7 +29,7 @@ from typing import IO, Any
 import numpy as np
 
 from . import quaternion as quat
-from .errors import OutputError, QuadmanipError, StateError
+from .errors import OutputError, StateError
 from .scenario import TIME_TOLERANCE_S, Scenario
 
 __all__ = [
@@ -815,7 +815,7 @@ class SimulationResult:
             return cls._from_arrays(meta, arrays)
         except KeyError as exc:
             raise OutputError(f"{str(path)!r} is an incomplete result: {exc} is missing") from exc
-        except (QuadmanipError, TypeError, ValueError) as exc:
+        except (TypeError, ValueError) as exc:  # quadmanip.errors subclass ValueError
             raise OutputError(f"{str(path)!r} is a malformed result: {exc}") from exc
 
     @classmethod
