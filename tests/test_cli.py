@@ -287,7 +287,10 @@ def test_bad_recording_periods(tmp_path, out_dir, capsys, extra, needle):
 
 
 # --------------------------------------------------------------------------- clean failures
-def test_a_recording_too_large_for_memory_is_refused_before_simulating(tmp_path, out_dir, capsys):
+def test_a_recording_too_large_for_memory_is_refused_before_simulating(
+    tmp_path, out_dir, capsys, monkeypatch
+):
+    import quadmanip.results
     from quadmanip.model import QuadManipModel
     from quadmanip.results import estimate_recording_bytes
     from quadmanip.scenario import load_scenario
@@ -295,10 +298,32 @@ def test_a_recording_too_large_for_memory_is_refused_before_simulating(tmp_path,
     toml = tmp_path / "long.toml"
     toml.write_text('base = "paper"\nduration_s = 1e5\n')
     err = _fails_cleanly(["run", str(toml), "--out", str(out_dir)], capsys, out_dir, "GB")
-    assert "duration_s = 100000 s" in err and "--record-every" in err and "51.3 GB" in err
+    assert "duration_s" in err and "record_every" in err.replace("-", "_")
+    # The command's own check, whatever the scenario accepts: a limit below a short run.
+    (tmp_path / "s.toml").write_text(SHORT_TOML)
+    monkeypatch.setattr(quadmanip.results, "RECORDING_LIMIT_BYTES", 50_000)  # ~100 samples
+    err = _fails_cleanly(
+        ["run", str(tmp_path / "s.toml"), "--out", str(out_dir)], capsys, out_dir, "memory"
+    )
+    assert "duration_s = 0.2 s recorded every 1 step(s)" in err and "--record-every" in err
+    assert (
+        main(
+            [
+                "run",
+                str(tmp_path / "s.toml"),
+                "--out",
+                str(tmp_path / "ok"),
+                "--no-progress",
+                "--no-animation",
+                "--no-figures",
+                "--record-every",
+                "10",
+            ]
+        )
+        == 0
+    )
     # The estimate is what the recording really takes (exact on a short scenario).
     layout = QuadManipModel.from_params().layout
-    (tmp_path / "s.toml").write_text(SHORT_TOML)
     short = load_scenario(tmp_path / "s.toml").replace(record_every=3)
     result = SimulationResult.allocate(short, SeriesLayout.from_state_layout(layout))
     arrays = [result.t_s, result.q, result.v] + [getattr(result, s.name) for s in SERIES]
@@ -531,9 +556,13 @@ def test_the_plain_install_runs_and_the_dev_extra_tests():
     package_files = [p for p in (REPO / "quadmanip").rglob("*.py") if p.name != "mujoco_plant.py"]
     for module in sorted(_imported_modules(package_files)):
         assert _distributions(module) & runtime, f"quadmanip imports {module}: not a dependency"
-    for module in sorted(_imported_modules((REPO / "tests").rglob("*.py"))):
+    test_files = list((REPO / "tests").rglob("*.py"))
+    local = {p.stem for p in test_files}  # helper modules of the suite (e.g. tests/chromium.py)
+    for module in sorted(_imported_modules(test_files) - local):
         assert _distributions(module) & dev, f"the tests import {module}: not in the dev extra"
     ci = (REPO / ".ci" / "run").read_text()
-    plain, run, full = (ci.index(s) for s in ('install --quiet -e .\n', "quadmanip run paper",
-                                              'install --quiet -e ".[dev]"'))
+    plain, run, full = (
+        ci.index(s)
+        for s in ("install --quiet -e .\n", "quadmanip run paper", 'install --quiet -e ".[dev]"')
+    )
     assert plain < run < full, "CI runs the paper right after the plain install, then tests"
