@@ -506,6 +506,7 @@ def _imported_modules(files) -> set[str]:
     ``try: ... except ImportError`` (optional) or for another Python version."""
     import ast
 
+    files = list(files)
     found: set[str] = set()
     for path in files:
         tree = ast.parse(Path(path).read_text())

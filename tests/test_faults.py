@@ -306,7 +306,8 @@ def test_cli_on_a_diverging_scenario_exits_1_and_writes_consistent_files(tmp_pat
     toml = tmp_path / "rotor_10.toml"
     toml.write_text(sc.to_toml())
     out = tmp_path / "out"
-    code = cli_main(["run", str(toml), "--out", str(out), "--no-progress"])
+    argv = ["run", str(toml), "--out", str(out), "--no-progress", "--csv", "--save-period", "0"]
+    code = cli_main(argv)
     captured = capsys.readouterr()
     assert code == 1
     assert "diverged at t =" in captured.err
