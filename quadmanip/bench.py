@@ -5,7 +5,9 @@ Figures (keys of the JSON file):
 * ``import_s``: wall time of ``import quadmanip`` in a fresh interpreter, minus that of an
   interpreter that imports nothing (median of several runs) [s];
 * ``rtf_paper``: the paper scenario end to end (40 s at 1 kHz, RKMK4 on the full coupled
-  plant, recorded every step) as a real-time factor (simulated / wall time);
+  plant, recorded every step) as a real-time factor (simulated / wall time), on the active
+  kernel path (``kernels``: ``fast`` compiled by numba, or ``pure``), and
+  ``rtf_paper_other_path`` the same run on the other path (a subprocess), side by side;
 * ``step_us``: one closed-loop step [µs] along the paper trajectory, split into
   ``controller`` (sensors, controller, estimator), ``allocation`` (mixer, motors), ``plant``
   (one RKMK4 step) and ``recording`` (writing the recorder row), plus their ``total``;
@@ -39,6 +41,22 @@ def _import_seconds(repeats: int) -> float:
     bare = statistics.median(once("pass") for _ in range(repeats))
     full = statistics.median(once("import quadmanip") for _ in range(repeats))
     return max(0.0, full - bare)
+
+
+def _other_path_rtf(duration_s: float, path: str) -> tuple[float | None, str]:
+    """Real-time factor of the same paper run on the other kernel path (a subprocess with
+    ``QUADMANIP_KERNELS=path``); ``None`` when that path cannot run (numba missing)."""
+    code = (
+        "import time, quadmanip as qm\n"
+        "from quadmanip.bench import _short_paper\n"
+        f"sc = _short_paper({duration_s!r})\n"
+        "t = time.perf_counter(); qm.simulate(sc); print(time.perf_counter() - t)\n"
+    )
+    env = dict(os.environ, QUADMANIP_KERNELS=path)
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    if done.returncode != 0:
+        return None, f"{path} (not available: {done.stderr.strip().splitlines()[-1:]})"
+    return duration_s / float(done.stdout.strip().splitlines()[-1]), path
 
 
 def _short_paper(duration_s: float):
@@ -114,6 +132,12 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
     figures["rtf_paper"] = paper.duration_s / wall
     figures["paper_finite"] = bool(result.all_finite())
     figures["step_us"] = _step_parts_us(paper, 500 if quick else 5000)
+    from . import kernels
+
+    figures["kernels"] = kernels.ACTIVE
+    figures["rtf_paper_other_path"], figures["other_path"] = _other_path_rtf(
+        paper.duration_s, "pure" if kernels.ACTIVE == "fast" else "fast"
+    )
     try:
         from .mujoco_plant import MujocoPlant, import_mujoco
 
@@ -139,7 +163,11 @@ def format_table(figures: dict[str, Any]) -> str:
     """The figures as an aligned text table."""
     rows = [
         ("import quadmanip [s]", figures.get("import_s")),
-        ("paper scenario, real-time factor", figures.get("rtf_paper")),
+        (f"paper scenario, real-time factor ({figures.get('kernels')})", figures.get("rtf_paper")),
+        (
+            f"paper scenario, real-time factor ({figures.get('other_path')})",
+            figures.get("rtf_paper_other_path"),
+        ),
     ]
     for name, value in figures.get("step_us", {}).items():
         rows.append((f"closed-loop step: {name} [µs]", value))
