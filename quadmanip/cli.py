@@ -12,6 +12,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from .compare import add_compare_command
 from .errors import QuadmanipError
 
 __all__ = ["main", "load_gains_toml", "GainsFile"]
@@ -286,7 +287,7 @@ def _run_scenarios(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------ main
-_COMMANDS = (_add_run, _add_check_gains, _add_scenarios)
+_COMMANDS = (_add_run, _add_check_gains, _add_scenarios, add_compare_command)
 
 
 def build_parser() -> argparse.ArgumentParser:

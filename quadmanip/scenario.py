@@ -22,6 +22,9 @@ Top level::
     integrator = "rkmk4"               # or "semi_implicit_euler"
     allocation = "clip"                # or "attitude_first" (rotor allocation)
     gamma_arm_form = "free_flight"     # or "pivot" (controller's Γarm model)
+    controller = "paper"               # a controller variant (quadmanip.controllers.VARIANTS)
+    plant = "free_flyer"               # or "pivot": gimbal bench, base on a spherical joint at
+                                       # O (the controllers then use the pivot form of Γarm)
     pd_world_m = [0.0, 0.0, 1.0]       # desired position before any waypoint [m], world
     yaw_rad = 0.0                      # desired yaw before any waypoint [rad]
     estimate_load = true               # estimate m̂T over the window, switch at switch_time_s
@@ -105,6 +108,7 @@ __all__ = [
     "TIME_TOLERANCE_S",
     "DISTURBANCE_FRAMES",
     "GAMMA_ARM_FORMS",
+    "PLANT_TYPES",
     "InitialState",
     "PositionWaypoint",
     "ArmTarget",
@@ -132,6 +136,8 @@ DISTURBANCE_FRAMES = (
 """Frames a disturbance may be attached to (URDF names)."""
 GAMMA_ARM_FORMS = ("free_flight", "pivot")
 """Controller's Γarm model (same names as :data:`quadmanip.model.GAMMA_ARM_FORMS`)."""
+PLANT_TYPES = ("free_flyer", "pivot")
+"""Plant roots (same names as :data:`quadmanip.model.ROOT_TYPES`)."""
 _NORM_TOL = 1e-6
 _BUILTIN_PACKAGE = "quadmanip"
 _BUILTIN_FOLDER = "scenarios"
@@ -462,6 +468,8 @@ class Scenario:
     integrator: str = "rkmk4"
     allocation: str = "clip"
     gamma_arm_form: str = "free_flight"
+    controller: str = "paper"
+    plant: str = "free_flyer"
     initial: InitialState = field(default_factory=InitialState)
     pd_world_m: tuple[float, float, float] = (0.0, 0.0, 1.0)
     yaw_rad: float = 0.0
@@ -507,6 +515,10 @@ class Scenario:
             "gamma_arm_form",
             _choice(f"{o}.gamma_arm_form", self.gamma_arm_form, GAMMA_ARM_FORMS),
         )
+        from .controllers import VARIANT_NAMES  # the registry imports no scenario code
+
+        _set(self, "controller", _choice(f"{o}.controller", self.controller, VARIANT_NAMES))
+        _set(self, "plant", _choice(f"{o}.plant", self.plant, PLANT_TYPES))
         for name, cls in _TABLE_FIELDS.items():
             if not isinstance(getattr(self, name), cls):
                 raise _fail(f"{o}.{name}", getattr(self, name), f"a {cls.__name__}")

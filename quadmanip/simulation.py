@@ -182,10 +182,12 @@ def build_closed_loop(
     plant_factory: PlantFactory | None = None,
     controller=None,
 ) -> ClosedLoop:
-    """The closed loop of ``scenario``: the plant carries the scenario's true load; the
-    controller (default: :func:`paper_controller`; or a
-    :class:`~quadmanip.interfaces.Controller` of yours) starts from its initial estimate and
-    never sees the truth."""
+    """The closed loop of ``scenario``: the plant (``scenario.plant``: free flyer or pivot
+    bench) carries the scenario's true load; the controller and estimator are the scenario's
+    variant (``scenario.controller``, :data:`quadmanip.controllers.VARIANTS`; default
+    ``paper``: :func:`paper_controller` and the window estimator), or a
+    :class:`~quadmanip.interfaces.Controller` of yours with the window estimator. The
+    controller starts from its initial estimate and never sees the truth."""
     params = params or VehicleParams()
     config = config or ControllerConfig()
     if not isinstance(scenario, Scenario):
@@ -193,14 +195,18 @@ def build_closed_loop(
     if not isinstance(config, ControllerConfig):
         raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
     check_certified_loads(scenario, config.certified_load_range_kg)
-    model = QuadManipModel.from_params(params)
+    model = QuadManipModel.from_params(params, root=scenario.plant)
     scenario.check_arm_limits(model.arm_joint_limits_rad)
     model.set_load_mass(scenario.load_mass_true_kg)
     plant = (plant_factory or _pinocchio_plant)(model, scenario.integrator)
-    if controller is None:
-        controller = paper_controller(model, scenario, config, params)
-    estimator = None
-    if scenario.estimate_load:
+    estimator, allocation = None, scenario.allocation
+    if controller is None:  # the scenario's variant (default "paper": paper_controller)
+        from .controllers import VARIANTS
+
+        variant = VARIANTS[scenario.controller]
+        controller, estimator = variant.build(scenario, model, params, config)
+        allocation = variant.allocation or allocation
+    elif scenario.estimate_load:
         m0 = getattr(controller, "mass_without_load_kg", None)
         if m0 is None:
             m0 = model.total_mass_kg - model.load_mass_kg
@@ -214,7 +220,7 @@ def build_closed_loop(
         plant,
         controller,
         estimator,
-        allocation=scenario.allocation,
+        allocation=allocation,
         motor_lag=config.motor_time_constant_s,
     )
 

@@ -1,0 +1,103 @@
+"""A torque-bias observer on the base's angular momentum (a disturbance observer).
+
+Model: ``J ẇ + w × J w = Γ + Γ̂arm + d`` with J the vehicle's rotational inertia about O
+(arm locked, body frame, from Pinocchio's mass matrix at the build configuration), Γ the
+commanded torque, Γ̂arm what the controller already feeds forward, and d everything else
+(a rotor that lost thrust, a load dropped or grasped that the Γ̂arm model misses, the arm's
+dynamic reaction, a push). The observer
+
+    ż = Γ + Γ̂arm + d̂ − w × J w,        d̂ = L (J w − z)
+
+has ``d/dt d̂ = L (d − d̂)``: d̂ is d through a first-order low-pass of bandwidth L [rad/s],
+without differentiating the rates. d̂ is clipped to ``±d_max`` (anti-windup: when the rotors
+or σ_M2 clip, the deficit is seen as a disturbance; the clip keeps d̂ bounded).
+
+Stability argument (stated, with its limits). For a constant d the observer error
+``e = d − d̂`` obeys ``ė = −L e`` whatever the attitude loop does, as long as J is the true
+inertia and no clip is active; the controller adds d̂ to the Γ̂arm slot of eq. (20), so the
+attitude loop sees an arm-torque estimate whose error ``Γarm + d − (Γ̂arm + d̂)`` decays
+exponentially. With gains that satisfy Theorem 3.2 (``quadmanip check-gains``: the paper's
+gains pass) the theorem's ultimate bound then shrinks with e, a cascade of an exponentially
+stable observer and the certified loop. The limits: J is the locked-arm inertia (the arm's
+motion and the base's translation add terms that are part of d and not constant), and the
+clip of d̂ breaks the linear error equation while active; with a nominal inertia J_n the
+scalar loop's poles stay in the left half plane for any ``J_n > 0`` (the plant behaves like
+``1/(J_n s)`` below L). Variants with stiffer attitude gains than the theorem allows are
+uncertified (:data:`quadmanip.controllers.VARIANTS` says which).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as val
+from ..errors import ParameterError
+from ..interfaces import Measurement
+
+__all__ = ["ObserverState", "TorqueObserver"]
+
+
+@dataclass(frozen=True)
+class ObserverState:
+    """``z`` (3,) [N·m·s], the observer's momentum state, base frame."""
+
+    z_Nms: np.ndarray
+
+
+class TorqueObserver:
+    """Disturbance observer of a torque bias on the base (module docstring).
+
+    Args:
+        inertia_body_kg_m2: J (3, 3) [kg·m²] about O, base frame.
+        bandwidth_rad_s: L [rad/s].
+        limit_Nm: d_max (3,) [N·m], the clip of d̂ per body axis.
+    """
+
+    def __init__(
+        self,
+        inertia_body_kg_m2: np.ndarray,
+        bandwidth_rad_s: float = 20.0,
+        limit_Nm: tuple[float, float, float] = (0.3, 0.3, 0.12),
+    ) -> None:
+        o = "TorqueObserver"
+        j = np.array(inertia_body_kg_m2, dtype=float)
+        if j.shape != (3, 3) or not np.all(np.isfinite(j)) or np.any(np.linalg.eigvalsh(j) <= 0):
+            raise ParameterError(
+                f"{o}.inertia_body_kg_m2 must be a symmetric positive definite (3, 3) matrix "
+                f"[kg·m²]; got {inertia_body_kg_m2!r}"
+            )
+        self.inertia_body_kg_m2 = j
+        self.bandwidth_rad_s = val.positive(o, "bandwidth_rad_s", bandwidth_rad_s, "rad/s")
+        self.limit_Nm = np.array(val.positive_vector(o, "limit_Nm", limit_Nm))
+
+    def initial_state(self, measurement: Measurement) -> ObserverState:
+        """d̂ = 0 at the first measurement."""
+        return ObserverState(self.inertia_body_kg_m2 @ measurement.rate_body_rad_s)
+
+    def estimate(self, state: ObserverState, measurement: Measurement) -> np.ndarray:
+        """d̂ (3,) [N·m], base frame, clipped to ±d_max."""
+        jw = self.inertia_body_kg_m2 @ measurement.rate_body_rad_s
+        raw = self.bandwidth_rad_s * (jw - state.z_Nms)
+        return np.clip(raw, -self.limit_Nm, self.limit_Nm)
+
+    def update(
+        self,
+        state: ObserverState,
+        measurement: Measurement,
+        torque_cmd_body_Nm: np.ndarray,
+        gamma_arm_hat_Nm: np.ndarray,
+        dt_s: float,
+    ) -> ObserverState:
+        """Advance ``z`` by ``dt_s`` [s] with the commanded torque and the known feed-forward
+        [N·m] of this step (explicit Euler; L dt ≪ 1)."""
+        w = measurement.rate_body_rad_s
+        jw = self.inertia_body_kg_m2 @ w
+        d_hat = self.estimate(state, measurement)
+        rate = torque_cmd_body_Nm + gamma_arm_hat_Nm + d_hat - np.cross(w, jw)
+        z = state.z_Nms + dt_s * rate
+        # anti-windup: keep z where d̂ = L (J w − z) stays within the clip
+        lo = jw - self.limit_Nm / self.bandwidth_rad_s
+        hi = jw + self.limit_Nm / self.bandwidth_rad_s
+        return ObserverState(np.clip(z, lo, hi))

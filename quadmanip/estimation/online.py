@@ -1,0 +1,138 @@
+"""An online load-mass estimator that runs for the whole flight: recursive least squares with
+exponential forgetting on the vertical dynamics.
+
+Model (the vehicle as one body; the arm's own vertical motion is neglected, see below):
+``u (R e3)·e3 = mT (a_z + g)`` with u the commanded collective thrust [N], ``(R e3)·e3`` the
+vertical component of the thrust axis and a_z the vertical acceleration of O [m/s²]. The
+acceleration is not measured: both sides go through the same first-order low-pass filter of
+time constant τ, ``y = F[u (R e3)·e3]`` and ``φ = g + F[v̇_z]`` where ``F[v̇_z] = (v_z − v_f)/τ``
+with ``v_f = F[v_z]`` (a filtered derivative of the measured vertical velocity, no
+differencing of noise at the step rate). Scalar RLS with forgetting factor
+``β = 1 − dt/T_forget`` (an exponentially weighted least-squares fit over about T_forget):
+``k = P φ / (β + φ² P)``, ``m̂T += k (y − φ m̂T)``, ``P = (1 − k φ) P / β``. Since φ ≈ g never
+vanishes, P stays bounded (no covariance wind-up) and the estimate follows a change of the
+load with a time constant of about T_forget + τ.
+
+Hand-over policy: the estimate ``m̂l = m̂T − m0`` (clipped to ``[0, max_load_kg]``) is released
+from ``release_s`` on, and then only when it differs from the last released value by more than
+``threshold_kg`` (default 2 g, 1.8 % of the paper's load): a few hand-overs per load change
+rather than one per step (each is bumpless in the controllers). What is neglected: while the
+arm moves, its centre of mass accelerates relative to O and the fit sees a transient error of
+``m_a z̈_c``; rotor faults do not bias it (u is the commanded thrust, the lost thrust is seen
+as mass until the position loop has restored the height, and so is a lasting vertical push).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .. import _validate as val
+from ..errors import ParameterError
+from ..interfaces import Measurement
+from .base import LoadMassEstimator
+
+__all__ = ["OnlineEstimatorState", "OnlineLoadEstimator"]
+
+
+@dataclass(frozen=True)
+class OnlineEstimatorState:
+    """State of :class:`OnlineLoadEstimator`.
+
+    Attributes:
+        t_last_s: Time of the last sample [s] (``-inf`` before the first).
+        thrust_filtered_N: ``F[u (R e3)·e3]`` [N].
+        velocity_filtered_m_s: ``F[v_z]`` [m/s].
+        total_mass_kg: m̂T [kg], the RLS estimate.
+        covariance: P [kg²/N²·(m/s²)²... i.e. 1/(m/s²)²], the RLS gain state.
+        released_kg: The last released m̂l [kg] (``None`` before the first release).
+        handovers: Number of releases so far.
+    """
+
+    t_last_s: float = -math.inf
+    thrust_filtered_N: float = 0.0
+    velocity_filtered_m_s: float = 0.0
+    total_mass_kg: float = 0.0
+    covariance: float = 1.0
+    released_kg: float | None = None
+    handovers: int = 0
+
+
+class OnlineLoadEstimator(LoadMassEstimator):
+    """Recursive least squares with forgetting on the vertical dynamics (module docstring).
+
+    Args:
+        mass_without_load_kg: m0 [kg], what the controller knows.
+        gravity_m_s2: g [m/s²].
+        filter_time_constant_s: τ [s] of the low-pass filter on both sides.
+        forgetting_time_s: T_forget [s], the memory of the fit.
+        start_s: First sample used [s].
+        release_s: First time an estimate is released [s] (>= start_s).
+        threshold_kg: Change of m̂l [kg] that triggers a new release.
+        max_load_kg: Upper clip of m̂l [kg].
+    """
+
+    def __init__(
+        self,
+        mass_without_load_kg: float,
+        gravity_m_s2: float = 9.81,
+        filter_time_constant_s: float = 0.05,
+        forgetting_time_s: float = 0.25,
+        start_s: float = 0.5,
+        release_s: float = 2.0,
+        threshold_kg: float = 0.002,
+        max_load_kg: float = 0.5,
+    ) -> None:
+        o = "OnlineLoadEstimator"
+        self.mass_without_load_kg = val.positive(o, "mass_without_load_kg", mass_without_load_kg)
+        self.gravity_m_s2 = val.positive(o, "gravity_m_s2", gravity_m_s2, "m/s²")
+        self.filter_time_constant_s = val.positive(
+            o, "filter_time_constant_s", filter_time_constant_s, "s"
+        )
+        self.forgetting_time_s = val.positive(o, "forgetting_time_s", forgetting_time_s, "s")
+        self.start_s = val.non_negative(o, "start_s", start_s, "s")
+        self.release_s = val.non_negative(o, "release_s", release_s, "s")
+        if self.release_s < self.start_s:
+            raise ParameterError(f"{o}.release_s must be >= start_s = {start_s}; got {release_s}")
+        self.threshold_kg = val.positive(o, "threshold_kg", threshold_kg, "kg")
+        self.max_load_kg = val.positive(o, "max_load_kg", max_load_kg, "kg")
+
+    def initial_state(self) -> OnlineEstimatorState:
+        return OnlineEstimatorState(total_mass_kg=self.mass_without_load_kg)
+
+    def update(
+        self,
+        state: OnlineEstimatorState,
+        t_s: float,
+        thrust_N: float,
+        measurement: Measurement,
+    ) -> OnlineEstimatorState:
+        if t_s < self.start_s:
+            return state
+        _, x, y, _ = measurement.quat_wxyz
+        vertical_thrust = float(thrust_N) * (1.0 - 2.0 * (x * x + y * y))
+        vz = float(measurement.velocity_world_m_s[2])
+        if not math.isfinite(state.t_last_s):  # first sample: filters start at the signals
+            return OnlineEstimatorState(
+                t_s, vertical_thrust, vz, state.total_mass_kg, state.covariance, None, 0
+            )
+        dt = t_s - state.t_last_s
+        tau = self.filter_time_constant_s
+        alpha = dt / (tau + dt)
+        yf = state.thrust_filtered_N + alpha * (vertical_thrust - state.thrust_filtered_N)
+        vf = state.velocity_filtered_m_s + alpha * (vz - state.velocity_filtered_m_s)
+        phi = self.gravity_m_s2 + (vz - vf) / tau
+        beta = max(0.0, 1.0 - dt / self.forgetting_time_s)
+        p = state.covariance
+        gain = p * phi / (beta + phi * phi * p)
+        mass = state.total_mass_kg + gain * (yf - phi * state.total_mass_kg)
+        p = (1.0 - gain * phi) * p / beta if beta > 0 else p
+        released, count = state.released_kg, state.handovers
+        if t_s >= self.release_s:
+            load = min(max(mass - self.mass_without_load_kg, 0.0), self.max_load_kg)
+            if released is None or abs(load - released) > self.threshold_kg:
+                released, count = load, count + 1
+        return OnlineEstimatorState(t_s, yf, vf, mass, p, released, count)
+
+    def estimate(self, state: OnlineEstimatorState) -> float | None:
+        return state.released_kg
