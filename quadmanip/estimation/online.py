@@ -15,8 +15,9 @@ load with a time constant of about T_forget + τ.
 
 Hand-over policy: the estimate ``m̂l = m̂T − m0`` (clipped to ``[0, max_load_kg]``) is released
 from ``release_s`` on, and then only when it differs from the last released value by more than
-``threshold_kg`` (default 2 g, 1.8 % of the paper's load): a few hand-overs per load change
-rather than one per step (each is bumpless in the controllers). What is neglected: while the
+``threshold_kg`` (default 2 g, 1.8 % of the paper's load), and at most once every
+``min_interval_s`` (default 0.1 s): about ten hand-overs while it follows a load change,
+none in a steady hover, rather than one per step (each is bumpless in the controllers). What is neglected: while the
 arm moves, its centre of mass accelerates relative to O and the fit sees a transient error of
 ``m_a z̈_c``; rotor faults do not bias it (u is the commanded thrust, the lost thrust is seen
 as mass until the position loop has restored the height, and so is a lasting vertical push).
@@ -44,8 +45,9 @@ class OnlineEstimatorState:
         thrust_filtered_N: ``F[u (R e3)·e3]`` [N].
         velocity_filtered_m_s: ``F[v_z]`` [m/s].
         total_mass_kg: m̂T [kg], the RLS estimate.
-        covariance: P [kg²/N²·(m/s²)²... i.e. 1/(m/s²)²], the RLS gain state.
+        covariance: P [1/(m/s²)²], the RLS gain state.
         released_kg: The last released m̂l [kg] (``None`` before the first release).
+        released_t_s: Time of the last release [s].
         handovers: Number of releases so far.
     """
 
@@ -55,6 +57,7 @@ class OnlineEstimatorState:
     total_mass_kg: float = 0.0
     covariance: float = 1.0
     released_kg: float | None = None
+    released_t_s: float = -math.inf
     handovers: int = 0
 
 
@@ -69,6 +72,7 @@ class OnlineLoadEstimator(LoadMassEstimator):
         start_s: First sample used [s].
         release_s: First time an estimate is released [s] (>= start_s).
         threshold_kg: Change of m̂l [kg] that triggers a new release.
+        min_interval_s: Shortest time between two releases [s].
         max_load_kg: Upper clip of m̂l [kg].
     """
 
@@ -81,6 +85,7 @@ class OnlineLoadEstimator(LoadMassEstimator):
         start_s: float = 0.5,
         release_s: float = 2.0,
         threshold_kg: float = 0.002,
+        min_interval_s: float = 0.1,
         max_load_kg: float = 0.5,
     ) -> None:
         o = "OnlineLoadEstimator"
@@ -95,6 +100,7 @@ class OnlineLoadEstimator(LoadMassEstimator):
         if self.release_s < self.start_s:
             raise ParameterError(f"{o}.release_s must be >= start_s = {start_s}; got {release_s}")
         self.threshold_kg = val.positive(o, "threshold_kg", threshold_kg, "kg")
+        self.min_interval_s = val.non_negative(o, "min_interval_s", min_interval_s, "s")
         self.max_load_kg = val.positive(o, "max_load_kg", max_load_kg, "kg")
 
     def initial_state(self) -> OnlineEstimatorState:
@@ -114,7 +120,7 @@ class OnlineLoadEstimator(LoadMassEstimator):
         vz = float(measurement.velocity_world_m_s[2])
         if not math.isfinite(state.t_last_s):  # first sample: filters start at the signals
             return OnlineEstimatorState(
-                t_s, vertical_thrust, vz, state.total_mass_kg, state.covariance, None, 0
+                t_s, vertical_thrust, vz, state.total_mass_kg, state.covariance
             )
         dt = t_s - state.t_last_s
         tau = self.filter_time_constant_s
@@ -127,12 +133,12 @@ class OnlineLoadEstimator(LoadMassEstimator):
         gain = p * phi / (beta + phi * phi * p)
         mass = state.total_mass_kg + gain * (yf - phi * state.total_mass_kg)
         p = (1.0 - gain * phi) * p / beta if beta > 0 else p
-        released, count = state.released_kg, state.handovers
-        if t_s >= self.release_s:
+        released, t_rel, count = state.released_kg, state.released_t_s, state.handovers
+        if t_s >= self.release_s and t_s - t_rel >= self.min_interval_s - 1e-12:
             load = min(max(mass - self.mass_without_load_kg, 0.0), self.max_load_kg)
             if released is None or abs(load - released) > self.threshold_kg:
-                released, count = load, count + 1
-        return OnlineEstimatorState(t_s, yf, vf, mass, p, released, count)
+                released, t_rel, count = load, t_s, count + 1
+        return OnlineEstimatorState(t_s, yf, vf, mass, p, released, t_rel, count)
 
     def estimate(self, state: OnlineEstimatorState) -> float | None:
         return state.released_kg
