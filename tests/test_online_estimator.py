@@ -69,7 +69,7 @@ def test_uses_the_vertical_thrust_component():
 
 def test_nothing_released_before_release_time_and_bad_settings_refused():
     times, released, _ = _fly_vertical((0.79, 0.79), duration=2.5)
-    assert all(r is None for t, r in zip(times, released) if t < 2.0)
+    assert all(r is None for t, r in zip(times, released, strict=True) if t < 2.0)
     assert released[-1] is not None
     with pytest.raises(ParameterError, match="forgetting_time_s"):
         OnlineLoadEstimator(M0, forgetting_time_s=0.0)
@@ -81,7 +81,8 @@ def test_nothing_released_before_release_time_and_bad_settings_refused():
 def test_closed_loop_follows_a_load_change_mid_flight(final_kg):
     """The paper's controller with the online estimator (variant ``online_estimation``),
     hovering with the arm hanging; the load changes at 4 s; the estimate the controller uses
-    is within 5 % of the change in under 2 s, and the flight stays within 0.3 m of the set point (the paper's z loop is slow)."""
+    is within 5 % of the change in under 2 s, and the flight stays within 0.3 m of the set
+    point (the paper's z loop is slow)."""
     initial = 0.11 - final_kg
     scenario = load_scenario("paper").replace(
         name="online_change",

@@ -17,10 +17,12 @@ Hand-over policy: the estimate ``m̂l = m̂T − m0`` (clipped to ``[0, max_load
 from ``release_s`` on, and then only when it differs from the last released value by more than
 ``threshold_kg`` (default 2 g, 1.8 % of the paper's load), and at most once every
 ``min_interval_s`` (default 0.1 s): about ten hand-overs while it follows a load change,
-none in a steady hover, rather than one per step (each is bumpless in the controllers). What is neglected: while the
-arm moves, its centre of mass accelerates relative to O and the fit sees a transient error of
-``m_a z̈_c``; rotor faults do not bias it (u is the commanded thrust, the lost thrust is seen
-as mass until the position loop has restored the height, and so is a lasting vertical push).
+none in a steady hover, rather than one per step (each is bumpless in the controllers).
+What it cannot tell apart from mass: while the arm moves, its centre of mass
+accelerates relative to O and the fit sees a transient error of about ``m_a z̈_c``; a thrust
+the rotors do not deliver (a rotor fault, a saturated rotor) and a lasting vertical force are
+seen as mass (u is the COMMANDED thrust). The controllers' builders clip the estimate to the
+certified load range for that reason (:func:`quadmanip.controllers.online_estimator`).
 """
 
 from __future__ import annotations
