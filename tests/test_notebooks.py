@@ -24,7 +24,7 @@ from nbclient import NotebookClient
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK_DIR = ROOT / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
-EXPECTED = ("00_model_tour.ipynb", "01_paper_scenario.ipynb")
+EXPECTED = ("00_model_tour.ipynb", "01_paper_scenario.ipynb", "02_beyond_the_paper.ipynb")
 KERNEL_NAME = "quadmanip-test"
 CELL_TIMEOUT_S = 180
 PROBE = "import os, sys\nprint(repr(sys.executable))\nprint(repr(os.getcwd()))"
@@ -192,3 +192,8 @@ def _check_content(name: str, nb) -> None:
         assert "fast mode: True" in text
         assert "all targets met: True" in text
         assert "diverged: False" in text
+    elif name == "02_beyond_the_paper.ipynb":
+        assert len(images) == 1
+        assert "fast mode: True" in text
+        assert "stiff_observer survived: True" in text
+        assert "observer cuts the peak error after the drop: True" in text
