@@ -34,6 +34,7 @@ EXPECTED = {
     "geometric",
     "disturbance_observer",
     "stiff_observer",
+    "yaw_last",
 }
 
 
@@ -128,8 +129,11 @@ def test_geometric_law_restores_a_small_rotation_and_cancels_the_arm_torque():
     out = law(_meas(quat=q), np.array([1.0, 0, 0, 0]), np.array([0.02, 0.0, 0.0]))
     np.testing.assert_allclose(out.torque_body_Nm[0], -gains.kR * np.sin(angle) - 0.02, rtol=1e-9)
     assert abs(out.torque_body_Nm[1]) < 1e-12 and abs(out.torque_body_Nm[2]) < 1e-12
-    far = law(_meas(quat=qm.quaternion.from_axis_angle(np.array([0, 1.0, 0]), 2.0)),
-              np.array([1.0, 0, 0, 0]), np.zeros(3))
+    far = law(
+        _meas(quat=qm.quaternion.from_axis_angle(np.array([0, 1.0, 0]), 2.0)),
+        np.array([1.0, 0, 0, 0]),
+        np.zeros(3),
+    )
     assert np.all(np.abs(far.torque_body_Nm) <= [0.4053, 0.4053, 0.154])
 
 
@@ -155,10 +159,16 @@ def test_composed_controller_without_extras_is_the_paper_controller(model):
     assert a.load_mass_estimate_kg[-1] > 0.05  # the hand-over happened
 
 
+TUMBLE_ON_ARM_MOVE = {"no_feedforward", "pivot_literal"}
+"""The paper's point (and README, difference 3): without Γ̂arm, or with the pivot form in
+flight, the soft attitude loop cannot hold the arm's torque."""
+
+
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_each_variant_flies_a_short_arm_move(name):
     """Every variant through the same runner, plant and limits: a 3 s flight with an arm move
-    from hover at the set point, knowing the load; it stays near the set point."""
+    from hover at the set point, knowing the load. The ablations of the Γ̂arm model tumble;
+    every other variant stays near the set point within the torque bounds."""
     scenario = load_scenario("paper").replace(
         duration_s=3.0,
         record_every=10,
@@ -170,6 +180,9 @@ def test_each_variant_flies_a_short_arm_move(name):
         disturbances=(),
     )
     result = qm.simulate(scenario)
+    if name in TUMBLE_ON_ARM_MOVE:
+        assert result.diagnostic is not None and "tilt" in result.diagnostic.cause
+        return
     assert result.diagnostic is None
     assert result.metrics()["max_abs_torque_Nm"][2] <= 0.154 + 1e-9
     err = np.linalg.norm(result.position_error_m(), axis=1)
@@ -183,7 +196,7 @@ def test_scenario_chooses_the_variant_and_refuses_an_unknown_one(tmp_path):
     assert scenario.controller == "geometric"
     loop = build_closed_loop(scenario)
     assert type(loop.controller).__name__ == "GeometricController"
-    assert "controller = \"geometric\"" in scenario.to_toml()
+    assert 'controller = "geometric"' in scenario.to_toml()
     assert qm.load_scenario("paper").controller == "paper"
     path.write_text('base = "paper"\ncontroller = "best"\n')
     with pytest.raises(ScenarioError, match="'best'.*paper"):
@@ -198,6 +211,7 @@ def test_stiff_variant_is_marked_uncertified_and_its_gains_fail_the_theorem(mode
     from quadmanip.controllers import STIFF_ATTITUDE_GAINS, STIFF_POSITION_GAINS
 
     assert "uncertified" in VARIANTS["stiff_observer"].certified
+    assert "uncertified" in VARIANTS["yaw_last"].certified
     assert not certify_gains(model, STIFF_ATTITUDE_GAINS, STIFF_POSITION_GAINS).passed
     assert certify_gains(model).passed  # the observer variant flies the paper's gains
     j = composite_inertia_body(model)

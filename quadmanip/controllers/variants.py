@@ -36,6 +36,7 @@ __all__ = [
     "VARIANTS",
     "STIFF_ATTITUDE_GAINS",
     "STIFF_POSITION_GAINS",
+    "YAW_LAST_ATTITUDE_GAINS",
     "window_estimator",
     "online_estimator",
     "composite_inertia_body",
@@ -59,6 +60,14 @@ STIFF_POSITION_GAINS = PositionGains(
     AxisGains(3.0, 1.5, 1.0, 7.0),
 )
 """Nested chains with ``a1 > a2 + a3``, ``a2 > a3`` (certified form) and the paper's r̄."""
+
+
+YAW_LAST_ATTITUDE_GAINS = replace(
+    STIFF_ATTITUDE_GAINS, inner_limit_Nm=(0.30, 0.30, 0.009), outer_limit_Nm=(0.4053, 0.4053, 0.01)
+)
+""":data:`STIFF_ATTITUDE_GAINS` with the yaw torque capped at 0.01 N·m (of the 0.154 N·m
+allowed): the rotors' speed differences then go to roll, pitch and thrust, and the heading is
+given up when they cannot deliver all four (a rotor that lost thrust). Uncertified."""
 
 
 @dataclass(frozen=True)
@@ -200,17 +209,20 @@ def _disturbance_observer(scenario, model, params, config):
     return controller, online_estimator(_m0(model), model.gravity_m_s2, config)
 
 
-def _stiff_observer(scenario, model, params, config):
+def _stiff_observer(scenario, model, params, config, attitude=STIFF_ATTITUDE_GAINS, yaw_max=0.12):
     flight = _flight(
         model,
         scenario,
-        replace(config, attitude=STIFF_ATTITUDE_GAINS, position=STIFF_POSITION_GAINS),
+        replace(config, attitude=attitude, position=STIFF_POSITION_GAINS),
         params,
     )
-    controller = ComposedController(
-        flight, _servo(model, config), ArmReaction(model), _observer(model)
-    )
+    observer = TorqueObserver(composite_inertia_body(model), 20.0, (0.3, 0.3, yaw_max))
+    controller = ComposedController(flight, _servo(model, config), ArmReaction(model), observer)
     return controller, online_estimator(_m0(model), model.gravity_m_s2, config)
+
+
+def _yaw_last(scenario, model, params, config):
+    return _stiff_observer(scenario, model, params, config, YAW_LAST_ATTITUDE_GAINS, 0.001)
 
 
 _CERTIFIED = "yes: the paper's gains (check-gains passes)"
@@ -271,6 +283,14 @@ VARIANTS: dict[str, Variant] = {
             "estimate; attitude-first allocation",
             "no: κ = 2.0 > 0.051 (uncertified)",
             _stiff_observer,
+            "attitude_first",
+        ),
+        Variant(
+            "yaw_last",
+            "stiff_observer with the yaw torque capped at 0.01 N·m: the heading is given up "
+            "for thrust and roll/pitch when the rotors cannot deliver all four",
+            "no: κ = 2.0 > 0.051 (uncertified)",
+            _yaw_last,
             "attitude_first",
         ),
     )
