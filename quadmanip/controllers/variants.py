@@ -6,6 +6,10 @@ range, the outer torque levels M_i2 of the paper's gains) and the same arm servo
 only in the flight law, the feed-forward and the load estimator. ``certified`` says whether
 its attitude and position gains pass ``quadmanip check-gains`` (Theorem 3.2 and the position
 chains) and whether the theorem's argument covers the law (see each module's docstring).
+A variant may fly with its own rotor allocation (:attr:`Variant.allocation`: the same rotors
+and limits, another priority when they saturate); the others use the scenario's. Variants with
+the online estimator run it for the whole flight whatever the scenario's ``estimate_load``
+(which switches the paper's window estimator).
 """
 
 from __future__ import annotations
@@ -51,8 +55,9 @@ STIFF_ATTITUDE_GAINS = AttitudeGains(
     inner_limit_Nm=(0.30, 0.30, 0.15),
     outer_limit_Nm=(0.4053, 0.4053, 0.154),
 )
-"""Eq. (20) about 8× stiffer than Theorem 3.2 allows (κ = 2.0 and 0.72 N·m; the theorem needs
-one common κ ≤ 0.051 with the paper's bounds): uncertified. Same outer levels M_i2."""
+"""Eq. (20) with κ = λρ = 2.0 N·m on roll and pitch and 0.72 N·m on yaw, about 40× and 14×
+the paper's 0.05 N·m (Theorem 3.2 needs one common κ ≤ 0.051 with the paper's bounds):
+uncertified. The same outer levels M_i2 (the torque bounds)."""
 
 STIFF_POSITION_GAINS = PositionGains(
     AxisGains(2.0, 0.9, 0.6, 2.0),
