@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from .compare import add_compare_command
 from .errors import QuadmanipError
 
 __all__ = ["main", "load_gains_toml", "GainsFile", "builtin_gains_path"]
@@ -556,7 +557,7 @@ def _run_bench(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------ main
-_COMMANDS = (_add_run, _add_check_gains, _add_scenarios, _add_bench)
+_COMMANDS = (_add_run, _add_check_gains, _add_scenarios, add_compare_command, _add_bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
