@@ -30,9 +30,7 @@ def _dexp_inv_series_extended(xi: np.ndarray) -> np.ndarray:
     v, w = xi[:3], xi[3:]
 
     def skew(a):
-        return np.array(
-            [[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]], dtype=np.longdouble
-        )
+        return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]], dtype=np.longdouble)
 
     ad = np.zeros((6, 6), dtype=np.longdouble)
     ad[:3, :3], ad[:3, 3:], ad[3:, 3:] = skew(w), skew(v), skew(w)
@@ -42,9 +40,12 @@ def _dexp_inv_series_extended(xi: np.ndarray) -> np.ndarray:
         power = power @ ad
         coeff = _BERNOULLI[n]
         if coeff:
-            out = out + np.longdouble(coeff.numerator) / np.longdouble(
-                coeff.denominator * factorial(n)
-            ) * power
+            out = (
+                out
+                + np.longdouble(coeff.numerator)
+                / np.longdouble(coeff.denominator * factorial(n))
+                * power
+            )
     return out
 
 

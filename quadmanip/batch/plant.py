@@ -178,7 +178,9 @@ class BatchPlant:
         bad = ~(np.isfinite(load) & (load >= 0.0))
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise StateError(f"load_mass_kg of vehicle {i} must be finite and >= 0; got {load[i]!r}")
+            raise StateError(
+                f"load_mass_kg of vehicle {i} must be finite and >= 0 kg; got {load[i]!r}"
+            )
         forces = inp.external_forces
         if forces is not None:
             if len(forces) != n:
