@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .errors import QuadmanipError
+from .sweep_cli import add_parser as _add_sweep
 
 __all__ = ["main", "load_gains_toml", "GainsFile"]
 
@@ -286,7 +287,7 @@ def _run_scenarios(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------ main
-_COMMANDS = (_add_run, _add_check_gains, _add_scenarios)
+_COMMANDS = (_add_run, _add_check_gains, _add_scenarios, _add_sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,254 @@
+"""Sweeps: one row per flight equal to that flight run alone; the same table in-process, on a
+process pool and on a real dask.distributed LocalCluster; the CLI writes CSV + figure."""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import psutil
+import pytest
+
+from quadmanip import quaternion as quat
+from quadmanip.cli import main
+from quadmanip.scenario import Scenario
+from quadmanip.simulation import ControllerConfig, simulate
+from quadmanip.sweep import (
+    SweepError,
+    SweepSpec,
+    SweepTable,
+    convergence_time_s,
+    load_sweep,
+    sweep,
+)
+
+SHORT = {
+    "duration_s": 0.3,
+    "record_every": 10,
+    "estimate_load": False,
+    "load_mass_estimate_initial_kg": 0.11,
+    "arm_targets": [],
+    "disturbances": [],
+    "pd_world_m": [0.0, 0.0, 0.0],
+}
+
+SPEC_TOML = """\
+name = "tiny"
+base = "paper"
+metrics = ["max_tilt_deg_after_0.1s", "final_position_error_m", "tilt_convergence_time_s",
+           "initial_tilt_deg", "max_abs_torque_Nm"]
+metrics_after_s = 0.1
+settle_tilt_deg = 5.0
+
+[scenario]
+duration_s = 0.3
+record_every = 10
+estimate_load = false
+load_mass_estimate_initial_kg = 0.11
+arm_targets = []
+disturbances = []
+pd_world_m = [0.0, 0.0, 0.0]
+
+[grid]
+load_mass_true_kg = [0.05, 0.11]
+"initial.angular_velocity_body_rad_s" = [[0.0, 0.0, 0.0], [0.5, -0.3, 0.0]]
+
+[figure]
+x = "load_mass_true_kg"
+y = "max_tilt_deg_after_0.1s"
+"""
+
+
+def _grid_spec(**extra) -> SweepSpec:
+    fields = dict(
+        base="paper",
+        scenario=SHORT,
+        grid={
+            "load_mass_true_kg": [0.05, 0.11],
+            "initial.angular_velocity_body_rad_s": [[0.0, 0.0, 0.0], [0.5, -0.3, 0.0]],
+            "gains.attitude.lambda[2]": [0.025, 0.03],
+        },
+        metrics_after_s=0.1,
+    )
+    fields.update(extra)
+    return SweepSpec(**fields)
+
+
+@pytest.fixture(scope="module")
+def local_table() -> SweepTable:
+    return sweep(_grid_spec())
+
+
+def test_rows_are_the_flights_run_alone(local_table):
+    assert len(local_table) == 8
+    assert local_table.column("flight").tolist() == list(range(8))
+    row = local_table.rows[5]  # load 0.11, rates (0, 0, 0), lambda_3 0.03 (first key slowest)
+    assert row["load_mass_true_kg"] == 0.11 and row["gains.attitude.lambda[2]"] == 0.03
+    assert row["initial.angular_velocity_body_rad_s[0]"] == 0.0
+    scenario = Scenario.from_dict({**SHORT, "base": "paper", "load_mass_true_kg": 0.11})
+    config = ControllerConfig()
+    config = ControllerConfig(
+        attitude=type(config.attitude)(lambda_=(0.015, 0.015, 0.03)), position=config.position
+    )
+    alone = simulate(scenario, config=config).metrics(0.1)
+    for key in ("max_tilt_deg_after_0.1s", "final_position_error_m", "max_thrust_N"):
+        assert row[key] == alone[key], key
+    assert row["max_abs_torque_Nm[2]"] == alone["max_abs_torque_Nm"][2]
+    assert row["survived"] is True and math.isnan(row["divergence_time_s"])
+    # the swept values matter (the test can fail): rates make the vehicle tilt
+    tilts = local_table.column("max_tilt_deg_after_0.1s")
+    assert tilts[2] > tilts[0] + 0.1
+    assert "wall_time_s" not in local_table.columns  # not deterministic: not in the table
+
+
+def test_process_pool_gives_the_same_table(local_table):
+    with ProcessPoolExecutor(2) as pool:
+        table = sweep(_grid_spec(), executor=pool, chunk_size=3)
+    assert table == local_table
+
+
+def test_dask_local_cluster_gives_the_same_table(local_table):
+    distributed = pytest.importorskip("distributed", reason="the 'cluster' extra is needed")
+    me = psutil.Process(os.getpid())
+    before = {p.pid for p in me.children(recursive=True)}
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    try:
+        with distributed.Client(cluster) as client:
+            workers = client.scheduler_info()["workers"]
+            assert len(workers) == 2
+            table = sweep(_grid_spec(), executor=client.get_executor(), chunk_size=2)
+    finally:
+        cluster.close()
+    assert table == local_table
+    # The workers (and their nannies) are gone; Python's multiprocessing resource tracker
+    # stays with this process until it exits (it is not a worker).
+    new = [p for p in me.children(recursive=True) if p.pid not in before]
+    workers = [p for p in new if "resource_tracker" not in " ".join(_cmdline(p))]
+    gone, alive = psutil.wait_procs(workers, timeout=10)
+    assert not alive, [_cmdline(p) for p in alive]
+
+
+def _cmdline(p: psutil.Process) -> list[str]:
+    try:
+        return p.cmdline()
+    except psutil.Error:
+        return []
+
+
+def test_random_draws_are_reproducible_and_in_their_band():
+    spec = SweepSpec(
+        base="paper",
+        scenario=SHORT,
+        random=[
+            {"count": 200, "initial.quat_wxyz": {"distribution": "uniform_quaternion"}},
+            {
+                "count": 100,
+                "initial.quat_wxyz": {
+                    "distribution": "uniform_quaternion",
+                    "min_tilt_deg": 150.0,
+                },
+                "initial.angular_velocity_body_rad_s": {
+                    "distribution": "uniform_ball",
+                    "radius": 1.0,
+                },
+            },
+        ],
+        seed=3,
+    )
+    values = spec.values()
+    assert values == SweepSpec(**{**_fields(spec), "seed": 3}).values()
+    assert values != SweepSpec(**{**_fields(spec), "seed": 4}).values()
+    q = np.array([v["initial.quat_wxyz"] for v in values])
+    tilt = np.degrees(np.arccos(np.clip(quat.rotation_matrix(q)[:, 2, 2], -1, 1)))
+    assert np.all(tilt[200:] >= 150.0 - 1e-9)
+    # uniform on S³: cos(tilt) is uniform on [-1, 1] (mean 0, variance 1/3)
+    c = np.cos(np.radians(tilt[:200]))
+    assert abs(c.mean()) < 0.15 and abs(c.var() - 1.0 / 3.0) < 0.06
+    rates = np.array([v["initial.angular_velocity_body_rad_s"] for v in values[200:]])
+    assert np.all(np.linalg.norm(rates, axis=1) <= 1.0)
+    flights = spec.flights()
+    assert len(flights) == 300 and flights[250].scenario.initial.quat_wxyz == tuple(q[250])
+
+
+def _fields(spec: SweepSpec) -> dict:
+    return {
+        "base": spec.base,
+        "scenario": spec.scenario,
+        "random": spec.random,
+    }
+
+
+def test_a_diverging_flight_is_diagnosed_in_its_row():
+    table = sweep(
+        base="paper",
+        scenario=SHORT,
+        grid={"initial.quat_wxyz": [[1.0, 0.0, 0.0, 0.0], [0.5, 0.8660254037844386, 0.0, 0.0]]},
+        metrics=["initial_tilt_deg", "tilt_convergence_time_s"],
+        metrics_after_s=0.1,
+    )
+    ok, bad = table.rows
+    assert ok["survived"] and ok["tilt_convergence_time_s"] == 0.0
+    assert bad["survived"] is False and abs(bad["initial_tilt_deg"] - 120.0) < 1e-9
+    assert "tilt" in bad["divergence_cause"] and bad["divergence_time_s"] <= 0.01
+    assert math.isnan(bad["tilt_convergence_time_s"])
+
+
+def test_convergence_time():
+    t = np.arange(6) * 0.5
+    assert convergence_time_s(t, np.array([0, 0, 1, 0, 1, 1], bool)) == 2.0
+    assert convergence_time_s(t, np.ones(6, bool)) == 0.0
+    assert math.isnan(convergence_time_s(t, np.array([1, 1, 1, 1, 1, 0], bool)))
+    assert math.isnan(convergence_time_s(t, np.ones(6, bool), survived=False))
+
+
+def test_cli_writes_table_and_figure(tmp_path, capsys):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(SPEC_TOML)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
+    assert "4 flights, 4 survived" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["tiny.csv", "tiny.png"]
+    back = SweepTable.read_csv(out / "tiny.csv")
+    direct = sweep(load_sweep(spec))
+    assert back.columns == direct.columns
+    assert back == SweepTable(direct.columns, direct.rows)  # the CSV holds every digit
+    assert (out / "tiny.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ('"initial.nope" = [1]', "unknown key 'nope'"),
+        ("load_mass_true_kg = [-1.0]", "flight 0 (load_mass_true_kg = -1.0)"),
+        ("load_mass_true_kg = [0.5]", "outside the load range the gains are certified"),
+        ('"gains.attitude.lambda" = [[0.0, 0.1, 0.1]]', "flight 0"),
+        ('"gains.position.w.a1" = [1.0]', "unknown key 'w' in [gains.position]"),
+        ("load_mass_true_kg = []", "non-empty list"),
+    ],
+)
+def test_cli_bad_specs_exit_2_and_write_nothing(tmp_path, capsys, change, message):
+    text = SPEC_TOML.split("[grid]")[0] + "[grid]\n" + change + "\n"
+    spec = tmp_path / "bad.toml"
+    spec.write_text(text)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+def test_bad_spec_values_name_the_key():
+    with pytest.raises(SweepError, match="exactly one of grid and random"):
+        SweepSpec(scenario=SHORT)
+    with pytest.raises(SweepError, match="unknown metric 'nope'"):
+        _grid_spec(metrics=["nope"])
+    with pytest.raises(SweepError, match="distribution 'gauss' is not one of"):
+        SweepSpec(random=[{"count": 2, "yaw_rad": {"distribution": "gauss"}}])
+    with pytest.raises(SweepError, match=r"random\[0\].count must be an integer >= 1"):
+        SweepSpec(random=[{"count": 0, "yaw_rad": {"distribution": "uniform"}}])
+    with pytest.raises(SweepError, match="executor must be a concurrent.futures.Executor"):
+        sweep(_grid_spec(), executor=object())
