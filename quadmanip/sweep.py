@@ -34,6 +34,7 @@ TOML file (``quadmanip sweep FILE.toml --out DIR``)::
     settle_position_error_m = 0.5  # ... and distance to the reference below this [m]
     certified_load_range_kg = [0.0, 0.11]  # or false: fly uncertified
     chunk_size = 8                 # flights per task
+    batched = false                # true: each chunk flies as one batch (quadmanip.batch)
 
     [scenario]                     # keys of the scenario schema, for every flight
     duration_s = 20.0
@@ -53,6 +54,7 @@ TOML file (``quadmanip sweep FILE.toml --out DIR``)::
     [figure]                       # the summary figure: y against x
     x = "initial_tilt_deg"
     y = "tilt_convergence_time_s"
+    # group = "arm_targets[0].angles_deg"   # optional: one series per value
 
 Metrics: the keys of :meth:`SimulationResult.metrics` (vectors give one column per component;
 the wall-clock time and real-time factor are left out by default: they change from run to
@@ -400,8 +402,11 @@ class SweepSpec:
         certified_load_range_kg: Load range [kg] the gains must be certified for (``None``:
             fly uncertified); flights outside it are refused before any flies.
         chunk_size: Flights per task sent to an executor.
-        figure: ``{"x": column, "y": column}`` of the summary figure (default: the first
-            swept column and the first metric).
+        batched: Fly each chunk's flights together (:func:`quadmanip.batch.simulate_batch`;
+            a flight's result then agrees with its single run to round-off, ~1e-10, and the
+            table is bit-identical for a given chunk size wherever the chunks run).
+        figure: ``{"x": column, "y": column, "group": parameter}`` of the summary figure
+            (default: the first swept column and the first metric; no grouping).
     """
 
     base: Scenario | str | Path = "paper"
@@ -418,6 +423,7 @@ class SweepSpec:
     settle_position_error_m: float = math.inf
     certified_load_range_kg: tuple[float, float] | None = ControllerConfig().certified_load_range_kg
     chunk_size: int = 8
+    batched: bool = False
     figure: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -472,6 +478,8 @@ class SweepSpec:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
                 raise SweepError(f"{o}.{name} must be a number > 0; got {value!r}")
+        if not isinstance(self.batched, bool):
+            raise SweepError(f"{o}.batched must be true or false; got {self.batched!r}")
         if not isinstance(self.chunk_size, int) or self.chunk_size < 1:
             raise SweepError(f"{o}.chunk_size must be an integer >= 1; got {self.chunk_size!r}")
         if self.metrics is not None:
@@ -483,8 +491,8 @@ class SweepSpec:
                     raise SweepError(f"{o}.metrics: unknown metric {m!r}; accepted: {known}")
             object.__setattr__(self, "metrics", tuple(self.metrics))
         for key in self.figure:
-            if key not in ("x", "y"):
-                raise SweepError(f"{o}.figure: unknown key {key!r}; accepted: x, y")
+            if key not in ("x", "y", "group"):
+                raise SweepError(f"{o}.figure: unknown key {key!r}; accepted: x, y, group")
 
     # ------------------------------------------------------------------------ metrics
     def known_metrics(self) -> list[str]:
@@ -620,15 +628,29 @@ def fly_chunk(
     flights: Sequence[tuple[int, dict[str, Any], Scenario, ControllerConfig]],
     metric_names: Sequence[str],
     settings: Mapping[str, float],
+    batched: bool = False,
 ) -> list[dict[str, Any]]:
-    """Fly some flights with :func:`quadmanip.simulate`; one row (dict) per flight.
+    """Fly some flights; one row (dict) per flight.
 
-    This is the task a sweep sends to an executor (a module-level function, so that process
-    pools and Dask workers can import it).
+    ``batched``: fly together, with :func:`quadmanip.batch.simulate_batch`, the flights it
+    models (same time step; no sensor noise, no motor lag), the others one by one with
+    :func:`quadmanip.simulate`. This is the task a sweep sends to an executor (a module-level
+    function, so that process pools and Dask workers can import it).
     """
+    results: dict[int, SimulationResult] = {}
+    if batched:
+        from .batch.loop import batch_supports, simulate_batch
+
+        together = [f for f in flights if batch_supports(f[2], f[3]) is None]
+        by_dt: dict[float, list] = {}
+        for f in together:
+            by_dt.setdefault(f[2].dt_s, []).append(f)
+        for group in by_dt.values():
+            batch = simulate_batch([f[2] for f in group], [f[3] for f in group])
+            results.update({f[0]: r for f, r in zip(group, batch, strict=True)})
     rows = []
     for index, values, scenario, config in flights:
-        result = simulate(scenario, config=config)
+        result = results.get(index) or simulate(scenario, config=config)
         metrics = result.metrics(settings["metrics_after_s"])
         metrics.update(_flight_metrics(result, settings))
         row: dict[str, Any] = {"flight": index}
@@ -796,12 +818,14 @@ def sweep(
     try:
         if executor is None:
             for chunk in chunks:
-                rows += fly_chunk(chunk, names, settings)
+                rows += fly_chunk(chunk, names, settings, spec.batched)
                 bar.update(len(chunk))
                 if on_chunk is not None:
                     on_chunk(len(rows), len(flights))
         else:
-            futures = {executor.submit(fly_chunk, c, names, settings): len(c) for c in chunks}
+            futures = {
+                executor.submit(fly_chunk, c, names, settings, spec.batched): len(c) for c in chunks
+            }
             try:
                 for future in as_completed(futures):
                     rows += future.result()
@@ -831,6 +855,7 @@ _SPEC_KEYS = (
     "settle_position_error_m",
     "certified_load_range_kg",
     "chunk_size",
+    "batched",
     "scenario",
     "gains",
     "grid",

@@ -109,6 +109,23 @@ def test_process_pool_gives_the_same_table(local_table):
     assert table == local_table
 
 
+def test_batched_chunks_agree_with_single_runs_and_are_reproducible(local_table):
+    """batched = true: each chunk flies as one batch; rows agree with the single runs to
+    round-off, and the same chunk size gives the same table in-process and on a pool."""
+    spec = _grid_spec(batched=True, chunk_size=4)
+    here = sweep(spec)
+    with ProcessPoolExecutor(2) as pool:
+        assert sweep(spec, executor=pool) == here
+    assert here.columns == local_table.columns
+    for a, b in zip(here.rows, local_table.rows, strict=True):
+        for c in here.columns:
+            x, y = a[c], b[c]
+            if isinstance(y, float) and math.isfinite(y):
+                assert abs(x - y) <= 1e-9 * max(1.0, abs(y)), (c, x, y)
+            else:
+                assert x == y or (x != x and y != y), (c, x, y)
+
+
 def test_dask_local_cluster_gives_the_same_table(local_table):
     distributed = pytest.importorskip("distributed", reason="the 'cluster' extra is needed")
     me = psutil.Process(os.getpid())

@@ -35,9 +35,16 @@ from ..plant import MAX_STEP_S, ExternalForce
 from ..rotors import SPIN_SIGN, Mixer
 from . import lie
 
-__all__ = ["BatchInput", "BatchPlant"]
+__all__ = ["BatchInput", "BatchPlant", "rows_times_matrix_t"]
 
 _UNIT_TOL = 1.9e-6  # the same tolerance on |quat| as Plant.check_arguments
+
+
+def rows_times_matrix_t(rows: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """``rows @ matrix.T`` computed row by row in the same way whatever the number of rows
+    (a BLAS product of one row sums in another order than of many, which would make a
+    vehicle's last bits depend on how many others fly with it)."""
+    return np.einsum("ij,kj->ik", rows, matrix)
 
 
 @dataclass(frozen=True)
@@ -198,7 +205,7 @@ class BatchPlant:
     def _held(self, speed, arm, factor):
         """Held joint torques (N, nv) (thrust, drag, arm) and rotor momenta h (N,) [kg·m²/s]."""
         sq = speed * speed if factor is None else speed * speed * factor
-        wrench = sq @ self.mixer.matrix.T
+        wrench = rows_times_matrix_t(sq, self.mixer.matrix)
         tau = np.zeros((speed.shape[0], self.nv))
         tau[:, 2] = wrench[:, 0]
         tau[:, 3:6] = wrench[:, 1:4]
