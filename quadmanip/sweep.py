@@ -932,7 +932,8 @@ def summary_figure(
     """A matplotlib ``Figure``: ``y`` against ``x``, one series per value of ``group``
     (default: the spec's ``figure`` table, else the first swept column and the first metric).
     Flights that diverged are marked ✕ in red; those where ``y`` is NaN (e.g. not converged)
-    are drawn at the top edge as red triangles and counted in the legend."""
+    are drawn at the top edge as red triangles and counted in the legend. The legend sits
+    outside the axes, so that it never covers data."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -949,7 +950,7 @@ def summary_figure(
     group = group or fig_spec.get("group")
     xs, ys = table.column(_columns_of(table, x)[0]), table.column(_columns_of(table, y)[0])
     survived = table.column("survived")
-    fig = Figure(figsize=(7.5, 4.8), constrained_layout=True)
+    fig = Figure(figsize=(9.0, 4.8), constrained_layout=True)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     keys: list[Any] = [None] * len(table)
@@ -961,7 +962,8 @@ def summary_figure(
     for key in dict.fromkeys(keys):
         sel = np.array([k == key for k in keys])
         ok = sel & survived & np.isfinite(ys)
-        label = "flights" if key is None else f"{group} = {list(key) if len(key) > 1 else key[0]}"
+        shown = group.rsplit(".", 1)[-1] if group is not None else ""
+        label = "flights" if key is None else f"{shown} = {list(key) if len(key) > 1 else key[0]}"
         marker = "o" if group is None else "o-"
         order = np.argsort(xs[ok])
         ax.plot(xs[ok][order], ys[ok][order], marker, ms=3, lw=1, label=label)
@@ -977,7 +979,7 @@ def summary_figure(
     ax.grid(True, alpha=0.3)
     title = spec.name if spec is not None else "sweep"
     ax.set_title(f"{title}: {len(table)} flights")
-    ax.legend(loc="best", fontsize=7)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
     return fig
 
 
