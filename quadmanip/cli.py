@@ -22,6 +22,7 @@ from typing import Any
 
 from .compare import add_compare_command
 from .errors import QuadmanipError
+from .sweep_cli import add_parser as _add_sweep
 
 __all__ = ["main", "load_gains_toml", "GainsFile", "builtin_gains_path"]
 
@@ -557,7 +558,14 @@ def _run_bench(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------------ main
-_COMMANDS = (_add_run, _add_check_gains, _add_scenarios, add_compare_command, _add_bench)
+_COMMANDS = (
+    _add_run,
+    _add_check_gains,
+    _add_scenarios,
+    add_compare_command,
+    _add_sweep,
+    _add_bench,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
