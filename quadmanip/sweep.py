@@ -736,8 +736,14 @@ class SweepTable:
         return cls(columns, rows)
 
     def to_pandas(self):
-        """A ``pandas.DataFrame`` of the table (needs pandas)."""
-        import pandas as pd
+        """A ``pandas.DataFrame`` of the table (needs pandas, not a dependency)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise QuadmanipError(
+                "SweepTable.to_pandas needs pandas, which quadmanip does not install: "
+                "pip install pandas (or use to_csv / the columns as numpy arrays)"
+            ) from None
 
         return pd.DataFrame(self.rows, columns=list(self.columns))
 

@@ -38,6 +38,8 @@ from ..control.flight import FlightController, FlightReference, FlightState
 from ..control.position import desired_attitude_and_thrust, position_acceleration
 from ..errors import ScenarioError
 from ..estimation.thrust_average import ThrustAverageEstimator
+from ..interfaces import Measurement
+from ..load_dependent import gamma_arm
 from ..model import QuadManipModel
 from ..params import VehicleParams
 from ..results import ControlLimits, DivergenceDiagnostic, SeriesLayout, SimulationResult
@@ -61,6 +63,10 @@ def batch_supports(scenario: Scenario, config: ControllerConfig | None = None) -
         return "motor lag is not modelled by the batched loop"
     if scenario.integrator != "rkmk4":
         return f"the batched loop integrates with rkmk4 only; got {scenario.integrator!r}"
+    if getattr(scenario, "controller", "paper") != "paper":
+        return f"the batched loop flies the paper's controller only; got {scenario.controller!r}"
+    if getattr(scenario, "plant", "free_flyer") != "free_flyer":
+        return f"the batched loop flies the free flyer only; got plant {scenario.plant!r}"
     return None
 
 
@@ -114,7 +120,6 @@ class _Vehicle:
         self.servo_state = self.servo.initial_state(self.q, self.load_est)
         self.est_state = self.estimator.initial_state() if self.estimator is not None else None
         self.switched = False
-        self.loop_time_s = 0.0  # LoopState.time_s: accumulated as ClosedLoop.step does
         self.n_recorded = 0
         self.diagnostic = None
         self.t_good = 0.0
@@ -276,9 +281,10 @@ def _step(vs, q, v, t, k, dt, every, plant, mixers, lay, layout, g, b) -> None:
     yaw = np.array([veh.yaw for veh in vs])
     error = position - pd
     integral = np.array([veh.flight_state.position_integral_m_s for veh in vs])
-    for veh in vs:
-        veh.flight._sync_load(veh.flight_state.load_mass_estimate_kg)
-    mass_hat = np.array([veh.flight._mass_hat_kg for veh in vs])
+    load_hat = [veh.flight_state.load_mass_estimate_kg for veh in vs]
+    mass_hat = np.array(
+        [veh.flight.vehicle.total_mass_kg(mh) for veh, mh in zip(vs, load_hat, strict=True)]
+    )
     thrust = np.empty(m)
     torque = np.empty((m, 3))
     qd = np.empty((m, 4))
@@ -307,11 +313,11 @@ def _step(vs, q, v, t, k, dt, every, plant, mixers, lay, layout, g, b) -> None:
         flags_pos[rows] = pos.saturated
         for j in rows:
             fl = vs[j].flight
-            s_hat[j] = fl.model.arm_first_moment(arm_angles[j])
+            s_hat[j] = fl.vehicle.first_moment(arm_angles[j], load_hat[j])
             if fl.gamma_arm_feedforward:
-                gamma_hat[j] = fl.model.gamma_arm_from_first_moment(
-                    s_hat[j], thrust_N=float(thrust[j]), quat_wxyz=quat_wxyz[j],
-                    form=fl.gamma_arm_form,
+                gamma_hat[j] = gamma_arm(
+                    s_hat[j], float(mass_hat[j]), fl.gravity_m_s2, float(thrust[j]),
+                    quat_wxyz[j], fl.gamma_arm_form,
                 )  # fmt: skip
         att = attitude_torque(fc.attitude_gains, quat_wxyz[rows], qd[rows], rate[rows],
                               gamma_hat[rows])  # fmt: skip
@@ -326,19 +332,21 @@ def _step(vs, q, v, t, k, dt, every, plant, mixers, lay, layout, g, b) -> None:
     for j, veh in enumerate(vs):
         load_est_used[j] = veh.flight_state.load_mass_estimate_kg
         flight_state = FlightState(integral_next[j], veh.flight_state.load_mass_estimate_kg)
-        servo_state = veh.servo_state
-        if veh.estimator is not None and not veh.switched:
-            veh.est_state = veh.estimator.update(
-                veh.est_state, veh.loop_time_s, float(thrust[j]), quat_wxyz[j]
+        # The servo computes with the estimate of this step; a new one is used from the next.
+        arm, servo_state = veh.servo.compute(veh.servo_state, q[j], v[j], veh.arm_target, dt)
+        if veh.estimator is not None:
+            meas = Measurement(
+                position[j], velocity[j], quat_wxyz[j], rate[j], arm_angles[j], v[j, lay.arm_v]
             )
+            veh.est_state = veh.estimator.update(veh.est_state, k * dt, float(thrust[j]), meas)
             estimate = veh.estimator.estimate(veh.est_state)
-            if estimate is not None:
-                flight_state = veh.flight.switch_load_estimate(
-                    flight_state, estimate, q[j], v[j], FlightReference(veh.pd, veh.yaw)
+            if estimate is not None and (not veh.switched or estimate != load_hat[j]):
+                flight_state = veh.flight.switch_load_estimate_measured(
+                    flight_state, estimate, meas, FlightReference(veh.pd, veh.yaw)
                 )
                 servo_state = veh.servo.switch_load_estimate(servo_state, estimate)
                 veh.switched = True
-        arm, veh.servo_state = veh.servo.compute(servo_state, q[j], v[j], veh.arm_target, dt)
+        veh.servo_state = servo_state
         veh.flight_state = flight_state
         arm_torque[j] = arm.torque_Nm
         arm_ref[j] = arm.reference_rad
@@ -395,16 +403,22 @@ def _step(vs, q, v, t, k, dt, every, plant, mixers, lay, layout, g, b) -> None:
             gamma_true = true_model.gamma_arm_from_first_moment(
                 s_true, thrust_N=float(applied[j, 0])
             )
-            log = StepLog(
-                veh.loop_time_s, float(thrust[j]), torque[j], float(applied[j, 0]),
-                applied[j, 1:4], speed[j], rotor_sat[j], qd[j], accel[j], gamma_hat[j],
-                gamma_true, s_hat[j], s_true, s_true / true_model.arm_mass_kg, load_est_used[j],
-                flags_in[j], flags_out[j], flags_pos[j], bool(clamped[j]), arm_torque[j],
-                arm_ref[j], arm_sat[j],
-            )  # fmt: skip
+            log = StepLog({
+                "time_s": k * dt, "thrust_cmd_N": float(thrust[j]), "torque_cmd_Nm": torque[j],
+                "thrust_applied_N": float(applied[j, 0]), "torque_applied_Nm": applied[j, 1:4],
+                "rotor_speed_rad_s": speed[j], "rotor_saturated": rotor_sat[j],
+                "quat_desired_wxyz": qd[j], "accel_cmd_m_s2": accel[j],
+                "gamma_arm_hat_Nm": gamma_hat[j], "gamma_arm_true_Nm": gamma_true,
+                "first_moment_hat_kg_m": s_hat[j], "first_moment_true_kg_m": s_true,
+                "com_offset_true_m": s_true / true_model.arm_mass_kg,
+                "load_mass_estimate_kg": load_est_used[j],
+                "attitude_inner_saturated": flags_in[j],
+                "attitude_outer_saturated": flags_out[j], "position_saturated": flags_pos[j],
+                "thrust_clamped": bool(clamped[j]), "arm_torque_Nm": arm_torque[j],
+                "arm_reference_rad": arm_ref[j], "arm_torque_saturated": arm_sat[j],
+            })  # fmt: skip
             veh.result.record(veh.n_recorded, t, q[j], v[j], log, veh.load_now)
             veh.n_recorded += 1
-        veh.loop_time_s = veh.loop_time_s + dt
     # Divergence: a cheap vectorised screen, then the runner's own test for the candidates.
     qn, vn = q_next, v_next
     bad_finite = ~(np.all(np.isfinite(qn), axis=1) & np.all(np.isfinite(vn), axis=1))
