@@ -11,6 +11,11 @@ Figures (keys of the JSON file):
 * ``step_us``: one closed-loop step [µs] along the paper trajectory, split into
   ``controller`` (sensors, controller, estimator), ``allocation`` (mixer, motors), ``plant``
   (one RKMK4 step) and ``recording`` (writing the recorder row), plus their ``total``;
+* ``batch_state_steps_per_s``, ``batch_to_single_ratio``, ``aba_floor_state_steps_per_s``
+  (by N = 1, 16, 256, 1024): the batched closed loop (:func:`quadmanip.batch.simulate_batch`,
+  random hovers, full closed loop, logs every 10 steps) against N single runs and against
+  four ``pin.abaInParallel`` calls per step on 2 threads; ``peak_memory_mb_n1024`` of a fresh
+  process flying 1024 vehicles;
 * ``rtf_mujoco_loop``: the same closed loop stepping MuJoCo (RK4, same step, same
   controllers) over the same stretch, and ``mujoco_to_pinocchio_wall_ratio``.
 
@@ -117,6 +122,97 @@ def _step_parts_us(scenario, n_steps: int) -> dict[str, float]:
     return out
 
 
+def _batch_scenarios(n: int, steps: int, seed: int = 0) -> list:
+    """``n`` hovers of ``steps`` ms with random attitudes (within ~40° of level) and rates:
+    the full closed loop with the load known, logs every 10 steps."""
+    import numpy as np
+
+    from .scenario import InitialState, load_scenario
+
+    rng = np.random.default_rng(seed)
+    base = load_scenario("paper").replace(
+        duration_s=steps * 1e-3,
+        record_every=10,
+        arm_targets=(),
+        disturbances=(),
+        estimate_load=False,
+        load_mass_estimate_initial_kg=0.11,
+        max_tilt_deg=180.0,
+    )
+    out = []
+    for _ in range(n):
+        q = rng.normal(size=4)
+        q[0] = abs(q[0]) + 2.0
+        q /= np.linalg.norm(q)
+        initial = InitialState(
+            position_world_m=(0.0, 0.0, 1.0),
+            quat_wxyz=tuple(float(x) for x in q),
+            angular_velocity_body_rad_s=tuple(float(x) for x in 0.3 * rng.normal(size=3)),
+        )
+        out.append(base.replace(initial=initial))
+    return out
+
+
+def _aba_floor(n: int, steps: int, threads: int) -> float:
+    """State-steps per second of four ``pin.abaInParallel`` calls per step on ``n`` states."""
+    import numpy as np
+    import pinocchio as pin
+
+    from .model import QuadManipModel
+
+    model = QuadManipModel.from_params()
+    pool = pin.ModelPool(model.model, threads)
+    q = np.tile(model.configuration((0.0, 0.0, 1.0)), (n, 1)).T.copy()
+    v = np.zeros((model.layout.nv, n))
+    tau = np.zeros((model.layout.nv, n))
+    start = time.perf_counter()
+    for _ in range(steps * 4):
+        pin.abaInParallel(threads, pool, q, v, tau)
+    return n * steps / (time.perf_counter() - start)
+
+
+def _batch_peak_memory_mb(n: int, steps: int) -> float:
+    """Peak resident memory [MB] of a fresh process flying ``n`` vehicles as one batch."""
+    code = (
+        "import resource\n"
+        "from quadmanip.bench import _batch_scenarios\n"
+        "from quadmanip.batch.loop import simulate_batch\n"
+        f"simulate_batch(_batch_scenarios({n}, {steps}))\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(done.stdout.strip().splitlines()[-1]) / 1024.0  # Linux: kB
+
+
+def _batch_figures(quick: bool) -> dict[str, Any]:
+    """State-steps per second of the batched closed loop for several N, the ratio to N single
+    runs, the four-ABA floor at the same N (2 threads), and the peak memory at N = 1024."""
+    from .batch.loop import simulate_batch
+    from .simulation import simulate
+
+    sizes = (1, 16, 256) if quick else (1, 16, 256, 1024)
+    steps = 50 if quick else 300
+    t0 = time.perf_counter()
+    simulate(_batch_scenarios(1, steps)[0])
+    single = steps / (time.perf_counter() - t0)
+    rates, ratios, floors = {}, {}, {}
+    for n in sizes:
+        scenarios = _batch_scenarios(n, steps)
+        t0 = time.perf_counter()
+        simulate_batch(scenarios)
+        rates[str(n)] = n * steps / (time.perf_counter() - t0)
+        ratios[str(n)] = rates[str(n)] / single
+        floors[str(n)] = _aba_floor(n, steps, 2)
+    out: dict[str, Any] = {
+        "single_state_steps_per_s": single,
+        "batch_state_steps_per_s": rates,
+        "batch_to_single_ratio": ratios,
+        "aba_floor_state_steps_per_s": floors,
+    }
+    out["peak_memory_mb_n1024"] = None if quick else _batch_peak_memory_mb(1024, steps)
+    return out
+
+
 def run_benchmark(quick: bool = False) -> dict[str, Any]:
     """Measure every figure (see the module docstring); returns them as a dict."""
     from .simulation import simulate
@@ -138,6 +234,7 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
     figures["rtf_paper_other_path"], figures["other_path"] = _other_path_rtf(
         paper.duration_s, "pure" if kernels.ACTIVE == "fast" else "fast"
     )
+    figures.update(_batch_figures(quick))
     try:
         from .mujoco_plant import MujocoPlant, import_mujoco
 
@@ -176,6 +273,16 @@ def format_table(figures: dict[str, Any]) -> str:
         ("Pinocchio closed loop, same stretch", figures.get("rtf_pinocchio_loop_same_stretch"))
     )
     rows.append(("MuJoCo / Pinocchio wall time", figures.get("mujoco_to_pinocchio_wall_ratio")))
+    for n, rate in figures.get("batch_state_steps_per_s", {}).items():
+        rows.append((f"batch N = {n}: state-steps/s", rate))
+        rows.append((f"batch N = {n}: x N single runs", figures["batch_to_single_ratio"][n]))
+        rows.append(
+            (
+                f"batch N = {n}: four-ABA floor [state-steps/s]",
+                figures["aba_floor_state_steps_per_s"][n],
+            )
+        )
+    rows.append(("batch N = 1024: peak memory [MB]", figures.get("peak_memory_mb_n1024")))
     width = max(len(r[0]) for r in rows)
     lines = []
     for name, value in rows:

@@ -170,6 +170,12 @@ class LoadDependentModel:
         minv[_LOWER] = minv.T[_LOWER]  # Pinocchio fills the upper triangle
         return np.linalg.inv(minv)
 
+    def mass_matrix(self, q: np.ndarray, load_mass_kg: float) -> np.ndarray:
+        """Joint-space inertia matrix M(q) (nv, nv) [SI] with the given load (CRBA)."""
+        frozen = self.at(load_mass_kg)
+        m = pin.crba(frozen.model, frozen.data, q)
+        return np.triu(m) + np.triu(m, 1).T
+
     # ------------------------------------------------------------ the affine form in m̂_l
     def first_moment_affine(self, arm_angles_rad: np.ndarray, load_mass_kg) -> np.ndarray:
         """:meth:`first_moment` as ``S(q, 0) + m (S(q, 1) − S(q, 0))``; ``load_mass_kg`` may

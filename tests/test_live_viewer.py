@@ -38,7 +38,7 @@ from quadmanip.visualization.live import CLOCK_NODE, check_speed
 # The vehicle starts 2.1 m from the origin and flies further away while the page is watched.
 _LIVE_TOML = """
 name = "live_view"
-duration_s = 6.0
+duration_s = 10.0
 estimate_load = false
 pd_world_m = [2.0, -1.0, 1.5]
 

@@ -55,6 +55,9 @@ def test_every_quantity_is_affine_in_the_load_mass(model, rng, random_state):
         np.testing.assert_allclose(
             vehicle.effective_arm_inertia_affine(q, m), exact, atol=1e-10 * np.abs(exact).max()
         )
+        np.testing.assert_allclose(
+            vehicle.mass_matrix_affine(q, m), vehicle.mass_matrix(q, m), atol=1e-15
+        )
     # Vectorised over estimates: one row per load.
     loads = np.array([0.0, 0.05, 0.11, 0.2])
     rows = vehicle.first_moment_affine(arm, loads)

@@ -3,9 +3,6 @@ paper run; the load estimate forming over its window; runs that stop at their fi
 
 from __future__ import annotations
 
-import dataclasses
-import warnings
-
 import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -342,18 +339,13 @@ def test_running_estimate_m0_sources():
 # ------------------------------------------------------------- runs that stop at once
 def _stopped_at_first_step(kind: str):
     """A legal paper scenario that stops at its first step (diagnostic at t = dt)."""
-    sc = quadmanip.load_scenario("paper")
-    if kind == "too_far":  # starts 1 m below the set point, allowed 0.5 m
-        sc = sc.replace(max_distance_m=0.5)
-    else:  # spins at 1e300 rad/s: the first step is not finite
-        sc = sc.replace(
-            initial=dataclasses.replace(sc.initial, angular_velocity_body_rad_s=(1e300, 0, 0))
-        )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # the plant's overflow, not the plots'
-        res = quadmanip.simulate(sc)
+    # Starts 1 m below the set point, allowed 0.5 m: stopped after its first step.
+    sc = quadmanip.load_scenario("paper").replace(max_distance_m=0.5)
+    res = quadmanip.simulate(sc)
     assert res.n_samples == 1 and res.diagnostic is not None
     assert res.diagnostic.time_s == sc.dt_s
+    if kind == "spinning":  # a recorded rate of 1e300 rad/s (scenarios refuse such a start)
+        res.v[0, 3] = 1e300
     return res
 
 
