@@ -506,7 +506,6 @@ def _imported_modules(files) -> set[str]:
     ``try: ... except ImportError`` (optional) or for another Python version."""
     import ast
 
-    files = list(files)
     found: set[str] = set()
     for path in files:
         tree = ast.parse(Path(path).read_text())
@@ -527,8 +526,7 @@ def _imported_modules(files) -> set[str]:
                 found |= {a.name.split(".")[0] for a in node.names}
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 found.add(node.module.split(".")[0])
-    local = {Path(p).stem for p in files}  # the suite's own helper modules (tests/chromium.py)
-    return found - set(sys.stdlib_module_names) - {"quadmanip", "__future__"} - local
+    return found - set(sys.stdlib_module_names) - {"quadmanip", "__future__"}
 
 
 @functools.lru_cache(maxsize=1)
