@@ -293,7 +293,7 @@ def format_table(figures: dict[str, Any]) -> str:
 
 def write_json(figures: dict[str, Any], path: str | os.PathLike) -> Path:
     """Write the figures to ``path`` (JSON) atomically."""
-    from .results import atomic_write
+    from ._files import atomic_write
 
     path = Path(path)
     with atomic_write(path, "w") as handle:

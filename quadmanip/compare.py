@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from ._files import atomic_write
 from .errors import ParameterError
-from .results import atomic_write
 from .scenario import TIME_TOLERANCE_S, Scenario, load_scenario
 
 __all__ = [

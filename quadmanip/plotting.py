@@ -30,8 +30,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from ._files import atomic_write
 from .params import GRAVITY, VehicleParams
-from .results import SimulationResult, atomic_write
+from .results import SimulationResult
 from .scenario import TIME_TOLERANCE_S, ScenarioEvent
 
 __all__ = [

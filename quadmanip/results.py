@@ -16,19 +16,17 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import platform
-import tempfile
 import zipfile
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager, suppress
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
 from . import quaternion as quat
+from ._files import atomic_write
 from .errors import OutputError, StateError
 from .params import PAPER_THRUST_BOUND_N, PAPER_TORQUE_BOUNDS_NM
 from .scenario import TIME_TOLERANCE_S, Scenario
@@ -339,41 +337,6 @@ def divergence_cause(
                 f"{scenario.max_distance_m:g} at t = {t_s:.6g} s"
             )
     return None
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-@contextmanager
-def atomic_write(path: str | Path, mode: str = "wb") -> Iterator[IO[Any]]:
-    """Open a temporary file beside ``path``; on success rename it to ``path``.
-
-    On any error the temporary file is removed, ``path`` is left as it was and an
-    :class:`OutputError` (for OS errors) or the original exception propagates.
-    """
-    path = Path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
-    try:
-        with os.fdopen(fd, mode) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give a plain file's mode
-        os.replace(tmp, path)
-    except OSError as exc:
-        with suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
-    except BaseException:
-        with suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def _json_safe(value: Any) -> Any:

@@ -713,7 +713,7 @@ class SweepTable:
     def to_csv(self, path: str | Path) -> Path:
         """Write the table as CSV (floats with every digit, so that reading it back is exact;
         NaN as ``nan``, booleans as ``true``/``false``) atomically; returns the path."""
-        from .results import atomic_write
+        from ._files import atomic_write
 
         path = Path(path)
         with atomic_write(path, "w") as fh:

@@ -227,12 +227,11 @@ def urdf_string(params: VehicleParams | None = None) -> str:
 
 
 def write_urdf(path: str | os.PathLike, params: VehicleParams | None = None) -> Path:
-    """Write the URDF for ``params`` to ``path`` atomically (temporary name, then rename)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(urdf_string(params))
-    os.replace(tmp, path)
-    return path
+    """Write the URDF for ``params`` to ``path`` atomically
+    (:func:`quadmanip._files.atomic_write`)."""
+    from ._files import atomic_write_text
+
+    return atomic_write_text(path, urdf_string(params))
 
 
 def shipped_urdf_text() -> str | None:

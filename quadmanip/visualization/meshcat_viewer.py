@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import quaternion as quat
+from .._files import atomic_write_text
 from ..errors import ModelError, OutputError, ParameterError, StateError
 from ..model import QuadManipModel
 from ..urdf import package_dirs
@@ -324,20 +325,13 @@ def write_animation_html(
     title: str | None = None,
     **kwargs: Any,
 ) -> Path:
-    """Write :func:`animation_html` to ``path`` atomically (temporary name in the same
-    folder, then ``os.replace``); returns the path."""
+    """Write :func:`animation_html` to ``path`` atomically
+    (:func:`quadmanip._files.atomic_write`); returns the path."""
     path = Path(path)
     page = animation_html(model, t_s, q, fps=fps, trail=trail, title=title, **kwargs)
     if not path.parent.is_dir():
         raise OutputError(f"cannot write {str(path)!r}: folder {str(path.parent)!r} does not exist")
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(page, encoding="utf-8")
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise OutputError(f"cannot write {str(path)!r}: {exc}") from exc
-    return path
+    return atomic_write_text(path, page)
 
 
 def static_scene_html(
