@@ -360,7 +360,10 @@ def _run_run(args: argparse.Namespace) -> int:
     viewer = None
     if args.meshcat:
         from .model import QuadManipModel
+        from .simulation import warm_up
         from .visualization import LiveViewer
+
+        warm_up(scenario, config=config)  # the live view starts moving as soon as it is open
 
         speed = 1.0 if args.speed is None else args.speed
         viewer = LiveViewer(QuadManipModel.from_params(), speed=speed).start()

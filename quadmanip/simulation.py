@@ -49,6 +49,7 @@ __all__ = [
     "initial_configuration",
     "reference_schedule",
     "stop_cause",
+    "warm_up",
 ]
 
 
@@ -233,6 +234,18 @@ def _progress_bar(total: int, desc: str):
     except ImportError:
         from tqdm import tqdm
     return tqdm(total=total, desc=desc, unit="step", unit_scale=True, leave=False)
+
+
+def warm_up(
+    scenario: Scenario, params: VehicleParams | None = None, config: ControllerConfig | None = None
+) -> None:
+    """Take one step of ``scenario``'s closed loop and throw it away: the per-step kernels
+    are loaded (or compiled, the first time with numba) before a run whose start matters,
+    e.g. one streamed live to Meshcat."""
+    loop = build_closed_loop(scenario, params, config)
+    q, v = initial_configuration(loop.plant.model, scenario)
+    _, refs = reference_schedule(scenario, 1)
+    loop.step(loop.initial_state(q, v), q, v, refs[0], scenario.dt_s)
 
 
 def reference_schedule(scenario: Scenario, n_steps: int) -> tuple[list[int], list[Reference]]:
