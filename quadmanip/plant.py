@@ -373,7 +373,12 @@ class Plant:
         else:
             with np.errstate(over="ignore", invalid="ignore"):
                 q, v = self.check_arguments(q, v, inp)
-                q_next, v_next = self._integrate(q, v, inp, dt_s)
+                try:
+                    q_next, v_next = self._integrate(q, v, inp, dt_s)
+                except (ValueError, OverflowError, ZeroDivisionError):
+                    # the plain-Python kernels raise where compiled code gives inf or NaN
+                    q_next = np.full_like(q, np.nan)
+                    v_next = np.full_like(v, np.nan)
         if not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(v_next))):
             raise IntegrationError(self._blow_up_message(q, v, inp, dt_s, q_next, v_next))
         return q_next, v_next

@@ -1,8 +1,8 @@
 """The compiled path (numba, ``quadmanip[fast]``) and the plain-Python path of the kernels give
 the same trajectories of ``paper`` and every built-in fault scenario, to 1e-10.
 
-This process runs the compiled path (numba is part of the test extras); a subprocess runs the
-same scenarios with ``QUADMANIP_KERNELS=pure``.
+This process runs the active path and a subprocess the other one (``QUADMANIP_KERNELS``), so
+the suite checks the pair whichever path it runs on; numba is part of the test extras.
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ spec = importlib.util.spec_from_file_location("mr", sys.argv[1])
 maker = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(maker)
 from quadmanip import kernels
-assert kernels.ACTIVE == "pure", kernels.ACTIVE
+assert kernels.ACTIVE == sys.argv[3], kernels.ACTIVE
 out = {}
-for name in sys.argv[3:]:
+for name in sys.argv[4:]:
     for key, value in maker.reference_run(name).items():
         out[f"{name}/{key}"] = value
 np.savez(sys.argv[2], **out)
@@ -48,16 +48,19 @@ def _maker():
 
 
 @pytest.fixture(scope="module")
-def pure_runs(tmp_path_factory):
-    if kernels.ACTIVE != "fast":
+def other_runs(tmp_path_factory):
+    import importlib.util
+
+    if importlib.util.find_spec("numba") is None:
         pytest.fail(
-            "the compiled path is not active (numba missing or QUADMANIP_KERNELS set): install "
-            'the test extras, pip install -e ".[dev]" (numba is in them)'
+            'numba is not installed: install the test extras, pip install -e ".[dev]" '
+            "(the compiled path is part of what the suite checks)"
         )
-    path = tmp_path_factory.mktemp("pure") / "runs.npz"
-    env = dict(os.environ, QUADMANIP_KERNELS="pure")
+    other = "pure" if kernels.ACTIVE == "fast" else "fast"
+    path = tmp_path_factory.mktemp("other") / "runs.npz"
+    env = dict(os.environ, QUADMANIP_KERNELS=other)
     subprocess.run(
-        [sys.executable, "-c", _RUN, str(REFERENCE / "make_reference.py"), str(path)]
+        [sys.executable, "-c", _RUN, str(REFERENCE / "make_reference.py"), str(path), other]
         + qm.builtin_scenarios(),
         check=True,
         env=env,
@@ -68,12 +71,12 @@ def pure_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("name", qm.builtin_scenarios())
-def test_compiled_and_pure_paths_agree(pure_runs, name):
-    fast = _maker().reference_run(name)
-    for key, value in fast.items():
-        pure = pure_runs[f"{name}/{key}"]
-        assert pure.shape == value.shape, f"{name}: {key} has another length on the pure path"
-        both_nan = np.isnan(pure) & np.isnan(value)
-        diff = np.where(both_nan, 0.0, np.abs(value - pure) / np.maximum(1.0, np.abs(pure)))
+def test_compiled_and_pure_paths_agree(other_runs, name):
+    here = _maker().reference_run(name)
+    for key, value in here.items():
+        other = other_runs[f"{name}/{key}"]
+        assert other.shape == value.shape, f"{name}: {key} has another length on the other path"
+        both_nan = np.isnan(other) & np.isnan(value)
+        diff = np.where(both_nan, 0.0, np.abs(value - other) / np.maximum(1.0, np.abs(other)))
         worst = float(np.max(diff, initial=0.0))
         assert worst <= TOLERANCE, f"{name}: {key} differs between the paths by {worst:.3g}"
