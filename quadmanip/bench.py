@@ -192,6 +192,7 @@ def _batch_figures(quick: bool) -> dict[str, Any]:
 
     sizes = (1, 16, 256) if quick else (1, 16, 256, 1024)
     steps = 50 if quick else 300
+    simulate(_batch_scenarios(1, 10)[0])  # kernels loaded before the timing
     t0 = time.perf_counter()
     simulate(_batch_scenarios(1, steps)[0])
     single = steps / (time.perf_counter() - t0)

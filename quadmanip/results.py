@@ -317,26 +317,12 @@ def divergence_cause(
     ``scenario.max_tilt_deg``; a distance from the reference position above
     ``scenario.max_distance_m`` (free flyer only).
     """
-    q = np.asarray(q, dtype=float)
-    v = np.asarray(v, dtype=float)
-    if not (math.isfinite(float(q.sum())) and math.isfinite(float(v.sum()))):
-        return f"non-finite state at t = {t_s:.6g} s"
-    x, y, z, w = (float(c) for c in q[layout.slice("base_quat_xyzw")])
-    # R[2, 2] = 1 - 2 (x² + y²) for a unit quaternion; normalised in case it is not.
-    r22 = 1.0 - 2.0 * (x * x + y * y) / max(x * x + y * y + z * z + w * w, 1e-300)
-    tilt = math.degrees(math.acos(min(1.0, max(-1.0, r22))))
-    if tilt > scenario.max_tilt_deg:
-        return f"tilt {tilt:.4g} deg > max_tilt_deg = {scenario.max_tilt_deg:g} at t = {t_s:.6g} s"
-    pos = q[layout.slice("base_position")]
-    if pos.size == 3:
-        ref = scenario.reference_at(t_s).position_world_m
-        dist = math.dist(pos.tolist(), list(ref))
-        if dist > scenario.max_distance_m:
-            return (
-                f"distance {dist:.4g} m from the reference > max_distance_m = "
-                f"{scenario.max_distance_m:g} at t = {t_s:.6g} s"
-            )
-    return None
+    from .simulation import stop_cause  # the runner owns the criterion
+
+    reference = scenario.reference_at(t_s).position_world_m
+    return stop_cause(
+        scenario, layout, t_s, np.asarray(q, dtype=float), np.asarray(v, dtype=float), reference
+    )
 
 
 def _json_safe(value: Any) -> Any:

@@ -15,55 +15,14 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-import pinocchio as pin
-
 import quadmanip as qm
 from quadmanip.batch.loop import simulate_batch
-from quadmanip.scenario import InitialState
+from quadmanip.bench import _aba_floor, _batch_scenarios
 
-
-def scenarios(n: int, steps: int, seed: int = 0) -> list[qm.Scenario]:
-    rng = np.random.default_rng(seed)
-    base = qm.load_scenario("paper").replace(
-        duration_s=steps * 1e-3,
-        record_every=10,
-        arm_targets=(),
-        disturbances=(),
-        estimate_load=False,
-        load_mass_estimate_initial_kg=0.11,
-        pd_world_m=(0.0, 0.0, 1.0),
-        max_tilt_deg=180.0,
-    )
-    out = []
-    for _ in range(n):
-        q = rng.normal(size=4)
-        q[0] = abs(q[0]) + 2.0  # within ~40° of level: every vehicle keeps flying
-        q /= np.linalg.norm(q)
-        rate = tuple(0.3 * rng.normal(size=3))
-        out.append(
-            base.replace(
-                initial=InitialState(
-                    position_world_m=(0.0, 0.0, 1.0),
-                    quat_wxyz=tuple(q),
-                    angular_velocity_body_rad_s=rate,
-                )
-            )
-        )
-    return out
-
-
-def aba_floor(n: int, steps: int, threads: int) -> float:
-    """State-steps per second of four abaInParallel calls per step on n states."""
-    model = qm.QuadManipModel.from_params()
-    pool = pin.ModelPool(model.model, threads)
-    q = np.tile(model.configuration((0.0, 0.0, 1.0)), (n, 1)).T.copy()
-    v = np.zeros((model.layout.nv, n))
-    tau = np.zeros((model.layout.nv, n))
-    start = time.perf_counter()
-    for _ in range(steps * 4):
-        pin.abaInParallel(threads, pool, q, v, tau)
-    return n * steps / (time.perf_counter() - start)
+scenarios = _batch_scenarios
+"""The benchmark's flights (random hovers, full closed loop, logs every 10 steps)."""
+aba_floor = _aba_floor
+"""State-steps per second of four ``pin.abaInParallel`` calls per step."""
 
 
 def main() -> None:
@@ -73,6 +32,7 @@ def main() -> None:
     args = parser.parse_args()
     sizes = (1, 16, 256) if args.quick else (1, 16, 256, 1024)
     steps = 100 if args.quick else 300
+    qm.simulate(scenarios(1, 10)[0])  # load the kernels first: not part of the timing
     start = time.perf_counter()
     qm.simulate(scenarios(1, steps)[0])
     single = steps / (time.perf_counter() - start)
