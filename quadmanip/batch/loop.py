@@ -32,9 +32,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..closed_loop import StepLog
-from ..control.arm_servo import ArmServo
 from ..control.attitude import attitude_torque
-from ..control.flight import FlightController, FlightReference, FlightState
+from ..control.flight import FlightReference, FlightState
 from ..control.position import desired_attitude_and_thrust, position_acceleration
 from ..errors import ScenarioError
 from ..estimation.thrust_average import ThrustAverageEstimator
@@ -46,7 +45,12 @@ from ..results import ControlLimits, DivergenceDiagnostic, SeriesLayout, Simulat
 from ..results import divergence_cause as _divergence_cause
 from ..rotors import Mixer
 from ..scenario import Scenario
-from ..simulation import ControllerConfig, check_certified_loads, initial_configuration
+from ..simulation import (
+    ControllerConfig,
+    check_certified_loads,
+    initial_configuration,
+    paper_controller,
+)
 from .plant import BatchInput, BatchPlant, rows_times_matrix_t
 
 __all__ = ["simulate_batch", "batch_supports"]
@@ -91,15 +95,8 @@ class _Vehicle:
             self.config_key = id(config)
         check_certified_loads(scenario, config.certified_load_range_kg)
         scenario.check_arm_limits(model.arm_joint_limits_rad)
-        self.flight = FlightController(
-            model,
-            config.attitude,
-            config.position,
-            thrust_max_N=params.rotors.max_thrust_N,
-            gamma_arm_form=scenario.gamma_arm_form,
-            gamma_arm_feedforward=config.gamma_arm_feedforward,
-        )
-        self.servo = ArmServo(model, config.arm_servo)
+        controller = paper_controller(model, scenario, config, params)  # as simulate builds it
+        self.flight, self.servo = controller.flight, controller.arm_servo
         self.estimator = None
         if scenario.estimate_load:
             self.estimator = ThrustAverageEstimator(
