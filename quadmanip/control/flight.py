@@ -21,6 +21,7 @@ from ..interfaces import Measurement
 from ..load_dependent import LoadDependentModel
 from ..model import GAMMA_ARM_FORMS, QuadManipModel
 from ..params import PAPER_THRUST_BOUND_N
+from ..sensors import measure_state
 from .attitude import AttitudeGains
 from .position import (
     PositionGains,
@@ -42,27 +43,9 @@ __all__ = [
 
 def measure(model: QuadManipModel, q: np.ndarray, v: np.ndarray) -> Measurement:
     """Perfect sensors: the state itself, the base velocity converted to the world frame with R
-    (Pinocchio's ``v`` holds it in the LOCAL base frame)."""
-    lay = model.layout
-    qw = model.base_quat_wxyz(q)
-    w, x, y, z = qw
-    vx, vy, vz = v[lay.base_linear_velocity]
-    # R(q) v with R of eq. (3), written out (cheaper than building R for one vector).
-    vel = np.array(
-        [
-            (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz,
-            2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz,
-            2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz,
-        ]
-    )
-    return Measurement(
-        q[lay.base_position].copy(),
-        vel,
-        qw,
-        v[lay.base_angular_velocity].copy(),
-        q[lay.arm_q].copy(),
-        v[lay.arm_v].copy(),
-    )
+    (Pinocchio's ``v`` holds it in the LOCAL base frame); :func:`quadmanip.sensors.measure_state`
+    for ``model``'s layout."""
+    return measure_state(model.layout, q, v)
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 from . import kernel
+from .quaternion import quat_error
 
 __all__ = [
     "position_coefficients",
@@ -51,14 +52,7 @@ def attitude_law(q, qd, rate_body_rad_s, gamma_arm_hat_Nm, lambda_, rho, inner_l
     Returns ``(torque_body_Nm, qe, inner_saturated, outer_saturated)``: 3-tuple of floats,
     4-tuple (``qe0 >= 0``), 3-tuples of bools.
     """
-    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
-    d0, d1, d2, d3 = qd[0], qd[1], qd[2], qd[3]
-    e0 = d0 * q0 + d1 * q1 + d2 * q2 + d3 * q3
-    e1 = d0 * q1 - d1 * q0 - d2 * q3 + d3 * q2
-    e2 = d0 * q2 + d1 * q3 - d2 * q0 - d3 * q1
-    e3 = d0 * q3 - d1 * q2 + d2 * q1 - d3 * q0
-    sign = -1.0 if e0 < 0.0 else 1.0
-    e0, e1, e2, e3 = sign * e0, sign * e1, sign * e2, sign * e3
+    e0, e1, e2, e3 = quat_error(q, qd)
     w, gh = rate_body_rad_s, gamma_arm_hat_Nm
     lam, rho_, m1, m2 = lambda_, rho, inner_limit_Nm, outer_limit_Nm
     in0, a0 = saturate(lam[0] * (w[0] + rho_[0] * e1), m1[0])
