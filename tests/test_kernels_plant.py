@@ -10,6 +10,7 @@ whose dexp⁻¹ is replaced by the exact one (same algorithm, same ABA calls).
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from quadmanip import ExternalForce, Plant, PlantInput, QuadManipModel
@@ -23,7 +24,32 @@ def rel_err(actual, expected) -> float:
     return float(np.max(np.abs(a - e)) / max(float(np.max(np.abs(e))), 1.0))
 
 
-class ExactDexpPlant(Plant):
+class SlowPlant(Plant):
+    """``Plant`` whose RKMK4 steps all take its Python path (``pin.integrate``, ``pin.aba``,
+    numpy stage arithmetic, the plant's dexp⁻¹), the path of steps with external forces:
+    the reference the kernel driver is compared with (``Plant.step`` itself runs the kernel
+    driver for steps without external forces)."""
+
+    def _integrate(self, q, v, inp, dt_s):
+        if self.integrator != "rkmk4":
+            return super()._integrate(q, v, inp, dt_s)
+        tau, momentum = self._held_force(inp)
+        return self._rkmk4(q, v, inp, dt_s, tau, momentum)
+
+
+class PinJlogPlant(SlowPlant):
+    """``SlowPlant`` with dexp⁻¹ from ``pin.Jlog6`` / ``pin.Jlog3`` (inexact in their band)."""
+
+    def _dexp_inv(self, theta, xi):
+        out = xi.copy()
+        if self._root_dim == 6:
+            out[:6] = pin.Jlog6(pin.exp6(theta[:6])) @ xi[:6]
+        else:
+            out[:3] = pin.Jlog3(pin.exp3(theta[:3])) @ xi[:3]
+        return out
+
+
+class ExactDexpPlant(SlowPlant):
     """``Plant`` with an exact dexp⁻¹ (the kernels', checked against a 50-digit reference)."""
 
     def _dexp_inv(self, theta, xi):
@@ -35,7 +61,7 @@ class ExactDexpPlant(Plant):
         return out
 
 
-class RecordingPlant(Plant):
+class RecordingPlant(PinJlogPlant):
     """``Plant`` that records the rotation angle [rad] of every stage it maps with Jlog."""
 
     def _dexp_inv(self, theta, xi):
@@ -99,7 +125,7 @@ def test_equals_the_rkmk4_of_plant_with_exact_dexp_inv_at_every_rate(rng, root):
         q_new, v_new = rkmk4_step_fast(plant, q, v, inp, 1e-3)
         assert rel_err(q_new, q_ref) < 1e-12 and rel_err(v_new, v_ref) < 1e-12, rate
     # and Plant.step (pin.Jlog6) is within its error bound of both, in the band too
-    plain = Plant(plant.model)
+    plain = PinJlogPlant(plant.model)
     q, v, inp = random_case(plant.model, rng, 0.3)
     q_plain = plain.step(q, v, inp, 1e-3)[0]
     assert rel_err(q_plain, rkmk4_step_fast(plant, q, v, inp, 1e-3)[0]) < 1e-10
@@ -107,7 +133,7 @@ def test_equals_the_rkmk4_of_plant_with_exact_dexp_inv_at_every_rate(rng, root):
 
 def test_a_trajectory_stays_with_plant_step(model, rng):
     """2000 steps of a spinning, swinging vehicle: the two integrators stay together."""
-    plant = Plant(model)
+    plant = SlowPlant(model)
     q, v, inp = random_case(model, rng, 0.02)
     qa, va, qb, vb = q, v, q, v
     for _ in range(2000):
@@ -147,7 +173,7 @@ def test_bad_input_is_refused_like_plant_step(model, rng):
 def test_fast_rkmk4_stepper_equals_the_plant_input_form(model, rng):
     from quadmanip.kernels.plant_step import FastRKMK4
 
-    plant = Plant(model)
+    plant = SlowPlant(model)
     stepper = FastRKMK4(plant)
     for _ in range(20):
         q, v, inp = random_case(model, rng, float(rng.uniform(0, 5)))
@@ -186,7 +212,7 @@ def test_closed_loop_with_the_kernel_plant_flies_like_plant():
         rotor_faults=(RotorFault(2.2, 1, 0.85),),
         disturbances=(Disturbance((0.5, 0.0, 0.0), 2.6, 0.1, "load"),),
     )
-    ref = simulate(scenario)
+    ref = simulate(scenario, plant_factory=lambda m, integ: SlowPlant(m, integrator=integ))
     new = simulate(scenario, plant_factory=lambda m, integ: KernelPlant(m, integrator=integ))
     assert ref.diagnostic is None and new.diagnostic is None
     for field in ("q", "v", "thrust_cmd_N", "torque_cmd_Nm"):
