@@ -1,0 +1,29 @@
+"""The engine: N ≥ 1 vehicles with the built-in components, one step over all of them.
+
+* :mod:`.paper_step`: the paper's controller, estimator, mixer and motors in one compiled call
+  per vehicle and step, composed from the law kernels of :mod:`quadmanip.kernels`;
+* :mod:`.build`: scenario + vehicle + gains → packed per-vehicle rows and plant pools by true
+  load (:func:`engine_supports` says what it flies);
+* :mod:`.runner`: the step loop (:func:`fly`).
+
+:func:`run` is the entry point: one result per scenario. :func:`quadmanip.simulate` and
+:func:`quadmanip.batch.simulate_batch` fly on it whenever it supports the scenario.
+"""
+
+from __future__ import annotations
+
+from .build import build_vehicles, engine_supports
+from .runner import fly
+
+__all__ = ["engine_supports", "run"]
+
+
+def run(scenarios, configs, params, *, n_threads: int = 1, progress_bar=None, on_sample=None,
+        sample_period_s: float = 1.0 / 30.0):
+    """Fly ``scenarios`` (each with its configuration in ``configs``) with vehicle ``params``;
+    returns one :class:`~quadmanip.results.SimulationResult` per scenario (wall time shared
+    out)."""
+    vehicles = build_vehicles(scenarios, configs, params)
+    wall = fly(vehicles, n_threads=n_threads, progress_bar=progress_bar, on_sample=on_sample,
+               sample_period_s=sample_period_s)
+    return [veh.result(wall / len(vehicles)) for veh in vehicles]

@@ -1,0 +1,224 @@
+"""Build the engine's vehicles: scenario + vehicle parameters + gains → packed rows and pools.
+
+:func:`engine_supports` says whether the engine flies a scenario (the paper's controller and
+window estimator, perfect sensors, RKMK4, free flyer; motor lag, both allocations, pushes,
+gusts, rotor faults and load changes included). :func:`build_vehicles` packs each vehicle's
+settings into a :data:`~quadmanip.engine.paper_step.P` row and its state into an
+:data:`~quadmanip.engine.paper_step.X` row, from the same objects the per-component loop uses
+(:func:`quadmanip.simulation.paper_controller` and the paper's window estimator), so both fly
+the same gains. The plant models are looked up by true load in a :class:`PlantPool`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..model import QuadManipModel
+from ..plant import Plant
+from ..results import ControlLimits, SimulationResult
+from ..series import SERIES, SeriesLayout
+from . import paper_step as ps
+
+__all__ = ["PlantPool", "engine_supports", "build_vehicles"]
+
+
+def engine_supports(scenario, config) -> str | None:
+    """``None`` if the engine flies ``scenario`` with ``config``, else why not (one line)."""
+    if scenario.controller != "paper":
+        return f"controller {scenario.controller!r} runs on the per-component loop"
+    if scenario.noise.enabled:
+        return "sensor noise runs on the per-component loop"
+    if scenario.integrator != "rkmk4":
+        return f"integrator {scenario.integrator!r} runs on the per-component loop"
+    if scenario.plant != "free_flyer":
+        return f"plant {scenario.plant!r} runs on the per-component loop"
+    return None
+
+
+class PlantPool:
+    """Plants of one vehicle design by true load [kg]: built on first use, never changed."""
+
+    def __init__(self, params) -> None:
+        self.params = params
+        self._plants: dict[float, tuple] = {}
+
+    def get(self, load_mass_kg: float):
+        """``(plant, stepper)`` carrying ``load_mass_kg`` [kg] (stepper: the RKMK4 kernels)."""
+        key = float(load_mass_kg)
+        entry = self._plants.get(key)
+        if entry is None:
+            from ..kernels.plant_step import FastRKMK4
+
+            model = QuadManipModel.from_params(self.params)
+            model.set_load_mass(key)  # once, at creation: the pool's models are never changed
+            plant = Plant(model, integrator="rkmk4")
+            entry = self._plants[key] = (plant, FastRKMK4(plant))
+        return entry
+
+    def model_pool(self, plant):
+        """A ``pin.ModelPool`` of ``plant``'s model (for ``pin.abaInParallel``), cached."""
+        pools = self.__dict__.setdefault("_pools", {})
+        pool = pools.get(id(plant))
+        if pool is None:
+            import pinocchio as pin
+
+            pool = pools[id(plant)] = pin.ModelPool(plant.model.model, 2)
+        return pool
+
+
+class Vehicle:
+    """One vehicle's rows, pools, reference cursor and log (what :func:`fly` steps)."""
+
+    def __init__(self, index, scenario, config, params, pool) -> None:
+        from ..controllers import VARIANTS
+        from ..simulation import check_certified_loads, initial_configuration
+
+        check_certified_loads(scenario, config.certified_load_range_kg)
+        model = QuadManipModel.from_params(params)
+        scenario.check_arm_limits(model.arm_joint_limits_rad)
+        variant = VARIANTS["paper"]
+        controller, estimator = variant.build(scenario, model, params, config)
+        flight, servo = controller.flight, controller.arm_servo
+        self.index = index
+        self.scenario = scenario
+        self.model = model
+        self.pool = pool
+        self.dt = scenario.dt_s
+        self.n_steps = scenario.n_steps
+        self.every = scenario.record_every
+        self.vehicle = flight.vehicle  # the controller's LoadDependentModel (masses by load)
+        empty, unit = self.vehicle._affine  # the controller's model at loads 0 and 1 kg
+        self.c_model0, self.c_data0 = empty.model, empty.data
+        self.c_model1, self.c_data1 = unit.model, unit.data
+        rotors = params.rotors
+        allocation = variant.allocation or scenario.allocation
+        tau = config.motor_time_constant_s
+        p = np.zeros(ps.NP)
+        p[ps.P["flight"]] = np.asarray(flight._kernel_params, dtype=float)
+        g = servo.gains
+        p[ps.P_WN] = g.reference_natural_frequency_rad_s
+        p[ps.P_WB] = g.bandwidth_rad_s
+        p[ps.P_ZETA] = g.damping_ratio
+        p[ps.P["arm_effort_limit_Nm"]] = servo.effort_limit_Nm
+        p[ps.P_B] = rotors.thrust_coefficient_N_s2
+        p[ps.P_K] = rotors.drag_coefficient_Nm_s2
+        p[ps.P_D] = rotors.arm_length_m
+        p[ps.P_SMAX2] = rotors.max_speed_rad_s**2
+        p[ps.P_ATT_FIRST] = 1.0 if allocation == "attitude_first" else 0.0
+        if estimator is not None:
+            p[ps.P_EST_ON] = 1.0
+            p[ps.P_EST_START], p[ps.P_EST_END] = estimator.window_s
+            p[ps.P_EST_SWITCH] = estimator.switch_time_s
+            p[ps.P_EST_M0] = estimator.mass_without_load_kg
+        p[ps.P_G] = model.gravity_m_s2
+        p[ps.P_TAU] = 0.0 if tau is None else tau
+        p[ps.P_DT] = self.dt
+        q, v = initial_configuration(model, scenario)
+        x = np.zeros(ps.NX)
+        load_hat = float(scenario.load_mass_estimate_initial_kg)
+        x[ps.X["servo_reference_rad"]] = q[model.layout.arm_q]
+        x[ps.X_LOAD] = load_hat
+        x[ps.X_MASS] = self.vehicle.total_mass_kg(load_hat)
+        x[ps.X_ARM_MASS] = self.vehicle.arm_mass_kg(load_hat)
+        hover = math.sqrt(
+            controller.mass_without_load_kg * model.gravity_m_s2
+            / (4.0 * rotors.thrust_coefficient_N_s2)
+        )
+        x[ps.X["rotor_speed_rad_s"]] = min(hover, rotors.max_speed_rad_s)
+        from ..simulation import reference_schedule
+
+        steps, refs = reference_schedule(scenario, self.n_steps + 1)
+        self._ref_steps = steps + [math.inf]
+        self._ref_rows = [
+            np.array([*r.position_world_m, r.yaw_rad, *r.arm_targets_rad], dtype=float)
+            for r in refs
+        ]
+        self._i_ref = 0
+        self.next_ref = self._ref_steps[1]
+        self.ref = self._ref_rows[0].copy()
+        self.q, self.v = q, v
+        x[ps.X_FACTOR:ps.X_FACTOR + 4] = 1.0
+        self.p, self.x = p, x
+        self.cos_tilt_min = math.cos(math.radians(scenario.max_tilt_deg))
+        self.max_distance_m = float(scenario.max_distance_m)
+        self.series_layout = SeriesLayout.from_state_layout(model.layout)
+        self.limits = ControlLimits(
+            config.attitude.outer_limit_Nm, params.rotors.max_thrust_N
+        )
+        self.diagnostic = None
+        self.t_good = None
+        self.final_q = self.final_v = None
+
+    # ------------------------------------------------------------------ during the run
+    def next_python_step(self) -> float:
+        """The next step at which the runner must look at this vehicle (an event, or the
+        step before a reference change: the stop screen reads the next step's reference)."""
+        return min(self.timeline.next_step, self.next_ref - 1)
+
+    def advance_reference(self) -> None:
+        self._i_ref += 1
+        self.ref = self._ref_rows[self._i_ref]
+        self.next_ref = self._ref_steps[self._i_ref + 1]
+
+    def reference_position_after(self, k: int):
+        """The reference position [m] in force at step ``k`` (the next step's)."""
+        if k >= self.next_ref:
+            return self._ref_rows[self._i_ref + 1][0:3]
+        return self.ref[0:3]
+
+    def switch_load(self, switch, p, x, q, v, ref, load_mass_kg: float) -> None:
+        """The bumpless switch of this vehicle's row ``x`` to the estimate [kg]."""
+        load = float(load_mass_kg)
+        switch(p, x, q, v, ref, load, self.vehicle.total_mass_kg(load),
+               self.vehicle.arm_mass_kg(load))
+
+    def stop(self, diagnostic, t_good, q, v) -> None:
+        self.diagnostic = diagnostic
+        self.t_good = t_good
+        self.final_q, self.final_v = q, v
+
+    def finish(self, q, v) -> None:
+        self.final_q, self.final_v = q, v
+
+    def take_log(self, data, n: int) -> None:
+        """Keep this vehicle's rows of the engine's logs."""
+        c = int(data.count[n])
+        self.count = c
+        self.log_t = data.log_t[n, :c].copy()
+        self.log_q = data.log_q[n, :c].copy()
+        self.log_v = data.log_v[n, :c].copy()
+        self.log_out = data.log_out[n, :c].copy()
+
+    # ------------------------------------------------------------------ after the run
+    def result(self, wall_time_s: float) -> SimulationResult:
+        """The vehicle's :class:`SimulationResult`, as the per-component loop records it."""
+        sc = self.scenario
+        result = SimulationResult.allocate(sc, self.series_layout, limits=self.limits)
+        n = self.count
+        result.t_s[:n] = self.log_t[:n]
+        result.q[:n] = self.log_q[:n]
+        result.v[:n] = self.log_v[:n]
+        for spec in SERIES:
+            values = self.log_out[:n, ps.OUT[spec.name]]
+            getattr(result, spec.name)[:n] = values != 0.0 if spec.dtype is bool else values
+        if self.diagnostic is not None:
+            result = result.truncated(n)
+            result.diagnostic = self.diagnostic
+            result.final_t_s = self.t_good
+        else:
+            result.final_t_s = sc.n_steps * sc.dt_s
+        result.final_q = np.array(self.final_q, dtype=float)
+        result.final_v = np.array(self.final_v, dtype=float)
+        result.wall_time_s = wall_time_s
+        return result
+
+
+def build_vehicles(scenarios, configs, params) -> list[Vehicle]:
+    """One :class:`Vehicle` per scenario (with its configuration), sharing one plant pool."""
+    pool = PlantPool(params)
+    return [
+        Vehicle(i, sc, cfg, params, pool)
+        for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True))
+    ]

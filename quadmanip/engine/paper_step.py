@@ -1,0 +1,345 @@
+"""The paper's closed loop before the dynamics, in one kernel call per vehicle and step.
+
+:func:`paper_control` runs, for one vehicle: perfect sensing of ``(q, v)`` → the flight
+controller (:func:`quadmanip.kernels.flight.flight_control`: position law, desired attitude and
+thrust, Γ̂arm, eq. 20) → the controller's Pinocchio quantities from the joint-space inertia
+matrix (:func:`controller_quantities`) → the arm servo
+(:func:`quadmanip.kernels.arm_servo.arm_servo`) → the window load estimator
+(:func:`quadmanip.kernels.estimation.thrust_average_update`) → the mixer
+(:func:`quadmanip.kernels.rotors.mixer_allocate`) → the motor lag. It composes the kernels that
+hold each law; it restates none of them. :func:`paper_switch` is the bumpless load switch
+(README, difference 10) from the same kernels.
+
+Every argument is a flat float row whose fields are named by the maps below (:data:`P`,
+:data:`X`, :data:`OUT`, :data:`REF`); :mod:`quadmanip.engine.build` packs them. The rows are
+float64 arrays on the compiled path and lists on the plain-Python path.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..kernels import kernel
+from ..kernels.arm_servo import arm_servo
+from ..kernels.control import (
+    desired_attitude_and_thrust,
+    gamma_arm_free_flight,
+    integral_for_acceleration,
+    position_law,
+)
+from ..kernels.estimation import thrust_average_update
+from ..kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS, FLIGHT_PARAMS, flight_control
+from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
+
+__all__ = ["P", "X", "OUT", "REF", "TRUE", "NP", "NX", "NOUT", "NREF", "NTRUE", "paper_control",
+           "paper_switch", "controller_quantities", "truth", "stop_screen"]
+
+
+def _layout(fields):
+    out, i = {}, 0
+    for name, size in fields:
+        out[name] = i if size == 0 else slice(i, i + size)
+        i += max(size, 1)
+    return out, i
+
+
+P, NP = _layout([
+    ("flight", FLIGHT_PARAMS),  # kernels.flight.flight_params
+    ("servo_natural_frequency_rad_s", 0), ("servo_bandwidth_rad_s", 0),
+    ("servo_damping_ratio", 0), ("arm_effort_limit_Nm", 3),
+    ("thrust_coefficient_N_s2", 0), ("drag_coefficient_Nm_s2", 0), ("arm_length_m", 0),
+    ("speed_sq_max_rad2_s2", 0), ("attitude_first", 0),
+    ("estimator_on", 0), ("estimator_start_s", 0), ("estimator_end_s", 0),
+    ("estimator_switch_s", 0), ("estimator_mass_without_load_kg", 0),
+    ("gravity_m_s2", 0), ("motor_time_constant_s", 0), ("dt_s", 0),
+])
+"""Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
+coefficients, estimator window [s], g [m/s²], motor time constant [s] (0: none), step [s]."""
+
+X, NX = _layout([
+    ("position_integral_m_s", 3), ("servo_reference_rad", 3), ("servo_reference_rate_rad_s", 3),
+    ("load_mass_hat_kg", 0), ("switched", 0),
+    ("estimator_sum_kg", 0), ("estimator_samples", 0), ("estimator_done", 0),
+    ("estimator_value_kg", 0), ("rotor_speed_rad_s", 4),
+    ("mass_hat_kg", 0), ("arm_mass_hat_kg", 0), ("rotor_factor_on", 0), ("rotor_factor", 4),
+])
+"""Per-vehicle controller, estimator and actuator state: ∫e [m·s], servo reference [rad] and
+rate [rad/s], m̂l [kg], switched flag, window sum [kg] and count, estimate [kg], rotor speeds
+[rad/s], m̂T and arm + load mass [kg] the controller assumes, rotor thrust factors (faults,
+unknown to the controller; flag 0: all healthy)."""
+
+REF, NREF = _layout([("position_world_m", 3), ("yaw_rad", 0), ("arm_targets_rad", 3)])
+"""The reference of the step: position [m] (world), yaw [rad], arm joint targets [rad]."""
+
+OUT, NOUT = _layout([
+    ("thrust_cmd_N", 0), ("torque_cmd_Nm", 3), ("arm_torque_Nm", 3),
+    ("thrust_applied_N", 0), ("torque_applied_Nm", 3), ("rotor_speed_rad_s", 4),
+    ("rotor_saturated", 4), ("quat_desired_wxyz", 4), ("accel_cmd_m_s2", 3),
+    ("gamma_arm_hat_Nm", 3), ("first_moment_hat_kg_m", 3),
+    ("attitude_inner_saturated", 3), ("attitude_outer_saturated", 3),
+    ("position_saturated", 3), ("thrust_clamped", 0),
+    ("arm_reference_rad", 3), ("arm_torque_saturated", 3),
+    ("load_mass_estimate_kg", 0), ("new_estimate", 0), ("new_estimate_kg", 0),
+    ("first_moment_true_kg_m", 3), ("com_offset_true_m", 3), ("gamma_arm_true_Nm", 3),
+    ("load_mass_true_kg", 0),
+])
+"""One step's outputs: the recorded signals of :data:`quadmanip.series.SERIES` by name (flags
+as 0.0 / 1.0; the load estimate the step's command used), and whether the estimator released
+a new estimate [kg] this step (the runner then calls :func:`paper_switch`); the truth of the
+step for diagnostics (:func:`truth`)."""
+
+
+def _start(entry):
+    return entry if isinstance(entry, int) else entry.start
+
+
+# Field offsets as module constants (numba folds them into the compiled code).
+P_WN, P_WB, P_ZETA = (P[n] for n in ("servo_natural_frequency_rad_s", "servo_bandwidth_rad_s",
+                                      "servo_damping_ratio"))
+P_EFFORT = _start(P["arm_effort_limit_Nm"])
+P_B, P_K, P_D = P["thrust_coefficient_N_s2"], P["drag_coefficient_Nm_s2"], P["arm_length_m"]
+P_SMAX2, P_ATT_FIRST = P["speed_sq_max_rad2_s2"], P["attitude_first"]
+P_EST_ON, P_EST_START, P_EST_END = P["estimator_on"], P["estimator_start_s"], P["estimator_end_s"]
+P_EST_SWITCH, P_EST_M0 = P["estimator_switch_s"], P["estimator_mass_without_load_kg"]
+P_G, P_TAU, P_DT = P["gravity_m_s2"], P["motor_time_constant_s"], P["dt_s"]
+X_INT = _start(X["position_integral_m_s"])
+X_REF, X_RATE = _start(X["servo_reference_rad"]), _start(X["servo_reference_rate_rad_s"])
+X_LOAD, X_SWITCHED = X["load_mass_hat_kg"], X["switched"]
+X_SUM, X_COUNT, X_DONE, X_VALUE = (X[n] for n in ("estimator_sum_kg", "estimator_samples",
+                                                  "estimator_done", "estimator_value_kg"))
+X_SPEED = _start(X["rotor_speed_rad_s"])
+X_MASS, X_ARM_MASS = X["mass_hat_kg"], X["arm_mass_hat_kg"]
+X_FACTOR_ON, X_FACTOR = X["rotor_factor_on"], _start(X["rotor_factor"])
+O = {name: _start(entry) for name, entry in OUT.items()}
+O_THRUST, O_TORQUE, O_ARM = O["thrust_cmd_N"], O["torque_cmd_Nm"], O["arm_torque_Nm"]
+O_U_APP, O_TQ_APP, O_SPEED = O["thrust_applied_N"], O["torque_applied_Nm"], O["rotor_speed_rad_s"]
+O_ROTOR_SAT, O_QD, O_ACCEL = O["rotor_saturated"], O["quat_desired_wxyz"], O["accel_cmd_m_s2"]
+O_GAMMA, O_S = O["gamma_arm_hat_Nm"], O["first_moment_hat_kg_m"]
+O_INNER, O_OUTER = O["attitude_inner_saturated"], O["attitude_outer_saturated"]
+O_POS_SAT, O_CLAMPED = O["position_saturated"], O["thrust_clamped"]
+O_ARM_REF, O_ARM_SAT = O["arm_reference_rad"], O["arm_torque_saturated"]
+O_LOAD, O_NEW, O_NEW_KG = O["load_mass_estimate_kg"], O["new_estimate"], O["new_estimate_kg"]
+O_S_TRUE, O_COM_TRUE = O["first_moment_true_kg_m"], O["com_offset_true_m"]
+O_GAMMA_TRUE, O_LOAD_TRUE = O["gamma_arm_true_Nm"], O["load_mass_true_kg"]
+
+TRUE, NTRUE = _layout([("load_mass_kg", 0), ("arm_mass_kg", 0), ("total_mass_kg", 0)])
+"""The plant's truth a vehicle carries (changed by load events): load, arm + load and total
+mass [kg]."""
+
+
+@kernel
+def controller_quantities(m0, m1, load_mass_kg, quat_xyzw, gravity_m_s2, out_s, out_g, out_m):
+    """The controller's Pinocchio quantities at the load estimate ``load_mass_kg`` [kg], from
+    the joint-space inertia matrix, which is affine in the load: ``M = M0 + m (M1 − M0)`` with
+    ``m0``, ``m1`` Pinocchio's CRBA (upper triangles, free flyer, nv = 9) at loads 0 and 1 kg.
+
+    Writes ``out_s`` the first moment S [kg·m] of arm + load about O, base frame (from the
+    base block ``M[lin, ang] = −[S]×``), ``out_g`` the arm joint torques [N·m] that hold the
+    arm against gravity (``−M[arm, lin] Rᵀ g``), ``out_m`` the effective arm inertia
+    ``((M⁻¹)_aa)⁻¹`` [kg·m²] (row-major 3×3; the Schur complement of the base block).
+    """
+    m = load_mass_kg
+    a = [[0.0] * 9 for _ in range(9)]
+    for i in range(9):
+        for j in range(i, 9):
+            x = m0[i, j] + m * (m1[i, j] - m0[i, j])
+            a[i][j] = x
+            a[j][i] = x
+    out_s[0], out_s[1], out_s[2] = a[1][5], a[2][3], a[0][4]
+    x, y, z, w = quat_xyzw[0], quat_xyzw[1], quat_xyzw[2], quat_xyzw[3]
+    g = gravity_m_s2  # Rᵀ (0, 0, −g): gravity in the base frame
+    gb = (-g * 2.0 * (x * z - w * y), -g * 2.0 * (y * z + w * x),
+          -g * (1.0 - 2.0 * (x * x + y * y)))
+    for i in range(3):
+        out_g[i] = -(a[6 + i][0] * gb[0] + a[6 + i][1] * gb[1] + a[6 + i][2] * gb[2])
+    # Cholesky of the base block B (6×6), then M_eff = M_aa − M_ab B⁻¹ M_ba.
+    low = [[0.0] * 6 for _ in range(6)]
+    for i in range(6):
+        for j in range(i + 1):
+            s = a[i][j]
+            for k in range(j):
+                s -= low[i][k] * low[j][k]
+            low[i][j] = math.sqrt(s) if i == j else s / low[j][j]
+    y_cols = [[0.0] * 6 for _ in range(3)]  # L⁻¹ M_ba, column by column
+    for c in range(3):
+        for i in range(6):
+            s = a[i][6 + c]
+            for k in range(i):
+                s -= low[i][k] * y_cols[c][k]
+            y_cols[c][i] = s / low[i][i]
+    for r in range(3):
+        for c in range(3):
+            s = 0.0
+            for k in range(6):
+                s += y_cols[r][k] * y_cols[c][k]
+            out_m[3 * r + c] = a[6 + r][6 + c] - s
+
+
+@kernel
+def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
+    """One step of the paper's controller, estimator, mixer and motors for one vehicle.
+
+    ``p``, ``x``, ``ref``, ``out``: rows of :data:`P`, :data:`X`, :data:`REF`, :data:`OUT`;
+    ``(q, v)``: the true state (perfect sensors; free flyer: ``q = (p, quat_xyzw, arm)``,
+    ``v = (v_lin body, ω body, arm rates)``); ``m0``, ``m1``: CRBA at loads 0 and 1 kg (see
+    :func:`controller_quantities`); ``t_s``: the step's time [s]. Updates ``x`` to the state
+    of the next step (integral, servo filter, estimator, rotor speeds).
+    """
+    # --- sensing: position, world velocity R(q) v_lin, attitude (w, x, y, z), body rate
+    qx, qy, qz, qw = q[3], q[4], q[5], q[6]
+    vx, vy, vz = v[0], v[1], v[2]
+    inp = [0.0] * FLIGHT_INPUTS
+    inp[0], inp[1], inp[2] = q[0], q[1], q[2]
+    inp[3] = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy - qw * qz) * vy
+              + 2 * (qx * qz + qw * qy) * vz)
+    inp[4] = (2 * (qx * qy + qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
+              + 2 * (qy * qz - qw * qx) * vz)
+    inp[5] = (2 * (qx * qz - qw * qy) * vx + 2 * (qy * qz + qw * qx) * vy
+              + (1 - 2 * (qx * qx + qy * qy)) * vz)
+    inp[6], inp[7], inp[8], inp[9] = qw, qx, qy, qz
+    inp[10], inp[11], inp[12] = v[3], v[4], v[5]
+    inp[13], inp[14], inp[15], inp[16] = ref[0], ref[1], ref[2], ref[3]
+    inp[17], inp[18], inp[19] = x[X_INT], x[X_INT + 1], x[X_INT + 2]
+    # --- the controller's quantities at its load estimate
+    s_hat = [0.0, 0.0, 0.0]
+    g_arm = [0.0, 0.0, 0.0]
+    m_eff = [0.0] * 9
+    load = x[X_LOAD]
+    controller_quantities(m0, m1, load, (qx, qy, qz, qw), p[P_G], s_hat, g_arm, m_eff)
+    inp[20], inp[21], inp[22] = s_hat[0], s_hat[1], s_hat[2]
+    inp[23], inp[24], inp[25] = x[X_MASS], x[X_ARM_MASS], p[P_DT]
+    # --- flight controller
+    fo = [0.0] * FLIGHT_OUTPUTS
+    flight_control(p[0:FLIGHT_PARAMS], inp, fo)
+    # --- arm servo
+    torque, sat, _, ref_next, rate_next = arm_servo(
+        (x[X_REF], x[X_REF + 1], x[X_REF + 2]), (x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]),
+        (ref[4], ref[5], ref[6]), (q[7], q[8], q[9]), (v[6], v[7], v[8]), m_eff, g_arm,
+        (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], p[P_DT])
+    # --- load estimator (window average of u (R e3)·e3 / g); a new estimate asks the runner
+    # for the bumpless switch
+    out[O_NEW] = 0.0
+    out[O_NEW_KG] = 0.0
+    if p[P_EST_ON] != 0.0:
+        total, samples, done, value = thrust_average_update(
+            x[X_SUM], x[X_COUNT], x[X_DONE] != 0.0, x[X_VALUE], t_s, fo[0],
+            (qw, qx, qy, qz), p[P_EST_START], p[P_EST_END], p[P_EST_SWITCH], p[P_EST_M0],
+            p[P_G])
+        x[X_SUM], x[X_COUNT], x[X_VALUE] = total, samples, value
+        x[X_DONE] = 1.0 if done else 0.0
+        if done and (x[X_SWITCHED] == 0.0 or value != load):
+            out[O_NEW], out[O_NEW_KG] = 1.0, value
+    # --- mixer and motors
+    b, k, d = p[P_B], p[P_K], p[P_D]
+    _, speed, produced, rotor_sat = mixer_allocate(
+        (fo[0], fo[1], fo[2], fo[3]), b, k, d, p[P_SMAX2], p[P_ATT_FIRST] != 0.0)
+    tau_m = p[P_TAU]
+    if tau_m > 0.0:
+        speed = motor_lag_step(
+            (x[X_SPEED], x[X_SPEED + 1], x[X_SPEED + 2], x[X_SPEED + 3]), speed, p[P_DT], tau_m)
+    if tau_m > 0.0 or x[X_FACTOR_ON] != 0.0:
+        f0, f1, f2, f3 = 1.0, 1.0, 1.0, 1.0
+        if x[X_FACTOR_ON] != 0.0:
+            f0, f1, f2, f3 = x[X_FACTOR], x[X_FACTOR + 1], x[X_FACTOR + 2], x[X_FACTOR + 3]
+        produced = mixer_wrench(
+            (speed[0] * speed[0] * f0, speed[1] * speed[1] * f1,
+             speed[2] * speed[2] * f2, speed[3] * speed[3] * f3), b, k, d)
+    # --- outputs
+    out[O_THRUST] = fo[0]
+    out[O_U_APP] = produced[0]
+    for i in range(3):
+        out[O_TORQUE + i] = fo[1 + i]
+        out[O_ARM + i] = torque[i]
+        out[O_TQ_APP + i] = produced[1 + i]
+        out[O_ACCEL + i] = fo[8 + i]
+        out[O_GAMMA + i] = fo[11 + i]
+        out[O_S + i] = s_hat[i]
+        out[O_INNER + i] = fo[20 + i]
+        out[O_OUTER + i] = fo[23 + i]
+        out[O_POS_SAT + i] = fo[26 + i]
+        out[O_ARM_REF + i] = x[X_REF + i]  # the filtered reference this step's torque used
+        out[O_ARM_SAT + i] = 1.0 if sat[i] else 0.0
+    for i in range(4):
+        out[O_SPEED + i] = speed[i]
+        out[O_ROTOR_SAT + i] = 1.0 if rotor_sat[i] else 0.0
+        out[O_QD + i] = fo[4 + i]
+    out[O_CLAMPED] = fo[29]
+    out[O_LOAD] = load
+    # --- next state
+    for i in range(3):
+        x[X_INT + i] = fo[14 + i]
+        x[X_REF + i] = ref_next[i]
+        x[X_RATE + i] = rate_next[i]
+    for i in range(4):
+        x[X_SPEED + i] = speed[i]
+
+
+@kernel
+def paper_switch(p, x, q, v, ref, load_mass_kg, mass_hat_kg, arm_mass_hat_kg):
+    """The bumpless load switch (README, difference 10) to the estimate ``load_mass_kg`` [kg]
+    with m̂T ``mass_hat_kg`` and arm + load mass ``arm_mass_hat_kg`` [kg]: the integral ∫e of
+    ``x`` (already advanced by this step's :func:`paper_control`) is reset so that, at this
+    measurement, the new m̂T gives the same thrust vector ``u b3`` as the old one (target
+    acceleration ``u_old b3 / m̂T_new − g e3``)."""
+    qx, qy, qz, qw = q[3], q[4], q[5], q[6]
+    vx, vy, vz = v[0], v[1], v[2]
+    vel = (
+        (1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy - qw * qz) * vy
+        + 2 * (qx * qz + qw * qy) * vz,
+        2 * (qx * qy + qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
+        + 2 * (qy * qz - qw * qx) * vz,
+        2 * (qx * qz - qw * qy) * vx + 2 * (qy * qz + qw * qx) * vy
+        + (1 - 2 * (qx * qx + qy * qy)) * vz,
+    )
+    err = (q[0] - ref[0], q[1] - ref[1], q[2] - ref[2])
+    coeffs = (p[12:18], p[18:24], p[24:30])
+    accel, _ = position_law(coeffs, (x[X_INT], x[X_INT + 1], x[X_INT + 2]), err, vel)
+    g = p[32]
+    thrust, _, b3, _ = desired_attitude_and_thrust(accel, ref[3], x[X_MASS], p[30], g, p[31])
+    scale = thrust / mass_hat_kg
+    target = (scale * b3[0], scale * b3[1], scale * b3[2] - g)
+    integral, _ = integral_for_acceleration(coeffs, target, err, vel)
+    x[X_INT], x[X_INT + 1], x[X_INT + 2] = integral[0], integral[1], integral[2]
+    x[X_LOAD] = load_mass_kg
+    x[X_SWITCHED] = 1.0
+    x[X_MASS], x[X_ARM_MASS] = mass_hat_kg, arm_mass_hat_kg
+
+
+@kernel
+def truth(m0, m1, true_row, out):
+    """The plant's true first moment S [kg·m] (base frame), composite CoM offset ζc = S / m_a
+    [m] and Γarm [N·m] (free-flight form, at the applied thrust) for the output row ``out`` of
+    this step, from the same CRBA bases as the controller's, at the TRUE load of
+    ``true_row`` (:data:`TRUE`). Diagnostics only: the controllers never read them."""
+    m = true_row[0]
+    s0 = m0[1, 5] + m * (m1[1, 5] - m0[1, 5])
+    s1 = m0[2, 3] + m * (m1[2, 3] - m0[2, 3])
+    s2 = m0[0, 4] + m * (m1[0, 4] - m0[0, 4])
+    out[O_S_TRUE], out[O_S_TRUE + 1], out[O_S_TRUE + 2] = s0, s1, s2
+    ma = true_row[1]
+    out[O_COM_TRUE], out[O_COM_TRUE + 1], out[O_COM_TRUE + 2] = s0 / ma, s1 / ma, s2 / ma
+    g = gamma_arm_free_flight((s0, s1, s2), out[O_U_APP], true_row[2])
+    out[O_GAMMA_TRUE], out[O_GAMMA_TRUE + 1], out[O_GAMMA_TRUE + 2] = g[0], g[1], g[2]
+    out[O_LOAD_TRUE] = m
+
+
+@kernel
+def stop_screen(q, v, position_ref_world_m, cos_tilt_min, max_distance_m):
+    """True if the state may have to stop the run: a non-finite entry, ``(R e3)·e3`` at or
+    below ``cos_tilt_min`` (with a margin), or a distance [m] from the reference at or above
+    ``max_distance_m`` (with a margin). The runner then applies its stop rule exactly."""
+    s = 0.0
+    for i in range(len(q)):
+        s += q[i] * 0.0
+    for i in range(len(v)):
+        s += v[i] * 0.0
+    if s != 0.0:  # NaN or inf somewhere
+        return True
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    r22 = 1.0 - 2.0 * (x * x + y * y) / max(x * x + y * y + z * z + w * w, 1e-300)
+    if r22 <= cos_tilt_min + 1e-9:
+        return True
+    dx = q[0] - position_ref_world_m[0]
+    dy = q[1] - position_ref_world_m[1]
+    dz = q[2] - position_ref_world_m[2]
+    return dx * dx + dy * dy + dz * dz >= (max_distance_m * (1.0 - 1e-9)) ** 2

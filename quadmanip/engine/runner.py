@@ -1,0 +1,346 @@
+"""The engine's runner: N ≥ 1 vehicles with built-in components, one step over all of them.
+
+:func:`fly` steps the vehicles built by :func:`quadmanip.engine.build.build_vehicles` with the
+compiled calls of :mod:`quadmanip.engine.step` on data preallocated for N
+(:class:`EngineData`): per step, whatever N, a fixed number of calls plus two CRBA per vehicle
+(the controller's inertia at loads 0 and 1 kg). Python runs per vehicle only where something
+happens to that vehicle: an event (:class:`quadmanip.events.EventTimeline`, the one timing
+rule), a reference change, a load switch, an external force (that vehicle's step then runs
+:meth:`quadmanip.plant.Plant.step`), a flagged state (the stop rule,
+:func:`quadmanip.simulation.stop_cause`). ``simulate(scenario)`` is the case N = 1.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from ..events import EventTimeline, World, scenario_events
+from ..kernels.plant_step import WORK_ROWS
+from ..plant import IntegrationError, PlantInput
+from ..results import DivergenceDiagnostic
+from . import paper_step as ps
+from . import step as st
+
+__all__ = ["EngineData", "fly"]
+
+PARALLEL_MIN_GROUP = 8
+"""Vehicles of one true load from which ABA runs as ``pin.abaInParallel`` (``pin.aba`` in a
+loop below: it is faster for a handful of states)."""
+
+
+class EngineData:
+    """Everything that changes during a run of N vehicles, preallocated (leading axis N).
+
+    Attributes: ``p``, ``x``, ``ref``, ``true``, ``out`` (rows of :mod:`.paper_step`'s
+    layouts), ``q``, ``v`` and ``q_next``, ``v_next`` (Pinocchio layout), ``m0``, ``m1``
+    (controller CRBA at loads 0 and 1 kg), ``work`` (RKMK4 rows), ``ref_next`` (reference
+    position [m] of the next step, for the stop screen), ``flags``, ``qc``/``vc``/``tauc``/
+    ``ac`` (ABA columns, Fortran order), the logs ``log_t``, ``log_q``, ``log_v``,
+    ``log_out`` and ``count`` (rows written per vehicle).
+    """
+
+    def __init__(self, vehicles, nq: int, nv: int) -> None:
+        n = len(vehicles)
+        self.p = np.array([veh.p for veh in vehicles], dtype=float)
+        self.x = np.array([veh.x for veh in vehicles], dtype=float)
+        self.ref = np.array([veh.ref for veh in vehicles], dtype=float)
+        self.true = np.zeros((n, ps.NTRUE))
+        self.out = np.zeros((n, ps.NOUT))
+        self.q = np.array([veh.q for veh in vehicles], dtype=float)
+        self.v = np.array([veh.v for veh in vehicles], dtype=float)
+        self.q_next = self.q.copy()
+        self.v_next = self.v.copy()
+        self.m0 = np.zeros((n, nv, nv))
+        self.m1 = np.zeros((n, nv, nv))
+        self.work = np.zeros((n, WORK_ROWS, nq))
+        self.ref_next = self.ref[:, 0:3].copy()
+        self.cos_tilt_min = np.array([veh.cos_tilt_min for veh in vehicles])
+        self.max_distance_m = np.array([veh.max_distance_m for veh in vehicles])
+        self.every = np.array([veh.every for veh in vehicles], dtype=np.int64)
+        self.flags = np.zeros(n, dtype=np.int64)
+        self.qc = np.zeros((nq, n), order="F")
+        self.vc = np.zeros((nv, n), order="F")
+        self.tauc = np.zeros((nv, n), order="F")
+        self.ac = np.zeros((nv, n), order="F")
+        n_samples = max(veh.scenario.n_samples for veh in vehicles)
+        self.log_t = np.full((n, n_samples), np.nan)
+        self.log_q = np.full((n, n_samples, nq), np.nan)
+        self.log_v = np.full((n, n_samples, nv), np.nan)
+        self.log_out = np.full((n, n_samples, ps.NOUT), np.nan)
+        self.count = np.zeros(n, dtype=np.int64)
+
+
+class _TrueLoad:
+    """What the events change on the plant side of one vehicle: ``set_load_mass`` picks the
+    pool's plant of that true load (the pool's models are never changed)."""
+
+    def __init__(self, runner, index: int, load_mass_kg: float) -> None:
+        self._runner, self._index = runner, index
+        self.set_load_mass(load_mass_kg)
+
+    def set_load_mass(self, mass_kg: float) -> None:
+        self.plant = self._runner.pool.get(mass_kg)[0]
+        self._runner.load_changed(self._index, self.plant)
+
+    @property
+    def model(self):
+        return self.plant.model
+
+
+class _Runner:
+    def __init__(self, vehicles) -> None:
+        self.vehicles = vehicles
+        self.pool = vehicles[0].pool
+        model = vehicles[0].model
+        self.nq, self.nv = model.layout.nq, model.layout.nv
+        self.data = EngineData(vehicles, self.nq, self.nv)
+        self.plants = [None] * len(vehicles)
+        self.groups_dirty = True
+        rotors = self.pool.params.rotors
+        self.rotor_coeffs = np.array([
+            rotors.thrust_coefficient_N_s2, rotors.drag_coefficient_Nm_s2, rotors.arm_length_m,
+            rotors.rotor_inertia_kgm2,
+        ])
+        for veh in vehicles:
+            veh.world = World(_TrueLoad(self, veh.index, veh.scenario.load_mass_true_kg), None,
+                              veh.scenario.load_mass_true_kg)
+            veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps)
+            veh.factor_seen = None
+        self.active = list(range(len(vehicles)))
+        self.forced: list[int] = []
+        self.next_python_step = 0
+
+    # ------------------------------------------------------------------ bookkeeping
+    def load_changed(self, n: int, plant) -> None:
+        self.plants[n] = plant
+        model = plant.model
+        self.data.true[n] = (model.load_mass_kg, model.arm_mass_kg, model.total_mass_kg)
+        self.groups_dirty = True
+
+    def regroup(self) -> None:
+        """Index arrays of the active vehicles and their batched columns by true load."""
+        d = self.data
+        self.idx = np.array(self.active, dtype=np.int64)
+        batched = [n for n in self.active if n not in self.forced]
+        by_plant: dict[int, list[int]] = {}
+        for n in batched:
+            by_plant.setdefault(id(self.plants[n]), []).append(n)
+        cols, groups = [], []
+        for members in by_plant.values():
+            j0 = len(cols)
+            cols.extend(members)
+            plant = self.plants[members[0]]
+            groups.append((plant, j0, len(cols)))
+        self.cols = np.array(cols, dtype=np.int64)
+        self.aba_groups = []
+        for plant, j0, j1 in groups:
+            model, data = plant.model.model, plant.model.data
+            if j1 - j0 >= PARALLEL_MIN_GROUP:
+                pool = self.pool.model_pool(plant)
+                self.aba_groups.append((True, pool, j0, j1))
+            else:
+                self.aba_groups.append((False, (model, data), j0, j1))
+        self.qc_views = [(d.qc[:, j0:j1], d.vc[:, j0:j1], d.tauc[:, j0:j1], d.ac[:, j0:j1])
+                         for _, _, j0, j1 in self.aba_groups]
+        self.next_python_step = min(
+            (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
+        )
+        self.groups_dirty = False
+
+    def aba(self, n_threads: int) -> None:
+        d = self.data
+        for (parallel, handle, j0, j1), (qc, vc, tauc, ac) in zip(
+            self.aba_groups, self.qc_views, strict=True
+        ):
+            if parallel:
+                pin.abaInParallel(n_threads, handle, qc, vc, tauc, ac)
+            else:
+                model, data = handle
+                for j in range(j0, j1):
+                    d.ac[:, j] = pin.aba(model, data, d.qc[:, j], d.vc[:, j], d.tauc[:, j])
+
+    # ------------------------------------------------------------------ per-vehicle events
+    def python_work(self, k: int) -> None:
+        """Events, reference changes and external forces of the vehicles due at step ``k``."""
+        d = self.data
+        forced_before = list(self.forced)
+        for n in self.active:
+            veh = self.vehicles[n]
+            if k >= veh.timeline.next_step:
+                world = veh.world
+                veh.timeline.apply(k, world)
+                factor = world.rotor_thrust_factor
+                if factor is not veh.factor_seen:
+                    veh.factor_seen = factor
+                    d.x[n, ps.X_FACTOR_ON] = 1.0
+                    d.x[n, ps.X_FACTOR:ps.X_FACTOR + 4] = factor
+                if world.external_forces and n not in self.forced:
+                    self.forced.append(n)
+                elif not world.external_forces and n in self.forced:
+                    self.forced.remove(n)
+            if k >= veh.next_ref:
+                veh.advance_reference()
+                d.ref[n] = veh.ref
+            d.ref_next[n] = veh.reference_position_after(k + 1)
+        if self.forced != forced_before:
+            self.groups_dirty = True
+        if self.groups_dirty:
+            self.regroup()
+        else:
+            self.next_python_step = min(
+                (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
+            )
+
+    def forced_step(self, n: int, t: float, dt: float) -> bool:
+        """The plant step of vehicle ``n`` under external forces (:meth:`Plant.step`); False
+        if it stopped."""
+        d, veh = self.data, self.vehicles[n]
+        world = veh.world
+        o = d.out[n]
+        inp = PlantInput(o[ps.O_SPEED:ps.O_SPEED + 4].copy(), o[ps.O_ARM:ps.O_ARM + 3].copy(),
+                         world.external_forces, world.rotor_thrust_factor)
+        try:
+            self._check_command(n)
+            q_next, v_next = world.plant.plant.step(d.q[n], d.v[n], inp, dt)
+        except IntegrationError as exc:
+            self.stop(n, DivergenceDiagnostic(t, f"{type(exc).__name__}: {exc}", d.q[n].copy(),
+                                              d.v[n].copy()), t)
+            d.flags[n] = st.SCREEN_NON_FINITE
+            return False
+        d.q_next[n], d.v_next[n] = q_next, v_next
+        d.flags[n] = st.screen_one(d.q_next[n], d.v_next[n], d.ref_next[n], d.cos_tilt_min[n],
+                                   d.max_distance_m[n])
+        return True
+
+    def _check_command(self, n: int) -> None:
+        o = self.data.out[n]
+        speed, arm = o[ps.O_SPEED:ps.O_SPEED + 4], o[ps.O_ARM:ps.O_ARM + 3]
+        if not math.isfinite(o[ps.O_THRUST] + float(speed.sum()) + float(arm.sum())):
+            raise IntegrationError(
+                f"the controller's command is not finite (thrust {o[ps.O_THRUST]!r} N, rotor "
+                f"speeds {speed.tolist()} rad/s, arm torques {arm.tolist()} N·m)")
+
+    def flagged(self, k: int, t: float, dt: float) -> None:
+        """The stop rule on the vehicles the screen flagged after step ``k``."""
+        from ..simulation import stop_cause
+
+        d = self.data
+        for n in list(self.active):
+            flag = d.flags[n]
+            if flag == st.SCREEN_OK or self.vehicles[n].diagnostic is not None:
+                continue
+            veh = self.vehicles[n]
+            q, v = d.q[n].copy(), d.v[n].copy()
+            if flag == st.SCREEN_NON_FINITE:
+                try:
+                    self._check_command(n)
+                    o = d.out[n]
+                    inp = PlantInput(o[ps.O_SPEED:ps.O_SPEED + 4].copy(),
+                                     o[ps.O_ARM:ps.O_ARM + 3].copy(), (),
+                                     veh.world.rotor_thrust_factor)
+                    message = veh.world.plant.plant._blow_up_message(
+                        q, v, inp, dt, d.q_next[n], d.v_next[n])
+                    cause = f"IntegrationError: {message}"
+                except IntegrationError as exc:
+                    cause = f"IntegrationError: {exc}"
+                self.stop(n, DivergenceDiagnostic(t, cause, q, v), t)
+                continue
+            sc = veh.scenario
+            cause = stop_cause(sc, veh.series_layout, (k + 1) * dt, d.q_next[n], d.v_next[n],
+                               d.ref_next[n])
+            if cause is not None:
+                self.stop(n, DivergenceDiagnostic((k + 1) * dt, cause, q, v), t)
+
+    def stop(self, n: int, diagnostic, t_good: float) -> None:
+        d = self.data
+        self.vehicles[n].stop(diagnostic, t_good, d.q[n].copy(), d.v[n].copy())
+        self.active.remove(n)
+        if n in self.forced:
+            self.forced.remove(n)
+        self.groups_dirty = True
+
+
+def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
+        sample_period_s: float = 1.0 / 30.0) -> float:
+    """Step ``vehicles`` (same ``dt_s``) to the end of each scenario or to its stop; fills the
+    vehicles' logs and final states; returns the wall time [s]. ``on_sample(t_s, q)``
+    (vehicle 0) is called every ``sample_period_s`` of simulated time; ``progress_bar``
+    (tqdm) advances by steps; ``n_threads``: threads of ``pin.abaInParallel``."""
+    run = _Runner(vehicles)
+    d = run.data
+    dt = vehicles[0].dt
+    h, c = float(dt), 0.5 * float(dt)
+    n_steps_max = max(veh.n_steps for veh in vehicles)
+    ends = sorted({veh.n_steps for veh in vehicles})
+    crba = pin.crba
+    c_models = [(veh.c_model0, veh.c_data0, veh.c_model1, veh.c_data1) for veh in vehicles]
+    next_sample_t = 0.0
+    wall_start = time.perf_counter()
+    for k in range(n_steps_max):
+        if ends and k >= ends[0]:
+            while ends and k >= ends[0]:
+                ends.pop(0)
+            for n in list(run.active):
+                if k >= vehicles[n].n_steps:
+                    vehicles[n].finish(d.q[n].copy(), d.v[n].copy())
+                    run.active.remove(n)
+                    if n in run.forced:
+                        run.forced.remove(n)
+                    run.groups_dirty = True
+        if not run.active:
+            break
+        if k >= run.next_python_step or run.groups_dirty:
+            run.python_work(k)
+        t = k * dt
+        q, m0, m1 = d.q, d.m0, d.m1
+        for n in run.active:
+            c0, e0, c1, e1 = c_models[n]
+            qn = q[n]
+            m0[n] = crba(c0, e0, qn)
+            m1[n] = crba(c1, e1, qn)
+        if st.control_all(d.p, d.x, d.q, d.v, d.ref, m0, m1, d.true, t, d.out, run.idx):
+            for n in run.active:
+                if d.out[n, ps.O_NEW] != 0.0:
+                    vehicles[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
+                                            d.ref[n], d.out[n, ps.O_NEW_KG])
+        cols = run.cols
+        if len(cols):
+            st.begin_all(d.x, d.q, d.v, d.out, d.work, run.rotor_coeffs, cols, d.qc, d.vc,
+                         d.tauc)
+            run.aba(n_threads)
+            st.stage_all(d.work, d.ac, 1, c, cols, d.qc, d.vc, d.tauc)
+            run.aba(n_threads)
+            st.stage_all(d.work, d.ac, 2, c, cols, d.qc, d.vc, d.tauc)
+            run.aba(n_threads)
+            st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
+            run.aba(n_threads)
+            n_flagged = st.final_all(d.work, d.ac, h, cols, d.q_next, d.v_next, d.ref_next,
+                                     d.cos_tilt_min, d.max_distance_m, d.flags)
+        else:
+            n_flagged = 0
+        for n in list(run.forced):
+            run.forced_step(n, t, dt)
+            n_flagged += int(d.flags[n] != st.SCREEN_OK)
+        st.record_all(k, t, run.idx, d.every, d.count, d.flags, d.q, d.v, d.out, d.log_t,
+                      d.log_q, d.log_v, d.log_out)
+        if on_sample is not None and t + 1e-12 >= next_sample_t and 0 in run.active:
+            on_sample(t, d.q[0].copy())
+            next_sample_t += sample_period_s
+        if n_flagged:
+            run.flagged(k, t, dt)
+        d.q, d.q_next = d.q_next, d.q
+        d.v, d.v_next = d.v_next, d.v
+        if run.groups_dirty and run.active:
+            run.regroup()
+        if progress_bar is not None and (k % 1000 == 999 or k == n_steps_max - 1):
+            progress_bar.update(k + 1 - progress_bar.n)
+    wall = time.perf_counter() - wall_start
+    for n in run.active:
+        vehicles[n].finish(d.q[n].copy(), d.v[n].copy())
+    for n, veh in enumerate(vehicles):
+        veh.take_log(d, n)
+    return wall

@@ -1,0 +1,131 @@
+"""One step over N vehicles: compiled calls around Pinocchio's ABA.
+
+Each kernel loops over the vehicles it is given (``idx``: rows of the data arrays; ``cols``:
+the vehicles whose plant step is batched, in the order of the ABA columns) and calls the
+per-vehicle kernels that hold the laws (:mod:`.paper_step`) and the RKMK4 stages
+(:mod:`quadmanip.kernels.plant_step`); the loop of the runner calls, per step and whatever N:
+
+1. :func:`control_all`: controller, estimator, mixer, motors and the step's truth;
+2. :func:`begin_all`: the held force and the first stage's columns for ABA;
+3. four times ABA on the columns (``pin.abaInParallel`` per true-load group, ``pin.aba`` for a
+   group of one), with :func:`stage_all` between them;
+4. :func:`final_all`: the new state and the stop screen;
+5. :func:`record_all`: the log rows of the vehicles that record this step.
+
+Column buffers are (n, N) arrays in Fortran order (one column per vehicle), as
+``abaInParallel`` reads and writes them.
+"""
+
+from __future__ import annotations
+
+from ..kernels import kernel
+from ..kernels.plant_step import (
+    ROW_Q_STAGE,
+    ROW_TAU,
+    ROW_V_STAGE,
+    rkmk4_begin,
+    rkmk4_final,
+    rkmk4_stage,
+)
+from .paper_step import O_ARM, O_NEW, O_SPEED, X_FACTOR, paper_control, stop_screen, truth
+
+__all__ = ["control_all", "begin_all", "stage_all", "final_all", "record_all"]
+
+SCREEN_OK, SCREEN_CHECK, SCREEN_NON_FINITE = 0, 1, 2
+"""Codes of :func:`final_all`'s flags: go on; apply the stop rule; the step overflowed."""
+
+
+@kernel
+def control_all(p, x, q, v, ref, m0, m1, true, t_s, out, idx):
+    """:func:`~.paper_step.paper_control` and :func:`~.paper_step.truth` of the vehicles
+    ``idx``; returns how many of them ask for a load switch this step."""
+    n_new = 0
+    for j in range(len(idx)):
+        n = idx[j]
+        paper_control(p[n], x[n], q[n], v[n], ref[n], m0[n], m1[n], t_s, out[n])
+        truth(m0[n], m1[n], true[n], out[n])
+        if out[n, O_NEW] != 0.0:
+            n_new += 1
+    return n_new
+
+
+@kernel
+def begin_all(x, q, v, out, work, rotor_coeffs, cols, qc, vc, tauc):
+    """Start the RKMK4 step of the vehicles ``cols`` (held force from the output rows' rotor
+    speeds and arm torques, the rotor factors of ``x``); write the first stage's columns."""
+    nq, nv = q.shape[1], v.shape[1]
+    for j in range(len(cols)):
+        n = cols[j]
+        o, xn, w = out[n], x[n], work[n]
+        rkmk4_begin(w, q[n], v[n], o[O_SPEED:O_SPEED + 4], xn[X_FACTOR:X_FACTOR + 4],
+                    o[O_ARM:O_ARM + 3], rotor_coeffs, 6)
+        for i in range(nq):
+            qc[i, j] = q[n, i]
+        for i in range(nv):
+            vc[i, j] = v[n, i]
+            tauc[i, j] = w[ROW_TAU, i]
+
+
+@kernel
+def stage_all(work, ac, stage, c, cols, qc, vc, tauc):
+    """RKMK4 stage ``stage + 1`` of the vehicles ``cols`` from the ABA columns ``ac``; write
+    the next stage's columns (``c`` [s]: h/2, h/2, h)."""
+    nq, nv = qc.shape[0], vc.shape[0]
+    for j in range(len(cols)):
+        w = work[cols[j]]
+        rkmk4_stage(w, ac[:, j], stage, c)
+        for i in range(nq):
+            qc[i, j] = w[ROW_Q_STAGE + stage - 1, i]
+        for i in range(nv):
+            vc[i, j] = w[ROW_V_STAGE + stage - 1, i]
+            tauc[i, j] = w[ROW_TAU + stage, i]
+
+
+@kernel
+def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m, flags):
+    """End the RKMK4 step of the vehicles ``cols`` into ``q_next``, ``v_next`` and screen the
+    new states (:func:`~.paper_step.stop_screen` against the next step's reference position);
+    returns how many vehicles need the runner's attention (flag != SCREEN_OK)."""
+    n_flagged = 0
+    for j in range(len(cols)):
+        n = cols[j]
+        rkmk4_final(work[n], ac[:, j], h, q_next[n], v_next[n])
+        flags[n] = screen_one(q_next[n], v_next[n], ref_next[n], cos_tilt_min[n],
+                              max_distance_m[n])
+        if flags[n] != SCREEN_OK:
+            n_flagged += 1
+    return n_flagged
+
+
+@kernel
+def screen_one(q, v, ref_position, cos_tilt_min, max_distance_m):
+    """The flag of one new state (``SCREEN_*``)."""
+    s = 0.0
+    for i in range(len(q)):
+        s += q[i] * 0.0
+    for i in range(len(v)):
+        s += v[i] * 0.0
+    if s != 0.0:
+        return SCREEN_NON_FINITE
+    if stop_screen(q, v, ref_position, cos_tilt_min, max_distance_m):
+        return SCREEN_CHECK
+    return SCREEN_OK
+
+
+@kernel
+def record_all(k, t_s, idx, every, count, flags, q, v, out, log_t, log_q, log_v, log_out):
+    """Copy step ``k`` (time ``t_s`` [s]) of the vehicles ``idx`` that record it (``k`` a
+    multiple of their ``every``, a finite new state) into row ``count[n]`` of their logs."""
+    for j in range(len(idx)):
+        n = idx[j]
+        if k % every[n] != 0 or flags[n] == SCREEN_NON_FINITE:
+            continue
+        c = count[n]
+        log_t[n, c] = t_s
+        for i in range(q.shape[1]):
+            log_q[n, c, i] = q[n, i]
+        for i in range(v.shape[1]):
+            log_v[n, c, i] = v[n, i]
+        for i in range(out.shape[1]):
+            log_out[n, c, i] = out[n, i]
+        count[n] = c + 1
