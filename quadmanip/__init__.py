@@ -47,7 +47,7 @@ from .plant import ExternalForce, Plant, PlantInput
 from .results import SimulationResult
 from .rotors import Mixer, MixerOutput, MotorLag
 from .scenario import Scenario, builtin_scenarios, load_scenario
-from .simulation import ControllerConfig, build_closed_loop, simulate
+from .simulation import ControllerConfig, build_closed_loop, simulate, simulate_batch
 from .urdf import build_urdf, default_urdf_path, urdf_string, write_urdf
 
 __version__ = "0.1.0"
@@ -96,6 +96,7 @@ __all__ = [
     "ControllerConfig",
     "build_closed_loop",
     "simulate",
+    "simulate_batch",
     "QuadmanipError",
     "ParameterError",
     "ModelError",

@@ -8,14 +8,22 @@ Figures (keys of the JSON file):
   plant, recorded every step) as a real-time factor (simulated / wall time), on the active
   kernel path (``kernels``: ``fast`` compiled by numba, or ``pure``), and
   ``rtf_paper_other_path`` the same run on the other path (a subprocess), side by side;
-* ``step_us``: one closed-loop step [µs] along the paper trajectory, split into
-  ``controller`` (sensors, controller, estimator), ``allocation`` (mixer, motors), ``plant``
-  (one RKMK4 step) and ``recording`` (writing the recorder row), plus their ``total``;
-* ``batch_state_steps_per_s``, ``batch_to_single_ratio``, ``aba_floor_state_steps_per_s``
-  (by N = 1, 16, 256, 1024): the batched closed loop (:func:`quadmanip.batch.simulate_batch`,
-  random hovers, full closed loop, logs every 10 steps) against N single runs and against
-  four ``pin.abaInParallel`` calls per step on 2 threads; ``peak_memory_mb_n1024`` of a fresh
-  process flying 1024 vehicles;
+* ``step_us``: one closed-loop step [µs] of that run (``total``), beside what Pinocchio alone
+  costs in it: ``aba4`` (the plant's four ``pin.aba``) and ``crba2`` (the controller's two
+  ``pin.crba``), and ``rest`` (the compiled laws, stages and recording, with the loop);
+* ``aba4_us``: four ``pin.aba`` calls on the vehicle at hover [µs], the machine's yardstick (figures
+  of two machines compare as multiples of it);
+* ``startup_s``: a process with loaded (cached) kernels from its start to the end of its first
+  simulated step, minus the start of an interpreter that does nothing [s];
+* ``compare_wall_s``: the wall time [s] of the controller comparison of the README (every
+  variant on every built-in scenario, 40 s each), measured on ``compare_fraction`` of the
+  scenarios and scaled up (``compare_measured_wall_s`` is what was measured);
+* ``batch_state_steps_per_s`` (1 ABA thread), ``batch_state_steps_per_s_2threads``,
+  ``batch_to_single_ratio``, ``aba_floor_state_steps_per_s`` (2 threads) and
+  ``aba_floor_state_steps_per_s_1thread`` (by N = 1, 16, 256, 1024): the engine flying N
+  vehicles (:func:`quadmanip.simulate_batch`, random hovers, full closed loop, logs every 10
+  steps) against the N = 1 run and against four ``pin.abaInParallel`` calls per step;
+  ``peak_memory_mb_n1024`` of a fresh process flying 1024 vehicles;
 * ``rtf_mujoco_loop``: the same closed loop stepping MuJoCo (RK4, same step, same
   controllers) over the same stretch, and ``mujoco_to_pinocchio_wall_ratio``.
 
@@ -78,48 +86,92 @@ def _short_paper(duration_s: float):
     )
 
 
-def _step_parts_us(scenario, n_steps: int) -> dict[str, float]:
-    """Per-part cost [µs] of closed-loop steps along the scenario's trajectory."""
+def _aba4_us(repeats: int = 20000) -> float:
+    """Four ``pin.aba`` calls on the vehicle at hover [µs] (median of 5 batches)."""
     import numpy as np
+    import pinocchio as pin
 
-    from .recorder import Recorder
-    from .results import SeriesLayout, SimulationResult
-    from .simulation import build_closed_loop, initial_configuration, reference_schedule
+    from .model import QuadManipModel
 
-    loop = build_closed_loop(scenario)
-    model = loop.plant.model
-    q, v = initial_configuration(model, scenario)
-    state = loop.initial_state(q, v, scenario.load_mass_estimate_initial_kg)
-    _, refs = reference_schedule(scenario, scenario.n_steps)
-    reference = refs[0]
-    result = SimulationResult.allocate(
-        scenario, SeriesLayout.from_state_layout(model.layout), n_samples=n_steps
+    model = QuadManipModel.from_params()
+    q = model.configuration((0.0, 0.0, 1.0))
+    v, tau = np.zeros(model.layout.nv), np.zeros(model.layout.nv)
+    m, d = model.model, model.model.createData()
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(repeats // 5):
+            pin.aba(m, d, q, v, tau)
+            pin.aba(m, d, q, v, tau)
+            pin.aba(m, d, q, v, tau)
+            pin.aba(m, d, q, v, tau)
+        times.append((time.perf_counter() - t0) / (repeats // 5) * 1e6)
+    return statistics.median(times)
+
+
+def _crba2_us(repeats: int = 20000) -> float:
+    """Two ``pin.crba`` calls (the controller's inertia at loads 0 and 1 kg) [µs]."""
+    import pinocchio as pin
+
+    from .model import QuadManipModel
+
+    model = QuadManipModel.from_params()
+    q = model.configuration((0.0, 0.0, 1.0), arm_angles_rad=(0.3, 0.8, 0.6))
+    m, d = model.model, model.model.createData()
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(repeats // 5):
+            pin.crba(m, d, q)
+            pin.crba(m, d, q)
+        times.append((time.perf_counter() - t0) / (repeats // 5) * 1e6)
+    return statistics.median(times)
+
+
+def _startup_seconds(repeats: int) -> float:
+    """A cached process from start to the end of its first step, minus a bare interpreter."""
+    def once(code: str) -> float:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], check=True, env=os.environ.copy())
+        return time.perf_counter() - t0
+
+    code = (
+        "import quadmanip as qm\n"
+        "qm.simulate(qm.load_scenario('paper').replace(duration_s=0.001, estimate_load=False,"
+        " arm_targets=(), disturbances=()))\n"
     )
-    recorder = Recorder(result, loop.log_signals)
-    dt = scenario.dt_s
-    clock = time.perf_counter
-    parts = dict.fromkeys(("controller", "allocation", "plant", "recording"), 0.0)
-    for k in range(n_steps):
-        t0 = clock()
-        meas = loop.sensors.measure(q, v)
-        command, mid = loop.commands(state, meas, reference, dt)
-        t1 = clock()
-        act, state = loop.actuate(mid, command, dt, None)
-        t2 = clock()
-        q_next, v_next = loop.world_step(q, v, command, act, dt)
-        t3 = clock()
-        recorder.write(k * dt, q, v, command, act, state.load_mass_estimate_kg, 0.11)
-        t4 = clock()
-        parts["controller"] += t1 - t0
-        parts["allocation"] += t2 - t1
-        parts["plant"] += t3 - t2
-        parts["recording"] += t4 - t3
-        q, v = q_next, v_next
-    out = {name: 1e6 * total / n_steps for name, total in parts.items()}
-    out["total"] = sum(out.values())
-    if not np.all(np.isfinite(q)):
-        raise RuntimeError("the benchmark trajectory diverged")
-    return out
+    once(code)  # the kernels are in the cache after this
+    bare = statistics.median(once("pass") for _ in range(repeats))
+    full = statistics.median(once(code) for _ in range(repeats))
+    return max(0.0, full - bare)
+
+
+def _compare_wall(quick: bool) -> dict[str, Any]:
+    """Wall time of the README's comparison (every variant on every built-in scenario),
+    measured on a fraction of the scenarios and scaled up."""
+    from .compare import compare
+    from .scenario import builtin_scenarios
+
+    names = builtin_scenarios()
+    measured = names[:1] if quick else names[:2]
+    scenarios = [_short_paper(2.0)] if quick else measured
+    t0 = time.perf_counter()
+    compare(scenarios)
+    wall = time.perf_counter() - t0
+    fraction = len(measured) / len(names)
+    scale = 20.0 if quick else 1.0  # quick: 2 s flights for the 40 s ones
+    return {
+        "compare_measured_wall_s": wall,
+        "compare_fraction": fraction,
+        "compare_scenarios_measured": list(measured),
+        "compare_wall_s": wall * scale / fraction,
+    }
+
+
+def _step_parts_us(total_us: float) -> dict[str, float]:
+    """A step of the paper run [µs], beside Pinocchio's share of it (see the module doc)."""
+    aba4, crba2 = _aba4_us(), _crba2_us()
+    return {"total": total_us, "aba4": aba4, "crba2": crba2, "rest": total_us - aba4 - crba2}
 
 
 def _batch_scenarios(n: int, steps: int, seed: int = 0) -> list:
@@ -176,7 +228,7 @@ def _batch_peak_memory_mb(n: int, steps: int) -> float:
     code = (
         "import resource\n"
         "from quadmanip.bench import _batch_scenarios\n"
-        "from quadmanip.batch.loop import simulate_batch\n"
+        "from quadmanip.batch import simulate_batch\n"
         f"simulate_batch(_batch_scenarios({n}, {steps}))\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
     )
@@ -185,10 +237,10 @@ def _batch_peak_memory_mb(n: int, steps: int) -> float:
 
 
 def _batch_figures(quick: bool) -> dict[str, Any]:
-    """State-steps per second of the batched closed loop for several N, the ratio to N single
-    runs, the four-ABA floor at the same N (2 threads), and the peak memory at N = 1024."""
-    from .batch.loop import simulate_batch
-    from .simulation import simulate
+    """State-steps per second of the engine for several N (1 and 2 ABA threads), the ratio to
+    the N = 1 run, the four-ABA floor at the same N (1 and 2 threads), and the peak memory at
+    N = 1024."""
+    from .simulation import simulate, simulate_batch
 
     sizes = (1, 16, 256) if quick else (1, 16, 256, 1024)
     steps = 50 if quick else 300
@@ -196,19 +248,25 @@ def _batch_figures(quick: bool) -> dict[str, Any]:
     t0 = time.perf_counter()
     simulate(_batch_scenarios(1, steps)[0])
     single = steps / (time.perf_counter() - t0)
-    rates, ratios, floors = {}, {}, {}
+    rates, rates2, ratios, floors, floors1 = {}, {}, {}, {}, {}
     for n in sizes:
         scenarios = _batch_scenarios(n, steps)
         t0 = time.perf_counter()
         simulate_batch(scenarios)
         rates[str(n)] = n * steps / (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        simulate_batch(scenarios, n_threads=2)
+        rates2[str(n)] = n * steps / (time.perf_counter() - t0)
         ratios[str(n)] = rates[str(n)] / single
         floors[str(n)] = _aba_floor(n, steps, 2)
+        floors1[str(n)] = _aba_floor(n, steps, 1)
     out: dict[str, Any] = {
         "single_state_steps_per_s": single,
         "batch_state_steps_per_s": rates,
+        "batch_state_steps_per_s_2threads": rates2,
         "batch_to_single_ratio": ratios,
         "aba_floor_state_steps_per_s": floors,
+        "aba_floor_state_steps_per_s_1thread": floors1,
     }
     out["peak_memory_mb_n1024"] = None if quick else _batch_peak_memory_mb(1024, steps)
     return out
@@ -228,7 +286,9 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
     figures["paper_wall_time_s"] = wall
     figures["rtf_paper"] = paper.duration_s / wall
     figures["paper_finite"] = bool(result.all_finite())
-    figures["step_us"] = _step_parts_us(paper, 500 if quick else 5000)
+    figures["step_us"] = _step_parts_us(1e6 * wall / paper.n_steps)
+    figures["aba4_us"] = figures["step_us"]["aba4"]
+    figures["startup_s"] = _startup_seconds(3 if quick else 5)
     from . import kernels
 
     figures["kernels"] = kernels.ACTIVE
@@ -236,6 +296,7 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
         paper.duration_s, "pure" if kernels.ACTIVE == "fast" else "fast"
     )
     figures.update(_batch_figures(quick))
+    figures.update(_compare_wall(quick))
     try:
         from .mujoco_plant import MujocoPlant, import_mujoco
 
@@ -244,9 +305,11 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
         figures["rtf_mujoco_loop"] = None
         figures["mujoco_note"] = f"not measured: {exc}"
         return figures
+    from .simulation import build_closed_loop
+
     stretch = _short_paper(2.0 if quick else 12.0)
     t0 = time.perf_counter()
-    simulate(stretch)
+    simulate(stretch, loop=build_closed_loop(stretch))  # the same per-component loop as MuJoCo's
     pin_wall = time.perf_counter() - t0
     t0 = time.perf_counter()
     simulate(stretch, plant_factory=lambda model, integrator: MujocoPlant(model))
@@ -261,6 +324,8 @@ def format_table(figures: dict[str, Any]) -> str:
     """The figures as an aligned text table."""
     rows = [
         ("import quadmanip [s]", figures.get("import_s")),
+        ("cached start to the first step [s]", figures.get("startup_s")),
+        ("four pin.aba on the vehicle (yardstick) [µs]", figures.get("aba4_us")),
         (f"paper scenario, real-time factor ({figures.get('kernels')})", figures.get("rtf_paper")),
         (
             f"paper scenario, real-time factor ({figures.get('other_path')})",
@@ -275,15 +340,26 @@ def format_table(figures: dict[str, Any]) -> str:
     )
     rows.append(("MuJoCo / Pinocchio wall time", figures.get("mujoco_to_pinocchio_wall_ratio")))
     for n, rate in figures.get("batch_state_steps_per_s", {}).items():
-        rows.append((f"batch N = {n}: state-steps/s", rate))
+        rows.append((f"batch N = {n}: state-steps/s (1 thread)", rate))
+        rows.append(
+            (f"batch N = {n}: state-steps/s (2 threads)",
+             figures["batch_state_steps_per_s_2threads"][n])
+        )
         rows.append((f"batch N = {n}: x N single runs", figures["batch_to_single_ratio"][n]))
         rows.append(
             (
-                f"batch N = {n}: four-ABA floor [state-steps/s]",
+                f"batch N = {n}: four-ABA floor, 2 threads [state-steps/s]",
                 figures["aba_floor_state_steps_per_s"][n],
             )
         )
+        rows.append(
+            (
+                f"batch N = {n}: four-ABA floor, 1 thread [state-steps/s]",
+                figures["aba_floor_state_steps_per_s_1thread"][n],
+            )
+        )
     rows.append(("batch N = 1024: peak memory [MB]", figures.get("peak_memory_mb_n1024")))
+    rows.append(("README comparison, all variants x scenarios [s]", figures.get("compare_wall_s")))
     width = max(len(r[0]) for r in rows)
     lines = []
     for name, value in rows:

@@ -46,6 +46,7 @@ __all__ = [
     "build_closed_loop",
     "check_certified_loads",
     "simulate",
+    "simulate_batch",
     "initial_configuration",
     "reference_schedule",
     "stop_cause",
@@ -242,6 +243,15 @@ def warm_up(
     """Take one step of ``scenario``'s closed loop and throw it away: the per-step kernels
     are loaded (or compiled, the first time with numba) before a run whose start matters,
     e.g. one streamed live to Meshcat."""
+    from . import engine
+
+    if engine.engine_supports(scenario, config or ControllerConfig()) is None:
+        [vehicle] = engine.build_vehicles(
+            [scenario], [config or ControllerConfig()], params or VehicleParams()
+        )
+        vehicle.n_steps = 1  # one step of the engine that will fly the run
+        engine.fly([vehicle])
+        return
     loop = build_closed_loop(scenario, params, config)
     q, v = initial_configuration(loop.plant.model, scenario)
     _, refs = reference_schedule(scenario, 1)
@@ -327,6 +337,24 @@ def simulate(
         scenario = load_scenario(scenario)
     if not (math.isfinite(sample_period_s) and sample_period_s > 0):
         raise ParameterError(f"sample_period_s must be finite and > 0 s; got {sample_period_s!r}")
+    if loop is None and plant_factory is None and not events:
+        from . import engine
+
+        params = params or VehicleParams()
+        config = config or ControllerConfig()
+        if not isinstance(config, ControllerConfig):
+            raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
+        if engine.engine_supports(scenario, config) is None:
+            bar = _progress_bar(scenario.n_steps, scenario.name) if progress else None
+            try:
+                [result] = engine.run(
+                    [scenario], [config], params, progress_bar=bar, on_sample=on_sample,
+                    sample_period_s=sample_period_s,
+                )
+            finally:
+                if bar is not None:
+                    bar.close()
+            return result
     if loop is None:
         loop = build_closed_loop(scenario, params, config, plant_factory)
     elif not isinstance(loop, ClosedLoop):
@@ -411,3 +439,80 @@ def simulate(
     result.final_v = np.array(v, dtype=float)
     result.wall_time_s = wall
     return result
+
+
+def simulate_batch(
+    scenarios,
+    config: ControllerConfig | list[ControllerConfig] | None = None,
+    params: VehicleParams | None = None,
+    *,
+    n_threads: int = 1,
+    progress: bool = False,
+) -> list[SimulationResult]:
+    """Fly every scenario of ``scenarios``; one result per scenario, equal to what
+    :func:`simulate` returns for it alone (the same engine: N vehicles stepped together).
+
+    Args:
+        scenarios: A non-empty sequence of :class:`Scenario` (built-in names or TOML paths too).
+        config: One controller configuration for all, or one per scenario (default: the
+            paper's gains).
+        params: The vehicle (default: the paper's vehicle).
+        n_threads: Threads of ``pin.abaInParallel`` (1 to 64).
+        progress: Show a progress bar over the time steps.
+
+    Scenarios the engine flies (:func:`quadmanip.engine.engine_supports`) fly together, one
+    batch per time step ``dt_s``; the others (sensor noise, a variant controller, the
+    semi-implicit Euler integrator, the pivot bench) fly one by one through the per-component
+    loop. Every scenario is checked (e.g. a load outside the certified range) before any flies.
+    """
+    from . import engine
+
+    if isinstance(scenarios, (str, Scenario)) or not hasattr(scenarios, "__iter__"):
+        raise ScenarioError(
+            f"scenarios must be a non-empty sequence of Scenario; got {scenarios!r}"
+        )
+    scenarios = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
+    if not scenarios:
+        raise ScenarioError("scenarios must be a non-empty sequence of Scenario; got []")
+    n = len(scenarios)
+    if config is None or isinstance(config, ControllerConfig):
+        configs = [config or ControllerConfig()] * n
+    else:
+        configs = list(config)
+        if len(configs) != n or not all(isinstance(c, ControllerConfig) for c in configs):
+            raise ScenarioError(
+                f"config must be a ControllerConfig or one per scenario ({n}); got {config!r}"
+            )
+    if isinstance(n_threads, bool) or not isinstance(n_threads, int) or not 1 <= n_threads <= 64:
+        raise ParameterError(f"n_threads must be an integer in [1, 64]; got {n_threads!r}")
+    params = params or VehicleParams()
+    if not isinstance(params, VehicleParams):
+        raise ParameterError(f"params must be a VehicleParams; got {params!r}")
+    model = QuadManipModel.from_params(params)
+    for sc, cfg in zip(scenarios, configs, strict=True):  # everything checked before any flies
+        check_certified_loads(sc, cfg.certified_load_range_kg)
+        sc.check_arm_limits(model.arm_joint_limits_rad)
+    results: list[SimulationResult | None] = [None] * n
+    groups: dict[float, list[int]] = {}
+    for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True)):
+        if engine.engine_supports(sc, cfg) is None:
+            groups.setdefault(sc.dt_s, []).append(i)
+    steps = sum(max(scenarios[i].n_steps for i in g) for g in groups.values())
+    bar = _progress_bar(steps, f"{n} flights") if progress and steps else None
+    try:
+        for members in groups.values():
+            flown = engine.run(
+                [scenarios[i] for i in members], [configs[i] for i in members], params,
+                n_threads=n_threads, progress_bar=bar,
+            )
+            for i, result in zip(members, flown, strict=True):
+                results[i] = result
+            if bar is not None:
+                bar.n = 0  # the next group counts its own steps on top
+    finally:
+        if bar is not None:
+            bar.close()
+    for i, result in enumerate(results):
+        if result is None:
+            results[i] = simulate(scenarios[i], params, configs[i])
+    return results

@@ -639,7 +639,7 @@ def fly_chunk(
     """
     results: dict[int, SimulationResult] = {}
     if batched:
-        from .batch.loop import batch_supports, simulate_batch
+        from .batch import batch_supports, simulate_batch
 
         together = [f for f in flights if batch_supports(f[2], f[3]) is None]
         by_dt: dict[float, list] = {}

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import quadmanip as qm
-from quadmanip.batch.loop import batch_supports, simulate_batch
+from quadmanip.batch import batch_supports, simulate_batch
 from quadmanip.results import SERIES
 from quadmanip.scenario import (
     ArmTarget,
@@ -113,15 +113,24 @@ def test_the_batch_is_mixed_and_the_events_happened(runs):
     )
 
 
-def test_unsupported_scenarios_are_refused():
-    paper = qm.load_scenario("paper")
+def test_scenarios_the_engine_does_not_batch_fly_alone_and_bad_ones_are_refused_first():
+    paper = qm.load_scenario("paper").replace(duration_s=0.2, estimate_load=False,
+                                              arm_targets=(), disturbances=())
     noisy = paper.replace(noise=MeasurementNoise(attitude_std_rad=0.01))
-    assert "noise" in batch_supports(noisy)
-    with pytest.raises(qm.ScenarioError, match="scenario 1 .*noise.*use quadmanip.simulate"):
-        simulate_batch([paper, noisy])
-    with pytest.raises(qm.ScenarioError, match="same dt_s"):
-        simulate_batch([paper, paper.replace(dt_s=0.002)])
+    assert "noise" in batch_supports(noisy) and batch_supports(paper) is None
+    coarse = paper.replace(dt_s=0.002)
+    batch = simulate_batch([paper, noisy, coarse])
+    for scenario, result in zip([paper, noisy, coarse], batch, strict=True):
+        alone = qm.simulate(scenario)
+        assert np.array_equal(result.q, alone.q) and np.array_equal(result.t_s, alone.t_s)
+    assert not np.array_equal(batch[0].q, batch[1].q[: batch[0].n_samples])  # the noise flew
     with pytest.raises(qm.ScenarioError, match="one per scenario"):
         simulate_batch([paper, paper], [qm.ControllerConfig()])
     with pytest.raises(qm.ScenarioError, match="outside the load range"):
-        simulate_batch([paper.replace(load_mass_true_kg=0.3)])
+        simulate_batch([paper, paper.replace(load_mass_true_kg=0.3)])
+    with pytest.raises(qm.ScenarioError, match="non-empty sequence"):
+        simulate_batch(None)
+    with pytest.raises(qm.ScenarioError, match="non-empty sequence"):
+        simulate_batch([])
+    with pytest.raises(qm.ParameterError, match="n_threads"):
+        simulate_batch([paper], n_threads=10**6)

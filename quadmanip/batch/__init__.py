@@ -1,12 +1,12 @@
-"""Many vehicles at once.
+"""Many flights at once: :func:`simulate_batch` (the engine, N vehicles stepped together).
 
-* :mod:`quadmanip.batch.lie`: the free flyer's Lie-group operations over a batch axis;
-* :class:`BatchPlant`: the exact coupled plant (RKMK4, ``pin.abaInParallel``) for N vehicles;
-* :func:`simulate_batch`: N scenarios flown through the closed loop at once, one
-  :class:`~quadmanip.results.SimulationResult` each, equal to ``quadmanip.simulate``'s.
+Kept as the documented home of :func:`simulate_batch` (it lives in
+:mod:`quadmanip.simulation`, beside :func:`~quadmanip.simulation.simulate`, on the same
+engine); :func:`batch_supports` says whether a scenario flies in the batch itself
+(:func:`quadmanip.engine.engine_supports`) or one by one.
 """
 
-from .loop import batch_supports, simulate_batch
-from .plant import BatchInput, BatchPlant
+from ..engine import engine_supports as batch_supports
+from ..simulation import simulate_batch
 
-__all__ = ["BatchInput", "BatchPlant", "batch_supports", "simulate_batch"]
+__all__ = ["batch_supports", "simulate_batch"]

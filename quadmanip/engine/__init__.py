@@ -15,7 +15,7 @@ from __future__ import annotations
 from .build import build_vehicles, engine_supports
 from .runner import fly
 
-__all__ = ["engine_supports", "run"]
+__all__ = ["build_vehicles", "engine_supports", "fly", "run"]
 
 
 def run(scenarios, configs, params, *, n_threads: int = 1, progress_bar=None, on_sample=None,

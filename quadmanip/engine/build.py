@@ -1,12 +1,13 @@
 """Build the engine's vehicles: scenario + vehicle parameters + gains → packed rows and pools.
 
 :func:`engine_supports` says whether the engine flies a scenario (the paper's controller and
-window estimator, perfect sensors, RKMK4, free flyer; motor lag, both allocations, pushes,
-gusts, rotor faults and load changes included). :func:`build_vehicles` packs each vehicle's
+the variants that only change its settings (:data:`ENGINE_CONTROLLERS`), perfect sensors,
+RKMK4, free flyer; motor lag, both allocations, pushes, gusts, rotor faults and load changes
+included). :func:`build_vehicles` packs each vehicle's
 settings into a :data:`~quadmanip.engine.paper_step.P` row and its state into an
 :data:`~quadmanip.engine.paper_step.X` row, from the same objects the per-component loop uses
-(:func:`quadmanip.simulation.paper_controller` and the paper's window estimator), so both fly
-the same gains. The plant models are looked up by true load in a :class:`PlantPool`.
+(the variant's builder in :data:`quadmanip.controllers.VARIANTS`), so both fly the same
+gains. The plant models are looked up by true load in a :class:`PlantPool`.
 """
 
 from __future__ import annotations
@@ -21,12 +22,19 @@ from ..results import ControlLimits, SimulationResult
 from ..series import SERIES, SeriesLayout
 from . import paper_step as ps
 
-__all__ = ["PlantPool", "engine_supports", "build_vehicles"]
+__all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles"]
 
 
-def engine_supports(scenario, config) -> str | None:
-    """``None`` if the engine flies ``scenario`` with ``config``, else why not (one line)."""
-    if scenario.controller != "paper":
+ENGINE_CONTROLLERS = ("paper", "no_feedforward", "no_estimation", "pivot_literal")
+"""The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
+paper's controller and the variants that differ from it only in its settings."""
+
+
+def engine_supports(scenario, config=None) -> str | None:
+    """``None`` if the engine flies ``scenario`` with ``config`` (a
+    :class:`~quadmanip.simulation.ControllerConfig`; default: the paper's gains), else why not
+    (one line)."""
+    if scenario.controller not in ENGINE_CONTROLLERS:
         return f"controller {scenario.controller!r} runs on the per-component loop"
     if scenario.noise.enabled:
         return "sensor noise runs on the per-component loop"
@@ -78,7 +86,7 @@ class Vehicle:
         check_certified_loads(scenario, config.certified_load_range_kg)
         model = QuadManipModel.from_params(params)
         scenario.check_arm_limits(model.arm_joint_limits_rad)
-        variant = VARIANTS["paper"]
+        variant = VARIANTS[scenario.controller]
         controller, estimator = variant.build(scenario, model, params, config)
         flight, servo = controller.flight, controller.arm_servo
         self.index = index

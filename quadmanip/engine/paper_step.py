@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import math
 
-from ..kernels import kernel
+import numpy as np
+
+from ..kernels import ACTIVE, kernel
 from ..kernels.arm_servo import arm_servo
 from ..kernels.control import (
     desired_attitude_and_thrust,
@@ -127,6 +129,20 @@ TRUE, NTRUE = _layout([("load_mass_kg", 0), ("arm_mass_kg", 0), ("total_mass_kg"
 mass [kg]."""
 
 
+if ACTIVE == "pure":
+
+    def _zeros(n):
+        """Scratch floats of a kernel (a list: plain Python reads lists fastest)."""
+        return [0.0] * n
+
+else:
+
+    @kernel
+    def _zeros(n):
+        """Scratch floats of a kernel (an array: compiled code allocates it cheaply)."""
+        return np.zeros(n)
+
+
 @kernel
 def controller_quantities(m0, m1, load_mass_kg, quat_xyzw, gravity_m_s2, out_s, out_g, out_m):
     """The controller's Pinocchio quantities at the load estimate ``load_mass_kg`` [kg], from
@@ -139,40 +155,41 @@ def controller_quantities(m0, m1, load_mass_kg, quat_xyzw, gravity_m_s2, out_s, 
     ``((M⁻¹)_aa)⁻¹`` [kg·m²] (row-major 3×3; the Schur complement of the base block).
     """
     m = load_mass_kg
-    a = [[0.0] * 9 for _ in range(9)]
+    a = _zeros(81)  # M at the load, full (row-major 9×9)
     for i in range(9):
         for j in range(i, 9):
             x = m0[i, j] + m * (m1[i, j] - m0[i, j])
-            a[i][j] = x
-            a[j][i] = x
-    out_s[0], out_s[1], out_s[2] = a[1][5], a[2][3], a[0][4]
+            a[9 * i + j] = x
+            a[9 * j + i] = x
+    out_s[0], out_s[1], out_s[2] = a[14], a[21], a[4]  # M[1, 5], M[2, 3], M[0, 4]
     x, y, z, w = quat_xyzw[0], quat_xyzw[1], quat_xyzw[2], quat_xyzw[3]
     g = gravity_m_s2  # Rᵀ (0, 0, −g): gravity in the base frame
-    gb = (-g * 2.0 * (x * z - w * y), -g * 2.0 * (y * z + w * x),
-          -g * (1.0 - 2.0 * (x * x + y * y)))
+    gb0, gb1 = -g * 2.0 * (x * z - w * y), -g * 2.0 * (y * z + w * x)
+    gb2 = -g * (1.0 - 2.0 * (x * x + y * y))
     for i in range(3):
-        out_g[i] = -(a[6 + i][0] * gb[0] + a[6 + i][1] * gb[1] + a[6 + i][2] * gb[2])
+        r = 9 * (6 + i)
+        out_g[i] = -(a[r] * gb0 + a[r + 1] * gb1 + a[r + 2] * gb2)
     # Cholesky of the base block B (6×6), then M_eff = M_aa − M_ab B⁻¹ M_ba.
-    low = [[0.0] * 6 for _ in range(6)]
+    low = _zeros(36)
     for i in range(6):
         for j in range(i + 1):
-            s = a[i][j]
+            s = a[9 * i + j]
             for k in range(j):
-                s -= low[i][k] * low[j][k]
-            low[i][j] = math.sqrt(s) if i == j else s / low[j][j]
-    y_cols = [[0.0] * 6 for _ in range(3)]  # L⁻¹ M_ba, column by column
+                s -= low[6 * i + k] * low[6 * j + k]
+            low[6 * i + j] = math.sqrt(s) if i == j else s / low[6 * j + j]
+    y_cols = _zeros(18)  # L⁻¹ M_ba, column by column
     for c in range(3):
         for i in range(6):
-            s = a[i][6 + c]
+            s = a[9 * i + 6 + c]
             for k in range(i):
-                s -= low[i][k] * y_cols[c][k]
-            y_cols[c][i] = s / low[i][i]
+                s -= low[6 * i + k] * y_cols[6 * c + k]
+            y_cols[6 * c + i] = s / low[6 * i + i]
     for r in range(3):
         for c in range(3):
             s = 0.0
             for k in range(6):
-                s += y_cols[r][k] * y_cols[c][k]
-            out_m[3 * r + c] = a[6 + r][6 + c] - s
+                s += y_cols[6 * r + k] * y_cols[6 * c + k]
+            out_m[3 * r + c] = a[9 * (6 + r) + 6 + c] - s
 
 
 @kernel
@@ -188,7 +205,7 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     # --- sensing: position, world velocity R(q) v_lin, attitude (w, x, y, z), body rate
     qx, qy, qz, qw = q[3], q[4], q[5], q[6]
     vx, vy, vz = v[0], v[1], v[2]
-    inp = [0.0] * FLIGHT_INPUTS
+    inp = _zeros(FLIGHT_INPUTS)
     inp[0], inp[1], inp[2] = q[0], q[1], q[2]
     inp[3] = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy - qw * qz) * vy
               + 2 * (qx * qz + qw * qy) * vz)
@@ -201,15 +218,15 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     inp[13], inp[14], inp[15], inp[16] = ref[0], ref[1], ref[2], ref[3]
     inp[17], inp[18], inp[19] = x[X_INT], x[X_INT + 1], x[X_INT + 2]
     # --- the controller's quantities at its load estimate
-    s_hat = [0.0, 0.0, 0.0]
-    g_arm = [0.0, 0.0, 0.0]
-    m_eff = [0.0] * 9
+    s_hat = _zeros(3)
+    g_arm = _zeros(3)
+    m_eff = _zeros(9)
     load = x[X_LOAD]
     controller_quantities(m0, m1, load, (qx, qy, qz, qw), p[P_G], s_hat, g_arm, m_eff)
     inp[20], inp[21], inp[22] = s_hat[0], s_hat[1], s_hat[2]
     inp[23], inp[24], inp[25] = x[X_MASS], x[X_ARM_MASS], p[P_DT]
     # --- flight controller
-    fo = [0.0] * FLIGHT_OUTPUTS
+    fo = _zeros(FLIGHT_OUTPUTS)
     flight_control(p[0:FLIGHT_PARAMS], inp, fo)
     # --- arm servo
     torque, sat, _, ref_next, rate_next = arm_servo(

@@ -16,7 +16,7 @@ import argparse
 import time
 
 import quadmanip as qm
-from quadmanip.batch.loop import simulate_batch
+from quadmanip.batch import simulate_batch
 from quadmanip.bench import _aba_floor, _batch_scenarios
 
 scenarios = _batch_scenarios

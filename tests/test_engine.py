@@ -1,0 +1,140 @@
+"""The engine (quadmanip.engine) against independent computations.
+
+* The controller's Pinocchio quantities read from the joint-space inertia matrix (affine in
+  the load) equal Pinocchio's own centre-of-mass, gravity and inverse-inertia algorithms.
+* The fused engine flies the built-in scenarios as the per-component loop does (the paper's
+  controller, estimator, mixer and plant as separate Python components), to round-off: to
+  1e-9 until 0.5 s before a tumble (which amplifies round-off), with the same stop.
+* Every vehicle of a mixed batch equals its own run alone: exactly where ABA runs per vehicle,
+  to 1e-12 where it runs as ``pin.abaInParallel``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import quadmanip as qm
+from quadmanip import engine
+from quadmanip.engine import paper_step as ps
+from quadmanip.engine.runner import PARALLEL_MIN_GROUP
+from quadmanip.load_dependent import LoadDependentModel
+from quadmanip.model import QuadManipModel
+from quadmanip.scenario import ArmTarget
+from quadmanip.series import SERIES
+
+
+def _random_state(rng, model):
+    q = pin.neutral(model.model)
+    q[0:3] = rng.normal(size=3)
+    quat = rng.normal(size=4)
+    q[3:7] = quat / np.linalg.norm(quat)
+    q[7:10] = rng.uniform(-2.0, 2.0, 3)
+    return q
+
+
+def test_controller_quantities_equal_pinocchio_algorithms():
+    """S (centerOfMass), the arm's gravity torque (computeGeneralizedGravity) and
+    M_eff = ((M⁻¹)_aa)⁻¹ (computeMinverse) at 50 random states and loads, from two CRBAs."""
+    model = QuadManipModel.from_params()
+    vehicle = LoadDependentModel(model)
+    empty, unit = vehicle._affine
+    rng = np.random.default_rng(3)
+    worst = np.zeros(3)
+    for _ in range(50):
+        q = _random_state(rng, model)
+        load = float(rng.uniform(0.0, 0.5))
+        m0 = pin.crba(empty.model, empty.data, q).copy()
+        m1 = pin.crba(unit.model, unit.data, q).copy()
+        s, g, m = np.zeros(3), np.zeros(3), np.zeros(9)
+        ps.controller_quantities(m0, m1, load, q[3:7], model.gravity_m_s2, s, g, m)
+        worst = np.maximum(worst, [
+            np.max(np.abs(s - vehicle.first_moment(q[7:10], load))),
+            np.max(np.abs(g - vehicle.arm_gravity_torque(q, load))),
+            np.max(np.abs(m.reshape(3, 3) - vehicle.effective_arm_inertia(q, load))),
+        ])
+    assert worst[0] < 1e-15 and worst[1] < 1e-14 and worst[2] < 1e-14, worst
+    # The test can fail: the load really changes the quantities.
+    change = vehicle.first_moment(q[7:10], 0.5) - vehicle.first_moment(q[7:10], 0.0)
+    assert np.linalg.norm(change) > 1e-3
+
+
+def _series_diff(a, b, upto_s):
+    mask = a.t_s <= upto_s
+    worst = {}
+    for name in ("q", "v") + tuple(s.name for s in SERIES):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.shape == y.shape, name
+        if x.dtype == bool:
+            worst[name] = float(np.count_nonzero(x[mask] != y[mask]))
+            continue
+        scale = max(1.0, float(np.max(np.abs(y), initial=0.0)))
+        both = np.isnan(x) & np.isnan(y)
+        worst[name] = float(np.max(np.where(both, 0.0, np.abs(x - y))[mask], initial=0.0)) / scale
+    return worst
+
+
+@pytest.mark.parametrize(
+    "name", [n for n in qm.builtin_scenarios() if n != "paper_noise"]
+)
+def test_engine_flies_the_scenario_as_the_per_component_loop(name):
+    sc = qm.load_scenario(name).replace(record_every=5)
+    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
+    fused = qm.simulate(sc)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    assert fused.n_samples == split.n_samples
+    assert np.array_equal(fused.t_s, split.t_s)
+    assert (fused.diagnostic is None) == (split.diagnostic is None)
+    upto = np.inf
+    if split.diagnostic is not None:
+        assert fused.diagnostic.time_s == split.diagnostic.time_s
+        assert fused.diagnostic.cause == split.diagnostic.cause
+        upto = split.diagnostic.time_s - 0.5
+    worst = _series_diff(fused, split, upto)
+    bad = {k: v for k, v in worst.items() if v > 1e-9}
+    assert not bad, bad
+    # The comparison can fail: the run moved and its command changed over time.
+    assert np.ptp(split.q[:, 0]) > 1e-3 and np.ptp(split.thrust_cmd_N) > 0.1
+
+
+def _mixed(n_copies: int):
+    from test_batch_loop import _mixed_batch
+
+    scenarios, configs = _mixed_batch()
+    return scenarios * n_copies, configs * n_copies
+
+
+@pytest.mark.parametrize("n_copies", [1, 2])
+def test_every_vehicle_of_a_batch_equals_its_run_alone(n_copies):
+    scenarios, configs = _mixed(n_copies)
+    params = qm.VehicleParams()
+    batch = engine.run(scenarios, configs, params)
+    loads = [s.load_mass_true_kg for s in scenarios]
+    largest_group = max(loads.count(x) for x in set(loads))
+    assert (largest_group >= PARALLEL_MIN_GROUP) == (n_copies == 2)  # both ABA forms tried
+    tolerance = 0.0 if n_copies == 1 else 1e-12
+    for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True)):
+        [alone] = engine.run([sc], [cfg], params)
+        assert batch[i].n_samples == alone.n_samples, i
+        worst = _series_diff(batch[i], alone, np.inf)
+        assert max(worst.values()) <= tolerance, (i, worst)
+        assert (batch[i].diagnostic is None) == (alone.diagnostic is None)
+        if alone.diagnostic is not None:
+            assert batch[i].diagnostic.cause == alone.diagnostic.cause
+        assert np.array_equal(batch[i].final_q, alone.final_q) or tolerance > 0
+
+
+@pytest.mark.parametrize("variant", ["no_feedforward", "no_estimation", "pivot_literal"])
+def test_engine_flies_the_setting_variants_as_the_per_component_loop(variant):
+    sc = qm.load_scenario("paper").replace(
+        controller=variant, duration_s=12.0, record_every=5,
+        arm_targets=(ArmTarget(10.5, (0.3, 0.9, 0.6)),), disturbances=())
+    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
+    fused = qm.simulate(sc)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    worst = _series_diff(fused, split, np.inf)
+    assert max(worst.values()) <= 1e-9, worst
+    paper = qm.simulate(sc.replace(controller="paper"))
+    n = min(paper.n_samples, fused.n_samples)
+    assert np.max(np.abs(paper.q[:n] - fused.q[:n])) > 1e-6  # the variant flies differently
