@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..events import EventTimeline, World, scenario_events
-from ..kernels.plant_step import WORK_ROWS
+from ..kernels.plant_step import ROW_Q, ROW_V, WORK_ROWS
 from ..plant import IntegrationError, PlantInput
 from ..results import DivergenceDiagnostic
 from . import paper_step as ps
@@ -36,7 +36,7 @@ class EngineData:
     """Everything that changes during a run of N vehicles, preallocated (leading axis N).
 
     Attributes: ``p``, ``x``, ``ref``, ``true``, ``out`` (rows of :mod:`.paper_step`'s
-    layouts), ``q``, ``v`` and ``q_next``, ``v_next`` (Pinocchio layout), ``m0``, ``m1``
+    layouts), ``q``, ``v`` (the state, Pinocchio layout; the plant step overwrites it), ``m0``, ``m1``
     (controller CRBA at loads 0 and 1 kg), ``work`` (RKMK4 rows), ``ref_next`` (reference
     position [m] of the next step, for the stop screen), ``flags``, ``qc``/``vc``/``tauc``/
     ``ac`` (ABA columns, Fortran order), the logs ``log_t``, ``log_q``, ``log_v``,
@@ -52,8 +52,6 @@ class EngineData:
         self.out = np.zeros((n, ps.NOUT))
         self.q = np.array([veh.q for veh in vehicles], dtype=float)
         self.v = np.array([veh.v for veh in vehicles], dtype=float)
-        self.q_next = self.q.copy()
-        self.v_next = self.v.copy()
         self.m0 = np.zeros((n, nv, nv))
         self.m1 = np.zeros((n, nv, nv))
         self.work = np.zeros((n, WORK_ROWS, nq))
@@ -99,6 +97,8 @@ class _Runner:
         self.nq, self.nv = model.layout.nq, model.layout.nv
         self.data = EngineData(vehicles, self.nq, self.nv)
         self.plants = [None] * len(vehicles)
+        self.c_models = [(veh.c_model0, veh.c_data0, veh.c_model1, veh.c_data1)
+                         for veh in vehicles]
         self.groups_dirty = True
         rotors = self.pool.params.rotors
         self.rotor_coeffs = np.array([
@@ -112,6 +112,8 @@ class _Runner:
             veh.factor_seen = None
         self.active = list(range(len(vehicles)))
         self.forced: list[int] = []
+        self.start_state: dict[int, tuple] = {}
+        self.forced_errors: dict[int, str] = {}
         self.next_python_step = 0
 
     # ------------------------------------------------------------------ bookkeeping
@@ -140,28 +142,36 @@ class _Runner:
         for plant, j0, j1 in groups:
             model, data = plant.model.model, plant.model.data
             if j1 - j0 >= PARALLEL_MIN_GROUP:
-                pool = self.pool.model_pool(plant)
-                self.aba_groups.append((True, pool, j0, j1))
+                views = (d.qc[:, j0:j1], d.vc[:, j0:j1], d.tauc[:, j0:j1], d.ac[:, j0:j1])
+                self.aba_groups.append((True, self.pool.model_pool(plant), views))
             else:
-                self.aba_groups.append((False, (model, data), j0, j1))
-        self.qc_views = [(d.qc[:, j0:j1], d.vc[:, j0:j1], d.tauc[:, j0:j1], d.ac[:, j0:j1])
-                         for _, _, j0, j1 in self.aba_groups]
+                for j in range(j0, j1):
+                    views = (d.qc[:, j], d.vc[:, j], d.tauc[:, j], d.ac[:, j])
+                    self.aba_groups.append((False, (model, data), views))
+        self.crba_rows = [
+            (*self.c_models[n], d.q[n], d.m0[n], d.m1[n]) for n in self.active
+        ]
         self.next_python_step = min(
             (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
         )
         self.groups_dirty = False
 
     def aba(self, n_threads: int) -> None:
-        d = self.data
-        for (parallel, handle, j0, j1), (qc, vc, tauc, ac) in zip(
-            self.aba_groups, self.qc_views, strict=True
-        ):
+        """ABA on the columns: ``pin.abaInParallel`` per large true-load group, ``pin.aba``
+        per vehicle otherwise."""
+        aba, parallel_aba = pin.aba, pin.abaInParallel
+        for parallel, handle, (qc, vc, tauc, ac) in self.aba_groups:
             if parallel:
-                pin.abaInParallel(n_threads, handle, qc, vc, tauc, ac)
+                parallel_aba(n_threads, handle, qc, vc, tauc, ac)
             else:
-                model, data = handle
-                for j in range(j0, j1):
-                    d.ac[:, j] = pin.aba(model, data, d.qc[:, j], d.vc[:, j], d.tauc[:, j])
+                ac[:] = aba(handle[0], handle[1], qc, vc, tauc)
+
+    def crba(self) -> None:
+        """The controllers' joint-space inertia at loads 0 and 1 kg, per active vehicle."""
+        crba = pin.crba
+        for c0, e0, c1, e1, q, m0, m1 in self.crba_rows:
+            m0[:] = crba(c0, e0, q)
+            m1[:] = crba(c1, e1, q)
 
     # ------------------------------------------------------------------ per-vehicle events
     def python_work(self, k: int) -> None:
@@ -195,26 +205,26 @@ class _Runner:
                 (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
             )
 
-    def forced_step(self, n: int, t: float, dt: float) -> bool:
-        """The plant step of vehicle ``n`` under external forces (:meth:`Plant.step`); False
-        if it stopped."""
+    def forced_step(self, n: int, t: float, dt: float) -> None:
+        """The plant step of vehicle ``n`` under external forces (:meth:`Plant.step`), in
+        place; the state it started from is kept for the stop rule."""
         d, veh = self.data, self.vehicles[n]
         world = veh.world
         o = d.out[n]
+        q, v = d.q[n].copy(), d.v[n].copy()
+        self.start_state[n] = (q, v)
         inp = PlantInput(o[ps.O_SPEED:ps.O_SPEED + 4].copy(), o[ps.O_ARM:ps.O_ARM + 3].copy(),
                          world.external_forces, world.rotor_thrust_factor)
         try:
             self._check_command(n)
-            q_next, v_next = world.plant.plant.step(d.q[n], d.v[n], inp, dt)
+            q_next, v_next = world.plant.plant.step(q, v, inp, dt)
         except IntegrationError as exc:
-            self.stop(n, DivergenceDiagnostic(t, f"{type(exc).__name__}: {exc}", d.q[n].copy(),
-                                              d.v[n].copy()), t)
             d.flags[n] = st.SCREEN_NON_FINITE
-            return False
-        d.q_next[n], d.v_next[n] = q_next, v_next
-        d.flags[n] = st.screen_one(d.q_next[n], d.v_next[n], d.ref_next[n], d.cos_tilt_min[n],
+            self.forced_errors[n] = f"IntegrationError: {exc}"
+            return
+        d.q[n], d.v[n] = q_next, v_next
+        d.flags[n] = st.screen_one(d.q[n], d.v[n], d.ref_next[n], d.cos_tilt_min[n],
                                    d.max_distance_m[n])
-        return True
 
     def _check_command(self, n: int) -> None:
         o = self.data.out[n]
@@ -224,40 +234,50 @@ class _Runner:
                 f"the controller's command is not finite (thrust {o[ps.O_THRUST]!r} N, rotor "
                 f"speeds {speed.tolist()} rad/s, arm torques {arm.tolist()} N·m)")
 
+    def start(self, n: int):
+        """The state vehicle ``n`` started this step from (copies)."""
+        if n in self.start_state:
+            q, v = self.start_state[n]
+            return q.copy(), v.copy()
+        w = self.data.work[n]
+        return w[ROW_Q, : self.nq].copy(), w[ROW_V, : self.nv].copy()
+
     def flagged(self, k: int, t: float, dt: float) -> None:
-        """The stop rule on the vehicles the screen flagged after step ``k``."""
+        """The stop rule on the vehicles the screen flagged after step ``k`` (their new state
+        is in ``data.q``, ``data.v``)."""
         from ..simulation import stop_cause
 
         d = self.data
         for n in list(self.active):
             flag = d.flags[n]
-            if flag == st.SCREEN_OK or self.vehicles[n].diagnostic is not None:
+            if flag == st.SCREEN_OK:
                 continue
             veh = self.vehicles[n]
-            q, v = d.q[n].copy(), d.v[n].copy()
-            if flag == st.SCREEN_NON_FINITE:
-                try:
-                    self._check_command(n)
-                    o = d.out[n]
-                    inp = PlantInput(o[ps.O_SPEED:ps.O_SPEED + 4].copy(),
-                                     o[ps.O_ARM:ps.O_ARM + 3].copy(), (),
-                                     veh.world.rotor_thrust_factor)
-                    message = veh.world.plant.plant._blow_up_message(
-                        q, v, inp, dt, d.q_next[n], d.v_next[n])
-                    cause = f"IntegrationError: {message}"
-                except IntegrationError as exc:
-                    cause = f"IntegrationError: {exc}"
-                self.stop(n, DivergenceDiagnostic(t, cause, q, v), t)
+            q, v = self.start(n)
+            if flag == st.SCREEN_NON_FINITE:  # as a step that raised: not recorded
+                if k % veh.every == 0:
+                    d.count[n] -= 1
+                cause = self.forced_errors.pop(n, None)
+                if cause is None:
+                    try:
+                        self._check_command(n)
+                        o = d.out[n]
+                        inp = PlantInput(o[ps.O_SPEED:ps.O_SPEED + 4].copy(),
+                                         o[ps.O_ARM:ps.O_ARM + 3].copy(), (),
+                                         veh.world.rotor_thrust_factor)
+                        cause = "IntegrationError: " + veh.world.plant.plant._blow_up_message(
+                            q, v, inp, dt, d.q[n], d.v[n])
+                    except IntegrationError as exc:
+                        cause = f"IntegrationError: {exc}"
+                self.stop(n, DivergenceDiagnostic(t, cause, q, v), t, q, v)
                 continue
-            sc = veh.scenario
-            cause = stop_cause(sc, veh.series_layout, (k + 1) * dt, d.q_next[n], d.v_next[n],
+            cause = stop_cause(veh.scenario, veh.series_layout, (k + 1) * dt, d.q[n], d.v[n],
                                d.ref_next[n])
             if cause is not None:
-                self.stop(n, DivergenceDiagnostic((k + 1) * dt, cause, q, v), t)
+                self.stop(n, DivergenceDiagnostic((k + 1) * dt, cause, q, v), t, q, v)
 
-    def stop(self, n: int, diagnostic, t_good: float) -> None:
-        d = self.data
-        self.vehicles[n].stop(diagnostic, t_good, d.q[n].copy(), d.v[n].copy())
+    def stop(self, n: int, diagnostic, t_good: float, q, v) -> None:
+        self.vehicles[n].stop(diagnostic, t_good, q, v)
         self.active.remove(n)
         if n in self.forced:
             self.forced.remove(n)
@@ -276,8 +296,6 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
     h, c = float(dt), 0.5 * float(dt)
     n_steps_max = max(veh.n_steps for veh in vehicles)
     ends = sorted({veh.n_steps for veh in vehicles})
-    crba = pin.crba
-    c_models = [(veh.c_model0, veh.c_data0, veh.c_model1, veh.c_data1) for veh in vehicles]
     next_sample_t = 0.0
     wall_start = time.perf_counter()
     for k in range(n_steps_max):
@@ -296,18 +314,19 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
         if k >= run.next_python_step or run.groups_dirty:
             run.python_work(k)
         t = k * dt
-        q, m0, m1 = d.q, d.m0, d.m1
-        for n in run.active:
-            c0, e0, c1, e1 = c_models[n]
-            qn = q[n]
-            m0[n] = crba(c0, e0, qn)
-            m1[n] = crba(c1, e1, qn)
-        if st.control_all(d.p, d.x, d.q, d.v, d.ref, m0, m1, d.true, t, d.out, run.idx):
+        run.crba()
+        if st.control_all(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.true, t, d.out, run.idx):
             for n in run.active:
                 if d.out[n, ps.O_NEW] != 0.0:
                     vehicles[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
                                             d.ref[n], d.out[n, ps.O_NEW_KG])
+        st.record_all(k, t, run.idx, d.every, d.count, d.q, d.v, d.out, d.log_t, d.log_q,
+                      d.log_v, d.log_out)
+        if on_sample is not None and t + 1e-12 >= next_sample_t and 0 in run.active:
+            on_sample(t, d.q[0].copy())
+            next_sample_t += sample_period_s
         cols = run.cols
+        n_flagged = 0
         if len(cols):
             st.begin_all(d.x, d.q, d.v, d.out, d.work, run.rotor_coeffs, cols, d.qc, d.vc,
                          d.tauc)
@@ -318,22 +337,15 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
             run.aba(n_threads)
             st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
             run.aba(n_threads)
-            n_flagged = st.final_all(d.work, d.ac, h, cols, d.q_next, d.v_next, d.ref_next,
+            n_flagged = st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
                                      d.cos_tilt_min, d.max_distance_m, d.flags)
-        else:
-            n_flagged = 0
-        for n in list(run.forced):
-            run.forced_step(n, t, dt)
-            n_flagged += int(d.flags[n] != st.SCREEN_OK)
-        st.record_all(k, t, run.idx, d.every, d.count, d.flags, d.q, d.v, d.out, d.log_t,
-                      d.log_q, d.log_v, d.log_out)
-        if on_sample is not None and t + 1e-12 >= next_sample_t and 0 in run.active:
-            on_sample(t, d.q[0].copy())
-            next_sample_t += sample_period_s
+        if run.forced:
+            run.start_state.clear()
+            for n in run.forced:
+                run.forced_step(n, t, dt)
+                n_flagged += int(d.flags[n] != st.SCREEN_OK)
         if n_flagged:
             run.flagged(k, t, dt)
-        d.q, d.q_next = d.q_next, d.q
-        d.v, d.v_next = d.v_next, d.v
         if run.groups_dirty and run.active:
             run.regroup()
         if progress_bar is not None and (k % 1000 == 999 or k == n_steps_max - 1):

@@ -10,7 +10,7 @@ per-vehicle kernels that hold the laws (:mod:`.paper_step`) and the RKMK4 stages
 3. four times ABA on the columns (``pin.abaInParallel`` per true-load group, ``pin.aba`` for a
    group of one), with :func:`stage_all` between them;
 4. :func:`final_all`: the new state and the stop screen;
-5. :func:`record_all`: the log rows of the vehicles that record this step.
+and, before the plant, :func:`record_all`: the log rows of the vehicles that record this step.
 
 Column buffers are (n, N) arrays in Fortran order (one column per vehicle), as
 ``abaInParallel`` reads and writes them.
@@ -83,7 +83,8 @@ def stage_all(work, ac, stage, c, cols, qc, vc, tauc):
 
 @kernel
 def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m, flags):
-    """End the RKMK4 step of the vehicles ``cols`` into ``q_next``, ``v_next`` and screen the
+    """End the RKMK4 step of the vehicles ``cols`` into ``q_next``, ``v_next`` (may be the
+    state arrays themselves: the step started from its copy in ``work``) and screen the
     new states (:func:`~.paper_step.stop_screen` against the next step's reference position);
     returns how many vehicles need the runner's attention (flag != SCREEN_OK)."""
     n_flagged = 0
@@ -113,12 +114,13 @@ def screen_one(q, v, ref_position, cos_tilt_min, max_distance_m):
 
 
 @kernel
-def record_all(k, t_s, idx, every, count, flags, q, v, out, log_t, log_q, log_v, log_out):
-    """Copy step ``k`` (time ``t_s`` [s]) of the vehicles ``idx`` that record it (``k`` a
-    multiple of their ``every``, a finite new state) into row ``count[n]`` of their logs."""
+def record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out):
+    """Copy step ``k`` (time ``t_s`` [s], the state it starts from, its outputs) of the
+    vehicles ``idx`` that record it (``k`` a multiple of their ``every``) into row
+    ``count[n]`` of their logs."""
     for j in range(len(idx)):
         n = idx[j]
-        if k % every[n] != 0 or flags[n] == SCREEN_NON_FINITE:
+        if k % every[n] != 0:
             continue
         c = count[n]
         log_t[n, c] = t_s
