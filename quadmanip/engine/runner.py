@@ -35,12 +35,12 @@ loop below: it is faster for a handful of states)."""
 class EngineData:
     """Everything that changes during a run of N vehicles, preallocated (leading axis N).
 
-    Attributes: ``p``, ``x``, ``ref``, ``true``, ``out`` (rows of :mod:`.paper_step`'s
-    layouts), ``q``, ``v`` (the state, Pinocchio layout; the plant step overwrites it), ``m0``, ``m1``
-    (controller CRBA at loads 0 and 1 kg), ``work`` (RKMK4 rows), ``ref_next`` (reference
-    position [m] of the next step, for the stop screen), ``flags``, ``qc``/``vc``/``tauc``/
-    ``ac`` (ABA columns, Fortran order), the logs ``log_t``, ``log_q``, ``log_v``,
-    ``log_out`` and ``count`` (rows written per vehicle).
+    Attributes: ``p``, ``x``, ``ref``, ``true``, ``out`` (rows of the layouts of
+    :mod:`.paper_step`); ``q``, ``v`` (the state, Pinocchio layout; the plant step overwrites
+    it); ``m0``, ``m1`` (controller CRBA at loads 0 and 1 kg); ``work`` (RKMK4 rows);
+    ``ref_next`` (reference position [m] of the next step, for the stop screen); ``flags``;
+    ``qc``, ``vc``, ``tauc``, ``ac`` (ABA columns, Fortran order); the logs ``log_t``,
+    ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle).
     """
 
     def __init__(self, vehicles, nq: int, nv: int) -> None:
@@ -315,21 +315,19 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
             run.python_work(k)
         t = k * dt
         run.crba()
-        if st.control_all(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.true, t, d.out, run.idx):
+        cols = run.cols
+        if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.true, t, d.out, run.idx,
+                              k, d.every, d.count, d.log_t, d.log_q, d.log_v, d.log_out,
+                              d.work, run.rotor_coeffs, cols, d.qc, d.vc, d.tauc):
             for n in run.active:
                 if d.out[n, ps.O_NEW] != 0.0:
                     vehicles[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
                                             d.ref[n], d.out[n, ps.O_NEW_KG])
-        st.record_all(k, t, run.idx, d.every, d.count, d.q, d.v, d.out, d.log_t, d.log_q,
-                      d.log_v, d.log_out)
         if on_sample is not None and t + 1e-12 >= next_sample_t and 0 in run.active:
             on_sample(t, d.q[0].copy())
             next_sample_t += sample_period_s
-        cols = run.cols
         n_flagged = 0
         if len(cols):
-            st.begin_all(d.x, d.q, d.v, d.out, d.work, run.rotor_coeffs, cols, d.qc, d.vc,
-                         d.tauc)
             run.aba(n_threads)
             st.stage_all(d.work, d.ac, 1, c, cols, d.qc, d.vc, d.tauc)
             run.aba(n_threads)

@@ -5,12 +5,12 @@ the vehicles whose plant step is batched, in the order of the ABA columns) and c
 per-vehicle kernels that hold the laws (:mod:`.paper_step`) and the RKMK4 stages
 (:mod:`quadmanip.kernels.plant_step`); the loop of the runner calls, per step and whatever N:
 
-1. :func:`control_all`: controller, estimator, mixer, motors and the step's truth;
-2. :func:`begin_all`: the held force and the first stage's columns for ABA;
+1. :func:`before_dynamics`: :func:`control_all` (controller, estimator, mixer, motors and
+   the step's truth), :func:`record_all` (the log rows of the vehicles that record this
+   step) and :func:`begin_all` (the held force and the first stage's columns for ABA);
 3. four times ABA on the columns (``pin.abaInParallel`` per true-load group, ``pin.aba`` for a
    group of one), with :func:`stage_all` between them;
 4. :func:`final_all`: the new state and the stop screen;
-and, before the plant, :func:`record_all`: the log rows of the vehicles that record this step.
 
 Column buffers are (n, N) arrays in Fortran order (one column per vehicle), as
 ``abaInParallel`` reads and writes them.
@@ -29,7 +29,7 @@ from ..kernels.plant_step import (
 )
 from .paper_step import O_ARM, O_NEW, O_SPEED, X_FACTOR, paper_control, stop_screen, truth
 
-__all__ = ["control_all", "begin_all", "stage_all", "final_all", "record_all"]
+__all__ = ["before_dynamics", "control_all", "begin_all", "stage_all", "final_all", "record_all"]
 
 SCREEN_OK, SCREEN_CHECK, SCREEN_NON_FINITE = 0, 1, 2
 """Codes of :func:`final_all`'s flags: go on; apply the stop rule; the step overflowed."""
@@ -46,6 +46,18 @@ def control_all(p, x, q, v, ref, m0, m1, true, t_s, out, idx):
         truth(m0[n], m1[n], true[n], out[n])
         if out[n, O_NEW] != 0.0:
             n_new += 1
+    return n_new
+
+
+@kernel
+def before_dynamics(p, x, q, v, ref, m0, m1, true, t_s, out, idx, k, every, count, log_t,
+                    log_q, log_v, log_out, work, rotor_coeffs, cols, qc, vc, tauc):
+    """Everything of step ``k`` before the first ABA, in one call: :func:`control_all` of the
+    vehicles ``idx``, :func:`record_all` of those that record this step, :func:`begin_all` of
+    the batched vehicles ``cols``. Returns :func:`control_all`'s count of load switches."""
+    n_new = control_all(p, x, q, v, ref, m0, m1, true, t_s, out, idx)
+    record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out)
+    begin_all(x, q, v, out, work, rotor_coeffs, cols, qc, vc, tauc)
     return n_new
 
 
