@@ -79,15 +79,18 @@ class PlantPool:
 class Vehicle:
     """One vehicle's rows, pools, reference cursor and log (what :func:`fly` steps)."""
 
-    def __init__(self, index, scenario, config, params, pool) -> None:
-        from ..controllers import VARIANTS
+    def __init__(self, index, scenario, config, params, pool, templates) -> None:
+        from ..controllers.variants import window_estimator
         from ..simulation import check_certified_loads, initial_configuration
 
         check_certified_loads(scenario, config.certified_load_range_kg)
-        model = QuadManipModel.from_params(params)
+        template = templates.get(scenario, config, params)
+        model, controller, variant = template
         scenario.check_arm_limits(model.arm_joint_limits_rad)
-        variant = VARIANTS[scenario.controller]
-        controller, estimator = variant.build(scenario, model, params, config)
+        estimator = None
+        if scenario.controller != "no_estimation":
+            estimator = window_estimator(scenario, controller.mass_without_load_kg,
+                                         model.gravity_m_s2)
         flight, servo = controller.flight, controller.arm_servo
         self.index = index
         self.scenario = scenario
@@ -223,10 +226,35 @@ class Vehicle:
         return result
 
 
+class _Templates:
+    """The vehicle model and the built controller, shared by the vehicles that fly the same
+    variant with the same gains (they are read, never changed, during a run)."""
+
+    def __init__(self) -> None:
+        self._built: dict = {}
+
+    def get(self, scenario, config, params):
+        from ..controllers import VARIANTS
+
+        try:
+            key = (id(params), hash(config), config, scenario.controller,
+                   scenario.gamma_arm_form)
+        except TypeError:  # a configuration that cannot be hashed: its own template
+            key = (id(params), id(config), scenario.controller, scenario.gamma_arm_form)
+        entry = self._built.get(key)
+        if entry is None:
+            model = QuadManipModel.from_params(params)
+            variant = VARIANTS[scenario.controller]
+            controller, _ = variant.build(scenario, model, params, config)
+            entry = self._built[key] = (model, controller, variant)
+        return entry
+
+
 def build_vehicles(scenarios, configs, params) -> list[Vehicle]:
-    """One :class:`Vehicle` per scenario (with its configuration), sharing one plant pool."""
-    pool = PlantPool(params)
+    """One :class:`Vehicle` per scenario (with its configuration), sharing one plant pool and
+    the models and controllers of equal settings."""
+    pool, templates = PlantPool(params), _Templates()
     return [
-        Vehicle(i, sc, cfg, params, pool)
+        Vehicle(i, sc, cfg, params, pool, templates)
         for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True))
     ]
