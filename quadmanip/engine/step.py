@@ -132,9 +132,9 @@ def record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_ou
     ``count[n]`` of their logs."""
     for j in range(len(idx)):
         n = idx[j]
-        if k % every[n] != 0:
-            continue
         c = count[n]
+        if k % every[n] != 0 or c >= log_t.shape[1]:  # (the logs hold every recorded step)
+            continue
         log_t[n, c] = t_s
         for i in range(q.shape[1]):
             log_q[n, c, i] = q[n, i]
