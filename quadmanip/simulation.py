@@ -1,21 +1,20 @@
-"""Play a :class:`~quadmanip.scenario.Scenario` through a closed loop: the runner.
+"""Play a :class:`~quadmanip.scenario.Scenario`: ``simulate`` (one vehicle) and
+``simulate_batch`` (many), both on the engine's runner (:mod:`quadmanip.engine`).
 
-:func:`build_closed_loop` wires plant, controller (the paper's by default) and estimator from
-a scenario, a vehicle and a controller configuration; :func:`simulate` steps it (or a loop you
-built, with any :class:`~quadmanip.interfaces.Controller`), plays the scenario's references
-and events (:mod:`quadmanip.events`) by cursor, records every kept step into a preallocated
-recorder, watches for divergence (:func:`stop_cause`) and returns a
-:class:`~quadmanip.results.SimulationResult`. Plotting and animation read that result; they
-never run the simulation.
-
-The plant is Pinocchio's by default; any :class:`~quadmanip.interfaces.PlantInterface` can be
-given through ``plant_factory``, e.g. :class:`quadmanip.mujoco_plant.MujocoPlant`.
+:func:`simulate` flies the scenario's built-in controller on the engine's compiled step when
+the engine supports it (:func:`quadmanip.engine.engine_supports`), and otherwise (your own
+controller, plant, sensors or events through ``loop``, ``plant_factory``, ``events``; the
+variants with Python components; noise; the Euler integrator; the pivot bench) as a vehicle of
+Python components (:class:`quadmanip.engine.components.ComponentVehicle`, the per-component
+loop built by :func:`build_closed_loop`) on the same runner: one clock, one timing rule for
+references and events, one stop rule (:func:`stop_cause`). Both return a
+:class:`~quadmanip.results.SimulationResult`; plotting and animation read it and never run
+the simulation.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -29,15 +28,14 @@ from .control.certifier import DEFAULT_LOAD_RANGE_KG
 from .control.flight import FlightController
 from .control.paper import PaperController
 from .control.position import PositionGains
-from .errors import ParameterError, QuadmanipError, ScenarioError
+from .errors import ParameterError, ScenarioError
 from .estimation.thrust_average import ThrustAverageEstimator
-from .events import EventTimeline, World, first_step_at, scenario_events
+from .events import first_step_at
 from .interfaces import Reference
 from .model import QuadManipModel
 from .params import VehicleParams
 from .plant import Plant
-from .recorder import Recorder, fill_truth_diagnostics
-from .results import ControlLimits, DivergenceDiagnostic, SeriesLayout, SimulationResult
+from .results import SeriesLayout, SimulationResult
 from .scenario import Scenario, load_scenario
 
 __all__ = [
@@ -337,108 +335,32 @@ def simulate(
         scenario = load_scenario(scenario)
     if not (math.isfinite(sample_period_s) and sample_period_s > 0):
         raise ParameterError(f"sample_period_s must be finite and > 0 s; got {sample_period_s!r}")
-    if loop is None and plant_factory is None and not events:
-        from . import engine
+    from . import engine
+    from .engine.components import ComponentVehicle
 
-        params = params or VehicleParams()
-        config = config or ControllerConfig()
-        if not isinstance(config, ControllerConfig):
-            raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
-        if engine.engine_supports(scenario, config) is None:
-            bar = _progress_bar(scenario.n_steps, scenario.name) if progress else None
-            try:
-                [result] = engine.run(
-                    [scenario], [config], params, progress_bar=bar, on_sample=on_sample,
-                    sample_period_s=sample_period_s,
-                )
-            finally:
-                if bar is not None:
-                    bar.close()
-            return result
-    if loop is None:
-        loop = build_closed_loop(scenario, params, config, plant_factory)
-    elif not isinstance(loop, ClosedLoop):
+    if loop is not None and not isinstance(loop, ClosedLoop):
         raise ParameterError(f"loop must be a ClosedLoop; got {loop!r}")
-    plant = loop.plant
-    model = plant.model
-    if model.load_mass_kg != scenario.load_mass_true_kg:
-        plant.set_load_mass(scenario.load_mass_true_kg)
-    layout = SeriesLayout.from_state_layout(model.layout)
-    limit = getattr(loop.controller, "torque_limit_body_Nm", None)
-    limits = ControlLimits(
-        limit if limit is not None else ControlLimits().torque_bound_Nm,
-        plant.rotors.max_thrust_N,
-    )
-    result = SimulationResult.allocate(scenario, layout, limits=limits)
-    recorder = Recorder(result, loop.log_signals)
-    dt, every, n_steps = scenario.dt_s, scenario.record_every, scenario.n_steps
-    world = World(plant, loop.sensors, scenario.load_mass_true_kg)
-    timeline = EventTimeline((*scenario_events(scenario), *events), dt, n_steps)
-    ref_steps, refs = reference_schedule(scenario, n_steps + 1)
-    q, v = initial_configuration(model, scenario)
-    state = loop.initial_state(q, v, scenario.load_mass_estimate_initial_kg)
-    commands, actuate, world_step = loop.commands, loop.actuate, loop.world_step
-    next_sample_t = 0.0
-    bar = _progress_bar(n_steps, scenario.name) if progress else None
-    diagnostic = None
-    t_good = 0.0  # time [s] of the state (q, v) held: the last one that passed the checks
-    i_ref = 0
-    reference = refs[0]
-    next_ref = ref_steps[1] if len(ref_steps) > 1 else math.inf
-    wall_start = time.perf_counter()
+    params = params or VehicleParams()
+    config = config or ControllerConfig()
+    if not isinstance(config, ControllerConfig):
+        raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
+    events = tuple(events)
+    if loop is None and plant_factory is None and not events and (
+        engine.engine_supports(scenario, config) is None
+    ):
+        [vehicle] = engine.build_vehicles([scenario], [config], params)
+    else:
+        if loop is None:
+            loop = build_closed_loop(scenario, params, config, plant_factory)
+        vehicle = ComponentVehicle(scenario, loop, events)
+    bar = _progress_bar(scenario.n_steps, scenario.name) if progress else None
     try:
-        for k in range(n_steps):
-            t = k * dt
-            t_good = t
-            if k >= timeline.next_step:
-                timeline.apply(k, world)
-            if k >= next_ref:
-                i_ref += 1
-                reference = refs[i_ref]
-                next_ref = ref_steps[i_ref + 1] if i_ref + 1 < len(ref_steps) else math.inf
-            factor = world.rotor_thrust_factor
-            try:
-                meas = world.sensors.measure(q, v)
-                command, mid = commands(state, meas, reference, dt)
-                act, state_next = actuate(mid, command, dt, factor)
-                q_next, v_next = world_step(
-                    q, v, command, act, dt, world.external_forces, factor
-                )
-            except QuadmanipError as exc:  # e.g. a non-finite command: stop with a diagnostic
-                diagnostic = DivergenceDiagnostic(t, f"{type(exc).__name__}: {exc}", q, v)
-                break
-            if k % every == 0:
-                recorder.write(
-                    t, q, v, command, act, state.load_mass_estimate_kg, world.load_mass_true_kg
-                )
-            if on_sample is not None and t + 1e-12 >= next_sample_t:
-                on_sample(t, q)
-                next_sample_t += sample_period_s
-            ref_next = refs[i_ref + 1] if k + 1 >= next_ref else reference
-            cause = stop_cause(
-                scenario, layout, t + dt, q_next, v_next, ref_next.position_world_m
-            )
-            if cause is not None:
-                diagnostic = DivergenceDiagnostic(t + dt, cause, q, v)
-                break
-            q, v, state = q_next, v_next, state_next
-            if bar is not None and (k % 1000 == 999 or k == n_steps - 1):
-                bar.update(k + 1 - bar.n)
+        wall = engine.fly([vehicle], progress_bar=bar, on_sample=on_sample,
+                          sample_period_s=sample_period_s)
     finally:
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - wall_start
-    if diagnostic is not None:
-        result = result.truncated(recorder.count)
-        result.diagnostic = diagnostic
-        result.final_t_s = t_good  # final_q, final_v are the last good state, at t_good
-    else:
-        result.final_t_s = n_steps * dt
-    fill_truth_diagnostics(result, model)
-    result.final_q = np.array(q, dtype=float)
-    result.final_v = np.array(v, dtype=float)
-    result.wall_time_s = wall
-    return result
+    return vehicle.result(wall)
 
 
 def simulate_batch(
@@ -446,6 +368,7 @@ def simulate_batch(
     config: ControllerConfig | list[ControllerConfig] | None = None,
     params: VehicleParams | None = None,
     *,
+    loops=None,
     n_threads: int = 1,
     progress: bool = False,
 ) -> list[SimulationResult]:
@@ -457,13 +380,17 @@ def simulate_batch(
         config: One controller configuration for all, or one per scenario (default: the
             paper's gains).
         params: The vehicle (default: the paper's vehicle).
+        loops: ``None``, or one entry per scenario: a :class:`ClosedLoop` of your own
+            components for that scenario (as ``simulate(scenario, loop=...)``), or ``None``
+            for the scenario's own controller.
         n_threads: Threads of ``pin.abaInParallel`` (1 to 64).
         progress: Show a progress bar over the time steps.
 
-    Scenarios the engine flies (:func:`quadmanip.engine.engine_supports`) fly together, one
-    batch per time step ``dt_s``; the others (sensor noise, a variant controller, the
-    semi-implicit Euler integrator, the pivot bench) fly one by one through the per-component
-    loop. Every scenario is checked (e.g. a load outside the certified range) before any flies.
+    The scenarios fly together, one run per time step ``dt_s``: those the engine compiles
+    (:func:`quadmanip.engine.engine_supports`) in its batched step, the others (sensor noise,
+    the variants with observers, RLS or the geometric law, the semi-implicit Euler integrator,
+    the pivot bench) as Python components on the same clock. Every scenario is checked (e.g.
+    a load outside the certified range) before any flies.
     """
     from . import engine
 
@@ -483,36 +410,52 @@ def simulate_batch(
             raise ScenarioError(
                 f"config must be a ControllerConfig or one per scenario ({n}); got {config!r}"
             )
+    loops = [None] * n if loops is None else list(loops)
+    if len(loops) != n or not all(lp is None or isinstance(lp, ClosedLoop) for lp in loops):
+        raise ParameterError(
+            f"loops must be None or one ClosedLoop (or None) per scenario ({n}); got {loops!r}"
+        )
     if isinstance(n_threads, bool) or not isinstance(n_threads, int) or not 1 <= n_threads <= 64:
         raise ParameterError(f"n_threads must be an integer in [1, 64]; got {n_threads!r}")
     params = params or VehicleParams()
     if not isinstance(params, VehicleParams):
         raise ParameterError(f"params must be a VehicleParams; got {params!r}")
     model = QuadManipModel.from_params(params)
-    for sc, cfg in zip(scenarios, configs, strict=True):  # everything checked before any flies
-        check_certified_loads(sc, cfg.certified_load_range_kg)
-        sc.check_arm_limits(model.arm_joint_limits_rad)
-    results: list[SimulationResult | None] = [None] * n
+    for sc, cfg, lp in zip(scenarios, configs, loops, strict=True):  # checked before any flies
+        if lp is None:
+            check_certified_loads(sc, cfg.certified_load_range_kg)
+            sc.check_arm_limits(model.arm_joint_limits_rad)
+    from .engine.components import ComponentVehicle
+
     groups: dict[float, list[int]] = {}
-    for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True)):
-        if engine.engine_supports(sc, cfg) is None:
-            groups.setdefault(sc.dt_s, []).append(i)
+    for i, sc in enumerate(scenarios):
+        groups.setdefault(sc.dt_s, []).append(i)
+    results: list[SimulationResult | None] = [None] * n
     steps = sum(max(scenarios[i].n_steps for i in g) for g in groups.values())
-    bar = _progress_bar(steps, f"{n} flights") if progress and steps else None
+    bar = _progress_bar(steps, f"{n} flights") if progress else None
     try:
+        done = 0
         for members in groups.values():
-            flown = engine.run(
-                [scenarios[i] for i in members], [configs[i] for i in members], params,
-                n_threads=n_threads, progress_bar=bar,
+            flown = [
+                i for i in members
+                if loops[i] is None and engine.engine_supports(scenarios[i], configs[i]) is None
+            ]
+            vehicles = engine.build_vehicles(
+                [scenarios[i] for i in flown], [configs[i] for i in flown], params
             )
-            for i, result in zip(members, flown, strict=True):
-                results[i] = result
+            by_index = dict(zip(flown, vehicles, strict=True))
+            for i in members:
+                if i not in by_index:  # Python components: the per-component loop
+                    loop = loops[i] or build_closed_loop(scenarios[i], params, configs[i])
+                    by_index[i] = ComponentVehicle(scenarios[i], loop)
+            ordered = [by_index[i] for i in members]
             if bar is not None:
-                bar.n = 0  # the next group counts its own steps on top
+                bar.n = done
+            wall = engine.fly(ordered, n_threads=n_threads, progress_bar=bar)
+            done += max(scenarios[i].n_steps for i in members)
+            for i, vehicle in zip(members, ordered, strict=True):
+                results[i] = vehicle.result(wall / len(members))
     finally:
         if bar is not None:
             bar.close()
-    for i, result in enumerate(results):
-        if result is None:
-            results[i] = simulate(scenarios[i], params, configs[i])
     return results

@@ -81,3 +81,29 @@ def test_results_metrics_plots_and_animation_work_for_it(flown, tmp_path):
         assert name in written and written[name].stat().st_size > 0
     loaded = qm.SimulationResult.load(written["trajectory.npz"])
     np.testing.assert_array_equal(loaded.q, result.q)
+
+
+def test_a_batch_of_64_outside_controllers_equals_their_runs_alone():
+    """64 hovers from different starts, each with its own PD loop, in one simulate_batch (one
+    clock with the built-in vehicles), equal to simulate(loop=...) of each."""
+    rng = np.random.default_rng(5)
+    base = qm.Scenario(name="outside_hover", duration_s=0.3, estimate_load=False)
+    scenarios = [
+        base.replace(initial=qm.scenario.InitialState(
+            position_world_m=tuple(float(x) for x in (0.0, 0.0, 1.0) + 0.1 * rng.normal(size=3))))
+        for _ in range(64)
+    ]
+
+    def loop():
+        model = qm.QuadManipModel.from_params()
+        model.set_load_mass(base.load_mass_true_kg)
+        return ClosedLoop(qm.Plant(model), HoverPD())
+
+    batch = qm.simulate_batch(scenarios + [base], loops=[loop() for _ in scenarios] + [None])
+    for scenario, result in zip(scenarios, batch, strict=False):
+        alone = qm.simulate(scenario, loop=loop())
+        assert np.array_equal(result.q, alone.q) and np.array_equal(result.t_s, alone.t_s)
+        assert np.array_equal(result.accel_cmd_m_s2, alone.accel_cmd_m_s2)
+    assert np.array_equal(batch[-1].q, qm.simulate(base).q)  # the paper's vehicle beside them
+    starts = np.array([r.q[0, :3] for r in batch[:64]])
+    assert np.ptp(starts[:, 0]) > 0.05  # the 64 flights differ

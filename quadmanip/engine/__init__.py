@@ -4,10 +4,12 @@
   per vehicle and step, composed from the law kernels of :mod:`quadmanip.kernels`;
 * :mod:`.build`: scenario + vehicle + gains → packed per-vehicle rows and plant pools by true
   load (:func:`engine_supports` says what it flies);
-* :mod:`.runner`: the step loop (:func:`fly`).
+* :mod:`.runner`: the step loop (:func:`fly`), which also steps vehicles of Python components
+  (:mod:`.components`: your controller, plant, sensors, estimator, events) on the same clock.
 
-:func:`run` is the entry point: one result per scenario. :func:`quadmanip.simulate` and
-:func:`quadmanip.batch.simulate_batch` fly on it whenever it supports the scenario.
+:func:`run` is the entry point for built-in vehicles: one result per scenario.
+:func:`quadmanip.simulate` and :func:`quadmanip.simulate_batch` fly everything through
+:func:`fly`.
 """
 
 from __future__ import annotations

@@ -287,70 +287,107 @@ class _Runner:
 def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
         sample_period_s: float = 1.0 / 30.0) -> float:
     """Step ``vehicles`` (same ``dt_s``) to the end of each scenario or to its stop; fills the
-    vehicles' logs and final states; returns the wall time [s]. ``on_sample(t_s, q)``
-    (vehicle 0) is called every ``sample_period_s`` of simulated time; ``progress_bar``
-    (tqdm) advances by steps; ``n_threads``: threads of ``pin.abaInParallel``."""
-    run = _Runner(vehicles)
-    d = run.data
-    dt = vehicles[0].dt
+    vehicles' logs and final states; returns the wall time [s].
+
+    ``vehicles`` mixes built vehicles (:func:`~quadmanip.engine.build.build_vehicles`: the
+    compiled step over all of them) and :class:`~quadmanip.engine.components.ComponentVehicle`
+    (Python components, one call each per step), on one clock. ``on_sample(t_s, q)`` follows
+    ``vehicles[0]``, every ``sample_period_s`` of simulated time; ``progress_bar`` (tqdm)
+    advances by steps; ``n_threads``: threads of ``pin.abaInParallel``."""
+    from .components import ComponentVehicle
+
+    built = [veh for veh in vehicles if not isinstance(veh, ComponentVehicle)]
+    parts = [veh for veh in vehicles if isinstance(veh, ComponentVehicle)]
+    dts = {veh.dt for veh in vehicles}
+    if len(dts) != 1:
+        raise ValueError(f"the vehicles of one run need one time step; got {sorted(dts)}")
+    dt = dts.pop()
     h, c = float(dt), 0.5 * float(dt)
     n_steps_max = max(veh.n_steps for veh in vehicles)
-    ends = sorted({veh.n_steps for veh in vehicles})
+    first = vehicles[0]
+    run = _Runner(built) if built else None
+    d = run.data if run is not None else None
+    first_row = built.index(first) if first in built else None
+    ends = sorted({veh.n_steps for veh in built})
+    parts_active = list(parts)
     next_sample_t = 0.0
     wall_start = time.perf_counter()
     for k in range(n_steps_max):
-        if ends and k >= ends[0]:
+        t = k * dt
+        sample_due = on_sample is not None and t + 1e-12 >= next_sample_t
+        if run is not None and ends and k >= ends[0]:
             while ends and k >= ends[0]:
                 ends.pop(0)
             for n in list(run.active):
-                if k >= vehicles[n].n_steps:
-                    vehicles[n].finish(d.q[n].copy(), d.v[n].copy())
+                if k >= built[n].n_steps:
+                    built[n].finish(d.q[n].copy(), d.v[n].copy())
                     run.active.remove(n)
                     if n in run.forced:
                         run.forced.remove(n)
                     run.groups_dirty = True
-        if not run.active:
+        if run is not None and run.active:
+            sample_row = first_row if sample_due and first_row in run.active else None
+            _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row)
+            if sample_row is not None:
+                next_sample_t += sample_period_s
+        if parts_active:
+            for veh in list(parts_active):
+                if k >= veh.n_steps:
+                    parts_active.remove(veh)
+                    continue
+                sample = on_sample if sample_due and veh is first else None
+                if not veh.step(k, sample):
+                    parts_active.remove(veh)
+                elif sample is not None:
+                    next_sample_t += sample_period_s
+        if not parts_active and (run is None or not run.active):
             break
-        if k >= run.next_python_step or run.groups_dirty:
-            run.python_work(k)
-        t = k * dt
-        run.crba()
-        cols = run.cols
-        if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.true, t, d.out, run.idx,
-                              k, d.every, d.count, d.log_t, d.log_q, d.log_v, d.log_out,
-                              d.work, run.rotor_coeffs, cols, d.qc, d.vc, d.tauc):
-            for n in run.active:
-                if d.out[n, ps.O_NEW] != 0.0:
-                    vehicles[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
-                                            d.ref[n], d.out[n, ps.O_NEW_KG])
-        if on_sample is not None and t + 1e-12 >= next_sample_t and 0 in run.active:
-            on_sample(t, d.q[0].copy())
-            next_sample_t += sample_period_s
-        n_flagged = 0
-        if len(cols):
-            run.aba(n_threads)
-            st.stage_all(d.work, d.ac, 1, c, cols, d.qc, d.vc, d.tauc)
-            run.aba(n_threads)
-            st.stage_all(d.work, d.ac, 2, c, cols, d.qc, d.vc, d.tauc)
-            run.aba(n_threads)
-            st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
-            run.aba(n_threads)
-            n_flagged = st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
-                                     d.cos_tilt_min, d.max_distance_m, d.flags)
-        if run.forced:
-            run.start_state.clear()
-            for n in run.forced:
-                run.forced_step(n, t, dt)
-                n_flagged += int(d.flags[n] != st.SCREEN_OK)
-        if n_flagged:
-            run.flagged(k, t, dt)
-        if run.groups_dirty and run.active:
-            run.regroup()
         if progress_bar is not None and (k % 1000 == 999 or k == n_steps_max - 1):
             progress_bar.update(k + 1 - progress_bar.n)
     wall = time.perf_counter() - wall_start
-    for n in run.active:
-        vehicles[n].finish(d.q[n].copy(), d.v[n].copy())
-    for n, veh in enumerate(vehicles):
-        veh.take_log(d, n)
+    if run is not None:
+        for n in run.active:
+            built[n].finish(d.q[n].copy(), d.v[n].copy())
+        for n, veh in enumerate(built):
+            veh.take_log(d, n)
     return wall
+
+
+def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> None:
+    """Step ``k`` (time ``t`` [s], ``h`` the step, ``c`` half of it) of the built vehicles;
+    ``on_sample(t, q)`` of row ``sample_row`` (unless None) with the state the step starts
+    from."""
+    d = run.data
+    if k >= run.next_python_step or run.groups_dirty:
+        run.python_work(k)
+    run.crba()
+    cols = run.cols
+    if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.true, t, d.out, run.idx,
+                          k, d.every, d.count, d.log_t, d.log_q, d.log_v, d.log_out,
+                          d.work, run.rotor_coeffs, cols, d.qc, d.vc, d.tauc):
+        for n in run.active:
+            if d.out[n, ps.O_NEW] != 0.0:
+                built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
+                                     d.ref[n], d.out[n, ps.O_NEW_KG])
+    if sample_row is not None:
+        on_sample(t, d.q[sample_row].copy())
+    n_flagged = 0
+    if len(cols):
+        run.aba(n_threads)
+        st.stage_all(d.work, d.ac, 1, c, cols, d.qc, d.vc, d.tauc)
+        run.aba(n_threads)
+        st.stage_all(d.work, d.ac, 2, c, cols, d.qc, d.vc, d.tauc)
+        run.aba(n_threads)
+        st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
+        run.aba(n_threads)
+        n_flagged = st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
+                                 d.cos_tilt_min, d.max_distance_m, d.flags)
+    if run.forced:
+        run.start_state.clear()
+        for n in run.forced:
+            run.forced_step(n, t, h)
+            n_flagged += int(d.flags[n] != st.SCREEN_OK)
+    if n_flagged:
+        run.flagged(k, t, h)
+    if run.groups_dirty and run.active:
+        run.regroup()
