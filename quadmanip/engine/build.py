@@ -50,20 +50,17 @@ class PlantPool:
 
     def __init__(self, params) -> None:
         self.params = params
-        self._plants: dict[float, tuple] = {}
+        self._plants: dict[float, Plant] = {}
 
-    def get(self, load_mass_kg: float):
-        """``(plant, stepper)`` carrying ``load_mass_kg`` [kg] (stepper: the RKMK4 kernels)."""
+    def get(self, load_mass_kg: float) -> Plant:
+        """The plant carrying ``load_mass_kg`` [kg] (RKMK4; its model is never changed)."""
         key = float(load_mass_kg)
-        entry = self._plants.get(key)
-        if entry is None:
-            from ..kernels.plant_step import FastRKMK4
-
+        plant = self._plants.get(key)
+        if plant is None:
             model = QuadManipModel.from_params(self.params)
             model.set_load_mass(key)  # once, at creation: the pool's models are never changed
-            plant = Plant(model, integrator="rkmk4")
-            entry = self._plants[key] = (plant, FastRKMK4(plant))
-        return entry
+            plant = self._plants[key] = Plant(model, integrator="rkmk4")
+        return plant
 
     def model_pool(self, plant):
         """A ``pin.ModelPool`` of ``plant``'s model (for ``pin.abaInParallel``), cached."""

@@ -81,7 +81,7 @@ class _TrueLoad:
         self.set_load_mass(load_mass_kg)
 
     def set_load_mass(self, mass_kg: float) -> None:
-        self.plant = self._runner.pool.get(mass_kg)[0]
+        self.plant = self._runner.pool.get(mass_kg)
         self._runner.load_changed(self._index, self.plant)
 
     @property
