@@ -65,17 +65,26 @@ class Measurement:
 
 @dataclass(frozen=True)
 class Reference:
-    """References of one step.
+    """References of one step: a flat output with its derivatives, and the arm's targets.
 
     Attributes:
         position_world_m: Desired position of O [m], world frame.
         yaw_rad: Desired yaw ψd [rad] (ZYX).
         arm_targets_rad: Arm joint targets [rad] (a servo may filter them).
+        velocity_world_m_s: Desired velocity of O [m/s], world frame (zero for a set point).
+        accel_world_m_s2: Desired acceleration of O [m/s²], world frame (zero for a set point).
+        yaw_rate_rad_s: Desired yaw rate dψd/dt [rad/s] (zero for a set point).
+
+    The scenarios' waypoints are set points (their derivatives are zero); a tracking
+    controller reads the derivatives of references that have them.
     """
 
     position_world_m: np.ndarray
     yaw_rad: float = 0.0
     arm_targets_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity_world_m_s: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    accel_world_m_s2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw_rate_rad_s: float = 0.0
 
 
 @dataclass(frozen=True)
