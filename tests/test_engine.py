@@ -125,7 +125,9 @@ def test_every_vehicle_of_a_batch_equals_its_run_alone(n_copies):
         assert np.array_equal(batch[i].final_q, alone.final_q) or tolerance > 0
 
 
-@pytest.mark.parametrize("variant", ["no_feedforward", "no_estimation", "pivot_literal"])
+@pytest.mark.parametrize(
+    "variant", ["no_feedforward", "no_estimation", "pivot_literal", "online_estimation"]
+)
 def test_engine_flies_the_setting_variants_as_the_per_component_loop(variant):
     sc = qm.load_scenario("paper").replace(
         controller=variant, duration_s=12.0, record_every=5,

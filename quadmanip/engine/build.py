@@ -25,9 +25,11 @@ from . import paper_step as ps
 __all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles"]
 
 
-ENGINE_CONTROLLERS = ("paper", "no_feedforward", "no_estimation", "pivot_literal")
+ENGINE_CONTROLLERS = (
+    "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation"
+)
 """The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
-paper's controller and the variants that differ from it only in its settings."""
+paper's controller and the variants that differ from it only in its settings or estimator."""
 
 
 def engine_supports(scenario, config=None) -> str | None:
@@ -77,17 +79,19 @@ class Vehicle:
     """One vehicle's rows, pools, reference cursor and log (what :func:`fly` steps)."""
 
     def __init__(self, index, scenario, config, params, pool, templates) -> None:
-        from ..controllers.variants import window_estimator
+        from ..controllers.variants import online_estimator, window_estimator
         from ..simulation import check_certified_loads, initial_configuration
 
         check_certified_loads(scenario, config.certified_load_range_kg)
         template = templates.get(scenario, config, params)
         model, controller, variant = template
         scenario.check_arm_limits(model.arm_joint_limits_rad)
-        estimator = None
-        if scenario.controller != "no_estimation":
-            estimator = window_estimator(scenario, controller.mass_without_load_kg,
-                                         model.gravity_m_s2)
+        m0, gravity = controller.mass_without_load_kg, model.gravity_m_s2
+        estimator = None  # the variant's estimator (as its builder makes it)
+        if scenario.controller == "online_estimation":
+            estimator = online_estimator(m0, gravity, config)
+        elif scenario.controller != "no_estimation":
+            estimator = window_estimator(scenario, m0, gravity)
         flight, servo = controller.flight, controller.arm_servo
         self.index = index
         self.scenario = scenario
@@ -115,11 +119,19 @@ class Vehicle:
         p[ps.P_D] = rotors.arm_length_m
         p[ps.P_SMAX2] = rotors.max_speed_rad_s**2
         p[ps.P_ATT_FIRST] = 1.0 if allocation == "attitude_first" else 0.0
-        if estimator is not None:
-            p[ps.P_EST_ON] = 1.0
+        if estimator is not None and hasattr(estimator, "window_s"):
+            p[ps.P_EST_KIND] = ps.ESTIMATOR_WINDOW
             p[ps.P_EST_START], p[ps.P_EST_END] = estimator.window_s
             p[ps.P_EST_SWITCH] = estimator.switch_time_s
             p[ps.P_EST_M0] = estimator.mass_without_load_kg
+        elif estimator is not None:
+            p[ps.P_EST_KIND] = ps.ESTIMATOR_ONLINE
+            p[ps.P_EST_M0] = estimator.mass_without_load_kg
+            p[ps.P_OL:ps.P_OL + 7] = (
+                estimator.filter_time_constant_s, estimator.forgetting_time_s,
+                estimator.start_s, estimator.release_s, estimator.threshold_kg,
+                estimator.min_interval_s, estimator.max_load_kg,
+            )
         p[ps.P_G] = model.gravity_m_s2
         p[ps.P_TAU] = 0.0 if tau is None else tau
         p[ps.P_DT] = self.dt
@@ -135,6 +147,12 @@ class Vehicle:
             / (4.0 * rotors.thrust_coefficient_N_s2)
         )
         x[ps.X["rotor_speed_rad_s"]] = min(hover, rotors.max_speed_rad_s)
+        if estimator is not None and not hasattr(estimator, "window_s"):
+            start = estimator.initial_state()  # the online estimator's
+            x[ps.X_OL:ps.X_OL + 7] = (
+                start.t_last_s, start.thrust_filtered_N, start.velocity_filtered_m_s,
+                start.total_mass_kg, start.covariance, start.released_t_s, start.handovers,
+            )
         from ..simulation import reference_schedule
 
         steps, refs = reference_schedule(scenario, self.n_steps + 1)

@@ -29,7 +29,7 @@ from ..kernels.control import (
     integral_for_acceleration,
     position_law,
 )
-from ..kernels.estimation import thrust_average_update
+from ..kernels.estimation import online_update, thrust_average_update
 from ..kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS, FLIGHT_PARAMS, flight_control
 from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
 
@@ -51,18 +51,29 @@ P, NP = _layout([
     ("servo_damping_ratio", 0), ("arm_effort_limit_Nm", 3),
     ("thrust_coefficient_N_s2", 0), ("drag_coefficient_Nm_s2", 0), ("arm_length_m", 0),
     ("speed_sq_max_rad2_s2", 0), ("attitude_first", 0),
-    ("estimator_on", 0), ("estimator_start_s", 0), ("estimator_end_s", 0),
+    ("estimator_kind", 0), ("estimator_start_s", 0), ("estimator_end_s", 0),
     ("estimator_switch_s", 0), ("estimator_mass_without_load_kg", 0),
+    ("online_filter_time_constant_s", 0), ("online_forgetting_time_s", 0),
+    ("online_start_s", 0), ("online_release_s", 0), ("online_threshold_kg", 0),
+    ("online_min_interval_s", 0), ("online_max_load_kg", 0),
     ("gravity_m_s2", 0), ("motor_time_constant_s", 0), ("dt_s", 0),
 ])
 """Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
-coefficients, estimator window [s], g [m/s²], motor time constant [s] (0: none), step [s]."""
+coefficients, the load estimator (kind: :data:`ESTIMATOR_NONE`, :data:`ESTIMATOR_WINDOW`
+with its window [s], :data:`ESTIMATOR_ONLINE` with its filter, forgetting, release and clip
+settings), g [m/s²], motor time constant [s] (0: none), step [s]."""
+
+ESTIMATOR_NONE, ESTIMATOR_WINDOW, ESTIMATOR_ONLINE = 0.0, 1.0, 2.0
+"""Values of the ``estimator_kind`` setting."""
 
 X, NX = _layout([
     ("position_integral_m_s", 3), ("servo_reference_rad", 3), ("servo_reference_rate_rad_s", 3),
     ("load_mass_hat_kg", 0), ("switched", 0),
     ("estimator_sum_kg", 0), ("estimator_samples", 0), ("estimator_done", 0),
     ("estimator_value_kg", 0), ("rotor_speed_rad_s", 4),
+    ("online_t_last_s", 0), ("online_thrust_filtered_N", 0), ("online_velocity_filtered_m_s", 0),
+    ("online_total_mass_kg", 0), ("online_covariance", 0), ("online_released_t_s", 0),
+    ("online_handovers", 0),
     ("mass_hat_kg", 0), ("arm_mass_hat_kg", 0), ("rotor_factor_on", 0), ("rotor_factor", 4),
 ])
 """Per-vehicle controller, estimator and actuator state: ∫e [m·s], servo reference [rad] and
@@ -101,7 +112,12 @@ P_WN, P_WB, P_ZETA = (P[n] for n in ("servo_natural_frequency_rad_s", "servo_ban
 P_EFFORT = _start(P["arm_effort_limit_Nm"])
 P_B, P_K, P_D = P["thrust_coefficient_N_s2"], P["drag_coefficient_Nm_s2"], P["arm_length_m"]
 P_SMAX2, P_ATT_FIRST = P["speed_sq_max_rad2_s2"], P["attitude_first"]
-P_EST_ON, P_EST_START, P_EST_END = P["estimator_on"], P["estimator_start_s"], P["estimator_end_s"]
+P_EST_KIND, P_EST_START = P["estimator_kind"], P["estimator_start_s"]
+P_EST_END = P["estimator_end_s"]
+P_OL = P["online_filter_time_constant_s"]  # then forgetting, start, release, threshold,
+# min interval, max load: seven settings in a row
+X_OL = X["online_t_last_s"]  # then the filtered thrust and velocity, m̂T, P, release time,
+# handovers: seven values in a row
 P_EST_SWITCH, P_EST_M0 = P["estimator_switch_s"], P["estimator_mass_without_load_kg"]
 P_G, P_TAU, P_DT = P["gravity_m_s2"], P["motor_time_constant_s"], P["dt_s"]
 X_INT = _start(X["position_integral_m_s"])
@@ -233,17 +249,29 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
         (x[X_REF], x[X_REF + 1], x[X_REF + 2]), (x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]),
         (ref[4], ref[5], ref[6]), (q[7], q[8], q[9]), (v[6], v[7], v[8]), m_eff, g_arm,
         (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], p[P_DT])
-    # --- load estimator (window average of u (R e3)·e3 / g); a new estimate asks the runner
-    # for the bumpless switch
+    # --- load estimator (the window average of u (R e3)·e3 / g, or the online RLS); a new
+    # estimate asks the runner for the bumpless switch
     out[O_NEW] = 0.0
     out[O_NEW_KG] = 0.0
-    if p[P_EST_ON] != 0.0:
+    kind = p[P_EST_KIND]
+    if kind == ESTIMATOR_WINDOW:
         total, samples, done, value = thrust_average_update(
             x[X_SUM], x[X_COUNT], x[X_DONE] != 0.0, x[X_VALUE], t_s, fo[0],
             (qw, qx, qy, qz), p[P_EST_START], p[P_EST_END], p[P_EST_SWITCH], p[P_EST_M0],
             p[P_G])
         x[X_SUM], x[X_COUNT], x[X_VALUE] = total, samples, value
         x[X_DONE] = 1.0 if done else 0.0
+        if done and (x[X_SWITCHED] == 0.0 or value != load):
+            out[O_NEW], out[O_NEW_KG] = 1.0, value
+    elif kind == ESTIMATOR_ONLINE:
+        (t_last, yf, vf, mass, cov, done, value, t_rel, count) = online_update(
+            x[X_OL], x[X_OL + 1], x[X_OL + 2], x[X_OL + 3], x[X_OL + 4], x[X_DONE] != 0.0,
+            x[X_VALUE], x[X_OL + 5], x[X_OL + 6], t_s, fo[0], (qw, qx, qy, qz), inp[5],
+            p[P_EST_M0], p[P_G], p[P_OL], p[P_OL + 1], p[P_OL + 2], p[P_OL + 3], p[P_OL + 4],
+            p[P_OL + 5], p[P_OL + 6])
+        x[X_OL], x[X_OL + 1], x[X_OL + 2], x[X_OL + 3] = t_last, yf, vf, mass
+        x[X_OL + 4], x[X_OL + 5], x[X_OL + 6] = cov, t_rel, count
+        x[X_DONE], x[X_VALUE] = (1.0 if done else 0.0), value
         if done and (x[X_SWITCHED] == 0.0 or value != load):
             out[O_NEW], out[O_NEW_KG] = 1.0, value
     # --- mixer and motors

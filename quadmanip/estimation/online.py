@@ -115,32 +115,26 @@ class OnlineLoadEstimator(LoadMassEstimator):
         thrust_N: float,
         measurement: Measurement,
     ) -> OnlineEstimatorState:
-        if t_s < self.start_s:
-            return state
-        _, x, y, _ = measurement.quat_wxyz
-        vertical_thrust = float(thrust_N) * (1.0 - 2.0 * (x * x + y * y))
-        vz = float(measurement.velocity_world_m_s[2])
-        if not math.isfinite(state.t_last_s):  # first sample: filters start at the signals
-            return OnlineEstimatorState(
-                t_s, vertical_thrust, vz, state.total_mass_kg, state.covariance
-            )
-        dt = t_s - state.t_last_s
-        tau = self.filter_time_constant_s
-        alpha = dt / (tau + dt)
-        yf = state.thrust_filtered_N + alpha * (vertical_thrust - state.thrust_filtered_N)
-        vf = state.velocity_filtered_m_s + alpha * (vz - state.velocity_filtered_m_s)
-        phi = self.gravity_m_s2 + (vz - vf) / tau
-        beta = max(0.0, 1.0 - dt / self.forgetting_time_s)
-        p = state.covariance
-        gain = p * phi / (beta + phi * phi * p)
-        mass = state.total_mass_kg + gain * (yf - phi * state.total_mass_kg)
-        p = (1.0 - gain * phi) * p / beta if beta > 0 else p
-        released, t_rel, count = state.released_kg, state.released_t_s, state.handovers
-        if t_s >= self.release_s and t_s - t_rel >= self.min_interval_s - 1e-12:
-            load = min(max(mass - self.mass_without_load_kg, 0.0), self.max_load_kg)
-            if released is None or abs(load - released) > self.threshold_kg:
-                released, t_rel, count = load, t_s, count + 1
-        return OnlineEstimatorState(t_s, yf, vf, mass, p, released, t_rel, count)
+        from ..kernels.estimation import online_update
+
+        released = state.released_kg
+        out = online_update(
+            float(state.t_last_s), float(state.thrust_filtered_N),
+            float(state.velocity_filtered_m_s), float(state.total_mass_kg),
+            float(state.covariance), released is not None,
+            0.0 if released is None else float(released), float(state.released_t_s),
+            int(state.handovers), float(t_s), float(thrust_N),
+            tuple(float(c) for c in measurement.quat_wxyz),
+            float(measurement.velocity_world_m_s[2]), self.mass_without_load_kg,
+            self.gravity_m_s2, self.filter_time_constant_s, self.forgetting_time_s,
+            self.start_s, self.release_s, self.threshold_kg, self.min_interval_s,
+            self.max_load_kg,
+        )
+        t_last, yf, vf, mass, p, has_release, released_kg, t_rel, count = out
+        return OnlineEstimatorState(
+            t_last, yf, vf, mass, p, float(released_kg) if has_release else None, t_rel,
+            int(count),
+        )
 
     def estimate(self, state: OnlineEstimatorState) -> float | None:
         return state.released_kg

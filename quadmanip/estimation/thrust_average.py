@@ -71,23 +71,18 @@ class ThrustAverageEstimator(LoadMassEstimator):
     def update(
         self, state: ThrustAverageState, t_s: float, thrust_N: float, measurement: Measurement
     ) -> ThrustAverageState:
-        if state.load_mass_kg is not None:
+        from ..kernels.estimation import thrust_average_update
+
+        done = state.load_mass_kg is not None
+        total, samples, done_next, value = thrust_average_update(
+            float(state.mass_sum_kg), int(state.samples), done,
+            float(state.load_mass_kg) if done else 0.0, float(t_s), float(thrust_N),
+            tuple(float(c) for c in measurement.quat_wxyz), self.window_s[0], self.window_s[1],
+            self.switch_time_s, self.mass_without_load_kg, self.gravity_m_s2,
+        )
+        if (total, samples, done_next) == (state.mass_sum_kg, state.samples, done):
             return state
-        start, end = self.window_s
-        if start <= t_s < end:
-            _, x, y, _ = measurement.quat_wxyz
-            vertical = 1.0 - 2.0 * (x * x + y * y)  # (R e3)·e3
-            return ThrustAverageState(
-                state.mass_sum_kg + float(thrust_N) * float(vertical) / self.gravity_m_s2,
-                state.samples + 1,
-                None,
-            )
-        if t_s >= self.switch_time_s and state.samples > 0:
-            total = state.mass_sum_kg / state.samples
-            return ThrustAverageState(
-                state.mass_sum_kg, state.samples, max(0.0, total - self.mass_without_load_kg)
-            )
-        return state
+        return ThrustAverageState(float(total), int(samples), float(value) if done_next else None)
 
     def estimate(self, state: ThrustAverageState) -> float | None:
         return state.load_mass_kg

@@ -18,6 +18,10 @@ writes the cache next to the sources when that folder is writable and otherwise 
 ``site-packages`` and no ``NUMBA_CACHE_DIR``), this package sets ``NUMBA_CACHE_DIR`` to
 ``~/.cache/quadmanip/numba`` (or a folder in the temporary directory) before importing numba.
 
+A kernel calls other kernels, and numba checks a cached kernel only against its own source
+file: every kernel's cache is therefore tied to the sources of all of them (this package and
+:mod:`quadmanip.engine`), so a change in any kernel recompiles every caller.
+
 Arguments of compiled kernels: pass floats and tuples of floats (not ints), or C-contiguous
 float64 arrays; each new combination of argument types is compiled (and cached) once.
 """
@@ -122,7 +126,39 @@ def kernel(func: F) -> F:
     """
     if _numba is None:
         return func
-    return _numba.njit(cache=True)(func)
+    dispatcher = _numba.njit(cache=True)(func)
+    _tie_cache_to_package(dispatcher)
+    return dispatcher
+
+
+def _kernel_sources_stamp() -> tuple:
+    """(name, mtime, size) of every source file that holds kernels (this package and the
+    engine's): the stamp each kernel's cache entries are checked against."""
+    here = Path(__file__).resolve().parent
+    files = sorted([*here.glob("*.py"), *(here.parent / "engine").glob("*.py")])
+    out = []
+    for path in files:
+        try:
+            st = path.stat()
+        except OSError:
+            continue
+        out.append((path.name, st.st_mtime, st.st_size))
+    return tuple(out)
+
+
+_STAMP: tuple | None = None
+
+
+def _tie_cache_to_package(dispatcher) -> None:
+    """Check ``dispatcher``'s cache entries against the stamp of all kernel sources instead of
+    its own file only (numba does not follow calls into other files)."""
+    global _STAMP
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    if cache_file is None or not hasattr(cache_file, "_source_stamp"):
+        return  # numba's internals moved: keep numba's own check
+    if _STAMP is None:
+        _STAMP = _kernel_sources_stamp()
+    cache_file._source_stamp = (cache_file._source_stamp, _STAMP)
 
 
 def python_function(func: Callable) -> Callable:
