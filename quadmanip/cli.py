@@ -378,6 +378,7 @@ def _run_run(args: argparse.Namespace) -> int:
         _STATE.time_s = result.final_t_s
         if viewer is not None:
             viewer.on_sample(result.final_t_s, result.final_q)
+            viewer.flush()  # the last frame on screen (bounded: a stalled viewer is dropped)
         written = write_run_outputs(
             result,
             out,

@@ -288,6 +288,7 @@ def test_live_viewer_paces_centres_and_writes_the_time(tmp_path):
     with LiveViewer(QuadManipModel.from_params(), speed=4.0) as viewer:
         result = simulate(scenario, on_sample=viewer.on_sample)
         viewer.on_sample(result.final_t_s, result.final_q)  # as the command does
+        assert viewer.flush(), "the last frame was not sent"
         commands = _server_commands(viewer)
         ratio = viewer.pacer.wall_per_sim
     print(f"in-process stream at 4x: wall/sim = {ratio:.3f} (0.25 when the pace is kept)")
@@ -299,3 +300,33 @@ def test_live_viewer_paces_centres_and_writes_the_time(tmp_path):
     (clock,) = [c for c in commands if c["type"] == "set_object" and c["path"] == CLOCK_NODE]
     (texture,) = clock["object"]["textures"]
     assert texture["type"] == "_text" and texture["text"] == f"t = {result.final_t_s:.1f} s"
+
+
+def test_a_viewer_that_stops_answering_drops_frames_and_never_ends_the_run(tmp_path):
+    """The Meshcat server is frozen (SIGSTOP) before a run streams to it: every frame times
+    out, yet the run completes with all its samples, and the report says how many frames
+    were not shown. Once the server answers again (SIGCONT), the same viewer shows the final
+    state and its clock: a timed-out request did not lock the connection."""
+    path = tmp_path / "short.toml"
+    path.write_text('name = "short"\nduration_s = 1.0\nestimate_load = false\n')
+    scenario = load_scenario(path)
+    with LiveViewer(QuadManipModel.from_params(), timeout_s=0.5, speed=None) as viewer:
+        os.kill(viewer.pid, signal.SIGSTOP)
+        try:
+            result = simulate(scenario, on_sample=viewer.on_sample, sample_period_s=0.05)
+            viewer.on_sample(result.final_t_s, result.final_q)
+            viewer.flush(timeout_s=120.0)  # whatever the sender still holds has timed out
+        finally:
+            os.kill(viewer.pid, signal.SIGCONT)
+        report = viewer.pace_report()
+        assert result.diagnostic is None and result.final_t_s == pytest.approx(1.0)
+        assert result.n_samples == scenario.n_samples
+        assert viewer.frames_submitted == 21  # t = 0, 0.05, ..., 0.95, and the final state
+        assert viewer.frames_shown == 0
+        assert viewer.frames_dropped + viewer.frames_failed == 21
+        assert viewer.frames_failed >= 1 and viewer.last_error.startswith("Again"), report
+        assert "21 of 21 frames not shown" in report and "the run itself is complete" in report
+        viewer.display(result.final_q, t_s=result.final_t_s)  # answers again: no exception
+        commands = _server_commands(viewer)
+    (clock,) = [c for c in commands if c["type"] == "set_object" and c["path"] == CLOCK_NODE]
+    assert clock["object"]["textures"][0]["text"] == f"t = {result.final_t_s:.1f} s"

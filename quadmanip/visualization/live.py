@@ -7,7 +7,12 @@
   centre (a text texture on a plane attached to the camera).
 * :meth:`LiveViewer.on_sample` is the ``on_sample(t_s, q)`` callback of
   :func:`quadmanip.simulate`: it paces the stream with a :class:`RealTimePacer` (real time by
-  default, ``speed`` times faster) before showing the sample.
+  default, ``speed`` times faster) and hands the sample to a sender thread. The simulation
+  never waits for the server: when the viewer falls behind (a busy machine, a server that
+  takes longer than ``timeout_s`` to answer, a server that died) the samples it could not
+  show are dropped and counted (:attr:`LiveViewer.frames_dropped`,
+  :attr:`LiveViewer.frames_failed`, :meth:`LiveViewer.pace_report`); no viewer error ever
+  ends a simulation.
 * :meth:`LiveViewer.serve_until_interrupted` keeps the server answering after a run until the
   user presses Ctrl-C, then stops it.
 
@@ -164,12 +169,33 @@ class LiveViewer:
         self.server_log: collections.deque[str] = collections.deque(maxlen=50)
         """The last lines the server wrote (stdout and stderr), for diagnostics."""
         self._clock_text: str | None = None
+        # The sender thread of on_sample: the newest sample waiting, the thread, its state.
+        self._cond = threading.Condition()
+        self._send_lock = threading.Lock()  # one user of the zmq socket at a time
+        self._pending: tuple[np.ndarray, float] | None = None
+        self._busy = False
+        self._stopping = False
+        self._sender: threading.Thread | None = None
+        self.frames_submitted = 0
+        """Samples handed to :meth:`on_sample`."""
+        self.frames_shown = 0
+        """Samples of :meth:`on_sample` the server acknowledged."""
+        self.frames_dropped = 0
+        """Samples of :meth:`on_sample` replaced by a newer one before they could be sent
+        (the viewer was behind)."""
+        self.frames_failed = 0
+        """Samples of :meth:`on_sample` whose sending failed (e.g. no answer within
+        ``timeout_s``); :attr:`last_error` says why."""
+        self.last_error: str | None = None
+        """The last error of the sender thread (``"Again: Resource temporarily unavailable"``
+        for a server that did not answer in time), or ``None``."""
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> LiveViewer:
         """Start the server and load the robot (no browser is opened)."""
         if self._viz is not None:
             return self
+        self._stopping = False
         import zmq
         from pinocchio.visualize import MeshcatVisualizer
 
@@ -193,6 +219,10 @@ class LiveViewer:
             window.zmq_socket.setsockopt(zmq.RCVTIMEO, int(1000 * self.timeout_s))
             window.zmq_socket.setsockopt(zmq.SNDTIMEO, int(1000 * self.timeout_s))
             window.zmq_socket.setsockopt(zmq.LINGER, 0)
+            # A request without its reply (a timeout) must not lock the socket: the next
+            # frame may be sent, and a late reply to a dropped frame is discarded.
+            window.zmq_socket.setsockopt(zmq.REQ_RELAXED, 1)
+            window.zmq_socket.setsockopt(zmq.REQ_CORRELATE, 1)
             viz.loadViewerModel(rootNodeName=ROBOT_NODE)
             q0 = pin.neutral(self.model.model)
             if self.follow:
@@ -232,6 +262,7 @@ class LiveViewer:
         """Stop the server (unless ``keep_open`` and not ``force``) and drop the client."""
         if self.keep_open and not force:
             return
+        self._stop_sender()
         viz, self._viz = self._viz, None
         if viz is not None:
             with contextlib.suppress(Exception):
@@ -292,10 +323,19 @@ class LiveViewer:
     def display(self, q: np.ndarray, t_s: float | None = None) -> None:
         """Show configuration ``q`` (nq,) in the live scene; with ``t_s`` [s], write that
         simulated time in the view."""
-        qq = np.asarray(q, dtype=float)
+        qq = self._checked(q)
+        with self._send_lock:
+            self._show(qq, t_s)
+
+    def _checked(self, q: np.ndarray) -> np.ndarray:
+        qq = np.array(q, dtype=float)
         if qq.shape != (self.model.layout.nq,):
             raise StateError(f"q must have shape ({self.model.layout.nq},); got {qq.shape}")
         check_series(self.model, [0.0], qq.reshape(1, -1))
+        return qq
+
+    def _show(self, qq: np.ndarray, t_s: float | None) -> None:
+        """Send configuration ``qq`` (checked) and time ``t_s`` [s] to the server."""
         viz = self.visualizer
         viz.display(qq)
         if self.follow:
@@ -311,22 +351,110 @@ class LiveViewer:
 
     def pace_report(self) -> str:
         """One line: the playback speed asked for and the one kept (wall time over simulated
-        time since the first sample; slower when the simulation cannot keep up)."""
+        time since the first sample; slower when the simulation cannot keep up), and the
+        samples the viewer could not show, if any."""
         if self.pacer is None:
-            return "Meshcat: played as fast as the simulation ran (no pacing)"
-        ratio = self.pacer.wall_per_sim
-        kept = "n/a" if not math.isfinite(ratio) or ratio <= 0 else f"{1.0 / ratio:.3g}x"
-        return (
-            f"Meshcat: playback at {self.pacer.speed:g}x real time asked, {kept} kept "
-            f"(wall/sim = {ratio:.3f})"
-        )
+            line = "Meshcat: played as fast as the simulation ran (no pacing)"
+        else:
+            ratio = self.pacer.wall_per_sim
+            kept = "n/a" if not math.isfinite(ratio) or ratio <= 0 else f"{1.0 / ratio:.3g}x"
+            line = (
+                f"Meshcat: playback at {self.pacer.speed:g}x real time asked, {kept} kept "
+                f"(wall/sim = {ratio:.3f})"
+            )
+        with self._cond:
+            missed = self.frames_dropped + self.frames_failed
+            total = self.frames_submitted
+            error = self.last_error
+        if missed:
+            why = f"; last error: {error}" if error else ""
+            line += (
+                f"; the viewer fell behind: {missed} of {total} frames not shown "
+                f"({self.frames_dropped} dropped, {self.frames_failed} failed{why}); "
+                "the run itself is complete"
+            )
+        return line
 
     def on_sample(self, t_s: float, q: np.ndarray) -> None:
         """The ``on_sample(t_s, q)`` callback of :func:`quadmanip.simulate`: wait until the
-        sample is due (:attr:`pacer`), then show it with its time."""
+        sample is due (:attr:`pacer`), then hand it to the sender thread and return at once.
+        A sample still waiting when the next one comes is dropped (only the newest is
+        sent); a sample the server does not acknowledge within ``timeout_s`` counts as
+        failed. Nothing raised by the viewer reaches the simulation."""
         if self.pacer is not None:
             self.pacer.wait(t_s)
-        self.display(q, t_s)
+        try:
+            qq = self._checked(q)
+            t = float(t_s)
+        except Exception as exc:  # e.g. a non-finite state of a diverging run: not shown
+            with self._cond:
+                self.frames_submitted += 1
+                self.frames_failed += 1
+                self.last_error = f"{type(exc).__name__}: {exc}"
+            return
+        with self._cond:
+            self.frames_submitted += 1
+            if self._pending is not None:
+                self.frames_dropped += 1
+            self._pending = (qq, t)
+            if self._sender is None and not self._stopping:
+                self._sender = threading.Thread(
+                    target=self._send_loop, daemon=True, name="meshcat-sender"
+                )
+                self._sender.start()
+            self._cond.notify_all()
+
+    def flush(self, timeout_s: float | None = None) -> bool:
+        """Wait until the sender thread has sent the last sample of :meth:`on_sample` (at
+        most ``timeout_s`` [s], default twice the reply timeout). Returns whether it did."""
+        limit = 2.0 * self.timeout_s if timeout_s is None else float(timeout_s)
+        deadline = time.monotonic() + limit
+        with self._cond:
+            while self._pending is not None or self._busy:
+                left = deadline - time.monotonic()
+                if left <= 0 or self._sender is None:
+                    return False
+                self._cond.wait(left)
+        return True
+
+    def _send_loop(self) -> None:
+        while True:
+            with self._cond:
+                while self._pending is None and not self._stopping:
+                    self._cond.wait()
+                if self._stopping:
+                    return
+                assert self._pending is not None
+                (qq, t), self._pending = self._pending, None
+                self._busy = True
+            shown, error = False, None
+            try:
+                with self._send_lock:
+                    self._show(qq, t)
+                shown = True
+            except Exception as exc:  # the server is slow, gone, or refused the frame
+                error = f"{type(exc).__name__}: {exc}"
+            with self._cond:
+                self._busy = False
+                if shown:
+                    self.frames_shown += 1
+                else:
+                    self.frames_failed += 1
+                    self.last_error = error
+                self._cond.notify_all()
+
+    def _stop_sender(self) -> None:
+        """Stop the sender thread (a frame still waiting is dropped); it ends within the
+        reply timeout when it is sending."""
+        with self._cond:
+            self._stopping = True
+            if self._pending is not None:
+                self._pending = None
+                self.frames_dropped += 1
+            self._cond.notify_all()
+            sender, self._sender = self._sender, None
+        if sender is not None:
+            sender.join(timeout=self.timeout_s + 5.0)
 
 
 # ---------------------------------------------------------------------------- clock text
