@@ -357,13 +357,13 @@ def _run_run(args: argparse.Namespace) -> int:
     if args.gains is not None:
         config = _config_from_gains_file(args.gains, ControllerConfig)
     out = check_output_dir(args.out)
+    # The first step loads the per-step kernels (compiles them, the first time after
+    # installing numba): said, and done before the progress bar and the live view start.
+    _warm_up(scenario, config, quiet=args.no_progress)
     viewer = None
     if args.meshcat:
         from .model import QuadManipModel
-        from .simulation import warm_up
         from .visualization import LiveViewer
-
-        warm_up(scenario, config=config)  # the live view starts moving as soon as it is open
 
         speed = 1.0 if args.speed is None else args.speed
         viewer = LiveViewer(QuadManipModel.from_params(), speed=speed).start()
@@ -415,6 +415,33 @@ def _run_run(args: argparse.Namespace) -> int:
     if args.check_targets and missed:
         return 1
     return 0 if result.diagnostic is None else 1
+
+
+def _warm_up(scenario, config, quiet: bool = False) -> None:
+    """Take (and throw away) one step of ``scenario``'s closed loop, saying so on stderr
+    unless ``quiet``: with compiled kernels (``quadmanip[fast]``) the first step of a process
+    loads them from the cache, or compiles them (20–40 s) the first time after installing."""
+    import time as _time
+
+    from . import kernels
+    from .simulation import warm_up
+
+    if not quiet:
+        what = (
+            "loading the compiled kernels (the first run after installing numba compiles "
+            "them: 20-40 s)"
+            if kernels.ACTIVE == "fast"
+            else "preparing the first step (plain-Python kernels)"
+        )
+        print(f"{scenario.name}: {what} ...", file=sys.stderr, flush=True)
+    start = _time.perf_counter()
+    warm_up(scenario, config=config)
+    if not quiet:
+        print(
+            f"{scenario.name}: ready in {_time.perf_counter() - start:.1f} s; simulating",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 class _RunState:

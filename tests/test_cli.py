@@ -404,13 +404,41 @@ def test_a_run_that_diverges_at_its_first_step_writes_its_diagnostic(tmp_path, c
     assert sorted(run_files(out)) == sorted(p.name for p in out.iterdir())
 
 
-def _wait_for(path: Path, text: str, timeout_s: float = 120.0) -> None:
+def _wait_for_match(path: Path, pattern: str, timeout_s: float = 600.0) -> re.Match:
+    """Wait until the file ``path`` holds a match of ``pattern`` (the timeout is only a
+    safety net: the state is what is waited for)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text(errors="replace"):
-            return
+        if path.exists():
+            match = re.search(pattern, path.read_text(errors="replace"))
+            if match:
+                return match
         time.sleep(0.05)
-    raise AssertionError(f"{text!r} never appeared in {path}")
+    raise AssertionError(f"{pattern!r} never appeared in {path}")
+
+
+def test_run_says_it_loads_the_kernels_before_the_progress_bar(tmp_path):
+    """The first step of a process loads (or compiles) the per-step kernels: the command
+    says so before the bar appears, then how long it took."""
+    toml = tmp_path / "short.toml"
+    toml.write_text('name = "short"\nduration_s = 0.5\nestimate_load = false\n')
+    proc = subprocess.run(
+        [sys.executable, "-m", "quadmanip", "run", str(toml), "--out", str(tmp_path / "o"),
+         "--no-figures", "--no-animation"],
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = [s for s in re.split(r"[\r\n]", proc.stderr) if s.strip()]
+    assert re.fullmatch(
+        r"short: (loading the compiled kernels \(the first run after installing numba "
+        r"compiles them: 20-40 s\)|preparing the first step \(plain-Python kernels\)) \.\.\.",
+        lines[0],
+    ), lines
+    assert re.fullmatch(r"short: ready in \d+\.\d s; simulating", lines[1]), lines
+    assert lines[2].startswith("short:   0%"), lines
 
 
 def test_ctrl_c_during_a_run_prints_one_line_and_writes_nothing(tmp_path):
@@ -427,8 +455,10 @@ def test_ctrl_c_during_a_run_prints_one_line_and_writes_nothing(tmp_path):
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
         try:
-            _wait_for(stderr, "paper")  # the progress bar: the simulation is running
-            time.sleep(2.0)
+            # The state to interrupt in: the kernels are loaded and the bar has moved (at
+            # least 1000 steps flown), whatever the load of the machine.
+            _wait_for_match(stderr, r"paper: ready in [0-9.]+ s; simulating")
+            _wait_for_match(stderr, r"\| [1-9][0-9.]*k/40\.0k")
             proc.send_signal(signal.SIGINT)
             stdout, _ = proc.communicate(timeout=60)
         finally:
