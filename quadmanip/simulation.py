@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -331,6 +332,16 @@ def simulate(
         loop = build_closed_loop(scenario, params, config, plant_factory)
     elif not isinstance(loop, ClosedLoop):
         raise ParameterError(f"loop must be a ClosedLoop; got {loop!r}")
+    elif scenario.estimate_load and loop.estimator is None:
+        warnings.warn(
+            f"scenario {scenario.name!r} has estimate_load = true, but the loop given has no "
+            "load estimator: the controller keeps load_mass_estimate_initial_kg = "
+            f"{scenario.load_mass_estimate_initial_kg:g} kg for the whole run. Build the loop "
+            "with quadmanip.simulation.build_closed_loop(scenario, controller=...) (the "
+            "scenario's plant and estimator), or set estimate_load = false",
+            UserWarning,
+            stacklevel=2,
+        )
     plant = loop.plant
     model = plant.model
     if model.load_mass_kg != scenario.load_mass_true_kg:

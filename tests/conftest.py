@@ -1,4 +1,10 @@
-"""Shared fixtures: a fresh model per test (load changes are local) and a seeded RNG."""
+"""Shared fixtures: a fresh model per test (load changes are local) and a seeded RNG; the
+``slow`` marker.
+
+``pytest -m "not slow"`` is the quick subset (README, step 2): it leaves out the modules and
+tests listed in :data:`SLOW`, which fly whole 40 s scenarios, sweeps and comparisons, start
+subprocesses that fly, execute the notebooks and the README, or drive headless Chromium.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,29 @@ import numpy as np
 import pytest
 
 from quadmanip import QuadManipModel
+
+
+SLOW = {
+    "test_browser.py": "headless Chromium on the paper's animation",
+    "test_compare.py": "controller comparisons over several scenarios",
+    "test_crosscheck_mujoco.py": "20 s of the paper scenario on Pinocchio and MuJoCo",
+    "test_determinism.py": "noisy flights in two processes",
+    "test_fast_path.py": "every fault scenario on both kernel paths",
+    "test_kernels_paths.py": "fresh processes that compile or load the kernels",
+    "test_live_viewer.py": "a live Meshcat run watched in headless Chromium",
+    "test_notebooks.py": "the three notebooks executed",
+    "test_readme.py": "the README's code blocks run as written (a fresh venv)",
+    "test_reference_trajectories.py": "whole scenarios against stored trajectories",
+    "test_studies.py": "the shipped studies flown",
+    "test_sweep.py": "sweeps on processes and a Dask cluster",
+}
+"""Test modules (file name: why) marked ``slow``."""
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in SLOW:
+            item.add_marker(pytest.mark.slow)
 
 
 def _unit_quaternion(rng: np.random.Generator) -> np.ndarray:

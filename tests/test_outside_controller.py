@@ -25,6 +25,14 @@ class HoverPD:
     def initial_state(self, measurement: Measurement, load_mass_estimate_kg: float) -> int:
         return 0
 
+    def flown_mass_kg(self, state) -> float:
+        """The mass [kg] the thrust is computed for."""
+        return MASS_KG
+
+    def advanced(self, state):
+        """The state after one step."""
+        return state + 1
+
     def switch_load_estimate(self, state, load_mass_kg, measurement, reference):
         return state
 
@@ -34,7 +42,7 @@ class HoverPD:
         m = measurement
         e = m.position_world_m - reference.position_world_m
         accel = -4.0 * e - 3.0 * m.velocity_world_m_s
-        f = MASS_KG * (accel + np.array([0.0, 0.0, G]))
+        f = self.flown_mass_kg(state) * (accel + np.array([0.0, 0.0, G]))
         rot = qm.quaternion.rotation_matrix(m.quat_wxyz)
         z_body = rot[:, 2]
         thrust = float(f @ z_body)
@@ -44,7 +52,7 @@ class HoverPD:
         torque = 0.5 * tilt_error_body - 0.08 * m.rate_body_rad_s
         torque[2] = -0.05 * (yaw - reference.yaw_rad) - 0.01 * m.rate_body_rad_s[2]
         arm = 0.2 * (reference.arm_targets_rad - m.arm_angles_rad) - 0.02 * m.arm_rates_rad_s
-        return Command(thrust, torque, arm, (accel,)), state + 1
+        return Command(thrust, torque, arm, (accel,)), self.advanced(state)
 
 
 @pytest.fixture(scope="module")
@@ -81,3 +89,47 @@ def test_results_metrics_plots_and_animation_work_for_it(flown, tmp_path):
         assert name in written and written[name].stat().st_size > 0
     loaded = qm.SimulationResult.load(written["trajectory.npz"])
     np.testing.assert_array_equal(loaded.q, result.q)
+
+
+class _HoverWithEstimate(HoverPD):
+    """HoverPD flying the mass it is told: the vehicle without load plus the estimate."""
+
+    mass_without_load_kg = 0.68
+
+    def initial_state(self, measurement, load_mass_estimate_kg):
+        return 0, self.mass_without_load_kg + load_mass_estimate_kg
+
+    def switch_load_estimate(self, state, load_mass_kg, measurement, reference):
+        return state[0], self.mass_without_load_kg + load_mass_kg
+
+    def flown_mass_kg(self, state) -> float:
+        return state[1]
+
+    def advanced(self, state):
+        return state[0] + 1, state[1]
+
+
+def _estimating_scenario():
+    return qm.Scenario(name="outside_estimating", duration_s=10.5)  # estimate_load = true
+
+
+def test_build_closed_loop_gives_an_outside_controller_the_scenarios_load_estimator():
+    """The README's recipe: the load estimate of a scenario with estimate_load = true reaches
+    a controller of one's own (the truth is 0.110 kg; the estimator runs over [6, 10) s)."""
+    scenario = _estimating_scenario()
+    loop = qm.simulation.build_closed_loop(scenario, controller=_HoverWithEstimate())
+    result = qm.simulate(scenario, loop=loop)
+    assert result.diagnostic is None
+    assert result.load_mass_estimate_kg[0] == 0.0
+    assert result.load_mass_estimate_kg[-1] == pytest.approx(0.110, rel=0.01)
+
+
+def test_a_loop_without_estimator_on_an_estimating_scenario_is_not_silent():
+    """ClosedLoop(plant, controller) has no estimator: on a scenario that asks for one, the
+    run says the estimate will stay at its initial value, and how to get the estimator."""
+    scenario = _estimating_scenario()
+    model = qm.QuadManipModel.from_params()
+    loop = ClosedLoop(qm.Plant(model), _HoverWithEstimate())
+    with pytest.warns(UserWarning, match=r"no load estimator.*build_closed_loop\(scenario, "):
+        result = qm.simulate(scenario, loop=loop)
+    assert np.all(result.load_mass_estimate_kg == 0.0)
