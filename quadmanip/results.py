@@ -544,16 +544,17 @@ class SimulationResult:
     def save(
         self,
         dir_or_path: str | Path,
-        csv: bool = True,
+        csv: bool = False,
         every: int = 1,
         run_files: Sequence[str] = (),
     ) -> dict[str, Path]:
-        """Write ``trajectory.npz`` (and ``trajectory.csv``) atomically.
+        """Write ``trajectory.npz`` (and, with ``csv=True``, ``trajectory.csv``) atomically.
 
         Args:
             dir_or_path: A folder (created if missing) or a ``.npz`` path (the CSV goes
                 beside it with the same stem).
-            csv: Also write the CSV table.
+            csv: Also write the CSV table (every kept sample as text: about 27 MB for the
+                paper's 40 s recorded every step; off by default, as in ``quadmanip run``).
             every: Keep recorded samples ``0, every, 2 every, ...`` in the files (the final
                 state and the diagnostic are always kept); the metadata says so
                 (``save_every``, ``recorded_samples``). 1 keeps every sample: the file then

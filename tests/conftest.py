@@ -15,7 +15,6 @@ import pytest
 
 from quadmanip import QuadManipModel
 
-
 SLOW = {
     "test_browser.py": "headless Chromium on the paper's animation",
     "test_compare.py": "controller comparisons over several scenarios",

@@ -193,7 +193,7 @@ def test_npz_round_trip_is_exact_and_equality_can_fail(tmp_path):
     res.thrust_cmd_N[7] = np.nan
     res.seed = 3
     res.versions = {"quadmanip": "x", "pinocchio": "y", "numpy": "z", "python": "w"}
-    written = res.save(tmp_path / "run")
+    written = res.save(tmp_path / "run", csv=True)
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
         "trajectory.csv",
         "trajectory.npz",
@@ -211,7 +211,7 @@ def test_npz_round_trip_is_exact_and_equality_can_fail(tmp_path):
 
 def test_csv_has_named_columns_and_the_same_numbers(tmp_path):
     res = _circle_result()
-    written = res.save(tmp_path / "run.npz")
+    written = res.save(tmp_path / "run.npz", csv=True)
     assert written["csv"] == tmp_path / "run.csv"
     header = written["csv"].read_text().splitlines()[0].split(",")
     assert header[:8] == ["t_s", "x_m", "y_m", "z_m", "qw", "qx", "qy", "qz"]
@@ -250,7 +250,7 @@ def test_failed_save_leaves_no_file_and_keeps_the_previous_one(tmp_path, monkeyp
     monkeypatch.setattr(np, "savetxt", broken_savetxt)
     fresh = tmp_path / "fresh"
     with pytest.raises(RuntimeError, match="formatting failed"):
-        res.save(fresh)
+        res.save(fresh, csv=True)
     assert [p.name for p in fresh.iterdir()] == ["trajectory.npz"]  # the CSV never appeared
 
 
@@ -336,7 +336,7 @@ def test_zero_samples_save_load_and_metrics(tmp_path):
     res.diagnostic = DivergenceDiagnostic(
         0.0, "StateError: non-finite command", res.final_q, res.final_v
     )
-    written = res.save(tmp_path / "run")
+    written = res.save(tmp_path / "run", csv=True)
     assert written["csv"].read_text().splitlines() == [",".join(res.csv_columns())]
     back = SimulationResult.load(tmp_path / "run")
     assert back == res and back.n_samples == 0
@@ -392,3 +392,11 @@ def test_a_result_with_a_missing_array_or_bad_scenario_is_refused(tmp_path):
     broken = {**arrays, "metadata_json": np.array(json.dumps(meta))}
     with pytest.raises(OutputError, match="malformed result"):
         SimulationResult.load(_npz_with(tmp_path / "broken.npz", **broken))
+
+
+def test_save_writes_no_csv_unless_asked(tmp_path):
+    """As ``quadmanip run`` (``--csv``): the text table of every sample only on request."""
+    res = _circle_result()
+    written = res.save(tmp_path / "run")
+    assert sorted(written) == ["npz"]
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["trajectory.npz"]
