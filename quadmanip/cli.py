@@ -522,7 +522,10 @@ def _check_recording_fits(scenario) -> None:
 
 def _config_from_gains_file(path: Path, config_type):
     """A controller configuration from a gains file; prints whether Theorem 3.2 certifies it
-    (an uncertified set still runs: it is the user's experiment)."""
+    (an uncertified set still runs: it is the user's experiment). The file's
+    ``[certifier] load_mass_range_kg`` is the certified load range only when the certificate
+    passes (as ``quadmanip check-gains --gains FILE``); otherwise nothing is certified and
+    the run flies any load, uncertified."""
     from .control.certifier import DEFAULT_LOAD_RANGE_KG, certify_gains
     from .model import QuadManipModel
 
@@ -536,10 +539,19 @@ def _config_from_gains_file(path: Path, config_type):
         load_mass_range_kg=load_range,
         **settings,
     )
-    verdict = "certified" if cert.passed else "NOT certified (see quadmanip check-gains)"
-    print(f"gains from {path}: {verdict} for loads {load_range[0]:g}-{load_range[1]:g} kg")
+    loads = f"loads {load_range[0]:g}-{load_range[1]:g} kg"
+    if cert.passed:
+        print(f"gains from {path}: certified for {loads}")
+    else:
+        print(
+            f"gains from {path}: NOT certified for {loads} ({len(cert.failures)} required "
+            f"condition(s) fail: see quadmanip check-gains --gains {path}); flying "
+            "uncertified, any load"
+        )
     return config_type(
-        attitude=gains.attitude, position=gains.position, certified_load_range_kg=load_range
+        attitude=gains.attitude,
+        position=gains.position,
+        certified_load_range_kg=load_range if cert.passed else None,
     )
 
 

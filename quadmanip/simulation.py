@@ -156,9 +156,12 @@ def check_certified_loads(
         if not lo <= mass <= hi:
             raise ScenarioError(
                 f"{where} = {mass!r} kg is outside the load range the gains are certified "
-                f"for; expected a mass in [{lo:g}, {hi:g}] kg (ControllerConfig."
-                "certified_load_range_kg: certify a wider range with 'quadmanip check-gains "
-                "--load-range MIN MAX', or set it to None to run uncertified)"
+                f"for; expected a mass in [{lo:g}, {hi:g}] kg. To fly it, copy "
+                "quadmanip/gains/paper.toml, set [certifier] load_mass_range_kg to cover "
+                f"{mass!r} kg and run with --gains FILE: if 'quadmanip check-gains --gains "
+                "FILE' passes, that range is certified; if it fails, the run flies "
+                "uncertified and says so (in Python: ControllerConfig("
+                "certified_load_range_kg=None))"
             )
 
 

@@ -596,3 +596,36 @@ def test_the_plain_install_runs_and_the_dev_extra_tests():
         for s in ("install --quiet -e .\n", "quadmanip run paper", 'install --quiet -e ".[dev]"')
     )
     assert plain < run < full, "CI runs the paper right after the plain install, then tests"
+
+
+def test_a_load_outside_the_certified_range_names_the_fix_that_works(tmp_path, capsys):
+    """0.15 kg is refused with the gains-file recipe; following it, a range that passes
+    check-gains is certified, one that fails it flies uncertified and says so (never
+    "certified" for a range check-gains fails)."""
+    heavy = tmp_path / "heavy.toml"
+    heavy.write_text(SHORT_TOML.replace('"short"', '"heavy"') + "load_mass_true_kg = 0.15\n")
+    code = main(["run", str(heavy), "--out", str(tmp_path / "refused"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "load_mass_true_kg = 0.15 kg is outside" in err and "[0, 0.11] kg" in err
+    assert "[certifier] load_mass_range_kg" in err and "--gains FILE" in err, err
+    assert "--load-range" not in err  # check-gains' option certifies nothing for run
+    paper = (REPO / "quadmanip" / "gains" / "paper.toml").read_text()
+    for hi, passes in ((0.15, False), (0.11, True)):
+        gains = tmp_path / f"gains_{hi}.toml"
+        gains.write_text(paper.replace("load_mass_range_kg = [0.0, 0.11]",
+                                       f"load_mass_range_kg = [0.0, {hi}]"))
+        assert main(["check-gains", "--gains", str(gains)]) == (0 if passes else 1)
+        capsys.readouterr()
+        scenario = heavy if not passes else tmp_path / "short.toml"
+        scenario.parent.joinpath("short.toml").write_text(SHORT_TOML)
+        out = tmp_path / f"run_{hi}"
+        argv = ["run", str(scenario), "--out", str(out), "--no-progress", "--no-figures",
+                "--no-animation", "--gains", str(gains)]
+        assert main(argv) == 0
+        said = capsys.readouterr().out.splitlines()[0]
+        if passes:
+            assert said == f"gains from {gains}: certified for loads 0-0.11 kg", said
+        else:
+            assert said.startswith(f"gains from {gains}: NOT certified for loads 0-0.15 kg"), said
+            assert said.endswith("flying uncertified, any load"), said
