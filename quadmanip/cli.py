@@ -406,7 +406,8 @@ def _run_run(args: argparse.Namespace) -> int:
     missed = False
     if scenario.name == "paper":
         checks = check_targets(metrics)
-        print("\nTargets of the paper scenario (default parameters):")
+        gains = "the paper's gains" if args.gains is None else f"gains from {args.gains}"
+        print(f"\nTargets of the paper scenario ({gains}):")
         print(targets_table(checks))
         missed = not all(c.met for c in checks)
     print("\nwrote " + ", ".join(str(p) for p in written.values()))

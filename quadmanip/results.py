@@ -30,6 +30,7 @@ from ._files import atomic_write
 from .errors import OutputError, StateError
 from .params import PAPER_THRUST_BOUND_N, PAPER_TORQUE_BOUNDS_NM
 from .scenario import TIME_TOLERANCE_S, Scenario
+from .scenario_bounds import MAX_RECORDED_SAMPLES, RECORDED_BYTES_PER_SAMPLE
 from .series import (  # declared there, re-exported
     _ARRAY_NAMES,
     _SERIES_BY_NAME,
@@ -666,9 +667,11 @@ class SimulationResult:
         )
 
 
-RECORDING_LIMIT_BYTES = 4_000_000_000
-"""Largest in-memory recording [bytes] ``quadmanip run`` accepts (4 GB): above it, record
-fewer samples (``record_every``) or simulate a shorter ``duration_s``."""
+RECORDING_LIMIT_BYTES = MAX_RECORDED_SAMPLES * RECORDED_BYTES_PER_SAMPLE
+"""Largest in-memory recording [bytes] ``quadmanip run`` accepts: the memory of the
+:data:`~quadmanip.scenario_bounds.MAX_RECORDED_SAMPLES` (4e6) samples a scenario may record,
+about 2.1 GB. Above it, record fewer samples (``record_every``) or simulate a shorter
+``duration_s``."""
 
 
 def estimate_recording_bytes(scenario: Scenario, nq: int, nv: int) -> int:

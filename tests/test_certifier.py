@@ -142,3 +142,13 @@ def test_the_shipped_paper_gains_file_is_the_default_and_both_commands_take_gain
             parser.parse_args([command, "--help"])
         helptext = capsys.readouterr().out
         assert "--gains" in helptext and "--params" not in helptext
+
+
+def test_the_thrust_sign_row_reads_rbar_z_below_g():
+    """``u > 0: rbar_z < g``: the value is r̄_z [m/s²] (7 for the paper), the bound g."""
+    from quadmanip import QuadManipModel
+
+    cert = certify_gains(QuadManipModel.from_params())
+    (row,) = [r for r in cert.rows if r.condition == "u > 0: rbar_z < g"]
+    assert (row.value, row.bound) == (7.0, 9.81) and row.margin == pytest.approx(2.81)
+    assert row.holds

@@ -629,3 +629,12 @@ def test_a_load_outside_the_certified_range_names_the_fix_that_works(tmp_path, c
         else:
             assert said.startswith(f"gains from {gains}: NOT certified for loads 0-0.15 kg"), said
             assert said.endswith("flying uncertified, any load"), said
+
+
+def test_the_targets_table_names_the_gains_it_was_flown_with(tmp_path, capsys):
+    argv = ["run", "paper", "--out", str(tmp_path / "o"), "--no-progress", "--no-figures",
+            "--no-animation", "--gains", "paper"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "\nTargets of the paper scenario (gains from paper):\n" in out
+    assert "default parameters" not in out

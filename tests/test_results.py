@@ -400,3 +400,17 @@ def test_save_writes_no_csv_unless_asked(tmp_path):
     written = res.save(tmp_path / "run")
     assert sorted(written) == ["npz"]
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["trajectory.npz"]
+
+
+def test_the_recording_limit_is_one_limit_and_the_readme_states_it():
+    """The memory limit of ``quadmanip run`` is that of the most samples a scenario may
+    record, and the README gives both figures."""
+    from pathlib import Path
+
+    from quadmanip.results import RECORDING_LIMIT_BYTES
+    from quadmanip.scenario_bounds import MAX_RECORDED_SAMPLES, RECORDED_BYTES_PER_SAMPLE
+
+    assert RECORDING_LIMIT_BYTES == MAX_RECORDED_SAMPLES * RECORDED_BYTES_PER_SAMPLE
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    stated = f"above {MAX_RECORDED_SAMPLES:.0e} samples (about {RECORDING_LIMIT_BYTES / 1e9:.1f} GB"
+    assert stated.replace("e+06", "e6") in readme.replace("\n", " ")

@@ -322,7 +322,7 @@ def certify_gains(
     )
 
     # Thrust range ------------------------------------------------------------------------
-    rows.append(_row("z", "u > 0: rbar_z < g", g, zg.accel_limit_m_s2))
+    rows.append(_row("z", "u > 0: rbar_z < g", zg.accel_limit_m_s2, g, greater=False))
     rows.append(
         _row(
             "z",
