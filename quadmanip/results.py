@@ -196,7 +196,9 @@ class SimulationResult:
         v: Velocities (N, nv), base twist in the LOCAL base frame.
         final_t_s, final_q, final_v: State after the last step.
         limits: Torque bounds M_i2 and the thrust bound.
-        wall_time_s: Wall-clock time of the run [s].
+        wall_time_s: Wall-clock time of the run [s], without the time spent in
+            ``simulate``'s ``on_sample`` callback (a live viewer's pacing sleeps): the
+            ``real_time_factor`` of a run streamed to Meshcat is the simulation's own.
         diagnostic: ``None``, or why the run was stopped early.
         versions: Software versions (:func:`collect_versions`).
         seed: Seed of the measurement noise (``None`` when there is none).

@@ -372,6 +372,7 @@ def simulate(
     reference = refs[0]
     next_ref = ref_steps[1] if len(ref_steps) > 1 else math.inf
     wall_start = time.perf_counter()
+    callback_s = 0.0  # wall time [s] spent in on_sample: not the simulation's
     try:
         for k in range(n_steps):
             t = k * dt
@@ -398,7 +399,9 @@ def simulate(
                     t, q, v, command, act, state.load_mass_estimate_kg, world.load_mass_true_kg
                 )
             if on_sample is not None and t + 1e-12 >= next_sample_t:
+                callback_start = time.perf_counter()
                 on_sample(t, q)
+                callback_s += time.perf_counter() - callback_start  # e.g. a viewer's pacing
                 next_sample_t += sample_period_s
             ref_next = refs[i_ref + 1] if k + 1 >= next_ref else reference
             cause = stop_cause(
@@ -413,7 +416,7 @@ def simulate(
     finally:
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - wall_start
+    wall = time.perf_counter() - wall_start - callback_s
     if diagnostic is not None:
         result = result.truncated(recorder.count)
         result.diagnostic = diagnostic

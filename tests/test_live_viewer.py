@@ -330,3 +330,32 @@ def test_a_viewer_that_stops_answering_drops_frames_and_never_ends_the_run(tmp_p
         commands = _server_commands(viewer)
     (clock,) = [c for c in commands if c["type"] == "set_object" and c["path"] == CLOCK_NODE]
     assert clock["object"]["textures"][0]["text"] == f"t = {result.final_t_s:.1f} s"
+
+
+def test_the_real_time_factor_leaves_out_the_viewers_pacing(tmp_path, monkeypatch):
+    """Time spent in ``on_sample`` (a live viewer's pacing sleeps) is not the simulation's:
+    a callback that 'sleeps' 100 s per sample on the runner's clock leaves wall_time_s and
+    real_time_factor those of the simulation alone."""
+    import quadmanip.simulation as simulation
+
+    real = time.perf_counter
+    slept = [0.0]
+
+    class _Clock:
+        @staticmethod
+        def perf_counter():
+            return real() + slept[0]
+
+    monkeypatch.setattr(simulation, "time", _Clock)
+
+    def pacing(t_s, q):
+        slept[0] += 100.0
+
+    path = tmp_path / "short.toml"
+    path.write_text('name = "short"\nduration_s = 0.5\nestimate_load = false\n')
+    start = real()
+    result = simulate(load_scenario(path), on_sample=pacing, sample_period_s=0.1)
+    outside = real() - start
+    assert slept[0] == 500.0  # 5 samples
+    assert 0.0 < result.wall_time_s <= outside
+    assert result.metrics()["real_time_factor"] == pytest.approx(0.5 / result.wall_time_s)
