@@ -118,7 +118,7 @@ class MujocoPlant:
         if base is None:
             raise ModelError(f"MuJoCo found no body {urdf_mod.BASE_LINK!r} in the URDF")
         if model.root == "free_flyer":
-            base.add_freejoint()
+            base.add_freejoint(name="root")
         else:
             base.add_joint(type=mujoco.mjtJoint.mjJNT_BALL, name="pivot")
         for joint in spec.joints:
@@ -133,6 +133,7 @@ class MujocoPlant:
         )
         spec.option.gravity = [0.0, 0.0, -model.gravity_m_s2]
         self.mj_model = spec.compile()
+        self._spec = spec
         self.mj_data = mujoco.MjData(self.mj_model)
 
         m = self.mj_model
@@ -354,6 +355,29 @@ class MujocoPlant:
         m.body_mass[self._load_body] = mass_kg
         m.body_inertia[self._load_body] = 0.4 * mass_kg * self._load_radius_m**2
         self._mj.mj_setConst(m, self.mj_data)
+
+    # ----------------------------------------------------------------------------- export
+    def mjcf_xml(self) -> str:
+        """This plant as MJCF (MuJoCo's XML), for a MuJoCo project of your own:
+        ``mujoco.MjModel.from_xml_string(plant.mjcf_xml())`` is the vehicle as flown here.
+        Unlike the URDF loaded by plain MuJoCo (which welds ``base_link`` to the world: a
+        fixed-base 3-DoF arm), it has the root joint (a free joint named ``root``, or the
+        ball joint ``pivot``), the arm's three hinges, the current load mass [kg] and its
+        inertia, gravity ``-g e3`` [m/s²] and RK4; contacts and joint limits are disabled
+        (option flags), as in this plant. The rotor thrust and torques are not in it: they
+        are inputs (``qfrc_applied``, see :func:`quadmanip.rotors.rotor_wrench_body`)."""
+        m = self.mj_model
+        body = self._spec.body(urdf_mod.LOAD_LINK)
+        body.mass = float(m.body_mass[self._load_body])
+        # A sphere: the diagonal inertia [kg·m²] about its centre (the URDF's full form).
+        body.fullinertia = np.concatenate([m.body_inertia[self._load_body], np.zeros(3)])
+        return self._spec.to_xml()
+
+    def write_mjcf(self, path) -> None:
+        """Write :meth:`mjcf_xml` to ``path`` (atomically)."""
+        from ._files import atomic_write_text
+
+        atomic_write_text(path, self.mjcf_xml())
 
     # ----------------------------------------------------------------------- diagnostics
     def total_mass_kg(self) -> float:

@@ -154,3 +154,28 @@ def test_missing_mujoco_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)
     with pytest.raises(QuadmanipError, match=r'pip install "quadmanip\[mujoco\]"'):
         import_mujoco()
+
+
+def test_the_exported_mjcf_is_the_flying_vehicle_for_plain_mujoco(model, tmp_path):
+    """Plain MuJoCo reads the URDF as a fixed-base arm (3 DoF); the plant's MJCF export is
+    the flying vehicle: free root joint + 3 hinges, the current load, gravity, and a free
+    fall of 0.3 s that drops the base by g t² / 2 and keeps the arm hanging still."""
+    plain = mujoco.MjModel.from_xml_string(model.urdf_xml)
+    assert (plain.nq, plain.nv) == (3, 3)  # what the newcomer met: no free joint
+    plant = MujocoPlant(model)
+    plant.set_load_mass(0.2)
+    path = tmp_path / "quadmanip.xml"
+    plant.write_mjcf(path)
+    m = mujoco.MjModel.from_xml_path(str(path))
+    assert (m.nq, m.nv) == (model.layout.nq, model.layout.nv) == (10, 9)
+    assert m.joint("root").type == mujoco.mjtJoint.mjJNT_FREE
+    assert float(np.sum(m.body_mass)) == pytest.approx(model.total_mass_kg)
+    assert m.body("load").mass[0] == pytest.approx(0.2)
+    np.testing.assert_allclose(m.opt.gravity, [0.0, 0.0, -model.gravity_m_s2])
+    d = mujoco.MjData(m)
+    m.opt.timestep = 1e-3
+    for _ in range(300):
+        mujoco.mj_step(m, d)
+    t = 300 * 1e-3
+    assert d.qpos[2] == pytest.approx(-0.5 * model.gravity_m_s2 * t**2, rel=1e-6)
+    np.testing.assert_allclose(d.qpos[7:], 0.0, atol=1e-12)
