@@ -19,6 +19,12 @@ Figures (keys of the JSON file):
 * ``rtf_mujoco_loop``: the same closed loop stepping MuJoCo (RK4, same step, same
   controllers) over the same stretch, and ``mujoco_to_pinocchio_wall_ratio``.
 
+* ``machine``: where the figures were measured: ``cpu_count`` (logical CPUs),
+  ``cpus_usable`` (those this process may run on), ``load_average_before`` and
+  ``load_average_after`` (1, 5 and 15 min, from ``os.getloadavg``, at the start and the end of
+  the measurements), ``kernels`` (the active kernel path) and ``numba``, ``python``,
+  ``platform``.
+
 The machine may be shared: compare figures measured in the same run, not across runs.
 ``--quick`` shortens every measurement (for a smoke test).
 """
@@ -34,7 +40,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["run_benchmark", "format_table"]
+__all__ = ["run_benchmark", "format_table", "machine", "machine_line"]
 
 
 def _import_seconds(repeats: int) -> float:
@@ -214,11 +220,48 @@ def _batch_figures(quick: bool) -> dict[str, Any]:
     return out
 
 
+def _load_average() -> list[float] | None:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:  # not available on this platform
+        return None
+
+
+def machine() -> dict[str, Any]:
+    """The machine the figures are measured on (``machine`` in the module docstring), with
+    the load average now as ``load_average_before``."""
+    import platform
+
+    from . import kernels
+
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        usable = os.cpu_count()
+    return {
+        "cpu_count": os.cpu_count(),
+        "cpus_usable": usable,
+        "load_average_before": _load_average(),
+        "kernels": kernels.ACTIVE,
+        "numba": kernels.numba_version(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }
+
+
 def run_benchmark(quick: bool = False) -> dict[str, Any]:
     """Measure every figure (see the module docstring); returns them as a dict."""
+    figures: dict[str, Any] = {"quick": quick, "machine": machine()}
+    try:
+        _measure(figures, quick)
+    finally:
+        figures["machine"]["load_average_after"] = _load_average()
+    return figures
+
+
+def _measure(figures: dict[str, Any], quick: bool) -> None:
     from .simulation import simulate
 
-    figures: dict[str, Any] = {"quick": quick}
     figures["import_s"] = _import_seconds(3 if quick else 7)
     paper = _short_paper(4.0 if quick else 40.0)
     t0 = time.perf_counter()
@@ -243,7 +286,7 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
     except Exception as exc:  # MuJoCo is optional: say so in the figures
         figures["rtf_mujoco_loop"] = None
         figures["mujoco_note"] = f"not measured: {exc}"
-        return figures
+        return
     stretch = _short_paper(2.0 if quick else 12.0)
     t0 = time.perf_counter()
     simulate(stretch)
@@ -254,7 +297,6 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
     figures["rtf_pinocchio_loop_same_stretch"] = stretch.duration_s / pin_wall
     figures["rtf_mujoco_loop"] = stretch.duration_s / mj_wall
     figures["mujoco_to_pinocchio_wall_ratio"] = mj_wall / pin_wall
-    return figures
 
 
 def format_table(figures: dict[str, Any]) -> str:
@@ -285,11 +327,25 @@ def format_table(figures: dict[str, Any]) -> str:
         )
     rows.append(("batch N = 1024: peak memory [MB]", figures.get("peak_memory_mb_n1024")))
     width = max(len(r[0]) for r in rows)
-    lines = []
+    lines = [machine_line(figures.get("machine", {}))]
     for name, value in rows:
         text = "n/a" if value is None else f"{value:.4g}"
         lines.append(f"{name:<{width}}  {text}")
     return "\n".join(lines)
+
+
+def machine_line(info: dict[str, Any]) -> str:
+    """One line: where the figures were measured (cores, load before and after, kernels)."""
+
+    def load(key: str) -> str:
+        value = info.get(key)
+        return "n/a" if value is None else " / ".join(f"{x:g}" for x in value)
+
+    return (
+        f"measured on {info.get('cpu_count')} logical CPUs ({info.get('cpus_usable')} usable), "
+        f"load average (1 / 5 / 15 min) {load('load_average_before')} before, "
+        f"{load('load_average_after')} after; kernels {info.get('kernels')}"
+    )
 
 
 def write_json(figures: dict[str, Any], path: str | os.PathLike) -> Path:

@@ -16,6 +16,7 @@ import pytest
 from quadmanip import QuadManipModel
 
 SLOW = {
+    "test_bench.py": "quadmanip bench --quick (every figure, shortened)",
     "test_browser.py": "headless Chromium on the paper's animation",
     "test_compare.py": "controller comparisons over several scenarios",
     "test_crosscheck_mujoco.py": "20 s of the paper scenario on Pinocchio and MuJoCo",
