@@ -74,11 +74,21 @@ def _figure(fig: Figure | None, size: tuple[float, float]) -> Figure:
     return fig
 
 
+EVENT_TAG_FONTSIZE_PT = 8.0
+"""Font size [pt] of the event numbers above the top axes (and of every legend)."""
+_TAG_MIN_GAP = 0.04
+"""Least horizontal gap (fraction of the axes' width) between two event numbers in one row;
+closer numbers go one row up."""
+
+
 def mark_events(ax: Axes, events: tuple[ScenarioEvent, ...], labels: bool = False) -> None:
     """Draw one vertical dotted line per event (``gid = "event:<kind>"``), optionally labelled.
 
-    Events at the same time share one label (their texts joined by " + "), so none is
-    printed over another.
+    With ``labels``, events at the same time form one group (their texts joined by " + "); the
+    groups are numbered in time order: the number is written upright above the axes at the
+    group's time (``gid = "event-tag"``, one row up when two would touch), and the group's
+    first line carries the legend entry ``"N · t s: text"``. Call it after the x limits are
+    set (they decide which numbers share a row).
     """
     for ev in events:
         color = EVENT_COLORS.get(ev.kind, "tab:gray")
@@ -92,18 +102,69 @@ def mark_events(ax: Axes, events: tuple[ScenarioEvent, ...], labels: bool = Fals
             groups[-1].append(ev)
         else:
             groups.append([ev])
-    for group in groups:
-        ax.text(
-            group[0].time_s,
-            1.01,
-            " + ".join(ev.label for ev in group),
-            transform=ax.get_xaxis_transform(),
-            rotation=60,
-            fontsize=6,
+    lines = [ln for ln in ax.get_lines() if str(ln.get_gid()).startswith("event:")]
+    lo, hi = ax.get_xlim()
+    span = (hi - lo) or 1.0
+    row_ends: list[float] = []  # per row: the x (axes fraction) of its last number
+    for number, group in enumerate(groups, start=1):
+        t = group[0].time_s
+        text = " + ".join(ev.label for ev in group)
+        first = next(ln for ln in lines if ln.get_xdata()[0] == t)
+        first.set_label(f"{number} · {t:g} s: {text}")
+        frac = (t - lo) / span
+        row = next((r for r, end in enumerate(row_ends) if frac - end >= _TAG_MIN_GAP), None)
+        if row is None:
+            row = len(row_ends)
+            row_ends.append(frac)
+        row_ends[row] = frac
+        tag = ax.annotate(
+            str(number),
+            xy=(t, 1.0),
+            xycoords=ax.get_xaxis_transform(),
+            xytext=(0.0, 2.0 + 1.3 * EVENT_TAG_FONTSIZE_PT * row),
+            textcoords="offset points",
+            fontsize=EVENT_TAG_FONTSIZE_PT,
             color=EVENT_COLORS.get(group[0].kind, "tab:gray"),
-            ha="left",
+            ha="center",
             va="bottom",
+            annotation_clip=False,
         )
+        tag.set_gid("event-tag")
+
+
+def _command_and_applied(
+    ax: Axes,
+    t: np.ndarray,
+    command: np.ndarray,
+    applied: np.ndarray,
+    unit: str,
+    color: str,
+    name: str,
+    kw: dict,
+) -> None:
+    """Plot a command and what the actuators applied: one line ``"<name>command = applied"``
+    when the two coincide on the plot (differ by at most 0.5 % of the command's range), else
+    both lines, each with its own entry."""
+    both = np.isfinite(command) & np.isfinite(applied)
+    gap = float(np.max(np.abs(command[both] - applied[both]))) if both.any() else 0.0
+    finite = command[np.isfinite(command)]
+    extent = float(np.ptp(finite)) if finite.size else 0.0
+    same = np.array_equal(np.isfinite(command), np.isfinite(applied)) and gap <= 0.005 * max(
+        extent, 1e-12
+    )
+    if same:
+        _plot(
+            ax,
+            t,
+            command,
+            color=color,
+            linewidth=1.0,
+            label=f"{name}command = applied (max |Δ| {gap:.2g} {unit})",
+            **kw,
+        )
+        return
+    _plot(ax, t, command, color=color, linewidth=1.0, label=f"{name}command", **kw)
+    _plot(ax, t, applied, color="k", linewidth=0.6, alpha=0.7, label=f"{name}applied", **kw)
 
 
 # ------------------------------------------------------------------------ load estimate
@@ -251,13 +312,13 @@ def _legend_outside(ax: Axes) -> None:
         loc="upper left",
         bbox_to_anchor=(1.01, 1.0),
         borderaxespad=0.0,
-        fontsize=7,
+        fontsize=EVENT_TAG_FONTSIZE_PT,
         ncol=1,
         frameon=True,
         title=f"{hidden} value{'s' * (hidden != 1)} beyond\n±{PLOT_LIMIT:.0e} not drawn"
         if hidden
         else None,
-        title_fontsize=7,
+        title_fontsize=EVENT_TAG_FONTSIZE_PT,
     )
     legend.get_title().set_color(DIVERGENCE_COLOR)
 
@@ -267,6 +328,7 @@ def _finish(axes: list[Axes], result: SimulationResult) -> None:
     events = tuple(e for e in result.scenario.events() if e.time_s <= t_end + TIME_TOLERANCE_S)
     diag = result.diagnostic
     for i, ax in enumerate(axes):
+        ax.set_xlim(t_start, t_end)
         mark_events(ax, events, labels=(i == 0))
         if diag is not None and math.isfinite(diag.time_s):
             line = ax.axvline(diag.time_s, color=DIVERGENCE_COLOR, linewidth=1.4)
@@ -412,8 +474,7 @@ def _plot_window_zoom(ax: Axes, result: SimulationResult, kw: dict) -> None:
             run.t_s,
             run.sample_load_mass_kg,
             color="tab:olive",
-            linewidth=0.5,
-            alpha=0.8,
+            linewidth=1.2,
             label="u (R e3)·e3 / g − m0 per sample",
             **kw,
         )
@@ -519,9 +580,8 @@ def plot_fig4(result: SimulationResult, fig: Figure | None = None) -> Figure:
         **kw,
     )
     ax_arm.set_ylabel("arm joint angles [deg]")
-    _plot(ax_u, t, result.thrust_cmd_N, color="tab:blue", linewidth=1.0, label="u command", **kw)
-    _plot(
-        ax_u, t, result.thrust_applied_N, color="tab:cyan", linewidth=0.6, label="u applied", **kw
+    _command_and_applied(
+        ax_u, t, result.thrust_cmd_N, result.thrust_applied_N, "N", "tab:blue", "u ", kw
     )
     bound = ax_u.axhline(result.limits.thrust_max_N, color="k", linestyle="--", linewidth=0.8)
     bound.set_gid("bound")
@@ -529,24 +589,15 @@ def plot_fig4(result: SimulationResult, fig: Figure | None = None) -> Figure:
     ax_u.set_ylabel("thrust u [N]")
     for i, ax in enumerate((ax_g1, ax_g2, ax_g3)):
         m2 = result.limits.torque_bound_Nm[i]
-        _plot(
+        _command_and_applied(
             ax,
             t,
             result.torque_cmd_Nm[:, i],
-            color=_XYZ_COLORS[i],
-            linewidth=1.0,
-            label="command",
-            **kw,
-        )
-        _plot(
-            ax,
-            t,
             result.torque_applied_Nm[:, i],
-            color="k",
-            linewidth=0.5,
-            alpha=0.6,
-            label="applied",
-            **kw,
+            "N·m",
+            _XYZ_COLORS[i],
+            "",
+            kw,
         )
         for sign in (1.0, -1.0):
             line = ax.axhline(sign * m2, color="k", linestyle="--", linewidth=0.8)

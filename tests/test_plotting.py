@@ -142,9 +142,10 @@ def test_fig4_bounds_references_and_events():
     assert load["m̂l estimate"].get_ydata()[-1] == pytest.approx(0.1098)
 
 
-def test_events_at_one_time_share_one_label():
+def test_events_at_one_time_share_one_number_and_one_legend_entry():
     fig = Figure()
     ax = fig.subplots()
+    ax.set_xlim(0.0, 40.0)
     events = (
         ScenarioEvent(20.0, "arm_target", "arm (90, 90, 0)°"),
         ScenarioEvent(20.0, "rotor_fault", "rotor 1 × 0.7"),
@@ -152,10 +153,61 @@ def test_events_at_one_time_share_one_label():
     )
     mark_events(ax, events, labels=True)
     assert len(_event_lines(ax)) == 3 and len(ax.get_lines()) == 3
-    assert [t.get_text() for t in ax.texts] == [
-        "arm (90, 90, 0)° + rotor 1 × 0.7",
-        "arm (270, 90, 0)°",
-    ]
+    assert [t.get_text() for t in ax.texts] == ["1", "2"]
+    labels = [ln.get_label() for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+    assert labels == ["1 · 20 s: arm (90, 90, 0)° + rotor 1 × 0.7", "2 · 25 s: arm (270, 90, 0)°"]
+
+
+def _drawn(fig: Figure):
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def test_event_numbers_are_upright_readable_and_never_overlap():
+    """In display coordinates: the numbers above the top axes are upright, 8 pt, inside the
+    figure and apart, also for events 0.1 s apart; the legend of the top axes explains them."""
+    res = _result()
+    res.scenario = res.scenario.replace(
+        disturbances=(Disturbance((0.5, 0, 0), 9.0, 0.1), Disturbance((0, 0.5, 0), 9.1, 0.1))
+    )
+    fig = plot_fig4(res)
+    renderer = _drawn(fig)
+    top = fig.get_axes()[0]
+    tags = [t for t in top.texts if t.get_gid() == "event-tag"]
+    assert [t.get_text() for t in tags] == [str(n) for n in range(1, 8)]
+    boxes = [t.get_window_extent(renderer) for t in tags]
+    whole = fig.bbox
+    for tag, box in zip(tags, boxes, strict=True):
+        assert tag.get_rotation() == 0.0 and tag.get_fontsize() >= 8.0
+        assert whole.x0 <= box.x0 and box.x1 <= whole.x1 and box.y1 <= whole.y1, box
+        assert box.y0 >= top.get_window_extent(renderer).y1  # above the axes
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1 :]:
+            assert not a.overlaps(b), (a, b)
+    entries = [t.get_text() for t in top.get_legend().get_texts()]
+    assert entries[6:] == [
+        "1 · 3.5 s: m̂ switch",
+        "2 · 5 s: arm (0, 40, 40)°",
+        "3 · 8 s: arm (86, 86, 0)°",
+        "4 · 9 s: 0.5 N on load for 0.1 s",
+        "5 · 9.1 s: 0.5 N on load for 0.1 s",
+        "6 · 10 s: load 0 kg",
+        "7 · 11 s: rotor 2 × 0.8",
+    ], entries
+    assert all(t.get_fontsize() >= 8.0 for t in top.get_legend().get_texts())
+
+
+def test_a_command_the_actuators_follow_is_one_line_with_one_entry():
+    res = _result()
+    fig = plot_fig4(res)
+    axes = fig.get_axes()
+    thrust = [t.get_text() for t in axes[1].get_legend().get_texts()]
+    assert thrust[0] == "u command = applied (max |Δ| 0 N)", thrust
+    assert not any(e in ("u command", "u applied") for e in thrust)
+    res.thrust_applied_N[100:] = 7.0  # a saturation: the two differ, both are drawn
+    thrust = [t.get_text() for t in plot_fig4(res).get_axes()[1].get_legend().get_texts()]
+    assert thrust[:2] == ["u command", "u applied"], thrust
 
 
 def test_save_figure_writes_a_png_atomically(tmp_path):
