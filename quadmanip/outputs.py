@@ -274,9 +274,10 @@ def write_run_outputs(
                 t, q = result.t_s, result.q
             else:  # stopped before the first sample: show the last good state
                 t, q = np.array([result.final_t_s]), result.final_q[None, :]
-            write_animation_html(
-                stage / "animation.html", model, t, q, title=f"quadmanip: {result.scenario.name}"
-            )
+            title = f"quadmanip: {result.scenario.name}"
+            if result.diagnostic is not None:  # the page says the run stopped, when and why
+                title += f" — stopped: {result.diagnostic.cause}"
+            write_animation_html(stage / "animation.html", model, t, q, title=title)
         missing = [n for n in names if not (stage / n).is_file()]
         if missing:
             raise OutputError(f"internal: the run did not produce {missing}")

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import functools
+import html
 import json
 import os
 import re
@@ -402,6 +403,13 @@ def test_a_run_that_diverges_at_its_first_step_writes_its_diagnostic(tmp_path, c
     result = SimulationResult.load(out)
     assert result.n_samples == 1 and result.diagnostic is not None
     assert sorted(run_files(out)) == sorted(p.name for p in out.iterdir())
+    # The animation says the run stopped, when and why, in its caption.
+    page = (out / "animation.html").read_text()
+    caption = re.search(r'<div id="quadmanip-title">([^<]*)</div>', page).group(1)
+    assert html.unescape(caption) == (
+        "quadmanip: tight — stopped: distance 1 m from the reference > max_distance_m = 0.5 "
+        "at t = 0.001 s"
+    ), caption
 
 
 def _wait_for_match(path: Path, pattern: str, timeout_s: float = 600.0) -> re.Match:

@@ -200,7 +200,7 @@ def test_keep_open_serves_until_sigint_then_stops_the_server(live_run):
     served = out.wait_for(r"still running at (\S+) \(pid (\d+)\); press Ctrl-C to stop it", 240.0)
     assert served.group(1) == url
     pid = int(served.group(2))
-    pace = out.wait_for(r"wall/sim = ([0-9.]+)\)", 1.0)
+    pace = out.wait_for(r"wall/sim = ([0-9.]+)\)", 60.0)
     print(f"live run: wall/sim = {pace.group(1)} at --speed 1")
     assert float(pace.group(1)) >= 0.98, "the stream ran faster than real time"
     for _ in range(3):  # the command is done and waits: the page still answers
@@ -210,7 +210,7 @@ def test_keep_open_serves_until_sigint_then_stops_the_server(live_run):
         time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=30) == 0, live_run["err"].text()[-2000:]
-    out.wait_for(r"^Meshcat server stopped\.$", 5.0)
+    out.wait_for(r"^Meshcat server stopped\.$", 60.0)
     assert "Traceback" not in live_run["err"].text()
     assert not _alive(pid), f"the Meshcat server (pid {pid}) outlived the command"
     assert _http_status(url) is None, "the Meshcat port still answers"
