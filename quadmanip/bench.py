@@ -249,21 +249,53 @@ def machine() -> dict[str, Any]:
     }
 
 
-def run_benchmark(quick: bool = False) -> dict[str, Any]:
-    """Measure every figure (see the module docstring); returns them as a dict."""
+STAGES = (
+    "import time",
+    "paper scenario",
+    "closed-loop step parts",
+    "the other kernel path",
+    "batched closed loop",
+    "MuJoCo closed loop",
+)
+"""What :func:`run_benchmark` measures, in order (each announced on ``progress``)."""
+
+
+def run_benchmark(quick: bool = False, progress=None) -> dict[str, Any]:
+    """Measure every figure (see the module docstring); returns them as a dict. With
+    ``progress`` (a text stream, e.g. ``sys.stderr``), each stage of :data:`STAGES` is
+    announced there as it starts (``bench 2/6: paper scenario ...``)."""
     figures: dict[str, Any] = {"quick": quick, "machine": machine()}
     try:
-        _measure(figures, quick)
+        _measure(figures, quick, _Announcer(progress))
     finally:
         figures["machine"]["load_average_after"] = _load_average()
     return figures
 
 
-def _measure(figures: dict[str, Any], quick: bool) -> None:
+class _Announcer:
+    def __init__(self, stream) -> None:
+        self.stream = stream
+        self.start = time.perf_counter()
+
+    def __call__(self, stage: str) -> None:
+        if self.stream is None:
+            return
+        number = STAGES.index(stage) + 1
+        elapsed = time.perf_counter() - self.start
+        print(
+            f"bench {number}/{len(STAGES)}: {stage} ... ({elapsed:.0f} s so far)",
+            file=self.stream,
+            flush=True,
+        )
+
+
+def _measure(figures: dict[str, Any], quick: bool, announce: _Announcer) -> None:
     from .simulation import simulate
 
+    announce("import time")
     figures["import_s"] = _import_seconds(3 if quick else 7)
     paper = _short_paper(4.0 if quick else 40.0)
+    announce("paper scenario")
     t0 = time.perf_counter()
     result = simulate(paper)
     wall = time.perf_counter() - t0
@@ -271,14 +303,18 @@ def _measure(figures: dict[str, Any], quick: bool) -> None:
     figures["paper_wall_time_s"] = wall
     figures["rtf_paper"] = paper.duration_s / wall
     figures["paper_finite"] = bool(result.all_finite())
+    announce("closed-loop step parts")
     figures["step_us"] = _step_parts_us(paper, 500 if quick else 5000)
     from . import kernels
 
     figures["kernels"] = kernels.ACTIVE
+    announce("the other kernel path")
     figures["rtf_paper_other_path"], figures["other_path"] = _other_path_rtf(
         paper.duration_s, "pure" if kernels.ACTIVE == "fast" else "fast"
     )
+    announce("batched closed loop")
     figures.update(_batch_figures(quick))
+    announce("MuJoCo closed loop")
     try:
         from .mujoco_plant import MujocoPlant, import_mujoco
 

@@ -594,7 +594,7 @@ def _run_bench(args: argparse.Namespace) -> int:
 
     if args.out is not None and args.out.exists() and args.out.is_dir():
         raise _UsageError(f"--out {str(args.out)!r} is a folder; expected a JSON file path")
-    figures = run_benchmark(quick=args.quick)
+    figures = run_benchmark(quick=args.quick, progress=sys.stderr)
     print(format_table(figures))
     if args.out is not None:
         print(f"wrote {write_json(figures, args.out)}")

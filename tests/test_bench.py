@@ -31,6 +31,12 @@ def test_bench_records_the_machine_next_to_its_figures(tmp_path):
     import quadmanip.kernels
 
     assert info["kernels"] == figures["kernels"] == quadmanip.kernels.ACTIVE
+    from quadmanip.bench import STAGES
+
+    said = [line for line in proc.stderr.splitlines() if line.startswith("bench ")]
+    assert [re.sub(r" \.\.\. \(\d+ s so far\)$", "", line) for line in said] == [
+        f"bench {n}/{len(STAGES)}: {stage}" for n, stage in enumerate(STAGES, start=1)
+    ], proc.stderr
     first = proc.stdout.splitlines()[0]
     load = r"\d+(\.\d+)? / \d+(\.\d+)? / \d+(\.\d+)?"
     assert re.fullmatch(
