@@ -35,6 +35,9 @@ from quadmanip.scenario import load_scenario
 from quadmanip.visualization import CENTRED_NODES, LiveViewer, RealTimePacer
 from quadmanip.visualization.live import CLOCK_NODE, check_speed
 
+TRAIL_PATH = "/meshcat/trail"
+"""Meshcat path of the trail (``meshcat_viewer.TRAIL_NODE`` under the centred scene)."""
+
 # The vehicle starts 2.1 m from the origin and flies further away while the page is watched.
 _LIVE_TOML = """
 name = "live_view"
@@ -300,6 +303,15 @@ def test_live_viewer_paces_centres_and_writes_the_time(tmp_path):
     (clock,) = [c for c in commands if c["type"] == "set_object" and c["path"] == CLOCK_NODE]
     (texture,) = clock["object"]["textures"]
     assert texture["type"] == "_text" and texture["text"] == f"t = {result.final_t_s:.1f} s"
+    # The trail: the base path shown so far, from the start, through recorded positions.
+    (trail,) = [c for c in commands if c["type"] == "set_object" and c["path"] == TRAIL_PATH]
+    position = trail["object"]["geometries"][0]["data"]["attributes"]["position"]
+    points = np.frombuffer(position["array"].data, dtype=np.float32).reshape(-1, 3)
+    assert len(points) >= 10  # 1 s at 30 samples/s, last written at t >= 0.5 s
+    np.testing.assert_allclose(points[0], result.q[0, :3], atol=1e-6)
+    recorded = result.q[:, :3]
+    gaps = np.min(np.linalg.norm(points[:, None, :] - recorded[None, :, :], axis=2), axis=1)
+    assert gaps.max() < 1e-6, gaps.max()
 
 
 def test_a_viewer_that_stops_answering_drops_frames_and_never_ends_the_run(tmp_path):

@@ -39,7 +39,14 @@ import pinocchio as pin
 from ..errors import ParameterError, StateError
 from ..model import QuadManipModel
 from .camera import CameraView, set_centre
-from .meshcat_viewer import ROBOT_NODE, base_positions, build_visual_model, check_series
+from .meshcat_viewer import (
+    _TRAIL_COLOR,
+    ROBOT_NODE,
+    TRAIL_NODE,
+    base_positions,
+    build_visual_model,
+    check_series,
+)
 
 __all__ = ["CLOCK_NODE", "LiveViewer", "RealTimePacer", "check_speed"]
 
@@ -54,6 +61,10 @@ _CLOCK_HEIGHT_M = 0.30
 """Height [m] of the clock's text above the view's centre line, at ``_CLOCK_DISTANCE_M``
 (the top of the view is 0.5 m · tan 37.5° = 0.38 m up)."""
 _CLOCK_FONT_PX = 36
+TRAIL_PERIOD_S = 0.5
+"""Simulated time [s] between two updates of the live trail (the base path so far)."""
+TRAIL_MAX_POINTS = 5000
+"""Most points the live trail keeps (the oldest are dropped beyond)."""
 
 
 def check_speed(speed: Any) -> float:
@@ -138,6 +149,8 @@ class LiveViewer:
             samples come.
         follow: The camera follows the vehicle (scene centred on the base).
         show_time: Write the simulated time passed to :meth:`display` in the view.
+        trail: Draw the base path shown so far (world frame, moving with the centred scene),
+            updated every :data:`TRAIL_PERIOD_S` of simulated time.
         camera: Camera offset from the vehicle (``offset_world_m``) when following; default
             :meth:`CameraView.following`.
     """
@@ -152,6 +165,7 @@ class LiveViewer:
         follow: bool = True,
         show_time: bool = True,
         camera: CameraView | None = None,
+        trail: bool = True,
     ):
         if not np.isfinite(timeout_s) or timeout_s <= 0:
             raise ParameterError(f"timeout_s must be finite and > 0 [s]; got {timeout_s!r}")
@@ -162,6 +176,9 @@ class LiveViewer:
         self.follow = bool(follow)
         self.show_time = bool(show_time)
         self.camera = camera or CameraView.following()
+        self.trail = bool(trail)
+        self._trail_world_m: list[np.ndarray] = []  # base positions shown [m], world frame
+        self._trail_sent_t: float | None = None
         self._viz = None
         self._proc: subprocess.Popen | None = None
         self._url: str | None = None
@@ -338,8 +355,18 @@ class LiveViewer:
         """Send configuration ``qq`` (checked) and time ``t_s`` [s] to the server."""
         viz = self.visualizer
         viz.display(qq)
+        base = base_positions(self.model, qq)[0]
         if self.follow:
-            set_centre(viz.viewer, base_positions(self.model, qq)[0])
+            set_centre(viz.viewer, base)
+        if self.trail and t_s is not None:
+            if self._trail_sent_t is not None and t_s < self._trail_sent_t:  # a new run
+                self._trail_world_m, self._trail_sent_t = [], None
+            self._trail_world_m.append(base)
+            del self._trail_world_m[:-TRAIL_MAX_POINTS]
+            due = self._trail_sent_t is None or t_s - self._trail_sent_t >= TRAIL_PERIOD_S
+            if due and len(self._trail_world_m) >= 2:
+                _write_trail(viz.viewer, np.array(self._trail_world_m))
+                self._trail_sent_t = float(t_s)
         if self.show_time and t_s is not None:
             t = float(t_s)
             if not math.isfinite(t):
@@ -463,6 +490,16 @@ def _place_clock(viewer: Any) -> None:
     m = np.eye(4)
     m[:3, 3] = [0.0, _CLOCK_HEIGHT_M, -_CLOCK_DISTANCE_M]  # camera frame: looks along -z
     viewer[CLOCK_NODE].set_transform(m)
+
+
+def _write_trail(viewer: Any, points_world_m: np.ndarray) -> None:
+    """Draw the line through ``points_world_m`` (K, 3) [m] (under the centred scene)."""
+    import meshcat.geometry as mg
+
+    points = np.ascontiguousarray(points_world_m.astype(np.float32).T)
+    viewer[TRAIL_NODE].set_object(
+        mg.Line(mg.PointsGeometry(points), mg.LineBasicMaterial(color=_TRAIL_COLOR))
+    )
 
 
 def _write_clock(viewer: Any, text: str) -> None:
