@@ -154,6 +154,34 @@ class LiveBrowser:
         """Open ``url``, then take a screenshot ``at_s[i]`` seconds after opening it."""
         return asyncio.run(self._capture(url, sorted(at_s)))
 
+    def capture_when(
+        self, url: str, ready, then_s: float, timeout_s: float = 600.0
+    ) -> list[np.ndarray]:
+        """Open ``url``; take screenshots until ``ready(pixels)`` holds (the page reached the
+        state to look at: a wait for a state, ``timeout_s`` only a safety net), then one more
+        ``then_s`` seconds later. Returns those two screenshots."""
+        return asyncio.run(self._capture_when(url, ready, then_s, timeout_s))
+
+    async def _capture_when(self, url: str, ready, then_s: float, timeout_s: float):
+        ws, call = await self._session()
+        try:
+            await call("Page.navigate", url=url)
+            deadline = time.monotonic() + timeout_s
+            while True:
+                try:
+                    first = await self._shot(call)
+                except AssertionError:  # e.g. "Not attached to an active page" while loading
+                    first = None
+                if first is not None and ready(first):
+                    break
+                if time.monotonic() > deadline:
+                    pytest.fail(f"{url} never reached the state looked for in {timeout_s} s")
+                await asyncio.sleep(0.25)
+            await asyncio.sleep(then_s)
+            return [first, await self._shot(call)]
+        finally:
+            ws.close()
+
     def step_fragments(
         self, page: Path, fragments: list[str], probe_js: str, settle_s: float = 1.0
     ) -> list[tuple[np.ndarray, object]]:

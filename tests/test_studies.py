@@ -15,7 +15,8 @@ STUDIES = Path(quadmanip.__file__).resolve().parent / "studies"
 
 
 @pytest.mark.parametrize(
-    ("name", "flights"), [("domain_of_attraction", 500), ("load_arm_envelope", 30)]
+    ("name", "flights"),
+    [("domain_of_attraction", 500), ("load_arm_envelope", 30), ("load_sensitivity", 12)],
 )
 def test_a_shipped_study_plans_its_flights_and_flies(name, flights):
     spec = load_sweep(STUDIES / f"{name}.toml")
