@@ -250,6 +250,11 @@ def warm_up(
     q, v = initial_configuration(loop.plant.model, scenario)
     _, refs = reference_schedule(scenario, 1)
     loop.step(loop.initial_state(q, v), q, v, refs[0], scenario.dt_s)
+    _STEPPED[0] = True
+
+
+_STEPPED = [False]
+"""Whether this process has stepped a closed loop (its kernels are loaded)."""
 
 
 def reference_schedule(scenario: Scenario, n_steps: int) -> tuple[list[int], list[Reference]]:
@@ -365,7 +370,10 @@ def simulate(
     state = loop.initial_state(q, v, scenario.load_mass_estimate_initial_kg)
     commands, actuate, world_step = loop.commands, loop.actuate, loop.world_step
     next_sample_t = 0.0
-    bar = _progress_bar(n_steps, scenario.name) if progress else None
+    # The first steps of a process load (or compile) the kernels: until 1000 steps are done
+    # the bar says why it may sit at 0 %.
+    desc = scenario.name if _STEPPED[0] else f"{scenario.name} (first steps: loading kernels)"
+    bar = _progress_bar(n_steps, desc) if progress else None
     diagnostic = None
     t_good = 0.0  # time [s] of the state (q, v) held: the last one that passed the checks
     i_ref = 0
@@ -412,11 +420,14 @@ def simulate(
                 break
             q, v, state = q_next, v_next, state_next
             if bar is not None and (k % 1000 == 999 or k == n_steps - 1):
+                if bar.n == 0 and not _STEPPED[0]:
+                    bar.set_description(scenario.name, refresh=False)
                 bar.update(k + 1 - bar.n)
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - wall_start - callback_s
+    _STEPPED[0] = True
     if diagnostic is not None:
         result = result.truncated(recorder.count)
         result.diagnostic = diagnostic

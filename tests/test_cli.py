@@ -646,3 +646,28 @@ def test_the_targets_table_names_the_gains_it_was_flown_with(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "\nTargets of the paper scenario (gains from paper):\n" in out
     assert "default parameters" not in out
+
+
+def test_a_library_run_says_its_first_steps_load_the_kernels():
+    """``simulate(progress=True)`` in a fresh process (a notebook's first run): the bar says
+    why it may sit at 0 % until the first 1000 steps, then shows the scenario's name; a
+    second run in the same process has nothing to load."""
+    code = (
+        "import quadmanip as qm\n"
+        "sc = qm.Scenario(name='short', duration_s=2.0, estimate_load=False)\n"
+        "qm.simulate(sc, progress=True)\n"
+        "qm.simulate(sc.replace(name='again'), progress=True)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = [s for s in re.split(r"[\r\n]", proc.stderr) if s.strip()]
+    assert lines[0].startswith("short (first steps: loading kernels):   0%"), lines
+    assert any(re.match(r"short: +\d+%", s) for s in lines), lines
+    again = [s for s in lines if s.startswith("again")]
+    assert again and all("loading" not in s for s in again), again
