@@ -45,6 +45,7 @@ __all__ = [
     "EVENT_COLORS",
     "DIVERGENCE_COLOR",
     "PLOT_LIMIT",
+    "plot_load_sensitivity",
 ]
 
 EVENT_COLORS = {
@@ -611,6 +612,58 @@ def plot_fig4(result: SimulationResult, fig: Figure | None = None) -> Figure:
     _finish(main, result)
     _plot_window_zoom(axd["zoom"], result, kw)
     _title(fig, result, "arm, torques, thrust, load estimate (cf. Fig. 4)")
+    return fig
+
+
+def plot_load_sensitivity(
+    table: str | Path | list[dict], fig: Figure | None = None, target_m: float = 0.32
+) -> Figure:
+    """The paper's headline figure against the true load, from the rows of the shipped study
+    ``quadmanip/studies/load_sensitivity.toml`` (its CSV path, or its rows as dicts).
+
+    Top: max horizontal error after 15 s [m] against the true load [kg], with the paper's
+    target (``target_m`` [m]) and the paper's load (0.110 kg). Bottom: the load estimate's
+    error m̂l − ml [g] at each load, with the ±1 % of the load the paper's target allows.
+    """
+    import csv
+
+    if not isinstance(table, list):
+        with open(table, newline="", encoding="utf-8") as fh:
+            table = list(csv.DictReader(fh))
+    rows = sorted(table, key=lambda r: float(r["load_mass_true_kg"]))
+    load = np.array([float(r["load_mass_true_kg"]) for r in rows])
+    error = np.array([float(r["max_horizontal_error_m_after_15s"]) for r in rows])
+    estimate = np.array([float(r["load_mass_estimate_kg"]) for r in rows])
+    fig = _figure(fig, (7.5, 5.5))
+    ax_e, ax_m = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
+    ax_e.plot(load, error, "o-", color="tab:blue", label="as flown (load estimated)")
+    target = ax_e.axhline(target_m, color="tab:red", linestyle="--", linewidth=1.0)
+    target.set_gid("target")
+    target.set_label(f"target ≤ {target_m:g} m")
+    paper = ax_e.axvline(0.110, color="k", linestyle=":", linewidth=1.0)
+    paper.set_gid("paper_load")
+    paper.set_label("the paper's load, 0.110 kg")
+    ax_e.set_ylabel("max horizontal error\nafter 15 s [m]")
+    ax_e.set_ylim(bottom=0.0)
+    grams = 1000.0 * (estimate - load)
+    ax_m.fill_between(
+        load,
+        -10.0 * load,
+        10.0 * load,
+        color="tab:green",
+        alpha=0.12,
+        linewidth=0,
+        label="±1 % of the load (target)",
+    )
+    ax_m.plot(load, grams, "s-", color="tab:purple", label="m̂l − ml")
+    ax_m.axhline(0.0, color="k", linewidth=0.6)
+    ax_m.axvline(0.110, color="k", linestyle=":", linewidth=1.0)
+    ax_m.set_ylabel("load estimate\nerror [g]")
+    ax_m.set_xlabel("true load mass [kg]")
+    for ax in (ax_e, ax_m):
+        ax.grid(True, linewidth=0.3)
+        _legend_outside(ax)
+    fig.suptitle("paper scenario over the true load (study load_sensitivity.toml)", fontsize=10)
     return fig
 
 

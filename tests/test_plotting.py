@@ -452,3 +452,43 @@ def test_extreme_and_non_finite_values_plot(tmp_path):
             assert titles["thrust u [N]"].startswith(f"{res.n_samples - 10} values")
             assert titles["Γ2 [N·m]"] == ""  # NaN is a gap, not an overflow
     assert PLOT_LIMIT == 1e200
+
+
+# ------------------------------------------------------------ sensitivity of the headline
+def test_the_load_sensitivity_figure_shows_the_curve_the_target_and_the_papers_load():
+    """The README's figure (from the shipped study's CSV), in display coordinates: one point
+    per load, the 0.32 m target line at 0.32 on the error axis, the paper's load line at
+    0.110 kg on both axes; the README's claims hold for the plotted data."""
+    import csv
+    from pathlib import Path
+
+    from quadmanip.plotting import plot_load_sensitivity
+
+    root = Path(__file__).resolve().parents[1]
+    path = root / "notebooks" / "figures" / "load_sensitivity.csv"
+    fig = plot_load_sensitivity(path)
+    renderer = _drawn(fig)
+    ax_e, ax_m = fig.get_axes()[:2]
+    assert ax_e.get_ylabel() == "max horizontal error\nafter 15 s [m]"
+    assert ax_m.get_xlabel() == "true load mass [kg]"
+    assert ax_m.get_ylabel() == "load estimate\nerror [g]"
+    (curve,) = [ln for ln in ax_e.get_lines() if ln.get_label() == "as flown (load estimated)"]
+    load, error = (np.asarray(a, dtype=float) for a in curve.get_data())
+    assert len(load) == 12 and np.all(np.diff(load) > 0)
+    (target,) = [ln for ln in ax_e.get_lines() if ln.get_gid() == "target"]
+    y_px = ax_e.transData.transform((0.08, 0.32))[1]
+    drawn = target.get_transform().transform(np.column_stack(target.get_data()))[:, 1]
+    assert np.allclose(drawn, y_px), (drawn, y_px)
+    box = ax_e.get_window_extent(renderer)
+    assert box.y0 < y_px < box.y1  # inside the axes: the target is in view
+    (paper,) = [ln for ln in ax_e.get_lines() if ln.get_gid() == "paper_load"]
+    assert paper.get_xdata()[0] == 0.110
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    below = sorted(float(r["load_mass_true_kg"]) for r in rows
+                   if float(r["max_horizontal_error_m_after_15s"]) <= 0.32)
+    assert below == [0.1, 0.1075, 0.11]  # README: "below ... at 0.100, 0.1075 and 0.110 kg"
+    assert round(float(error[-1]), 3) == 0.291 and round(error.max(), 2) == 0.80
+    estimate_error = [abs(float(r["load_mass_estimate_kg"]) / float(r["load_mass_true_kg"]) - 1)
+                      for r in rows]
+    assert round(max(estimate_error), 4) == 0.0105  # "every estimate is within 1.05 %"

@@ -43,3 +43,35 @@ def test_a_shipped_study_plans_its_flights_and_flies(name, flights):
     for row in rows:
         assert row["survived"] in (True, False)
         assert any(isinstance(v, float) and math.isfinite(v) for v in row.values())
+
+
+def test_the_load_sensitivity_figure_data_is_what_the_shipped_study_flies():
+    """The README's load-sensitivity figure is drawn from notebooks/figures/ CSV: two of its
+    rows (0.05 kg and the paper's 0.110 kg, the headline 0.291 m) flown again, unshortened,
+    from the shipped study."""
+    import csv
+
+    spec = load_sweep(STUDIES / "load_sensitivity.toml")
+    planned = spec.flights()
+    path = Path(__file__).resolve().parents[1] / "notebooks" / "figures" / "load_sensitivity.csv"
+    with open(path, newline="") as fh:
+        stored = {int(r["flight"]): r for r in csv.DictReader(fh)}
+    assert len(stored) == len(planned) == 12
+    settings = {
+        "metrics_after_s": spec.metrics_after_s,
+        "settle_tilt_deg": spec.settle_tilt_deg,
+        "settle_position_error_m": spec.settle_position_error_m,
+    }
+    picked = [f for f in planned if f.values["load_mass_true_kg"] in (0.05, 0.11)]
+    rows = fly_chunk(
+        [(f.index, f.values, f.scenario, f.config) for f in picked],
+        spec.metric_names(),
+        settings,
+        batched=spec.batched,
+    )
+    for row in rows:
+        old = stored[row["flight"]]
+        for name in ("max_horizontal_error_m_after_15s", "load_mass_estimate_kg"):
+            assert row[name] == pytest.approx(float(old[name]), rel=1e-6), (row["flight"], name)
+    paper = next(r for r in rows if r["load_mass_true_kg"] == 0.11)
+    assert round(paper["max_horizontal_error_m_after_15s"], 3) == 0.291  # the README's figure
