@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from quadmanip import kernels
 from quadmanip import quaternion as quat
 from quadmanip.control.arm_servo import ArmServo, ArmServoGains, ArmServoState
 from quadmanip.control.attitude import AttitudeGains, attitude_torque_single
@@ -346,11 +347,14 @@ def test_measure_into_equals_measure(rng, root):
         else:  # (measure() itself needs a free flyer)
             quat_ref = model.base_quat_wxyz(q)
             rate_ref = v[model.layout.base_angular_velocity]
-        inp = [0.0] * FLIGHT_INPUTS
-        measure_into(q.tolist(), v.tolist(), 6 if root == "free_flyer" else 3, inp)
         arr = np.empty(FLIGHT_INPUTS)
-        measure_into(q, v, 6 if root == "free_flyer" else 3, arr)  # arrays too
-        for got in (np.array(inp), arr):
+        measure_into(q, v, 6 if root == "free_flyer" else 3, arr)
+        outputs = [arr]
+        if kernels.ACTIVE == "pure":  # plain Python takes lists too (numba: arrays, tuples)
+            inp = [0.0] * FLIGHT_INPUTS
+            measure_into(q.tolist(), v.tolist(), 6 if root == "free_flyer" else 3, inp)
+            outputs.append(np.array(inp))
+        for got in outputs:
             assert_rel(got[IN["quat_wxyz"]], quat_ref)
             assert_rel(got[IN["rate_body_rad_s"]], rate_ref)
             if root == "free_flyer":
