@@ -27,6 +27,12 @@ Figures (keys of the JSON file):
 * ``rtf_mujoco_loop``: the same closed loop stepping MuJoCo (RK4, same step, same
   controllers) over the same stretch, and ``mujoco_to_pinocchio_wall_ratio``.
 
+* ``machine``: where the figures were measured: ``cpu_count`` (logical CPUs),
+  ``cpus_usable`` (those this process may run on), ``load_average_before`` and
+  ``load_average_after`` (1, 5 and 15 min, from ``os.getloadavg``, at the start and the end of
+  the measurements), ``kernels`` (the active kernel path) and ``numba``, ``python``,
+  ``platform``.
+
 The machine may be shared: compare figures measured in the same run, not across runs.
 ``--quick`` shortens every measurement (for a smoke test).
 """
@@ -42,7 +48,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["run_benchmark", "format_table"]
+__all__ = ["run_benchmark", "format_table", "machine", "machine_line"]
 
 
 def _import_seconds(repeats: int) -> float:
@@ -272,13 +278,83 @@ def _batch_figures(quick: bool) -> dict[str, Any]:
     return out
 
 
-def run_benchmark(quick: bool = False) -> dict[str, Any]:
-    """Measure every figure (see the module docstring); returns them as a dict."""
+def _load_average() -> list[float] | None:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:  # not available on this platform
+        return None
+
+
+def machine() -> dict[str, Any]:
+    """The machine the figures are measured on (``machine`` in the module docstring), with
+    the load average now as ``load_average_before``."""
+    import platform
+
+    from . import kernels
+
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        usable = os.cpu_count()
+    return {
+        "cpu_count": os.cpu_count(),
+        "cpus_usable": usable,
+        "load_average_before": _load_average(),
+        "kernels": kernels.ACTIVE,
+        "numba": kernels.numba_version(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }
+
+
+STAGES = (
+    "import time",
+    "paper scenario",
+    "closed-loop step parts and start-up",
+    "the other kernel path",
+    "batched closed loop",
+    "a comparison's wall time",
+    "MuJoCo closed loop",
+)
+"""What :func:`run_benchmark` measures, in order (each announced on ``progress``)."""
+
+
+def run_benchmark(quick: bool = False, progress=None) -> dict[str, Any]:
+    """Measure every figure (see the module docstring); returns them as a dict. With
+    ``progress`` (a text stream, e.g. ``sys.stderr``), each stage of :data:`STAGES` is
+    announced there as it starts (``bench 2/7: paper scenario ...``)."""
+    figures: dict[str, Any] = {"quick": quick, "machine": machine()}
+    try:
+        _measure(figures, quick, _Announcer(progress))
+    finally:
+        figures["machine"]["load_average_after"] = _load_average()
+    return figures
+
+
+class _Announcer:
+    def __init__(self, stream) -> None:
+        self.stream = stream
+        self.start = time.perf_counter()
+
+    def __call__(self, stage: str) -> None:
+        if self.stream is None:
+            return
+        number = STAGES.index(stage) + 1
+        elapsed = time.perf_counter() - self.start
+        print(
+            f"bench {number}/{len(STAGES)}: {stage} ... ({elapsed:.0f} s so far)",
+            file=self.stream,
+            flush=True,
+        )
+
+
+def _measure(figures: dict[str, Any], quick: bool, announce: _Announcer) -> None:
     from .simulation import simulate
 
-    figures: dict[str, Any] = {"quick": quick}
+    announce("import time")
     figures["import_s"] = _import_seconds(3 if quick else 7)
     paper = _short_paper(4.0 if quick else 40.0)
+    announce("paper scenario")
     t0 = time.perf_counter()
     result = simulate(paper)
     wall = time.perf_counter() - t0
@@ -286,17 +362,22 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
     figures["paper_wall_time_s"] = wall
     figures["rtf_paper"] = paper.duration_s / wall
     figures["paper_finite"] = bool(result.all_finite())
+    announce("closed-loop step parts and start-up")
     figures["step_us"] = _step_parts_us(1e6 * wall / paper.n_steps)
     figures["aba4_us"] = figures["step_us"]["aba4"]
     figures["startup_s"] = _startup_seconds(3 if quick else 5)
     from . import kernels
 
     figures["kernels"] = kernels.ACTIVE
+    announce("the other kernel path")
     figures["rtf_paper_other_path"], figures["other_path"] = _other_path_rtf(
         paper.duration_s, "pure" if kernels.ACTIVE == "fast" else "fast"
     )
+    announce("batched closed loop")
     figures.update(_batch_figures(quick))
+    announce("a comparison's wall time")
     figures.update(_compare_wall(quick))
+    announce("MuJoCo closed loop")
     try:
         from .mujoco_plant import MujocoPlant, import_mujoco
 
@@ -304,7 +385,7 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
     except Exception as exc:  # MuJoCo is optional: say so in the figures
         figures["rtf_mujoco_loop"] = None
         figures["mujoco_note"] = f"not measured: {exc}"
-        return figures
+        return
     from .simulation import build_closed_loop
 
     stretch = _short_paper(2.0 if quick else 12.0)
@@ -317,7 +398,6 @@ def run_benchmark(quick: bool = False) -> dict[str, Any]:
     figures["rtf_pinocchio_loop_same_stretch"] = stretch.duration_s / pin_wall
     figures["rtf_mujoco_loop"] = stretch.duration_s / mj_wall
     figures["mujoco_to_pinocchio_wall_ratio"] = mj_wall / pin_wall
-    return figures
 
 
 def format_table(figures: dict[str, Any]) -> str:
@@ -361,11 +441,25 @@ def format_table(figures: dict[str, Any]) -> str:
     rows.append(("batch N = 1024: peak memory [MB]", figures.get("peak_memory_mb_n1024")))
     rows.append(("README comparison, all variants x scenarios [s]", figures.get("compare_wall_s")))
     width = max(len(r[0]) for r in rows)
-    lines = []
+    lines = [machine_line(figures.get("machine", {}))]
     for name, value in rows:
         text = "n/a" if value is None else f"{value:.4g}"
         lines.append(f"{name:<{width}}  {text}")
     return "\n".join(lines)
+
+
+def machine_line(info: dict[str, Any]) -> str:
+    """One line: where the figures were measured (cores, load before and after, kernels)."""
+
+    def load(key: str) -> str:
+        value = info.get(key)
+        return "n/a" if value is None else " / ".join(f"{x:g}" for x in value)
+
+    return (
+        f"measured on {info.get('cpu_count')} logical CPUs ({info.get('cpus_usable')} usable), "
+        f"load average (1 / 5 / 15 min) {load('load_average_before')} before, "
+        f"{load('load_average_after')} after; kernels {info.get('kernels')}"
+    )
 
 
 def write_json(figures: dict[str, Any], path: str | os.PathLike) -> Path:

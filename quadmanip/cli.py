@@ -357,13 +357,13 @@ def _run_run(args: argparse.Namespace) -> int:
     if args.gains is not None:
         config = _config_from_gains_file(args.gains, ControllerConfig)
     out = check_output_dir(args.out)
+    # The first step loads the per-step kernels (compiles them, the first time after
+    # installing numba): said, and done before the progress bar and the live view start.
+    _warm_up(scenario, config, quiet=args.no_progress)
     viewer = None
     if args.meshcat:
         from .model import QuadManipModel
-        from .simulation import warm_up
         from .visualization import LiveViewer
-
-        warm_up(scenario, config=config)  # the live view starts moving as soon as it is open
 
         speed = 1.0 if args.speed is None else args.speed
         viewer = LiveViewer(QuadManipModel.from_params(), speed=speed).start()
@@ -378,6 +378,7 @@ def _run_run(args: argparse.Namespace) -> int:
         _STATE.time_s = result.final_t_s
         if viewer is not None:
             viewer.on_sample(result.final_t_s, result.final_q)
+            viewer.flush()  # the last frame on screen (bounded: a stalled viewer is dropped)
         written = write_run_outputs(
             result,
             out,
@@ -405,7 +406,8 @@ def _run_run(args: argparse.Namespace) -> int:
     missed = False
     if scenario.name == "paper":
         checks = check_targets(metrics)
-        print("\nTargets of the paper scenario (default parameters):")
+        gains = "the paper's gains" if args.gains is None else f"gains from {args.gains}"
+        print(f"\nTargets of the paper scenario ({gains}):")
         print(targets_table(checks))
         missed = not all(c.met for c in checks)
     print("\nwrote " + ", ".join(str(p) for p in written.values()))
@@ -414,6 +416,33 @@ def _run_run(args: argparse.Namespace) -> int:
     if args.check_targets and missed:
         return 1
     return 0 if result.diagnostic is None else 1
+
+
+def _warm_up(scenario, config, quiet: bool = False) -> None:
+    """Take (and throw away) one step of ``scenario``'s closed loop, saying so on stderr
+    unless ``quiet``: with compiled kernels (``quadmanip[fast]``) the first step of a process
+    loads them from the cache, or compiles them (20–40 s) the first time after installing."""
+    import time as _time
+
+    from . import kernels
+    from .simulation import warm_up
+
+    if not quiet:
+        what = (
+            "loading the compiled kernels (the first run after installing numba compiles "
+            "them: 20-40 s)"
+            if kernels.ACTIVE == "fast"
+            else "preparing the first step (plain-Python kernels)"
+        )
+        print(f"{scenario.name}: {what} ...", file=sys.stderr, flush=True)
+    start = _time.perf_counter()
+    warm_up(scenario, config=config)
+    if not quiet:
+        print(
+            f"{scenario.name}: ready in {_time.perf_counter() - start:.1f} s; simulating",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 class _RunState:
@@ -494,7 +523,10 @@ def _check_recording_fits(scenario) -> None:
 
 def _config_from_gains_file(path: Path, config_type):
     """A controller configuration from a gains file; prints whether Theorem 3.2 certifies it
-    (an uncertified set still runs: it is the user's experiment)."""
+    (an uncertified set still runs: it is the user's experiment). The file's
+    ``[certifier] load_mass_range_kg`` is the certified load range only when the certificate
+    passes (as ``quadmanip check-gains --gains FILE``); otherwise nothing is certified and
+    the run flies any load, uncertified."""
     from .control.certifier import DEFAULT_LOAD_RANGE_KG, certify_gains
     from .model import QuadManipModel
 
@@ -508,10 +540,19 @@ def _config_from_gains_file(path: Path, config_type):
         load_mass_range_kg=load_range,
         **settings,
     )
-    verdict = "certified" if cert.passed else "NOT certified (see quadmanip check-gains)"
-    print(f"gains from {path}: {verdict} for loads {load_range[0]:g}-{load_range[1]:g} kg")
+    loads = f"loads {load_range[0]:g}-{load_range[1]:g} kg"
+    if cert.passed:
+        print(f"gains from {path}: certified for {loads}")
+    else:
+        print(
+            f"gains from {path}: NOT certified for {loads} ({len(cert.failures)} required "
+            f"condition(s) fail: see quadmanip check-gains --gains {path}); flying "
+            "uncertified, any load"
+        )
     return config_type(
-        attitude=gains.attitude, position=gains.position, certified_load_range_kg=load_range
+        attitude=gains.attitude,
+        position=gains.position,
+        certified_load_range_kg=load_range if cert.passed else None,
     )
 
 
@@ -553,7 +594,7 @@ def _run_bench(args: argparse.Namespace) -> int:
 
     if args.out is not None and args.out.exists() and args.out.is_dir():
         raise _UsageError(f"--out {str(args.out)!r} is a folder; expected a JSON file path")
-    figures = run_benchmark(quick=args.quick)
+    figures = run_benchmark(quick=args.quick, progress=sys.stderr)
     print(format_table(figures))
     if args.out is not None:
         print(f"wrote {write_json(figures, args.out)}")

@@ -30,6 +30,7 @@ from ._files import atomic_write
 from .errors import OutputError, StateError
 from .params import PAPER_THRUST_BOUND_N, PAPER_TORQUE_BOUNDS_NM
 from .scenario import TIME_TOLERANCE_S, Scenario
+from .scenario_bounds import MAX_RECORDED_SAMPLES, RECORDED_BYTES_PER_SAMPLE
 from .series import (  # declared there, re-exported
     _ARRAY_NAMES,
     _SERIES_BY_NAME,
@@ -195,7 +196,9 @@ class SimulationResult:
         v: Velocities (N, nv), base twist in the LOCAL base frame.
         final_t_s, final_q, final_v: State after the last step.
         limits: Torque bounds M_i2 and the thrust bound.
-        wall_time_s: Wall-clock time of the run [s].
+        wall_time_s: Wall-clock time of the run [s], without the time spent in
+            ``simulate``'s ``on_sample`` callback (a live viewer's pacing sleeps): the
+            ``real_time_factor`` of a run streamed to Meshcat is the simulation's own.
         diagnostic: ``None``, or why the run was stopped early.
         versions: Software versions (:func:`collect_versions`).
         seed: Seed of the measurement noise (``None`` when there is none).
@@ -544,16 +547,17 @@ class SimulationResult:
     def save(
         self,
         dir_or_path: str | Path,
-        csv: bool = True,
+        csv: bool = False,
         every: int = 1,
         run_files: Sequence[str] = (),
     ) -> dict[str, Path]:
-        """Write ``trajectory.npz`` (and ``trajectory.csv``) atomically.
+        """Write ``trajectory.npz`` (and, with ``csv=True``, ``trajectory.csv``) atomically.
 
         Args:
             dir_or_path: A folder (created if missing) or a ``.npz`` path (the CSV goes
                 beside it with the same stem).
-            csv: Also write the CSV table.
+            csv: Also write the CSV table (every kept sample as text: about 27 MB for the
+                paper's 40 s recorded every step; off by default, as in ``quadmanip run``).
             every: Keep recorded samples ``0, every, 2 every, ...`` in the files (the final
                 state and the diagnostic are always kept); the metadata says so
                 (``save_every``, ``recorded_samples``). 1 keeps every sample: the file then
@@ -665,9 +669,11 @@ class SimulationResult:
         )
 
 
-RECORDING_LIMIT_BYTES = 4_000_000_000
-"""Largest in-memory recording [bytes] ``quadmanip run`` accepts (4 GB): above it, record
-fewer samples (``record_every``) or simulate a shorter ``duration_s``."""
+RECORDING_LIMIT_BYTES = MAX_RECORDED_SAMPLES * RECORDED_BYTES_PER_SAMPLE
+"""Largest in-memory recording [bytes] ``quadmanip run`` accepts: the memory of the
+:data:`~quadmanip.scenario_bounds.MAX_RECORDED_SAMPLES` (4e6) samples a scenario may record,
+about 2.1 GB. Above it, record fewer samples (``record_every``) or simulate a shorter
+``duration_s``."""
 
 
 def estimate_recording_bytes(scenario: Scenario, nq: int, nv: int) -> int:

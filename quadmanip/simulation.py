@@ -15,6 +15,8 @@ the simulation.
 from __future__ import annotations
 
 import math
+import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -154,9 +156,12 @@ def check_certified_loads(
         if not lo <= mass <= hi:
             raise ScenarioError(
                 f"{where} = {mass!r} kg is outside the load range the gains are certified "
-                f"for; expected a mass in [{lo:g}, {hi:g}] kg (ControllerConfig."
-                "certified_load_range_kg: certify a wider range with 'quadmanip check-gains "
-                "--load-range MIN MAX', or set it to None to run uncertified)"
+                f"for; expected a mass in [{lo:g}, {hi:g}] kg. To fly it, copy "
+                "quadmanip/gains/paper.toml, set [certifier] load_mass_range_kg to cover "
+                f"{mass!r} kg and run with --gains FILE: if 'quadmanip check-gains --gains "
+                "FILE' passes, that range is certified; if it fails, the run flies "
+                "uncertified and says so (in Python: ControllerConfig("
+                "certified_load_range_kg=None))"
             )
 
 
@@ -249,11 +254,55 @@ def warm_up(
         )
         vehicle.n_steps = 1  # one step of the engine that will fly the run
         engine.fly([vehicle])
+        _STEPPED[0] = True
         return
     loop = build_closed_loop(scenario, params, config)
     q, v = initial_configuration(loop.plant.model, scenario)
     _, refs = reference_schedule(scenario, 1)
     loop.step(loop.initial_state(q, v), q, v, refs[0], scenario.dt_s)
+    _STEPPED[0] = True
+
+
+_STEPPED = [False]
+"""Whether this process has stepped a closed loop (its kernels are loaded)."""
+
+
+class _FirstStepsBar:
+    """The progress bar of a run: until its first update (1000 steps) the first run of a
+    process says that its first steps load (or compile) the kernels."""
+
+    def __init__(self, name: str, total: int) -> None:
+        note = "" if _STEPPED[0] else " (first steps: loading kernels)"
+        self._bar = _progress_bar(total, name + note)
+        self._name, self._noted = name, bool(note)
+
+    @property
+    def n(self) -> int:
+        return self._bar.n
+
+    def update(self, steps: int) -> None:
+        if self._noted:
+            self._bar.set_description(self._name, refresh=False)
+            self._noted = False
+        self._bar.update(steps)
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+class _TimedCallback:
+    """``on_sample`` that adds up the wall time [s] spent in it (``seconds``)."""
+
+    def __init__(self, on_sample: Callable[[float, np.ndarray], None]) -> None:
+        self._on_sample = on_sample
+        self.seconds = 0.0
+
+    def __call__(self, t_s: float, q: np.ndarray) -> None:
+        start = time.perf_counter()
+        try:
+            self._on_sample(t_s, q)
+        finally:
+            self.seconds += time.perf_counter() - start
 
 
 def reference_schedule(scenario: Scenario, n_steps: int) -> tuple[list[int], list[Reference]]:
@@ -352,14 +401,28 @@ def simulate(
     else:
         if loop is None:
             loop = build_closed_loop(scenario, params, config, plant_factory)
+        elif scenario.estimate_load and loop.estimator is None:
+            warnings.warn(
+                f"scenario {scenario.name!r} has estimate_load = true, but the loop given has "
+                "no load estimator: the controller keeps load_mass_estimate_initial_kg = "
+                f"{scenario.load_mass_estimate_initial_kg:g} kg for the whole run. Build the "
+                "loop with quadmanip.simulation.build_closed_loop(scenario, controller=...) "
+                "(the scenario's plant and estimator), or set estimate_load = false",
+                UserWarning,
+                stacklevel=2,
+            )
         vehicle = ComponentVehicle(scenario, loop, events)
-    bar = _progress_bar(scenario.n_steps, scenario.name) if progress else None
+    bar = _FirstStepsBar(scenario.name, scenario.n_steps) if progress else None
+    timed = None if on_sample is None else _TimedCallback(on_sample)
     try:
-        wall = engine.fly([vehicle], progress_bar=bar, on_sample=on_sample,
+        wall = engine.fly([vehicle], progress_bar=bar, on_sample=timed,
                           sample_period_s=sample_period_s)
     finally:
         if bar is not None:
             bar.close()
+    _STEPPED[0] = True
+    if timed is not None:  # a viewer's pacing is not the simulation's time
+        wall = max(wall - timed.seconds, 0.0)
     return vehicle.result(wall)
 
 

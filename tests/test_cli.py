@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import functools
+import html
 import json
 import os
 import re
@@ -402,15 +403,50 @@ def test_a_run_that_diverges_at_its_first_step_writes_its_diagnostic(tmp_path, c
     result = SimulationResult.load(out)
     assert result.n_samples == 1 and result.diagnostic is not None
     assert sorted(run_files(out)) == sorted(p.name for p in out.iterdir())
+    # The animation says the run stopped, when and why, in its caption.
+    page = (out / "animation.html").read_text()
+    caption = re.search(r'<div id="quadmanip-title">([^<]*)</div>', page).group(1)
+    assert html.unescape(caption) == (
+        "quadmanip: tight — stopped: distance 1 m from the reference > max_distance_m = 0.5 "
+        "at t = 0.001 s"
+    ), caption
 
 
-def _wait_for(path: Path, text: str, timeout_s: float = 120.0) -> None:
+def _wait_for_match(path: Path, pattern: str, timeout_s: float = 600.0) -> re.Match:
+    """Wait until the file ``path`` holds a match of ``pattern`` (the timeout is only a
+    safety net: the state is what is waited for)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text(errors="replace"):
-            return
+        if path.exists():
+            match = re.search(pattern, path.read_text(errors="replace"))
+            if match:
+                return match
         time.sleep(0.05)
-    raise AssertionError(f"{text!r} never appeared in {path}")
+    raise AssertionError(f"{pattern!r} never appeared in {path}")
+
+
+def test_run_says_it_loads_the_kernels_before_the_progress_bar(tmp_path):
+    """The first step of a process loads (or compiles) the per-step kernels: the command
+    says so before the bar appears, then how long it took."""
+    toml = tmp_path / "short.toml"
+    toml.write_text('name = "short"\nduration_s = 0.5\nestimate_load = false\n')
+    proc = subprocess.run(
+        [sys.executable, "-m", "quadmanip", "run", str(toml), "--out", str(tmp_path / "o"),
+         "--no-figures", "--no-animation"],
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = [s for s in re.split(r"[\r\n]", proc.stderr) if s.strip()]
+    assert re.fullmatch(
+        r"short: (loading the compiled kernels \(the first run after installing numba "
+        r"compiles them: 20-40 s\)|preparing the first step \(plain-Python kernels\)) \.\.\.",
+        lines[0],
+    ), lines
+    assert re.fullmatch(r"short: ready in \d+\.\d s; simulating", lines[1]), lines
+    assert lines[2].startswith("short:   0%"), lines
 
 
 def test_ctrl_c_during_a_run_prints_one_line_and_writes_nothing(tmp_path):
@@ -427,8 +463,10 @@ def test_ctrl_c_during_a_run_prints_one_line_and_writes_nothing(tmp_path):
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
         try:
-            _wait_for(stderr, "paper")  # the progress bar: the simulation is running
-            time.sleep(2.0)
+            # The state to interrupt in: the kernels are loaded and the bar has moved (at
+            # least 1000 steps flown), whatever the load of the machine.
+            _wait_for_match(stderr, r"paper: ready in [0-9.]+ s; simulating")
+            _wait_for_match(stderr, r"\| [1-9][0-9.]*k/40\.0k")
             proc.send_signal(signal.SIGINT)
             stdout, _ = proc.communicate(timeout=60)
         finally:
@@ -566,3 +604,70 @@ def test_the_plain_install_runs_and_the_dev_extra_tests():
         for s in ("install --quiet -e .\n", "quadmanip run paper", 'install --quiet -e ".[dev]"')
     )
     assert plain < run < full, "CI runs the paper right after the plain install, then tests"
+
+
+def test_a_load_outside_the_certified_range_names_the_fix_that_works(tmp_path, capsys):
+    """0.15 kg is refused with the gains-file recipe; following it, a range that passes
+    check-gains is certified, one that fails it flies uncertified and says so (never
+    "certified" for a range check-gains fails)."""
+    heavy = tmp_path / "heavy.toml"
+    heavy.write_text(SHORT_TOML.replace('"short"', '"heavy"') + "load_mass_true_kg = 0.15\n")
+    code = main(["run", str(heavy), "--out", str(tmp_path / "refused"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "load_mass_true_kg = 0.15 kg is outside" in err and "[0, 0.11] kg" in err
+    assert "[certifier] load_mass_range_kg" in err and "--gains FILE" in err, err
+    assert "--load-range" not in err  # check-gains' option certifies nothing for run
+    paper = (REPO / "quadmanip" / "gains" / "paper.toml").read_text()
+    for hi, passes in ((0.15, False), (0.11, True)):
+        gains = tmp_path / f"gains_{hi}.toml"
+        gains.write_text(paper.replace("load_mass_range_kg = [0.0, 0.11]",
+                                       f"load_mass_range_kg = [0.0, {hi}]"))
+        assert main(["check-gains", "--gains", str(gains)]) == (0 if passes else 1)
+        capsys.readouterr()
+        scenario = heavy if not passes else tmp_path / "short.toml"
+        scenario.parent.joinpath("short.toml").write_text(SHORT_TOML)
+        out = tmp_path / f"run_{hi}"
+        argv = ["run", str(scenario), "--out", str(out), "--no-progress", "--no-figures",
+                "--no-animation", "--gains", str(gains)]
+        assert main(argv) == 0
+        said = capsys.readouterr().out.splitlines()[0]
+        if passes:
+            assert said == f"gains from {gains}: certified for loads 0-0.11 kg", said
+        else:
+            assert said.startswith(f"gains from {gains}: NOT certified for loads 0-0.15 kg"), said
+            assert said.endswith("flying uncertified, any load"), said
+
+
+def test_the_targets_table_names_the_gains_it_was_flown_with(tmp_path, capsys):
+    argv = ["run", "paper", "--out", str(tmp_path / "o"), "--no-progress", "--no-figures",
+            "--no-animation", "--gains", "paper"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "\nTargets of the paper scenario (gains from paper):\n" in out
+    assert "default parameters" not in out
+
+
+def test_a_library_run_says_its_first_steps_load_the_kernels():
+    """``simulate(progress=True)`` in a fresh process (a notebook's first run): the bar says
+    why it may sit at 0 % until the first 1000 steps, then shows the scenario's name; a
+    second run in the same process has nothing to load."""
+    code = (
+        "import quadmanip as qm\n"
+        "sc = qm.Scenario(name='short', duration_s=2.0, estimate_load=False)\n"
+        "qm.simulate(sc, progress=True)\n"
+        "qm.simulate(sc.replace(name='again'), progress=True)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = [s for s in re.split(r"[\r\n]", proc.stderr) if s.strip()]
+    assert lines[0].startswith("short (first steps: loading kernels):   0%"), lines
+    assert any(re.match(r"short: +\d+%", s) for s in lines), lines
+    again = [s for s in lines if s.startswith("again")]
+    assert again and all("loading" not in s for s in again), again

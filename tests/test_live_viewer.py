@@ -35,20 +35,29 @@ from quadmanip.scenario import load_scenario
 from quadmanip.visualization import CENTRED_NODES, LiveViewer, RealTimePacer
 from quadmanip.visualization.live import CLOCK_NODE, check_speed
 
+TRAIL_PATH = "/meshcat/trail"
+"""Meshcat path of the trail (``meshcat_viewer.TRAIL_NODE`` under the centred scene)."""
+
 # The vehicle starts 2.1 m from the origin and flies further away while the page is watched.
 _LIVE_TOML = """
 name = "live_view"
-duration_s = 10.0
+duration_s = 30.0
 estimate_load = false
 pd_world_m = [2.0, -1.0, 1.5]
 
 [initial]
 position_world_m = [1.5, -1.5, 1.0]
 """
-CAPTURE_AT_S = (3.0, 5.0)
-"""When the live page is screenshotted, seconds after it was opened."""
+SECOND_SHOT_S = 2.0
+"""The live page is screenshotted once it shows the clock, then this many seconds later."""
 HUD_ROWS = HEIGHT // 7
 """Rows at the top of the view that hold the clock text (and Meshcat's Open Controls)."""
+
+
+def shows_the_clock(img: np.ndarray) -> bool:
+    """Black text at the top centre of the view: the page has the quadmanip scene."""
+    hud = img[:HUD_ROWS, WIDTH // 4 : 3 * WIDTH // 4]
+    return int((hud.max(axis=-1) < 60).sum()) > 150
 
 
 class _Lines:
@@ -112,6 +121,12 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def shows_the_scene(img: np.ndarray) -> bool:
+    """The page has received the quadmanip scene: the clock and some of the vehicle (the
+    browser gets the meshes after the camera and the clock)."""
+    return shows_the_clock(img) and int(vehicle_mask(img).sum()) > 0.002 * WIDTH * HEIGHT
+
+
 def vehicle_mask(img: np.ndarray) -> np.ndarray:
     """The vehicle's pixels in a live picture, by colour: its dark body and frame, and its
     light grey rotors (the sky behind is blue, the grid mid grey); the clock rows excluded."""
@@ -159,7 +174,7 @@ def live_run(tmp_path_factory):
     try:
         url = out.wait_for(r"^Meshcat: (http://127\.0\.0\.1:\d+/static/)", 60.0).group(1)
         with LiveBrowser(folder) as browser:
-            shots = browser.capture(url, list(CAPTURE_AT_S))
+            shots = browser.capture_when(url, shows_the_scene, SECOND_SHOT_S)
         yield {"proc": proc, "out": out, "err": err, "url": url, "shots": shots}
     finally:
         if proc.poll() is None:
@@ -189,18 +204,17 @@ def test_live_page_shows_the_vehicle_at_the_centre_mid_run(live_run):
 
 def test_live_page_writes_the_simulated_time(live_run):
     """Black text at the top centre of the view (the clock), changing as the run goes on."""
+    assert all(shows_the_clock(s) for s in live_run["shots"]), "no clock text at the top"
     first, second = (s[:HUD_ROWS, WIDTH // 4 : 3 * WIDTH // 4] for s in live_run["shots"])
-    for hud in (first, second):
-        assert (hud.max(axis=-1) < 60).sum() > 150, "no clock text at the top of the view"
     assert (np.abs(first - second).sum(axis=-1) > 150).sum() > 30, "the clock did not change"
 
 
 def test_keep_open_serves_until_sigint_then_stops_the_server(live_run):
     proc, out, url = live_run["proc"], live_run["out"], live_run["url"]
-    served = out.wait_for(r"still running at (\S+) \(pid (\d+)\); press Ctrl-C to stop it", 240.0)
+    served = out.wait_for(r"still running at (\S+) \(pid (\d+)\); press Ctrl-C to stop it", 600.0)
     assert served.group(1) == url
     pid = int(served.group(2))
-    pace = out.wait_for(r"wall/sim = ([0-9.]+)\)", 1.0)
+    pace = out.wait_for(r"wall/sim = ([0-9.]+)\)", 60.0)
     print(f"live run: wall/sim = {pace.group(1)} at --speed 1")
     assert float(pace.group(1)) >= 0.98, "the stream ran faster than real time"
     for _ in range(3):  # the command is done and waits: the page still answers
@@ -210,7 +224,7 @@ def test_keep_open_serves_until_sigint_then_stops_the_server(live_run):
         time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=30) == 0, live_run["err"].text()[-2000:]
-    out.wait_for(r"^Meshcat server stopped\.$", 5.0)
+    out.wait_for(r"^Meshcat server stopped\.$", 60.0)
     assert "Traceback" not in live_run["err"].text()
     assert not _alive(pid), f"the Meshcat server (pid {pid}) outlived the command"
     assert _http_status(url) is None, "the Meshcat port still answers"
@@ -288,6 +302,7 @@ def test_live_viewer_paces_centres_and_writes_the_time(tmp_path):
     with LiveViewer(QuadManipModel.from_params(), speed=4.0) as viewer:
         result = simulate(scenario, on_sample=viewer.on_sample)
         viewer.on_sample(result.final_t_s, result.final_q)  # as the command does
+        assert viewer.flush(), "the last frame was not sent"
         commands = _server_commands(viewer)
         ratio = viewer.pacer.wall_per_sim
     print(f"in-process stream at 4x: wall/sim = {ratio:.3f} (0.25 when the pace is kept)")
@@ -299,3 +314,68 @@ def test_live_viewer_paces_centres_and_writes_the_time(tmp_path):
     (clock,) = [c for c in commands if c["type"] == "set_object" and c["path"] == CLOCK_NODE]
     (texture,) = clock["object"]["textures"]
     assert texture["type"] == "_text" and texture["text"] == f"t = {result.final_t_s:.1f} s"
+    # The trail: the base path shown so far, from the start, through recorded positions.
+    (trail,) = [c for c in commands if c["type"] == "set_object" and c["path"] == TRAIL_PATH]
+    position = trail["object"]["geometries"][0]["data"]["attributes"]["position"]
+    points = np.frombuffer(position["array"].data, dtype=np.float32).reshape(-1, 3)
+    assert len(points) >= 2  # how many: the frames the viewer showed (it may drop some)
+    np.testing.assert_allclose(points[0], result.q[0, :3], atol=1e-6)
+    recorded = result.q[:, :3]
+    gaps = np.min(np.linalg.norm(points[:, None, :] - recorded[None, :, :], axis=2), axis=1)
+    assert gaps.max() < 1e-6, gaps.max()
+
+
+def test_a_viewer_that_stops_answering_drops_frames_and_never_ends_the_run(tmp_path):
+    """The Meshcat server is frozen (SIGSTOP) before a run streams to it: every frame times
+    out, yet the run completes with all its samples, and the report says how many frames
+    were not shown. Once the server answers again (SIGCONT), the same viewer shows the final
+    state and its clock: a timed-out request did not lock the connection."""
+    path = tmp_path / "short.toml"
+    path.write_text('name = "short"\nduration_s = 1.0\nestimate_load = false\n')
+    scenario = load_scenario(path)
+    with LiveViewer(QuadManipModel.from_params(), timeout_s=0.5, speed=None) as viewer:
+        os.kill(viewer.pid, signal.SIGSTOP)
+        try:
+            result = simulate(scenario, on_sample=viewer.on_sample, sample_period_s=0.05)
+            viewer.on_sample(result.final_t_s, result.final_q)
+            viewer.flush(timeout_s=120.0)  # whatever the sender still holds has timed out
+        finally:
+            os.kill(viewer.pid, signal.SIGCONT)
+        report = viewer.pace_report()
+        assert result.diagnostic is None and result.final_t_s == pytest.approx(1.0)
+        assert result.n_samples == scenario.n_samples
+        assert viewer.frames_submitted == 21  # t = 0, 0.05, ..., 0.95, and the final state
+        assert viewer.frames_shown == 0
+        assert viewer.frames_dropped + viewer.frames_failed == 21
+        assert viewer.frames_failed >= 1 and viewer.last_error.startswith("Again"), report
+        assert "21 of 21 frames not shown" in report and "the run itself is complete" in report
+        viewer.display(result.final_q, t_s=result.final_t_s)  # answers again: no exception
+        commands = _server_commands(viewer)
+    (clock,) = [c for c in commands if c["type"] == "set_object" and c["path"] == CLOCK_NODE]
+    assert clock["object"]["textures"][0]["text"] == f"t = {result.final_t_s:.1f} s"
+
+
+@pytest.mark.parametrize("path", ["engine", "loop"])
+def test_the_real_time_factor_leaves_out_the_viewers_pacing(tmp_path, path):
+    """Time spent in ``on_sample`` (a live viewer's pacing sleeps) is not the simulation's:
+    a callback that sleeps 0.4 s per sample leaves wall_time_s and real_time_factor those of
+    the simulation alone (on the engine, and on a closed loop of one's own)."""
+    from quadmanip.simulation import build_closed_loop
+
+    slept = [0.0]
+
+    def pacing(t_s, q):
+        start = time.perf_counter()
+        time.sleep(0.4)
+        slept[0] += time.perf_counter() - start
+
+    path_toml = tmp_path / "short.toml"
+    path_toml.write_text('name = "short"\nduration_s = 0.5\nestimate_load = false\n')
+    scenario = load_scenario(path_toml)
+    loop = build_closed_loop(scenario) if path == "loop" else None
+    start = time.perf_counter()
+    result = simulate(scenario, loop=loop, on_sample=pacing, sample_period_s=0.1)
+    outside = time.perf_counter() - start
+    assert slept[0] >= 5 * 0.4  # 5 samples
+    assert 0.0 < result.wall_time_s <= outside - slept[0]
+    assert result.metrics()["real_time_factor"] == pytest.approx(0.5 / result.wall_time_s)
