@@ -140,3 +140,19 @@ def test_engine_flies_the_setting_variants_as_the_per_component_loop(variant):
     paper = qm.simulate(sc.replace(controller="paper"))
     n = min(paper.n_samples, fused.n_samples)
     assert np.max(np.abs(paper.q[:n] - fused.q[:n])) > 1e-6  # the variant flies differently
+
+
+def test_engine_flies_motor_lag_and_prioritised_allocation_as_the_per_component_loop():
+    sc = qm.load_scenario("paper").replace(
+        duration_s=12.0, record_every=5, allocation="attitude_first",
+        arm_targets=(ArmTarget(10.5, (0.3, 0.9, 0.6)),), disturbances=())
+    config = qm.ControllerConfig(motor_time_constant_s=0.03)
+    assert engine.engine_supports(sc, config) is None
+    fused = qm.simulate(sc, config=config)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc, config=config))
+    worst = _series_diff(fused, split, np.inf)
+    assert max(worst.values()) <= 1e-9, worst
+    instant = qm.simulate(sc)
+    n = min(instant.n_samples, fused.n_samples)
+    lag = np.max(np.abs(instant.rotor_speed_rad_s[:n] - fused.rotor_speed_rad_s[:n]))
+    assert lag > 1.0  # [rad/s]: the lag really acts
