@@ -25,9 +25,6 @@ from ..sensors import measure_state
 from .attitude import AttitudeGains
 from .position import (
     PositionGains,
-    desired_attitude_and_thrust,
-    integral_for_acceleration,
-    position_acceleration_single,
 )
 
 __all__ = [
@@ -194,23 +191,6 @@ class FlightController:
         """One control step from the state ``(q, v)``; returns the command and the next state."""
         return self.compute_from_measurement(state, self.measure(q, v), reference, dt_s)
 
-    def _outer_loop(self, state: FlightState, meas: Measurement, reference: FlightReference):
-        """Position error [m], the position law's output and the thrust/attitude it asks for,
-        with the load estimate of ``state``."""
-        error = meas.position_world_m - reference.position_world_m
-        pos = position_acceleration_single(
-            self.position_gains, state.position_integral_m_s, error, meas.velocity_world_m_s
-        )
-        ta = desired_attitude_and_thrust(
-            pos.accel_m_s2,
-            reference.yaw_rad,
-            self.vehicle.total_mass_kg(state.load_mass_estimate_kg),
-            self.thrust_max_N,
-            self.gravity_m_s2,
-            self.thrust_min_N,
-        )
-        return error, pos, ta
-
     def compute_from_measurement(
         self,
         state: FlightState,
@@ -286,15 +266,35 @@ class FlightController:
         """:meth:`switch_load_estimate` at an already taken measurement (what the controller
         reads, never the true state)."""
         load_mass_kg = val.non_negative("FlightController", "load_mass_kg", load_mass_kg, "kg")
-        error, _, ta = self._outer_loop(state, meas, reference)
-        mass_hat = self.vehicle.total_mass_kg(load_mass_kg)
-        f_target = (float(ta.thrust_N) / mass_hat) * ta.thrust_direction_world
-        f_target[2] -= self.gravity_m_s2
-        integral, _ = integral_for_acceleration(
-            self.position_gains, f_target, error, meas.velocity_world_m_s
-        )
+        integral = np.array(bumpless_integral_of(
+            self, state, meas, reference, load_mass_kg, (0.0, 0.0, 0.0)
+        ))
         return replace(state, position_integral_m_s=integral, load_mass_estimate_kg=load_mass_kg)
 
     def thrust_world_N(self, command: FlightCommand) -> np.ndarray:
         """Commanded thrust vector ``u R(qd) e3`` [N], world frame (for diagnostics)."""
         return command.thrust_N * quat.rotation_matrix(command.quat_desired_wxyz)[:, 2]
+
+
+def bumpless_integral_of(flight: FlightController, state: FlightState, meas: Measurement,
+                         reference, load_mass_kg: float, accel_ff_m_s2) -> tuple:
+    """The integral ∫e [m·s] of ``flight`` after its load estimate becomes ``load_mass_kg``
+    [kg], bumpless at the measurement ``meas`` (kernel
+    :func:`quadmanip.kernels.control.bumpless_integral`); ``accel_ff_m_s2``: the feed-forward
+    acceleration [m/s²] the controller adds to the position law's output."""
+    from ..kernels.control import bumpless_integral
+
+    return bumpless_integral(
+        tuple(tuple(float(c) for c in axis) for axis in flight.position_gains._arrays["coeffs"]),
+        tuple(float(c) for c in state.position_integral_m_s),
+        tuple(float(a - b) for a, b in zip(meas.position_world_m, reference.position_world_m,
+                                            strict=True)),
+        tuple(float(c) for c in meas.velocity_world_m_s),
+        tuple(float(c) for c in accel_ff_m_s2),
+        float(reference.yaw_rad),
+        float(flight.vehicle.total_mass_kg(state.load_mass_estimate_kg)),
+        float(flight.vehicle.total_mass_kg(load_mass_kg)),
+        float(flight.thrust_max_N),
+        float(flight.gravity_m_s2),
+        float(flight.thrust_min_N),
+    )

@@ -31,11 +31,10 @@ import numpy as np
 from .. import quaternion as quat
 from ..control.arm_servo import ArmServo, ArmServoState
 from ..control.attitude import AttitudeOutput, attitude_torque_single
-from ..control.flight import FlightController, FlightState
+from ..control.flight import FlightController, FlightState, bumpless_integral_of
 from ..control.paper import PaperController
 from ..control.position import (
     desired_attitude_and_thrust,
-    integral_for_acceleration,
     position_acceleration_single,
 )
 from ..interfaces import Command, Measurement, Reference
@@ -219,13 +218,9 @@ class ComposedController(PaperController):
                 0
             ].reference_accel_rad_s2
             accel_ff = self._feedforward(state, meas, q, planned)[0]
-        error, _, ta = self._outer(state, meas, reference, accel_ff)
-        mass_new = fl.vehicle.total_mass_kg(float(load_mass_kg))
-        f_target = (float(ta.thrust_N) / mass_new) * ta.thrust_direction_world
-        f_target[2] -= fl.gravity_m_s2
-        integral, _ = integral_for_acceleration(
-            fl.position_gains, f_target - accel_ff, error, meas.velocity_world_m_s
-        )
+        integral = np.array(bumpless_integral_of(
+            fl, state.flight, meas, reference, float(load_mass_kg), accel_ff
+        ))
         return ComposedState(
             replace(
                 state.flight, position_integral_m_s=integral, load_mass_estimate_kg=load_mass_kg

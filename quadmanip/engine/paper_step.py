@@ -23,12 +23,7 @@ import numpy as np
 
 from ..kernels import ACTIVE, kernel
 from ..kernels.arm_servo import arm_servo
-from ..kernels.control import (
-    desired_attitude_and_thrust,
-    gamma_arm_free_flight,
-    integral_for_acceleration,
-    position_law,
-)
+from ..kernels.control import bumpless_integral, gamma_arm_free_flight
 from ..kernels.estimation import online_update, thrust_average_update
 from ..kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS, FLIGHT_PARAMS, flight_control
 from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
@@ -338,12 +333,9 @@ def paper_switch(p, x, q, v, ref, load_mass_kg, mass_hat_kg, arm_mass_hat_kg):
     )
     err = (q[0] - ref[0], q[1] - ref[1], q[2] - ref[2])
     coeffs = (p[12:18], p[18:24], p[24:30])
-    accel, _ = position_law(coeffs, (x[X_INT], x[X_INT + 1], x[X_INT + 2]), err, vel)
-    g = p[32]
-    thrust, _, b3, _ = desired_attitude_and_thrust(accel, ref[3], x[X_MASS], p[30], g, p[31])
-    scale = thrust / mass_hat_kg
-    target = (scale * b3[0], scale * b3[1], scale * b3[2] - g)
-    integral, _ = integral_for_acceleration(coeffs, target, err, vel)
+    integral = bumpless_integral(coeffs, (x[X_INT], x[X_INT + 1], x[X_INT + 2]), err, vel,
+                                 (0.0, 0.0, 0.0), ref[3], x[X_MASS], mass_hat_kg, p[30], p[32],
+                                 p[31])
     x[X_INT], x[X_INT + 1], x[X_INT + 2] = integral[0], integral[1], integral[2]
     x[X_LOAD] = load_mass_kg
     x[X_SWITCHED] = 1.0

@@ -114,6 +114,28 @@ def integral_for_acceleration(coeffs, accel_target_m_s2, error_m, velocity_m_s):
 
 
 @kernel
+def bumpless_integral(coeffs, integral_m_s, error_m, velocity_m_s, accel_ff_m_s2, yaw_rad,
+                      mass_hat_old_kg, mass_hat_new_kg, thrust_max_N, gravity_m_s2,
+                      thrust_min_N):
+    """The integral ∫e [m·s] after a change of the load estimate, bumpless (README, difference
+    10): at this measurement (position error [m], velocity [m/s], world frame) the new m̂T
+    gives the thrust vector ``u b3`` the old one gave, i.e. the position law then asks for
+    ``u_old b3 / m̂T_new − g e3 − a_ff`` (``accel_ff_m_s2``: a feed-forward acceleration the
+    controller adds to the law's output; zero for the paper's). Returns the integral (3-tuple).
+    """
+    accel, _ = position_law(coeffs, integral_m_s, error_m, velocity_m_s)
+    demand = (accel[0] + accel_ff_m_s2[0], accel[1] + accel_ff_m_s2[1],
+              accel[2] + accel_ff_m_s2[2])
+    thrust, _, b3, _ = desired_attitude_and_thrust(demand, yaw_rad, mass_hat_old_kg,
+                                                   thrust_max_N, gravity_m_s2, thrust_min_N)
+    scale = thrust / mass_hat_new_kg
+    target = (scale * b3[0] - accel_ff_m_s2[0], scale * b3[1] - accel_ff_m_s2[1],
+              scale * b3[2] - gravity_m_s2 - accel_ff_m_s2[2])
+    integral, _ = integral_for_acceleration(coeffs, target, error_m, velocity_m_s)
+    return integral
+
+
+@kernel
 def desired_attitude_and_thrust(accel_m_s2, yaw_rad, mass_hat_kg, thrust_max_N, gravity_m_s2,
                                 thrust_min_N):
     """Eqs. (38)-(39) rebuilt from the thrust direction (README, difference 9), any yaw.
