@@ -26,6 +26,9 @@ from ..kernels.arm_servo import arm_servo
 from ..kernels.control import bumpless_integral, gamma_arm_free_flight
 from ..kernels.estimation import online_update, thrust_average_update
 from ..kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS, FLIGHT_PARAMS, flight_control
+from ..kernels.flight import IN as FLIGHT_IN
+from ..kernels.flight import OUT as FLIGHT_OUT
+from ..kernels.flight import PARAM as FLIGHT_PARAM
 from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
 
 __all__ = ["P", "X", "OUT", "REF", "TRUE", "NP", "NX", "NOUT", "NREF", "NTRUE", "paper_control",
@@ -135,6 +138,22 @@ O_LOAD, O_NEW, O_NEW_KG = O["load_mass_estimate_kg"], O["new_estimate"], O["new_
 O_S_TRUE, O_COM_TRUE = O["first_moment_true_kg_m"], O["com_offset_true_m"]
 O_GAMMA_TRUE, O_LOAD_TRUE = O["gamma_arm_true_Nm"], O["load_mass_true_kg"]
 
+# Offsets in the flight kernel's rows (kernels.flight: IN, OUT, FLIGHT_PARAMS' layout).
+I_POS, I_VEL, I_QUAT, I_RATE = (_start(FLIGHT_IN[n]) for n in (
+    "position_world_m", "velocity_world_m_s", "quat_wxyz", "rate_body_rad_s"))
+I_POS_REF, I_YAW_REF = _start(FLIGHT_IN["position_desired_world_m"]), FLIGHT_IN["yaw_desired_rad"]
+I_INT, I_S = _start(FLIGHT_IN["position_integral_m_s"]), _start(FLIGHT_IN["first_moment_hat_kg_m"])
+I_MASS, I_ARM_MASS, I_DT = (FLIGHT_IN[n] for n in ("mass_hat_kg", "arm_mass_hat_kg", "dt_s"))
+F_THRUST, F_TORQUE = FLIGHT_OUT["thrust_N"], _start(FLIGHT_OUT["torque_body_Nm"])
+F_QD, F_ACCEL = _start(FLIGHT_OUT["quat_desired_wxyz"]), _start(FLIGHT_OUT["accel_m_s2"])
+F_GAMMA = _start(FLIGHT_OUT["gamma_arm_hat_Nm"])
+F_INT_NEXT = _start(FLIGHT_OUT["position_integral_next_m_s"])
+F_INNER = _start(FLIGHT_OUT["attitude_inner_saturated"])
+F_OUTER = _start(FLIGHT_OUT["attitude_outer_saturated"])
+F_POS_SAT, F_CLAMPED = _start(FLIGHT_OUT["position_saturated"]), FLIGHT_OUT["thrust_clamped"]
+FP_COEFFS, FP_THRUST_MAX, FP_THRUST_MIN, FP_G = (FLIGHT_PARAM[n] for n in (
+    "position_coeffs", "thrust_max_N", "thrust_min_N", "gravity_m_s2"))
+
 TRUE, NTRUE = _layout([("load_mass_kg", 0), ("arm_mass_kg", 0), ("total_mass_kg", 0)])
 """The plant's truth a vehicle carries (changed by load events): load, arm + load and total
 mass [kg]."""
@@ -217,25 +236,26 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     qx, qy, qz, qw = q[3], q[4], q[5], q[6]
     vx, vy, vz = v[0], v[1], v[2]
     inp = _zeros(FLIGHT_INPUTS)
-    inp[0], inp[1], inp[2] = q[0], q[1], q[2]
-    inp[3] = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy - qw * qz) * vy
-              + 2 * (qx * qz + qw * qy) * vz)
-    inp[4] = (2 * (qx * qy + qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
-              + 2 * (qy * qz - qw * qx) * vz)
-    inp[5] = (2 * (qx * qz - qw * qy) * vx + 2 * (qy * qz + qw * qx) * vy
-              + (1 - 2 * (qx * qx + qy * qy)) * vz)
-    inp[6], inp[7], inp[8], inp[9] = qw, qx, qy, qz
-    inp[10], inp[11], inp[12] = v[3], v[4], v[5]
-    inp[13], inp[14], inp[15], inp[16] = ref[0], ref[1], ref[2], ref[3]
-    inp[17], inp[18], inp[19] = x[X_INT], x[X_INT + 1], x[X_INT + 2]
+    inp[I_POS], inp[I_POS + 1], inp[I_POS + 2] = q[0], q[1], q[2]
+    inp[I_VEL] = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy - qw * qz) * vy
+                  + 2 * (qx * qz + qw * qy) * vz)
+    inp[I_VEL + 1] = (2 * (qx * qy + qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
+                      + 2 * (qy * qz - qw * qx) * vz)
+    inp[I_VEL + 2] = (2 * (qx * qz - qw * qy) * vx + 2 * (qy * qz + qw * qx) * vy
+                      + (1 - 2 * (qx * qx + qy * qy)) * vz)
+    inp[I_QUAT], inp[I_QUAT + 1], inp[I_QUAT + 2], inp[I_QUAT + 3] = qw, qx, qy, qz
+    inp[I_RATE], inp[I_RATE + 1], inp[I_RATE + 2] = v[3], v[4], v[5]
+    inp[I_POS_REF], inp[I_POS_REF + 1], inp[I_POS_REF + 2] = ref[0], ref[1], ref[2]
+    inp[I_YAW_REF] = ref[3]
+    inp[I_INT], inp[I_INT + 1], inp[I_INT + 2] = x[X_INT], x[X_INT + 1], x[X_INT + 2]
     # --- the controller's quantities at its load estimate
     s_hat = _zeros(3)
     g_arm = _zeros(3)
     m_eff = _zeros(9)
     load = x[X_LOAD]
     controller_quantities(m0, m1, load, (qx, qy, qz, qw), p[P_G], s_hat, g_arm, m_eff)
-    inp[20], inp[21], inp[22] = s_hat[0], s_hat[1], s_hat[2]
-    inp[23], inp[24], inp[25] = x[X_MASS], x[X_ARM_MASS], p[P_DT]
+    inp[I_S], inp[I_S + 1], inp[I_S + 2] = s_hat[0], s_hat[1], s_hat[2]
+    inp[I_MASS], inp[I_ARM_MASS], inp[I_DT] = x[X_MASS], x[X_ARM_MASS], p[P_DT]
     # --- flight controller
     fo = _zeros(FLIGHT_OUTPUTS)
     flight_control(p[0:FLIGHT_PARAMS], inp, fo)
@@ -251,7 +271,7 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     kind = p[P_EST_KIND]
     if kind == ESTIMATOR_WINDOW:
         total, samples, done, value = thrust_average_update(
-            x[X_SUM], x[X_COUNT], x[X_DONE] != 0.0, x[X_VALUE], t_s, fo[0],
+            x[X_SUM], x[X_COUNT], x[X_DONE] != 0.0, x[X_VALUE], t_s, fo[F_THRUST],
             (qw, qx, qy, qz), p[P_EST_START], p[P_EST_END], p[P_EST_SWITCH], p[P_EST_M0],
             p[P_G])
         x[X_SUM], x[X_COUNT], x[X_VALUE] = total, samples, value
@@ -261,7 +281,8 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     elif kind == ESTIMATOR_ONLINE:
         (t_last, yf, vf, mass, cov, done, value, t_rel, count) = online_update(
             x[X_OL], x[X_OL + 1], x[X_OL + 2], x[X_OL + 3], x[X_OL + 4], x[X_DONE] != 0.0,
-            x[X_VALUE], x[X_OL + 5], x[X_OL + 6], t_s, fo[0], (qw, qx, qy, qz), inp[5],
+            x[X_VALUE], x[X_OL + 5], x[X_OL + 6], t_s, fo[F_THRUST], (qw, qx, qy, qz),
+            inp[I_VEL + 2],
             p[P_EST_M0], p[P_G], p[P_OL], p[P_OL + 1], p[P_OL + 2], p[P_OL + 3], p[P_OL + 4],
             p[P_OL + 5], p[P_OL + 6])
         x[X_OL], x[X_OL + 1], x[X_OL + 2], x[X_OL + 3] = t_last, yf, vf, mass
@@ -272,7 +293,8 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     # --- mixer and motors
     b, k, d = p[P_B], p[P_K], p[P_D]
     _, speed, produced, rotor_sat = mixer_allocate(
-        (fo[0], fo[1], fo[2], fo[3]), b, k, d, p[P_SMAX2], p[P_ATT_FIRST] != 0.0)
+        (fo[F_THRUST], fo[F_TORQUE], fo[F_TORQUE + 1], fo[F_TORQUE + 2]), b, k, d, p[P_SMAX2],
+        p[P_ATT_FIRST] != 0.0)
     tau_m = p[P_TAU]
     if tau_m > 0.0:
         speed = motor_lag_step(
@@ -285,29 +307,29 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
             (speed[0] * speed[0] * f0, speed[1] * speed[1] * f1,
              speed[2] * speed[2] * f2, speed[3] * speed[3] * f3), b, k, d)
     # --- outputs
-    out[O_THRUST] = fo[0]
+    out[O_THRUST] = fo[F_THRUST]
     out[O_U_APP] = produced[0]
     for i in range(3):
-        out[O_TORQUE + i] = fo[1 + i]
+        out[O_TORQUE + i] = fo[F_TORQUE + i]
         out[O_ARM + i] = torque[i]
         out[O_TQ_APP + i] = produced[1 + i]
-        out[O_ACCEL + i] = fo[8 + i]
-        out[O_GAMMA + i] = fo[11 + i]
+        out[O_ACCEL + i] = fo[F_ACCEL + i]
+        out[O_GAMMA + i] = fo[F_GAMMA + i]
         out[O_S + i] = s_hat[i]
-        out[O_INNER + i] = fo[20 + i]
-        out[O_OUTER + i] = fo[23 + i]
-        out[O_POS_SAT + i] = fo[26 + i]
+        out[O_INNER + i] = fo[F_INNER + i]
+        out[O_OUTER + i] = fo[F_OUTER + i]
+        out[O_POS_SAT + i] = fo[F_POS_SAT + i]
         out[O_ARM_REF + i] = x[X_REF + i]  # the filtered reference this step's torque used
         out[O_ARM_SAT + i] = 1.0 if sat[i] else 0.0
     for i in range(4):
         out[O_SPEED + i] = speed[i]
         out[O_ROTOR_SAT + i] = 1.0 if rotor_sat[i] else 0.0
-        out[O_QD + i] = fo[4 + i]
-    out[O_CLAMPED] = fo[29]
+        out[O_QD + i] = fo[F_QD + i]
+    out[O_CLAMPED] = fo[F_CLAMPED]
     out[O_LOAD] = load
     # --- next state
     for i in range(3):
-        x[X_INT + i] = fo[14 + i]
+        x[X_INT + i] = fo[F_INT_NEXT + i]
         x[X_REF + i] = ref_next[i]
         x[X_RATE + i] = rate_next[i]
     for i in range(4):
@@ -332,10 +354,11 @@ def paper_switch(p, x, q, v, ref, load_mass_kg, mass_hat_kg, arm_mass_hat_kg):
         + (1 - 2 * (qx * qx + qy * qy)) * vz,
     )
     err = (q[0] - ref[0], q[1] - ref[1], q[2] - ref[2])
-    coeffs = (p[12:18], p[18:24], p[24:30])
+    c = FP_COEFFS
+    coeffs = (p[c:c + 6], p[c + 6:c + 12], p[c + 12:c + 18])
     integral = bumpless_integral(coeffs, (x[X_INT], x[X_INT + 1], x[X_INT + 2]), err, vel,
-                                 (0.0, 0.0, 0.0), ref[3], x[X_MASS], mass_hat_kg, p[30], p[32],
-                                 p[31])
+                                 (0.0, 0.0, 0.0), ref[3], x[X_MASS], mass_hat_kg,
+                                 p[FP_THRUST_MAX], p[FP_G], p[FP_THRUST_MIN])
     x[X_INT], x[X_INT + 1], x[X_INT + 2] = integral[0], integral[1], integral[2]
     x[X_LOAD] = load_mass_kg
     x[X_SWITCHED] = 1.0

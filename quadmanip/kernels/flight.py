@@ -20,6 +20,7 @@ __all__ = [
     "FLIGHT_PARAMS",
     "FLIGHT_INPUTS",
     "FLIGHT_OUTPUTS",
+    "PARAM",
     "IN",
     "OUT",
     "flight_params",
@@ -32,6 +33,9 @@ FLIGHT_PARAMS = 35
 position coefficients ``(a1, a2, a3, ς, c_int, c_err)`` (12:30); thrust_max_N (30),
 thrust_min_N (31), gravity_m_s2 (32), Γarm form (33: 0 free flight, 1 pivot), Γ̂arm
 feed-forward (34: 1 on, 0 off)."""
+
+PARAM = {"position_coeffs": 12, "thrust_max_N": 30, "thrust_min_N": 31, "gravity_m_s2": 32}
+"""Where the position coefficients (three axes of six) and the scalars lie in ``params``."""
 
 IN = {
     "position_world_m": slice(0, 3),
