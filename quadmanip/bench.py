@@ -34,13 +34,49 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["run_benchmark", "format_table"]
+from ._lifeline import child_lifeline, lifeline_code
+
+__all__ = ["run_benchmark", "format_table", "write_json", "check_json_path"]
+
+
+def check_json_path(path: str | os.PathLike) -> Path:
+    """``path`` if the figures can be written there (a file name in an existing, writable
+    folder; not a folder itself), else an :class:`~quadmanip.errors.OutputError` naming it:
+    checked before the benchmark runs."""
+    from ._files import check_plain_name
+    from .errors import OutputError
+
+    path = Path(path)
+    if str(path).strip() in ("", "."):
+        raise OutputError(f"--out {str(path)!r}: expected a JSON file path, e.g. bench.json")
+    if path.is_dir():
+        raise OutputError(f"--out {str(path)!r} is a folder; expected a JSON file path")
+    check_plain_name(path.name, "--out file name")
+    parent = path.parent
+    if not parent.is_dir():
+        raise OutputError(
+            f"--out {str(path)!r}: the folder {str(parent)!r} does not exist; create it first"
+        )
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"--out {str(path)!r}: the folder {str(parent)!r} is not writable")
+    import tempfile
+
+    try:
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".quadmanip-probe-")
+    except OSError as exc:
+        raise OutputError(f"--out {str(path)!r}: cannot write in {str(parent)!r}: {exc}") from None
+    os.close(fd)
+    os.unlink(probe)  # the probe this call made, and only it
+    return path
 
 
 def _import_seconds(repeats: int) -> float:
     def once(code: str) -> float:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", code], check=True, env=os.environ.copy())
+        subprocess.run(
+            [sys.executable, "-c", code], check=True, env=os.environ.copy(),
+            preexec_fn=child_lifeline,
+        )  # fmt: skip
         return time.perf_counter() - t0
 
     bare = statistics.median(once("pass") for _ in range(repeats))
@@ -51,14 +87,15 @@ def _import_seconds(repeats: int) -> float:
 def _other_path_rtf(duration_s: float, path: str) -> tuple[float | None, str]:
     """Real-time factor of the same paper run on the other kernel path (a subprocess with
     ``QUADMANIP_KERNELS=path``); ``None`` when that path cannot run (numba missing)."""
-    code = (
+    code = lifeline_code(os.getpid()) + (
         "import time, quadmanip as qm\n"
         "from quadmanip.bench import _short_paper\n"
         f"sc = _short_paper({duration_s!r})\n"
         "t = time.perf_counter(); qm.simulate(sc); print(time.perf_counter() - t)\n"
     )
     env = dict(os.environ, QUADMANIP_KERNELS=path)
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          preexec_fn=child_lifeline)  # fmt: skip
     if done.returncode != 0:
         return None, f"{path} (not available: {done.stderr.strip().splitlines()[-1:]})"
     return duration_s / float(done.stdout.strip().splitlines()[-1]), path
@@ -173,14 +210,15 @@ def _aba_floor(n: int, steps: int, threads: int) -> float:
 
 def _batch_peak_memory_mb(n: int, steps: int) -> float:
     """Peak resident memory [MB] of a fresh process flying ``n`` vehicles as one batch."""
-    code = (
+    code = lifeline_code(os.getpid()) + (
         "import resource\n"
         "from quadmanip.bench import _batch_scenarios\n"
         "from quadmanip.batch.loop import simulate_batch\n"
         f"simulate_batch(_batch_scenarios({n}, {steps}))\n"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True, preexec_fn=child_lifeline)  # fmt: skip
     return float(done.stdout.strip().splitlines()[-1]) / 1024.0  # Linux: kB
 
 

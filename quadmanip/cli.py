@@ -43,6 +43,16 @@ class _UsageError(QuadmanipError):
     """A bad argument or input file (exit code 2)."""
 
 
+def output_folder(text: str) -> Path:
+    """The ``--out`` argument as a Path; an empty one is refused (it would be the current
+    folder, which nobody means)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not an output folder; give a folder path (e.g. out/run)"
+        )
+    return Path(text)
+
+
 _ATTITUDE_KEYS = {
     "lambda": "lambda_",
     "rho": "rho",
@@ -280,7 +290,8 @@ def _add_run(sub) -> None:
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO", help="built-in name or TOML path")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, type=output_folder, metavar="DIR",
+                   help="output folder")  # fmt: skip
     p.add_argument(
         "--meshcat",
         action="store_true",
@@ -341,22 +352,33 @@ def _add_run(sub) -> None:
 def _run_run(args: argparse.Namespace) -> int:
     import json
 
-    from .outputs import check_output_dir, write_run_outputs
+    from .outputs import check_run_folder, run_names, write_run_outputs
     from .scenario import load_scenario
     from .simulation import ControllerConfig, simulate
     from .targets import check_targets, targets_table
 
-    for option, value in (("--keep-open", args.keep_open), ("--speed", args.speed)):
-        if value not in (None, False) and not args.meshcat:
+    for option, given in (("--keep-open", args.keep_open), ("--speed", args.speed is not None)):
+        if given and not args.meshcat:
             raise _UsageError(f"{option} needs --meshcat")
+    if args.speed is not None:
+        from .visualization.live import check_speed
+
+        check_speed(args.speed, "--speed")
     scenario = load_scenario(args.scenario)  # fails before anything is written
+    if args.check_targets and scenario.name != "paper":
+        raise _UsageError(
+            f"--check-targets checks the targets of the paper scenario; {args.scenario!r} is "
+            f"scenario {scenario.name!r}, which has none: leave --check-targets out"
+        )
     scenario = _with_recording(scenario, args.record_every, args.record_period)
     save_every = _save_every(scenario, args.save_period)
     _check_recording_fits(scenario)
     config = None
     if args.gains is not None:
         config = _config_from_gains_file(args.gains, ControllerConfig)
-    out = check_output_dir(args.out)
+    # every file the run will write is checked before it flies (a figure needs a sample)
+    out = check_run_folder(args.out, run_names(not args.no_animation, not args.no_figures,
+                                               args.csv))  # fmt: skip
     viewer = None
     if args.meshcat:
         from .model import QuadManipModel
@@ -423,6 +445,7 @@ class _RunState:
     def __init__(self) -> None:
         self.time_s: float | None = None
         self.written = False
+        self.kept: str | None = None  # what an interrupted sweep or comparison kept
 
     def clocked(self, on_sample):
         """``on_sample`` (or nothing) wrapped to remember the simulated time it is called at."""
@@ -549,10 +572,10 @@ def _add_bench(sub) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from .bench import format_table, run_benchmark, write_json
+    from .bench import check_json_path, format_table, run_benchmark, write_json
 
-    if args.out is not None and args.out.exists() and args.out.is_dir():
-        raise _UsageError(f"--out {str(args.out)!r} is a folder; expected a JSON file path")
+    if args.out is not None:
+        check_json_path(args.out)  # before the benchmark, which takes minutes
     figures = run_benchmark(quick=args.quick)
     print(format_table(figures))
     if args.out is not None:
@@ -592,11 +615,41 @@ def _silence_stdout() -> None:
         pass
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where the command is, so that it stops like on Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated(signum)
+
+
+def _stop_signals_raise() -> dict:
+    """SIGTERM and SIGHUP raise :class:`Terminated` (main thread only); previous handlers."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            previous[sig] = signal.signal(sig, _raise_terminated)
+    return previous
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    import signal
+
     global _STATE
     _STATE = _RunState()
     parser = build_parser()
+    previous = _stop_signals_raise()
     try:
         args = parser.parse_args(argv)
         code = int(args.run(args))
@@ -605,11 +658,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except QuadmanipError as exc:
         print(f"quadmanip {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         where = "" if _STATE.time_s is None else f" at t = {_STATE.time_s:.6g} s"
-        done = "the run's files were written" if _STATE.written else "nothing written"
-        print(f"interrupted{where}; {done}", file=sys.stderr)
-        return 130
+        done = _STATE.kept or (
+            "the run's files were written" if _STATE.written else "nothing written"
+        )
+        what = "interrupted"
+        if isinstance(exc, Terminated):
+            what = f"stopped by {signal.Signals(exc.signum).name}"
+        print(f"{what}{where}; {done}", file=sys.stderr)
+        return 128 + exc.signum if isinstance(exc, Terminated) else 130
     except BrokenPipeError:  # the reader went away (e.g. `quadmanip scenarios | head -2`)
         _silence_stdout()
         return 141
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

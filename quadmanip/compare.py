@@ -20,8 +20,7 @@ import argparse
 import csv
 import io
 import math
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ._files import atomic_write
-from .errors import ParameterError
+from .errors import ParameterError, QuadmanipError
 from .scenario import TIME_TOLERANCE_S, Scenario, load_scenario
 
 __all__ = [
@@ -187,28 +186,97 @@ def _check_variants(variants: Sequence[str]) -> tuple[str, ...]:
     return names
 
 
+def check_pairs(pairs: Sequence[tuple[Scenario, str]]) -> None:
+    """Build (without flying) the closed loop of every (scenario, variant) pair, so that an
+    uncertified load, an arm target outside the joint limits or a bad variant is refused
+    before the first pair flies."""
+    from .simulation import build_closed_loop
+
+    for scenario, variant in pairs:
+        try:
+            build_closed_loop(scenario.replace(controller=variant))
+        except QuadmanipError as exc:
+            raise ParameterError(f"scenario {scenario.name!r} with variant {variant!r}: {exc}"
+                                 ) from None  # fmt: skip
+
+
+def _load_all(scenarios: Sequence[str | Scenario]) -> list[Scenario]:
+    from ._files import check_plain_name
+
+    if isinstance(scenarios, (str, Scenario)) or not isinstance(scenarios, Sequence):
+        raise ParameterError(
+            f"scenarios must be a list of built-in names, TOML paths or Scenarios; got "
+            f"{scenarios!r}"
+        )
+    loaded = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
+    if not loaded:
+        raise ParameterError("no scenario given; name a built-in scenario or a TOML file")
+    seen: dict[str, int] = {}
+    for i, sc in enumerate(loaded):
+        if sc.name in seen:
+            raise ParameterError(
+                f"scenarios {seen[sc.name] + 1} and {i + 1} are both named {sc.name!r}: their "
+                "rows and overlay would merge; give each scenario its own name"
+            )
+        seen[sc.name] = i
+        try:
+            check_plain_name(f"overlay_{sc.name}.png", "overlay file")
+        except QuadmanipError as exc:
+            raise ParameterError(f"scenario name {sc.name!r} cannot name a file: {exc}") from None
+    return loaded
+
+
 def compare(
     scenarios: Sequence[str | Scenario],
     variants: Sequence[str] | None = None,
     workers: int = 1,
+    *,
+    progress: bool = False,
+    on_run: Callable[[ComparisonRun], None] | None = None,
 ) -> list[ComparisonRun]:
     """Run every scenario with every variant (default: all of
     :data:`~quadmanip.controllers.VARIANTS`); ``workers`` > 1 runs them in that many
-    processes. Scenarios are loaded (and so checked) before any run. Rows are ordered by
-    scenario, then variant."""
+    processes (which die with this one). Every pair is checked (scenario loaded, closed loop
+    built) before any flies; scenarios must have distinct names. ``progress``: a bar that
+    advances with every finished flight; ``on_run`` is called with each run as soon as it
+    has flown. Rows are ordered by scenario, then variant."""
+    from ._lifeline import check_workers, worker_pool
     from .controllers import VARIANT_NAMES
 
     names = _check_variants(VARIANT_NAMES if variants is None else variants)
-    if not (isinstance(workers, int) and workers >= 1):
-        raise ParameterError(f"workers must be an integer >= 1; got {workers!r}")
-    loaded = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
-    if not loaded:
-        raise ParameterError("no scenario given; name a built-in scenario or a TOML file")
+    check_workers(workers)
+    if on_run is not None and not callable(on_run):
+        raise ParameterError(f"on_run must be callable or None; got {on_run!r}")
+    loaded = _load_all(scenarios)
     pairs = [(s, v) for s in loaded for v in names]
-    if workers == 1:
-        return [_run_pair(p) for p in pairs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(_run_pair, pairs))
+    check_pairs(pairs)
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(pairs), desc="compare", unit="flight", disable=not progress,
+               leave=False)  # fmt: skip
+    runs: dict[int, ComparisonRun] = {}
+
+    def finished(i: int, run: ComparisonRun) -> None:
+        runs[i] = run
+        bar.update(1)
+        bar.set_postfix_str(f"{run.row['scenario']} / {run.row['variant']}", refresh=False)
+        if on_run is not None:
+            on_run(run)
+
+    try:
+        if workers == 1:
+            for i, p in enumerate(pairs):
+                finished(i, _run_pair(p))
+        else:
+            from concurrent.futures import as_completed
+
+            with worker_pool(workers) as pool:
+                futures = {pool.submit(_run_pair, p): i for i, p in enumerate(pairs)}
+                for future in as_completed(futures):
+                    finished(futures[future], future.result())
+    finally:
+        bar.close()
+    return [runs[i] for i in range(len(pairs))]
 
 
 def _cell(value: Any, markdown: bool) -> str:
@@ -268,30 +336,61 @@ def _overlay_png(scenario: str, runs: Sequence[ComparisonRun]) -> bytes:
     return buf.getvalue()
 
 
+COMPARE_SET = "compare"
+"""Key of a comparison's files in the folder's manifest."""
+
+
+def comparison_names(scenario_names: Sequence[str]) -> list[str]:
+    """The files a comparison of these scenarios writes."""
+    return ["compare.md", "compare.csv", *(f"overlay_{n}.png" for n in scenario_names)]
+
+
 def write_comparison(runs: Sequence[ComparisonRun], out_dir: str | Path) -> dict[str, Path]:
     """Write ``compare.md``, ``compare.csv`` and ``overlay_<scenario>.png`` into ``out_dir``
-    (created; each file written atomically, all contents built before the first write);
-    returns the paths by file name."""
+    (created), all or nothing: they replace the previous comparison there (its files the
+    folder's manifest proves; your own files stay, and one that a name would overwrite is
+    refused). Returns the paths by file name."""
+    from ._files import (
+        check_replaceable,
+        commit_files,
+        discard_staging,
+        new_staging,
+        remove_stale_staging,
+    )
     from .outputs import check_output_dir
 
     out = check_output_dir(out_dir)
+    scenarios = list(dict.fromkeys(r.row["scenario"] for r in runs))
+    names = comparison_names(scenarios)
+    if out.exists():
+        check_replaceable(out, COMPARE_SET, names)
     contents: dict[str, bytes] = {
         "compare.md": markdown_table(runs).encode(),
         "compare.csv": _csv_text(runs).encode(),
     }
-    for name in dict.fromkeys(r.row["scenario"] for r in runs):
+    for name in scenarios:
         own = [r for r in runs if r.row["scenario"] == name]
         contents[f"overlay_{name}.png"] = _overlay_png(name, own)
     out.mkdir(parents=True, exist_ok=True)
-    written = {}
-    for name, data in contents.items():
-        with atomic_write(out / name, "wb") as fh:
-            fh.write(data)
-        written[name] = out / name
-    return written
+    remove_stale_staging(out)
+    stage = new_staging(out)
+    try:
+        for name, data in contents.items():
+            with atomic_write(stage / name, "wb") as fh:
+                fh.write(data)
+        commit_files(out, stage, COMPARE_SET, names)
+    finally:
+        discard_staging(stage)
+    return {name: out / name for name in names}
 
 
 # ------------------------------------------------------------------------- command line
+def _output_folder(text: str) -> Path:
+    from .cli import output_folder
+
+    return output_folder(text)
+
+
 def add_compare_command(sub) -> None:
     """Register ``quadmanip compare`` on the CLI's sub-parsers."""
     from .controllers import VARIANT_NAMES
@@ -306,27 +405,52 @@ def add_compare_command(sub) -> None:
         ),
     )
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--out", required=True, type=_output_folder, help="output folder")
     p.add_argument(
         "--variants",
         default=",".join(VARIANT_NAMES),
         help="comma-separated variant names (default: all)",
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_run_compare)
 
 
 def _run_compare(args: argparse.Namespace) -> int:
+    from . import cli
+    from ._files import check_replaceable, remove_stale_staging
+    from ._lifeline import check_workers
     from .outputs import check_output_dir
+    from .sweep_cli import PartialTable
 
     variants = _check_variants([v.strip() for v in args.variants.split(",") if v.strip()])
-    if args.workers < 1:
-        raise ParameterError(f"--workers must be >= 1; got {args.workers}")
-    for s in args.scenarios:  # every scenario checked before any run or write
-        load_scenario(s)
-    check_output_dir(args.out)
-    runs = compare(args.scenarios, variants, workers=args.workers)
-    written = write_comparison(runs, args.out)
+    check_workers(args.workers, "--workers")
+    loaded = _load_all(args.scenarios)  # every scenario checked before any run or write
+    check_pairs([(s, v) for s in loaded for v in variants])
+    out = check_output_dir(args.out)
+    partial_name = "compare.partial.csv"
+    check_replaceable(out, COMPARE_SET, [*comparison_names([s.name for s in loaded]),
+                                         partial_name])  # fmt: skip
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(out)
+    partial = PartialTable(out, partial_name, COMPARE_SET, "")
+    partial.start()
+    try:
+        runs = compare(loaded, variants, workers=args.workers, progress=not args.no_progress,
+                       on_run=lambda run: partial.add(dict(run.row)))  # fmt: skip
+    except BaseException:
+        kept = len(partial.rows)
+        total = len(loaded) * len(variants)
+        cli._STATE.kept = f"{kept} of {total} flights kept in {str(partial.path)!r}"
+        if kept == 0:
+            from .sweep_cli import _remove_if_only_manifest
+
+            partial.discard()
+            _remove_if_only_manifest(out, created)
+            cli._STATE.kept = "nothing written"
+        raise
+    written = write_comparison(runs, out)
     print(markdown_table(runs), end="")
     print("\nwrote " + ", ".join(str(p) for p in written.values()))
     return 0

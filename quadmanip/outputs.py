@@ -1,40 +1,52 @@
 """Write the files of one run into a folder: one run per folder, replaced all or nothing.
 
 :func:`write_run_outputs` renders every file of a run (metrics, trajectory, figures,
-animation) into a hidden staging folder ``.quadmanip-run-<pid>-<random>`` inside the
-destination, then swaps the sets: the previous run's files (every name in :data:`RUN_FILES`
-and every name its ``trajectory.npz`` metadata lists under ``run_files``) are moved into the
-staging folder, the new files are moved in, and only then is the old set deleted. If any
-move fails the moves are undone, so the folder holds either the whole new run or the old
-one untouched; files that are not a run's (your notes, other folders) are never touched.
+animation) into a hidden staging folder inside the destination, then swaps the sets with
+:func:`quadmanip._files.commit_files`: the previous run's files (those the folder's manifest,
+``.quadmanip-manifest.json``, proves a run wrote: same name, same bytes) are moved aside, the
+new files are moved in, the manifest is switched, and only then is the old set deleted. If
+any step fails the moves are undone, so the folder holds either the whole new run or the old
+one untouched. Files that are not a run's (your notes, your own ``trajectory.csv``, a run's
+file you edited, other folders) are never touched: a run that would overwrite one is refused
+before it flies (:func:`check_run_folder`).
 
-A process killed while writing leaves its staging folder behind. The next
-:func:`write_run_outputs` into the same folder finds staging folders whose process (the pid
-in the name) is gone and removes them, first putting the previous run back if the swap was
-interrupted halfway (:func:`remove_stale_staging`).
+A process killed while writing leaves its staging folder behind. The next command writing
+into the same folder finds staging folders whose process (the pid in the name) is gone and
+removes them, first putting the previous run back if the swap was interrupted halfway
+(:func:`remove_stale_staging`).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
-import shutil
 import tempfile
 import zipfile
-from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
+from ._files import (
+    MANIFEST,
+    STAGING_PREFIX,
+    check_replaceable,
+    commit_files,
+    discard_staging,
+    new_staging,
+    remove_stale_staging,
+)
 from .errors import OutputError
 from .results import TRAJECTORY_NPZ, SimulationResult
 
 __all__ = [
     "RUN_FILES",
+    "RUN_SET",
+    "MANIFEST",
     "STAGING_PREFIX",
     "DEFAULT_SAVE_PERIOD_S",
     "check_output_dir",
+    "check_run_folder",
+    "run_names",
     "remove_stale_staging",
     "run_files",
     "write_run_outputs",
@@ -50,18 +62,13 @@ RUN_FILES = (
 )
 """Every file a run can write (a run writes a subset; the others are removed)."""
 
-STAGING_PREFIX = ".quadmanip-run-"
-"""Name prefix of a staging folder: ``.quadmanip-run-<pid>-<random>``."""
+RUN_SET = "run"
+"""Key of a run's files in the folder's manifest."""
 
 DEFAULT_SAVE_PERIOD_S = 0.01
 """Default period [s] of the samples written to ``trajectory.npz``/``.csv`` by
 ``quadmanip run`` (metrics and figures use every recorded sample)."""
 
-_JOURNAL = "journal.json"  # inside the staging folder: the names being swapped
-_OLD = "previous-run"  # inside the staging folder: the previous run's files during the swap
-_COMMITTED = "committed"  # inside the staging folder: the new set is complete in place
-_STAGING_RE = re.compile(re.escape(STAGING_PREFIX) + r"(\d+)-")
-_PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,200}")
 
 
 def check_output_dir(out_dir: str | os.PathLike) -> Path:
@@ -114,52 +121,6 @@ def _check_name_lengths(path: Path) -> None:
             )
 
 
-def _pid_alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # exists, owned by someone else
-        return True
-    return True
-
-
-def remove_stale_staging(out_dir: str | os.PathLike) -> list[Path]:
-    """Remove staging folders in ``out_dir`` left by processes that no longer run.
-
-    A staging folder caught halfway through the swap (its journal written, not marked
-    committed) is rolled back first: the new files it had moved in are removed and the
-    previous run's files are moved back. Folders of live processes are left alone.
-    Returns the folders removed.
-    """
-    out = Path(out_dir)
-    removed: list[Path] = []
-    try:
-        entries = list(out.iterdir())
-    except OSError:
-        return removed
-    for stage in entries:
-        match = _STAGING_RE.match(stage.name)
-        if not match or not stage.is_dir() or stage.is_symlink():
-            continue
-        if int(match.group(1)) == os.getpid() or _pid_alive(int(match.group(1))):
-            continue
-        if (stage / _JOURNAL).exists() and not (stage / _COMMITTED).exists():
-            try:
-                journal = json.loads((stage / _JOURNAL).read_text())
-                _roll_back(out, stage, journal["new"], journal["old"])
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                raise OutputError(
-                    f"cannot restore the run interrupted in {str(stage)!r}: {exc}; the "
-                    f"previous run's files are in {str(stage / _OLD)!r}"
-                ) from exc
-        shutil.rmtree(stage, ignore_errors=True)
-        removed.append(stage)
-    return removed
-
-
 def run_files(out_dir: str | os.PathLike) -> list[str] | None:
     """The names of the files of the run in ``out_dir``, as its ``trajectory.npz`` metadata
     lists them (``run_files``); ``None`` when there is no readable run there."""
@@ -171,55 +132,22 @@ def run_files(out_dir: str | os.PathLike) -> list[str] | None:
     return listed if isinstance(listed, list) else None
 
 
-def _previous_run_files(out: Path) -> list[str]:
-    """Names of the files of the run now in ``out``: :data:`RUN_FILES` and what its
-    metadata lists under ``run_files`` (plain names only)."""
-    names = list(RUN_FILES)
-    listed = run_files(out) or []
-    if isinstance(listed, list):
-        for name in listed:
-            if isinstance(name, str) and _PLAIN_NAME.fullmatch(name) and name not in names:
-                names.append(name)
-    return [n for n in names if os.path.lexists(out / n)]
+def run_names(
+    animation: bool = True, figures: bool = True, csv: bool = False
+) -> list[str]:
+    """The files a run writes with these options (figures need at least one sample)."""
+    names = ["metrics.json", "trajectory.npz"]
+    names += ["trajectory.csv"] * bool(csv) + ["fig3.png", "fig4.png"] * bool(figures)
+    return names + ["animation.html"] * bool(animation)
 
 
-def _roll_back(out: Path, stage: Path, new: Iterable[str], old: Iterable[str]) -> None:
-    """Undo a partial swap: remove the new files already moved in, move the old ones back."""
-    for name in new:
-        if not os.path.lexists(stage / name) and os.path.lexists(out / name):
-            os.unlink(out / name)
-    for name in old:
-        if os.path.lexists(stage / _OLD / name):
-            os.replace(stage / _OLD / name, out / name)
-
-
-def _swap_in(out: Path, stage: Path, new: list[str]) -> None:
-    """Replace the previous run in ``out`` by the files ``new`` of ``stage``, all or nothing."""
-    old = _previous_run_files(out)
-    for name in old:
-        target = out / name
-        if target.is_dir() and not target.is_symlink():
-            raise OutputError(
-                f"cannot replace {str(target)!r}: it is a folder, not a file of an earlier run; "
-                "move it away or choose another --out"
-            )
-    (stage / _OLD).mkdir()
-    (stage / _JOURNAL).write_text(json.dumps({"new": new, "old": old}))
-    try:
-        for name in old:
-            os.replace(out / name, stage / _OLD / name)
-        for name in new:
-            os.replace(stage / name, out / name)
-        (stage / _COMMITTED).touch()
-    except BaseException as exc:
-        try:
-            _roll_back(out, stage, new, old)
-        except OSError as undo:
-            raise OutputError(
-                f"cannot write the run's files into {str(out)!r} ({exc}) nor put the previous "
-                f"run back ({undo}); its files are in {str(stage / _OLD)!r}"
-            ) from exc
-        raise
+def check_run_folder(out_dir: str | os.PathLike, names: list[str]) -> Path:
+    """:func:`check_output_dir`, and refuse (before the run) a folder where a file the run
+    would write exists but is not a file of an earlier run there (your own ``animation.html``,
+    a ``metrics.json`` you edited): the run never overwrites it."""
+    out = check_output_dir(out_dir)
+    check_replaceable(out, RUN_SET, names)
+    return out
 
 
 def write_run_outputs(
@@ -244,18 +172,20 @@ def write_run_outputs(
     animation; by default the paper's vehicle (quadmanip.params).
     """
     out = check_output_dir(out_dir)
+    figures = figures and result.n_samples > 0  # nothing to plot before the first sample
+    names = run_names(animation, figures, csv)
     created = [p for p in (out, *out.parents) if not p.exists()]  # removed again on failure
     try:
         out.mkdir(parents=True, exist_ok=True)
         remove_stale_staging(out)
-        stage = Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{os.getpid()}-", dir=out))
+        check_replaceable(out, RUN_SET, names)
+        stage = new_staging(out)
+    except OutputError:
+        _remove_empty(created)
+        raise
     except OSError as exc:
         _remove_empty(created)
         raise OutputError(f"cannot create the output folder {str(out)!r}: {exc}") from exc
-    figures = figures and result.n_samples > 0  # nothing to plot before the first sample
-    names = ["metrics.json", "trajectory.npz"]
-    names += ["trajectory.csv"] * bool(csv) + ["fig3.png", "fig4.png"] * bool(figures)
-    names += ["animation.html"] * bool(animation)
     done = False
     try:
         result.write_metrics_json(stage / "metrics.json")
@@ -280,7 +210,7 @@ def write_run_outputs(
         missing = [n for n in names if not (stage / n).is_file()]
         if missing:
             raise OutputError(f"internal: the run did not produce {missing}")
-        _swap_in(out, stage, names)
+        commit_files(out, stage, RUN_SET, names)
         done = True
         return {name: out / name for name in names}
     except OutputError:
@@ -288,8 +218,7 @@ def write_run_outputs(
     except OSError as exc:
         raise OutputError(f"cannot write the run's files into {str(out)!r}: {exc}") from exc
     finally:
-        if done or not (stage / _OLD).exists() or not any((stage / _OLD).iterdir()):
-            shutil.rmtree(stage, ignore_errors=True)
+        discard_staging(stage)
         if not done:
             _remove_empty(created)
 

@@ -110,8 +110,17 @@ BOUNDS: dict[str, Bound] = {
     "RotorFault.time_s": _TIME,
     "RotorFault.rotor": Bound(1, 4),
     "RotorFault.thrust_factor": Bound(0.0, 1.0, lo_open=True),
+    # sizes and rates of the commands and entry points (not scenario keys)
+    "LiveViewer.speed": Bound(1e-2, 1e3, "x real time"),
+    "SweepSpec.flights": Bound(1, 100_000, "flights"),
+    "SweepSpec.chunk_size": Bound(1, 10_000, "flights"),
+    "workers": Bound(1, 256, "processes"),
+    "simulate_batch.n_threads": Bound(1, 256, "threads"),
+    "scheduler_timeout_s": Bound(0.0, 600.0, "s", lo_open=True),
 }
-"""The one table of accepted ranges of every numeric scenario key, ``"Class.field"`` ->
+"""The one table of accepted ranges of every numeric scenario key, and of every size and rate
+a command or an entry point accepts (playback speed, flights of a sweep, chunk size, worker
+processes, batch threads, the scheduler's timeout), ``"Class.field"`` ->
 :class:`Bound`. Event times must also lie in ``[0, duration_s]`` and the estimator's times
 obey their order; arm angles must also lie within the joint limits; loads must also lie in
 the range the gains are certified for (checked by :func:`quadmanip.simulate`)."""

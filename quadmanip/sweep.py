@@ -83,6 +83,7 @@ from .control.position import AxisGains, PositionGains
 from .errors import QuadmanipError
 from .results import SimulationResult
 from .scenario import Scenario, load_scenario
+from .scenario_bounds import BOUNDS
 from .simulation import ControllerConfig, check_certified_loads, simulate
 
 if sys.version_info >= (3, 11):
@@ -102,6 +103,9 @@ __all__ = [
     "load_sweep",
     "fly_chunk",
     "convergence_time_s",
+    "spec_fingerprint",
+    "check_chunk_memory",
+    "check_chunk_size",
 ]
 
 DISTRIBUTIONS = ("uniform", "normal", "choice", "uniform_quaternion", "uniform_ball")
@@ -135,6 +139,8 @@ _NOT_BY_DEFAULT = {
     "divergence_time_s",
     "divergence_cause",
 }
+_FILE_STEM = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]{0,119}")
+_PREPARE_BAR_FROM = 2000  # flights: from this many, building them shows a progress bar
 _PATH_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 _ATTITUDE_KEYS = {
     "lambda": "lambda_",
@@ -147,6 +153,24 @@ _AXIS_KEYS = ("a1", "a2", "a3", "accel_limit_m_s2")
 
 class SweepError(QuadmanipError, ValueError):
     """A sweep specification is malformed (unknown parameter, distribution, metric, ...)."""
+
+
+def check_chunk_size(size: Any, what: str = "chunk_size") -> int:
+    """``size`` as an int within ``BOUNDS["SweepSpec.chunk_size"]``, else a SweepError."""
+    bound = BOUNDS["SweepSpec.chunk_size"]
+    ok = isinstance(size, int) and not isinstance(size, bool)
+    if not ok or not bound.lo <= size <= bound.hi:
+        raise SweepError(
+            f"{what} = {size!r} is not accepted: expected an integer number of flights per "
+            f"task in [{int(bound.lo)}, {int(bound.hi)}]"
+        )
+    return size
+
+
+def _is_numeric(value: Any) -> bool:
+    if isinstance(value, (list, tuple)):
+        return all(_is_numeric(v) for v in value)
+    return isinstance(value, (int, float, np.integer, np.floating, bool, np.bool_))
 
 
 # ------------------------------------------------------------------------------ paths
@@ -433,8 +457,12 @@ class SweepSpec:
                 object.__setattr__(self, "base", load_scenario(self.base))
             except QuadmanipError as exc:
                 raise SweepError(f"{o}.base: {exc}") from None
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise SweepError(f"{o}.name must be a non-empty string; got {self.name!r}")
+        if not isinstance(self.name, str) or not _FILE_STEM.fullmatch(self.name):
+            raise SweepError(
+                f"{o}.name = {self.name!r} is not accepted: it names the files <name>.csv and "
+                "<name>.png inside --out, so it must be a plain file name (letters, digits, "
+                "_ . + = -; no '/', no leading '.' or '-', at most 120 characters)"
+            )
         if (self.grid is None) == (self.random is None):
             raise SweepError(f"{o}: give exactly one of grid and random; got both or neither")
         if self.grid is not None:
@@ -480,8 +508,15 @@ class SweepSpec:
                 raise SweepError(f"{o}.{name} must be a number > 0; got {value!r}")
         if not isinstance(self.batched, bool):
             raise SweepError(f"{o}.batched must be true or false; got {self.batched!r}")
-        if not isinstance(self.chunk_size, int) or self.chunk_size < 1:
-            raise SweepError(f"{o}.chunk_size must be an integer >= 1; got {self.chunk_size!r}")
+        check_chunk_size(self.chunk_size, f"{o}.chunk_size")
+        self._check_parameters()
+        n = self.n_flights
+        bound = BOUNDS["SweepSpec.flights"]
+        if n > bound.hi:
+            raise SweepError(
+                f"{o}: {n:,} flights is not accepted: a sweep flies at most {int(bound.hi):,} "
+                "(fewer grid values or a smaller count; split a larger study into sweeps)"
+            )
         if self.metrics is not None:
             if isinstance(self.metrics, str) or not all(isinstance(m, str) for m in self.metrics):
                 raise SweepError(f"{o}.metrics must be a list of names; got {self.metrics!r}")
@@ -490,9 +525,84 @@ class SweepSpec:
                 if m not in known:
                     raise SweepError(f"{o}.metrics: unknown metric {m!r}; accepted: {known}")
             object.__setattr__(self, "metrics", tuple(self.metrics))
+        if not isinstance(self.figure, Mapping):
+            raise SweepError(f"{o}.figure must be a table (x, y, group); got {self.figure!r}")
         for key in self.figure:
             if key not in ("x", "y", "group"):
                 raise SweepError(f"{o}.figure: unknown key {key!r}; accepted: x, y, group")
+        self._check_figure()
+
+    # ------------------------------------------------------------------------ checks
+    def _check_parameters(self) -> None:
+        """Refuse one quantity swept twice in two units (``yaw_rad`` and ``yaw_deg``): which
+        one flies would depend on the order, and the table would record the other."""
+        seen: dict[str, str] = {}  # quantity -> first parameter naming it
+        for name in self.parameters:
+            head, _, last = name.rpartition(".")
+            key = re.sub(r"(\[\d+\])+$", "", last)
+            unit = next((u for u in ("_deg_s", "_rad_s", "_deg", "_rad") if key.endswith(u)), "")
+            if not unit:
+                continue
+            quantity = f"{head}.{key[: -len(unit)]}{'_s' if unit.endswith('_s') else ''}"
+            first = seen.setdefault(quantity, name)
+            first_key = re.sub(r"(\[\d+\])+$", "", first.rpartition(".")[2])
+            if not first_key.endswith(unit):
+                raise SweepError(
+                    f"SweepSpec: {first!r} and {name!r} sweep the same quantity in two units; "
+                    "sweep only one of them"
+                )
+
+    def _numeric_columns(self) -> tuple[set[str], set[str]]:
+        """Names a figure may plot as x or y (numeric) and every name it may group by."""
+        numeric = {"flight", "divergence_time_s", "survived"}
+        every = set(numeric) | {"divergence_cause"}
+        probe = SimulationResult.allocate(self.base, _series_layout(), n_samples=1)
+        with np.errstate(all="ignore"):
+            probe_metrics = probe.metrics(self.metrics_after_s)
+        for name in self.metric_names():
+            every.add(name)
+            if not isinstance(probe_metrics.get(name), str):
+                numeric.add(name)
+        for name in self.parameters:
+            every.add(name)
+            samples = self._sample_values(name)
+            if all(_is_numeric(v) for v in samples):
+                numeric.add(name)
+        return numeric, every
+
+    def _sample_values(self, name: str) -> list[Any]:
+        if self.grid is not None:
+            return list(self.grid[name])
+        out: list[Any] = []
+        for group in self.random:
+            dist = group["parameters"].get(name)
+            if dist is not None and dist["distribution"] == "choice":
+                out += list(dist["values"])
+            elif dist is not None:
+                out.append(0.0)
+        return out
+
+    def _check_figure(self) -> None:
+        """The ``figure`` table names columns the table will have, numeric ones as x and y
+        (checked before any flight flies)."""
+        if not self.figure:
+            return
+        numeric, every = self._numeric_columns()
+        for key in ("x", "y", "group"):
+            if key not in self.figure:
+                continue
+            value = self.figure[key]
+            base = re.sub(r"\[\d+\]$", "", value) if isinstance(value, str) else value
+            allowed = every if key == "group" else numeric
+            if not isinstance(value, str) or base not in allowed:
+                kind = "a column" if key == "group" else "a numeric column"
+                why = (
+                    f" ({value!r} is text)" if isinstance(value, str) and base in every else ""
+                )
+                raise SweepError(
+                    f"SweepSpec.figure.{key} = {value!r} is not accepted{why}: expected {kind} "
+                    f"of the table: {sorted(allowed)}"
+                )
 
     # ------------------------------------------------------------------------ metrics
     def known_metrics(self) -> list[str]:
@@ -509,6 +619,13 @@ class SweepSpec:
         if self.metrics is not None:
             return tuple(self.metrics)
         return tuple(m for m in self.known_metrics() if m not in _NOT_BY_DEFAULT)
+
+    @property
+    def n_flights(self) -> int:
+        """How many flights the sweep flies (counted, not built)."""
+        if self.grid is not None:
+            return math.prod(len(v) for v in self.grid.values())
+        return sum(group["count"] for group in self.random)
 
     @property
     def parameters(self) -> tuple[str, ...]:
@@ -536,15 +653,19 @@ class SweepSpec:
                 out.append({k: _draw(d, rng) for k, d in group["parameters"].items()})
         return out
 
-    def flights(self) -> list[Flight]:
+    def flights(self, progress: bool = False) -> list[Flight]:
         """Every flight's scenario and configuration, validated (raises :class:`SweepError`
-        naming the flight and the value for the first bad one)."""
+        naming the flight and the value for the first bad one); ``progress``: show a bar
+        while they are built (about 1 ms per flight)."""
         base_scenario = self.base.to_dict()
         _merge(base_scenario, _plain_tree(self.scenario), "scenario")
         base_gains = _gains_dict(ControllerConfig())
         _merge(base_gains, _plain_tree(self.gains), "gains")
         flights = []
+        bar = _progress(self.n_flights, f"{self.name}: preparing", progress and
+                        self.n_flights >= _PREPARE_BAR_FROM)  # fmt: skip
         for index, values in enumerate(self.values()):
+            bar.update(1)
             sc, gains = copy.deepcopy(base_scenario), copy.deepcopy(base_gains)
             for key, value in values.items():
                 parts = _parse_path(key)
@@ -560,6 +681,7 @@ class SweepSpec:
                 raise SweepError(f"{where}: {exc}") from None
             config = _config_from_gains(gains, self.certified_load_range_kg, where)
             flights.append(Flight(index, values, scenario, config))
+        bar.close()
         return flights
 
 
@@ -776,6 +898,47 @@ def _progress(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, unit="flight", disable=not enabled, leave=False)
 
 
+def spec_fingerprint(spec: SweepSpec, flights: Sequence[Flight]) -> str:
+    """SHA-256 of what decides a sweep's table: every flight's values, scenario and gains,
+    the metrics and their settings (``--resume`` refuses rows of another sweep)."""
+    import hashlib
+    import json
+
+    described = {
+        "metrics": list(spec.metric_names()),
+        "settings": [
+            spec.metrics_after_s, spec.settle_tilt_deg, repr(spec.settle_position_error_m)
+        ],
+        "batched": spec.batched,
+        "flights": [
+            [f.index, _plain_tree(f.values), _plain_tree(f.scenario.to_dict()),
+             _gains_dict(f.config), _plain(f.config.certified_load_range_kg)]
+            for f in flights
+        ],
+    }  # fmt: skip
+    text = json.dumps(described, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_chunk_memory(flights: Sequence[Flight], size: int, batched: bool) -> None:
+    """Refuse, before any flight flies, a chunk whose recordings would not fit in memory
+    (``RECORDING_LIMIT_BYTES`` for the flights held at once: one, or a batched chunk)."""
+    from .results import RECORDING_LIMIT_BYTES, estimate_recording_bytes
+
+    layout = _series_layout()
+    held = size if batched else 1
+    worst = max((estimate_recording_bytes(f.scenario, layout.nq, layout.nv) for f in flights),
+                default=0)  # fmt: skip
+    need = worst * held
+    if need > RECORDING_LIMIT_BYTES:
+        raise SweepError(
+            f"a chunk of {held} flight(s) needs about {need / 1e9:.3g} GB of memory for its "
+            f"recordings, above the limit of {RECORDING_LIMIT_BYTES / 1e9:.3g} GB; raise "
+            "record_every in [scenario], shorten duration_s"
+            + (" or lower chunk_size" if batched else "")
+        )
+
+
 def sweep(
     spec: SweepSpec | str | Path | None = None,
     *,
@@ -783,6 +946,9 @@ def sweep(
     chunk_size: int | None = None,
     progress: bool = False,
     on_chunk: Callable[[int, int], None] | None = None,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+    done: Mapping[int, Mapping[str, Any]] | None = None,
+    flights: Sequence[Flight] | None = None,
     **fields: Any,
 ) -> SweepTable:
     """Fly every flight of a sweep and return its table (one row per flight, flight order).
@@ -790,15 +956,23 @@ def sweep(
     Args:
         spec: A :class:`SweepSpec`, or the path of a sweep TOML file; ``None``: build one
             from ``fields`` (the fields of :class:`SweepSpec`, e.g. ``grid=...``).
-        executor: Where the chunks of flights run: ``None`` in this process, else any
+        executor: Where the flights run: ``None`` in this process, else any
             ``concurrent.futures.Executor`` (``ProcessPoolExecutor(2)``, or
             ``dask.distributed.Client(...).get_executor()`` for a cluster).
-        chunk_size: Flights per task (default: the spec's).
-        progress: Show a progress bar (library calls are quiet by default).
-        on_chunk: Called as ``on_chunk(flights_done, flights_total)`` after each chunk.
+        chunk_size: Flights flown together as one batch when the spec is ``batched``
+            (default: the spec's); otherwise each flight is its own task, so that the
+            progress and ``on_row`` follow every flight.
+        progress: Show a progress bar that advances with every finished flight (library
+            calls are quiet by default).
+        on_chunk: Called as ``on_chunk(flights_done, flights_total)`` after each task.
+        on_row: Called with each flight's row as soon as it has flown (e.g. to write it).
+        done: Rows of flights already flown, by flight index (a resumed sweep): those
+            flights are not flown again and their rows are used as given.
+        flights: The spec's flights when they are already built (``spec.flights()``).
 
-    Raises :class:`SweepError` for a bad specification or a bad flight (before any flies);
-    an error inside a flight propagates (the remaining chunks are cancelled).
+    Raises :class:`SweepError` for a bad specification, a bad flight or an executor that
+    cannot take work (before any flies); an error inside a flight propagates (the remaining
+    tasks are cancelled; the rows handed to ``on_row`` are what was finished).
     """
     if spec is None:
         spec = SweepSpec(**fields)
@@ -806,38 +980,60 @@ def sweep(
         raise SweepError(f"give a spec or its fields, not both; got fields {sorted(fields)}")
     elif not isinstance(spec, SweepSpec):
         spec = load_sweep(spec)
-    size = spec.chunk_size if chunk_size is None else chunk_size
-    if not isinstance(size, int) or size < 1:
-        raise SweepError(f"chunk_size must be an integer >= 1; got {size!r}")
+    size = check_chunk_size(spec.chunk_size if chunk_size is None else chunk_size)
     if executor is not None and not callable(getattr(executor, "submit", None)):
         raise SweepError(f"executor must be a concurrent.futures.Executor; got {executor!r}")
-    flights = [(f.index, f.values, f.scenario, f.config) for f in spec.flights()]
+    for name, callback in (("on_chunk", on_chunk), ("on_row", on_row)):
+        if callback is not None and not callable(callback):
+            raise SweepError(f"{name} must be callable or None; got {callback!r}")
+    prepared = spec.flights(progress=progress) if flights is None else list(flights)
+    check_chunk_memory(prepared, size, spec.batched)
+    done = {} if done is None else dict(done)
+    for index in done:
+        if not isinstance(index, int) or not 0 <= index < len(prepared):
+            raise SweepError(f"done: flight {index!r} is not a flight of this sweep")
+    tasks = [(f.index, f.values, f.scenario, f.config) for f in prepared if f.index not in done]
     names = spec.metric_names()
     settings = {
         "metrics_after_s": float(spec.metrics_after_s),
         "settle_tilt_deg": float(spec.settle_tilt_deg),
         "settle_position_error_m": float(spec.settle_position_error_m),
     }
-    chunks = [flights[i : i + size] for i in range(0, len(flights), size)]
-    rows: list[dict[str, Any]] = []
-    bar = _progress(len(flights), spec.name, progress)
+    step = size if spec.batched else 1
+    chunks = [tasks[i : i + step] for i in range(0, len(tasks), step)]
+    rows: list[dict[str, Any]] = [dict(r) for r in done.values()]
+    bar = _progress(len(prepared), spec.name, progress)
+    bar.update(len(rows))
+
+    def finished(new_rows: list[dict[str, Any]]) -> None:
+        for row in new_rows:
+            rows.append(row)
+            if on_row is not None:
+                on_row(row)
+        bar.update(len(new_rows))
+        if on_chunk is not None:
+            on_chunk(len(rows), len(prepared))
+
     try:
         if executor is None:
             for chunk in chunks:
-                rows += fly_chunk(chunk, names, settings, spec.batched)
-                bar.update(len(chunk))
-                if on_chunk is not None:
-                    on_chunk(len(rows), len(flights))
+                if spec.batched:
+                    finished(fly_chunk(chunk, names, settings, True))
+                else:
+                    for flight in chunk:
+                        finished(fly_chunk([flight], names, settings, False))
         else:
-            futures = {
-                executor.submit(fly_chunk, c, names, settings, spec.batched): len(c) for c in chunks
-            }
+            futures: dict = {}
+            try:
+                for c in chunks:
+                    futures[executor.submit(fly_chunk, c, names, settings, spec.batched)] = c
+            except RuntimeError as exc:  # e.g. "cannot schedule new futures after shutdown"
+                for future in futures:
+                    future.cancel()
+                raise SweepError(f"the executor {executor!r} cannot take work: {exc}") from None
             try:
                 for future in as_completed(futures):
-                    rows += future.result()
-                    bar.update(futures[future])
-                    if on_chunk is not None:
-                        on_chunk(len(rows), len(flights))
+                    finished(future.result())
             finally:
                 for future in futures:
                     future.cancel()
@@ -888,7 +1084,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
                 f"{path.name}: unknown key {key!r}; accepted keys: {', '.join(_SPEC_KEYS)}"
             )
     kwargs: dict[str, Any] = {k: v for k, v in data.items() if k not in ("random",)}
-    kwargs.setdefault("name", path.stem)
+    kwargs.setdefault("name", re.sub(r"[^A-Za-z0-9_.+=-]", "_", path.stem).lstrip(".-") or "sweep")
     base = kwargs.get("base", "paper")
     if isinstance(base, str) and (base.endswith(".toml") or "/" in base):
         kwargs["base"] = str(path.parent / base)

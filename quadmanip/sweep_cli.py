@@ -1,21 +1,42 @@
 """``quadmanip sweep FILE.toml --out DIR``: fly a sweep and write its table and figure.
 
 Writes ``DIR/<name>.csv`` (one row per flight, :class:`quadmanip.sweep.SweepTable`) and
-``DIR/<name>.png`` (:func:`quadmanip.sweep.summary_figure`), both or neither. Flights run in
-this process by default, on ``--workers N`` processes, or on a Dask cluster
-(``--scheduler ADDRESS``, needs the ``cluster`` extra).
+``DIR/<name>.png`` (:func:`quadmanip.sweep.summary_figure`), both or neither (replacing the
+previous ones of the same sweep, all or nothing: :func:`quadmanip._files.commit_files`).
+Everything the sweep needs (the spec, every flight, the figure's columns, the output names,
+the memory of a chunk) is checked before the first flight flies.
+
+Nothing is lost: every flight's row is appended to ``DIR/<name>.partial.csv`` as soon as it
+has flown (the table so far, marked incomplete by its name). A sweep that is interrupted
+(Ctrl-C, SIGTERM, SIGKILL) or fails late keeps that file; ``--resume`` then flies only the
+flights it lacks and writes the same table as an uninterrupted sweep. The partial file is
+removed when the whole table is written.
+
+Flights run in this process by default, on ``--workers N`` processes (which die with this
+one, whatever ends it), or on a Dask cluster (``--scheduler ADDRESS``, needs the ``cluster``
+extra).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import csv
+import hashlib
+import io
 import os
-import tempfile
+import re
 from pathlib import Path
+from typing import Any
 
 from .errors import OutputError, QuadmanipError
 
-__all__ = ["add_parser"]
+__all__ = ["add_parser", "PartialTable"]
+
+_SCHEDULER = re.compile(r"(tcp|tls|inproc|ucx|ws|wss)://[A-Za-z0-9_.\-\[\]:]+(:\d{1,5})?")
+SCHEDULER_TIMEOUT_S = 20.0
+"""How long [s] ``--scheduler`` waits for the scheduler to answer (within
+``BOUNDS["scheduler_timeout_s"]``)."""
 
 
 class SweepUsageError(QuadmanipError):
@@ -24,17 +45,21 @@ class SweepUsageError(QuadmanipError):
 
 def add_parser(sub) -> None:
     """Register ``sweep`` on the sub-parsers ``sub`` of the ``quadmanip`` command."""
+    from .cli import output_folder
+
     p = sub.add_parser(
         "sweep",
         help="fly a grid or random draws of scenarios; write a CSV table and a figure",
         description=(
             "Fly every flight of the sweep FILE.toml (schema: quadmanip.sweep) and write "
-            "DIR/<name>.csv (one row per flight) and DIR/<name>.png. Nothing is written "
-            "unless every flight has flown."
+            "DIR/<name>.csv (one row per flight) and DIR/<name>.png. Every finished flight is "
+            "kept in DIR/<name>.partial.csv until the whole table is written; --resume flies "
+            "only the flights it lacks."
         ),
     )
     p.add_argument("spec", metavar="FILE.toml", type=Path, help="sweep specification")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, type=output_folder, metavar="DIR",
+                   help="output folder")  # fmt: skip
     p.add_argument(
         "--workers", type=int, default=1, metavar="N", help="processes (default 1: in-process)"
     )
@@ -43,24 +68,208 @@ def add_parser(sub) -> None:
         metavar="ADDRESS",
         help="a dask.distributed scheduler (e.g. tcp://host:8786) instead of local processes",
     )
-    p.add_argument("--chunk-size", type=int, metavar="N", help="flights per task")
+    p.add_argument("--chunk-size", type=int, metavar="N",
+                   help="flights flown together by a batched sweep")  # fmt: skip
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the flights of DIR/<name>.partial.csv (an interrupted run of the same "
+        "sweep) and fly only the others",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_run)
 
 
-def _run(args: argparse.Namespace) -> int:
-    from .outputs import check_output_dir
-    from .sweep import load_sweep, sweep
+def _check_scheduler(address: str) -> str:
+    if not _SCHEDULER.fullmatch(address):
+        raise SweepUsageError(
+            f"--scheduler {address[:80]!r} is not a scheduler address: expected "
+            "PROTOCOL://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+        )
+    return address
 
-    if args.workers < 1:
-        raise SweepUsageError(f"--workers must be >= 1; got {args.workers}")
-    if args.chunk_size is not None and args.chunk_size < 1:
-        raise SweepUsageError(f"--chunk-size must be >= 1; got {args.chunk_size}")
-    if args.scheduler is not None and args.workers != 1:
-        raise SweepUsageError("give --workers or --scheduler, not both")
+
+class PartialTable:
+    """``<name>.partial.csv`` in the output folder: the rows of the finished flights, appended
+    as they come, and proved in the folder's manifest after every row (SHA-256 of what was
+    written, with the sweep's fingerprint, so that ``--resume`` takes only rows of the same
+    sweep). Its header is the first row's columns; a row with other columns rewrites it."""
+
+    def __init__(self, out: Path, name: str, key: str, fingerprint: str) -> None:
+        self.out, self.name, self.key, self.fingerprint = out, name, key, fingerprint
+        self.path = out / name
+        self.columns: list[str] = []
+        self.rows: list[dict[str, Any]] = []
+        self._digest = hashlib.sha256()
+        self._size = 0
+
+    @classmethod
+    def resumed(cls, out: Path, name: str, key: str, fingerprint: str) -> PartialTable:
+        """The partial table of an earlier run of the same sweep (its proved rows), or an
+        empty one; refuses one that belongs to another sweep."""
+        from ._files import owned_files
+        from .sweep import _parse_cell
+
+        table = cls(out, name, key, fingerprint)
+        record = owned_files(out, key).get(name)
+        if record is None:
+            return table
+        if record.get("spec") != fingerprint:
+            raise SweepUsageError(
+                f"--resume: {str(table.path)!r} holds flights of another version of this "
+                "sweep (its flights, scenario or gains changed); leave --resume out to fly "
+                "them all again"
+            )
+        with open(table.path, "rb") as fh:
+            data = fh.read(record["size"])
+        lines = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
+        if lines:
+            header = lines[0]
+            for line in lines[1:]:
+                if len(line) == len(header):
+                    table.rows.append({c: _parse_cell(c, v) for c, v in zip(header, line,
+                                                                             strict=True)})
+        table._rewrite()
+        return table
+
+    def start(self) -> None:
+        """Start the file afresh (an empty table, proved in the manifest)."""
+        self._rewrite()
+
+    def add(self, row: dict[str, Any]) -> None:
+        """Append one flight's row and prove it in the manifest."""
+        self.rows.append(row)
+        if list(row) != self.columns:
+            self._rewrite()
+            return
+        text = self._line([row.get(c) for c in self.columns])
+        with open(self.path, "ab") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        self._digest.update(text)
+        self._size += len(text)
+        self._prove()
+
+    def _line(self, cells) -> bytes:
+        from .sweep import _csv_cell
+
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow([_csv_cell(c) for c in cells])
+        return buf.getvalue().encode("utf-8")
+
+    def _rewrite(self) -> None:
+        from ._files import atomic_write
+
+        columns: list[str] = []
+        for row in self.rows:
+            columns += [c for c in row if c not in columns]
+        self.columns = columns
+        text = b""
+        if columns:
+            head = io.StringIO()
+            csv.writer(head, lineterminator="\n").writerow(columns)
+            text = head.getvalue().encode("utf-8")
+            text += b"".join(self._line([r.get(c) for c in columns]) for r in self.rows)
+        with atomic_write(self.path, "wb") as fh:
+            fh.write(text)
+        self._digest = hashlib.sha256(text)
+        self._size = len(text)
+        self._prove()
+
+    def _prove(self) -> None:
+        from ._files import update_record
+
+        record = {"sha256": self._digest.hexdigest(), "size": self._size, "prefix": True,
+                  "spec": self.fingerprint}  # fmt: skip
+        update_record(self.out, self.key, self.name, record)
+
+    def discard(self) -> None:
+        """Remove the file and its record (a sweep stopped before its first flight)."""
+        from ._files import update_record
+
+        update_record(self.out, self.key, self.name, None)
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
+
+    def by_flight(self) -> dict[int, dict[str, Any]]:
+        """The rows by flight index (the last one of a flight flown twice)."""
+        return {int(r["flight"]): r for r in self.rows}
+
+
+def _run(args: argparse.Namespace) -> int:
+    from . import cli
+    from ._files import check_replaceable, remove_stale_staging
+    from ._lifeline import check_workers
+    from .outputs import check_output_dir
+    from .sweep import check_chunk_memory, check_chunk_size, load_sweep, spec_fingerprint
+
+    check_workers(args.workers, "--workers")
+    if args.chunk_size is not None:
+        check_chunk_size(args.chunk_size, "--chunk-size")
+    if args.scheduler is not None:
+        if args.workers != 1:
+            raise SweepUsageError("give --workers or --scheduler, not both")
+        _check_scheduler(args.scheduler)
     spec = load_sweep(args.spec)  # fails before anything flies or is written
-    out = check_output_dir(args.out)
     progress = not args.no_progress
+    flights = spec.flights(progress=progress)  # every flight checked before any flies
+    check_chunk_memory(flights, args.chunk_size or spec.chunk_size, spec.batched)
+    out = check_output_dir(args.out)
+    key = f"sweep:{spec.name}"
+    csv_name, png_name, partial_name = (f"{spec.name}.{e}" for e in ("csv", "png", "partial.csv"))
+    check_replaceable(out, key, [csv_name, png_name, partial_name])
+    fingerprint = spec_fingerprint(spec, flights)
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale_staging(out)
+    if args.resume:
+        partial = PartialTable.resumed(out, partial_name, key, fingerprint)
+        print(f"resuming: {len(partial.rows)} of {len(flights)} flights already flown",
+              flush=True)  # fmt: skip
+    else:
+        partial = PartialTable(out, partial_name, key, fingerprint)
+        partial.start()
+    done = partial.by_flight()
+    state = cli._STATE
+    try:
+        table = _fly(spec, flights, args, progress, done, partial)
+    except BaseException:
+        kept = len(partial.rows)
+        state.kept = (
+            f"{kept} of {len(flights)} flights kept in {str(partial.path)!r} "
+            "(rerun with --resume to fly the others)"
+        )
+        if kept == 0:
+            partial.discard()
+            _remove_if_only_manifest(out, created)
+            state.kept = "nothing written"
+        raise
+    files = _write(table, out, spec.name, key, partial_name)
+    survived = int(table.column("survived").sum())
+    print(f"{len(table)} flights, {survived} survived; wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def _remove_if_only_manifest(out: Path, created: bool) -> None:
+    """Remove the folder this command created when it holds nothing but an empty manifest."""
+    from ._files import MANIFEST, read_manifest
+
+    with contextlib.suppress(OSError, QuadmanipError):
+        if read_manifest(out):
+            return
+        if [p.name for p in out.iterdir()] == [MANIFEST]:
+            os.unlink(out / MANIFEST)
+        if created:
+            out.rmdir()
+
+
+def _fly(spec, flights, args, progress: bool, done, partial: PartialTable):
+    from ._lifeline import worker_pool
+    from .sweep import sweep
+
+    options = {"chunk_size": args.chunk_size, "progress": progress, "on_row": partial.add,
+               "done": done, "flights": flights}  # fmt: skip
     if args.scheduler is not None:
         try:
             from distributed import Client
@@ -68,41 +277,40 @@ def _run(args: argparse.Namespace) -> int:
             raise SweepUsageError(
                 "--scheduler needs dask.distributed: pip install 'quadmanip[cluster]'"
             ) from None
-        with Client(args.scheduler) as client:
-            table = sweep(spec, executor=client.get_executor(), chunk_size=args.chunk_size,
-                          progress=progress)  # fmt: skip
-    elif args.workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
+        try:
+            client = Client(args.scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepUsageError(
+                f"--scheduler {args.scheduler!r}: no scheduler answered within "
+                f"{SCHEDULER_TIMEOUT_S:g} s ({type(exc).__name__}: {str(exc)[:120]})"
+            ) from None
+        with client:
+            return sweep(spec, executor=client.get_executor(), **options)
+    if args.workers > 1:
+        with worker_pool(args.workers) as pool:
+            return sweep(spec, executor=pool, **options)
+    return sweep(spec, **options)
 
-        with ProcessPoolExecutor(args.workers) as pool:
-            table = sweep(spec, executor=pool, chunk_size=args.chunk_size, progress=progress)
-    else:
-        table = sweep(spec, chunk_size=args.chunk_size, progress=progress)
-    files = _write(table, out, spec.name)
-    survived = int(table.column("survived").sum())
-    print(f"{len(table)} flights, {survived} survived; wrote {', '.join(str(f) for f in files)}")
-    return 0
 
-
-def _write(table, out: Path, name: str) -> list[Path]:
-    """Write the CSV and the PNG into a staging folder, then move both into ``out``."""
+def _write(table, out: Path, name: str, key: str, partial_name: str) -> list[Path]:
+    """Write the CSV and the PNG into a staging folder, then swap them in (all or nothing;
+    the partial table goes with the previous set)."""
+    from ._files import commit_files, discard_staging, new_staging
     from .sweep import summary_figure
 
-    out.mkdir(parents=True, exist_ok=True)
-    csv_path, png_path = out / f"{name}.csv", out / f"{name}.png"
+    csv_name, png_name = f"{name}.csv", f"{name}.png"
     try:
-        stage = Path(tempfile.mkdtemp(prefix=".quadmanip-sweep-", dir=out))
+        stage = new_staging(out)
     except OSError as exc:
         raise OutputError(f"cannot write into {str(out)!r}: {exc.strerror or exc}") from None
     try:
-        table.to_csv(stage / csv_path.name)
-        summary_figure(table).savefig(stage / png_path.name, dpi=120)
-        os.replace(stage / csv_path.name, csv_path)
-        os.replace(stage / png_path.name, png_path)
+        table.to_csv(stage / csv_name)
+        summary_figure(table).savefig(stage / png_name, dpi=120)
+        commit_files(out, stage, key, [csv_name, png_name])
     except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
         raise OutputError(f"cannot write the sweep into {str(out)!r}: {exc}") from None
     finally:
-        for leftover in stage.iterdir():
-            leftover.unlink()
-        stage.rmdir()
-    return [csv_path, png_path]
+        discard_staging(stage)
+    return [out / csv_name, out / png_name]

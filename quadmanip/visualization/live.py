@@ -51,16 +51,22 @@ _CLOCK_HEIGHT_M = 0.30
 _CLOCK_FONT_PX = 36
 
 
-def check_speed(speed: Any) -> float:
-    """``speed`` as a float if it is a finite number > 0 (times real time), else a
-    :class:`~quadmanip.errors.ParameterError` naming the value."""
+def check_speed(speed: Any, what: str = "speed") -> float:
+    """``speed`` as a float if it is a number within ``BOUNDS["LiveViewer.speed"]`` (times
+    real time), else a :class:`~quadmanip.errors.ParameterError` naming ``what`` and the
+    value (in a short form) and the accepted range."""
+    from ..scenario_bounds import BOUNDS
+
+    bound = BOUNDS["LiveViewer.speed"]
     try:
         value = float(speed)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         value = math.nan
-    if isinstance(speed, bool) or not math.isfinite(value) or value <= 0.0:
+    if isinstance(speed, bool) or not math.isfinite(value) or not bound.lo <= value <= bound.hi:
+        shown = f"{value:.6g}" if math.isfinite(value) else repr(speed)[:40]
         raise ParameterError(
-            f"speed must be a finite number > 0 (playback speed, times real time); got {speed!r}"
+            f"{what} {shown} is not accepted: the playback speed must be a number in "
+            f"{bound.describe()} (1: real time)"
         )
     return value
 
@@ -135,6 +141,12 @@ class LiveViewer:
         show_time: Write the simulated time passed to :meth:`display` in the view.
         camera: Camera offset from the vehicle (``offset_world_m``) when following; default
             :meth:`CameraView.following`.
+        host: Interface the server's web page listens on: this machine only by default;
+            ``"0.0.0.0"`` to show the scene to other machines.
+
+    The server (``quadmanip.visualization._server``) ends with this process whatever ends it
+    (Ctrl-C, SIGTERM, SIGKILL): it asks the kernel for a signal at its parent's death and
+    watches its parent.
     """
 
     def __init__(
@@ -147,7 +159,14 @@ class LiveViewer:
         follow: bool = True,
         show_time: bool = True,
         camera: CameraView | None = None,
+        host: str = "127.0.0.1",
     ):
+        if not isinstance(host, str) or not host or any(c.isspace() for c in host):
+            raise ParameterError(
+                f"host must be an interface address to listen on (e.g. '127.0.0.1', "
+                f"'0.0.0.0' for every interface); got {host!r}"
+            )
+        self.host = host
         if not np.isfinite(timeout_s) or timeout_s <= 0:
             raise ParameterError(f"timeout_s must be finite and > 0 [s]; got {timeout_s!r}")
         self.model = model
@@ -175,18 +194,18 @@ class LiveViewer:
 
         visual_model = build_visual_model(self.model)
         viz = MeshcatVisualizer(self.model.model, None, visual_model)
+        proc, zmq_url, web_url = _start_server(self.host, self.timeout_s)
         try:
+            import meshcat
+
             with contextlib.redirect_stdout(io.StringIO()):
-                viz.initViewer(open=False)
-        except Exception:
-            proc = getattr(
-                getattr(getattr(viz, "viewer", None), "window", None), "server_proc", None
-            )
+                viz.initViewer(viewer=meshcat.Visualizer(zmq_url=zmq_url), open=False)
+        except BaseException:
             _stop_process(proc)
             raise
         window = viz.viewer.window
-        self._proc = window.server_proc
-        self._url = window.web_url
+        self._proc = proc
+        self._url = web_url
         self._viz = viz
         try:
             self._drain_server_output()
@@ -368,6 +387,51 @@ def _signals_as_keyboard_interrupt(signals: tuple[int, ...]):
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _start_server(host: str, timeout_s: float) -> tuple[subprocess.Popen, str, str]:
+    """Start the Meshcat server that dies with this process; ``(process, zmq_url, web_url)``.
+    Its output is read until it has printed both addresses (at most ``timeout_s`` seconds,
+    with a 30 s floor for a cold start)."""
+    import os
+    import queue
+
+    args = [sys.executable, "-u", "-m", "quadmanip.visualization._server", str(os.getpid()), host]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    lines: queue.Queue = queue.Queue()
+
+    def read() -> None:
+        assert proc.stdout is not None
+        for raw in iter(proc.stdout.readline, b""):
+            line = raw.decode("utf-8", "replace").strip()
+            lines.put(line)
+            if line.startswith("web_url="):
+                return
+        lines.put(None)
+
+    threading.Thread(target=read, daemon=True, name="meshcat-start").start()
+    urls: dict[str, str] = {}
+    deadline = time.monotonic() + max(30.0, timeout_s)
+    try:
+        while "web_url" not in urls:
+            line = lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            if line is None:
+                err = proc.stderr.read().decode("utf-8", "replace") if proc.stderr else ""
+                raise StateError(
+                    f"the Meshcat server exited before it started: {err.strip()[-300:]}"
+                )
+            key, _, value = line.partition("=")
+            if key in ("zmq_url", "web_url"):
+                urls[key] = value
+    except queue.Empty:
+        _stop_process(proc)
+        raise StateError(
+            f"the Meshcat server did not start within {max(30.0, timeout_s):g} s"
+        ) from None
+    except BaseException:
+        _stop_process(proc)
+        raise
+    return proc, urls["zmq_url"], urls["web_url"]
 
 
 def _stop_process(
