@@ -20,7 +20,7 @@ import pytest
 
 import quadmanip
 from quadmanip.cli import main
-from quadmanip.outputs import RUN_FILES, run_files
+from quadmanip.outputs import MANIFEST, RUN_FILES, run_files
 from quadmanip.results import SERIES, SeriesLayout, SimulationResult
 
 if sys.version_info >= (3, 11):
@@ -54,8 +54,10 @@ def _snapshot(folder: Path) -> dict[str, tuple[bytes, int]]:
 def out_dir(tmp_path) -> Path:
     """An existing output folder holding the files of an earlier run and a user's file."""
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "metrics.json").write_text('{"earlier": true}\n')
+    toml = tmp_path / "earlier.toml"
+    toml.write_text('name = "earlier"\nduration_s = 0.01\nestimate_load = false\n')
+    argv = ["run", str(toml), "--out", str(out), "--no-progress", "--no-animation"]
+    assert main([*argv, "--no-figures"]) == 0
     (out / "notes.txt").write_text("mine")
     return out
 
@@ -170,8 +172,9 @@ def test_a_good_run_replaces_only_its_own_files(tmp_path, out_dir, capsys):
     captured = capsys.readouterr()
     assert code == 0, captured.err
     names = sorted(p.name for p in out_dir.iterdir())
-    # No CSV unless --csv; no animation with --no-animation.
-    assert names == sorted({*RUN_FILES, "notes.txt"} - {"animation.html", "trajectory.csv"})
+    # No CSV unless --csv; no animation with --no-animation; the manifest of what it wrote.
+    expected = {*RUN_FILES, "notes.txt", MANIFEST} - {"animation.html", "trajectory.csv"}
+    assert names == sorted(expected)
     assert (out_dir / "notes.txt").read_text() == "mine"
     metrics = json.loads((out_dir / "metrics.json").read_text())
     result = SimulationResult.load(out_dir)
@@ -401,7 +404,7 @@ def test_a_run_that_diverges_at_its_first_step_writes_its_diagnostic(tmp_path, c
     assert metrics["diverged"] is True and metrics["divergence_time_s"] == pytest.approx(0.001)
     result = SimulationResult.load(out)
     assert result.n_samples == 1 and result.diagnostic is not None
-    assert sorted(run_files(out)) == sorted(p.name for p in out.iterdir())
+    assert sorted(run_files(out)) == sorted(p.name for p in out.iterdir() if p.name != MANIFEST)
 
 
 def _wait_for(path: Path, text: str, timeout_s: float = 120.0) -> None:

@@ -86,6 +86,7 @@ def test_cli_compare_with_two_workers(short_file, tmp_path, capsys):
     text = capsys.readouterr().out
     assert text.count("| short_") == 4
     assert sorted(p.name for p in out.iterdir()) == [
+        ".quadmanip-manifest.json",
         "compare.csv",
         "compare.md",
         "overlay_short_a.png",

@@ -249,15 +249,15 @@ def test_pacer_waits_until_each_sample_is_due(speed):
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), "fast", None, True])
 def test_bad_speeds_are_refused(bad):
-    with pytest.raises(ParameterError, match="speed must be a finite number > 0"):
+    with pytest.raises(ParameterError, match=r"speed .* is not accepted: the playback speed"):
         check_speed(bad)
 
 
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--meshcat", "--speed", "0"], "speed must be a finite number > 0"),
-        (["--meshcat", "--speed", "nan"], "speed must be a finite number > 0"),
+        (["--meshcat", "--speed", "0"], "--speed 0 is not accepted: the playback speed"),
+        (["--meshcat", "--speed", "nan"], "--speed nan is not accepted: the playback speed"),
         (["--speed", "2"], "--speed needs --meshcat"),
         (["--keep-open"], "--keep-open needs --meshcat"),
     ],

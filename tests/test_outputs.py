@@ -19,9 +19,11 @@ import pytest
 
 import quadmanip
 import quadmanip.outputs as outputs
+from quadmanip._files import read_manifest
 from quadmanip.cli import main
 from quadmanip.errors import OutputError
 from quadmanip.outputs import (
+    MANIFEST,
     RUN_FILES,
     STAGING_PREFIX,
     remove_stale_staging,
@@ -59,29 +61,41 @@ def _dead_pid() -> int:
     return proc.pid
 
 
+def _names(folder: Path) -> list[str]:
+    """The visible entries of a folder (the manifest and staging folders are hidden)."""
+    return sorted(p.name for p in folder.iterdir() if not p.name.startswith("."))
+
+
 def test_a_rerun_removes_the_previous_runs_files_and_lists_its_own(tmp_path, short_result):
     out = tmp_path / "out"
     write_run_outputs(short_result, out, animation=True, csv=True)
     (out / "notes.txt").write_text("mine")
     assert sorted(run_files(out)) == sorted(RUN_FILES)
-    # A file a (future) run wrote and listed in its metadata is the run's too.
-    (out / "extra_plot.png").write_bytes(b"old")
-    with np.load(out / "trajectory.npz") as data:
-        arrays = {k: data[k] for k in data.files}
-    meta = json.loads(str(arrays["metadata_json"]))
-    meta["run_files"].append("extra_plot.png")
-    arrays["metadata_json"] = np.array(json.dumps(meta))
-    with open(out / "trajectory.npz", "wb") as fh:
-        np.savez(fh, **arrays)
+    assert sorted(read_manifest(out)["run"]) == sorted(RUN_FILES)
 
     written = write_run_outputs(short_result, out, animation=False, csv=False)
 
     expected = ["metrics.json", "trajectory.npz", "fig3.png", "fig4.png"]
     assert sorted(written) == sorted(expected)
-    assert sorted(p.name for p in out.iterdir()) == sorted([*expected, "notes.txt"])
+    assert _names(out) == sorted([*expected, "notes.txt"])
     assert (out / "notes.txt").read_text() == "mine"
     assert run_files(out) == expected
+    assert sorted(read_manifest(out)["run"]) == sorted(expected)
     assert "run_files" not in json.loads((out / "metrics.json").read_text())  # metrics only
+
+
+def test_a_runs_file_you_changed_is_yours_kept_and_never_overwritten(tmp_path, short_result):
+    """An animation.html of a run that you edited is no longer the run's: a rerun that does
+    not write it keeps it; one that would write it is refused and changes nothing."""
+    out = tmp_path / "out"
+    write_run_outputs(short_result, out, animation=True)
+    (out / "animation.html").write_text("<html>my annotated copy</html>")
+    write_run_outputs(short_result, out, animation=False)
+    assert (out / "animation.html").read_text() == "<html>my annotated copy</html>"
+    before = _snapshot(out)
+    with pytest.raises(OutputError, match=r"animation.html' exists and is not a file quadmanip"):
+        write_run_outputs(short_result, out, animation=True)
+    assert _snapshot(out) == before
 
 
 def test_an_old_file_that_cannot_be_replaced_leaves_the_old_run_untouched(tmp_path, capsys):
@@ -95,7 +109,6 @@ def test_an_old_file_that_cannot_be_replaced_leaves_the_old_run_untouched(tmp_pa
     (out / "fig4.png").unlink()
     (out / "fig4.png").mkdir()
     (out / "fig4.png" / "keep.txt").write_text("inside")
-    (out / "metrics.json").write_text('{"earlier": true}\n')
     before = _snapshot(out)
     capsys.readouterr()
 
@@ -140,7 +153,7 @@ def test_a_failing_move_at_any_point_leaves_the_old_run_untouched(
         pytest.fail("the run never succeeded")
     assert n > 9, "the failures must have hit every move of the swap (6 old, 2 new)"
     names = ["metrics.json", "trajectory.npz"]
-    assert sorted(p.name for p in out.iterdir()) == sorted([*names, "notes.txt"])
+    assert _names(out) == sorted([*names, "notes.txt"])
 
 
 def test_stale_staging_of_a_dead_process_is_removed_live_ones_kept(tmp_path, short_result):
@@ -162,26 +175,83 @@ def test_stale_staging_of_a_dead_process_is_removed_live_ones_kept(tmp_path, sho
     assert not _staging(out)
 
 
+def _record(data: bytes) -> dict:
+    import hashlib
+
+    return {"sha256": hashlib.sha256(data).hexdigest(), "size": len(data)}
+
+
 def test_a_swap_killed_halfway_is_rolled_back_by_the_next_run(tmp_path, short_result):
     """A process killed after moving two old files aside and one new file in: the next run
     puts the old run back before it removes the staging folder."""
     out = tmp_path / "out"
     write_run_outputs(short_result, out, animation=False, csv=True)
     before = _snapshot(out)
+    old = read_manifest(out)["run"]
     stage = out / f"{STAGING_PREFIX}{_dead_pid()}-x3"
-    (stage / "previous-run").mkdir(parents=True)
-    old = sorted(before)
-    new = ["metrics.json", "trajectory.npz", "fig3.png"]
-    (stage / "journal.json").write_text(json.dumps({"new": new, "old": old}))
+    (stage / "previous").mkdir(parents=True)
+    new = {"metrics.json": _record(b'{"new": true}'), "trajectory.npz": _record(b"new npz"),
+           "fig3.png": _record(b"new fig")}  # fmt: skip
+    (stage / "journal.json").write_text(json.dumps({"set": "run", "new": new, "old": old}))
     for name in ("metrics.json", "trajectory.npz"):
-        os.replace(out / name, stage / "previous-run" / name)
-    (out / "metrics.json").write_text('{"new": true}')  # moved in: no longer in the stage
-    (stage / "trajectory.npz").write_bytes(b"new npz, not moved yet")
-    (stage / "fig3.png").write_bytes(b"new fig, not moved yet")
+        os.replace(out / name, stage / "previous" / name)
+    (out / "metrics.json").write_bytes(b'{"new": true}')  # moved in: no longer in the stage
+    (stage / "trajectory.npz").write_bytes(b"new npz")
+    (stage / "fig3.png").write_bytes(b"new fig")
 
     assert remove_stale_staging(out) == [stage]
 
     assert _snapshot(out) == before
+
+
+def test_a_crafted_journal_or_manifest_never_reaches_outside_out(tmp_path, short_result):
+    """A journal or a manifest left in --out that names ``../V/victim.txt`` (with its true
+    hash) or an absolute path: the next run deletes and moves nothing outside --out."""
+    out = tmp_path / "out"
+    victim_dir = tmp_path / "V"
+    victim_dir.mkdir()
+    victim = victim_dir / "victim.txt"
+    victim.write_bytes(b"keep me")
+    write_run_outputs(short_result, out, animation=False)
+    rec = _record(b"keep me")
+    bad = {"../V/victim.txt": rec, str(victim): rec, "../V": rec}
+    stage = out / f"{STAGING_PREFIX}{_dead_pid()}-x4"
+    (stage / "previous").mkdir(parents=True)
+    (stage / "journal.json").write_text(json.dumps({"set": "run", "new": bad, "old": bad}))
+    manifest = json.loads((out / MANIFEST).read_text())
+    manifest["sets"]["run"].update(bad)
+    (out / MANIFEST).write_text(json.dumps(manifest))
+
+    with pytest.raises(OutputError, match="not a plain file name"):
+        write_run_outputs(short_result, out, animation=False)  # the journal is refused
+    assert victim.read_bytes() == b"keep me"
+    import shutil
+
+    shutil.rmtree(stage)  # without the journal: the manifest's path entries prove nothing
+    write_run_outputs(short_result, out, animation=True)
+    assert victim.read_bytes() == b"keep me" and sorted(victim_dir.iterdir()) == [victim]
+
+
+def test_your_own_files_in_a_folder_that_never_held_a_run_stay(tmp_path, capsys):
+    """``trajectory.csv`` and ``animation.html`` of yours in --out: a run without --csv
+    keeps your CSV; one that would write either file is refused before it flies."""
+    toml = tmp_path / "short.toml"
+    toml.write_text('name = "short"\nduration_s = 0.2\nestimate_load = false\n')
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "trajectory.csv").write_text("my,own\n1,2\n")
+    (out / "animation.html").write_text("<html>mine</html>")
+    argv = ["run", str(toml), "--out", str(out), "--no-progress"]
+    for extra in (["--csv", "--no-animation"], []):
+        before = _snapshot(out)
+        assert main(argv + extra) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and "not a file quadmanip wrote" in err, err
+        assert _snapshot(out) == before
+    assert main(argv + ["--no-animation"]) == 0
+    assert (out / "trajectory.csv").read_text() == "my,own\n1,2\n"
+    assert (out / "animation.html").read_text() == "<html>mine</html>"
+    assert "trajectory.csv" not in read_manifest(out)["run"]
 
 
 def test_sigkill_while_writing_leaves_staging_that_the_next_run_removes(tmp_path):
@@ -204,9 +274,7 @@ def test_sigkill_while_writing_leaves_staging_that_the_next_run_removes(tmp_path
     assert left and str(proc.pid) in left[0]
     assert main(["run", str(toml), "--out", str(out), "--no-progress", "--no-animation"]) == 0
     assert not _staging(out)
-    assert sorted(p.name for p in out.iterdir()) == sorted(
-        ["metrics.json", "trajectory.npz", "fig3.png", "fig4.png"]
-    )
+    assert _names(out) == sorted(["metrics.json", "trajectory.npz", "fig3.png", "fig4.png"])
 
 
 def test_a_run_stopped_before_its_first_sample_is_saved_and_loaded(tmp_path, short_result):
@@ -273,7 +341,7 @@ def test_the_default_paper_run_folder_is_small_with_unchanged_metrics_figures_an
     size = sum(p.stat().st_size for p in out.iterdir())
     print(f"default paper run folder: {size / 1e6:.2f} MB")
     assert size < 10e6, size
-    assert sorted(p.name for p in out.iterdir()) == sorted(set(RUN_FILES) - {"trajectory.csv"})
+    assert _names(out) == sorted(set(RUN_FILES) - {"trajectory.csv"})
 
     result = seen["result"]
     assert result.n_samples == 40000  # every step recorded

@@ -228,7 +228,8 @@ def test_cli_writes_table_and_figure(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
     assert "4 flights, 4 survived" in capsys.readouterr().out
-    assert sorted(p.name for p in out.iterdir()) == ["tiny.csv", "tiny.png"]
+    names = [".quadmanip-manifest.json", "tiny.csv", "tiny.png"]  # no partial table left
+    assert sorted(p.name for p in out.iterdir()) == names
     back = SweepTable.read_csv(out / "tiny.csv")
     direct = sweep(load_sweep(spec))
     assert back.columns == direct.columns
