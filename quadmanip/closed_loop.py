@@ -24,8 +24,20 @@ from typing import Any
 import numpy as np
 
 from . import _validate as val
-from .errors import ParameterError, StateError
-from .interfaces import Command, Controller, LoadEstimator, Measurement, Reference
+from .errors import InterfaceError, ParameterError, StateError
+from .interfaces import (
+    Command,
+    Controller,
+    LoadEstimator,
+    Measurement,
+    Reference,
+    check_command,
+    check_component,
+    check_estimate,
+    check_log_signals,
+    check_measurement,
+    is_builtin,
+)
 from .plant import ExternalForce, PlantInput, check_time_step
 from .rotors import ALLOCATION_METHODS, Mixer, MotorLag
 from .sensors import PerfectSensors
@@ -129,12 +141,12 @@ class ClosedLoop:
             raise ParameterError(
                 f"allocation must be one of {ALLOCATION_METHODS}; got {allocation!r}"
             )
-        for name in ("initial_state", "compute", "switch_load_estimate"):
-            if not callable(getattr(controller, name, None)):
-                raise ParameterError(
-                    f"controller must implement quadmanip.interfaces.Controller (missing "
-                    f"{name}()); got {controller!r}"
-                )
+        check_component(controller, "controller")
+        check_component(plant, "plant")
+        if estimator is not None:
+            check_component(estimator, "estimator")
+        if sensors is not None:
+            check_component(sensors, "sensors")
         self.plant = plant
         self.controller = controller
         self.estimator = estimator
@@ -146,7 +158,10 @@ class ClosedLoop:
             raise ParameterError(f"motor_lag must be None or a time constant > 0 s; got {tau!r}")
         self.motor_time_constant_s = tau
         self._true_model = plant.model
-        self.log_signals = tuple(getattr(controller, "log_signals", ()))
+        self.log_signals = check_log_signals(controller)
+        # outputs of your own components are checked every step; quadmanip's are trusted
+        self._check_command = not is_builtin(controller)
+        self._check_measurement = sensors is not None and not is_builtin(sensors)
 
     # ------------------------------------------------------------------------------ state
     def initial_state(
@@ -183,7 +198,17 @@ class ClosedLoop:
     ) -> tuple[Command, LoopState]:
         """Part 1: the controller's command from the measurement; the estimator's update.
         A new estimate is handed to the controller (bumplessly) for the next step."""
-        command, ctrl_state = self.controller.compute(state.controller, meas, reference, dt_s)
+        if self._check_measurement:
+            check_measurement(meas, self.sensors, len(self._true_model.layout.arm_joint_ids))
+        out = self.controller.compute(state.controller, meas, reference, dt_s)
+        if self._check_command:
+            if not (isinstance(out, tuple) and len(out) == 2):
+                raise InterfaceError(
+                    f"{type(self.controller).__qualname__}.compute must return "
+                    f"(Command, state); got {out!r}"
+                )
+            check_command(out[0], self.controller, len(self.log_signals))
+        command, ctrl_state = out
         est_state = state.estimator
         estimate_kg, switched = state.load_mass_estimate_kg, state.load_switched
         if self.estimator is not None:
@@ -192,6 +217,7 @@ class ClosedLoop:
             )
             estimate = self.estimator.estimate(est_state)
             if estimate is not None and (not switched or estimate != estimate_kg):
+                estimate = check_estimate(estimate, self.estimator)
                 ctrl_state = self.controller.switch_load_estimate(
                     ctrl_state, estimate, meas, reference
                 )

@@ -13,6 +13,7 @@ __all__ = [
     "ScenarioError",
     "OutputError",
     "IntegrationError",
+    "InterfaceError",
 ]
 
 
@@ -43,3 +44,10 @@ class OutputError(QuadmanipError, OSError):
 class IntegrationError(QuadmanipError, ValueError):
     """An integrator setting (method, time step) is not accepted, or a step's result is not
     finite (the dynamics overflowed: the message names the parts of the state that did)."""
+
+
+class InterfaceError(QuadmanipError, TypeError):
+    """A component of yours (controller, plant, sensors, estimator, event) lacks a method of
+    its interface or returned a value of the wrong kind, shape or range: the message names
+    the component, the method, the value and what is accepted. A run never turns it into a
+    divergence diagnostic."""

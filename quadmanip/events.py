@@ -24,8 +24,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InterfaceError, ParameterError
 from .plant import ExternalForce
 from .scenario import TIME_TOLERANCE_S, MeasurementNoise, Scenario
+from .scenario_bounds import BOUNDS, _integer, _ranged, _vector
 from .sensors import NoisySensors
 
 __all__ = [
@@ -40,6 +42,20 @@ __all__ = [
 ]
 
 Action = Callable[["World"], None]
+
+
+def _checked(owner: str, name: str, value, bound_key: str) -> float:
+    """A number within ``BOUNDS[bound_key]``, named ``owner.name`` in the error."""
+    b = BOUNDS[bound_key]
+    return _ranged(f"{owner}.{name}", value, b.lo, b.hi, b.lo_open, b.unit, b)
+
+
+def _checked_vector(owner: str, name: str, value, bound_key: str) -> tuple[float, ...]:
+    b = BOUNDS[bound_key]
+    out = _vector(f"{owner}.{name}", value, 3)
+    for i, x in enumerate(out):
+        _ranged(f"{owner}.{name}[{i}]", x, b.lo, b.hi, b.lo_open, b.unit, b)
+    return out
 
 
 class World:
@@ -117,6 +133,32 @@ class Push:
     frame: str = "load"
     point_local_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        o = "Push"
+        set_ = object.__setattr__
+        set_(self, "force_world_N",
+             _checked_vector(o, "force_world_N", self.force_world_N, "Disturbance.force_world_N"))
+        set_(self, "start_s", _checked(o, "start_s", self.start_s, "Disturbance.start_s"))
+        set_(self, "duration_s",
+             _checked(o, "duration_s", self.duration_s, "Disturbance.duration_s"))
+        if not isinstance(self.frame, str) or not self.frame:
+            raise ParameterError(
+                f"Push.frame = {self.frame!r} is not accepted; expected the name of a frame "
+                "of the model (e.g. 'load', 'end_effector', 'base_link')"
+            )
+        set_(self, "point_local_m",
+             _checked_vector(o, "point_local_m", self.point_local_m, "Disturbance.point_local_m"))
+        # fmt: skip
+
+    def check(self, model) -> None:
+        """Refuse, before the run, a frame the model does not have."""
+        frames = [f.name for f in model.model.frames]
+        if self.frame not in frames:
+            raise ParameterError(
+                f"Push.frame = {self.frame!r} is not a frame of the model; accepted: "
+                f"{', '.join(sorted(set(frames)))}"
+            )
+
     def actions(self, dt_s: float, n_steps: int) -> list[tuple[int, Action]]:
         force = ExternalForce(self.force_world_N, self.frame, self.point_local_m)
         key = id(self)
@@ -139,6 +181,17 @@ class RotorFault:
     thrust_factor: float
     start_s: float
 
+    def __post_init__(self) -> None:
+        b = BOUNDS["RotorFault.rotor"]
+        object.__setattr__(
+            self, "rotor", _integer("RotorFault.rotor (1..4, numbered as in quadmanip.rotors)",
+                                    self.rotor, int(b.lo), int(b.hi))
+        )  # fmt: skip
+        object.__setattr__(self, "thrust_factor", _checked(
+            "RotorFault", "thrust_factor", self.thrust_factor, "RotorFault.thrust_factor"))
+        object.__setattr__(self, "start_s", _checked(
+            "RotorFault", "start_s", self.start_s, "RotorFault.time_s"))  # fmt: skip
+
     def actions(self, dt_s: float, n_steps: int) -> list[tuple[int, Action]]:
         k = first_step_at(self.start_s, dt_s, n_steps)
         if k is None:
@@ -153,6 +206,12 @@ class LoadChange:
     mass_kg: float
     start_s: float
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass_kg", _checked(
+            "LoadChange", "mass_kg", self.mass_kg, "LoadMassChange.mass_kg"))
+        object.__setattr__(self, "start_s", _checked(
+            "LoadChange", "start_s", self.start_s, "LoadMassChange.time_s"))  # fmt: skip
+
     def actions(self, dt_s: float, n_steps: int) -> list[tuple[int, Action]]:
         k = first_step_at(self.start_s, dt_s, n_steps)
         if k is None:
@@ -166,6 +225,15 @@ class SensorNoise:
 
     noise: MeasurementNoise
     start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.noise, MeasurementNoise):
+            raise ParameterError(
+                f"SensorNoise.noise must be a quadmanip.scenario.MeasurementNoise; got "
+                f"{self.noise!r}"
+            )
+        object.__setattr__(self, "start_s", _checked(
+            "SensorNoise", "start_s", self.start_s, "Disturbance.start_s"))  # fmt: skip
 
     def actions(self, dt_s: float, n_steps: int) -> list[tuple[int, Action]]:
         k = first_step_at(self.start_s, dt_s, n_steps)
@@ -182,11 +250,34 @@ class EventTimeline:
     """The actions of a set of events for one run, sorted by step (stable: events listed
     first act first), played by cursor with :meth:`apply`."""
 
-    def __init__(self, events: Iterable, dt_s: float, n_steps: int) -> None:
+    def __init__(self, events: Iterable, dt_s: float, n_steps: int, model=None) -> None:
+        from .interfaces import check_component
+
         pairs: list[tuple[int, int, Action]] = []
         for order, event in enumerate(events):
-            for k, action in event.actions(dt_s, n_steps):
-                pairs.append((k, order, action))
+            check_component(event, "event")
+            if model is not None and callable(getattr(event, "check", None)):
+                event.check(model)
+            out = event.actions(dt_s, n_steps)
+            try:
+                items = list(out)
+            except TypeError:
+                items = None
+            if items is None:
+                raise InterfaceError(
+                    f"{type(event).__qualname__}.actions must return a list of (step, action) "
+                    f"pairs; got {out!r}"
+                )
+            for item in items:
+                ok = isinstance(item, tuple) and len(item) == 2
+                k, action = item if ok else (None, None)
+                if not (ok and isinstance(k, (int, np.integer)) and not isinstance(k, bool)
+                        and 0 <= k and callable(action)):  # fmt: skip
+                    raise InterfaceError(
+                        f"{type(event).__qualname__}.actions returned {item!r}; expected "
+                        "(step index >= 0, action(world)) pairs"
+                    )
+                pairs.append((int(k), order, action))
         pairs.sort(key=lambda p: (p[0], p[1]))
         self._steps = [p[0] for p in pairs]
         self._actions = [p[2] for p in pairs]

@@ -24,6 +24,7 @@ frozen settings and never mutate another component's model.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -39,6 +40,11 @@ __all__ = [
     "Sensors",
     "LoadEstimator",
     "Event",
+    "check_component",
+    "check_log_signals",
+    "check_command",
+    "check_measurement",
+    "check_estimate",
 ]
 
 
@@ -173,3 +179,129 @@ class Event(Protocol):
     def actions(self, dt_s: float, n_steps: int) -> Sequence[tuple[int, Any]]:
         """``(step index, action)`` pairs; ``action(world)`` is called before that step."""
         ...
+
+
+# ------------------------------------------------------------------------ checks at the edge
+_REQUIRED = {
+    "controller": ("initial_state", "compute", "switch_load_estimate"),
+    "plant": ("step", "set_load_mass"),
+    "sensors": ("measure",),
+    "estimator": ("initial_state", "update", "estimate"),
+    "event": ("actions",),
+}
+_PLANT_ATTRIBUTES = ("model", "rotors")
+
+
+def _who(obj: Any) -> str:
+    return f"{type(obj).__module__}.{type(obj).__qualname__}"
+
+
+def is_builtin(obj: Any) -> bool:
+    """Whether ``obj`` is one of quadmanip's own components (their outputs are trusted)."""
+    return type(obj).__module__.startswith("quadmanip.")
+
+
+def check_component(obj: Any, kind: str) -> Any:
+    """``obj`` if it has every method of its interface (``kind``: controller, plant, sensors,
+    estimator or event), else an :class:`~quadmanip.errors.InterfaceError` naming it, the
+    missing method and the interface."""
+    from .errors import InterfaceError
+
+    missing = [m for m in _REQUIRED[kind] if not callable(getattr(obj, m, None))]
+    if kind == "plant":
+        missing += [f"{a} (attribute)" for a in _PLANT_ATTRIBUTES if not hasattr(obj, a)]
+    if missing:
+        raise InterfaceError(
+            f"{kind} {_who(obj)} does not implement quadmanip.interfaces."
+            f"{'PlantInterface' if kind == 'plant' else kind.capitalize()}: missing "
+            f"{', '.join(missing)} (needs {', '.join(_REQUIRED[kind])})"
+        )
+    return obj
+
+
+def check_log_signals(controller: Any) -> tuple[str, ...]:
+    """The controller's ``log_signals`` as a tuple of names of recorded series, else an
+    InterfaceError naming the bad entry and the accepted names."""
+    from .errors import InterfaceError
+    from .series import SERIES
+
+    signals = getattr(controller, "log_signals", ())
+    known = [s.name for s in SERIES]
+    if isinstance(signals, (str, bytes)) or not isinstance(signals, Sequence):
+        raise InterfaceError(
+            f"{_who(controller)}.log_signals must be a sequence of series names; got "
+            f"{signals!r}"
+        )
+    for name in signals:
+        if name not in known:
+            raise InterfaceError(
+                f"{_who(controller)}.log_signals names {name!r}, not a recorded series; "
+                f"accepted: {', '.join(known)}"
+            )
+    if len(set(signals)) != len(signals):
+        raise InterfaceError(f"{_who(controller)}.log_signals names a series twice: {signals!r}")
+    return tuple(signals)
+
+
+def check_command(command: Any, controller: Any, n_log: int) -> Command:
+    """The command a controller of yours returned, checked: a :class:`Command` with a finite
+    thrust [N], a (3,) body torque [N·m], a (3,) arm torque [N·m] and one log value per
+    declared signal; else an InterfaceError naming the controller, the field and the value."""
+    from ._validate import array, real
+    from .errors import InterfaceError
+
+    where = f"{_who(controller)}.compute"
+    if not isinstance(command, Command):
+        raise InterfaceError(
+            f"{where} must return (Command, state); its command is {command!r} "
+            f"({type(command).__name__})"
+        )
+    real(f"{where}: Command.thrust_N [N]", command.thrust_N, error=InterfaceError)
+    array(f"{where}: Command.torque_body_Nm", command.torque_body_Nm, (3,), InterfaceError,
+          "[N·m]")  # fmt: skip
+    array(f"{where}: Command.arm_torque_Nm", command.arm_torque_Nm, (3,), InterfaceError,
+          "[N·m]")  # fmt: skip
+    if len(command.log) != n_log:
+        raise InterfaceError(
+            f"{where}: Command.log has {len(command.log)} values; log_signals declares {n_log}"
+        )
+    return command
+
+
+def check_measurement(measurement: Any, sensors: Any, n_arm: int = 3) -> Measurement:
+    """What sensors of yours returned, checked: a :class:`Measurement` of finite arrays of
+    the right shapes; else an InterfaceError naming the sensors, the field and the value."""
+    from ._validate import array
+    from .errors import InterfaceError
+
+    where = f"{_who(sensors)}.measure"
+    if not isinstance(measurement, Measurement):
+        raise InterfaceError(
+            f"{where} must return a Measurement; got {measurement!r} "
+            f"({type(measurement).__name__})"
+        )
+    for name, shape in (("position_world_m", (3,)), ("velocity_world_m_s", (3,)),
+                        ("quat_wxyz", (4,)), ("rate_body_rad_s", (3,)),
+                        ("arm_angles_rad", (n_arm,)), ("arm_rates_rad_s", (n_arm,))):  # fmt: skip
+        array(f"{where}: Measurement.{name}", getattr(measurement, name), shape, InterfaceError)
+    return measurement
+
+
+ESTIMATE_RANGE_KG = (0.0, 100.0)
+"""Accepted load estimates [kg] (the range of ``Scenario.load_mass_estimate_initial_kg``)."""
+
+
+def check_estimate(value: Any, estimator: Any) -> float:
+    """A load estimate [kg] an estimator handed over: a finite number in
+    :data:`ESTIMATE_RANGE_KG`; else an InterfaceError naming the estimator and the value."""
+    from ._validate import is_real
+    from .errors import InterfaceError
+
+    lo, hi = ESTIMATE_RANGE_KG
+    x = float(value) if is_real(value) else math.nan
+    if not (math.isfinite(x) and lo <= x <= hi):
+        raise InterfaceError(
+            f"{_who(estimator)}.estimate returned {value!r}; expected None (no estimate yet) "
+            f"or a load mass in [{lo:g}, {hi:g}] kg"
+        )
+    return x

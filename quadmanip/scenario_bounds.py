@@ -25,6 +25,7 @@ __all__ = [
     "RECORDED_BYTES_PER_SAMPLE",
     "MAX_POSITION_M",
     "MAX_ANGLE_RAD",
+    "SIZE_AND_RATE_KEYS",
 ]
 
 _NORM_TOL = 1e-6
@@ -124,6 +125,19 @@ processes, batch threads, the scheduler's timeout), ``"Class.field"`` ->
 :class:`Bound`. Event times must also lie in ``[0, duration_s]`` and the estimator's times
 obey their order; arm angles must also lie within the joint limits; loads must also lie in
 the range the gains are certified for (checked by :func:`quadmanip.simulate`)."""
+
+
+SIZE_AND_RATE_KEYS = (
+    "LiveViewer.speed",
+    "SweepSpec.flights",
+    "SweepSpec.chunk_size",
+    "workers",
+    "simulate_batch.n_threads",
+    "scheduler_timeout_s",
+)
+"""The keys of :data:`BOUNDS` that bound a command or an entry point rather than a scenario
+key: ``--speed`` / ``LiveViewer(speed=)``, the flights of a sweep, its chunk size, worker
+processes of sweep and compare, the threads of ``simulate_batch``, the scheduler's timeout."""
 
 
 # ------------------------------------------------------------------------------ validators

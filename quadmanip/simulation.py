@@ -29,7 +29,7 @@ from .control.certifier import DEFAULT_LOAD_RANGE_KG
 from .control.flight import FlightController
 from .control.paper import PaperController
 from .control.position import PositionGains
-from .errors import ParameterError, QuadmanipError, ScenarioError
+from .errors import InterfaceError, ParameterError, QuadmanipError, ScenarioError
 from .estimation.thrust_average import ThrustAverageEstimator
 from .events import EventTimeline, World, first_step_at, scenario_events
 from .interfaces import Reference
@@ -345,7 +345,9 @@ def simulate(
     recorder = Recorder(result, loop.log_signals)
     dt, every, n_steps = scenario.dt_s, scenario.record_every, scenario.n_steps
     world = World(plant, loop.sensors, scenario.load_mass_true_kg)
-    timeline = EventTimeline((*scenario_events(scenario), *events), dt, n_steps)
+    if isinstance(events, (str, bytes)) or not isinstance(events, (tuple, list)):
+        raise ParameterError(f"events must be a tuple of events; got {events!r}")
+    timeline = EventTimeline((*scenario_events(scenario), *events), dt, n_steps, model=model)
     ref_steps, refs = reference_schedule(scenario, n_steps + 1)
     q, v = initial_configuration(model, scenario)
     state = loop.initial_state(q, v, scenario.load_mass_estimate_initial_kg)
@@ -376,6 +378,8 @@ def simulate(
                 q_next, v_next = world_step(
                     q, v, command, act, dt, world.external_forces, factor
                 )
+            except InterfaceError:  # a component of yours broke its interface: not a divergence
+                raise
             except QuadmanipError as exc:  # e.g. a non-finite command: stop with a diagnostic
                 diagnostic = DivergenceDiagnostic(t, f"{type(exc).__name__}: {exc}", q, v)
                 break

@@ -311,7 +311,7 @@ def test_cli_on_a_diverging_scenario_exits_1_and_writes_consistent_files(tmp_pat
     captured = capsys.readouterr()
     assert code == 1
     assert "diverged at t =" in captured.err
-    files = sorted(p.name for p in out.iterdir())
+    files = sorted(p.name for p in out.iterdir() if p.name != ".quadmanip-manifest.json")
     assert files == sorted(
         [
             "metrics.json",

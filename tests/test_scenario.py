@@ -33,6 +33,7 @@ from quadmanip.scenario import (
     builtin_scenarios,
     load_scenario,
 )
+from quadmanip.scenario_bounds import SIZE_AND_RATE_KEYS
 
 PAPER_LIKE = """
 name = "trial"
@@ -447,7 +448,8 @@ def _with_value(table: str, key: str, value, component: int | None) -> dict:
 def test_every_numeric_key_of_the_schema_has_one_bound():
     keys = {f"{cls}.{name}" for _, cls, name, _ in _schema_keys()}
     assert len(keys) >= 36
-    assert keys == set(BOUNDS), keys ^ set(BOUNDS)
+    scenario_keys = set(BOUNDS) - set(SIZE_AND_RATE_KEYS)
+    assert keys == scenario_keys, keys ^ scenario_keys
     for name, b in BOUNDS.items():
         assert b.lo < b.hi and math.isfinite(b.lo) and math.isfinite(b.hi), name
 

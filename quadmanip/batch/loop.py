@@ -35,7 +35,7 @@ from ..closed_loop import StepLog
 from ..control.attitude import attitude_torque
 from ..control.flight import FlightReference, FlightState
 from ..control.position import desired_attitude_and_thrust, position_acceleration
-from ..errors import ScenarioError
+from ..errors import ParameterError, ScenarioError
 from ..estimation.thrust_average import ThrustAverageEstimator
 from ..interfaces import Measurement
 from ..load_dependent import gamma_arm
@@ -185,6 +185,19 @@ def simulate_batch(
     (:func:`batch_supports`) or for mixed time steps, and what ``simulate`` raises for a bad
     scenario (e.g. a load outside the certified range) before anything flies.
     """
+    if isinstance(scenarios, (str, bytes, Scenario)) or not hasattr(scenarios, "__iter__"):
+        raise ScenarioError(
+            f"scenarios must be a non-empty sequence of Scenario; got {scenarios!r}"
+        )
+    from ..scenario_bounds import BOUNDS
+
+    threads = BOUNDS["simulate_batch.n_threads"]
+    if (not isinstance(n_threads, int) or isinstance(n_threads, bool)
+            or not threads.lo <= n_threads <= threads.hi):  # fmt: skip
+        raise ParameterError(
+            f"n_threads = {n_threads!r} is not accepted: expected an integer number of "
+            f"threads in [{int(threads.lo)}, {int(threads.hi)}]"
+        )
     scenarios = list(scenarios)
     if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
         raise ScenarioError(
