@@ -464,11 +464,11 @@ _STATE = _RunState()
 def _whole_steps(period_s: float, step_s: float, option: str) -> int:
     """``period_s`` as a whole number >= 1 of ``step_s``, or a usage error naming ``option``."""
     if not (math.isfinite(period_s) and period_s > 0):
-        raise _UsageError(f"{option} {period_s!r}: expected a period > 0 s")
+        raise _UsageError(f"{option} {period_s:.6g}: expected a period > 0 s")
     n = round(period_s / step_s)
     if n < 1 or abs(n * step_s - period_s) > 1e-9 * max(1.0, period_s):
         raise _UsageError(
-            f"{option} {period_s!r}: expected a whole multiple of {step_s:g} s "
+            f"{option} {period_s:.12g}: expected a whole multiple of {step_s:g} s "
             f"(e.g. {max(n, 1) * step_s:.12g} s)"
         )
     return int(n)
@@ -477,6 +477,12 @@ def _whole_steps(period_s: float, step_s: float, option: str) -> int:
 def _with_recording(scenario, record_every: int | None, record_period_s: float | None):
     """The scenario with the recording period of ``--record-every`` / ``--record-period``."""
     if record_period_s is not None:
+        longest = scenario.n_steps * scenario.dt_s
+        if math.isfinite(record_period_s) and record_period_s > longest * (1 + 1e-9):
+            raise _UsageError(
+                f"--record-period {record_period_s:.6g}: expected a period in "
+                f"[{scenario.dt_s:g}, {longest:g}] s (at most the run's duration_s)"
+            )
         record_every = _whole_steps(record_period_s, scenario.dt_s, "--record-period")
     if record_every is None:
         return scenario

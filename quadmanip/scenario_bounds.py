@@ -148,6 +148,11 @@ def _fail(where: str, value: Any, accepted: str) -> ScenarioError:
 def _number(where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise _fail(where, value, "a finite number")
+    if isinstance(value, np.floating) and value.dtype.itemsize < 8:
+        raise ScenarioError(
+            f"{where} = {value!r} is a {value.dtype} ({float(value)!r} as a double, not "
+            f"{str(value)}); give a Python float or a float64"
+        )
     try:
         x = float(value)
     except OverflowError:  # an int beyond the float range
@@ -171,12 +176,37 @@ def _ranged(
     bad_hi = hi is not None and x > hi
     if bad_lo or bad_hi:
         if bound is not None:
-            raise _fail(where, value, f"a number in {bound.describe()}")
+            shown = value
+            if bound.unit.startswith("rad"):  # the value in degrees too
+                shown = f"{value!r} ({math.degrees(x):.6g} {bound.unit.replace('rad', 'deg', 1)})"
+                limits = ""
+                if "angles" in where:  # an arm angle: its joint's limit is the narrower one
+                    limits = "; " + _joint_limits_text(where)
+                raise ScenarioError(
+                    f"{where} = {shown} is not accepted; expected a number in "
+                    f"{bound.describe()}{limits}"
+                )
+            raise _fail(where, shown, f"a number in {bound.describe()}")
         left = "(" if lo_open else "["
         lo_s = "-inf" if lo is None else f"{lo:g}"
         hi_s = "inf)" if hi is None else f"{hi:g}]"
         raise _fail(where, value, f"a number in {left}{lo_s}, {hi_s} {unit}".rstrip())
     return x
+
+
+def _joint_limits_text(where: str) -> str:
+    """The default arm's joint limits in degrees (for the joint ``[j]`` of ``where``)."""
+    from .params import ArmParams
+
+    limits = ArmParams().joint_limits_rad
+    names = ("arm_yaw", "arm_shoulder", "arm_elbow")
+    index = where.rsplit("[", 1)[-1].rstrip("]")
+    joints = [int(index)] if index.isdigit() and int(index) < 3 else range(3)
+    parts = [
+        f"{names[j]} [{math.degrees(limits[j][0]):.6g}, {math.degrees(limits[j][1]):.6g}] deg"
+        for j in joints
+    ]
+    return "the joint limits of the default arm: " + ", ".join(parts)
 
 
 def _bounded(owner: str, name: str, value: Any) -> float:

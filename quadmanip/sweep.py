@@ -286,6 +286,13 @@ def _config_from_gains(
     top = check(gains, ("attitude", "position"), "gains")
     att = check(top.get("attitude", {}), tuple(_ATTITUDE_KEYS), "gains.attitude")
     pos = check(top.get("position", {}), ("form", "x", "y", "z"), "gains.position")
+    for key, value in att.items():
+        ok = isinstance(value, (list, tuple)) and len(value) == 3
+        if not ok or not all(_is_numeric(x) and not isinstance(x, bool) for x in value):
+            raise SweepError(
+                f"{where}: gains.attitude.{key} = {value!r} is not accepted; expected 3 numbers "
+                "(roll, pitch, yaw)"
+            )
     try:
         attitude = AttitudeGains(**{_ATTITUDE_KEYS[k]: tuple(v) for k, v in att.items()})
         axes = {}
@@ -847,14 +854,32 @@ class SweepTable:
 
     @classmethod
     def read_csv(cls, path: str | Path) -> SweepTable:
-        """Read a table written by :meth:`to_csv`."""
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            columns = tuple(next(reader))
-            rows = [
-                {c: _parse_cell(c, v) for c, v in zip(columns, line, strict=True)}
-                for line in reader
-            ]
+        """Read a table written by :meth:`to_csv`; a file that is not one (empty, unreadable,
+        rows of another width, no ``flight`` column) raises :class:`SweepError` naming it."""
+        try:
+            with open(path, newline="", encoding="utf-8") as fh:
+                lines = list(csv.reader(fh))
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            raise SweepError(f"cannot read the sweep table {str(path)!r}: {exc}") from None
+        if not lines or "flight" not in lines[0]:
+            raise SweepError(
+                f"{str(path)!r} is not a sweep table: expected a header row with a 'flight' "
+                f"column; got {lines[0][:5] if lines else 'an empty file'!r}"
+            )
+        columns = tuple(lines[0])
+        rows = []
+        for number, line in enumerate(lines[1:], start=2):
+            if len(line) != len(columns):
+                raise SweepError(
+                    f"{str(path)!r} line {number}: {len(line)} cells for {len(columns)} columns"
+                )
+            try:
+                rows.append({c: _parse_cell(c, v) for c, v in zip(columns, line, strict=True)})
+            except ValueError:
+                raise SweepError(
+                    f"{str(path)!r} line {number}: flight {line[columns.index('flight')]!r} is "
+                    "not a flight number"
+                ) from None
         return cls(columns, rows)
 
     def to_pandas(self):
@@ -1077,7 +1102,13 @@ def load_sweep(path: str | Path) -> SweepSpec:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
+        from .cli import _duplicate_key
+
+        detail = str(exc)
+        key = _duplicate_key(text) if detail.startswith("Cannot overwrite a value") else None
+        if key is not None:
+            detail = f"key {key!r} is defined twice ({detail})"
+        raise SweepError(f"sweep file {str(path)!r} is not valid TOML: {detail}") from None
     for key in data:
         if key not in _SPEC_KEYS:
             raise SweepError(
