@@ -1,0 +1,318 @@
+"""The open API checks what it is handed, when it is handed it: user controllers, plants,
+sensors, estimators and events, their return values, the events of ``quadmanip.events``, the
+batch and sweep entry points. Each refusal is a QuadmanipError naming the argument or the
+component, the value and what is accepted; none is a raw AttributeError / TypeError /
+IndexError and none is reported as a divergence of the vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import quadmanip as qm
+from quadmanip.closed_loop import ClosedLoop
+from quadmanip.errors import InterfaceError, QuadmanipError
+from quadmanip.events import LoadChange, Push, RotorFault, SensorNoise
+from quadmanip.interfaces import Command
+from quadmanip.sweep import SweepError, SweepSpec, SweepTable, sweep
+
+SHORT = qm.Scenario(name="api", duration_s=0.05, estimate_load=False, arm_targets=(),
+                    disturbances=(), load_mass_estimate_initial_kg=0.11)  # fmt: skip
+
+
+class Hover:
+    """A valid controller (hover thrust, no torques); subclasses break one thing."""
+
+    log_signals = ()
+
+    def initial_state(self, measurement, load_mass_estimate_kg):
+        return None
+
+    def switch_load_estimate(self, state, mass_kg, measurement, reference):
+        return state
+
+    def compute(self, state, m, reference, dt_s):
+        return Command(7.7, np.zeros(3), np.zeros(3)), state
+
+
+def _loop(controller=None, **kwargs):
+    model = qm.QuadManipModel.from_params()
+    return ClosedLoop(qm.Plant(model), controller or Hover(), **kwargs)
+
+
+def test_a_valid_outside_controller_flies():
+    result = qm.simulate(SHORT, loop=_loop())
+    assert result.diagnostic is None and result.n_samples > 0
+
+
+# ------------------------------------------------------------------ components' methods
+class NoCompute:
+    log_signals = ()
+
+    def initial_state(self, m, e):
+        return None
+
+    def switch_load_estimate(self, s, k, m, r):
+        return s
+
+
+class NoMeasure:
+    pass
+
+
+class NoEstimate:
+    def initial_state(self):
+        return None
+
+    def update(self, state, t_s, thrust_N, m):
+        return state
+
+
+@pytest.mark.parametrize(
+    "build, needle",
+    [
+        (lambda: _loop(NoCompute()), "NoCompute does not implement"),
+        (lambda: _loop(sensors=NoMeasure()), "missing measure"),
+        (lambda: _loop(estimator=NoEstimate()), "missing estimate"),
+        (lambda: ClosedLoop(object(), Hover()), "missing step, set_load_mass"),
+        (lambda: _loop(type("L", (Hover,), {"log_signals": ("nope",)})()), "names 'nope'"),
+        (lambda: _loop(type("L", (Hover,), {"log_signals": "thrust_cmd_N"})()), "sequence"),
+    ],
+)
+def test_a_component_missing_its_interface_is_refused_at_construction(build, needle):
+    with pytest.raises(InterfaceError, match=needle):
+        build()
+
+
+# ---------------------------------------------------------------- components' returns
+def _command(thrust=7.7, torque=(0.0, 0.0, 0.0), arm=(0.0, 0.0, 0.0), log=()):
+    return Command(thrust, np.asarray(torque, dtype=float) if torque is not None else None,
+                   np.asarray(arm, dtype=float) if arm is not None else None, log)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "returned, needle",
+    [
+        (lambda: (_command(torque=(0.0, 0.0)),), "must return"),
+        (lambda: (_command(torque=(0.0, 0.0)), None),
+         r"torque_body_Nm must be an array of shape \(3,\)"),
+        (lambda: (_command(arm=(0.0, 0.0, 0.0, 0.0)), None), r"arm_torque_Nm must be an array"),
+        (lambda: (_command(thrust=math.nan), None), "thrust_N"),
+        (lambda: (_command(thrust="7"), None), "thrust_N"),
+        (lambda: (_command(torque=(math.nan, 0, 0)), None), "torque_body_Nm must be finite"),
+        (lambda: (_command(log=(1.0,)), None), "Command.log has 1 values"),
+        (lambda: ((7.7, [0, 0, 0], [0, 0, 0]), None), "its command is"),
+        (lambda: None, "must return"),
+    ],
+)  # fmt: skip
+def test_a_wrong_command_is_named_not_reported_as_a_divergence(returned, needle):
+    class Broken(Hover):
+        def compute(self, state, m, reference, dt_s):
+            return returned()
+
+    with pytest.raises(InterfaceError, match=needle) as exc:
+        qm.simulate(SHORT, loop=_loop(Broken()))
+    assert "Broken.compute" in str(exc.value)
+
+
+class Estimator:
+    def __init__(self, value):
+        self.value = value
+
+    def initial_state(self):
+        return None
+
+    def update(self, state, t_s, thrust_N, m):
+        return state
+
+    def estimate(self, state):
+        return self.value
+
+
+@pytest.mark.parametrize("value", [math.nan, -5.0, math.inf, 1e6, "0.1", True])
+def test_an_estimator_returning_an_impossible_load_is_named(value):
+    with pytest.raises(InterfaceError, match=r"Estimator.estimate returned .*load mass in"):
+        qm.simulate(SHORT, loop=_loop(estimator=Estimator(value)))
+
+
+def test_an_estimator_returning_a_plausible_load_flies():
+    result = qm.simulate(SHORT, loop=_loop(estimator=Estimator(0.1)))
+    assert result.diagnostic is None
+
+
+class Sensors:
+    def __init__(self, wrong):
+        self.wrong = wrong
+        self.inner = qm.sensors.PerfectSensors(qm.QuadManipModel.from_params().layout)
+
+    def measure(self, q, v):
+        m = self.inner.measure(q, v)
+        if self.wrong == "type":
+            return {"position_world_m": m.position_world_m}
+        from dataclasses import replace
+
+        return replace(m, quat_wxyz=np.zeros(3))
+
+
+@pytest.mark.parametrize("wrong, needle", [("type", "must return a Measurement"),
+                                           ("shape", r"quat_wxyz must be an array of shape")])
+def test_sensors_returning_the_wrong_thing_are_named(wrong, needle):  # fmt: skip
+    with pytest.raises(InterfaceError, match=needle):
+        qm.simulate(SHORT, loop=_loop(sensors=Sensors(wrong)))
+
+
+# ------------------------------------------------------------------------------ events
+@pytest.mark.parametrize(
+    "build, needle",
+    [
+        (lambda: Push((0.5, math.nan, 0.0), 0.0, 0.1), r"Push.force_world_N\[1\]"),
+        (lambda: Push((0.5, 0.0), 0.0, 0.1), "Push.force_world_N"),
+        (lambda: Push((0.5, 0.0, 0.0), 0.0, -0.04), "Push.duration_s = -0.04"),
+        (lambda: Push((0.5, 0.0, 0.0), 0.0, 0.0), "Push.duration_s = 0.0"),
+        (lambda: Push((0.5, 0.0, 0.0), -1.0, 0.1), "Push.start_s"),
+        (lambda: Push((5e3, 0.0, 0.0), 0.0, 0.1), r"\[-1000, 1000\] N"),
+        (lambda: Push((0.5, 0.0, 0.0), 0.0, 0.1, frame=""), "Push.frame"),
+        (lambda: Push((0.5, 0.0, 0.0), 0.0, 0.1, point_local_m="x"), "Push.point_local_m"),
+        (lambda: RotorFault(0, 0.7, 1.0), r"RotorFault.rotor .* = 0 .* \[1, 4\]"),
+        (lambda: RotorFault(5, 0.7, 1.0), r"RotorFault.rotor .* = 5"),
+        (lambda: RotorFault(True, 0.7, 1.0), "RotorFault.rotor"),
+        (lambda: RotorFault(1.0, 0.7, 1.0), "RotorFault.rotor"),
+        (lambda: RotorFault(1, -1.0, 1.0), "RotorFault.thrust_factor = -1.0"),
+        (lambda: RotorFault(1, 3.0, 1.0), "RotorFault.thrust_factor = 3.0"),
+        (lambda: RotorFault(1, 0.7, math.nan), "RotorFault.start_s"),
+        (lambda: LoadChange(-0.1, 1.0), "LoadChange.mass_kg = -0.1"),
+        (lambda: LoadChange(0.1, math.inf), "LoadChange.start_s"),
+        (lambda: SensorNoise("loud"), "SensorNoise.noise"),
+    ],
+)
+def test_bad_events_are_refused_when_they_are_made(build, needle):
+    with pytest.raises(QuadmanipError, match=needle):
+        build()
+
+
+def test_a_push_on_an_unknown_frame_is_refused_before_the_run():
+    push = Push((0.5, 0.0, 0.0), 0.02, 0.01, frame="no_such_frame")
+    with pytest.raises(QuadmanipError, match="'no_such_frame' is not a frame of the model"):
+        qm.simulate(SHORT, events=(push,))
+
+
+def test_a_short_push_ends_and_rotor_one_is_rotor_one():
+    """The accepted events act as documented: the push stops after its duration; fault of
+    rotor 1 (not 4) lowers rotor 1's thrust."""
+    sc = qm.Scenario(name="ev", duration_s=0.2, estimate_load=False, arm_targets=(),
+                     disturbances=(), load_mass_estimate_initial_kg=0.11)  # fmt: skip
+    plain = qm.simulate(sc)
+    pushed = qm.simulate(sc, events=(Push((0.0, 0.0, 5.0), 0.05, 0.01, frame="base_link"),))
+    dv = np.diff(pushed.v[:, 2] - plain.v[:, 2])
+    # the push's 5 N act from 0.05 s to 0.06 s; afterwards only the controller's reaction
+    assert abs(dv[62:]).max() < abs(dv[50:60]).min() / 10
+    faulted = qm.simulate(sc, events=(RotorFault(1, 0.5, 0.0),))
+    assert faulted.thrust_applied_N[5] < plain.thrust_applied_N[5]
+
+
+class Junk:
+    def __init__(self, out):
+        self.out = out
+
+    def actions(self, dt_s, n_steps):
+        return self.out
+
+
+@pytest.mark.parametrize(
+    "event, needle",
+    [
+        (object(), "missing actions"),
+        (Junk(None), "must return a list of"),
+        (Junk([(1,)]), r"returned \(1,\)"),
+        (Junk([(-1, lambda w: None)]), "step index >= 0"),
+        (Junk([(1.5, lambda w: None)]), "step index >= 0"),
+        (Junk([(1, "act")]), "action"),
+    ],
+)
+def test_a_user_event_that_breaks_its_interface_is_named(event, needle):
+    with pytest.raises(InterfaceError, match=needle):
+        qm.simulate(SHORT, events=(event,))
+
+
+def test_events_must_be_a_tuple():
+    with pytest.raises(QuadmanipError, match="events must be a tuple"):
+        qm.simulate(SHORT, events=Push((0.0, 0.0, 1.0), 0.0, 0.01))
+
+
+# --------------------------------------------------------------------- batch and sweep
+@pytest.mark.parametrize("scenarios", [None, 3, "paper", SHORT])
+def test_simulate_batch_refuses_what_is_not_a_list_of_scenarios(scenarios):
+    from quadmanip.batch.loop import simulate_batch
+
+    with pytest.raises(QuadmanipError, match="scenarios must be a non-empty sequence"):
+        simulate_batch(scenarios)
+
+
+@pytest.mark.parametrize("threads", [0, 10**6, 1.5, True])
+def test_simulate_batch_bounds_its_threads(threads):
+    from quadmanip.batch.loop import simulate_batch
+
+    with pytest.raises(QuadmanipError, match=r"n_threads = .* \[1, 256\]"):
+        simulate_batch([SHORT], n_threads=threads)
+
+
+@pytest.mark.parametrize("text", ["", "\n", "a,b\n1,2\n", "flight,x\n1\n", "flight,x\nz,1\n"])
+def test_read_csv_of_a_foreign_file_is_named(tmp_path, text):
+    path = tmp_path / "t.csv"
+    path.write_text(text)
+    with pytest.raises(SweepError, match="t.csv"):
+        SweepTable.read_csv(path)
+
+
+def _tiny_spec(**extra):
+    return SweepSpec(
+        scenario={"duration_s": 0.02, "estimate_load": False, "arm_targets": [],
+                  "disturbances": [], "load_mass_estimate_initial_kg": 0.11},
+        grid={"yaw_rad": [0.0, 0.01]}, metrics=["max_abs_yaw_deg"], metrics_after_s=0.01,
+        **extra,
+    )  # fmt: skip
+
+
+def test_a_shut_down_executor_is_named():
+    pool = ThreadPoolExecutor(1)
+    pool.shutdown()
+    with pytest.raises(SweepError, match="cannot take work"):
+        sweep(_tiny_spec(), executor=pool)
+
+
+@pytest.mark.parametrize("value, needle", [(5, "gains.attitude.lambda = 5"),
+                                           ([0.1, 0.1], "expected 3 numbers"),
+                                           (["a", 1, 2], "expected 3 numbers")])
+def test_sweep_gains_of_the_wrong_shape_say_so(value, needle):  # fmt: skip
+    with pytest.raises(SweepError, match=needle):
+        _tiny_spec(gains={"attitude": {"lambda": value}}).flights()
+
+
+def test_a_duplicated_key_in_a_sweep_file_is_named(tmp_path):
+    from quadmanip.sweep import load_sweep
+
+    path = tmp_path / "dup.toml"
+    path.write_text('name = "a"\n[grid]\nyaw_rad = [0.0]\nyaw_rad = [0.1]\n')
+    with pytest.raises(SweepError, match="key 'grid.yaw_rad' is defined twice"):
+        load_sweep(path)
+
+
+@pytest.mark.parametrize("chunk", [0, -1, 10**9, 2.0, True])
+def test_sweep_chunk_size_is_bounded(chunk):
+    with pytest.raises(SweepError, match="chunk_size = .* is not accepted"):
+        sweep(_tiny_spec(), chunk_size=chunk)
+
+
+@pytest.mark.parametrize("callback", ["on_row", "on_chunk"])
+def test_sweep_callbacks_must_be_callable(callback):
+    with pytest.raises(SweepError, match=f"{callback} must be callable"):
+        sweep(_tiny_spec(), **{callback: 3})
+
+
+def test_a_float32_time_step_says_it_is_one():
+    with pytest.raises(QuadmanipError, match=r"is a float32 \(0.0010000000474974513"):
+        qm.Scenario(dt_s=np.float32(0.001))
