@@ -24,7 +24,7 @@ from .compare import add_compare_command
 from .errors import QuadmanipError
 from .sweep_cli import add_parser as _add_sweep
 
-__all__ = ["main", "load_gains_toml", "GainsFile", "builtin_gains_path"]
+__all__ = ["main", "load_gains_toml", "GainsFile", "builtin_gains_path", "resolve_gains_path"]
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -112,6 +112,20 @@ def builtin_gains_path(name: str) -> Path:
     return Path(str(resources.files("quadmanip") / "gains" / f"{name}.toml"))
 
 
+def resolve_gains_path(path: str | Path) -> tuple[Path, str]:
+    """The file ``--gains`` names, and how it was chosen: a bare built-in name (``paper``)
+    is always the built-in set, even when a local file of that name exists (then the text
+    says so: pass ``./paper`` for the local file)."""
+    text = str(path)
+    if text in _BUILTIN_GAINS:
+        chosen = builtin_gains_path(text)
+        note = f"the built-in {text!r} gains ({chosen})"
+        if Path(text).exists():
+            note += f"; the local file {text!r} is not used (pass ./{text} to use it)"
+        return chosen, note
+    return Path(path), str(path)
+
+
 def _duplicate_key(text: str) -> str | None:
     """The first key assigned twice in the same table of ``text`` (a line-based scan used only
     to name the key after tomllib reported an overwrite)."""
@@ -170,9 +184,7 @@ def load_gains_toml(path: str | Path) -> GainsFile:
     a duplicated key raise a :class:`QuadmanipError` naming the key and what is accepted.
     ``path`` may also be the name of a built-in gains file (``"paper"``).
     """
-    path = Path(path)
-    if not path.exists() and str(path) in _BUILTIN_GAINS:
-        path = builtin_gains_path(str(path))
+    path, _ = resolve_gains_path(path)
     data = _read_toml(path, "gains file")
     try:
         return _gains_from_table(data)
@@ -538,7 +550,8 @@ def _config_from_gains_file(path: Path, config_type):
         **settings,
     )
     verdict = "certified" if cert.passed else "NOT certified (see quadmanip check-gains)"
-    print(f"gains from {path}: {verdict} for loads {load_range[0]:g}-{load_range[1]:g} kg")
+    source = resolve_gains_path(path)[1]
+    print(f"gains from {source}: {verdict} for loads {load_range[0]:g}-{load_range[1]:g} kg")
     return config_type(
         attitude=gains.attitude, position=gains.position, certified_load_range_kg=load_range
     )

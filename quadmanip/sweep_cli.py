@@ -216,6 +216,9 @@ def _run(args: argparse.Namespace) -> int:
     flights = spec.flights(progress=progress)  # every flight checked before any flies
     check_chunk_memory(flights, args.chunk_size or spec.chunk_size, spec.batched)
     out = check_output_dir(args.out)
+    note = uncertified_note(flights, spec.certified_load_range_kg)
+    if note:
+        print(note, flush=True)
     key = f"sweep:{spec.name}"
     csv_name, png_name, partial_name = (f"{spec.name}.{e}" for e in ("csv", "png", "partial.csv"))
     check_replaceable(out, key, [csv_name, png_name, partial_name])
@@ -249,6 +252,47 @@ def _run(args: argparse.Namespace) -> int:
     survived = int(table.column("survived").sum())
     print(f"{len(table)} flights, {survived} survived; wrote {', '.join(str(f) for f in files)}")
     return 0
+
+
+CERTIFY_AT_MOST = 20
+"""Distinct gain sets a sweep certifies before it flies (0.3 s each)."""
+
+
+def uncertified_note(flights, load_range_kg) -> str:
+    """A line saying how many flights fly gains the certifier (Theorem 3.2, the position
+    chains, the thrust range; ``quadmanip check-gains``) rejects, with an example; empty
+    when every checked set is certified. At most :data:`CERTIFY_AT_MOST` distinct sets are
+    checked (the line says so when there are more)."""
+    import json
+
+    from .control.certifier import DEFAULT_LOAD_RANGE_KG, certify_gains
+    from .model import QuadManipModel
+    from .sweep import _gains_dict
+
+    sets: dict[str, list] = {}
+    for f in flights:
+        sets.setdefault(json.dumps(_gains_dict(f.config), sort_keys=True), []).append(f)
+    model = QuadManipModel.from_params()
+    load_range = tuple(load_range_kg or DEFAULT_LOAD_RANGE_KG)
+    rejected, example = 0, ""
+    for members in list(sets.values())[:CERTIFY_AT_MOST]:
+        config = members[0].config
+        cert = certify_gains(model, config.attitude, config.position,
+                             load_mass_range_kg=load_range)  # fmt: skip
+        if not cert.passed:
+            rejected += len(members)
+            if not example:
+                row = cert.failures[0]
+                example = f"flight {members[0].index}: [{row.axis}] {row.condition}"
+    if not rejected:
+        return ""
+    checked = "" if len(sets) <= CERTIFY_AT_MOST else (
+        f" (the first {CERTIFY_AT_MOST} of {len(sets)} gain sets checked)")  # fmt: skip
+    return (
+        f"note: {rejected} of {len(flights)} flights fly gains the certifier rejects for loads "
+        f"{load_range[0]:g}-{load_range[1]:g} kg{checked}, e.g. {example} "
+        "(see quadmanip check-gains)"
+    )
 
 
 def _remove_if_only_manifest(out: Path, created: bool) -> None:

@@ -330,3 +330,38 @@ def test_bench_writes_its_file_and_nothing_else(tmp_path, capsys, monkeypatch):
     assert main(["bench", "--quick", "--out", str(tmp_path / "b.json")]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b.json", "keep.txt"]
     assert json.loads((tmp_path / "b.json").read_text())["import_s"] == 0.3
+
+
+# ------------------------------------------------------------------ what a sweep flies
+def test_a_sweep_says_when_it_flies_gains_the_certifier_rejects(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text(SPEC.replace(
+        "load_mass_true_kg = [0.05, 0.11]", '"gains.attitude.lambda[2]" = [0.025, 0.5]'))
+    assert main(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"),
+                 "--no-progress"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "note: 1 of 2 flights fly gains the certifier rejects" in out, out
+    assert "flight 1:" in out
+
+
+def test_a_certified_sweep_has_no_note(tmp_path, capsys):
+    (tmp_path / "s.toml").write_text(SPEC)
+    assert main(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"),
+                 "--no-progress"]) == 0  # fmt: skip
+    assert "certifier rejects" not in capsys.readouterr().out
+
+
+def test_gains_paper_is_the_builtin_set_even_beside_a_local_file_of_that_name(
+    tmp_path, capsys, monkeypatch
+):
+    from quadmanip.cli import load_gains_toml
+
+    monkeypatch.chdir(tmp_path)
+    Path("paper").write_text("[attitude]\nlambda = [9.0, 9.0, 9.0]\n")  # a stray file
+    gains = load_gains_toml("paper")
+    assert gains.attitude.lambda_ != (9.0, 9.0, 9.0)
+    assert load_gains_toml("./paper").attitude.lambda_ == (9.0, 9.0, 9.0)
+    (tmp_path / "short.toml").write_text(SHORT)
+    assert main(["run", "short.toml", "--out", "o", "--gains", "paper", "--no-progress",
+                 "--no-animation", "--no-figures"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "the built-in 'paper' gains" in out and "pass ./paper to use it" in out, out
