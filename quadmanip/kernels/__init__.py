@@ -122,7 +122,58 @@ def kernel(func: F) -> F:
     """
     if _numba is None:
         return func
-    return _numba.njit(cache=True)(func)
+    dispatcher = _numba.njit(cache=True)(func)
+    _heal_cache_of(dispatcher)
+    return dispatcher
+
+
+_REBUILT: list[str] = []  # cache folders already reported as rebuilt (once per process)
+
+
+def _heal_cache_of(dispatcher) -> None:
+    """Make the on-disk cache of ``dispatcher`` rebuild itself when it cannot be read (a
+    truncated or corrupted ``.nbi`` / ``.nbc`` file, e.g. after a disk filled up or a copy
+    was interrupted): the index is emptied, the kernel is compiled again and cached anew,
+    and stderr says so once per folder, instead of every run crashing on it."""
+    try:
+        from numba.core.caching import FunctionCache
+    except ImportError:  # pragma: no cover - numba's internals moved: keep numba's behaviour
+        return
+    cache = getattr(dispatcher, "_cache", None)
+    if type(cache) is FunctionCache:
+        cache.__class__ = _healing_cache_class(FunctionCache)
+
+
+def _healing_cache_class(base):
+    cached = getattr(_healing_cache_class, "cls", None)
+    if cached is not None:
+        return cached
+
+    class SelfHealingCache(base):
+        def load_overload(self, sig, target_context):
+            try:
+                return super().load_overload(sig, target_context)
+            except Exception as exc:  # unreadable cache entry: rebuild, do not crash
+                folder = str(getattr(self, "_cache_path", "?"))
+                try:
+                    self._cache_file.flush()  # an empty index: the next save starts afresh
+                except Exception:  # noqa: BLE001 - cannot even rewrite: compile uncached
+                    self.disable()
+                if folder not in _REBUILT:
+                    _REBUILT.append(folder)
+                    import sys
+
+                    print(
+                        f"quadmanip: the compiled-kernel cache in {folder} could not be read "
+                        f"({type(exc).__name__}: {str(exc)[:80]}); rebuilding it (the kernels "
+                        "compile again, 20-40 s)",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+                return None
+
+    _healing_cache_class.cls = SelfHealingCache
+    return SelfHealingCache
 
 
 def python_function(func: Callable) -> Callable:
