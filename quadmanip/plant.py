@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _validate as val
-from .errors import IntegrationError, ModelError, ParameterError, StateError
+from .errors import IntegrationError, ModelError, ParameterError, QuadmanipError, StateError
 from .model import QuadManipModel
 from .params import RotorParams
 from .rotors import Mixer, gyroscopic_torque_from_momentum, rotor_momentum_z, rotor_wrench_body
@@ -375,6 +375,8 @@ class Plant:
                 q, v = self.check_arguments(q, v, inp)
                 try:
                     q_next, v_next = self._integrate(q, v, inp, dt_s)
+                except QuadmanipError:  # the library's own refusal (e.g. an unknown frame)
+                    raise
                 except (ValueError, OverflowError, ZeroDivisionError):
                     # the plain-Python kernels raise where compiled code gives inf or NaN
                     q_next = np.full_like(q, np.nan)

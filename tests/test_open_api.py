@@ -316,3 +316,30 @@ def test_sweep_callbacks_must_be_callable(callback):
 def test_a_float32_time_step_says_it_is_one():
     with pytest.raises(QuadmanipError, match=r"is a float32 \(0.0010000000474974513"):
         qm.Scenario(dt_s=np.float32(0.001))
+
+
+def test_plant_step_with_a_force_on_an_unknown_frame_names_the_frame():
+    from quadmanip.errors import ModelError
+    from quadmanip.plant import ExternalForce, PlantInput
+
+    model = qm.QuadManipModel.from_params()
+    q, v = model.configuration((0.0, 0.0, 1.0)), np.zeros(model.layout.nv)
+    inp = PlantInput(np.full(4, 300.0), np.zeros(3), (ExternalForce((1.0, 0.0, 0.0), "nope"),))
+    with pytest.raises(ModelError, match="no frame named 'nope'; known frames"):
+        qm.Plant(model).step(q, v, inp, 0.001)
+
+
+def test_a_long_preparation_shows_progress(capsys):
+    spec = SweepSpec(
+        scenario={"duration_s": 0.02, "estimate_load": False, "arm_targets": [],
+                  "disturbances": [], "load_mass_estimate_initial_kg": 0.11},
+        random=[{"count": 2500, "yaw_rad": {"distribution": "uniform", "low": 0.0,
+                                             "high": 0.1}}],
+        metrics=["max_abs_yaw_deg"], metrics_after_s=0.01,
+    )  # fmt: skip
+    flights = spec.flights(progress=True)
+    assert len(flights) == 2500
+    err = capsys.readouterr().err
+    import re
+
+    assert "sweep: preparing" in err and re.search(r" [1-9]\d*/2500 ", err), err[-300:]
