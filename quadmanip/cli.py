@@ -297,8 +297,10 @@ def _add_run(sub) -> None:
             "metrics.json, trajectory.npz, fig3.png, fig4.png, animation.html (and "
             "trajectory.csv with --csv) into DIR. DIR holds one run: the files of a previous "
             "run there are replaced all or nothing, and those this run does not write are "
-            "removed. Nothing is written unless the run completes (a run that diverges writes "
-            "its diagnostic and files; Ctrl-C writes nothing and exits 130)."
+            "removed; files it did not write (yours) are never touched, and a run that would "
+            "overwrite one is refused before it flies. Nothing is written unless the run "
+            "completes (a run that diverges writes its diagnostic and files; Ctrl-C or "
+            "SIGTERM writes nothing and exits 130 or 143)."
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO", help="built-in name or TOML path")

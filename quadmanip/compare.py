@@ -4,8 +4,12 @@
 in worker processes when asked, and :func:`write_comparison` writes ``compare.md``,
 ``compare.csv`` (one row per variant and scenario, the columns of :data:`COLUMNS`) and one
 overlay figure per scenario (``overlay_<scenario>.png``: position error and tilt of every
-variant against time). ``quadmanip compare SCENARIO... --out DIR [--variants a,b]`` is the
-command line.
+variant against time), all or nothing, replacing the previous comparison in that folder
+(:func:`quadmanip._files.commit_files`). ``quadmanip compare SCENARIO... --out DIR
+[--variants a,b]`` is the command line: every pair is checked before the first flies, the
+progress bar advances per flight, workers die with the command whatever ends it, and each
+finished flight's row is kept in ``DIR/compare.partial.csv`` until the comparison is written
+(a stopped comparison keeps it).
 
 Windows: "after the event" starts at the scenario's first dated departure from the paper's
 timeline (a rotor fault, a load change, a push the paper does not have), or at 15 s when it

@@ -26,14 +26,14 @@ Random draws (one ``numpy`` generator seeded with ``seed``, so a sweep is reprod
 
 TOML file (``quadmanip sweep FILE.toml --out DIR``)::
 
-    name = "domain_of_attraction"
+    name = "domain_of_attraction"  # a plain file name: DIR/<name>.csv, DIR/<name>.png
     base = "paper"                 # built-in scenario or a scenario file (relative path)
     metrics = ["tilt_convergence_time_s", "max_tilt_deg_after_15s"]   # default: all
     metrics_after_s = 15.0         # the settle time of SimulationResult.metrics
     settle_tilt_deg = 5.0          # convergence: tilt below this ...
     settle_position_error_m = 0.5  # ... and distance to the reference below this [m]
     certified_load_range_kg = [0.0, 0.11]  # or false: fly uncertified
-    chunk_size = 8                 # flights per task
+    chunk_size = 8                 # flights per batch (batched = true)
     batched = false                # true: each chunk flies as one batch (quadmanip.batch)
 
     [scenario]                     # keys of the scenario schema, for every flight
@@ -432,7 +432,9 @@ class SweepSpec:
         settle_position_error_m: Convergence threshold on the distance to the reference [m].
         certified_load_range_kg: Load range [kg] the gains must be certified for (``None``:
             fly uncertified); flights outside it are refused before any flies.
-        chunk_size: Flights per task sent to an executor.
+        chunk_size: Flights flown together as one batch (with ``batched``); a sweep that is
+            not batched sends each flight as its own task, so that progress and ``on_row``
+            follow every flight. At most ``BOUNDS["SweepSpec.chunk_size"]``.
         batched: Fly each chunk's flights together (:func:`quadmanip.batch.simulate_batch`;
             a flight's result then agrees with its single run to round-off, ~1e-10, and the
             table is bit-identical for a given chunk size wherever the chunks run).
