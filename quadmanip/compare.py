@@ -236,14 +236,17 @@ def compare(
     workers: int = 1,
     *,
     progress: bool = False,
-    on_run: Callable[[ComparisonRun], None] | None = None,
+    on_run: Callable[[int, ComparisonRun], None] | None = None,
+    done: dict[int, ComparisonRun] | None = None,
 ) -> list[ComparisonRun]:
     """Run every scenario with every variant (default: all of
     :data:`~quadmanip.controllers.VARIANTS`); ``workers`` > 1 runs them in that many
     processes (which die with this one). Every pair is checked (scenario loaded, closed loop
     built) before any flies; scenarios must have distinct names. ``progress``: a bar that
-    advances with every finished flight; ``on_run`` is called with each run as soon as it
-    has flown. Rows are ordered by scenario, then variant."""
+    advances with every finished flight; ``on_run(index, run)`` is called with each run as
+    soon as it has flown (``index``: its place in the result); ``done``: runs already flown,
+    by index (a resumed comparison), not flown again. Rows are ordered by scenario, then
+    variant."""
     from ._lifeline import check_workers, worker_pool
     from .controllers import VARIANT_NAMES
 
@@ -258,24 +261,26 @@ def compare(
 
     bar = tqdm(total=len(pairs), desc="compare", unit="flight", disable=not progress,
                leave=False)  # fmt: skip
-    runs: dict[int, ComparisonRun] = {}
+    runs: dict[int, ComparisonRun] = dict(done or {})
+    bar.update(len(runs))
+    todo = [(i, p) for i, p in enumerate(pairs) if i not in runs]
 
     def finished(i: int, run: ComparisonRun) -> None:
         runs[i] = run
         bar.update(1)
         bar.set_postfix_str(f"{run.row['scenario']} / {run.row['variant']}", refresh=False)
         if on_run is not None:
-            on_run(run)
+            on_run(i, run)
 
     try:
         if workers == 1:
-            for i, p in enumerate(pairs):
+            for i, p in todo:
                 finished(i, _run_pair(p))
         else:
             from concurrent.futures import as_completed
 
             with worker_pool(workers) as pool:
-                futures = {pool.submit(_run_pair, p): i for i, p in enumerate(pairs)}
+                futures = {pool.submit(_run_pair, p): i for i, p in todo}
                 for future in as_completed(futures):
                     finished(futures[future], future.result())
     finally:
@@ -417,12 +422,58 @@ def add_compare_command(sub) -> None:
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the flights an interrupted comparison of the same scenarios and variants "
+        "kept in --out, and fly only the others",
+    )
     p.set_defaults(run=_run_compare)
+
+
+def _pair_fingerprint(scenario: Scenario, variant: str) -> str:
+    import hashlib
+    import json
+
+    text = json.dumps([scenario.to_dict(), variant], sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _partial_run_name(index: int) -> str:
+    return f"compare.partial.{index:04d}.npz"
+
+
+def _save_run(run: ComparisonRun, path: Path) -> None:
+    import json
+
+    arrays = {
+        "t_s": run.t_s, "position_error_m": run.position_error_m, "tilt_deg": run.tilt_deg,
+        "load_estimate_kg": run.load_estimate_kg, "load_true_kg": run.load_true_kg,
+        "row_json": np.array(json.dumps(run.row)),
+    }  # fmt: skip
+    with atomic_write(path, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def _load_run(path: Path) -> ComparisonRun:
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        return ComparisonRun(
+            json.loads(str(data["row_json"])), data["t_s"], data["position_error_m"],
+            data["tilt_deg"], data["load_estimate_kg"], data["load_true_kg"],
+        )  # fmt: skip
 
 
 def _run_compare(args: argparse.Namespace) -> int:
     from . import cli
-    from ._files import check_replaceable, remove_stale_staging
+    from ._files import (
+        check_replaceable,
+        file_record,
+        owned_files,
+        remove_stale_staging,
+        update_record,
+    )
     from ._lifeline import check_workers
     from .outputs import check_output_dir
     from .sweep_cli import PartialTable
@@ -430,23 +481,45 @@ def _run_compare(args: argparse.Namespace) -> int:
     variants = _check_variants([v.strip() for v in args.variants.split(",") if v.strip()])
     check_workers(args.workers, "--workers")
     loaded = _load_all(args.scenarios)  # every scenario checked before any run or write
-    check_pairs([(s, v) for s in loaded for v in variants])
+    pairs = [(s, v) for s in loaded for v in variants]
+    check_pairs(pairs)
     out = check_output_dir(args.out)
     partial_name = "compare.partial.csv"
+    run_names = [_partial_run_name(i) for i in range(len(pairs))]
     check_replaceable(out, COMPARE_SET, [*comparison_names([s.name for s in loaded]),
-                                         partial_name])  # fmt: skip
+                                         partial_name, *run_names])  # fmt: skip
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_staging(out)
+    fingerprints = [_pair_fingerprint(s, v) for s, v in pairs]
+    done: dict[int, ComparisonRun] = {}
+    if args.resume:
+        owned = owned_files(out, COMPARE_SET)
+        for i, name in enumerate(run_names):
+            record = owned.get(name)
+            if record is not None and record.get("spec") == fingerprints[i]:
+                done[i] = _load_run(out / name)
+        print(f"resuming: {len(done)} of {len(pairs)} flights already flown", flush=True)
     partial = PartialTable(out, partial_name, COMPARE_SET, "")
+    partial.rows = [dict(done[i].row) for i in sorted(done)]
     partial.start()
+
+    def keep(index: int, run: ComparisonRun) -> None:
+        name = run_names[index]
+        _save_run(run, out / name)
+        update_record(out, COMPARE_SET, name, {**file_record(out / name),
+                                               "spec": fingerprints[index]})  # fmt: skip
+        partial.add(dict(run.row))
+
     try:
         runs = compare(loaded, variants, workers=args.workers, progress=not args.no_progress,
-                       on_run=lambda run: partial.add(dict(run.row)))  # fmt: skip
+                       on_run=keep, done=done)  # fmt: skip
     except BaseException:
         kept = len(partial.rows)
-        total = len(loaded) * len(variants)
-        cli._STATE.kept = f"{kept} of {total} flights kept in {str(partial.path)!r}"
+        cli._STATE.kept = (
+            f"{kept} of {len(pairs)} flights kept in {str(partial.path)!r} (rerun with "
+            "--resume to fly the others)"
+        )
         if kept == 0:
             from .sweep_cli import _remove_if_only_manifest
 

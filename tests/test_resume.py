@@ -240,3 +240,45 @@ def test_a_stopped_comparison_keeps_its_finished_rows(tmp_path):
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert 1 <= kept < 4 and f"{kept} of 4 flights kept" in err, err
     assert (out / "compare.partial.csv").read_text().splitlines()[1].startswith("s,paper,")
+
+
+COMPARE_SCENARIO = (
+    'base = "paper"\nname = "s"\nduration_s = 2.0\nestimate_load = false\n'
+    "load_mass_estimate_initial_kg = 0.11\narm_targets = []\ndisturbances = []\n"
+)
+VARIANTS = "paper,geometric,no_estimation"
+
+
+def test_a_killed_comparison_resumes_to_the_uninterrupted_files(tmp_path, monkeypatch, capsys):
+    import quadmanip.compare as compare_mod
+
+    (tmp_path / "s.toml").write_text(COMPARE_SCENARIO)
+    full = tmp_path / "full"
+    assert main(["compare", str(tmp_path / "s.toml"), "--variants", VARIANTS, "--workers", "1",
+                 "--out", str(full), "--no-progress"]) == 0  # fmt: skip
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "quadmanip", "compare", "s.toml", "--variants", VARIANTS,
+         "--workers", "1", "--out", str(out), "--no-progress"],
+        cwd=tmp_path, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        _wait_rows(proc, out / "compare.partial.csv", 1)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    kept = len(list(out.glob("compare.partial.*.npz")))
+    assert 1 <= kept < 3
+
+    flown = []
+    real = compare_mod.run_variant
+    monkeypatch.setattr(compare_mod, "run_variant",
+                        lambda sc, v: flown.append(v) or real(sc, v))  # fmt: skip
+    capsys.readouterr()
+    assert main(["compare", str(tmp_path / "s.toml"), "--variants", VARIANTS, "--workers", "1",
+                 "--out", str(out), "--no-progress", "--resume"]) == 0  # fmt: skip
+    assert f"resuming: {kept} of 3 flights already flown" in capsys.readouterr().out
+    assert len(flown) == 3 - kept
+    for name in ("compare.csv", "compare.md", "overlay_s.png"):
+        assert (out / name).read_bytes() == (full / name).read_bytes(), name
+    assert not list(out.glob("compare.partial*"))
