@@ -109,6 +109,14 @@ _OLD = "previous"  # inside a staging folder: the replaced files during the swap
 _COMMITTED = "committed"  # inside a staging folder: the new set is complete in place
 
 
+def path_argument(value: Any, what: str) -> Path:
+    """``value`` as a Path when it is a non-empty ``str`` or ``os.PathLike``, else an
+    :class:`OutputError` naming ``what`` and the value."""
+    if isinstance(value, (str, os.PathLike)) and str(os.fspath(value)).strip():
+        return Path(value)
+    raise OutputError(f"{what} must be a path (a non-empty str or os.PathLike); got {value!r}")
+
+
 def check_plain_name(name: Any, what: str) -> str:
     """``name`` if it is a plain file name (letters, digits, ``_ . + = -``; no folder part, no
     leading dot or dash, at most 201 characters), else an :class:`OutputError` naming it."""

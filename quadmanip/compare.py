@@ -179,6 +179,11 @@ def _run_pair(pair: tuple[str | Scenario, str]) -> ComparisonRun:
 def _check_variants(variants: Sequence[str]) -> tuple[str, ...]:
     from .controllers import VARIANT_NAMES
 
+    if isinstance(variants, (str, bytes)) or not hasattr(variants, "__iter__"):
+        raise ParameterError(
+            f"variants must be a list of variant names (e.g. ['paper', 'geometric']); got "
+            f"{variants!r}"
+        )
     names = tuple(variants)
     if not names:
         raise ParameterError(f"no variant given; accepted: {', '.join(VARIANT_NAMES)}")
@@ -368,6 +373,12 @@ def write_comparison(runs: Sequence[ComparisonRun], out_dir: str | Path) -> dict
     )
     from .outputs import check_output_dir
 
+    if isinstance(runs, (str, bytes)) or not isinstance(runs, Sequence) or not runs or not all(
+        isinstance(r, ComparisonRun) for r in runs
+    ):
+        raise ParameterError(
+            f"runs must be a non-empty list of ComparisonRun (from compare()); got {runs!r}"[:200]
+        )
     out = check_output_dir(out_dir)
     scenarios = list(dict.fromkeys(r.row["scenario"] for r in runs))
     names = comparison_names(scenarios)

@@ -79,7 +79,9 @@ def check_output_dir(out_dir: str | os.PathLike) -> Path:
     creating and removing an empty probe folder there, since permission bits do not bind
     every user, e.g. root, or file system, e.g. /proc). Nothing is left behind.
     """
-    path = Path(out_dir)
+    from ._files import path_argument
+
+    path = path_argument(out_dir, "output folder")
     _check_name_lengths(path)
     try:
         exists = path.exists()
@@ -171,6 +173,8 @@ def write_run_outputs(
     sample). ``model`` (a :class:`~quadmanip.model.QuadManipModel`) is used for the
     animation; by default the paper's vehicle (quadmanip.params).
     """
+    if not isinstance(result, SimulationResult):
+        raise OutputError(f"result must be a SimulationResult; got {result!r}"[:200])
     out = check_output_dir(out_dir)
     figures = figures and result.n_samples > 0  # nothing to plot before the first sample
     names = run_names(animation, figures, csv)

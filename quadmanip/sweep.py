@@ -858,6 +858,8 @@ class SweepTable:
     def read_csv(cls, path: str | Path) -> SweepTable:
         """Read a table written by :meth:`to_csv`; a file that is not one (empty, unreadable,
         rows of another width, no ``flight`` column) raises :class:`SweepError` naming it."""
+        if not isinstance(path, (str, Path)) or not str(path).strip():
+            raise SweepError(f"path must be the path of a sweep table (CSV); got {path!r}")
         try:
             with open(path, newline="", encoding="utf-8") as fh:
                 lines = list(csv.reader(fh))
@@ -1006,6 +1008,10 @@ def sweep(
     elif fields:
         raise SweepError(f"give a spec or its fields, not both; got fields {sorted(fields)}")
     elif not isinstance(spec, SweepSpec):
+        if not isinstance(spec, (str, Path)):
+            raise SweepError(
+                f"spec must be a SweepSpec or the path of a sweep TOML file; got {spec!r}"
+            )
         spec = load_sweep(spec)
     size = check_chunk_size(spec.chunk_size if chunk_size is None else chunk_size)
     if executor is not None and not callable(getattr(executor, "submit", None)):
@@ -1096,6 +1102,8 @@ _SPEC_KEYS = (
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read a sweep TOML file (schema in the module docstring); a relative ``base`` path is
     relative to the file. Raises :class:`SweepError` naming the file and the key."""
+    if not isinstance(path, (str, Path)) or not str(path).strip():
+        raise SweepError(f"the sweep file must be a path; got {path!r}")
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -1172,6 +1180,10 @@ def summary_figure(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    if not isinstance(table, SweepTable):
+        raise SweepError(f"table must be a SweepTable; got {table!r}"[:200])
+    if not table.rows:
+        raise SweepError("the table has no rows: nothing to plot")
     spec = table.spec
     fig_spec = dict(spec.figure) if spec is not None else {}
     params = [c for c in table.columns if spec is not None and _belongs(c, spec.parameters)]
@@ -1184,6 +1196,11 @@ def summary_figure(
     y = y or fig_spec.get("y") or (metric_cols[0] if metric_cols else "flight")
     group = group or fig_spec.get("group")
     xs, ys = table.column(_columns_of(table, x)[0]), table.column(_columns_of(table, y)[0])
+    for axis, name, values in (("x", x, xs), ("y", y, ys)):
+        if values.dtype == object:
+            raise SweepError(f"summary_figure: {axis} = {name!r} is a text column; give a "
+                             "numeric column")  # fmt: skip
+    xs, ys = xs.astype(float), ys.astype(float)
     survived = table.column("survived")
     fig = Figure(figsize=(9.0, 4.8), constrained_layout=True)
     FigureCanvasAgg(fig)

@@ -343,3 +343,34 @@ def test_a_long_preparation_shows_progress(capsys):
     import re
 
     assert "sweep: preparing" in err and re.search(r" [1-9]\d*/2500 ", err), err[-300:]
+
+
+@pytest.mark.parametrize(
+    "call, needle",
+    [
+        (lambda: sweep(123), "spec must be a SweepSpec"),
+        (lambda: __import__("quadmanip.sweep").sweep.load_sweep(None), "must be a path"),
+        (lambda: SweepTable.read_csv(None), "path must be the path"),
+        (lambda: __import__("quadmanip.sweep").sweep.summary_figure(None), "SweepTable"),
+        (lambda: __import__("quadmanip.sweep").sweep.summary_figure(
+            SweepTable(("flight", "survived", "c"), [{"flight": 0, "survived": True, "c": "a"}]),
+            x="flight", y="c"), "text column"),
+        (lambda: __import__("quadmanip.compare").compare.compare(["paper"], variants="paper"),
+         "variants must be a list"),
+        (lambda: __import__("quadmanip.compare").compare.write_comparison(None, "x"),
+         "runs must be a non-empty list of ComparisonRun"),
+        (lambda: __import__("quadmanip.compare").compare.write_comparison([1], "x"),
+         "runs must be a non-empty list of ComparisonRun"),
+        (lambda: __import__("quadmanip.outputs").outputs.write_run_outputs(None, "x"),
+         "result must be a SimulationResult"),
+        (lambda: __import__("quadmanip.outputs").outputs.check_output_dir(None),
+         "output folder must be a path"),
+        (lambda: __import__("quadmanip.visualization").visualization.LiveViewer(None),
+         "model must be a QuadManipModel"),
+    ],
+)  # fmt: skip
+def test_public_entry_points_name_what_they_were_handed(call, needle, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(QuadmanipError, match=needle):
+        call()
+    assert list(tmp_path.iterdir()) == []

@@ -167,6 +167,10 @@ class LiveViewer:
                 f"'0.0.0.0' for every interface); got {host!r}"
             )
         self.host = host
+        if not isinstance(model, QuadManipModel):
+            raise ParameterError(f"model must be a QuadManipModel; got {model!r}"[:200])
+        if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)):
+            raise ParameterError(f"timeout_s must be a number of seconds; got {timeout_s!r}")
         if not np.isfinite(timeout_s) or timeout_s <= 0:
             raise ParameterError(f"timeout_s must be finite and > 0 [s]; got {timeout_s!r}")
         self.model = model
