@@ -71,6 +71,10 @@ def lifeline_code(parent_pid: int) -> str:
 def _init_worker(parent_pid: int) -> None:
     die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which stops us
+    for name in ("SIGTERM", "SIGHUP"):  # the parent's handlers (inherited by fork) are not ours
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            signal.signal(sig, signal.SIG_DFL)
 
 
 def check_workers(workers, what: str = "workers") -> int:

@@ -525,6 +525,7 @@ def _run_compare(args: argparse.Namespace) -> int:
     try:
         runs = compare(loaded, variants, workers=args.workers, progress=not args.no_progress,
                        on_run=keep, done=done)  # fmt: skip
+        written = write_comparison(runs, out)
     except BaseException:
         kept = len(partial.rows)
         cli._STATE.kept = (
@@ -538,7 +539,6 @@ def _run_compare(args: argparse.Namespace) -> int:
             _remove_if_only_manifest(out, created)
             cli._STATE.kept = "nothing written"
         raise
-    written = write_comparison(runs, out)
     print(markdown_table(runs), end="")
     print("\nwrote " + ", ".join(str(p) for p in written.values()))
     return 0

@@ -237,6 +237,7 @@ def _run(args: argparse.Namespace) -> int:
     state = cli._STATE
     try:
         table = _fly(spec, flights, args, progress, done, partial)
+        files = _write(table, out, spec.name, key, partial_name)
     except BaseException:
         kept = len(partial.rows)
         state.kept = (
@@ -248,7 +249,6 @@ def _run(args: argparse.Namespace) -> int:
             _remove_if_only_manifest(out, created)
             state.kept = "nothing written"
         raise
-    files = _write(table, out, spec.name, key, partial_name)
     survived = int(table.column("survived").sum())
     print(f"{len(table)} flights, {survived} survived; wrote {', '.join(str(f) for f in files)}")
     return 0
