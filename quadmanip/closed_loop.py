@@ -154,6 +154,8 @@ class ClosedLoop:
         self.allocation = allocation
         self.mixer = Mixer(plant.rotors, allocation)
         tau = motor_lag.time_constant_s if isinstance(motor_lag, MotorLag) else motor_lag
+        if tau is not None and (isinstance(tau, bool) or not isinstance(tau, (int, float))):
+            raise ParameterError(f"motor_lag must be None or a time constant > 0 s; got {tau!r}")
         if tau is not None and not (np.isfinite(tau) and tau > 0):
             raise ParameterError(f"motor_lag must be None or a time constant > 0 s; got {tau!r}")
         self.motor_time_constant_s = tau

@@ -113,6 +113,7 @@ BOUNDS: dict[str, Bound] = {
     "RotorFault.thrust_factor": Bound(0.0, 1.0, lo_open=True),
     # sizes and rates of the commands and entry points (not scenario keys)
     "LiveViewer.speed": Bound(1e-2, 1e3, "x real time"),
+    "LiveViewer.timeout_s": Bound(0.0, 600.0, "s", lo_open=True),
     "SweepSpec.flights": Bound(1, 100_000, "flights"),
     "SweepSpec.chunk_size": Bound(1, 10_000, "flights"),
     "workers": Bound(1, 256, "processes"),
@@ -129,6 +130,7 @@ the range the gains are certified for (checked by :func:`quadmanip.simulate`).""
 
 SIZE_AND_RATE_KEYS = (
     "LiveViewer.speed",
+    "LiveViewer.timeout_s",
     "SweepSpec.flights",
     "SweepSpec.chunk_size",
     "workers",

@@ -325,8 +325,12 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    if not (math.isfinite(sample_period_s) and sample_period_s > 0):
+    if (isinstance(sample_period_s, bool) or not isinstance(sample_period_s, (int, float))
+            or not (math.isfinite(sample_period_s) and sample_period_s > 0)):  # fmt: skip
         raise ParameterError(f"sample_period_s must be finite and > 0 s; got {sample_period_s!r}")
+    for name, callback in (("on_sample", on_sample), ("plant_factory", plant_factory)):
+        if callback is not None and not callable(callback):
+            raise ParameterError(f"{name} must be callable or None; got {callback!r}")
     if loop is None:
         loop = build_closed_loop(scenario, params, config, plant_factory)
     elif not isinstance(loop, ClosedLoop):

@@ -374,3 +374,29 @@ def test_public_entry_points_name_what_they_were_handed(call, needle, tmp_path, 
     with pytest.raises(QuadmanipError, match=needle):
         call()
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        ({"on_sample": 5}, "on_sample must be callable"),
+        ({"plant_factory": 5}, "plant_factory must be callable"),
+        ({"sample_period_s": "x"}, "sample_period_s must be finite"),
+    ],
+)
+def test_simulate_checks_its_callbacks(kwargs, needle):
+    with pytest.raises(QuadmanipError, match=needle):
+        qm.simulate(SHORT, **kwargs)
+
+
+def test_closed_loop_motor_lag_must_be_a_number():
+    with pytest.raises(QuadmanipError, match="motor_lag must be None or a time constant"):
+        _loop(motor_lag="x")
+
+
+@pytest.mark.parametrize("timeout", [1e300, 0.0, -1.0, math.nan, "10", True])
+def test_live_viewer_timeout_is_bounded(timeout):
+    from quadmanip.visualization import LiveViewer
+
+    with pytest.raises(QuadmanipError, match=r"timeout_s = .* is not accepted: .*\(0, 600\] s"):
+        LiveViewer(qm.QuadManipModel.from_params(), timeout_s=timeout)

@@ -169,10 +169,15 @@ class LiveViewer:
         self.host = host
         if not isinstance(model, QuadManipModel):
             raise ParameterError(f"model must be a QuadManipModel; got {model!r}"[:200])
-        if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)):
-            raise ParameterError(f"timeout_s must be a number of seconds; got {timeout_s!r}")
-        if not np.isfinite(timeout_s) or timeout_s <= 0:
-            raise ParameterError(f"timeout_s must be finite and > 0 [s]; got {timeout_s!r}")
+        from ..scenario_bounds import BOUNDS
+
+        bound = BOUNDS["LiveViewer.timeout_s"]
+        if (isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float))
+                or not np.isfinite(timeout_s) or not bound.lo < timeout_s <= bound.hi):  # fmt: skip
+            raise ParameterError(
+                f"timeout_s = {timeout_s!r} is not accepted: expected a reply timeout in "
+                f"{bound.describe()}"
+            )
         self.model = model
         self.keep_open = bool(keep_open)
         self.timeout_s = float(timeout_s)
