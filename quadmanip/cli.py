@@ -516,6 +516,11 @@ def _save_every(scenario, save_period_s: float | None) -> int:
         return max(1, int(DEFAULT_SAVE_PERIOD_S / record_period_s + 1e-9))
     if save_period_s == 0:
         return 1
+    if math.isfinite(save_period_s) and save_period_s > scenario.duration_s * (1 + 1e-9):
+        raise _UsageError(
+            f"--save-period {save_period_s:.6g}: expected 0 or a period in "
+            f"[{record_period_s:g}, {scenario.duration_s:g}] s (at most the run's duration_s)"
+        )
     return _whole_steps(save_period_s, record_period_s, "--save-period")
 
 

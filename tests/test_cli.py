@@ -275,6 +275,9 @@ def test_record_every_record_period_and_csv(tmp_path, capsys):
         (["--record-every", "0"], "--record-every 0"),
         (["--record-every", "2", "--save-period", "0.003"], "--save-period 0.003"),
         (["--record-every", "2", "--record-period", "0.002"], "not allowed with"),
+        (["--record-period", "1e300"], "--record-period 1e+300: expected a period in"),
+        (["--save-period", "1e300"], "--save-period 1e+300: expected 0 or a period in"),
+        (["--save-period", "nan"], "--save-period nan"),
     ],
 )
 def test_bad_recording_periods(tmp_path, out_dir, capsys, extra, needle):
