@@ -319,6 +319,12 @@ def _add_run(sub) -> None:
         help="with --meshcat: playback speed, times real time (default 1)",
     )
     p.add_argument(
+        "--meshcat-host",
+        metavar="ADDRESS",
+        help="with --meshcat: interface the page listens on (default 127.0.0.1, this machine "
+        "only; 0.0.0.0 for every interface)",
+    )
+    p.add_argument(
         "--keep-open",
         action="store_true",
         help="with --meshcat: keep the Meshcat server answering after the run, until Ctrl-C",
@@ -371,13 +377,18 @@ def _run_run(args: argparse.Namespace) -> int:
     from .simulation import ControllerConfig, simulate
     from .targets import check_targets, targets_table
 
-    for option, given in (("--keep-open", args.keep_open), ("--speed", args.speed is not None)):
+    for option, given in (("--keep-open", args.keep_open), ("--speed", args.speed is not None),
+                          ("--meshcat-host", args.meshcat_host is not None)):  # fmt: skip
         if given and not args.meshcat:
             raise _UsageError(f"{option} needs --meshcat")
     if args.speed is not None:
         from .visualization.live import check_speed
 
         check_speed(args.speed, "--speed")
+    if args.meshcat_host is not None:
+        from .visualization.live import check_host
+
+        check_host(args.meshcat_host)
     scenario = load_scenario(args.scenario)  # fails before anything is written
     if args.check_targets and scenario.name != "paper":
         raise _UsageError(
@@ -402,7 +413,8 @@ def _run_run(args: argparse.Namespace) -> int:
         warm_up(scenario, config=config)  # the live view starts moving as soon as it is open
 
         speed = 1.0 if args.speed is None else args.speed
-        viewer = LiveViewer(QuadManipModel.from_params(), speed=speed).start()
+        host = "127.0.0.1" if args.meshcat_host is None else args.meshcat_host
+        viewer = LiveViewer(QuadManipModel.from_params(), speed=speed, host=host).start()
         print(f"Meshcat: {viewer.url} (playback at {speed:g}x real time)", flush=True)
     try:
         result = simulate(

@@ -347,3 +347,12 @@ def test_compare_workers_are_bounded(workers):
 
     with pytest.raises(ParameterError, match="workers .* is not accepted"):
         compare(["paper"], ["paper"], workers=workers)
+
+
+def test_meshcat_host_needs_meshcat_and_is_checked_first(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["run", "paper", "--out", str(out), "--meshcat-host", "0.0.0.0"]) == 2
+    assert "--meshcat-host needs --meshcat" in capsys.readouterr().err
+    assert main(["run", "paper", "--out", str(out), "--meshcat", "--meshcat-host", " "]) == 2
+    assert "host must be an interface address" in capsys.readouterr().err
+    assert not out.exists()

@@ -71,6 +71,16 @@ def check_speed(speed: Any, what: str = "speed") -> float:
     return value
 
 
+def check_host(host: Any) -> str:
+    """``host`` if it can name an interface to listen on, else a ParameterError."""
+    if not isinstance(host, str) or not host or any(c.isspace() for c in host) or len(host) > 255:
+        raise ParameterError(
+            f"host must be an interface address to listen on (e.g. '127.0.0.1', "
+            f"'0.0.0.0' for every interface); got {host!r}"
+        )
+    return host
+
+
 class RealTimePacer:
     """Holds back a stream of samples so that they are shown at ``speed`` times real time.
 
@@ -161,12 +171,7 @@ class LiveViewer:
         camera: CameraView | None = None,
         host: str = "127.0.0.1",
     ):
-        if not isinstance(host, str) or not host or any(c.isspace() for c in host):
-            raise ParameterError(
-                f"host must be an interface address to listen on (e.g. '127.0.0.1', "
-                f"'0.0.0.0' for every interface); got {host!r}"
-            )
-        self.host = host
+        self.host = check_host(host)
         if not isinstance(model, QuadManipModel):
             raise ParameterError(f"model must be a QuadManipModel; got {model!r}"[:200])
         from ..scenario_bounds import BOUNDS
