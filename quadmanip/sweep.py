@@ -670,6 +670,9 @@ class SweepSpec:
         _merge(base_scenario, _plain_tree(self.scenario), "scenario")
         base_gains = _gains_dict(ControllerConfig())
         _merge(base_gains, _plain_tree(self.gains), "gains")
+        from .params import ArmParams
+
+        joint_limits = ArmParams().joint_limits_rad  # the vehicle every flight flies
         flights = []
         bar = _progress(self.n_flights, f"{self.name}: preparing", progress and
                         self.n_flights >= _PREPARE_BAR_FROM)  # fmt: skip
@@ -686,6 +689,7 @@ class SweepSpec:
             try:
                 scenario = Scenario.from_dict(sc, where="scenario")
                 check_certified_loads(scenario, self.certified_load_range_kg)
+                scenario.check_arm_limits(joint_limits)
             except QuadmanipError as exc:
                 raise SweepError(f"{where}: {exc}") from None
             config = _config_from_gains(gains, self.certified_load_range_kg, where)

@@ -365,3 +365,16 @@ def test_gains_paper_is_the_builtin_set_even_beside_a_local_file_of_that_name(
                  "--no-animation", "--no-figures"]) == 0  # fmt: skip
     out = capsys.readouterr().out
     assert "the built-in 'paper' gains" in out and "pass ./paper to use it" in out, out
+
+
+def test_an_arm_target_outside_the_joint_limits_is_refused_before_any_flight(
+    tmp_path, capsys, no_flight
+):
+    grid = '"arm_targets[0].angles_deg" = [[0, 10, 0], [0, 300, 0]]'
+    text = SPEC.replace("arm_targets = []\n", "").replace(
+        "load_mass_true_kg = [0.05, 0.11]", grid
+    ) + "[[scenario.arm_targets]]\ntime_s = 0.05\nangles_deg = [0.0, 0.0, 0.0]\n"
+    (tmp_path / "s.toml").write_text(text)
+    err = _refused(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out")], capsys,
+                   [tmp_path], "flight 1")  # fmt: skip
+    assert "joint limits" in err, err
