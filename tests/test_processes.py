@@ -98,6 +98,9 @@ def _start(argv: list[str], cwd: Path) -> tuple[subprocess.Popen, Lines, Lines]:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # as in a terminal: SIGINT raises KeyboardInterrupt (a background job would otherwise
+        # inherit SIGINT ignored)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     return proc, Lines(proc.stdout), Lines(proc.stderr)
 
@@ -158,7 +161,7 @@ def _cleanup(proc: subprocess.Popen) -> None:
 
 
 # ----------------------------------------------------------------------- sweep --workers
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
 def test_sweep_workers_die_with_the_command(tmp_path, sig):
     (tmp_path / "long.toml").write_text(LONG_SWEEP)
     out = tmp_path / "out"
@@ -171,6 +174,11 @@ def test_sweep_workers_die_with_the_command(tmp_path, sig):
     finally:
         _cleanup(proc)
     _assert_all_gone(workers)
+    if sig == signal.SIGINT:
+        assert code == 130
+        err = stderr.wait_for(r"^interrupted; ").string
+        assert "flights kept" in err or "nothing written" in err, err
+        assert "Traceback" not in "\n".join(stderr.lines), stderr.lines
     if sig == signal.SIGTERM:  # stopped like Ctrl-C: one line, the right code, no traceback
         assert code == 128 + signal.SIGTERM
         err = stderr.wait_for(r"stopped by SIGTERM").string
@@ -179,7 +187,7 @@ def test_sweep_workers_die_with_the_command(tmp_path, sig):
 
 
 # --------------------------------------------------------------------- compare --workers
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
 def test_compare_workers_die_with_the_command(tmp_path, sig):
     (tmp_path / "long.toml").write_text(LONG_SCENARIO)
     out = tmp_path / "out"
@@ -192,9 +200,9 @@ def test_compare_workers_die_with_the_command(tmp_path, sig):
     finally:
         _cleanup(proc)
     _assert_all_gone(workers)
-    if sig == signal.SIGTERM:
-        assert code == 128 + signal.SIGTERM
-        stderr.wait_for(r"stopped by SIGTERM")
+    if sig != signal.SIGKILL:
+        assert code == (130 if sig == signal.SIGINT else 128 + signal.SIGTERM)
+        stderr.wait_for(r"^interrupted; " if sig == signal.SIGINT else r"stopped by SIGTERM")
         assert "Traceback" not in "\n".join(stderr.lines), stderr.lines
 
 
