@@ -21,6 +21,7 @@ from the last true load change (or from 0 s).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import math
@@ -250,8 +251,9 @@ def compare(
     built) before any flies; scenarios must have distinct names. ``progress``: a bar that
     advances with every finished flight; ``on_run(index, run)`` is called with each run as
     soon as it has flown (``index``: its place in the result); ``done``: runs already flown,
-    by index (a resumed comparison), not flown again. Rows are ordered by scenario, then
-    variant."""
+    by index (a resumed comparison), not flown again. An error or Ctrl-C propagates carrying
+    the finished runs as ``exc.partial_runs`` (by index: pass it back as ``done``). Rows are
+    ordered by scenario, then variant."""
     from ._lifeline import check_workers, worker_pool
     from .controllers import VARIANT_NAMES
 
@@ -288,6 +290,10 @@ def compare(
                 futures = {pool.submit(_run_pair, p): i for i, p in todo}
                 for future in as_completed(futures):
                     finished(futures[future], future.result())
+    except BaseException as exc:  # Ctrl-C, a failing run: the finished runs stay reachable
+        with contextlib.suppress(Exception):
+            exc.partial_runs = dict(runs)
+        raise
     finally:
         bar.close()
     return [runs[i] for i in range(len(pairs))]

@@ -63,6 +63,7 @@ run) and the flight metrics of :data:`FLIGHT_METRICS`.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import math
@@ -890,6 +891,10 @@ class SweepTable:
                 ) from None
         return cls(columns, rows)
 
+    def by_flight(self) -> dict[int, dict[str, Any]]:
+        """The rows by flight index (``sweep(..., done=table.by_flight())`` resumes)."""
+        return {int(r["flight"]): r for r in self.rows}
+
     def to_pandas(self):
         """A ``pandas.DataFrame`` of the table (needs pandas, not a dependency)."""
         try:
@@ -1004,8 +1009,10 @@ def sweep(
         flights: The spec's flights when they are already built (``spec.flights()``).
 
     Raises :class:`SweepError` for a bad specification, a bad flight or an executor that
-    cannot take work (before any flies); an error inside a flight propagates (the remaining
-    tasks are cancelled; the rows handed to ``on_row`` are what was finished).
+    cannot take work (before any flies); an error inside a flight, or Ctrl-C, propagates
+    (the remaining tasks are cancelled) carrying the finished flights as
+    ``exc.partial_table`` (a :class:`SweepTable`; they were also handed to ``on_row``), so
+    that ``sweep(..., done=exc.partial_table.by_flight())`` resumes.
     """
     if spec is None:
         spec = SweepSpec(**fields)
@@ -1074,9 +1081,17 @@ def sweep(
             finally:
                 for future in futures:
                     future.cancel()
+    except BaseException as exc:  # Ctrl-C, a failing flight: the finished rows stay reachable
+        with contextlib.suppress(Exception):
+            exc.partial_table = _table_of(rows, spec)
+        raise
     finally:
         bar.close()
-    rows.sort(key=lambda r: r["flight"])
+    return _table_of(rows, spec)
+
+
+def _table_of(rows: list[dict[str, Any]], spec: SweepSpec | None) -> SweepTable:
+    rows = sorted(rows, key=lambda r: r["flight"])
     columns: list[str] = []
     for row in rows:
         columns += [c for c in row if c not in columns]

@@ -282,3 +282,47 @@ def test_a_killed_comparison_resumes_to_the_uninterrupted_files(tmp_path, monkey
     for name in ("compare.csv", "compare.md", "overlay_s.png"):
         assert (out / name).read_bytes() == (full / name).read_bytes(), name
     assert not list(out.glob("compare.partial*"))
+
+
+def test_a_library_sweep_interrupted_keeps_its_rows_and_resumes(monkeypatch):
+    spec = SweepSpec(
+        base="paper",
+        scenario={"duration_s": 0.05, "estimate_load": False, "arm_targets": [],
+                  "disturbances": [], "load_mass_estimate_initial_kg": 0.11},
+        grid={"yaw_rad": [0.0, 0.01, 0.02, 0.03]},
+        metrics=["max_abs_yaw_deg"],
+        metrics_after_s=0.01,
+    )  # fmt: skip
+    full = sweep(spec)
+    real = sweep_mod.fly_chunk
+
+    def ctrl_c_at_third(chunk, *args, **kwargs):
+        if chunk[0][0] == 2:
+            raise KeyboardInterrupt
+        return real(chunk, *args, **kwargs)
+
+    monkeypatch.setattr(sweep_mod, "fly_chunk", ctrl_c_at_third)
+    with pytest.raises(KeyboardInterrupt) as exc:
+        sweep(spec)
+    kept = exc.value.partial_table
+    assert [r["flight"] for r in kept.rows] == [0, 1]
+    monkeypatch.setattr(sweep_mod, "fly_chunk", real)
+    assert sweep(spec, done=kept.by_flight()) == full
+
+
+def test_a_library_comparison_interrupted_keeps_its_runs(monkeypatch, tmp_path):
+    import quadmanip.compare as compare_mod
+
+    (tmp_path / "s.toml").write_text(COMPARE_SCENARIO.replace("2.0", "0.1"))
+    real = compare_mod.run_variant
+
+    def ctrl_c_at_second(scenario, variant):
+        if variant == "geometric":
+            raise KeyboardInterrupt
+        return real(scenario, variant)
+
+    monkeypatch.setattr(compare_mod, "run_variant", ctrl_c_at_second)
+    with pytest.raises(KeyboardInterrupt) as exc:
+        compare_mod.compare([str(tmp_path / "s.toml")], ["paper", "geometric"])
+    assert list(exc.value.partial_runs) == [0]
+    assert exc.value.partial_runs[0].row["variant"] == "paper"
