@@ -135,18 +135,25 @@ def _listening_ports(procs: list[psutil.Process]) -> list[tuple[str, int]]:
     return ports
 
 
-def _port_listens(port: int) -> bool:
+def _port_listens(port: int, since: float) -> bool:
+    """Whether a process that already ran at ``since`` (ours, or one it started) listens on
+    ``port`` (a process of another user of this machine started later may take the port)."""
     for c in psutil.net_connections(kind="inet"):
         if c.status == "LISTEN" and c.laddr and c.laddr.port == port:
-            return True
+            try:
+                if c.pid is None or psutil.Process(c.pid).create_time() <= since:
+                    return True
+            except psutil.NoSuchProcess:
+                continue
     return False
 
 
 def _assert_all_gone(procs: list[psutil.Process], ports: list[int] = ()) -> None:
+    since = time.time()
     gone, alive = psutil.wait_procs(procs, timeout=SAFETY_S)
     assert not alive, f"left running: {[p.pid for p in alive]}"
     for port in ports:
-        assert not _port_listens(port), f"port {port} still listens"
+        assert not _port_listens(port, since), f"port {port} still listens"
 
 
 def _stop(proc: subprocess.Popen, sig: int) -> int:
