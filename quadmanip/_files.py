@@ -104,6 +104,7 @@ _STAGING_RE = re.compile(
 )
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]{0,200}")
 _HEX64 = re.compile(r"[0-9a-f]{64}")
+_MANIFEST_MAX_BYTES = 16_000_000  # far above any real manifest (about 150 bytes per file)
 _JOURNAL = "journal.json"  # inside a staging folder: the names and hashes being swapped
 _OLD = "previous"  # inside a staging folder: the replaced files during the swap
 _COMMITTED = "committed"  # inside a staging folder: the new set is complete in place
@@ -205,8 +206,11 @@ def read_manifest(out: Path) -> dict[str, dict[str, dict[str, Any]]]:
     if not os.path.lexists(path):
         return {}
     try:
-        if not stat.S_ISREG(os.lstat(path).st_mode):
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode):
             raise ValueError("not a regular file")
+        if st.st_size > _MANIFEST_MAX_BYTES:
+            raise ValueError(f"{st.st_size} bytes, more than a manifest ever holds")
         data = json.loads(path.read_text(encoding="utf-8"))
         sets = data["sets"]
         if not isinstance(sets, dict):
@@ -221,7 +225,7 @@ def read_manifest(out: Path) -> dict[str, dict[str, dict[str, Any]]]:
                     continue  # never a path: such an entry proves nothing
                 clean[key][name] = record
         return clean
-    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError, RecursionError) as exc:
         raise OutputError(
             f"{str(path)!r} is not a quadmanip manifest ({exc}); quadmanip will not touch the "
             "files of that folder: move it away or choose another --out"

@@ -378,3 +378,26 @@ def test_an_arm_target_outside_the_joint_limits_is_refused_before_any_flight(
     err = _refused(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out")], capsys,
                    [tmp_path], "flight 1")  # fmt: skip
     assert "joint limits" in err, err
+
+
+@pytest.mark.parametrize(
+    "manifest",
+    [b"not json", b"[1, 2]", b'{"sets": 5}', b"[" * 100000 + b"]" * 100000, b"\xff\xfe"],
+)
+def test_a_foreign_manifest_makes_the_command_refuse_not_crash(tmp_path, capsys, no_flight,
+                                                               manifest):  # fmt: skip
+    (tmp_path / "s.toml").write_text(SPEC)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / MANIFEST).write_bytes(manifest)
+    (out / "tiny.csv").write_text("mine")
+    _refused(["sweep", str(tmp_path / "s.toml"), "--out", str(out)], capsys, [out],
+             "is not a quadmanip manifest")  # fmt: skip
+
+
+def test_a_manifest_that_is_a_folder_is_refused(tmp_path, capsys):
+    (tmp_path / "short.toml").write_text(SHORT)
+    out = tmp_path / "out"
+    (out / MANIFEST).mkdir(parents=True)
+    _refused(["run", str(tmp_path / "short.toml"), "--out", str(out), "--no-progress"], capsys,
+             [out], "not a regular file")  # fmt: skip
