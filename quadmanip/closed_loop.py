@@ -164,6 +164,7 @@ class ClosedLoop:
         # outputs of your own components are checked every step; quadmanip's are trusted
         self._check_command = not is_builtin(controller)
         self._check_measurement = sensors is not None and not is_builtin(sensors)
+        self._check_plant = not is_builtin(plant)
 
     # ------------------------------------------------------------------------------ state
     def initial_state(
@@ -270,6 +271,9 @@ class ClosedLoop:
         rotor_thrust_factor: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Part 3: the plant advances ``dt_s`` [s] under the rotors, arm torques and forces."""
+        if self._check_plant:
+            return self._checked_plant_step(q, v, command, actuation, dt_s, external_forces,
+                                            rotor_thrust_factor)  # fmt: skip
         return self.plant.step(
             q,
             v,
@@ -281,6 +285,23 @@ class ClosedLoop:
             ),
             dt_s,
         )
+
+    def _checked_plant_step(self, q, v, command, actuation, dt_s, forces, factor):
+        """A plant of yours steps; what it returns is checked: ``(q_next, v_next)`` arrays of
+        the model's sizes (non-finite values are left to the divergence check)."""
+        from ._validate import array
+
+        out = self.plant.step(
+            q, v, PlantInput(actuation.rotor_speed_rad_s, command.arm_torque_Nm, forces, factor),
+            dt_s,
+        )  # fmt: skip
+        who = f"{type(self.plant).__qualname__}.step"
+        if not (isinstance(out, tuple) and len(out) == 2):
+            raise InterfaceError(f"{who} must return (q_next, v_next); got {out!r}"[:300])
+        layout = self._true_model.layout
+        q_next = array(f"{who}: q_next", out[0], (layout.nq,), InterfaceError, check_finite=False)
+        v_next = array(f"{who}: v_next", out[1], (layout.nv,), InterfaceError, check_finite=False)
+        return q_next, v_next
 
     # --------------------------------------------------------------------------- one step
     def check_step_arguments(

@@ -400,3 +400,34 @@ def test_live_viewer_timeout_is_bounded(timeout):
 
     with pytest.raises(QuadmanipError, match=r"timeout_s = .* is not accepted: .*\(0, 600\] s"):
         LiveViewer(qm.QuadManipModel.from_params(), timeout_s=timeout)
+
+
+class WrappedPlant:
+    """A plant of yours around the real one; ``wrong`` breaks what step returns."""
+
+    def __init__(self, wrong):
+        self.inner = qm.Plant(qm.QuadManipModel.from_params())
+        self.model, self.rotors, self.wrong = self.inner.model, self.inner.rotors, wrong
+
+    def set_load_mass(self, mass_kg):
+        self.inner.set_load_mass(mass_kg)
+
+    def step(self, q, v, inp, dt_s):
+        q_next, v_next = self.inner.step(q, v, inp, dt_s)
+        if self.wrong == "one":
+            return q_next
+        if self.wrong == "short":
+            return q_next[:3], v_next
+        return q_next, v_next
+
+
+@pytest.mark.parametrize("wrong, needle", [("one", "must return \\(q_next, v_next\\)"),
+                                           ("short", "q_next must be an array of shape")])
+def test_a_plant_returning_the_wrong_thing_is_named(wrong, needle):  # fmt: skip
+    loop = ClosedLoop(WrappedPlant(wrong), Hover())
+    with pytest.raises(InterfaceError, match=needle):
+        qm.simulate(SHORT, loop=loop)
+
+
+def test_a_plant_of_yours_flies():
+    assert qm.simulate(SHORT, loop=ClosedLoop(WrappedPlant(""), Hover())).diagnostic is None
