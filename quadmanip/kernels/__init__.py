@@ -18,6 +18,9 @@ writes the cache next to the sources when that folder is writable and otherwise 
 ``site-packages`` and no ``NUMBA_CACHE_DIR``), this package sets ``NUMBA_CACHE_DIR`` to
 ``~/.cache/quadmanip/numba`` (or a folder in the temporary directory) before importing numba.
 
+A cache entry that cannot be read (a truncated or corrupted ``.nbi`` / ``.nbc`` file) is not
+fatal: that kernel is compiled again and cached anew, and stderr says so once per folder.
+
 Arguments of compiled kernels: pass floats and tuples of floats (not ints), or C-contiguous
 float64 arrays; each new combination of argument types is compiled (and cached) once.
 """
