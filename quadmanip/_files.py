@@ -309,6 +309,11 @@ def remove_stale_staging(out_dir: str | os.PathLike) -> list[Path]:
         if pid == os.getpid() or _pid_alive(pid):
             continue
         journal = stage / _JOURNAL
+        if stage.name.startswith(_LEGACY_STAGING):
+            if _restore_legacy(out, stage):
+                shutil.rmtree(stage, ignore_errors=True)
+                removed.append(stage)
+            continue
         if os.path.lexists(journal) and not os.path.lexists(stage / _COMMITTED):
             try:
                 data = json.loads(journal.read_text(encoding="utf-8"))
@@ -324,6 +329,25 @@ def remove_stale_staging(out_dir: str | os.PathLike) -> list[Path]:
         shutil.rmtree(stage, ignore_errors=True)
         removed.append(stage)
     return removed
+
+
+def _restore_legacy(out: Path, stage: Path) -> bool:
+    """A staging folder of an earlier version (no hashes to prove anything): move the
+    previous run's files it holds back where nothing took their place, delete nothing in
+    ``out``; True when nothing of the previous run is left in it (it can go)."""
+    old = stage / "previous-run"
+    if not old.is_dir() or old.is_symlink():
+        return True
+    left = False
+    for entry in list(old.iterdir()):
+        if _PLAIN_NAME.fullmatch(entry.name) and not os.path.lexists(out / entry.name):
+            try:
+                os.replace(entry, out / entry.name)
+                continue
+            except OSError:
+                pass
+        left = True
+    return not left
 
 
 def _journal_sets(data: Any) -> tuple[dict, dict]:

@@ -357,3 +357,23 @@ def test_the_default_paper_run_folder_is_small_with_unchanged_metrics_figures_an
     back = SimulationResult.load(out)
     np.testing.assert_array_equal(back.q, result.q[::10])
     np.testing.assert_array_equal(back.thrust_applied_N, result.thrust_applied_N[::10])
+
+
+def test_a_staging_folder_of_an_earlier_version_is_restored_without_deleting(tmp_path,
+                                                                              short_result):
+    """An earlier version's staging folder (journal of names, no hashes): the files of the
+    previous run it holds come back, nothing in --out is deleted on its word."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "metrics.json").write_text("the user's or the new run's: not provably either")
+    stage = out / f".quadmanip-run-{_dead_pid()}-old"
+    (stage / "previous-run").mkdir(parents=True)
+    (stage / "previous-run" / "fig3.png").write_bytes(b"old fig")
+    (stage / "previous-run" / "metrics.json").write_text("old metrics")
+    (stage / "journal.json").write_text(json.dumps({"new": ["metrics.json", "../x"],
+                                                    "old": ["fig3.png"]}))  # fmt: skip
+    remove_stale_staging(out)
+    assert (out / "fig3.png").read_bytes() == b"old fig"  # put back
+    assert (out / "metrics.json").read_text().startswith("the user's")  # not deleted
+    assert stage.is_dir()  # what could not go back stays where it was
+    assert (stage / "previous-run" / "metrics.json").read_text() == "old metrics"
