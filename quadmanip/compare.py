@@ -388,6 +388,7 @@ def write_comparison(runs: Sequence[ComparisonRun], out_dir: str | Path) -> dict
     out = check_output_dir(out_dir)
     scenarios = list(dict.fromkeys(r.row["scenario"] for r in runs))
     names = comparison_names(scenarios)
+    remove_stale_staging(out)
     if out.exists():
         check_replaceable(out, COMPARE_SET, names)
     contents: dict[str, bytes] = {
@@ -398,7 +399,6 @@ def write_comparison(runs: Sequence[ComparisonRun], out_dir: str | Path) -> dict
         own = [r for r in runs if r.row["scenario"] == name]
         contents[f"overlay_{name}.png"] = _overlay_png(name, own)
     out.mkdir(parents=True, exist_ok=True)
-    remove_stale_staging(out)
     stage = new_staging(out)
     try:
         for name, data in contents.items():
@@ -503,11 +503,11 @@ def _run_compare(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out)
     partial_name = "compare.partial.csv"
     run_names = [_partial_run_name(i) for i in range(len(pairs))]
+    remove_stale_staging(out)  # a killed command's half swap is undone before the checks
     check_replaceable(out, COMPARE_SET, [*comparison_names([s.name for s in loaded]),
                                          partial_name, *run_names])  # fmt: skip
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    remove_stale_staging(out)
     fingerprints = [_pair_fingerprint(s, v) for s, v in pairs]
     done: dict[int, ComparisonRun] = {}
     if args.resume:

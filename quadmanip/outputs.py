@@ -148,6 +148,7 @@ def check_run_folder(out_dir: str | os.PathLike, names: list[str]) -> Path:
     would write exists but is not a file of an earlier run there (your own ``animation.html``,
     a ``metrics.json`` you edited): the run never overwrites it."""
     out = check_output_dir(out_dir)
+    remove_stale_staging(out)  # a killed run's half swap is undone before the check
     check_replaceable(out, RUN_SET, names)
     return out
 

@@ -221,11 +221,11 @@ def _run(args: argparse.Namespace) -> int:
         print(note, flush=True)
     key = f"sweep:{spec.name}"
     csv_name, png_name, partial_name = (f"{spec.name}.{e}" for e in ("csv", "png", "partial.csv"))
+    remove_stale_staging(out)  # a killed command's half swap is undone before the checks
     check_replaceable(out, key, [csv_name, png_name, partial_name])
     fingerprint = spec_fingerprint(spec, flights)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    remove_stale_staging(out)
     if args.resume:
         partial = PartialTable.resumed(out, partial_name, key, fingerprint)
         print(f"resuming: {len(partial.rows)} of {len(flights)} flights already flown",

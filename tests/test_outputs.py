@@ -377,3 +377,23 @@ def test_a_staging_folder_of_an_earlier_version_is_restored_without_deleting(tmp
     assert (out / "metrics.json").read_text().startswith("the user's")  # not deleted
     assert stage.is_dir()  # what could not go back stays where it was
     assert (stage / "previous-run" / "metrics.json").read_text() == "old metrics"
+
+
+def test_a_run_after_a_swap_killed_halfway_restores_then_replaces(tmp_path, short_result):
+    """The check that refuses files a run did not write comes after the previous run is put
+    back: a killed swap's new (unproved) file does not block the next run."""
+    toml = tmp_path / "short.toml"
+    toml.write_text('name = "short"\nduration_s = 0.2\nestimate_load = false\n')
+    out = tmp_path / "out"
+    argv = ["run", str(toml), "--out", str(out), "--no-progress", "--no-animation"]
+    assert main(argv) == 0
+    old = read_manifest(out)["run"]
+    stage = out / f"{STAGING_PREFIX}{_dead_pid()}-x5"
+    (stage / "previous").mkdir(parents=True)
+    new = {"metrics.json": _record(b'{"new": true}')}
+    (stage / "journal.json").write_text(json.dumps({"set": "run", "new": new, "old": old}))
+    os.replace(out / "metrics.json", stage / "previous" / "metrics.json")
+    (out / "metrics.json").write_bytes(b'{"new": true}')
+    assert main(argv) == 0
+    assert not _staging(out)
+    assert json.loads((out / "metrics.json").read_text())["scenario"] == "short"
