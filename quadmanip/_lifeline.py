@@ -25,7 +25,42 @@ __all__ = [
     "worker_pool",
     "terminate_pool",
     "check_workers",
+    "Terminated",
+    "request_stop",
+    "raise_if_stop_requested",
+    "clear_stop",
 ]
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where the command is, so that it stops like on Ctrl-C."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+_STOP: dict[str, int | None] = {"signum": None}
+
+
+def request_stop(signum: int, frame=None) -> None:
+    """Signal handler: remember the stop, then raise :class:`Terminated`. If the exception
+    is swallowed (a signal handler can run inside a finaliser, whose exceptions Python only
+    prints), :func:`raise_if_stop_requested` raises it again at the next finished flight."""
+    _STOP["signum"] = signum
+    raise Terminated(signum)
+
+
+def raise_if_stop_requested() -> None:
+    """Raise :class:`Terminated` if a stop signal came and the command is still going."""
+    signum = _STOP["signum"]
+    if signum is not None:
+        raise Terminated(signum)
+
+
+def clear_stop() -> None:
+    """Forget a stop request (a new command starts)."""
+    _STOP["signum"] = None
+
 
 _PR_SET_PDEATHSIG = 1
 _WATCH_PERIOD_S = 0.2

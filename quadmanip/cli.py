@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ._lifeline import Terminated, clear_stop, request_stop
 from .compare import add_compare_command
 from .errors import QuadmanipError
 from .sweep_cli import add_parser as _add_sweep
@@ -653,18 +654,6 @@ def _silence_stdout() -> None:
         pass
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, raised where the command is, so that it stops like on Ctrl-C."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum
-
-
-def _raise_terminated(signum, frame) -> None:
-    raise Terminated(signum)
-
-
 def _stop_signals_raise() -> dict:
     """SIGTERM and SIGHUP raise :class:`Terminated` (main thread only); previous handlers."""
     import signal
@@ -676,7 +665,7 @@ def _stop_signals_raise() -> dict:
     for name in ("SIGTERM", "SIGHUP"):
         sig = getattr(signal, name, None)
         if sig is not None:
-            previous[sig] = signal.signal(sig, _raise_terminated)
+            previous[sig] = signal.signal(sig, request_stop)
     return previous
 
 
@@ -686,6 +675,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     global _STATE
     _STATE = _RunState()
+    clear_stop()
     parser = build_parser()
     previous = _stop_signals_raise()
     try:
@@ -712,3 +702,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        clear_stop()

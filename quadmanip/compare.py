@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ._files import atomic_write
+from ._lifeline import raise_if_stop_requested
 from .errors import ParameterError, QuadmanipError
 from .scenario import TIME_TOLERANCE_S, Scenario, load_scenario
 
@@ -278,6 +279,7 @@ def compare(
         bar.set_postfix_str(f"{run.row['scenario']} / {run.row['variant']}", refresh=False)
         if on_run is not None:
             on_run(i, run)
+        raise_if_stop_requested()  # a stop whose exception a finaliser swallowed
 
     try:
         if workers == 1:

@@ -79,6 +79,7 @@ from typing import Any
 import numpy as np
 
 from . import quaternion as quat
+from ._lifeline import raise_if_stop_requested
 from .control.attitude import AttitudeGains
 from .control.position import AxisGains, PositionGains
 from .errors import QuadmanipError
@@ -1057,6 +1058,7 @@ def sweep(
         bar.update(len(new_rows))
         if on_chunk is not None:
             on_chunk(len(rows), len(prepared))
+        raise_if_stop_requested()  # a stop whose exception a finaliser swallowed
 
     try:
         if executor is None:

@@ -182,12 +182,12 @@ def test_sweep_workers_die_with_the_command(tmp_path, sig):
         _cleanup(proc)
     _assert_all_gone(workers)
     if sig == signal.SIGINT:
-        assert code == 130
+        assert code == 130, (stdout.lines, stderr.lines)
         err = stderr.wait_for(r"^interrupted; ").string
         assert "flights kept" in err or "nothing written" in err, err
         assert "Traceback" not in "\n".join(stderr.lines), stderr.lines
     if sig == signal.SIGTERM:  # stopped like Ctrl-C: one line, the right code, no traceback
-        assert code == 128 + signal.SIGTERM
+        assert code == 128 + signal.SIGTERM, (stdout.lines, stderr.lines)
         err = stderr.wait_for(r"stopped by SIGTERM").string
         assert "Traceback" not in "\n".join(stderr.lines), stderr.lines
         assert "flights kept" in err or "nothing written" in err, err

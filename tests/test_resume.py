@@ -326,3 +326,34 @@ def test_a_library_comparison_interrupted_keeps_its_runs(monkeypatch, tmp_path):
         compare_mod.compare([str(tmp_path / "s.toml")], ["paper", "geometric"])
     assert list(exc.value.partial_runs) == [0]
     assert exc.value.partial_runs[0].row["variant"] == "paper"
+
+
+def test_a_stop_signal_swallowed_by_a_finaliser_still_stops_the_sweep(monkeypatch):
+    """A signal handler may run inside a finaliser, where Python only prints the exception:
+    the stop is remembered and raised at the next finished flight."""
+    from quadmanip import _lifeline
+
+    spec = SweepSpec(
+        base="paper",
+        scenario={"duration_s": 0.02, "estimate_load": False, "arm_targets": [],
+                  "disturbances": [], "load_mass_estimate_initial_kg": 0.11},
+        grid={"yaw_rad": [0.0, 0.01, 0.02]}, metrics=["max_abs_yaw_deg"], metrics_after_s=0.01,
+    )  # fmt: skip
+    real = sweep_mod.fly_chunk
+
+    def swallowed_stop_after_first(chunk, *args, **kwargs):
+        rows = real(chunk, *args, **kwargs)
+        if chunk[0][0] == 0:
+            try:
+                _lifeline.request_stop(signal.SIGTERM)
+            except _lifeline.Terminated:
+                pass  # what a finaliser does with it
+        return rows
+
+    monkeypatch.setattr(sweep_mod, "fly_chunk", swallowed_stop_after_first)
+    try:
+        with pytest.raises(_lifeline.Terminated) as exc:
+            sweep(spec)
+    finally:
+        _lifeline.clear_stop()
+    assert [r["flight"] for r in exc.value.partial_table.rows] == [0]  # kept, then stopped
