@@ -104,6 +104,7 @@ _STAGING_RE = re.compile(
 )
 _PLAIN_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]{0,200}")
 _HEX64 = re.compile(r"[0-9a-f]{64}")
+_TAIL_MAX_BYTES = 1_000_000  # a growing file's unproved tail: one row at most
 _MANIFEST_MAX_BYTES = 16_000_000  # far above any real manifest (about 150 bytes per file)
 _JOURNAL = "journal.json"  # inside a staging folder: the names and hashes being swapped
 _OLD = "previous"  # inside a staging folder: the replaced files during the swap
@@ -154,8 +155,9 @@ def _sha256(path: Path, limit: int | None = None) -> str | None:
 
 
 def file_record(path: str | os.PathLike, prefix: bool = False) -> dict[str, Any]:
-    """The manifest record of a file: its SHA-256 and size (``prefix``: only that many first
-    bytes are the package's; a file written as it grows, like a partial sweep table)."""
+    """The manifest record of a file: its SHA-256 and size (``prefix``: a file written as it
+    grows, like a partial sweep table: its first ``size`` bytes are the package's, and what
+    follows may only be the one line being written when the process was killed)."""
     path = Path(path)
     size = os.lstat(path).st_size
     record: dict[str, Any] = {"sha256": _sha256(path), "size": size}
@@ -173,8 +175,17 @@ def proved(out: Path, name: str, record: Any) -> bool:
     if not isinstance(size, int) or isinstance(size, bool) or size < 0:
         return False
     path = out / name
-    if record.get("prefix"):
-        return _sha256(path, size) == record["sha256"]
+    if record.get("prefix"):  # the first `size` bytes, then at most the one line written
+        if _sha256(path, size) != record["sha256"]:  # just before the process was killed
+            return False
+        try:
+            with open(path, "rb") as fh:
+                fh.seek(size)
+                tail = fh.read(_TAIL_MAX_BYTES + 1)
+        except OSError:
+            return False
+        lines = 2 if size == 0 else 1  # an empty start: the header comes with the first row
+        return len(tail) <= _TAIL_MAX_BYTES and tail.count(b"\n") <= lines
     try:
         if os.lstat(path).st_size != size:
             return False

@@ -104,12 +104,12 @@ def lifeline_code(parent_pid: int) -> str:
 
 
 def _init_worker(parent_pid: int) -> None:
-    die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the parent, which stops us
     for name in ("SIGTERM", "SIGHUP"):  # the parent's handlers (inherited by fork) are not ours
         sig = getattr(signal, name, None)
         if sig is not None:
             signal.signal(sig, signal.SIG_DFL)
+    die_with_parent(parent_pid)
 
 
 def check_workers(workers, what: str = "workers") -> int:
@@ -128,18 +128,17 @@ def check_workers(workers, what: str = "workers") -> int:
 
 
 def terminate_pool(pool: ProcessPoolExecutor) -> None:
-    """Stop a pool now: cancel what has not started, terminate the workers by their pid."""
+    """Stop a pool now: cancel what has not started, kill the workers by their pid (SIGKILL:
+    a worker holds nothing to save, its flight is discarded, and no Python handler it may
+    have inherited from this process runs in it)."""
     processes = list(getattr(pool, "_processes", {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in processes:
         with contextlib.suppress(Exception):
-            proc.terminate()
+            proc.kill()
     for proc in processes:
         with contextlib.suppress(Exception):
-            proc.join(timeout=5.0)
-            if proc.is_alive():
-                proc.kill()
-                proc.join(timeout=5.0)
+            proc.join(timeout=10.0)
 
 
 @contextlib.contextmanager

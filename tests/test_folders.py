@@ -401,3 +401,26 @@ def test_a_manifest_that_is_a_folder_is_refused(tmp_path, capsys):
     (out / MANIFEST).mkdir(parents=True)
     _refused(["run", str(tmp_path / "short.toml"), "--out", str(out), "--no-progress"], capsys,
              [out], "not a regular file")  # fmt: skip
+
+
+def test_a_growing_files_proof_covers_its_prefix_and_one_unproved_line(tmp_path):
+    from quadmanip._files import proved
+
+    out = tmp_path
+    (out / "t.csv").write_bytes(b"flight,x\n0,1\n")
+    import hashlib
+
+    head = b"flight,x\n0,1\n"
+    record = {"sha256": hashlib.sha256(head).hexdigest(), "size": len(head), "prefix": True}
+    assert proved(out, "t.csv", record)
+    (out / "t.csv").write_bytes(head + b"1,2\n")  # the row written before its proof
+    assert proved(out, "t.csv", record)
+    (out / "t.csv").write_bytes(head + b"1,2\n2,3\n")  # more than one unproved line: yours
+    assert not proved(out, "t.csv", record)
+    (out / "t.csv").write_bytes(b"x" + head)  # the proved bytes changed
+    assert not proved(out, "t.csv", record)
+    empty = {"sha256": hashlib.sha256(b"").hexdigest(), "size": 0, "prefix": True}
+    (out / "t.csv").write_bytes(head)  # an empty start, then the header with the first row
+    assert proved(out, "t.csv", empty)
+    (out / "t.csv").write_bytes(b"my,own\n1,2\n3,4\n")
+    assert not proved(out, "t.csv", empty)

@@ -96,8 +96,14 @@ def test_a_killed_sweep_resumes_to_the_uninterrupted_table(tmp_path, uninterrupt
     monkeypatch.setattr(sweep_mod, "fly_chunk", counting)
     assert main(["sweep", str(tmp_path / "six.toml"), "--out", str(out), "--no-progress",
                  "--resume"]) == 0  # fmt: skip
-    assert f"resuming: {kept} of 6 flights already flown" in capsys.readouterr().out
-    assert len(flown) == 6 - kept  # only the missing flights flew
+    # the rows proved in the manifest are kept (a row written in the instant before SIGKILL,
+    # before its proof, is flown again)
+    import re
+
+    proved = int(re.search(r"resuming: (\d+) of 6 flights already flown",
+                           capsys.readouterr().out).group(1))  # fmt: skip
+    assert 1 <= proved <= kept
+    assert len(flown) == 6 - proved  # only the missing flights flew
     assert (out / "six.csv").read_bytes() == uninterrupted
     assert not (out / "six.partial.csv").exists()
 
@@ -277,8 +283,12 @@ def test_a_killed_comparison_resumes_to_the_uninterrupted_files(tmp_path, monkey
     capsys.readouterr()
     assert main(["compare", str(tmp_path / "s.toml"), "--variants", VARIANTS, "--workers", "1",
                  "--out", str(out), "--no-progress", "--resume"]) == 0  # fmt: skip
-    assert f"resuming: {kept} of 3 flights already flown" in capsys.readouterr().out
-    assert len(flown) == 3 - kept
+    import re
+
+    proved = int(re.search(r"resuming: (\d+) of 3 flights already flown",
+                           capsys.readouterr().out).group(1))  # fmt: skip
+    assert 1 <= proved <= kept  # a flight saved in the instant before SIGKILL, unproved, flies
+    assert len(flown) == 3 - proved
     for name in ("compare.csv", "compare.md", "overlay_s.png"):
         assert (out / name).read_bytes() == (full / name).read_bytes(), name
     assert not list(out.glob("compare.partial*"))
