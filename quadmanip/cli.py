@@ -20,11 +20,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ._lifeline import Terminated, clear_stop, request_stop
 from .compare import add_compare_command
 from .errors import QuadmanipError
 from .sweep_cli import add_parser as _add_sweep
 
-__all__ = ["main", "load_gains_toml", "GainsFile", "builtin_gains_path"]
+__all__ = ["main", "load_gains_toml", "GainsFile", "builtin_gains_path", "resolve_gains_path"]
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -41,6 +42,16 @@ class _Parser(argparse.ArgumentParser):
 
 class _UsageError(QuadmanipError):
     """A bad argument or input file (exit code 2)."""
+
+
+def output_folder(text: str) -> Path:
+    """The ``--out`` argument as a Path; an empty one is refused (it would be the current
+    folder, which nobody means)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not an output folder; give a folder path (e.g. out/run)"
+        )
+    return Path(text)
 
 
 _ATTITUDE_KEYS = {
@@ -102,6 +113,20 @@ def builtin_gains_path(name: str) -> Path:
     return Path(str(resources.files("quadmanip") / "gains" / f"{name}.toml"))
 
 
+def resolve_gains_path(path: str | Path) -> tuple[Path, str]:
+    """The file ``--gains`` names, and how it was chosen: a bare built-in name (``paper``)
+    is always the built-in set, even when a local file of that name exists (then the text
+    says so: pass ``./paper`` for the local file)."""
+    text = str(path)
+    if text in _BUILTIN_GAINS:
+        chosen = builtin_gains_path(text)
+        note = f"the built-in {text!r} gains ({chosen})"
+        if Path(text).exists():
+            note += f"; the local file {text!r} is not used (pass ./{text} to use it)"
+        return chosen, note
+    return Path(path), str(path)
+
+
 def _duplicate_key(text: str) -> str | None:
     """The first key assigned twice in the same table of ``text`` (a line-based scan used only
     to name the key after tomllib reported an overwrite)."""
@@ -160,9 +185,7 @@ def load_gains_toml(path: str | Path) -> GainsFile:
     a duplicated key raise a :class:`QuadmanipError` naming the key and what is accepted.
     ``path`` may also be the name of a built-in gains file (``"paper"``).
     """
-    path = Path(path)
-    if not path.exists() and str(path) in _BUILTIN_GAINS:
-        path = builtin_gains_path(str(path))
+    path, _ = resolve_gains_path(path)
     data = _read_toml(path, "gains file")
     try:
         return _gains_from_table(data)
@@ -275,12 +298,15 @@ def _add_run(sub) -> None:
             "metrics.json, trajectory.npz, fig3.png, fig4.png, animation.html (and "
             "trajectory.csv with --csv) into DIR. DIR holds one run: the files of a previous "
             "run there are replaced all or nothing, and those this run does not write are "
-            "removed. Nothing is written unless the run completes (a run that diverges writes "
-            "its diagnostic and files; Ctrl-C writes nothing and exits 130)."
+            "removed; files it did not write (yours) are never touched, and a run that would "
+            "overwrite one is refused before it flies. Nothing is written unless the run "
+            "completes (a run that diverges writes its diagnostic and files; Ctrl-C or "
+            "SIGTERM writes nothing and exits 130 or 143)."
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO", help="built-in name or TOML path")
-    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, type=output_folder, metavar="DIR",
+                   help="output folder")  # fmt: skip
     p.add_argument(
         "--meshcat",
         action="store_true",
@@ -292,6 +318,12 @@ def _add_run(sub) -> None:
         type=float,
         metavar="S",
         help="with --meshcat: playback speed, times real time (default 1)",
+    )
+    p.add_argument(
+        "--meshcat-host",
+        metavar="ADDRESS",
+        help="with --meshcat: interface the page listens on (default 127.0.0.1, this machine "
+        "only; 0.0.0.0 for every interface)",
     )
     p.add_argument(
         "--keep-open",
@@ -341,22 +373,38 @@ def _add_run(sub) -> None:
 def _run_run(args: argparse.Namespace) -> int:
     import json
 
-    from .outputs import check_output_dir, write_run_outputs
+    from .outputs import check_run_folder, run_names, write_run_outputs
     from .scenario import load_scenario
     from .simulation import ControllerConfig, simulate
     from .targets import check_targets, targets_table
 
-    for option, value in (("--keep-open", args.keep_open), ("--speed", args.speed)):
-        if value not in (None, False) and not args.meshcat:
+    for option, given in (("--keep-open", args.keep_open), ("--speed", args.speed is not None),
+                          ("--meshcat-host", args.meshcat_host is not None)):  # fmt: skip
+        if given and not args.meshcat:
             raise _UsageError(f"{option} needs --meshcat")
+    if args.speed is not None:
+        from .visualization.live import check_speed
+
+        check_speed(args.speed, "--speed")
+    if args.meshcat_host is not None:
+        from .visualization.live import check_host
+
+        check_host(args.meshcat_host)
     scenario = load_scenario(args.scenario)  # fails before anything is written
+    if args.check_targets and scenario.name != "paper":
+        raise _UsageError(
+            f"--check-targets checks the targets of the paper scenario; {args.scenario!r} is "
+            f"scenario {scenario.name!r}, which has none: leave --check-targets out"
+        )
     scenario = _with_recording(scenario, args.record_every, args.record_period)
     save_every = _save_every(scenario, args.save_period)
     _check_recording_fits(scenario)
     config = None
     if args.gains is not None:
         config = _config_from_gains_file(args.gains, ControllerConfig)
-    out = check_output_dir(args.out)
+    # every file the run will write is checked before it flies (a figure needs a sample)
+    out = check_run_folder(args.out, run_names(not args.no_animation, not args.no_figures,
+                                               args.csv))  # fmt: skip
     # The first step loads the per-step kernels (compiles them, the first time after
     # installing numba): said, and done before the progress bar and the live view start.
     _warm_up(scenario, config, quiet=args.no_progress)
@@ -366,7 +414,8 @@ def _run_run(args: argparse.Namespace) -> int:
         from .visualization import LiveViewer
 
         speed = 1.0 if args.speed is None else args.speed
-        viewer = LiveViewer(QuadManipModel.from_params(), speed=speed).start()
+        host = "127.0.0.1" if args.meshcat_host is None else args.meshcat_host
+        viewer = LiveViewer(QuadManipModel.from_params(), speed=speed, host=host).start()
         print(f"Meshcat: {viewer.url} (playback at {speed:g}x real time)", flush=True)
     try:
         result = simulate(
@@ -452,6 +501,7 @@ class _RunState:
     def __init__(self) -> None:
         self.time_s: float | None = None
         self.written = False
+        self.kept: str | None = None  # what an interrupted sweep or comparison kept
 
     def clocked(self, on_sample):
         """``on_sample`` (or nothing) wrapped to remember the simulated time it is called at."""
@@ -470,11 +520,11 @@ _STATE = _RunState()
 def _whole_steps(period_s: float, step_s: float, option: str) -> int:
     """``period_s`` as a whole number >= 1 of ``step_s``, or a usage error naming ``option``."""
     if not (math.isfinite(period_s) and period_s > 0):
-        raise _UsageError(f"{option} {period_s!r}: expected a period > 0 s")
+        raise _UsageError(f"{option} {period_s:.6g}: expected a period > 0 s")
     n = round(period_s / step_s)
     if n < 1 or abs(n * step_s - period_s) > 1e-9 * max(1.0, period_s):
         raise _UsageError(
-            f"{option} {period_s!r}: expected a whole multiple of {step_s:g} s "
+            f"{option} {period_s:.12g}: expected a whole multiple of {step_s:g} s "
             f"(e.g. {max(n, 1) * step_s:.12g} s)"
         )
     return int(n)
@@ -483,6 +533,12 @@ def _whole_steps(period_s: float, step_s: float, option: str) -> int:
 def _with_recording(scenario, record_every: int | None, record_period_s: float | None):
     """The scenario with the recording period of ``--record-every`` / ``--record-period``."""
     if record_period_s is not None:
+        longest = scenario.n_steps * scenario.dt_s
+        if math.isfinite(record_period_s) and record_period_s > longest * (1 + 1e-9):
+            raise _UsageError(
+                f"--record-period {record_period_s:.6g}: expected a period in "
+                f"[{scenario.dt_s:g}, {longest:g}] s (at most the run's duration_s)"
+            )
         record_every = _whole_steps(record_period_s, scenario.dt_s, "--record-period")
     if record_every is None:
         return scenario
@@ -502,6 +558,11 @@ def _save_every(scenario, save_period_s: float | None) -> int:
         return max(1, int(DEFAULT_SAVE_PERIOD_S / record_period_s + 1e-9))
     if save_period_s == 0:
         return 1
+    if math.isfinite(save_period_s) and save_period_s > scenario.duration_s * (1 + 1e-9):
+        raise _UsageError(
+            f"--save-period {save_period_s:.6g}: expected 0 or a period in "
+            f"[{record_period_s:g}, {scenario.duration_s:g}] s (at most the run's duration_s)"
+        )
     return _whole_steps(save_period_s, record_period_s, "--save-period")
 
 
@@ -540,12 +601,13 @@ def _config_from_gains_file(path: Path, config_type):
         load_mass_range_kg=load_range,
         **settings,
     )
+    source = resolve_gains_path(path)[1]
     loads = f"loads {load_range[0]:g}-{load_range[1]:g} kg"
     if cert.passed:
-        print(f"gains from {path}: certified for {loads}")
+        print(f"gains from {source}: certified for {loads}")
     else:
         print(
-            f"gains from {path}: NOT certified for {loads} ({len(cert.failures)} required "
+            f"gains from {source}: NOT certified for {loads} ({len(cert.failures)} required "
             f"condition(s) fail: see quadmanip check-gains --gains {path}); flying "
             "uncertified, any load"
         )
@@ -590,10 +652,10 @@ def _add_bench(sub) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from .bench import format_table, run_benchmark, write_json
+    from .bench import check_json_path, format_table, run_benchmark, write_json
 
-    if args.out is not None and args.out.exists() and args.out.is_dir():
-        raise _UsageError(f"--out {str(args.out)!r} is a folder; expected a JSON file path")
+    if args.out is not None:
+        check_json_path(args.out)  # before the benchmark, which takes minutes
     figures = run_benchmark(quick=args.quick, progress=sys.stderr)
     print(format_table(figures))
     if args.out is not None:
@@ -633,11 +695,30 @@ def _silence_stdout() -> None:
         pass
 
 
+def _stop_signals_raise() -> dict:
+    """SIGTERM and SIGHUP raise :class:`Terminated` (main thread only); previous handlers."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            previous[sig] = signal.signal(sig, request_stop)
+    return previous
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    import signal
+
     global _STATE
     _STATE = _RunState()
+    clear_stop()
     parser = build_parser()
+    previous = _stop_signals_raise()
     try:
         args = parser.parse_args(argv)
         code = int(args.run(args))
@@ -646,11 +727,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except QuadmanipError as exc:
         print(f"quadmanip {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         where = "" if _STATE.time_s is None else f" at t = {_STATE.time_s:.6g} s"
-        done = "the run's files were written" if _STATE.written else "nothing written"
-        print(f"interrupted{where}; {done}", file=sys.stderr)
-        return 130
+        done = _STATE.kept or (
+            "the run's files were written" if _STATE.written else "nothing written"
+        )
+        what = "interrupted"
+        if isinstance(exc, Terminated):
+            what = f"stopped by {signal.Signals(exc.signum).name}"
+        print(f"{what}{where}; {done}", file=sys.stderr)
+        return 128 + exc.signum if isinstance(exc, Terminated) else 130
     except BrokenPipeError:  # the reader went away (e.g. `quadmanip scenarios | head -2`)
         _silence_stdout()
         return 141
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        clear_stop()

@@ -4,8 +4,12 @@
 in worker processes when asked, and :func:`write_comparison` writes ``compare.md``,
 ``compare.csv`` (one row per variant and scenario, the columns of :data:`COLUMNS`) and one
 overlay figure per scenario (``overlay_<scenario>.png``: position error and tilt of every
-variant against time). ``quadmanip compare SCENARIO... --out DIR [--variants a,b]`` is the
-command line.
+variant against time), all or nothing, replacing the previous comparison in that folder
+(:func:`quadmanip._files.commit_files`). ``quadmanip compare SCENARIO... --out DIR
+[--variants a,b]`` is the command line: every pair is checked before the first flies, the
+progress bar advances per flight, workers die with the command whatever ends it, and each
+finished flight's row is kept in ``DIR/compare.partial.csv`` until the comparison is written
+(a stopped comparison keeps it).
 
 Windows: "after the event" starts at the scenario's first dated departure from the paper's
 timeline (a rotor fault, a load change, a push the paper does not have), or at 15 s when it
@@ -17,11 +21,11 @@ from the last true load change (or from 0 s).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import math
-from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from ._files import atomic_write
-from .errors import ParameterError
+from ._lifeline import raise_if_stop_requested
+from .errors import ParameterError, QuadmanipError
 from .scenario import TIME_TOLERANCE_S, Scenario, load_scenario
 
 __all__ = [
@@ -176,6 +181,11 @@ def _run_pair(pair: tuple[str | Scenario, str]) -> ComparisonRun:
 def _check_variants(variants: Sequence[str]) -> tuple[str, ...]:
     from .controllers import VARIANT_NAMES
 
+    if isinstance(variants, (str, bytes)) or not hasattr(variants, "__iter__"):
+        raise ParameterError(
+            f"variants must be a list of variant names (e.g. ['paper', 'geometric']); got "
+            f"{variants!r}"
+        )
     names = tuple(variants)
     if not names:
         raise ParameterError(f"no variant given; accepted: {', '.join(VARIANT_NAMES)}")
@@ -187,28 +197,108 @@ def _check_variants(variants: Sequence[str]) -> tuple[str, ...]:
     return names
 
 
+def check_pairs(pairs: Sequence[tuple[Scenario, str]]) -> None:
+    """Build (without flying) the closed loop of every (scenario, variant) pair, so that an
+    uncertified load, an arm target outside the joint limits or a bad variant is refused
+    before the first pair flies."""
+    from .simulation import build_closed_loop
+
+    for scenario, variant in pairs:
+        try:
+            build_closed_loop(scenario.replace(controller=variant))
+        except QuadmanipError as exc:
+            raise ParameterError(f"scenario {scenario.name!r} with variant {variant!r}: {exc}"
+                                 ) from None  # fmt: skip
+
+
+def _load_all(scenarios: Sequence[str | Scenario]) -> list[Scenario]:
+    from ._files import check_plain_name
+
+    if isinstance(scenarios, (str, Scenario)) or not isinstance(scenarios, Sequence):
+        raise ParameterError(
+            f"scenarios must be a list of built-in names, TOML paths or Scenarios; got "
+            f"{scenarios!r}"
+        )
+    loaded = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
+    if not loaded:
+        raise ParameterError("no scenario given; name a built-in scenario or a TOML file")
+    seen: dict[str, int] = {}
+    for i, sc in enumerate(loaded):
+        if sc.name in seen:
+            raise ParameterError(
+                f"scenarios {seen[sc.name] + 1} and {i + 1} are both named {sc.name!r}: their "
+                "rows and overlay would merge; give each scenario its own name"
+            )
+        seen[sc.name] = i
+        try:
+            check_plain_name(f"overlay_{sc.name}.png", "overlay file")
+        except QuadmanipError as exc:
+            raise ParameterError(f"scenario name {sc.name!r} cannot name a file: {exc}") from None
+    return loaded
+
+
 def compare(
     scenarios: Sequence[str | Scenario],
     variants: Sequence[str] | None = None,
     workers: int = 1,
+    *,
+    progress: bool = False,
+    on_run: Callable[[int, ComparisonRun], None] | None = None,
+    done: dict[int, ComparisonRun] | None = None,
 ) -> list[ComparisonRun]:
     """Run every scenario with every variant (default: all of
     :data:`~quadmanip.controllers.VARIANTS`); ``workers`` > 1 runs them in that many
-    processes. Scenarios are loaded (and so checked) before any run. Rows are ordered by
-    scenario, then variant."""
+    processes (which die with this one). Every pair is checked (scenario loaded, closed loop
+    built) before any flies; scenarios must have distinct names. ``progress``: a bar that
+    advances with every finished flight; ``on_run(index, run)`` is called with each run as
+    soon as it has flown (``index``: its place in the result); ``done``: runs already flown,
+    by index (a resumed comparison), not flown again. An error or Ctrl-C propagates carrying
+    the finished runs as ``exc.partial_runs`` (by index: pass it back as ``done``). Rows are
+    ordered by scenario, then variant."""
+    from ._lifeline import check_workers, worker_pool
     from .controllers import VARIANT_NAMES
 
     names = _check_variants(VARIANT_NAMES if variants is None else variants)
-    if not (isinstance(workers, int) and workers >= 1):
-        raise ParameterError(f"workers must be an integer >= 1; got {workers!r}")
-    loaded = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
-    if not loaded:
-        raise ParameterError("no scenario given; name a built-in scenario or a TOML file")
+    check_workers(workers)
+    if on_run is not None and not callable(on_run):
+        raise ParameterError(f"on_run must be callable or None; got {on_run!r}")
+    loaded = _load_all(scenarios)
     pairs = [(s, v) for s in loaded for v in names]
-    if workers == 1:
-        return [_run_pair(p) for p in pairs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(_run_pair, pairs))
+    check_pairs(pairs)
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(pairs), desc="compare", unit="flight", disable=not progress,
+               leave=False)  # fmt: skip
+    runs: dict[int, ComparisonRun] = dict(done or {})
+    bar.update(len(runs))
+    todo = [(i, p) for i, p in enumerate(pairs) if i not in runs]
+
+    def finished(i: int, run: ComparisonRun) -> None:
+        runs[i] = run
+        bar.update(1)
+        bar.set_postfix_str(f"{run.row['scenario']} / {run.row['variant']}", refresh=False)
+        if on_run is not None:
+            on_run(i, run)
+        raise_if_stop_requested()  # a stop whose exception a finaliser swallowed
+
+    try:
+        if workers == 1:
+            for i, p in todo:
+                finished(i, _run_pair(p))
+        else:
+            from concurrent.futures import as_completed
+
+            with worker_pool(workers) as pool:
+                futures = {pool.submit(_run_pair, p): i for i, p in todo}
+                for future in as_completed(futures):
+                    finished(futures[future], future.result())
+    except BaseException as exc:  # Ctrl-C, a failing run: the finished runs stay reachable
+        with contextlib.suppress(Exception):
+            exc.partial_runs = dict(runs)
+        raise
+    finally:
+        bar.close()
+    return [runs[i] for i in range(len(pairs))]
 
 
 def _cell(value: Any, markdown: bool) -> str:
@@ -268,30 +358,67 @@ def _overlay_png(scenario: str, runs: Sequence[ComparisonRun]) -> bytes:
     return buf.getvalue()
 
 
+COMPARE_SET = "compare"
+"""Key of a comparison's files in the folder's manifest."""
+
+
+def comparison_names(scenario_names: Sequence[str]) -> list[str]:
+    """The files a comparison of these scenarios writes."""
+    return ["compare.md", "compare.csv", *(f"overlay_{n}.png" for n in scenario_names)]
+
+
 def write_comparison(runs: Sequence[ComparisonRun], out_dir: str | Path) -> dict[str, Path]:
     """Write ``compare.md``, ``compare.csv`` and ``overlay_<scenario>.png`` into ``out_dir``
-    (created; each file written atomically, all contents built before the first write);
-    returns the paths by file name."""
+    (created), all or nothing: they replace the previous comparison there (its files the
+    folder's manifest proves; your own files stay, and one that a name would overwrite is
+    refused). Returns the paths by file name."""
+    from ._files import (
+        check_replaceable,
+        commit_files,
+        discard_staging,
+        new_staging,
+        remove_stale_staging,
+    )
     from .outputs import check_output_dir
 
+    if isinstance(runs, (str, bytes)) or not isinstance(runs, Sequence) or not runs or not all(
+        isinstance(r, ComparisonRun) for r in runs
+    ):
+        raise ParameterError(
+            f"runs must be a non-empty list of ComparisonRun (from compare()); got {runs!r}"[:200]
+        )
     out = check_output_dir(out_dir)
+    scenarios = list(dict.fromkeys(r.row["scenario"] for r in runs))
+    names = comparison_names(scenarios)
+    remove_stale_staging(out)
+    if out.exists():
+        check_replaceable(out, COMPARE_SET, names)
     contents: dict[str, bytes] = {
         "compare.md": markdown_table(runs).encode(),
         "compare.csv": _csv_text(runs).encode(),
     }
-    for name in dict.fromkeys(r.row["scenario"] for r in runs):
+    for name in scenarios:
         own = [r for r in runs if r.row["scenario"] == name]
         contents[f"overlay_{name}.png"] = _overlay_png(name, own)
     out.mkdir(parents=True, exist_ok=True)
-    written = {}
-    for name, data in contents.items():
-        with atomic_write(out / name, "wb") as fh:
-            fh.write(data)
-        written[name] = out / name
-    return written
+    stage = new_staging(out)
+    try:
+        for name, data in contents.items():
+            with atomic_write(stage / name, "wb") as fh:
+                fh.write(data)
+        commit_files(out, stage, COMPARE_SET, names)
+    finally:
+        discard_staging(stage)
+    return {name: out / name for name in names}
 
 
 # ------------------------------------------------------------------------- command line
+def _output_folder(text: str) -> Path:
+    from .cli import output_folder
+
+    return output_folder(text)
+
+
 def add_compare_command(sub) -> None:
     """Register ``quadmanip compare`` on the CLI's sub-parsers."""
     from .controllers import VARIANT_NAMES
@@ -306,27 +433,120 @@ def add_compare_command(sub) -> None:
         ),
     )
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--out", required=True, type=_output_folder, help="output folder")
     p.add_argument(
         "--variants",
         default=",".join(VARIANT_NAMES),
         help="comma-separated variant names (default: all)",
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the flights an interrupted comparison of the same scenarios and variants "
+        "kept in --out, and fly only the others",
+    )
     p.set_defaults(run=_run_compare)
 
 
+def _pair_fingerprint(scenario: Scenario, variant: str) -> str:
+    import hashlib
+    import json
+
+    text = json.dumps([scenario.to_dict(), variant], sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _partial_run_name(index: int) -> str:
+    return f"compare.partial.{index:04d}.npz"
+
+
+def _save_run(run: ComparisonRun, path: Path) -> None:
+    import json
+
+    arrays = {
+        "t_s": run.t_s, "position_error_m": run.position_error_m, "tilt_deg": run.tilt_deg,
+        "load_estimate_kg": run.load_estimate_kg, "load_true_kg": run.load_true_kg,
+        "row_json": np.array(json.dumps(run.row)),
+    }  # fmt: skip
+    with atomic_write(path, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def _load_run(path: Path) -> ComparisonRun:
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        return ComparisonRun(
+            json.loads(str(data["row_json"])), data["t_s"], data["position_error_m"],
+            data["tilt_deg"], data["load_estimate_kg"], data["load_true_kg"],
+        )  # fmt: skip
+
+
 def _run_compare(args: argparse.Namespace) -> int:
+    from . import cli
+    from ._files import (
+        check_replaceable,
+        file_record,
+        owned_files,
+        remove_stale_staging,
+        update_record,
+    )
+    from ._lifeline import check_workers
     from .outputs import check_output_dir
+    from .sweep_cli import PartialTable
 
     variants = _check_variants([v.strip() for v in args.variants.split(",") if v.strip()])
-    if args.workers < 1:
-        raise ParameterError(f"--workers must be >= 1; got {args.workers}")
-    for s in args.scenarios:  # every scenario checked before any run or write
-        load_scenario(s)
-    check_output_dir(args.out)
-    runs = compare(args.scenarios, variants, workers=args.workers)
-    written = write_comparison(runs, args.out)
+    check_workers(args.workers, "--workers")
+    loaded = _load_all(args.scenarios)  # every scenario checked before any run or write
+    pairs = [(s, v) for s in loaded for v in variants]
+    check_pairs(pairs)
+    out = check_output_dir(args.out)
+    partial_name = "compare.partial.csv"
+    run_names = [_partial_run_name(i) for i in range(len(pairs))]
+    remove_stale_staging(out)  # a killed command's half swap is undone before the checks
+    check_replaceable(out, COMPARE_SET, [*comparison_names([s.name for s in loaded]),
+                                         partial_name, *run_names])  # fmt: skip
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    fingerprints = [_pair_fingerprint(s, v) for s, v in pairs]
+    done: dict[int, ComparisonRun] = {}
+    if args.resume:
+        owned = owned_files(out, COMPARE_SET)
+        for i, name in enumerate(run_names):
+            record = owned.get(name)
+            if record is not None and record.get("spec") == fingerprints[i]:
+                done[i] = _load_run(out / name)
+        print(f"resuming: {len(done)} of {len(pairs)} flights already flown", flush=True)
+    partial = PartialTable(out, partial_name, COMPARE_SET, "")
+    partial.rows = [dict(done[i].row) for i in sorted(done)]
+    partial.start()
+
+    def keep(index: int, run: ComparisonRun) -> None:
+        name = run_names[index]
+        _save_run(run, out / name)
+        update_record(out, COMPARE_SET, name, {**file_record(out / name),
+                                               "spec": fingerprints[index]})  # fmt: skip
+        partial.add(dict(run.row))
+
+    try:
+        runs = compare(loaded, variants, workers=args.workers, progress=not args.no_progress,
+                       on_run=keep, done=done)  # fmt: skip
+        written = write_comparison(runs, out)
+    except BaseException:
+        kept = len(partial.rows)
+        cli._STATE.kept = (
+            f"{kept} of {len(pairs)} flights kept in {str(partial.path)!r} (rerun with "
+            "--resume to fly the others)"
+        )
+        if kept == 0:
+            from .sweep_cli import _remove_if_only_manifest
+
+            partial.discard()
+            _remove_if_only_manifest(out, created)
+            cli._STATE.kept = "nothing written"
+        raise
     print(markdown_table(runs), end="")
     print("\nwrote " + ", ".join(str(p) for p in written.values()))
     return 0

@@ -25,6 +25,7 @@ __all__ = [
     "RECORDED_BYTES_PER_SAMPLE",
     "MAX_POSITION_M",
     "MAX_ANGLE_RAD",
+    "SIZE_AND_RATE_KEYS",
 ]
 
 _NORM_TOL = 1e-6
@@ -110,11 +111,35 @@ BOUNDS: dict[str, Bound] = {
     "RotorFault.time_s": _TIME,
     "RotorFault.rotor": Bound(1, 4),
     "RotorFault.thrust_factor": Bound(0.0, 1.0, lo_open=True),
+    # sizes and rates of the commands and entry points (not scenario keys)
+    "LiveViewer.speed": Bound(1e-2, 1e3, "x real time"),
+    "LiveViewer.timeout_s": Bound(0.0, 600.0, "s", lo_open=True),
+    "SweepSpec.flights": Bound(1, 100_000, "flights"),
+    "SweepSpec.chunk_size": Bound(1, 10_000, "flights"),
+    "workers": Bound(1, 256, "processes"),
+    "simulate_batch.n_threads": Bound(1, 256, "threads"),
+    "scheduler_timeout_s": Bound(0.0, 600.0, "s", lo_open=True),
 }
-"""The one table of accepted ranges of every numeric scenario key, ``"Class.field"`` ->
+"""The one table of accepted ranges of every numeric scenario key, and of every size and rate
+a command or an entry point accepts (playback speed, flights of a sweep, chunk size, worker
+processes, batch threads, the scheduler's timeout), ``"Class.field"`` ->
 :class:`Bound`. Event times must also lie in ``[0, duration_s]`` and the estimator's times
 obey their order; arm angles must also lie within the joint limits; loads must also lie in
 the range the gains are certified for (checked by :func:`quadmanip.simulate`)."""
+
+
+SIZE_AND_RATE_KEYS = (
+    "LiveViewer.speed",
+    "LiveViewer.timeout_s",
+    "SweepSpec.flights",
+    "SweepSpec.chunk_size",
+    "workers",
+    "simulate_batch.n_threads",
+    "scheduler_timeout_s",
+)
+"""The keys of :data:`BOUNDS` that bound a command or an entry point rather than a scenario
+key: ``--speed`` / ``LiveViewer(speed=)``, the flights of a sweep, its chunk size, worker
+processes of sweep and compare, the threads of ``simulate_batch``, the scheduler's timeout."""
 
 
 # ------------------------------------------------------------------------------ validators
@@ -125,6 +150,11 @@ def _fail(where: str, value: Any, accepted: str) -> ScenarioError:
 def _number(where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise _fail(where, value, "a finite number")
+    if isinstance(value, np.floating) and value.dtype.itemsize < 8:
+        raise ScenarioError(
+            f"{where} = {value!r} is a {value.dtype} ({float(value)!r} as a double, not "
+            f"{str(value)}); give a Python float or a float64"
+        )
     try:
         x = float(value)
     except OverflowError:  # an int beyond the float range
@@ -148,12 +178,37 @@ def _ranged(
     bad_hi = hi is not None and x > hi
     if bad_lo or bad_hi:
         if bound is not None:
-            raise _fail(where, value, f"a number in {bound.describe()}")
+            shown = value
+            if bound.unit.startswith("rad"):  # the value in degrees too
+                shown = f"{value!r} ({math.degrees(x):.6g} {bound.unit.replace('rad', 'deg', 1)})"
+                limits = ""
+                if "angles" in where:  # an arm angle: its joint's limit is the narrower one
+                    limits = "; " + _joint_limits_text(where)
+                raise ScenarioError(
+                    f"{where} = {shown} is not accepted; expected a number in "
+                    f"{bound.describe()}{limits}"
+                )
+            raise _fail(where, shown, f"a number in {bound.describe()}")
         left = "(" if lo_open else "["
         lo_s = "-inf" if lo is None else f"{lo:g}"
         hi_s = "inf)" if hi is None else f"{hi:g}]"
         raise _fail(where, value, f"a number in {left}{lo_s}, {hi_s} {unit}".rstrip())
     return x
+
+
+def _joint_limits_text(where: str) -> str:
+    """The default arm's joint limits in degrees (for the joint ``[j]`` of ``where``)."""
+    from .params import ArmParams
+
+    limits = ArmParams().joint_limits_rad
+    names = ("arm_yaw", "arm_shoulder", "arm_elbow")
+    index = where.rsplit("[", 1)[-1].rstrip("]")
+    joints = [int(index)] if index.isdigit() and int(index) < 3 else range(3)
+    parts = [
+        f"{names[j]} [{math.degrees(limits[j][0]):.6g}, {math.degrees(limits[j][1]):.6g}] deg"
+        for j in joints
+    ]
+    return "the joint limits of the default arm: " + ", ".join(parts)
 
 
 def _bounded(owner: str, name: str, value: Any) -> float:

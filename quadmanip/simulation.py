@@ -382,8 +382,14 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    if not (math.isfinite(sample_period_s) and sample_period_s > 0):
+    if (isinstance(sample_period_s, bool) or not isinstance(sample_period_s, (int, float))
+            or not (math.isfinite(sample_period_s) and sample_period_s > 0)):  # fmt: skip
         raise ParameterError(f"sample_period_s must be finite and > 0 s; got {sample_period_s!r}")
+    for name, callback in (("on_sample", on_sample), ("plant_factory", plant_factory)):
+        if callback is not None and not callable(callback):
+            raise ParameterError(f"{name} must be callable or None; got {callback!r}")
+    if isinstance(events, (str, bytes)) or not isinstance(events, (tuple, list)):
+        raise ParameterError(f"events must be a tuple of events; got {events!r}")
     from . import engine
     from .engine.components import ComponentVehicle
 
@@ -457,7 +463,7 @@ def simulate_batch(
     """
     from . import engine
 
-    if isinstance(scenarios, (str, Scenario)) or not hasattr(scenarios, "__iter__"):
+    if isinstance(scenarios, (str, bytes, Scenario)) or not hasattr(scenarios, "__iter__"):
         raise ScenarioError(
             f"scenarios must be a non-empty sequence of Scenario; got {scenarios!r}"
         )
@@ -478,8 +484,15 @@ def simulate_batch(
         raise ParameterError(
             f"loops must be None or one ClosedLoop (or None) per scenario ({n}); got {loops!r}"
         )
-    if isinstance(n_threads, bool) or not isinstance(n_threads, int) or not 1 <= n_threads <= 64:
-        raise ParameterError(f"n_threads must be an integer in [1, 64]; got {n_threads!r}")
+    from .scenario_bounds import BOUNDS
+
+    threads = BOUNDS["simulate_batch.n_threads"]
+    if (not isinstance(n_threads, int) or isinstance(n_threads, bool)
+            or not threads.lo <= n_threads <= threads.hi):  # fmt: skip
+        raise ParameterError(
+            f"n_threads = {n_threads!r} is not accepted: expected an integer number of "
+            f"threads in [{int(threads.lo)}, {int(threads.hi)}]"
+        )
     params = params or VehicleParams()
     if not isinstance(params, VehicleParams):
         raise ParameterError(f"params must be a VehicleParams; got {params!r}")

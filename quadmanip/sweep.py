@@ -26,14 +26,14 @@ Random draws (one ``numpy`` generator seeded with ``seed``, so a sweep is reprod
 
 TOML file (``quadmanip sweep FILE.toml --out DIR``)::
 
-    name = "domain_of_attraction"
+    name = "domain_of_attraction"  # a plain file name: DIR/<name>.csv, DIR/<name>.png
     base = "paper"                 # built-in scenario or a scenario file (relative path)
     metrics = ["tilt_convergence_time_s", "max_tilt_deg_after_15s"]   # default: all
     metrics_after_s = 15.0         # the settle time of SimulationResult.metrics
     settle_tilt_deg = 5.0          # convergence: tilt below this ...
     settle_position_error_m = 0.5  # ... and distance to the reference below this [m]
     certified_load_range_kg = [0.0, 0.11]  # or false: fly uncertified
-    chunk_size = 8                 # flights per task
+    chunk_size = 8                 # flights per batch (batched = true)
     batched = false                # true: each chunk flies as one batch (quadmanip.batch)
 
     [scenario]                     # keys of the scenario schema, for every flight
@@ -63,6 +63,7 @@ run) and the flight metrics of :data:`FLIGHT_METRICS`.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import math
@@ -78,11 +79,13 @@ from typing import Any
 import numpy as np
 
 from . import quaternion as quat
+from ._lifeline import raise_if_stop_requested
 from .control.attitude import AttitudeGains
 from .control.position import AxisGains, PositionGains
 from .errors import QuadmanipError
 from .results import SimulationResult
 from .scenario import Scenario, load_scenario
+from .scenario_bounds import BOUNDS
 from .simulation import ControllerConfig, check_certified_loads, simulate
 
 if sys.version_info >= (3, 11):
@@ -102,6 +105,9 @@ __all__ = [
     "load_sweep",
     "fly_chunk",
     "convergence_time_s",
+    "spec_fingerprint",
+    "check_chunk_memory",
+    "check_chunk_size",
 ]
 
 DISTRIBUTIONS = ("uniform", "normal", "choice", "uniform_quaternion", "uniform_ball")
@@ -135,6 +141,8 @@ _NOT_BY_DEFAULT = {
     "divergence_time_s",
     "divergence_cause",
 }
+_FILE_STEM = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]{0,119}")
+_PREPARE_BAR_FROM = 2000  # flights: from this many, building them shows a progress bar
 _PATH_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 _ATTITUDE_KEYS = {
     "lambda": "lambda_",
@@ -147,6 +155,24 @@ _AXIS_KEYS = ("a1", "a2", "a3", "accel_limit_m_s2")
 
 class SweepError(QuadmanipError, ValueError):
     """A sweep specification is malformed (unknown parameter, distribution, metric, ...)."""
+
+
+def check_chunk_size(size: Any, what: str = "chunk_size") -> int:
+    """``size`` as an int within ``BOUNDS["SweepSpec.chunk_size"]``, else a SweepError."""
+    bound = BOUNDS["SweepSpec.chunk_size"]
+    ok = isinstance(size, int) and not isinstance(size, bool)
+    if not ok or not bound.lo <= size <= bound.hi:
+        raise SweepError(
+            f"{what} = {size!r} is not accepted: expected an integer number of flights per "
+            f"task in [{int(bound.lo)}, {int(bound.hi)}]"
+        )
+    return size
+
+
+def _is_numeric(value: Any) -> bool:
+    if isinstance(value, (list, tuple)):
+        return all(_is_numeric(v) for v in value)
+    return isinstance(value, (int, float, np.integer, np.floating, bool, np.bool_))
 
 
 # ------------------------------------------------------------------------------ paths
@@ -262,6 +288,13 @@ def _config_from_gains(
     top = check(gains, ("attitude", "position"), "gains")
     att = check(top.get("attitude", {}), tuple(_ATTITUDE_KEYS), "gains.attitude")
     pos = check(top.get("position", {}), ("form", "x", "y", "z"), "gains.position")
+    for key, value in att.items():
+        ok = isinstance(value, (list, tuple)) and len(value) == 3
+        if not ok or not all(_is_numeric(x) and not isinstance(x, bool) for x in value):
+            raise SweepError(
+                f"{where}: gains.attitude.{key} = {value!r} is not accepted; expected 3 numbers "
+                "(roll, pitch, yaw)"
+            )
     try:
         attitude = AttitudeGains(**{_ATTITUDE_KEYS[k]: tuple(v) for k, v in att.items()})
         axes = {}
@@ -401,7 +434,9 @@ class SweepSpec:
         settle_position_error_m: Convergence threshold on the distance to the reference [m].
         certified_load_range_kg: Load range [kg] the gains must be certified for (``None``:
             fly uncertified); flights outside it are refused before any flies.
-        chunk_size: Flights per task sent to an executor.
+        chunk_size: Flights flown together as one batch (with ``batched``); a sweep that is
+            not batched sends each flight as its own task, so that progress and ``on_row``
+            follow every flight. At most ``BOUNDS["SweepSpec.chunk_size"]``.
         batched: Fly each chunk's flights together (:func:`quadmanip.batch.simulate_batch`;
             a flight's result then agrees with its single run to round-off, ~1e-10, and the
             table is bit-identical for a given chunk size wherever the chunks run).
@@ -433,8 +468,12 @@ class SweepSpec:
                 object.__setattr__(self, "base", load_scenario(self.base))
             except QuadmanipError as exc:
                 raise SweepError(f"{o}.base: {exc}") from None
-        if not isinstance(self.name, str) or not self.name.strip():
-            raise SweepError(f"{o}.name must be a non-empty string; got {self.name!r}")
+        if not isinstance(self.name, str) or not _FILE_STEM.fullmatch(self.name):
+            raise SweepError(
+                f"{o}.name = {self.name!r} is not accepted: it names the files <name>.csv and "
+                "<name>.png inside --out, so it must be a plain file name (letters, digits, "
+                "_ . + = -; no '/', no leading '.' or '-', at most 120 characters)"
+            )
         if (self.grid is None) == (self.random is None):
             raise SweepError(f"{o}: give exactly one of grid and random; got both or neither")
         if self.grid is not None:
@@ -480,8 +519,15 @@ class SweepSpec:
                 raise SweepError(f"{o}.{name} must be a number > 0; got {value!r}")
         if not isinstance(self.batched, bool):
             raise SweepError(f"{o}.batched must be true or false; got {self.batched!r}")
-        if not isinstance(self.chunk_size, int) or self.chunk_size < 1:
-            raise SweepError(f"{o}.chunk_size must be an integer >= 1; got {self.chunk_size!r}")
+        check_chunk_size(self.chunk_size, f"{o}.chunk_size")
+        self._check_parameters()
+        n = self.n_flights
+        bound = BOUNDS["SweepSpec.flights"]
+        if n > bound.hi:
+            raise SweepError(
+                f"{o}: {n:,} flights is not accepted: a sweep flies at most {int(bound.hi):,} "
+                "(fewer grid values or a smaller count; split a larger study into sweeps)"
+            )
         if self.metrics is not None:
             if isinstance(self.metrics, str) or not all(isinstance(m, str) for m in self.metrics):
                 raise SweepError(f"{o}.metrics must be a list of names; got {self.metrics!r}")
@@ -490,9 +536,84 @@ class SweepSpec:
                 if m not in known:
                     raise SweepError(f"{o}.metrics: unknown metric {m!r}; accepted: {known}")
             object.__setattr__(self, "metrics", tuple(self.metrics))
+        if not isinstance(self.figure, Mapping):
+            raise SweepError(f"{o}.figure must be a table (x, y, group); got {self.figure!r}")
         for key in self.figure:
             if key not in ("x", "y", "group"):
                 raise SweepError(f"{o}.figure: unknown key {key!r}; accepted: x, y, group")
+        self._check_figure()
+
+    # ------------------------------------------------------------------------ checks
+    def _check_parameters(self) -> None:
+        """Refuse one quantity swept twice in two units (``yaw_rad`` and ``yaw_deg``): which
+        one flies would depend on the order, and the table would record the other."""
+        seen: dict[str, str] = {}  # quantity -> first parameter naming it
+        for name in self.parameters:
+            head, _, last = name.rpartition(".")
+            key = re.sub(r"(\[\d+\])+$", "", last)
+            unit = next((u for u in ("_deg_s", "_rad_s", "_deg", "_rad") if key.endswith(u)), "")
+            if not unit:
+                continue
+            quantity = f"{head}.{key[: -len(unit)]}{'_s' if unit.endswith('_s') else ''}"
+            first = seen.setdefault(quantity, name)
+            first_key = re.sub(r"(\[\d+\])+$", "", first.rpartition(".")[2])
+            if not first_key.endswith(unit):
+                raise SweepError(
+                    f"SweepSpec: {first!r} and {name!r} sweep the same quantity in two units; "
+                    "sweep only one of them"
+                )
+
+    def _numeric_columns(self) -> tuple[set[str], set[str]]:
+        """Names a figure may plot as x or y (numeric) and every name it may group by."""
+        numeric = {"flight", "divergence_time_s", "survived"}
+        every = set(numeric) | {"divergence_cause"}
+        probe = SimulationResult.allocate(self.base, _series_layout(), n_samples=1)
+        with np.errstate(all="ignore"):
+            probe_metrics = probe.metrics(self.metrics_after_s)
+        for name in self.metric_names():
+            every.add(name)
+            if not isinstance(probe_metrics.get(name), str):
+                numeric.add(name)
+        for name in self.parameters:
+            every.add(name)
+            samples = self._sample_values(name)
+            if all(_is_numeric(v) for v in samples):
+                numeric.add(name)
+        return numeric, every
+
+    def _sample_values(self, name: str) -> list[Any]:
+        if self.grid is not None:
+            return list(self.grid[name])
+        out: list[Any] = []
+        for group in self.random:
+            dist = group["parameters"].get(name)
+            if dist is not None and dist["distribution"] == "choice":
+                out += list(dist["values"])
+            elif dist is not None:
+                out.append(0.0)
+        return out
+
+    def _check_figure(self) -> None:
+        """The ``figure`` table names columns the table will have, numeric ones as x and y
+        (checked before any flight flies)."""
+        if not self.figure:
+            return
+        numeric, every = self._numeric_columns()
+        for key in ("x", "y", "group"):
+            if key not in self.figure:
+                continue
+            value = self.figure[key]
+            base = re.sub(r"\[\d+\]$", "", value) if isinstance(value, str) else value
+            allowed = every if key == "group" else numeric
+            if not isinstance(value, str) or base not in allowed:
+                kind = "a column" if key == "group" else "a numeric column"
+                why = (
+                    f" ({value!r} is text)" if isinstance(value, str) and base in every else ""
+                )
+                raise SweepError(
+                    f"SweepSpec.figure.{key} = {value!r} is not accepted{why}: expected {kind} "
+                    f"of the table: {sorted(allowed)}"
+                )
 
     # ------------------------------------------------------------------------ metrics
     def known_metrics(self) -> list[str]:
@@ -509,6 +630,13 @@ class SweepSpec:
         if self.metrics is not None:
             return tuple(self.metrics)
         return tuple(m for m in self.known_metrics() if m not in _NOT_BY_DEFAULT)
+
+    @property
+    def n_flights(self) -> int:
+        """How many flights the sweep flies (counted, not built)."""
+        if self.grid is not None:
+            return math.prod(len(v) for v in self.grid.values())
+        return sum(group["count"] for group in self.random)
 
     @property
     def parameters(self) -> tuple[str, ...]:
@@ -536,15 +664,22 @@ class SweepSpec:
                 out.append({k: _draw(d, rng) for k, d in group["parameters"].items()})
         return out
 
-    def flights(self) -> list[Flight]:
+    def flights(self, progress: bool = False) -> list[Flight]:
         """Every flight's scenario and configuration, validated (raises :class:`SweepError`
-        naming the flight and the value for the first bad one)."""
+        naming the flight and the value for the first bad one); ``progress``: show a bar
+        while they are built (about 1 ms per flight)."""
         base_scenario = self.base.to_dict()
         _merge(base_scenario, _plain_tree(self.scenario), "scenario")
         base_gains = _gains_dict(ControllerConfig())
         _merge(base_gains, _plain_tree(self.gains), "gains")
+        from .params import ArmParams
+
+        joint_limits = ArmParams().joint_limits_rad  # the vehicle every flight flies
         flights = []
+        bar = _progress(self.n_flights, f"{self.name}: preparing", progress and
+                        self.n_flights >= _PREPARE_BAR_FROM)  # fmt: skip
         for index, values in enumerate(self.values()):
+            bar.update(1)
             sc, gains = copy.deepcopy(base_scenario), copy.deepcopy(base_gains)
             for key, value in values.items():
                 parts = _parse_path(key)
@@ -556,10 +691,12 @@ class SweepSpec:
             try:
                 scenario = Scenario.from_dict(sc, where="scenario")
                 check_certified_loads(scenario, self.certified_load_range_kg)
+                scenario.check_arm_limits(joint_limits)
             except QuadmanipError as exc:
                 raise SweepError(f"{where}: {exc}") from None
             config = _config_from_gains(gains, self.certified_load_range_kg, where)
             flights.append(Flight(index, values, scenario, config))
+        bar.close()
         return flights
 
 
@@ -725,15 +862,39 @@ class SweepTable:
 
     @classmethod
     def read_csv(cls, path: str | Path) -> SweepTable:
-        """Read a table written by :meth:`to_csv`."""
-        with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            columns = tuple(next(reader))
-            rows = [
-                {c: _parse_cell(c, v) for c, v in zip(columns, line, strict=True)}
-                for line in reader
-            ]
+        """Read a table written by :meth:`to_csv`; a file that is not one (empty, unreadable,
+        rows of another width, no ``flight`` column) raises :class:`SweepError` naming it."""
+        if not isinstance(path, (str, Path)) or not str(path).strip():
+            raise SweepError(f"path must be the path of a sweep table (CSV); got {path!r}")
+        try:
+            with open(path, newline="", encoding="utf-8") as fh:
+                lines = list(csv.reader(fh))
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            raise SweepError(f"cannot read the sweep table {str(path)!r}: {exc}") from None
+        if not lines or "flight" not in lines[0]:
+            raise SweepError(
+                f"{str(path)!r} is not a sweep table: expected a header row with a 'flight' "
+                f"column; got {lines[0][:5] if lines else 'an empty file'!r}"
+            )
+        columns = tuple(lines[0])
+        rows = []
+        for number, line in enumerate(lines[1:], start=2):
+            if len(line) != len(columns):
+                raise SweepError(
+                    f"{str(path)!r} line {number}: {len(line)} cells for {len(columns)} columns"
+                )
+            try:
+                rows.append({c: _parse_cell(c, v) for c, v in zip(columns, line, strict=True)})
+            except ValueError:
+                raise SweepError(
+                    f"{str(path)!r} line {number}: flight {line[columns.index('flight')]!r} is "
+                    "not a flight number"
+                ) from None
         return cls(columns, rows)
+
+    def by_flight(self) -> dict[int, dict[str, Any]]:
+        """The rows by flight index (``sweep(..., done=table.by_flight())`` resumes)."""
+        return {int(r["flight"]): r for r in self.rows}
 
     def to_pandas(self):
         """A ``pandas.DataFrame`` of the table (needs pandas, not a dependency)."""
@@ -776,6 +937,47 @@ def _progress(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, unit="flight", disable=not enabled, leave=False)
 
 
+def spec_fingerprint(spec: SweepSpec, flights: Sequence[Flight]) -> str:
+    """SHA-256 of what decides a sweep's table: every flight's values, scenario and gains,
+    the metrics and their settings (``--resume`` refuses rows of another sweep)."""
+    import hashlib
+    import json
+
+    described = {
+        "metrics": list(spec.metric_names()),
+        "settings": [
+            spec.metrics_after_s, spec.settle_tilt_deg, repr(spec.settle_position_error_m)
+        ],
+        "batched": spec.batched,
+        "flights": [
+            [f.index, _plain_tree(f.values), _plain_tree(f.scenario.to_dict()),
+             _gains_dict(f.config), _plain(f.config.certified_load_range_kg)]
+            for f in flights
+        ],
+    }  # fmt: skip
+    text = json.dumps(described, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_chunk_memory(flights: Sequence[Flight], size: int, batched: bool) -> None:
+    """Refuse, before any flight flies, a chunk whose recordings would not fit in memory
+    (``RECORDING_LIMIT_BYTES`` for the flights held at once: one, or a batched chunk)."""
+    from .results import RECORDING_LIMIT_BYTES, estimate_recording_bytes
+
+    layout = _series_layout()
+    held = size if batched else 1
+    worst = max((estimate_recording_bytes(f.scenario, layout.nq, layout.nv) for f in flights),
+                default=0)  # fmt: skip
+    need = worst * held
+    if need > RECORDING_LIMIT_BYTES:
+        raise SweepError(
+            f"a chunk of {held} flight(s) needs about {need / 1e9:.3g} GB of memory for its "
+            f"recordings, above the limit of {RECORDING_LIMIT_BYTES / 1e9:.3g} GB; raise "
+            "record_every in [scenario], shorten duration_s"
+            + (" or lower chunk_size" if batched else "")
+        )
+
+
 def sweep(
     spec: SweepSpec | str | Path | None = None,
     *,
@@ -783,6 +985,9 @@ def sweep(
     chunk_size: int | None = None,
     progress: bool = False,
     on_chunk: Callable[[int, int], None] | None = None,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+    done: Mapping[int, Mapping[str, Any]] | None = None,
+    flights: Sequence[Flight] | None = None,
     **fields: Any,
 ) -> SweepTable:
     """Fly every flight of a sweep and return its table (one row per flight, flight order).
@@ -790,60 +995,105 @@ def sweep(
     Args:
         spec: A :class:`SweepSpec`, or the path of a sweep TOML file; ``None``: build one
             from ``fields`` (the fields of :class:`SweepSpec`, e.g. ``grid=...``).
-        executor: Where the chunks of flights run: ``None`` in this process, else any
+        executor: Where the flights run: ``None`` in this process, else any
             ``concurrent.futures.Executor`` (``ProcessPoolExecutor(2)``, or
             ``dask.distributed.Client(...).get_executor()`` for a cluster).
-        chunk_size: Flights per task (default: the spec's).
-        progress: Show a progress bar (library calls are quiet by default).
-        on_chunk: Called as ``on_chunk(flights_done, flights_total)`` after each chunk.
+        chunk_size: Flights flown together as one batch when the spec is ``batched``
+            (default: the spec's); otherwise each flight is its own task, so that the
+            progress and ``on_row`` follow every flight.
+        progress: Show a progress bar that advances with every finished flight (library
+            calls are quiet by default).
+        on_chunk: Called as ``on_chunk(flights_done, flights_total)`` after each task.
+        on_row: Called with each flight's row as soon as it has flown (e.g. to write it).
+        done: Rows of flights already flown, by flight index (a resumed sweep): those
+            flights are not flown again and their rows are used as given.
+        flights: The spec's flights when they are already built (``spec.flights()``).
 
-    Raises :class:`SweepError` for a bad specification or a bad flight (before any flies);
-    an error inside a flight propagates (the remaining chunks are cancelled).
+    Raises :class:`SweepError` for a bad specification, a bad flight or an executor that
+    cannot take work (before any flies); an error inside a flight, or Ctrl-C, propagates
+    (the remaining tasks are cancelled) carrying the finished flights as
+    ``exc.partial_table`` (a :class:`SweepTable`; they were also handed to ``on_row``), so
+    that ``sweep(..., done=exc.partial_table.by_flight())`` resumes.
     """
     if spec is None:
         spec = SweepSpec(**fields)
     elif fields:
         raise SweepError(f"give a spec or its fields, not both; got fields {sorted(fields)}")
     elif not isinstance(spec, SweepSpec):
+        if not isinstance(spec, (str, Path)):
+            raise SweepError(
+                f"spec must be a SweepSpec or the path of a sweep TOML file; got {spec!r}"
+            )
         spec = load_sweep(spec)
-    size = spec.chunk_size if chunk_size is None else chunk_size
-    if not isinstance(size, int) or size < 1:
-        raise SweepError(f"chunk_size must be an integer >= 1; got {size!r}")
+    size = check_chunk_size(spec.chunk_size if chunk_size is None else chunk_size)
     if executor is not None and not callable(getattr(executor, "submit", None)):
         raise SweepError(f"executor must be a concurrent.futures.Executor; got {executor!r}")
-    flights = [(f.index, f.values, f.scenario, f.config) for f in spec.flights()]
+    for name, callback in (("on_chunk", on_chunk), ("on_row", on_row)):
+        if callback is not None and not callable(callback):
+            raise SweepError(f"{name} must be callable or None; got {callback!r}")
+    prepared = spec.flights(progress=progress) if flights is None else list(flights)
+    check_chunk_memory(prepared, size, spec.batched)
+    done = {} if done is None else dict(done)
+    for index in done:
+        if not isinstance(index, int) or not 0 <= index < len(prepared):
+            raise SweepError(f"done: flight {index!r} is not a flight of this sweep")
+    tasks = [(f.index, f.values, f.scenario, f.config) for f in prepared if f.index not in done]
     names = spec.metric_names()
     settings = {
         "metrics_after_s": float(spec.metrics_after_s),
         "settle_tilt_deg": float(spec.settle_tilt_deg),
         "settle_position_error_m": float(spec.settle_position_error_m),
     }
-    chunks = [flights[i : i + size] for i in range(0, len(flights), size)]
-    rows: list[dict[str, Any]] = []
-    bar = _progress(len(flights), spec.name, progress)
+    step = size if spec.batched else 1
+    chunks = [tasks[i : i + step] for i in range(0, len(tasks), step)]
+    rows: list[dict[str, Any]] = [dict(r) for r in done.values()]
+    bar = _progress(len(prepared), spec.name, progress)
+    bar.update(len(rows))
+
+    def finished(new_rows: list[dict[str, Any]]) -> None:
+        for row in new_rows:
+            rows.append(row)
+            if on_row is not None:
+                on_row(row)
+        bar.update(len(new_rows))
+        if on_chunk is not None:
+            on_chunk(len(rows), len(prepared))
+        raise_if_stop_requested()  # a stop whose exception a finaliser swallowed
+
     try:
         if executor is None:
             for chunk in chunks:
-                rows += fly_chunk(chunk, names, settings, spec.batched)
-                bar.update(len(chunk))
-                if on_chunk is not None:
-                    on_chunk(len(rows), len(flights))
+                if spec.batched:
+                    finished(fly_chunk(chunk, names, settings, True))
+                else:
+                    for flight in chunk:
+                        finished(fly_chunk([flight], names, settings, False))
         else:
-            futures = {
-                executor.submit(fly_chunk, c, names, settings, spec.batched): len(c) for c in chunks
-            }
+            futures: dict = {}
+            try:
+                for c in chunks:
+                    futures[executor.submit(fly_chunk, c, names, settings, spec.batched)] = c
+            except RuntimeError as exc:  # e.g. "cannot schedule new futures after shutdown"
+                for future in futures:
+                    future.cancel()
+                raise SweepError(f"the executor {executor!r} cannot take work: {exc}") from None
             try:
                 for future in as_completed(futures):
-                    rows += future.result()
-                    bar.update(futures[future])
-                    if on_chunk is not None:
-                        on_chunk(len(rows), len(flights))
+                    finished(future.result())
             finally:
                 for future in futures:
                     future.cancel()
+    except BaseException as exc:  # Ctrl-C, a failing flight: the finished rows stay reachable
+        with contextlib.suppress(Exception):
+            exc.partial_table = _table_of(rows, spec)
+        raise
     finally:
         bar.close()
-    rows.sort(key=lambda r: r["flight"])
+    return _table_of(rows, spec)
+
+
+def _table_of(rows: list[dict[str, Any]], spec: SweepSpec | None) -> SweepTable:
+    rows = sorted(rows, key=lambda r: r["flight"])
     columns: list[str] = []
     for row in rows:
         columns += [c for c in row if c not in columns]
@@ -873,6 +1123,8 @@ _SPEC_KEYS = (
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read a sweep TOML file (schema in the module docstring); a relative ``base`` path is
     relative to the file. Raises :class:`SweepError` naming the file and the key."""
+    if not isinstance(path, (str, Path)) or not str(path).strip():
+        raise SweepError(f"the sweep file must be a path; got {path!r}")
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -881,14 +1133,20 @@ def load_sweep(path: str | Path) -> SweepSpec:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"sweep file {str(path)!r} is not valid TOML: {exc}") from None
+        from .cli import _duplicate_key
+
+        detail = str(exc)
+        key = _duplicate_key(text) if detail.startswith("Cannot overwrite a value") else None
+        if key is not None:
+            detail = f"key {key!r} is defined twice ({detail})"
+        raise SweepError(f"sweep file {str(path)!r} is not valid TOML: {detail}") from None
     for key in data:
         if key not in _SPEC_KEYS:
             raise SweepError(
                 f"{path.name}: unknown key {key!r}; accepted keys: {', '.join(_SPEC_KEYS)}"
             )
     kwargs: dict[str, Any] = {k: v for k, v in data.items() if k not in ("random",)}
-    kwargs.setdefault("name", path.stem)
+    kwargs.setdefault("name", re.sub(r"[^A-Za-z0-9_.+=-]", "_", path.stem).lstrip(".-") or "sweep")
     base = kwargs.get("base", "paper")
     if isinstance(base, str) and (base.endswith(".toml") or "/" in base):
         kwargs["base"] = str(path.parent / base)
@@ -943,6 +1201,10 @@ def summary_figure(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    if not isinstance(table, SweepTable):
+        raise SweepError(f"table must be a SweepTable; got {table!r}"[:200])
+    if not table.rows:
+        raise SweepError("the table has no rows: nothing to plot")
     spec = table.spec
     fig_spec = dict(spec.figure) if spec is not None else {}
     params = [c for c in table.columns if spec is not None and _belongs(c, spec.parameters)]
@@ -955,6 +1217,11 @@ def summary_figure(
     y = y or fig_spec.get("y") or (metric_cols[0] if metric_cols else "flight")
     group = group or fig_spec.get("group")
     xs, ys = table.column(_columns_of(table, x)[0]), table.column(_columns_of(table, y)[0])
+    for axis, name, values in (("x", x, xs), ("y", y, ys)):
+        if values.dtype == object:
+            raise SweepError(f"summary_figure: {axis} = {name!r} is a text column; give a "
+                             "numeric column")  # fmt: skip
+    xs, ys = xs.astype(float), ys.astype(float)
     survived = table.column("survived")
     fig = Figure(figsize=(9.0, 4.8), constrained_layout=True)
     FigureCanvasAgg(fig)

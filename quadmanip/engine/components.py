@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from ..errors import QuadmanipError
+from ..errors import InterfaceError, QuadmanipError
 from ..events import EventTimeline, World, scenario_events
 from ..recorder import Recorder, fill_truth_diagnostics
 from ..results import ControlLimits, DivergenceDiagnostic, SeriesLayout, SimulationResult
@@ -53,7 +53,7 @@ class ComponentVehicle:
         self.dt, self.every, self.n_steps = scenario.dt_s, scenario.record_every, scenario.n_steps
         self.world = World(plant, loop.sensors, scenario.load_mass_true_kg)
         self.timeline = EventTimeline((*scenario_events(scenario), *events), self.dt,
-                                      self.n_steps)
+                                      self.n_steps, model=model)
         self._ref_steps, self._refs = reference_schedule(scenario, self.n_steps + 1)
         self.q, self.v = initial_configuration(model, scenario)
         self.state = loop.initial_state(self.q, self.v, scenario.load_mass_estimate_initial_kg)
@@ -86,6 +86,8 @@ class ComponentVehicle:
             act, state_next = loop.actuate(mid, command, dt, factor)
             q_next, v_next = loop.world_step(q, v, command, act, dt, world.external_forces,
                                              factor)
+        except InterfaceError:  # a component of yours broke its interface: not a divergence
+            raise
         except QuadmanipError as exc:  # e.g. a non-finite command: stop with a diagnostic
             self.diagnostic = DivergenceDiagnostic(t, f"{type(exc).__name__}: {exc}", q, v)
             return False

@@ -108,7 +108,8 @@ class _Runner:
         for veh in vehicles:
             veh.world = World(_TrueLoad(self, veh.index, veh.scenario.load_mass_true_kg), None,
                               veh.scenario.load_mass_true_kg)
-            veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps)
+            veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps,
+                                         model=veh.model)
             veh.factor_seen = None
         self.active = list(range(len(vehicles)))
         self.forced: list[int] = []
