@@ -246,7 +246,7 @@ def test_events_must_be_a_tuple():
 # --------------------------------------------------------------------- batch and sweep
 @pytest.mark.parametrize("scenarios", [None, 3, "paper", SHORT])
 def test_simulate_batch_refuses_what_is_not_a_list_of_scenarios(scenarios):
-    from quadmanip.batch.loop import simulate_batch
+    from quadmanip.batch import simulate_batch
 
     with pytest.raises(QuadmanipError, match="scenarios must be a non-empty sequence"):
         simulate_batch(scenarios)
@@ -254,7 +254,7 @@ def test_simulate_batch_refuses_what_is_not_a_list_of_scenarios(scenarios):
 
 @pytest.mark.parametrize("threads", [0, 10**6, 1.5, True])
 def test_simulate_batch_bounds_its_threads(threads):
-    from quadmanip.batch.loop import simulate_batch
+    from quadmanip.batch import simulate_batch
 
     with pytest.raises(QuadmanipError, match=r"n_threads = .* \[1, 256\]"):
         simulate_batch([SHORT], n_threads=threads)
