@@ -134,7 +134,12 @@ def test_engine_flies_the_setting_variants_as_the_per_component_loop(variant):
         arm_targets=(ArmTarget(10.5, (0.3, 0.9, 0.6)),), disturbances=())
     assert engine.engine_supports(sc, qm.ControllerConfig()) is None
     fused = qm.simulate(sc)
-    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    loop = qm.build_closed_loop(sc)
+    if variant == "no_estimation":  # a loop without estimator on estimate_load = true is said
+        with pytest.warns(UserWarning, match="no load estimator"):
+            split = qm.simulate(sc, loop=loop)
+    else:
+        split = qm.simulate(sc, loop=loop)
     worst = _series_diff(fused, split, np.inf)
     assert max(worst.values()) <= 1e-9, worst
     paper = qm.simulate(sc.replace(controller="paper"))
