@@ -325,7 +325,9 @@ def test_bench_checks_its_out_before_measuring(tmp_path, capsys, monkeypatch, ta
 def test_bench_writes_its_file_and_nothing_else(tmp_path, capsys, monkeypatch):
     import quadmanip.bench as bench
 
-    monkeypatch.setattr(bench, "run_benchmark", lambda quick: {"quick": quick, "import_s": 0.3})
+    monkeypatch.setattr(
+        bench, "run_benchmark", lambda quick, progress=None: {"quick": quick, "import_s": 0.3}
+    )
     (tmp_path / "keep.txt").write_text("mine")
     assert main(["bench", "--quick", "--out", str(tmp_path / "b.json")]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b.json", "keep.txt"]

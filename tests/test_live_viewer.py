@@ -55,8 +55,9 @@ HUD_ROWS = HEIGHT // 7
 
 
 def shows_the_clock(img: np.ndarray) -> bool:
-    """Black text at the top centre of the view: the page has the quadmanip scene."""
-    hud = img[:HUD_ROWS, WIDTH // 4 : 3 * WIDTH // 4]
+    """Black text at the top centre of the view: the page has the quadmanip scene. (The
+    band stops short of Meshcat's black "Open Controls" bar at the top right, 245 px wide.)"""
+    hud = img[:HUD_ROWS, WIDTH // 4 : WIDTH - 250]
     return int((hud.max(axis=-1) < 60).sum()) > 150
 
 
@@ -132,7 +133,9 @@ def vehicle_mask(img: np.ndarray) -> np.ndarray:
     light grey rotors (the sky behind is blue, the grid mid grey); the clock rows excluded."""
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     dark = img.max(axis=-1) < 50
-    neutral_light = (img.min(axis=-1) > 150) & (abs(r - g) < 15) & (abs(g - b) < 15)
+    # light grey, not the page's pure white (a margin the canvas has not yet filled)
+    neutral_light = ((img.min(axis=-1) > 150) & (img.min(axis=-1) < 250) & (abs(r - g) < 15)
+                     & (abs(g - b) < 15))
     mask = dark | neutral_light
     mask[:HUD_ROWS] = False
     return mask

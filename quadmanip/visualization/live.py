@@ -210,6 +210,7 @@ class LiveViewer:
         self.show_time = bool(show_time)
         self.camera = camera or CameraView.following()
         self.trail = bool(trail)
+        self._robot_hidden = False
         self._trail_world_m: list[np.ndarray] = []  # base positions shown [m], world frame
         self._trail_sent_t: float | None = None
         self._viz = None
@@ -282,6 +283,12 @@ class LiveViewer:
             if self.show_time:
                 _place_clock(viz.viewer)
             self.display(q0)
+            if self.follow:
+                # The robot appears with the first sample, once the scene is centred on it: a
+                # frame moves the robot and then the scene (two messages), which would show it
+                # off-centre by its whole distance from the origin in between.
+                viz.viewer[ROBOT_NODE].set_property("visible", False)
+                self._robot_hidden = True
         except Exception:
             self.close(force=True)
             raise
@@ -391,6 +398,9 @@ class LiveViewer:
         base = base_positions(self.model, qq)[0]
         if self.follow:
             set_centre(viz.viewer, base)
+            if self._robot_hidden and t_s is not None:  # the first sample: now show it
+                viz.viewer[ROBOT_NODE].set_property("visible", True)
+                self._robot_hidden = False
         if self.trail and t_s is not None:
             if self._trail_sent_t is not None and t_s < self._trail_sent_t:  # a new run
                 self._trail_world_m, self._trail_sent_t = [], None
