@@ -5,7 +5,8 @@ Figures (keys of the JSON file):
 * ``import_s``: wall time of ``import quadmanip`` in a fresh interpreter, minus that of an
   interpreter that imports nothing (median of several runs) [s];
 * ``rtf_paper``: the paper scenario end to end (40 s at 1 kHz, RKMK4 on the full coupled
-  plant, recorded every step) as a real-time factor (simulated / wall time), on the active
+  plant, recorded every step) as a real-time factor (simulated / wall time), a process's
+  second run (``rtf_paper_first_run``: its first, which also loads the kernels), on the active
   kernel path (``kernels``: ``fast`` compiled by numba, or ``pure``), and
   ``rtf_paper_other_path`` the same run on the other path (a subprocess), side by side;
 * ``step_us``: one closed-loop step [µs] of that run (``total``), beside what Pinocchio alone
@@ -397,6 +398,9 @@ def _measure(figures: dict[str, Any], quick: bool, announce: _Announcer) -> None
     paper = _short_paper(4.0 if quick else 40.0)
     announce("paper scenario")
     t0 = time.perf_counter()
+    simulate(paper)  # the process's first run: it also loads the kernels it meets
+    figures["rtf_paper_first_run"] = paper.duration_s / (time.perf_counter() - t0)
+    t0 = time.perf_counter()
     result = simulate(paper)
     wall = time.perf_counter() - t0
     figures["paper_sim_time_s"] = paper.duration_s
@@ -448,6 +452,8 @@ def format_table(figures: dict[str, Any]) -> str:
         ("cached start to the first step [s]", figures.get("startup_s")),
         ("four pin.aba on the vehicle (yardstick) [µs]", figures.get("aba4_us")),
         (f"paper scenario, real-time factor ({figures.get('kernels')})", figures.get("rtf_paper")),
+        ("paper scenario, real-time factor, a process's first run",
+         figures.get("rtf_paper_first_run")),
         (
             f"paper scenario, real-time factor ({figures.get('other_path')})",
             figures.get("rtf_paper_other_path"),

@@ -21,6 +21,7 @@ SLOW = {
     "test_compare.py": "controller comparisons over several scenarios",
     "test_crosscheck_mujoco.py": "20 s of the paper scenario on Pinocchio and MuJoCo",
     "test_determinism.py": "noisy flights in two processes",
+    "test_engine.py": "every built-in scenario on the engine and on the per-component loop",
     "test_fast_path.py": "every fault scenario on both kernel paths",
     "test_kernels_paths.py": "fresh processes that compile or load the kernels",
     "test_live_viewer.py": "a live Meshcat run watched in headless Chromium",
