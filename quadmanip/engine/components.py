@@ -107,9 +107,6 @@ class ComponentVehicle:
         self.q, self.v, self.state = q_next, v_next, state_next
         return True
 
-    def finish(self, q=None, v=None) -> None:
-        """The run ended at its last step (the state is the vehicle's own)."""
-
     def result(self, wall_time_s: float) -> SimulationResult:
         """The vehicle's :class:`SimulationResult`."""
         result = self.result_rows
