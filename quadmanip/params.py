@@ -17,6 +17,7 @@ __all__ = [
     "ArmParams",
     "LoadParams",
     "RotorParams",
+    "LandingGearParams",
     "VehicleParams",
     "GRAVITY",
     "PAPER_TORQUE_BOUNDS_NM",
@@ -207,6 +208,37 @@ class RotorParams:
 
 
 @dataclass(frozen=True)
+class LandingGearParams:
+    """Four landing-gear legs under the rotor plane, ending in spherical feet.
+
+    The legs are massless in the dynamics (their mass is part of ``BodyParams.mass_kg``):
+    they add frames and contact points, not inertia. Foot k sits under the diagonal between
+    rotors k and k+1 (numbering: :mod:`quadmanip.rotors`).
+
+    Attributes:
+        height_m: Depth of each foot's centre below O along -z_b [m]; the feet must reach
+            below the hanging arm and load so that the vehicle stands on them.
+        half_span_m: |x| and |y| of each foot's centre in the base frame [m].
+        foot_radius_m: Radius of each spherical foot [m].
+    """
+
+    height_m: float = 0.17
+    half_span_m: float = 0.10
+    foot_radius_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        o = "LandingGearParams"
+        for name in ("height_m", "half_span_m", "foot_radius_m"):
+            object.__setattr__(self, name, v.positive(o, name, getattr(self, name), "m"))
+
+    def foot_positions_m(self) -> tuple[tuple[float, float, float], ...]:
+        """Centres of feet 1..4 in the base frame [m]: (-s, +s), (+s, +s), (+s, -s),
+        (-s, -s) in (x, y), at z = -height_m (between rotors 1-2, 2-3, 3-4, 4-1)."""
+        s, h = self.half_span_m, -self.height_m
+        return ((-s, s, h), (s, s, h), (s, -s, h), (-s, -s, h))
+
+
+@dataclass(frozen=True)
 class VehicleParams:
     """Everything that defines one aerial manipulator; build URDF variants from it."""
 
@@ -214,6 +246,7 @@ class VehicleParams:
     arm: ArmParams = field(default_factory=ArmParams)
     load: LoadParams = field(default_factory=LoadParams)
     rotors: RotorParams = field(default_factory=RotorParams)
+    landing_gear: LandingGearParams = field(default_factory=LandingGearParams)
     name: str = "quadmanip"
 
     def __post_init__(self) -> None:
@@ -222,6 +255,7 @@ class VehicleParams:
             ("arm", ArmParams),
             ("load", LoadParams),
             ("rotors", RotorParams),
+            ("landing_gear", LandingGearParams),
         ):
             if not isinstance(getattr(self, name), cls):
                 raise v.ParameterError(

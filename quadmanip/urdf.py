@@ -13,7 +13,11 @@ variants by passing other parameters::
 Names (used by :mod:`quadmanip.model`): root link ``base_link``; revolute joints
 ``arm_yaw`` (about z at the pivot), ``arm_shoulder`` and ``arm_elbow`` (axis -y of their
 parent, so a positive angle swings the arm towards +x_b at zero yaw); fixed joints to the
-massless ``end_effector`` frame at the tip of link 3 and to the ``load`` link centred there.
+massless ``end_effector`` frame at the tip of link 3 and to the ``load`` link centred there;
+fixed joints to the massless ``foot_1..4`` links (the landing gear's feet: a leg from the rotor
+plane down to a spherical foot, :class:`~quadmanip.params.LandingGearParams`) and
+``rotor_1..4`` links (the rotor hubs, :mod:`quadmanip.rotors`). Massless links add frames,
+not inertia: the dynamics are those of the body, arm and load.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ __all__ = [
     "END_EFFECTOR_FRAME",
     "LOAD_LINK",
     "ARM_TIP_LINK",
+    "FOOT_LINKS",
+    "ROTOR_LINKS",
     "HECTOR_MESH_URI",
     "HECTOR_MESH_SCALE",
     "build_urdf",
@@ -50,6 +56,10 @@ ARM_JOINTS = ("arm_yaw", "arm_shoulder", "arm_elbow")
 ARM_TIP_LINK = "arm_link3"
 END_EFFECTOR_FRAME = "end_effector"
 LOAD_LINK = "load"
+FOOT_LINKS = ("foot_1", "foot_2", "foot_3", "foot_4")
+"""The landing gear's feet (frames at the centre of each spherical foot)."""
+ROTOR_LINKS = ("rotor_1", "rotor_2", "rotor_3", "rotor_4")
+"""The rotor hubs (frames at each rotor's centre in the rotor plane)."""
 HECTOR_MESH_URI = (
     "package://example-robot-data/robots/hector_description/meshes/quadrotor/quadrotor_base.dae"
 )
@@ -166,6 +176,35 @@ def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
         collisions=[yourdfpy.Collision(name="load_sphere", origin=_origin(), geometry=load_shape)],
     )
 
+    gear = p.landing_gear
+    feet, rotor_hubs, fixed = [], [], []
+    black = _material("black", (0.15, 0.15, 0.15, 1.0))
+    foot_shape = yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=gear.foot_radius_m))
+    leg_shape = yourdfpy.Geometry(
+        cylinder=yourdfpy.Cylinder(radius=0.004, length=gear.height_m)
+    )
+    leg_origin = _origin((0.0, 0.0, 0.5 * gear.height_m))  # from the foot up to z_b = 0
+    for name, xyz in zip(FOOT_LINKS, gear.foot_positions_m(), strict=True):
+        feet.append(yourdfpy.Link(
+            name=name,
+            visuals=[
+                yourdfpy.Visual(name=f"{name}_leg", origin=leg_origin, geometry=leg_shape,
+                                material=black),
+                yourdfpy.Visual(name=f"{name}_foot", origin=_origin(), geometry=foot_shape,
+                                material=black),
+            ],
+            collisions=[yourdfpy.Collision(name=f"{name}_foot", origin=_origin(),
+                                           geometry=foot_shape)],
+        ))
+        fixed.append(yourdfpy.Joint(name=f"{name}_joint", type="fixed", parent=BASE_LINK,
+                                    child=name, origin=_origin(xyz)))
+    from .rotors import ROTOR_POSITIONS_UNIT
+
+    for name, unit in zip(ROTOR_LINKS, ROTOR_POSITIONS_UNIT, strict=True):
+        rotor_hubs.append(yourdfpy.Link(name=name))
+        fixed.append(yourdfpy.Joint(name=f"{name}_joint", type="fixed", parent=BASE_LINK,
+                                    child=name, origin=_origin(rotors.arm_length_m * unit)))
+
     def revolute(name, parent, child, xyz, axis, i):
         lower, upper = arm.joint_limits_rad[i]
         return yourdfpy.Joint(
@@ -203,12 +242,13 @@ def build_urdf(params: VehicleParams | None = None) -> yourdfpy.URDF:
             child=LOAD_LINK,
             origin=_origin(),
         ),
+        *fixed,
     ]
     robot = yourdfpy.Robot(
         name=p.name,
-        links=[base, link1, link2, link3, end_effector, load],
+        links=[base, link1, link2, link3, end_effector, load, *feet, *rotor_hubs],
         joints=joints,
-        materials=[grey, orange, blue],
+        materials=[grey, orange, blue, black],
     )
     return yourdfpy.URDF(
         robot=robot,

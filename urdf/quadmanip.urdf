@@ -108,6 +108,114 @@
       <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
     </collision>
   </link>
+  <link name="foot_1">
+    <visual name="foot_1_leg">
+      <geometry>
+        <cylinder radius="0.004" length="0.17"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.085" rpy="0.0 -0.0 0.0"/>
+      <material name="black">
+        <color rgba="0.15 0.15 0.15 1.0"/>
+      </material>
+    </visual>
+    <visual name="foot_1_foot">
+      <geometry>
+        <sphere radius="0.01"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+      <material name="black">
+        <color rgba="0.15 0.15 0.15 1.0"/>
+      </material>
+    </visual>
+    <collision name="foot_1_foot">
+      <geometry>
+        <sphere radius="0.01"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+    </collision>
+  </link>
+  <link name="foot_2">
+    <visual name="foot_2_leg">
+      <geometry>
+        <cylinder radius="0.004" length="0.17"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.085" rpy="0.0 -0.0 0.0"/>
+      <material name="black">
+        <color rgba="0.15 0.15 0.15 1.0"/>
+      </material>
+    </visual>
+    <visual name="foot_2_foot">
+      <geometry>
+        <sphere radius="0.01"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+      <material name="black">
+        <color rgba="0.15 0.15 0.15 1.0"/>
+      </material>
+    </visual>
+    <collision name="foot_2_foot">
+      <geometry>
+        <sphere radius="0.01"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+    </collision>
+  </link>
+  <link name="foot_3">
+    <visual name="foot_3_leg">
+      <geometry>
+        <cylinder radius="0.004" length="0.17"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.085" rpy="0.0 -0.0 0.0"/>
+      <material name="black">
+        <color rgba="0.15 0.15 0.15 1.0"/>
+      </material>
+    </visual>
+    <visual name="foot_3_foot">
+      <geometry>
+        <sphere radius="0.01"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+      <material name="black">
+        <color rgba="0.15 0.15 0.15 1.0"/>
+      </material>
+    </visual>
+    <collision name="foot_3_foot">
+      <geometry>
+        <sphere radius="0.01"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+    </collision>
+  </link>
+  <link name="foot_4">
+    <visual name="foot_4_leg">
+      <geometry>
+        <cylinder radius="0.004" length="0.17"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.085" rpy="0.0 -0.0 0.0"/>
+      <material name="black">
+        <color rgba="0.15 0.15 0.15 1.0"/>
+      </material>
+    </visual>
+    <visual name="foot_4_foot">
+      <geometry>
+        <sphere radius="0.01"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+      <material name="black">
+        <color rgba="0.15 0.15 0.15 1.0"/>
+      </material>
+    </visual>
+    <collision name="foot_4_foot">
+      <geometry>
+        <sphere radius="0.01"/>
+      </geometry>
+      <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+    </collision>
+  </link>
+  <link name="rotor_1"/>
+  <link name="rotor_2"/>
+  <link name="rotor_3"/>
+  <link name="rotor_4"/>
   <joint name="arm_yaw" type="revolute">
     <parent link="base_link"/>
     <child link="arm_link1"/>
@@ -139,6 +247,46 @@
     <child link="load"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 -0.0 0.0"/>
   </joint>
+  <joint name="foot_1_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="foot_1"/>
+    <origin xyz="-0.1 0.1 -0.17" rpy="0.0 -0.0 0.0"/>
+  </joint>
+  <joint name="foot_2_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="foot_2"/>
+    <origin xyz="0.1 0.1 -0.17" rpy="0.0 -0.0 0.0"/>
+  </joint>
+  <joint name="foot_3_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="foot_3"/>
+    <origin xyz="0.1 -0.1 -0.17" rpy="0.0 -0.0 0.0"/>
+  </joint>
+  <joint name="foot_4_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="foot_4"/>
+    <origin xyz="-0.1 -0.1 -0.17" rpy="0.0 -0.0 0.0"/>
+  </joint>
+  <joint name="rotor_1_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="rotor_1"/>
+    <origin xyz="-0.141 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+  </joint>
+  <joint name="rotor_2_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="rotor_2"/>
+    <origin xyz="0.0 0.141 0.0" rpy="0.0 -0.0 0.0"/>
+  </joint>
+  <joint name="rotor_3_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="rotor_3"/>
+    <origin xyz="0.141 0.0 0.0" rpy="0.0 -0.0 0.0"/>
+  </joint>
+  <joint name="rotor_4_joint" type="fixed">
+    <parent link="base_link"/>
+    <child link="rotor_4"/>
+    <origin xyz="0.0 -0.141 0.0" rpy="0.0 -0.0 0.0"/>
+  </joint>
   <material name="grey">
     <color rgba="0.55 0.55 0.6 1.0"/>
   </material>
@@ -147,5 +295,8 @@
   </material>
   <material name="blue">
     <color rgba="0.15 0.35 0.85 1.0"/>
+  </material>
+  <material name="black">
+    <color rgba="0.15 0.15 0.15 1.0"/>
   </material>
 </robot>
