@@ -2,7 +2,10 @@
 
 Inputs (:class:`PlantInput`): the four rotor speeds (thrust, drag and gyroscopic torques act
 on the base), the arm joint torques, and external forces given in the WORLD frame at any named
-frame or point (:class:`ExternalForce`). Inputs are held constant over a step.
+frame or point (:class:`ExternalForce`). Inputs are held constant over a step. The world
+acts at every stage from the stage's state: the ground (:mod:`quadmanip.contact`, a
+:class:`~quadmanip.scenario.Ground`) and the air (:mod:`quadmanip.kernels.aero`, an
+:class:`~quadmanip.scenario.Aerodynamics`), both optional.
 
 * :meth:`Plant.acceleration` / :meth:`Plant.derivative`: pure state derivative.
 * :meth:`Plant.step`: one step of the chosen integrator:
@@ -183,6 +186,13 @@ class Plant:
         rotors: Rotor parameters (default: those of ``model.params``).
         integrator: One of :data:`INTEGRATORS`.
         rotor_gyroscopic: Include the rotor gyroscopic torque of eq. (14).
+        ground: A :class:`~quadmanip.scenario.Ground` the vehicle can touch (free flyer
+            only: the pivot bench's stand holds it clear of any ground); ``None`` or a
+            disabled one: none.
+        aero: An :class:`~quadmanip.scenario.Aerodynamics`; ``None``: no air.
+
+    Attributes:
+        contact: The :class:`~quadmanip.contact.GroundContact`, or ``None``.
     """
 
     def __init__(
@@ -191,6 +201,9 @@ class Plant:
         rotors: RotorParams | None = None,
         integrator: str = "rkmk4",
         rotor_gyroscopic: bool = True,
+        *,
+        ground=None,
+        aero=None,
     ) -> None:
         if not isinstance(integrator, str) or integrator not in INTEGRATORS:
             raise IntegrationError(f"integrator must be one of {INTEGRATORS}; got {integrator!r}")
@@ -202,8 +215,20 @@ class Plant:
             raise ParameterError(
                 f"rotor_gyroscopic must be True or False; got {rotor_gyroscopic!r}"
             )
+        from .scenario import Aerodynamics, Ground
+
+        if ground is not None and not isinstance(ground, Ground):
+            raise ParameterError(f"ground must be a Ground or None; got {ground!r}")
+        if aero is not None and not isinstance(aero, Aerodynamics):
+            raise ParameterError(f"aero must be an Aerodynamics or None; got {aero!r}")
         self.model = model
         self.rotors = rotors or (model.params.rotors if model.params else RotorParams())
+        self.aero = aero if aero is not None and aero.enabled else None
+        self.contact = None
+        if ground is not None and ground.enabled and model.root == "free_flyer":
+            from .contact import GroundContact
+
+            self.contact = GroundContact(model, ground)
         self.mixer = Mixer(self.rotors)
         self.integrator = integrator
         self.rotor_gyroscopic = rotor_gyroscopic
@@ -298,8 +323,10 @@ class Plant:
         tau[lay.arm_v] = inp.arm_torque_Nm
         return tau, self._rotor_momentum(inp.rotor_speed_rad_s)
 
-    def _accel(self, q, v, tau_held, rotor_momentum, inp) -> np.ndarray:
-        """ABA with the held force plus the gyroscopic torque at this stage's rate (eq. 14)."""
+    def _accel(self, q, v, tau_held, rotor_momentum, inp, contact=True) -> np.ndarray:
+        """ABA with the held force plus the gyroscopic torque at this stage's rate (eq. 14),
+        the air at this stage's velocity and the ground at this stage's state (unless
+        ``contact`` is False: the step cannot reach it)."""
         if rotor_momentum != 0.0:
             lay = self.model.layout
             tau = tau_held.copy()
@@ -308,7 +335,18 @@ class Plant:
             )
         else:
             tau = tau_held
+        if self.aero is not None:
+            from .kernels.aero import aero_coefficients, aero_weights, aero_wrench
+
+            tau = tau.copy()
+            weights = np.zeros(4)
+            factor = inp.rotor_thrust_factor
+            aero_weights(inp.rotor_speed_rad_s, np.ones(4) if factor is None else factor, weights)
+            aero_wrench(v, self._root_dim, np.array(aero_coefficients(
+                self.aero, self.rotors.arm_length_m)), weights, tau)
         fext = self._external_forces(q, inp.external_forces)
+        if contact and self.contact is not None:
+            fext = self.contact.forces(q, v, fext)
         model, data = self.model.model, self.model.data
         if fext is None:
             return pin.aba(model, data, q, v, tau).copy()
@@ -392,6 +430,7 @@ class Plant:
         :class:`quadmanip.kernels.plant_step.FastRKMK4` (the same scheme with an exact
         ``dexp⁻¹``, compiled when numba is there; Pinocchio's ABA still gives the dynamics);
         the other steps run here."""
+        touch = self.contact is not None and self.contact.may_touch(q, v, dt_s)
         if self.integrator == "rkmk4" and not inp.external_forces:
             fast = self._fast_rkmk4
             if fast is None or fast.rotors is not self.rotors:
@@ -399,13 +438,14 @@ class Plant:
 
                 fast = self._fast_rkmk4 = FastRKMK4(self)
             return fast.step(
-                q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s, inp.rotor_thrust_factor
+                q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s, inp.rotor_thrust_factor,
+                self.contact.forces if touch else None,
             )
         tau, momentum = self._held_force(inp)
         if self.integrator == "semi_implicit_euler":
-            v_next = v + dt_s * self._accel(q, v, tau, momentum, inp)
+            v_next = v + dt_s * self._accel(q, v, tau, momentum, inp, touch)
             return pin.integrate(self.model.model, q, dt_s * v_next), v_next
-        return self._rkmk4(q, v, inp, dt_s, tau, momentum)
+        return self._rkmk4(q, v, inp, dt_s, tau, momentum, touch)
 
     def _blow_up_message(self, q, v, inp: PlantInput, dt_s: float, q_next, v_next) -> str:
         """Which parts of the state became non-finite, and the largest inputs of the step."""
@@ -442,9 +482,12 @@ class Plant:
             out[:3] = dexp_inv_so3(theta[:3], xi[:3])
         return out
 
-    def _rkmk4(self, q, v, inp, h, tau, momentum):
+    def _rkmk4(self, q, v, inp, h, tau, momentum, touch=True):
         model = self.model.model
-        acc = self._accel
+
+        def acc(q_s, v_s, tau_s, momentum_s, inp_s):
+            return self._accel(q_s, v_s, tau_s, momentum_s, inp_s, touch)
+
         k1 = v
         a1 = acc(q, v, tau, momentum, inp)
         th2 = 0.5 * h * k1

@@ -51,6 +51,22 @@ Top level::
     velocity_std_m_s = 0.0             # [m/s]
     seed = 0
 
+    [ground]                           # a horizontal ground plane (on by default)
+    enabled = true
+    height_m = -0.18                   # world z of the plane [m]; absent: the take-off
+                                       # height, under the feet of a level vehicle at O = 0
+    stiffness_N_per_m = 3000.0         # per contact point: normal force k δ + c δ̇ (>= 0)
+    damping_N_s_per_m = 30.0
+    friction_coefficient = 0.5         # Coulomb μ; viscous below friction_velocity_m_s
+    friction_velocity_m_s = 0.01
+    max_friction_damping_N_s_per_m = 100.0
+    crash_speed_m_s = 1.5              # a touch faster than this ends the run (crash)
+
+    [aero]                             # aerodynamic effects (zeros: none, the paper's model)
+    rotor_drag_N_s2_per_m_rad = 0.0    # H-force per rotor: -c |s| v_hub in the rotor plane
+    yaw_drag_N_m_s_per_rad = 0.0       # yaw damping torque -c ω_z
+    body_drag_N_s2_per_m2 = [0, 0, 0]  # quadratic drag of the body, per body axis
+
     [[waypoints]]                      # step changes of the position/yaw reference
     time_s = 12.0
     position_world_m = [1, 0, 1]
@@ -152,6 +168,8 @@ __all__ = [
     "LoadMassChange",
     "RotorFault",
     "MeasurementNoise",
+    "Ground",
+    "Aerodynamics",
     "Reference",
     "ScenarioEvent",
     "Scenario",
@@ -324,7 +342,8 @@ class RotorFault:
     Attributes:
         time_s: Time the fault appears [s].
         rotor: Rotor number 1..4 (numbering of :mod:`quadmanip.rotors`).
-        thrust_factor: Remaining fraction of thrust (and drag) in (0, 1]; 0.7 = 30 % loss.
+        thrust_factor: Remaining fraction of thrust (and drag) in [0, 1]; 0.7 = 30 % loss,
+            0 = the rotor is lost.
     """
 
     time_s: float
@@ -369,6 +388,109 @@ class MeasurementNoise:
         )
 
 
+@dataclass(frozen=True)
+class Ground:
+    """A horizontal ground plane and its compliant contact (:mod:`quadmanip.contact`).
+
+    Each contact point of the vehicle (the landing gear's feet, the rotor hubs, the frame's
+    corners, the arm's joints, end effector and load) that sinks by δ > 0 below the plane
+    feels a normal force ``max(0, k δ + c dδ/dt)`` and a friction force opposing its slip
+    velocity ``v_t``: ``-min(μ F_n / max(|v_t|, v_f), c_f) v_t`` (Coulomb above the
+    friction velocity ``v_f``, viscous below it, its slope capped at ``c_f`` so that the
+    contact stays stable at the default 1 ms step).
+
+    Attributes:
+        enabled: False: no ground at all (free flight forever, the paper's model).
+        height_m: World z of the plane [m]; ``None``: the take-off height, where the feet of
+            a level vehicle whose base is at the world origin touch it.
+        stiffness_N_per_m: k, per contact point [N/m].
+        damping_N_s_per_m: c, per contact point [N·s/m].
+        friction_coefficient: μ [-].
+        friction_velocity_m_s: v_f [m/s].
+        max_friction_damping_N_s_per_m: c_f [N·s/m].
+        crash_speed_m_s: A point touching the ground faster than this (along the normal)
+            ends the run with the cause ``crash`` [m/s]; a rotor hub or the frame touching
+            it ends the run at any speed.
+    """
+
+    enabled: bool = True
+    height_m: float | None = None
+    stiffness_N_per_m: float = 3000.0
+    damping_N_s_per_m: float = 30.0
+    friction_coefficient: float = 0.5
+    friction_velocity_m_s: float = 0.01
+    max_friction_damping_N_s_per_m: float = 100.0
+    crash_speed_m_s: float = 1.5
+
+    def __post_init__(self) -> None:
+        o = "Ground"
+        _set(self, "enabled", _boolean(f"{o}.enabled", self.enabled))
+        if self.height_m is not None:
+            _set(self, "height_m", _bounded(o, "height_m", self.height_m))
+        for name in ("stiffness_N_per_m", "damping_N_s_per_m", "friction_coefficient",
+                     "friction_velocity_m_s", "max_friction_damping_N_s_per_m",
+                     "crash_speed_m_s"):
+            _set(self, name, _bounded(o, name, getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class Aerodynamics:
+    """Aerodynamic forces on the vehicle in still air (zeros: none, the paper's model).
+
+    Evaluated at every integration stage from the base velocity and the rotor speeds
+    (:func:`quadmanip.kernels.aero.aero_wrench`). :meth:`literature` gives values for a
+    vehicle of this size.
+
+    Attributes:
+        rotor_drag_N_s2_per_m_rad: c_H of the rotor drag (H-force and blade flapping): rotor
+            j, at its hub r_j, feels ``-c_H f_j |s_j| (v + ω × r_j)`` projected on the rotor
+            plane (f_j its thrust factor), which also damps yaw [N/((m/s)·(rad/s))].
+        yaw_drag_N_m_s_per_rad: Rotational drag about z_b, ``-c ω_z`` [N·m·s/rad].
+        body_drag_N_s2_per_m2: Quadratic drag of the body along x_b, y_b, z_b,
+            ``-c_i |v_i| v_i`` at O [N·s²/m²].
+    """
+
+    rotor_drag_N_s2_per_m_rad: float = 0.0
+    yaw_drag_N_m_s_per_rad: float = 0.0
+    body_drag_N_s2_per_m2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        o = "Aerodynamics"
+        for name in ("rotor_drag_N_s2_per_m_rad", "yaw_drag_N_m_s_per_rad"):
+            _set(self, name, _bounded(o, name, getattr(self, name)))
+        _set(self, "body_drag_N_s2_per_m2",
+             _bounded_vector(o, "body_drag_N_s2_per_m2", self.body_drag_N_s2_per_m2))
+
+    @property
+    def enabled(self) -> bool:
+        """True when any coefficient is > 0."""
+        return bool(self.rotor_drag_N_s2_per_m_rad or self.yaw_drag_N_m_s_per_rad
+                    or any(self.body_drag_N_s2_per_m2))
+
+    @classmethod
+    def literature(cls) -> Aerodynamics:
+        """Values for a quadrotor of this size (0.8 kg, 0.141 m rotor arm, 0.31 m frame).
+
+        * rotor drag 1.19e-4 N/((m/s)·(rad/s)): the AscTec Hummingbird's (0.5 kg, 0.17 m
+          arm) identified by Folk, Paulos and Kumar, "RotorPy: A Python-based Multirotor
+          Simulator with Aerodynamics" (ICRA 2024 workshop, arXiv 2306.04485). At this
+          vehicle's hover speed (574 rad/s) the four rotors drag 0.27 N per m/s, 0.35 s⁻¹
+          per unit mass, within the 0.3-0.5 s⁻¹ that Faessler, Franchi and Scaramuzza
+          measured ("Differential flatness of quadrotor dynamics subject to rotor drag",
+          RA-L 2018); about z_b it alone damps yaw by 5.4e-3 N·m·s/rad;
+        * yaw drag 2.75e-3 N·m·s/rad: the rotational drag coefficient γ of Mueller and
+          D'Andrea, "Stability and control of a quadrocopter despite the complete loss of
+          one, two, or three propellers" (ICRA 2014), for a 0.5 kg quadrocopter;
+        * body drag ½ ρ C_d A with ρ = 1.225 kg/m³, C_d = 1.05 (a flat-faced box, Hoerner,
+          "Fluid-Dynamic Drag", 1965) and the frame's areas: 0.31 × 0.05 m side on,
+          0.31 × 0.31 m from above: (0.0100, 0.0100, 0.0618) N·s²/m².
+        """
+        half_rho_cd = 0.5 * 1.225 * 1.05
+        side, top = 0.3102 * 0.05, 0.3102 * 0.3102
+        return cls(1.19e-4, 2.75e-3, (half_rho_cd * side, half_rho_cd * side,
+                                      half_rho_cd * top))
+
+
 class Reference(NamedTuple):
     """Position and yaw reference at one time."""
 
@@ -395,7 +517,12 @@ _EVENT_FIELDS = {
     "load_mass_changes": LoadMassChange,
     "rotor_faults": RotorFault,
 }
-_TABLE_FIELDS = {"initial": InitialState, "noise": MeasurementNoise}
+_TABLE_FIELDS = {
+    "initial": InitialState,
+    "noise": MeasurementNoise,
+    "ground": Ground,
+    "aero": Aerodynamics,
+}
 
 
 @dataclass(frozen=True)
@@ -426,6 +553,8 @@ class Scenario:
     load_mass_changes: tuple[LoadMassChange, ...] = ()
     rotor_faults: tuple[RotorFault, ...] = ()
     noise: MeasurementNoise = field(default_factory=MeasurementNoise)
+    ground: Ground = field(default_factory=Ground)
+    aero: Aerodynamics = field(default_factory=Aerodynamics)
     estimate_load: bool = True
     estimator_window_start_s: float = 6.0
     estimator_window_end_s: float = 10.0
@@ -718,8 +847,8 @@ class Scenario:
         out: dict[str, Any] = {}
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in _TABLE_FIELDS:
-                out[f.name] = _plain(asdict(value))
+            if f.name in _TABLE_FIELDS:  # (a None is a key left to its default)
+                out[f.name] = {k: v for k, v in _plain(asdict(value)).items() if v is not None}
             elif f.name in _EVENT_FIELDS:
                 out[f.name] = [_plain(asdict(e)) for e in value]
             else:

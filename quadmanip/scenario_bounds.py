@@ -92,6 +92,18 @@ BOUNDS: dict[str, Bound] = {
     "MeasurementNoise.position_std_m": Bound(0.0, 100.0, "m"),
     "MeasurementNoise.velocity_std_m_s": Bound(0.0, 100.0, "m/s"),
     "MeasurementNoise.seed": Bound(0, 2**63 - 1),
+    # [ground]
+    "Ground.height_m": Bound(-MAX_POSITION_M, MAX_POSITION_M, "m"),
+    "Ground.stiffness_N_per_m": Bound(0.0, 1e6, "N/m", lo_open=True),
+    "Ground.damping_N_s_per_m": Bound(0.0, 1e4, "N·s/m"),
+    "Ground.friction_coefficient": Bound(0.0, 10.0),
+    "Ground.friction_velocity_m_s": Bound(0.0, 10.0, "m/s", lo_open=True),
+    "Ground.max_friction_damping_N_s_per_m": Bound(0.0, 1e4, "N·s/m"),
+    "Ground.crash_speed_m_s": Bound(0.0, 100.0, "m/s", lo_open=True),
+    # [aero]
+    "Aerodynamics.rotor_drag_N_s2_per_m_rad": Bound(0.0, 1.0, "N·s²/(m·rad)"),
+    "Aerodynamics.yaw_drag_N_m_s_per_rad": Bound(0.0, 10.0, "N·m·s/rad"),
+    "Aerodynamics.body_drag_N_s2_per_m2": Bound(0.0, 100.0, "N·s²/m²"),
     # [[waypoints]]
     "PositionWaypoint.time_s": _TIME,
     "PositionWaypoint.position_world_m": Bound(-MAX_POSITION_M, MAX_POSITION_M, "m"),
@@ -110,7 +122,7 @@ BOUNDS: dict[str, Bound] = {
     # [[rotor_faults]]
     "RotorFault.time_s": _TIME,
     "RotorFault.rotor": Bound(1, 4),
-    "RotorFault.thrust_factor": Bound(0.0, 1.0, lo_open=True),
+    "RotorFault.thrust_factor": Bound(0.0, 1.0),
     # sizes and rates of the commands and entry points (not scenario keys)
     "LiveViewer.speed": Bound(1e-2, 1e3, "x real time"),
     "LiveViewer.timeout_s": Bound(0.0, 600.0, "s", lo_open=True),

@@ -120,8 +120,11 @@ PlantFactory = Callable[[QuadManipModel, str], object]
 """``plant_factory(model, integrator) -> plant`` with the plant interface."""
 
 
-def _pinocchio_plant(model: QuadManipModel, integrator: str) -> Plant:
-    return Plant(model, integrator=integrator)
+def _pinocchio_plant(model: QuadManipModel, integrator: str, scenario: Scenario | None = None):
+    """Pinocchio's plant, in the world of ``scenario`` (its ground and air)."""
+    if scenario is None:
+        return Plant(model, integrator=integrator)
+    return Plant(model, integrator=integrator, ground=scenario.ground, aero=scenario.aero)
 
 
 def initial_configuration(model: QuadManipModel, scenario: Scenario):
@@ -203,7 +206,10 @@ def build_closed_loop(
     model = QuadManipModel.from_params(params, root=scenario.plant)
     scenario.check_arm_limits(model.arm_joint_limits_rad)
     model.set_load_mass(scenario.load_mass_true_kg)
-    plant = (plant_factory or _pinocchio_plant)(model, scenario.integrator)
+    if plant_factory is None:
+        plant = _pinocchio_plant(model, scenario.integrator, scenario)
+    else:  # a plant of yours brings its own world
+        plant = plant_factory(model, scenario.integrator)
     estimator, allocation = None, scenario.allocation
     if controller is None:  # the scenario's variant (default "paper": paper_controller)
         from .controllers import VARIANTS
@@ -324,13 +330,21 @@ def reference_schedule(scenario: Scenario, n_steps: int) -> tuple[list[int], lis
 
 
 def stop_cause(
-    scenario: Scenario, layout: SeriesLayout, t_s: float, q, v, reference_position_world_m
+    scenario: Scenario, layout: SeriesLayout, t_s: float, q, v, reference_position_world_m,
+    contact=None,
 ) -> str | None:
     """Why the state ``(q, v)`` at ``t_s`` [s] counts as diverged, or ``None``: a non-finite
-    value; a tilt of z_b from world z above ``scenario.max_tilt_deg``; a distance from the
-    reference position above ``scenario.max_distance_m`` (free flyer only)."""
+    value; a crash on the ground (``contact``, the plant's
+    :class:`~quadmanip.contact.GroundContact`, if any: a rotor or the frame touching it, or
+    a point hitting it faster than ``scenario.ground.crash_speed_m_s``); a tilt of z_b from
+    world z above ``scenario.max_tilt_deg``; a distance from the reference position above
+    ``scenario.max_distance_m`` (free flyer only)."""
     if not (math.isfinite(float(q.sum())) and math.isfinite(float(v.sum()))):
         return f"non-finite state at t = {t_s:.6g} s"
+    if contact is not None and contact.may_touch(q, v, 0.0):
+        crash = contact.crash(q, v)
+        if crash is not None:
+            return f"{crash} at t = {t_s:.6g} s"
     x, y, z, w = q[layout.slice("base_quat_xyzw")].tolist()
     # R[2, 2] = 1 - 2 (x² + y²) for a unit quaternion; normalised in case it is not.
     r22 = 1.0 - 2.0 * (x * x + y * y) / max(x * x + y * y + z * z + w * w, 1e-300)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import types
 import typing
 
 import numpy as np
@@ -280,7 +281,8 @@ def test_switch_check_is_skipped_without_estimation():
         ("rotor_faults", {"time_s": 2.01, "rotor": 1, "thrust_factor": 0.5}, "time_s = 2.01"),
         ("rotor_faults", {"time_s": 1.0, "rotor": 5, "thrust_factor": 0.5}, "rotor = 5"),
         ("rotor_faults", {"time_s": 1.0, "rotor": 0, "thrust_factor": 0.5}, "rotor = 0"),
-        ("rotor_faults", {"time_s": 1.0, "rotor": 2, "thrust_factor": 0.0}, "thrust_factor = 0.0"),
+        ("rotor_faults", {"time_s": 1.0, "rotor": 2, "thrust_factor": -0.1},
+         "thrust_factor = -0.1"),
         ("rotor_faults", {"time_s": 1.0, "rotor": 2, "thrust_factor": 1.2}, "thrust_factor = 1.2"),
         (
             "disturbances",
@@ -413,6 +415,9 @@ def _numeric_fields(cls) -> list[tuple[str, bool]]:
     out = []
     for f in dataclasses.fields(cls):
         hint = hints[f.name]
+        args = typing.get_args(hint)
+        if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
+            hint = next(a for a in args if a is not type(None))  # optional: None = its default
         if hint in (int, float):
             out.append((f.name, False))
         elif typing.get_origin(hint) is tuple and typing.get_args(hint)[0] in (int, float):
@@ -455,6 +460,15 @@ def test_every_numeric_key_of_the_schema_has_one_bound():
 
 
 _VECTOR_KEYS = {f"{cls}.{name}" for _, cls, name, vec in _schema_keys() if vec}
+_OPTIONAL_KEYS = {"Ground.height_m"}
+"""Numeric keys for which None (the key left out) means a default computed from the vehicle."""
+
+
+def test_an_optional_key_left_out_or_none_takes_its_default():
+    a = Scenario.from_dict(_minimal(ground={"height_m": None}))
+    b = Scenario.from_dict(_minimal(ground={}))
+    assert a == b and a.ground.height_m is None
+    assert "height_m" not in a.to_dict()["ground"]
 _HOSTILE_CASES = [
     pytest.param(
         table, cls, key, comp, value, id=f"{cls}.{key}{'' if comp is None else '[0]'}={value!r}"
@@ -462,6 +476,7 @@ _HOSTILE_CASES = [
     for table, cls, key, vec in _schema_keys()
     for comp in ([None, 0] if vec else [None])
     for value in HOSTILE
+    if not (value is None and f"{cls}.{key}" in _OPTIONAL_KEYS)
 ]
 
 

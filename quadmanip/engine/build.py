@@ -48,20 +48,24 @@ def engine_supports(scenario, config=None) -> str | None:
 
 
 class PlantPool:
-    """Plants of one vehicle design by true load [kg]: built on first use, never changed."""
+    """Plants of one vehicle design by true load [kg] and world (ground, air): built on first
+    use, never changed."""
 
     def __init__(self, params) -> None:
         self.params = params
-        self._plants: dict[float, Plant] = {}
+        self._plants: dict[tuple, Plant] = {}
 
-    def get(self, load_mass_kg: float) -> Plant:
-        """The plant carrying ``load_mass_kg`` [kg] (RKMK4; its model is never changed)."""
-        key = float(load_mass_kg)
+    def get(self, load_mass_kg: float, ground=None, aero=None) -> Plant:
+        """The plant carrying ``load_mass_kg`` [kg] over ``ground`` in the air ``aero``
+        (:class:`~quadmanip.scenario.Ground`, :class:`~quadmanip.scenario.Aerodynamics`;
+        RKMK4; its model is never changed)."""
+        key = (float(load_mass_kg), ground, aero)
         plant = self._plants.get(key)
         if plant is None:
             model = QuadManipModel.from_params(self.params)
-            model.set_load_mass(key)  # once, at creation: the pool's models are never changed
-            plant = self._plants[key] = Plant(model, integrator="rkmk4")
+            model.set_load_mass(key[0])  # once, at creation: the pool's models never change
+            plant = self._plants[key] = Plant(model, integrator="rkmk4", ground=ground,
+                                              aero=aero)
         return plant
 
     def model_pool(self, plant):
@@ -167,6 +171,10 @@ class Vehicle:
         self.q, self.v = q, v
         x[ps.X_FACTOR:ps.X_FACTOR + 4] = 1.0
         self.p, self.x = p, x
+        from ..kernels.aero import aero_coefficients
+
+        self.aero = np.array(aero_coefficients(
+            scenario.aero if scenario.aero.enabled else None, rotors.arm_length_m))
         self.cos_tilt_min = math.cos(math.radians(scenario.max_tilt_deg))
         self.max_distance_m = float(scenario.max_distance_m)
         self.series_layout = SeriesLayout.from_state_layout(model.layout)

@@ -43,6 +43,9 @@ class ComponentVehicle:
         if model.load_mass_kg != scenario.load_mass_true_kg:
             plant.set_load_mass(scenario.load_mass_true_kg)
         self.layout = SeriesLayout.from_state_layout(model.layout)
+        from ..plant import Plant
+
+        self.contact = plant.contact if isinstance(plant, Plant) else None
         limit = getattr(loop.controller, "torque_limit_body_Nm", None)
         limits = ControlLimits(
             limit if limit is not None else ControlLimits().torque_bound_Nm,
@@ -99,7 +102,8 @@ class ComponentVehicle:
             on_sample(t, q)
         ref_next = self._refs[self._i_ref + 1] if k + 1 >= self._next_ref else reference
         cause = stop_cause(
-            self.scenario, self.layout, t + dt, q_next, v_next, ref_next.position_world_m
+            self.scenario, self.layout, t + dt, q_next, v_next, ref_next.position_world_m,
+            self.contact,
         )
         if cause is not None:
             self.diagnostic = DivergenceDiagnostic(t + dt, cause, q, v)

@@ -59,6 +59,8 @@ class EngineData:
         self.cos_tilt_min = np.array([veh.cos_tilt_min for veh in vehicles])
         self.max_distance_m = np.array([veh.max_distance_m for veh in vehicles])
         self.every = np.array([veh.every for veh in vehicles], dtype=np.int64)
+        self.aero = np.array([veh.aero for veh in vehicles], dtype=float)
+        self.ground_ceiling_m = np.full(n, -np.inf)  # set with each vehicle's plant
         self.flags = np.zeros(n, dtype=np.int64)
         self.qc = np.zeros((nq, n), order="F")
         self.vc = np.zeros((nv, n), order="F")
@@ -81,7 +83,8 @@ class _TrueLoad:
         self.set_load_mass(load_mass_kg)
 
     def set_load_mass(self, mass_kg: float) -> None:
-        self.plant = self._runner.pool.get(mass_kg)
+        sc = self._runner.vehicles[self._index].scenario
+        self.plant = self._runner.pool.get(mass_kg, sc.ground, sc.aero)
         self._runner.load_changed(self._index, self.plant)
 
     @property
@@ -113,13 +116,22 @@ class _Runner:
             veh.factor_seen = None
         self.active = list(range(len(vehicles)))
         self.forced: list[int] = []
+        self.near_ground: set[int] = set()  # vehicles whose next step may touch the ground
+        for n, veh in enumerate(vehicles):
+            contact = self.plants[n].contact
+            if contact is not None and contact.may_touch(veh.q, veh.v, veh.dt):
+                self.near_ground.add(n)
+                self.forced.append(n)
         self.start_state: dict[int, tuple] = {}
         self.forced_errors: dict[int, str] = {}
         self.next_python_step = 0
+        self.leaving: list[int] = []  # forced vehicles that go back to the batched step
 
     # ------------------------------------------------------------------ bookkeeping
     def load_changed(self, n: int, plant) -> None:
         self.plants[n] = plant
+        contact = plant.contact
+        self.data.ground_ceiling_m[n] = -np.inf if contact is None else contact.ceiling_m
         model = plant.model
         self.data.true[n] = (model.load_mass_kg, model.arm_mass_kg, model.total_mass_kg)
         self.groups_dirty = True
@@ -191,7 +203,8 @@ class _Runner:
                     d.x[n, ps.X_FACTOR:ps.X_FACTOR + 4] = factor
                 if world.external_forces and n not in self.forced:
                     self.forced.append(n)
-                elif not world.external_forces and n in self.forced:
+                elif (not world.external_forces and n in self.forced
+                      and n not in self.near_ground):
                     self.forced.remove(n)
             if k >= veh.next_ref:
                 veh.advance_reference()
@@ -207,8 +220,10 @@ class _Runner:
             )
 
     def forced_step(self, n: int, t: float, dt: float) -> None:
-        """The plant step of vehicle ``n`` under external forces (:meth:`Plant.step`), in
-        place; the state it started from is kept for the stop rule."""
+        """The plant step of vehicle ``n`` under external forces or near the ground
+        (:meth:`Plant.step`), in place; the state it started from is kept for the stop rule.
+        A vehicle whose next step may touch the ground is flagged for the stop rule (its
+        crash part); one that left the ground's reach returns to the batched step."""
         d, veh = self.data, self.vehicles[n]
         world = veh.world
         o = d.out[n]
@@ -226,6 +241,15 @@ class _Runner:
         d.q[n], d.v[n] = q_next, v_next
         d.flags[n] = st.screen_one(d.q[n], d.v[n], d.ref_next[n], d.cos_tilt_min[n],
                                    d.max_distance_m[n])
+        contact = world.plant.plant.contact
+        if contact is not None and contact.may_touch(q_next, v_next, dt):
+            self.near_ground.add(n)
+            if d.flags[n] == st.SCREEN_OK:
+                d.flags[n] = st.SCREEN_CHECK
+        elif n in self.near_ground:
+            self.near_ground.discard(n)
+            if not world.external_forces:
+                self.leaving.append(n)
 
     def _check_command(self, n: int) -> None:
         o = self.data.out[n]
@@ -253,6 +277,12 @@ class _Runner:
             flag = d.flags[n]
             if flag == st.SCREEN_OK:
                 continue
+            if flag == st.SCREEN_GROUND:  # a batched vehicle whose next step may touch
+                self.near_ground.add(n)
+                if n not in self.forced:
+                    self.forced.append(n)
+                self.groups_dirty = True
+                continue
             veh = self.vehicles[n]
             q, v = self.start(n)
             if flag == st.SCREEN_NON_FINITE:  # as a step that raised: not recorded
@@ -273,7 +303,7 @@ class _Runner:
                 self.stop(n, DivergenceDiagnostic(t, cause, q, v), t, q, v)
                 continue
             cause = stop_cause(veh.scenario, veh.series_layout, (k + 1) * dt, d.q[n], d.v[n],
-                               d.ref_next[n])
+                               d.ref_next[n], self.plants[n].contact)
             if cause is not None:
                 self.stop(n, DivergenceDiagnostic((k + 1) * dt, cause, q, v), t, q, v)
 
@@ -282,6 +312,7 @@ class _Runner:
         self.active.remove(n)
         if n in self.forced:
             self.forced.remove(n)
+        self.near_ground.discard(n)
         self.groups_dirty = True
 
 
@@ -365,7 +396,7 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
     cols = run.cols
     if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.true, t, d.out, run.idx,
                           k, d.every, d.count, d.log_t, d.log_q, d.log_v, d.log_out,
-                          d.work, run.rotor_coeffs, cols, d.qc, d.vc, d.tauc):
+                          d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc):
         for n in run.active:
             if d.out[n, ps.O_NEW] != 0.0:
                 built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
@@ -382,12 +413,19 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
         st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
         run.aba(n_threads)
         n_flagged = st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
-                                 d.cos_tilt_min, d.max_distance_m, d.flags)
+                                 d.cos_tilt_min, d.max_distance_m, d.ground_ceiling_m, d.flags)
     if run.forced:
         run.start_state.clear()
         for n in run.forced:
             run.forced_step(n, t, h)
             n_flagged += int(d.flags[n] != st.SCREEN_OK)
+        if run.leaving:
+            for n in run.leaving:
+                if n in run.forced:
+                    run.forced.remove(n)
+                run.start_state.pop(n, None)  # its next start is in the work rows again
+            run.leaving.clear()
+            run.groups_dirty = True
     if n_flagged:
         run.flagged(k, t, h)
     if run.groups_dirty and run.active:

@@ -31,8 +31,9 @@ from .paper_step import O_ARM, O_NEW, O_SPEED, X_FACTOR, paper_control, stop_scr
 
 __all__ = ["before_dynamics", "control_all", "begin_all", "stage_all", "final_all", "record_all"]
 
-SCREEN_OK, SCREEN_CHECK, SCREEN_NON_FINITE = 0, 1, 2
-"""Codes of :func:`final_all`'s flags: go on; apply the stop rule; the step overflowed."""
+SCREEN_OK, SCREEN_CHECK, SCREEN_NON_FINITE, SCREEN_GROUND = 0, 1, 2, 3
+"""Codes of :func:`final_all`'s flags: go on; apply the stop rule; the step overflowed; the
+next step may reach the ground (its plant step then evaluates the contact)."""
 
 
 @kernel
@@ -51,26 +52,27 @@ def control_all(p, x, q, v, ref, m0, m1, true, t_s, out, idx):
 
 @kernel
 def before_dynamics(p, x, q, v, ref, m0, m1, true, t_s, out, idx, k, every, count, log_t,
-                    log_q, log_v, log_out, work, rotor_coeffs, cols, qc, vc, tauc):
+                    log_q, log_v, log_out, work, rotor_coeffs, aero, cols, qc, vc, tauc):
     """Everything of step ``k`` before the first ABA, in one call: :func:`control_all` of the
     vehicles ``idx``, :func:`record_all` of those that record this step, :func:`begin_all` of
     the batched vehicles ``cols``. Returns :func:`control_all`'s count of load switches."""
     n_new = control_all(p, x, q, v, ref, m0, m1, true, t_s, out, idx)
     record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out)
-    begin_all(x, q, v, out, work, rotor_coeffs, cols, qc, vc, tauc)
+    begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qc, vc, tauc)
     return n_new
 
 
 @kernel
-def begin_all(x, q, v, out, work, rotor_coeffs, cols, qc, vc, tauc):
+def begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qc, vc, tauc):
     """Start the RKMK4 step of the vehicles ``cols`` (held force from the output rows' rotor
-    speeds and arm torques, the rotor factors of ``x``); write the first stage's columns."""
+    speeds and arm torques, the rotor factors of ``x``, the aerodynamic coefficients of
+    ``aero``); write the first stage's columns."""
     nq, nv = q.shape[1], v.shape[1]
     for j in range(len(cols)):
         n = cols[j]
         o, xn, w = out[n], x[n], work[n]
         rkmk4_begin(w, q[n], v[n], o[O_SPEED:O_SPEED + 4], xn[X_FACTOR:X_FACTOR + 4],
-                    o[O_ARM:O_ARM + 3], rotor_coeffs, 6)
+                    o[O_ARM:O_ARM + 3], rotor_coeffs, aero[n], 6)
         for i in range(nq):
             qc[i, j] = q[n, i]
         for i in range(nv):
@@ -94,20 +96,34 @@ def stage_all(work, ac, stage, c, cols, qc, vc, tauc):
 
 
 @kernel
-def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m, flags):
+def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
+              ground_ceiling_m, flags):
     """End the RKMK4 step of the vehicles ``cols`` into ``q_next``, ``v_next`` (may be the
     state arrays themselves: the step started from its copy in ``work``) and screen the
-    new states (:func:`~.paper_step.stop_screen` against the next step's reference position);
-    returns how many vehicles need the runner's attention (flag != SCREEN_OK)."""
+    new states (:func:`~.paper_step.stop_screen` against the next step's reference position,
+    then :func:`near_ground`); returns how many vehicles need the runner's attention
+    (flag != SCREEN_OK)."""
     n_flagged = 0
     for j in range(len(cols)):
         n = cols[j]
         rkmk4_final(work[n], ac[:, j], h, q_next[n], v_next[n])
         flags[n] = screen_one(q_next[n], v_next[n], ref_next[n], cos_tilt_min[n],
                               max_distance_m[n])
+        if flags[n] == SCREEN_OK and near_ground(q_next[n], v_next[n], ground_ceiling_m[n], h):
+            flags[n] = SCREEN_GROUND
         if flags[n] != SCREEN_OK:
             n_flagged += 1
     return n_flagged
+
+
+@kernel
+def near_ground(q, v, ground_ceiling_m, h):
+    """True when a step of ``h`` [s] from ``(q, v)`` (free flyer) may reach the ground: the
+    base height less the distance it travels at its speed is at most ``ground_ceiling_m``
+    (the ground's height plus the vehicle's reach and a margin,
+    :meth:`quadmanip.contact.GroundContact.may_touch`; -inf: no ground)."""
+    speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) ** 0.5
+    return q[2] - speed * h <= ground_ceiling_m
 
 
 @kernel

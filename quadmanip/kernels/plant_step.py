@@ -22,7 +22,9 @@ the pivot (``q = (quat_xyzw, arm)``, ``v = (w, arm rates)``). The Lie-group part
 about 1e-11 there and to round-off elsewhere.
 
 External forces and the ``semi_implicit_euler`` integrator stay on the slow path:
-:func:`rkmk4_step_fast` hands such steps to ``Plant.step`` (same answer, no speed-up).
+:func:`rkmk4_step_fast` hands such steps, and plants with a ground, to ``Plant.step`` (same
+answer, no speed-up); the ground's forces reach :class:`FastRKMK4` through its ``forces``
+argument, evaluated at each stage.
 :class:`FastRKMK4` is the driver without ``PlantInput`` (explicit arrays, no checks), for a
 closed loop that validates its inputs once.
 """
@@ -35,6 +37,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import ACTIVE, kernel
+from .aero import aero_weights, aero_wrench
 from .lie import _compose, _dexp_inv_se3_given, dexp_inv_so3, exp6, integrate_so3
 from .rotors import mixer_wrench
 
@@ -79,9 +82,11 @@ def held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim
 
 
 @kernel
-def stage_torque(v, tau_held, momentum_z_kgm2_s, root_dim, tau_out):
-    """``tau_out = tau_held + ΓG(w)`` with the gyroscopic torque ``−w × (h e3)`` of the rotors'
-    momentum ``h`` [kg·m²/s] at the rate ``w`` [rad/s] of ``v`` (eq. 14; none when h = 0)."""
+def stage_torque(v, tau_held, momentum_z_kgm2_s, aero, weights, root_dim, tau_out):
+    """``tau_out = tau_held + ΓG(w) + aero(v)``: the gyroscopic torque ``−w × (h e3)`` of the
+    rotors' momentum ``h`` [kg·m²/s] at the rate ``w`` [rad/s] of ``v`` (eq. 14; none when
+    h = 0) and the aerodynamic wrench (:func:`~quadmanip.kernels.aero.aero_wrench` with the
+    coefficients ``aero`` and rotor weights ``weights``; none when they are zeros)."""
     n = len(tau_out)
     tau_out[:n] = tau_held[:n]
     if momentum_z_kgm2_s != 0.0:
@@ -90,6 +95,7 @@ def stage_torque(v, tau_held, momentum_z_kgm2_s, root_dim, tau_out):
         tau_out[ang0] = tau_held[ang0] + -v[ang0 + 1] * h
         tau_out[ang0 + 1] = tau_held[ang0 + 1] + v[ang0] * h
         tau_out[ang0 + 2] = tau_held[ang0 + 2] + 0.0
+    aero_wrench(v, root_dim, aero, weights, tau_out)
 
 
 @kernel
@@ -119,22 +125,30 @@ ROW_K = 13  # 13..15: k of stages 2..4 (k1 = v)
 ROW_A = 16  # 16..18: ABA output of stages 1..3
 ROW_THETA = 19
 ROW_SCALARS = 20  # (rotor momentum [kg·m²/s], root_dim, nv)
-WORK_ROWS = 21
+ROW_AERO = 21  # the AERO_SIZE aerodynamic coefficients (kernels.aero)
+ROW_AERO_W = 22  # the rotors' aerodynamic weights f_j |s_j| [rad/s]
+WORK_ROWS = 23
 
 
 @kernel
-def rkmk4_begin(work, q, v, speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim):
-    """Start a step: copy ``q``, ``v`` into ``work``, write the held force
+def rkmk4_begin(work, q, v, speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, aero,
+                root_dim):
+    """Start a step: copy ``q``, ``v`` and the aerodynamic coefficients ``aero``
+    (:data:`~quadmanip.kernels.aero.AERO_SIZE`) into ``work``, write the held force
     (:func:`held_force`) and the first stage's torque (:func:`stage_torque` at ``v``)."""
     nv = len(v)
-    wq, wv = work[ROW_Q], work[ROW_V]
+    wq, wv, wa = work[ROW_Q], work[ROW_V], work[ROW_AERO]
     for i in range(nv + 1):
         wq[i] = q[i]
     for i in range(nv):
         wv[i] = v[i]
+    for i in range(len(aero)):
+        wa[i] = aero[i]
+    aero_weights(speed_rad_s, thrust_factor, work[ROW_AERO_W])
     h = held_force(speed_rad_s, thrust_factor, arm_torque_Nm, rotor_coeffs, root_dim,
                    work[ROW_TAU_HELD])
-    stage_torque(v, work[ROW_TAU_HELD], h, root_dim, work[ROW_TAU])
+    stage_torque(v, work[ROW_TAU_HELD], h, work[ROW_AERO], work[ROW_AERO_W], root_dim,
+                 work[ROW_TAU])
     sc = work[ROW_SCALARS]
     sc[0] = h
     sc[1] = root_dim
@@ -179,7 +193,8 @@ def rkmk4_stage(work, a_prev, stage, c):
     for i in range(nv - root_dim):
         q_out[nq_root + i] = q[nq_root + i] + c * k_prev[root_dim + i]
         k_out[root_dim + i] = v_out[root_dim + i]
-    stage_torque(v_out, work[ROW_TAU_HELD], momentum, root_dim, work[ROW_TAU + stage])
+    stage_torque(v_out, work[ROW_TAU_HELD], momentum, work[ROW_AERO], work[ROW_AERO_W],
+                 root_dim, work[ROW_TAU + stage])
 
 
 @kernel
@@ -202,15 +217,16 @@ _PURE = ACTIVE == "pure"
 
 
 class FastRKMK4:
-    """RKMK4 steps of one ``Plant`` (``rkmk4``, no external forces) with kernels around
-    ``pin.aba``: the plant's own model and data (its true load), rotor parameters and
-    ``rotor_gyroscopic`` setting. Holds the work array; not reentrant (one per thread).
+    """RKMK4 steps of one ``Plant`` (``rkmk4``) with kernels around ``pin.aba``: the plant's
+    own model and data (its true load), rotor parameters, ``rotor_gyroscopic`` setting and
+    aerodynamic coefficients. Holds the work array; not reentrant (one per thread).
 
     Raises :class:`quadmanip.errors.IntegrationError` for a plant with another integrator.
     """
 
     def __init__(self, plant) -> None:
         from ..errors import IntegrationError
+        from .aero import aero_coefficients
 
         if plant.integrator != "rkmk4":
             raise IntegrationError(
@@ -225,6 +241,7 @@ class FastRKMK4:
             raise IntegrationError(f"expected nq = nv + 1; got nq={self.nq}, nv={self.nv}")
         rotors = plant.rotors
         self.rotors = rotors
+        self.aero = plant.aero
         coeffs = (
             float(rotors.thrust_coefficient_N_s2),
             float(rotors.drag_coefficient_Nm_s2),
@@ -232,13 +249,16 @@ class FastRKMK4:
             float(rotors.rotor_inertia_kgm2),
         )
         gyro_off = (*coeffs[:3], 0.0)
+        aero = aero_coefficients(plant.aero, rotors.arm_length_m)
         nq = self.nq
         if _PURE:  # plain Python reads and writes lists faster than arrays
             self._coeffs = {True: list(coeffs), False: list(gyro_off)}
+            self._aero = aero
             self._work = [[0.0] * nq for _ in range(WORK_ROWS)]
             self._ones = [1.0, 1.0, 1.0, 1.0]
         else:
             self._coeffs = {True: np.array(coeffs), False: np.array(gyro_off)}
+            self._aero = np.array(aero)
             self._work = np.zeros((WORK_ROWS, nq))
             self._ones = np.ones(4)
             w, nv = self._work, self.nv  # views handed to pin.aba
@@ -247,10 +267,13 @@ class FastRKMK4:
             self._tau = [w[ROW_TAU + i, :nv] for i in range(4)]
 
     def step(self, q: np.ndarray, v: np.ndarray, rotor_speed_rad_s: np.ndarray,
-             arm_torque_Nm: np.ndarray, dt_s: float, rotor_thrust_factor: np.ndarray | None = None):
+             arm_torque_Nm: np.ndarray, dt_s: float, rotor_thrust_factor: np.ndarray | None = None,
+             forces=None):
         """One RKMK4 step of ``dt_s`` [s] from ``(q, v)`` with the rotor speeds [rad/s], arm
         joint torques [N·m] and per-rotor thrust factors [-] held (float64 arrays, unchecked:
-        validate at the boundary). Returns new arrays ``(q_next, v_next)``."""
+        validate at the boundary). ``forces(q_s, v_s)``, if given, returns the external
+        forces of each stage's state (``pin.StdVec_Force`` in the joints' LOCAL frames) or
+        ``None`` when none act. Returns new arrays ``(q_next, v_next)``."""
         model, data, work = self.model, self.data, self._work
         h = float(dt_s)
         c = 0.5 * h
@@ -260,30 +283,47 @@ class FastRKMK4:
             arr, nv = np.array, self.nv
             rkmk4_begin(work, q.tolist(), v.tolist(), rotor_speed_rad_s.tolist(),
                         self._ones if rotor_thrust_factor is None else rotor_thrust_factor.tolist(),
-                        arm_torque_Nm.tolist(), coeffs, self.root_dim)
-            a = aba(model, data, q, v, arr(work[ROW_TAU][:nv])).tolist()
+                        arm_torque_Nm.tolist(), coeffs, self._aero, self.root_dim)
+            a = _aba(aba, model, data, q, v, arr(work[ROW_TAU][:nv]), forces).tolist()
             for stage in (1, 2, 3):
                 rkmk4_stage(work, a, stage, h if stage == 3 else c)
-                a = aba(model, data, arr(work[ROW_Q_STAGE + stage - 1]),
-                        arr(work[ROW_V_STAGE + stage - 1][:nv]),
-                        arr(work[ROW_TAU + stage][:nv])).tolist()
+                a = _aba(aba, model, data, arr(work[ROW_Q_STAGE + stage - 1]),
+                         arr(work[ROW_V_STAGE + stage - 1][:nv]),
+                         arr(work[ROW_TAU + stage][:nv]), forces).tolist()
             q_next, v_next = [0.0] * self.nq, [0.0] * nv
             rkmk4_final(work, a, h, q_next, v_next)
             return arr(q_next), arr(v_next)
         qs, vs, tau = self._q_stage, self._v_stage, self._tau
         rkmk4_begin(work, q, v, rotor_speed_rad_s,
                     self._ones if rotor_thrust_factor is None else rotor_thrust_factor,
-                    arm_torque_Nm, coeffs, self.root_dim)
-        a = aba(model, data, q, v, tau[0])
-        rkmk4_stage(work, a, 1, c)
-        a = aba(model, data, qs[0], vs[0], tau[1])
-        rkmk4_stage(work, a, 2, c)
-        a = aba(model, data, qs[1], vs[1], tau[2])
-        rkmk4_stage(work, a, 3, h)
-        a = aba(model, data, qs[2], vs[2], tau[3])
+                    arm_torque_Nm, coeffs, self._aero, self.root_dim)
+        if forces is None:
+            a = aba(model, data, q, v, tau[0])
+            rkmk4_stage(work, a, 1, c)
+            a = aba(model, data, qs[0], vs[0], tau[1])
+            rkmk4_stage(work, a, 2, c)
+            a = aba(model, data, qs[1], vs[1], tau[2])
+            rkmk4_stage(work, a, 3, h)
+            a = aba(model, data, qs[2], vs[2], tau[3])
+        else:
+            a = _aba(aba, model, data, q, v, tau[0], forces)
+            rkmk4_stage(work, a, 1, c)
+            a = _aba(aba, model, data, qs[0], vs[0], tau[1], forces)
+            rkmk4_stage(work, a, 2, c)
+            a = _aba(aba, model, data, qs[1], vs[1], tau[2], forces)
+            rkmk4_stage(work, a, 3, h)
+            a = _aba(aba, model, data, qs[2], vs[2], tau[3], forces)
         q_next, v_next = np.empty(self.nq), np.empty(self.nv)
         rkmk4_final(work, a, h, q_next, v_next)
         return q_next, v_next
+
+
+def _aba(aba, model, data, q, v, tau, forces):
+    """``pin.aba`` of one stage, with the external forces ``forces(q, v)`` when they act."""
+    fext = None if forces is None else forces(q, v)
+    if fext is None:
+        return aba(model, data, q, v, tau)
+    return aba(model, data, q, v, tau, fext)
 
 
 _STEPPERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -299,7 +339,7 @@ def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check
     their inputs once; the arrays must then be float64). Returns new arrays
     ``(q_next, v_next)``. (:class:`FastRKMK4` is the same without ``PlantInput``.)
     """
-    if inp.external_forces or plant.integrator != "rkmk4":
+    if inp.external_forces or plant.integrator != "rkmk4" or plant.contact is not None:
         return plant.step(q, v, inp, dt_s)
     if check:
         from ..errors import IntegrationError
@@ -309,7 +349,7 @@ def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check
             raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
         plant.check_arguments(q, v, inp)
     stepper = _STEPPERS.get(plant)
-    if stepper is None or stepper.rotors is not plant.rotors:
+    if stepper is None or stepper.rotors is not plant.rotors or stepper.aero is not plant.aero:
         stepper = _STEPPERS[plant] = FastRKMK4(plant)
     return stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s,
                         inp.rotor_thrust_factor)
