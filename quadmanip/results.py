@@ -160,7 +160,8 @@ def divergence_cause(
 
     Causes: a non-finite value in ``q`` or ``v``; a tilt of z_b from world z above
     ``scenario.max_tilt_deg``; a distance from the reference position above
-    ``scenario.max_distance_m`` (free flyer only).
+    ``scenario.max_distance_m`` (free flyer only); a base rate |ω| above
+    ``scenario.max_body_rate_rad_s``.
     """
     from .simulation import stop_cause  # the runner owns the criterion
 

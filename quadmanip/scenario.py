@@ -36,6 +36,8 @@ Top level::
     load_mass_estimate_initial_kg = 0.0  # the controller's load estimate at t = 0 [kg]
     max_tilt_deg = 90.0                # divergence: tilt of z_b from world z [deg]
     max_distance_m = 10.0              # divergence: distance from the reference [m]
+    max_body_rate_rad_s = 30.0         # divergence: |ω| of the base, body frame, ω_z
+                                       # included [rad/s] (30 rad/s ≈ 4.8 rev/s)
 
     [initial]                          # state at t = 0
     position_world_m = [0, 0, 0]       # [m]
@@ -434,6 +436,7 @@ class Scenario:
     load_mass_estimate_initial_kg: float = 0.0
     max_tilt_deg: float = 90.0
     max_distance_m: float = 10.0
+    max_body_rate_rad_s: float = 30.0
 
     def __post_init__(self) -> None:
         o = "Scenario"
@@ -500,6 +503,7 @@ class Scenario:
             "load_mass_estimate_initial_kg",
             "max_tilt_deg",
             "max_distance_m",
+            "max_body_rate_rad_s",
         ):
             _set(self, name, _bounded(o, name, getattr(self, name)))
         self._check_times()

@@ -80,6 +80,7 @@ BOUNDS: dict[str, Bound] = {
     "Scenario.load_mass_estimate_initial_kg": Bound(0.0, 100.0, "kg"),
     "Scenario.max_tilt_deg": Bound(0.0, 180.0, "deg", lo_open=True),
     "Scenario.max_distance_m": Bound(0.0, 1e5, "m", lo_open=True),
+    "Scenario.max_body_rate_rad_s": Bound(0.0, 1e4, "rad/s", lo_open=True),
     # [initial]
     "InitialState.position_world_m": Bound(-MAX_POSITION_M, MAX_POSITION_M, "m"),
     "InitialState.quat_wxyz": Bound(-1.0 - _NORM_TOL, 1.0 + _NORM_TOL),

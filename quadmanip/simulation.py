@@ -328,7 +328,9 @@ def stop_cause(
 ) -> str | None:
     """Why the state ``(q, v)`` at ``t_s`` [s] counts as diverged, or ``None``: a non-finite
     value; a tilt of z_b from world z above ``scenario.max_tilt_deg``; a distance from the
-    reference position above ``scenario.max_distance_m`` (free flyer only)."""
+    reference position above ``scenario.max_distance_m`` (free flyer only); a base rate |ω|
+    (body frame, ω_z included) above ``scenario.max_body_rate_rad_s``. The engine's compiled
+    screen (:func:`quadmanip.engine.paper_step.stop_screen`) flags the same states."""
     if not (math.isfinite(float(q.sum())) and math.isfinite(float(v.sum()))):
         return f"non-finite state at t = {t_s:.6g} s"
     x, y, z, w = q[layout.slice("base_quat_xyzw")].tolist()
@@ -345,6 +347,13 @@ def stop_cause(
                 f"distance {dist:.4g} m from the reference > max_distance_m = "
                 f"{scenario.max_distance_m:g} at t = {t_s:.6g} s"
             )
+    wx, wy, wz = v[layout.slice("base_angular_velocity")].tolist()
+    rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if rate > scenario.max_body_rate_rad_s:
+        return (
+            f"body rate |ω| {rate:.4g} rad/s (ω_z {wz:.4g}) > max_body_rate_rad_s = "
+            f"{scenario.max_body_rate_rad_s:g} at t = {t_s:.6g} s"
+        )
     return None
 
 

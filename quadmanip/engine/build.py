@@ -169,6 +169,7 @@ class Vehicle:
         self.p, self.x = p, x
         self.cos_tilt_min = math.cos(math.radians(scenario.max_tilt_deg))
         self.max_distance_m = float(scenario.max_distance_m)
+        self.max_body_rate_rad_s = float(scenario.max_body_rate_rad_s)
         self.series_layout = SeriesLayout.from_state_layout(model.layout)
         self.limits = ControlLimits(
             config.attitude.outer_limit_Nm, params.rotors.max_thrust_N

@@ -384,10 +384,12 @@ def truth(m0, m1, true_row, out):
 
 
 @kernel
-def stop_screen(q, v, position_ref_world_m, cos_tilt_min, max_distance_m):
+def stop_screen(q, v, position_ref_world_m, cos_tilt_min, max_distance_m, max_body_rate_rad_s):
     """True if the state may have to stop the run: a non-finite entry, ``(R e3)·e3`` at or
-    below ``cos_tilt_min`` (with a margin), or a distance [m] from the reference at or above
-    ``max_distance_m`` (with a margin). The runner then applies its stop rule exactly."""
+    below ``cos_tilt_min`` (with a margin), a distance [m] from the reference at or above
+    ``max_distance_m`` (with a margin), or a base rate |ω| [rad/s] (body frame, ``v[3:6]``)
+    at or above ``max_body_rate_rad_s`` (with a margin). The runner then applies its stop
+    rule exactly (:func:`quadmanip.simulation.stop_cause`)."""
     s = 0.0
     for i in range(len(q)):
         s += q[i] * 0.0
@@ -402,4 +404,7 @@ def stop_screen(q, v, position_ref_world_m, cos_tilt_min, max_distance_m):
     dx = q[0] - position_ref_world_m[0]
     dy = q[1] - position_ref_world_m[1]
     dz = q[2] - position_ref_world_m[2]
-    return dx * dx + dy * dy + dz * dz >= (max_distance_m * (1.0 - 1e-9)) ** 2
+    if dx * dx + dy * dy + dz * dz >= (max_distance_m * (1.0 - 1e-9)) ** 2:
+        return True
+    rate_sq = v[3] * v[3] + v[4] * v[4] + v[5] * v[5]
+    return rate_sq >= (max_body_rate_rad_s * (1.0 - 1e-9)) ** 2

@@ -58,6 +58,7 @@ class EngineData:
         self.ref_next = self.ref[:, 0:3].copy()
         self.cos_tilt_min = np.array([veh.cos_tilt_min for veh in vehicles])
         self.max_distance_m = np.array([veh.max_distance_m for veh in vehicles])
+        self.max_body_rate_rad_s = np.array([veh.max_body_rate_rad_s for veh in vehicles])
         self.every = np.array([veh.every for veh in vehicles], dtype=np.int64)
         self.flags = np.zeros(n, dtype=np.int64)
         self.qc = np.zeros((nq, n), order="F")
@@ -225,7 +226,7 @@ class _Runner:
             return
         d.q[n], d.v[n] = q_next, v_next
         d.flags[n] = st.screen_one(d.q[n], d.v[n], d.ref_next[n], d.cos_tilt_min[n],
-                                   d.max_distance_m[n])
+                                   d.max_distance_m[n], d.max_body_rate_rad_s[n])
 
     def _check_command(self, n: int) -> None:
         o = self.data.out[n]
@@ -382,7 +383,8 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
         st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
         run.aba(n_threads)
         n_flagged = st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
-                                 d.cos_tilt_min, d.max_distance_m, d.flags)
+                                 d.cos_tilt_min, d.max_distance_m, d.max_body_rate_rad_s,
+                                 d.flags)
     if run.forced:
         run.start_state.clear()
         for n in run.forced:

@@ -94,7 +94,8 @@ def stage_all(work, ac, stage, c, cols, qc, vc, tauc):
 
 
 @kernel
-def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m, flags):
+def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
+              max_body_rate_rad_s, flags):
     """End the RKMK4 step of the vehicles ``cols`` into ``q_next``, ``v_next`` (may be the
     state arrays themselves: the step started from its copy in ``work``) and screen the
     new states (:func:`~.paper_step.stop_screen` against the next step's reference position);
@@ -104,14 +105,14 @@ def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_dis
         n = cols[j]
         rkmk4_final(work[n], ac[:, j], h, q_next[n], v_next[n])
         flags[n] = screen_one(q_next[n], v_next[n], ref_next[n], cos_tilt_min[n],
-                              max_distance_m[n])
+                              max_distance_m[n], max_body_rate_rad_s[n])
         if flags[n] != SCREEN_OK:
             n_flagged += 1
     return n_flagged
 
 
 @kernel
-def screen_one(q, v, ref_position, cos_tilt_min, max_distance_m):
+def screen_one(q, v, ref_position, cos_tilt_min, max_distance_m, max_body_rate_rad_s):
     """The flag of one new state (``SCREEN_*``)."""
     s = 0.0
     for i in range(len(q)):
@@ -120,7 +121,7 @@ def screen_one(q, v, ref_position, cos_tilt_min, max_distance_m):
         s += v[i] * 0.0
     if s != 0.0:
         return SCREEN_NON_FINITE
-    if stop_screen(q, v, ref_position, cos_tilt_min, max_distance_m):
+    if stop_screen(q, v, ref_position, cos_tilt_min, max_distance_m, max_body_rate_rad_s):
         return SCREEN_CHECK
     return SCREEN_OK
 
