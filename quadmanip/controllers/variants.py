@@ -87,6 +87,9 @@ class Variant:
         allocation: The rotor allocation the variant flies with (a mixer of
             :data:`quadmanip.rotors.ALLOCATION_METHODS`, the same rotor limits), or ``None``:
             the scenario's ``allocation``.
+        spins: The variant spins about the body z axis on purpose (e.g. a relaxed-hover
+            spin after a rotor loss): :func:`quadmanip.survival.survival` then asks its spin
+            rate |ω_z| to be steady instead of small (none of the registered variants does).
     """
 
     name: str
@@ -94,6 +97,7 @@ class Variant:
     certified: str
     build: Builder
     allocation: str | None = None
+    spins: bool = False
 
 
 def window_estimator(scenario, mass_without_load_kg: float, gravity_m_s2: float):
