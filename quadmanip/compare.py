@@ -11,6 +11,10 @@ progress bar advances per flight, workers die with the command whatever ends it,
 finished flight's row is kept in ``DIR/compare.partial.csv`` until the comparison is written
 (a stopped comparison keeps it).
 
+Survival is the project's one rule (:func:`quadmanip.survival.survival`): the columns
+``survived``, ``survival_failed`` (the first criterion that failed) and ``survival_detail``
+(its measured value and bound) are its verdict, and the overlay's labels name the criterion.
+
 Windows: "after the event" starts at the scenario's first dated departure from the paper's
 timeline (a rotor fault, a load change, a push the paper does not have), or at 15 s when it
 has none (the paper scenario, noise); peak tilt and yaw are over the whole run. The estimate
@@ -36,6 +40,7 @@ from ._files import atomic_write
 from ._lifeline import raise_if_stop_requested
 from .errors import ParameterError, QuadmanipError
 from .scenario import TIME_TOLERANCE_S, Scenario, load_scenario
+from .survival import SURVIVAL_COLUMNS, SurvivalThresholds, survival, survival_row
 
 __all__ = [
     "COLUMNS",
@@ -55,7 +60,7 @@ SETTLE_S = 15.0
 COLUMNS = (
     "scenario",
     "variant",
-    "survived",
+    *SURVIVAL_COLUMNS,
     "event_s",
     "rms_position_error_m",
     "peak_position_error_m",
@@ -71,10 +76,11 @@ COLUMNS = (
     "estimate_settling_time_s",
     "diagnostic",
 )
-"""Columns of the table: position errors [m] after the event (RMS, peak), the paper's target
-windows (after 15 s), tilt and |yaw − ψd| [deg], applied torques [N·m], time with a saturated
-rotor [s], final estimate − final true load [kg], settling time of the estimate [s], and the
-divergence diagnostic of a run that did not survive (empty otherwise)."""
+"""Columns of the table: the survival verdict (:data:`quadmanip.survival.SURVIVAL_COLUMNS`),
+the start of the "after the event" window [s], position errors [m] after the event (RMS,
+peak), the paper's target windows (after 15 s), tilt and |yaw − ψd| [deg], applied torques
+[N·m], time with a saturated rotor [s], final estimate − final true load [kg], settling time
+of the estimate [s], and the divergence diagnostic of a run that was stopped (empty otherwise)."""
 
 _FIGURE_EVERY = 10  # overlay curves keep one sample in 10
 
@@ -126,9 +132,11 @@ def _settling_time_s(t: np.ndarray, estimate: np.ndarray, true: np.ndarray) -> f
     return float(t[bad[-1] + 1]) - start
 
 
-def run_variant(scenario: str | Scenario, variant: str) -> ComparisonRun:
+def run_variant(scenario: str | Scenario, variant: str,
+                thresholds: SurvivalThresholds | None = None) -> ComparisonRun:  # fmt: skip
     """Simulate ``scenario`` (a built-in name, a TOML path or a :class:`Scenario`) with the
-    controller variant ``variant`` and summarise it."""
+    controller variant ``variant`` and summarise it; ``thresholds``: the survival rule's
+    bounds (default: :class:`~quadmanip.survival.SurvivalThresholds`'s)."""
     from .simulation import simulate
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -153,7 +161,7 @@ def run_variant(scenario: str | Scenario, variant: str) -> ComparisonRun:
     row = {
         "scenario": sc.name,
         "variant": variant,
-        "survived": diag is None,
+        **survival_row(survival(result, thresholds)),
         "event_s": t_event,
         "rms_position_error_m": float(np.sqrt(np.mean(err[after] ** 2))) if after.any() else None,
         "peak_position_error_m": peak(err[after]),
@@ -339,7 +347,8 @@ def _overlay_png(scenario: str, runs: Sequence[ComparisonRun]) -> bytes:
     fig = Figure(figsize=(9, 7), layout="constrained")
     ax_err, ax_tilt, ax_est = fig.subplots(3, 1, sharex=True)
     for run in runs:
-        label = run.row["variant"] + ("" if run.row["survived"] else " (diverged)")
+        failed = run.row.get("survival_failed", "")  # a kept row of an older comparison
+        label = run.row["variant"] + ("" if run.row["survived"] else f" (not survived: {failed})")
         ax_err.plot(run.t_s, run.position_error_m, lw=1, label=label)
         ax_tilt.plot(run.t_s, run.tilt_deg, lw=1)
         ax_est.plot(run.t_s, run.load_estimate_kg, lw=1)
