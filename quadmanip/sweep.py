@@ -6,7 +6,8 @@
 anything flies), flies them in chunks (in this process, or on any
 ``concurrent.futures.Executor``: a ``ProcessPoolExecutor``, or a ``dask.distributed`` cluster
 through ``client.get_executor()``) and returns a :class:`SweepTable`: the flight index, the
-swept parameters, the metrics and the diagnostic (survived, or the divergence time and cause).
+swept parameters, the metrics and the diagnostic (the survival rule's verdict,
+:mod:`quadmanip.survival`, and the divergence time and cause of a stopped run).
 The table does not depend on where or in which order the flights ran.
 
 Parameters are named by their path in the scenario's TOML schema (:mod:`quadmanip.scenario`):
@@ -87,6 +88,7 @@ from .results import SimulationResult
 from .scenario import Scenario, load_scenario
 from .scenario_bounds import BOUNDS
 from .simulation import ControllerConfig, check_certified_loads, simulate
+from .survival import SURVIVAL_COLUMNS, survival, survival_row
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -124,13 +126,16 @@ FLIGHT_METRICS = (
 * ``initial_tilt_deg``: tilt of z_b from world z at t = 0 [deg];
 * ``initial_rate_rad_s``: norm of the initial body rate [rad/s];
 * ``tilt_convergence_time_s``: the first recorded time from which the tilt stays below
-  ``settle_tilt_deg`` to the end of the run [s]; NaN if it does not (or the run diverged);
+  ``settle_tilt_deg`` to the end of the run [s]; NaN if it does not (or the run was
+  stopped; a run need not survive, :mod:`quadmanip.survival`, to have converged in tilt);
 * ``convergence_time_s``: the same with, in addition, the distance to the reference position
   below ``settle_position_error_m``.
 """
 
-DIAGNOSTIC_COLUMNS = ("survived", "divergence_time_s", "divergence_cause")
-"""Last columns of every row: True when the run was not stopped; else the time [s] and cause."""
+DIAGNOSTIC_COLUMNS = (*SURVIVAL_COLUMNS, "divergence_time_s", "divergence_cause")
+"""Last columns of every row: the survival rule's verdict (:func:`quadmanip.survival.survival`:
+survived, the first criterion that failed, its sentence), then the time [s] and cause of the
+stop of a stopped run (NaN and empty otherwise)."""
 
 _NOT_BY_DEFAULT = {
     "scenario",
@@ -566,7 +571,7 @@ class SweepSpec:
     def _numeric_columns(self) -> tuple[set[str], set[str]]:
         """Names a figure may plot as x or y (numeric) and every name it may group by."""
         numeric = {"flight", "divergence_time_s", "survived"}
-        every = set(numeric) | {"divergence_cause"}
+        every = set(numeric) | {"divergence_cause", "survival_failed", "survival_detail"}
         probe = SimulationResult.allocate(self.base, _series_layout(), n_samples=1)
         with np.errstate(all="ignore"):
             probe_metrics = probe.metrics(self.metrics_after_s)
@@ -721,10 +726,10 @@ def _series_layout():
 
 
 # ------------------------------------------------------------------------------- flying
-def convergence_time_s(t_s: np.ndarray, ok: np.ndarray, survived: bool = True) -> float:
+def convergence_time_s(t_s: np.ndarray, ok: np.ndarray, completed: bool = True) -> float:
     """First time of ``t_s`` from which ``ok`` holds to the end (NaN if it does not hold at
-    the last sample or the run did not survive)."""
-    if not survived or ok.size == 0 or not ok[-1]:
+    the last sample or the run was stopped: ``completed`` false)."""
+    if not completed or ok.size == 0 or not ok[-1]:
         return math.nan
     bad = np.flatnonzero(~ok)
     return float(t_s[0]) if bad.size == 0 else float(t_s[bad[-1] + 1])
@@ -734,7 +739,7 @@ def _flight_metrics(result: SimulationResult, settings: Mapping[str, float]) -> 
     sc = result.scenario
     q0 = np.asarray(sc.initial.quat_wxyz, dtype=float)
     r22 = quat.rotation_matrix(q0)[2, 2]
-    survived = result.diagnostic is None
+    completed = result.diagnostic is None  # reached its end (not the survival rule)
     tilt_ok = result.tilt_deg() < settings["settle_tilt_deg"]
     dist_ok = (
         np.linalg.norm(result.position_error_m(), axis=1) < settings["settle_position_error_m"]
@@ -742,8 +747,8 @@ def _flight_metrics(result: SimulationResult, settings: Mapping[str, float]) -> 
     return {
         "initial_tilt_deg": math.degrees(math.acos(min(1.0, max(-1.0, r22)))),
         "initial_rate_rad_s": float(np.linalg.norm(sc.initial.angular_velocity_body_rad_s)),
-        "tilt_convergence_time_s": convergence_time_s(result.t_s, tilt_ok, survived),
-        "convergence_time_s": convergence_time_s(result.t_s, tilt_ok & dist_ok, survived),
+        "tilt_convergence_time_s": convergence_time_s(result.t_s, tilt_ok, completed),
+        "convergence_time_s": convergence_time_s(result.t_s, tilt_ok & dist_ok, completed),
     }
 
 
@@ -796,7 +801,7 @@ def fly_chunk(
         for name in metric_names:
             row.update(_cells(name, _nan_if_none(metrics.get(name))))
         diag = result.diagnostic
-        row["survived"] = diag is None
+        row.update(survival_row(survival(result)))
         row["divergence_time_s"] = math.nan if diag is None else float(diag.time_s)
         row["divergence_cause"] = "" if diag is None else str(diag.cause)
         rows.append(row)
@@ -1195,9 +1200,10 @@ def summary_figure(
 ):
     """A matplotlib ``Figure``: ``y`` against ``x``, one series per value of ``group``
     (default: the spec's ``figure`` table, else the first swept column and the first metric).
-    Flights that diverged are marked ✕ in red; those where ``y`` is NaN (e.g. not converged)
-    are drawn at the top edge as red triangles and counted in the legend. The legend sits
-    outside the axes, so that it never covers data."""
+    Flights that were stopped are marked ✕ in red at the top edge; those where ``y`` is NaN
+    (e.g. not converged) are drawn there as red triangles; flights that reached their end but
+    did not survive (:mod:`quadmanip.survival`) are ringed in red; all counted in the legend.
+    The legend sits outside the axes, so that it never covers data."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -1223,6 +1229,7 @@ def summary_figure(
                              "numeric column")  # fmt: skip
     xs, ys = xs.astype(float), ys.astype(float)
     survived = table.column("survived")
+    stopped = np.isfinite(table.column("divergence_time_s").astype(float))
     fig = Figure(figsize=(9.0, 4.8), constrained_layout=True)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
@@ -1234,19 +1241,23 @@ def summary_figure(
     top = float(finite.max()) * 1.05 if finite.size else 1.0
     for key in dict.fromkeys(keys):
         sel = np.array([k == key for k in keys])
-        ok = sel & survived & np.isfinite(ys)
+        ok = sel & ~stopped & np.isfinite(ys)
         shown = group.rsplit(".", 1)[-1] if group is not None else ""
         label = "flights" if key is None else f"{shown} = {list(key) if len(key) > 1 else key[0]}"
         marker = "o" if group is None else "o-"
         order = np.argsort(xs[ok])
         ax.plot(xs[ok][order], ys[ok][order], marker, ms=3, lw=1, label=label)
-    nan_sel = survived & ~np.isfinite(ys)
+    nan_sel = ~stopped & ~np.isfinite(ys)
     if nan_sel.any():
         ax.plot(xs[nan_sel], np.full(nan_sel.sum(), top), "v", color="tab:red", ms=4,
                 label=f"{y} undefined ({nan_sel.sum()})")  # fmt: skip
-    if (~survived).any():
-        ax.plot(xs[~survived], np.full((~survived).sum(), top), "x", color="darkred", ms=5,
-                label=f"diverged ({(~survived).sum()})")  # fmt: skip
+    ringed = ~stopped & ~survived & np.isfinite(ys)
+    if ringed.any():
+        ax.plot(xs[ringed], ys[ringed], "o", mfc="none", mec="tab:red", ms=7,
+                label=f"not survived, not stopped ({ringed.sum()})")  # fmt: skip
+    if stopped.any():
+        ax.plot(xs[stopped], np.full(stopped.sum(), top), "x", color="darkred", ms=5,
+                label=f"not survived: stopped ({stopped.sum()})")  # fmt: skip
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     ax.grid(True, alpha=0.3)

@@ -250,7 +250,9 @@ def _run(args: argparse.Namespace) -> int:
             state.kept = "nothing written"
         raise
     survived = int(table.column("survived").sum())
-    print(f"{len(table)} flights, {survived} survived; wrote {', '.join(str(f) for f in files)}")
+    stopped = sum(1 for r in table.rows if r["divergence_cause"])
+    print(f"{len(table)} flights, {survived} survived, {stopped} stopped; wrote "
+          f"{', '.join(str(f) for f in files)}")  # fmt: skip
     return 0
 
 

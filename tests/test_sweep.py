@@ -96,7 +96,9 @@ def test_rows_are_the_flights_run_alone(local_table):
     for key in ("max_tilt_deg_after_0.1s", "final_position_error_m", "max_thrust_N"):
         assert row[key] == alone[key], key
     assert row["max_abs_torque_Nm[2]"] == alone["max_abs_torque_Nm"][2]
-    assert row["survived"] is True and math.isnan(row["divergence_time_s"])
+    # reached its end (not stopped), too short (0.3 s) for the survival rule's 5 s window
+    assert row["survived"] is False and row["survival_failed"] == "short_run"
+    assert math.isnan(row["divergence_time_s"])
     # the swept values matter (the test can fail): rates make the vehicle tilt
     tilts = local_table.column("max_tilt_deg_after_0.1s")
     assert tilts[2] > tilts[0] + 0.1
@@ -208,8 +210,10 @@ def test_a_diverging_flight_is_diagnosed_in_its_row():
         metrics_after_s=0.1,
     )
     ok, bad = table.rows
-    assert ok["survived"] and ok["tilt_convergence_time_s"] == 0.0
+    assert ok["survival_failed"] == "short_run" and ok["tilt_convergence_time_s"] == 0.0
+    assert math.isnan(ok["divergence_time_s"])
     assert bad["survived"] is False and abs(bad["initial_tilt_deg"] - 120.0) < 1e-9
+    assert bad["survival_failed"] == "stopped" and "tilt" in bad["survival_detail"]
     assert "tilt" in bad["divergence_cause"] and bad["divergence_time_s"] <= 0.01
     assert math.isnan(bad["tilt_convergence_time_s"])
 
@@ -219,7 +223,7 @@ def test_convergence_time():
     assert convergence_time_s(t, np.array([0, 0, 1, 0, 1, 1], bool)) == 2.0
     assert convergence_time_s(t, np.ones(6, bool)) == 0.0
     assert math.isnan(convergence_time_s(t, np.array([1, 1, 1, 1, 1, 0], bool)))
-    assert math.isnan(convergence_time_s(t, np.ones(6, bool), survived=False))
+    assert math.isnan(convergence_time_s(t, np.ones(6, bool), completed=False))
 
 
 def test_cli_writes_table_and_figure(tmp_path, capsys):
@@ -227,7 +231,7 @@ def test_cli_writes_table_and_figure(tmp_path, capsys):
     spec.write_text(SPEC_TOML)
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
-    assert "4 flights, 4 survived" in capsys.readouterr().out
+    assert "4 flights, 0 survived, 0 stopped" in capsys.readouterr().out  # 0.3 s: short_run
     names = [".quadmanip-manifest.json", "tiny.csv", "tiny.png"]  # no partial table left
     assert sorted(p.name for p in out.iterdir()) == names
     back = SweepTable.read_csv(out / "tiny.csv")
