@@ -44,7 +44,8 @@ def test_compare_rows_and_files(short_file, tmp_path):
     assert [r.row["variant"] for r in runs] == ["paper", "stiff_observer"]
     for run in runs:
         assert tuple(run.row) == COLUMNS
-        assert run.row["survived"] is True and run.row["diagnostic"] == ""
+        assert run.row["diagnostic"] == ""  # not stopped; 4 s is too short to judge survival
+        assert run.row["survived"] is False and run.row["survival_failed"] == "short_run"
         assert run.row["event_s"] == 2.5
         assert run.row["peak_position_error_m"] >= run.row["rms_position_error_m"] > 0
     paper, stiff = runs  # the paper's keeps its estimate (0.11) after the drop
