@@ -2,7 +2,8 @@
 
 The references (``tests/reference/<scenario>.npz``) were written by
 ``tests/reference/make_reference.py`` from the built-in scenarios; they change only with a
-deliberate change of behaviour, in a commit that says why.
+deliberate change of behaviour, in a commit that says why. They cover the first 40 s of each
+scenario (``make_reference.SPAN_S``), and the runs compared with them are cut there.
 """
 
 from __future__ import annotations

@@ -7,7 +7,11 @@ reproduce these files to 1e-12.
 Each file ``<scenario>.npz`` holds, every :data:`RECORD_EVERY` steps of the built-in scenario
 run by :func:`quadmanip.simulate` with default vehicle and gains: ``t_s``, ``q``, ``v``, the
 commanded thrust [N] and torque [N·m], the arm torques [N·m], rotor speeds [rad/s], the load
-estimate [kg], and the final state, plus the divergence time [s] (NaN if it survived).
+estimate [kg], and the final state, plus the divergence time [s] (NaN if it was not stopped).
+
+The references cover the first :data:`SPAN_S` of each scenario (the fault scenarios' 40 s when
+they were written; they now run 50 s so that the survival rule can judge their last 5 s): each
+run is cut there, so the stored arrays and a new run cover the same span.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import numpy as np
 import quadmanip as qm
 
 RECORD_EVERY = 10
+SPAN_S = 40.0
+"""Span [s] the stored references cover: the first 40 s of each scenario (all of it if shorter)."""
 FOLDER = Path(__file__).resolve().parent
 SIGNALS = (
     "thrust_cmd_N",
@@ -32,7 +38,9 @@ SIGNALS = (
 
 def reference_run(name: str) -> dict[str, np.ndarray]:
     """The arrays stored for built-in scenario ``name``."""
-    scenario = qm.load_scenario(name).replace(record_every=RECORD_EVERY)
+    scenario = qm.load_scenario(name)
+    scenario = scenario.replace(record_every=RECORD_EVERY,
+                                duration_s=min(SPAN_S, scenario.duration_s))  # fmt: skip
     result = qm.simulate(scenario)
     out = {"t_s": result.t_s, "q": result.q, "v": result.v}
     out.update({s: getattr(result, s) for s in SIGNALS})
