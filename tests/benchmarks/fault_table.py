@@ -1,11 +1,13 @@
 """Fault and stress table: the paper scenario and each built-in fault scenario, in full.
 
-Each scenario runs its whole duration (40 s) on the Pinocchio plant with the paper gains; the
-runner stops a run at divergence (tilt above ``max_tilt_deg``, distance above
-``max_distance_m``, non-finite state). Prints a Markdown table: survived, peak position error
-after the scenario's own event [m], max tilt [deg] and max |yaw - yaw_d| [deg] over the run,
-final load estimate [kg], fraction of steps with a saturated rotor; then the divergence
-diagnostics.
+Each scenario runs its whole duration (40 s; the fault scenarios 50 s, the gust 53 s) on the
+Pinocchio plant with the paper gains; the runner stops a run at divergence (tilt above
+``max_tilt_deg``, distance above ``max_distance_m``, body rate above ``max_body_rate_rad_s``,
+non-finite state). Prints a Markdown table: survived by the survival rule
+(:mod:`quadmanip.survival`: no stop, and recovered over the last 5 s) or the criterion that
+failed, peak position error after the scenario's own event [m], max tilt [deg] and max
+|yaw - yaw_d| [deg] over the run, final load estimate [kg], fraction of steps with a saturated
+rotor; then the verdicts of the runs that did not survive.
 
 Run: ``python tests/benchmarks/fault_table.py [--workers 2]``.
 """
@@ -21,6 +23,7 @@ import numpy as np
 
 from quadmanip.scenario import TIME_TOLERANCE_S, Scenario, load_scenario
 from quadmanip.simulation import simulate
+from quadmanip.survival import survival
 
 SCENARIOS = (
     "paper",
@@ -53,17 +56,19 @@ def run_row(name: str) -> dict:
     err = np.linalg.norm(result.position_error_m(), axis=1)[after]
     metrics = result.metrics()
     diag = result.diagnostic
+    verdict = survival(result)
     return {
         "scenario": name,
         "event_s": t_event,
-        "survived": diag is None,
+        "survived": verdict.survived,
+        "failed": verdict.failed,
+        "detail": verdict.detail,
         "peak_error_m": float(err.max()) if err.size else math.nan,
         "max_tilt_deg": float(result.tilt_deg().max()),
         "max_abs_yaw_deg": float(metrics["max_abs_yaw_deg"]),
         "load_estimate_kg": float(metrics["load_mass_estimate_kg"]),
         "saturation": float(metrics["rotor_saturation_fraction"]),
         "diverged_at_s": None if diag is None else diag.time_s,
-        "cause": None if diag is None else diag.cause,
         "wall_s": result.wall_time_s,
     }
 
@@ -82,7 +87,9 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        survived = "yes" if r["survived"] else f"no ({r['diverged_at_s']:.3f} s)"
+        survived = "yes" if r["survived"] else f"**no**, {r['failed']}"
+        if r["diverged_at_s"] is not None:
+            survived += f" at {r['diverged_at_s']:.3f} s"
         print(
             f"| {r['scenario']} | {survived} | {r['peak_error_m']:.3f} (from {r['event_s']:g} s) "
             f"| {r['max_tilt_deg']:.1f} | {r['max_abs_yaw_deg']:.1f} "
@@ -91,7 +98,7 @@ def main() -> None:
     print()
     for r in rows:
         if not r["survived"]:
-            print(f"- {r['scenario']}: diverged at t = {r['diverged_at_s']:.3f} s: {r['cause']}")
+            print(f"- {r['scenario']}: {r['detail']}")
     print(f"\n{len(rows)} runs in {wall:.0f} s wall with {args.workers} worker(s)")
 
 
