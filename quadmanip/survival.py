@@ -181,25 +181,23 @@ def survival(result, thresholds: SurvivalThresholds | None = None,
             f"{th.window_s:g} s and at least 2 samples", ("short_run",))  # fmt: skip
     tw = t[inside]
     failures: list[tuple[str, str]] = []
+    summary: list[str] = []
 
-    def first_at(bad: np.ndarray) -> str:
-        return f" (first at t = {tw[np.argmax(bad)]:.4g} s)"
+    def bounded(code: str, values: np.ndarray, bound: float, unit: str, what: str,
+                name: str = "") -> None:  # fmt: skip
+        """Criterion ``code``: every sample of ``values`` [unit] of the window within
+        ``bound``; ``what`` names them in the summary, ``name`` after the code."""
+        peak = float(np.max(values))
+        summary.append(f"{what} ≤ {peak:.3g} {unit}")
+        if not peak <= bound:
+            first = tw[np.argmax(~(values <= bound))]
+            failures.append((code, f"{code}{' ' + name if name else ''} {peak:.3g} {unit} > "
+                             f"{bound:g} {unit} {w} (first at t = {first:.4g} s)"))  # fmt: skip
 
-    summary = []
     if result.layout.base_position[1] - result.layout.base_position[0] == 3:
         err = np.linalg.norm(result.position_error_m()[inside], axis=1)
-        peak = float(np.max(err))
-        summary.append(f"position error ≤ {peak:.3g} m")
-        if not peak <= th.max_position_error_m:
-            failures.append(("position_error", (
-                f"position_error {peak:.3g} m > {th.max_position_error_m:g} m {w}"
-                + first_at(~(err <= th.max_position_error_m)))))  # fmt: skip
-    tilt = result.tilt_deg()[inside]
-    peak = float(np.max(tilt))
-    summary.append(f"tilt ≤ {peak:.3g} deg")
-    if not peak <= th.max_tilt_deg:
-        failures.append(("tilt", f"tilt {peak:.3g} deg > {th.max_tilt_deg:g} deg {w}"
-                         + first_at(~(tilt <= th.max_tilt_deg))))  # fmt: skip
+        bounded("position_error", err, th.max_position_error_m, "m", "position error")
+    bounded("tilt", result.tilt_deg()[inside], th.max_tilt_deg, "deg", "tilt")
     saturated = np.any(np.asarray(result.rotor_saturated, dtype=bool)[inside], axis=1)
     fraction = float(np.mean(saturated))
     summary.append(f"rotors saturated {100 * fraction:.3g} % of the time")
@@ -212,12 +210,7 @@ def survival(result, thresholds: SurvivalThresholds | None = None,
         rate, rate_name = np.linalg.norm(omega[:, :2], axis=1), "|(ω_x, ω_y)|"
     else:
         rate, rate_name = np.linalg.norm(omega, axis=1), "|ω|"
-    peak = float(np.max(rate))
-    summary.append(f"{rate_name} ≤ {peak:.3g} rad/s")
-    if not peak <= th.max_body_rate_rad_s:
-        failures.append(("body_rate", (
-            f"body_rate {rate_name} {peak:.3g} rad/s > {th.max_body_rate_rad_s:g} rad/s {w}"
-            + first_at(~(rate <= th.max_body_rate_rad_s)))))  # fmt: skip
+    bounded("body_rate", rate, th.max_body_rate_rad_s, "rad/s", rate_name, rate_name)
     steady, steady_name = (np.abs(omega[:, 2]), "|ω_z|") if spins else (rate, rate_name)
     code = "spin_rate_not_steady" if spins else "body_rate_not_steady"
     early = steady[tw <= tw[0] + th.steady_average_s + _TIME_TOLERANCE_S]
@@ -227,7 +220,7 @@ def survival(result, thresholds: SurvivalThresholds | None = None,
     if spins:
         summary.append(f"spin rate |ω_z| {start:.3g} → {stop:.3g} rad/s")
     if not abs(stop - start) <= allowed:
-        change = f" ({100 * (stop - start) / start:+.0f} %)" if start > 0 else ""
+        change = f" ({100 * (stop - start) / start:+.3g} %)" if start > 0 else ""
         failures.append((code, (
             f"{code.replace('_not_steady', '')} not steady: {steady_name} {start:.3g} → "
             f"{stop:.3g} rad/s{change} {w} (averages over its first and last "
