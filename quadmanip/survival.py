@@ -11,16 +11,18 @@ beyond the scenario's bounds) **and** it has recovered over its last
 3. ``rotor_saturation``: a rotor is saturated (``rotor_saturated``: a rotor's speed demand
    outside [0, s_max²]) in at most 5 % of the samples;
 4. ``body_rate``: the base rate |ω| (body frame) stays ≤ 2 rad/s;
-5. ``body_rate_not_steady``: |ω| averaged over the window's last second differs from its
-   average over the window's first second by at most 5 % of the latter, or by at most
-   0.1 rad/s (the floor for rates near zero).
+5. ``body_rate_not_steady``: |ω| averaged over the window's last second exceeds its average
+   over the window's first second by at most 5 % of the latter, or by at most 0.1 rad/s (the
+   floor for rates near zero): the rate does not grow (a rate that settles towards zero is
+   steady).
 
 A variant that spins on purpose declares it (``spins=True`` on its entry of
 :data:`quadmanip.controllers.VARIANTS`); for it, criterion 4 bounds the roll–pitch rate
 |(ω_x, ω_y)| instead of |ω|, and criterion 5 becomes ``spin_rate_not_steady``: its spin rate
-|ω_z| must be steady by the same measure. Every bound is inclusive (a value equal to the bound
-passes). A run whose end comes before the window is complete fails with ``short_run``; a
-stopped run fails with ``stopped`` whatever its length.
+|ω_z| must be steady both ways (neither grow nor fall by more than 5 %, or 0.1 rad/s).
+Every bound is inclusive (a value equal to the bound passes). A run whose end comes before
+the window is complete fails with ``short_run``; a stopped run fails with ``stopped``
+whatever its length.
 
 :func:`survival` returns a :class:`SurvivalVerdict`: ``survived``, the code of the first
 criterion that failed (in the order above, after ``stopped`` and ``short_run``) and a sentence
@@ -82,8 +84,8 @@ class SurvivalThresholds:
             a variant that spins on purpose, the roll–pitch rate |(ω_x, ω_y)|.
         steady_average_s: Length [s] of the two averages (the window's first and last
             stretch) compared to call a rate steady; at most half the window.
-        max_rate_change_fraction: A rate is steady when its two averages differ by at most
-            this fraction of the first one...
+        max_rate_change_fraction: A rate is steady when the last average exceeds the first
+            (for a spin rate: differs from it) by at most this fraction of the first...
         rate_change_floor_rad_s: ...or by at most this many rad/s (rates near zero).
     """
 
@@ -219,12 +221,13 @@ def survival(result, thresholds: SurvivalThresholds | None = None,
     allowed = max(th.max_rate_change_fraction * start, th.rate_change_floor_rad_s)
     if spins:
         summary.append(f"spin rate |ω_z| {start:.3g} → {stop:.3g} rad/s")
-    if not abs(stop - start) <= allowed:
+    change_rad_s = abs(stop - start) if spins else stop - start  # |ω| may settle down
+    if not change_rad_s <= allowed:
         change = f" ({100 * (stop - start) / start:+.3g} %)" if start > 0 else ""
         failures.append((code, (
             f"{code.replace('_not_steady', '')} not steady: {steady_name} {start:.3g} → "
             f"{stop:.3g} rad/s{change} {w} (averages over its first and last "
-            f"{th.steady_average_s:g} s); steady is within "
+            f"{th.steady_average_s:g} s); steady is {'within' if spins else 'growing by at most'} "
             f"{100 * th.max_rate_change_fraction:g} % or {th.rate_change_floor_rad_s:g} rad/s"
         )))  # fmt: skip
     if failures:

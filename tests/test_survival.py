@@ -131,6 +131,15 @@ def test_a_growing_body_rate_is_not_steady():
     res = _result()
     _rate(res, _window(res), np.outer((t - 5.0) / 5.0 * 0.11, (1.0, 0.0, 0.0)))
     assert survival(res).survived
+    # a rate settling from 1.5 rad/s to zero is recovery, not unsteadiness
+    res = _result()
+    _rate(res, _window(res), np.outer((10.0 - t) / 5.0 * 1.5, (1.0, 0.0, 0.0)))
+    assert survival(res).survived
+    # but a declared spin that slows down by more than 5 % is not steady
+    res = _result()
+    _rate(res, _window(res), np.outer(20.0 - (t - 5.0), (0.0, 0.0, 1.0)))  # 20 → 15 rad/s
+    verdict = survival(res, spins=True)
+    assert verdict.failed == "spin_rate_not_steady" and "(-2" in verdict.detail
 
 
 @pytest.mark.parametrize("last_rad_s, survives", [(21.0, True), (21.1, False)])
@@ -267,10 +276,11 @@ def test_the_paper_controller_survives_the_paper_scenario():
     assert verdict.survived, verdict
 
 
+@pytest.mark.slow
 def test_yaw_last_does_not_survive_the_rotor_fault():
     """It used to count as surviving: its run ended at 40 s, spinning up. From 20 s the
     applied yaw torque stays negative and |ω_z| grows without limit, until the stop rule's
-    rate bound (30 rad/s) ends the run."""
+    rate bound (30 rad/s) ends the run (at 35.3 s)."""
     sc = qm.load_scenario("paper_rotor_fault").replace(controller="yaw_last", record_every=10)
     assert sc.duration_s == 50.0
     res = qm.simulate(sc)
@@ -280,9 +290,10 @@ def test_yaw_last_does_not_survive_the_rotor_fault():
     # on the trajectory: the spin grows through the last 10 s before the stop
     wz = res.angular_velocity_body_rad_s()[:, 2]
     t = res.t_s
-    assert res.diagnostic.time_s > 40.0
-    assert abs(wz[np.searchsorted(t, 30.0)]) < abs(wz[np.searchsorted(t, 40.0)]) < abs(wz[-1])
-    assert abs(wz[-1]) > 29.0
+    assert 30.0 < res.diagnostic.time_s < 45.0  # after the 30 s push, before the window
+    at = [abs(wz[np.searchsorted(t, ts)]) for ts in (22.0, 26.0, 30.0, 34.0)]
+    assert at == sorted(at) and at[0] > 1.0 and abs(wz[-1]) > 29.0  # it only speeds up
+    assert np.all(wz[t >= 22.0] < 0.0)  # one way round
 
 
 HOVER = """
