@@ -351,7 +351,7 @@ def stop_cause(
     rate = math.sqrt(wx * wx + wy * wy + wz * wz)
     if rate > scenario.max_body_rate_rad_s:
         return (
-            f"body rate |ω| {rate:.4g} rad/s (ω_z {wz:.4g}) > max_body_rate_rad_s = "
+            f"body rate |ω| {rate:.6g} rad/s (ω_z {wz:.6g}) > max_body_rate_rad_s = "
             f"{scenario.max_body_rate_rad_s:g} at t = {t_s:.6g} s"
         )
     return None

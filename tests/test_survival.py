@@ -233,7 +233,7 @@ def test_stop_cause_bounds_the_body_rate_including_yaw():
     assert stop_cause(sc, res.layout, 1.0, q, v, sc.pd_world_m) is None
     v[ang] = (0.0, 0.0, -30.001)
     cause = stop_cause(sc, res.layout, 1.0, q, v, sc.pd_world_m)
-    assert cause.startswith("body rate |ω| 30 rad/s (ω_z -30) > max_body_rate_rad_s = 30")
+    assert cause.startswith("body rate |ω| 30.001 rad/s (ω_z -30.001) > max_body_rate_rad_s = 30")
     with pytest.raises(qm.ScenarioError, match="max_body_rate_rad_s"):
         _hover(max_body_rate_rad_s=0.0)
 
