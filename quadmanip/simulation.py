@@ -338,7 +338,9 @@ def stop_cause(
     :class:`~quadmanip.contact.GroundContact`, if any: a rotor or the frame touching it, or
     a point hitting it faster than ``scenario.ground.crash_speed_m_s``); a tilt of z_b from
     world z above ``scenario.max_tilt_deg``; a distance from the reference position above
-    ``scenario.max_distance_m`` (free flyer only)."""
+    ``scenario.max_distance_m`` (free flyer only); a base rate |ω| (body frame, ω_z
+    included) above ``scenario.max_body_rate_rad_s``. The engine's compiled screen
+    (:func:`quadmanip.engine.paper_step.stop_screen`) flags the same states but the crash."""
     if not (math.isfinite(float(q.sum())) and math.isfinite(float(v.sum()))):
         return f"non-finite state at t = {t_s:.6g} s"
     if contact is not None and contact.may_touch(q, v, 0.0):
@@ -359,6 +361,13 @@ def stop_cause(
                 f"distance {dist:.4g} m from the reference > max_distance_m = "
                 f"{scenario.max_distance_m:g} at t = {t_s:.6g} s"
             )
+    wx, wy, wz = v[layout.slice("base_angular_velocity")].tolist()
+    rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if rate > scenario.max_body_rate_rad_s:
+        return (
+            f"body rate |ω| {rate:.6g} rad/s (ω_z {wz:.6g}) > max_body_rate_rad_s = "
+            f"{scenario.max_body_rate_rad_s:g} at t = {t_s:.6g} s"
+        )
     return None
 
 
