@@ -8,8 +8,11 @@ thrust from when. The knowledge is an **oracle fault flag**: the builder reads t
 (thrust factor f > 0) it asks the weakened rotor for ``1/f`` times the squared speed that the
 wanted wrench needs from it, so that the rotors really produce the wrench the flight law asks
 for, yaw included (per-rotor clipping afterwards, flagged as saturation by the mixer as
-usual). After the fault the load estimator's samples are dropped (the estimate freezes): the
-commanded thrust no longer equals the thrust produced, which the estimator would read as mass.
+usual). The arm's yaw moves are routed round the weakened rotor (by whole turns of the arm's
+yaw joint: the same poses, another way there), since the arm's weight over that rotor asks it
+for thrust it no longer has. After the fault the load estimator's samples are dropped (the
+estimate freezes): the commanded thrust no longer equals the thrust produced, which the
+estimator would read as mass.
 
 A rotor thrust factor of 0 cannot be compensated. :func:`relaxed_hover_equilibrium` computes
 the relaxed hover of Mueller & D'Andrea ("Stability and control of a quadrocopter despite the
@@ -25,13 +28,13 @@ vehicle has (README; ``tests/test_rotor_loss.py``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from ..interfaces import Command
-from ..rotors import Mixer
+from ..rotors import ROTOR_POSITIONS_UNIT, Mixer
 
 __all__ = [
     "FaultAwareController",
@@ -87,14 +90,40 @@ class FaultAwareController:
                 factor[j] = f
         return factor
 
+    def arm_reference(self, reference, measurement, factor: np.ndarray):
+        """``reference`` with the arm yaw target moved by whole turns so that the arm's
+        swing from its measured yaw does not sweep over a weakened rotor (its weight would ask
+        that rotor for the thrust it no longer has). Arm yaw 0 points along +x_b."""
+        weak = [j for j in range(4) if factor[j] < 1.0]
+        if not weak:
+            return reference
+        target = np.array(reference.arm_targets_rad, dtype=float)
+        now = float(measurement.arm_angles_rad[0])
+        best, best_cost = target[0], math.inf
+        for turns in (-1, 0, 1):
+            cand = target[0] + 2.0 * math.pi * turns
+            if abs(cand) > 2.0 * math.pi:
+                continue
+            lo, hi = min(now, cand), max(now, cand)
+            crosses = 0
+            for j in weak:
+                bearing = math.atan2(ROTOR_POSITIONS_UNIT[j, 1], ROTOR_POSITIONS_UNIT[j, 0])
+                crosses += sum(lo < bearing + 2.0 * math.pi * n < hi for n in (-2, -1, 0, 1, 2))
+            cost = crosses * 10.0 + abs(cand - now)
+            if cost < best_cost:
+                best, best_cost = cand, cost
+        target[0] = best
+        return replace(reference, arm_targets_rad=target)
+
     def initial_state(self, measurement, load_mass_estimate_kg: float = 0.0) -> FaultAwareState:
         """The wrapped controller's initial state, clock at 0."""
         return FaultAwareState(self.inner.initial_state(measurement, load_mass_estimate_kg), 0.0)
 
     def compute(self, state: FaultAwareState, measurement, reference, dt_s: float):
         """The wrapped controller's command with the wrench re-allocated."""
-        command, inner = self.inner.compute(state.inner, measurement, reference, dt_s)
         factor = self.thrust_factor(state.t_s)
+        reference = self.arm_reference(reference, measurement, factor)
+        command, inner = self.inner.compute(state.inner, measurement, reference, dt_s)
         nxt = FaultAwareState(inner, state.t_s + dt_s)
         if np.all(factor == 1.0) or np.any(factor <= 0.0):
             return command, nxt  # nothing to compensate (a lost rotor: see the module)

@@ -32,6 +32,7 @@ from ..model import QuadManipModel
 from .composed import ComposedController
 from .disturbance_observer import TorqueObserver
 from .dynamic_coupling import ArmReaction
+from .fault_tolerant import FaultAwareController, FrozenAfterFault
 from .geometric import GeometricController, GeometricGains
 
 __all__ = [
@@ -234,6 +235,23 @@ def _yaw_last(scenario, model, params, config):
     return _stiff_observer(scenario, model, params, config, YAW_LAST_ATTITUDE_GAINS, 0.001)
 
 
+def _fault_aware(scenario, model, params, config):
+    """``stiff_observer`` told which rotor lost how much thrust when (an oracle fault flag:
+    the scenario's ``[[rotor_faults]]``; nothing is detected): the weakened rotor is asked for
+    ``1/thrust_factor`` times its share, so the flight law's wrench, yaw included, is produced
+    (:mod:`quadmanip.controllers.fault_tolerant`); the load estimate freezes at the first fault.
+    A lost rotor (factor 0) is not compensated: with this vehicle's thrust margin no relaxed
+    hover (Mueller & D'Andrea, ICRA 2014) stays inside the survival bounds
+    (:func:`~quadmanip.controllers.fault_tolerant.relaxed_hover_equilibrium`)."""
+    from ..rotors import Mixer
+
+    controller, estimator = _stiff_observer(scenario, model, params, config)
+    faults = tuple(scenario.rotor_faults)
+    if faults and estimator is not None:
+        estimator = FrozenAfterFault(estimator, min(f.time_s for f in faults))
+    return FaultAwareController(controller, Mixer(params.rotors), faults), estimator
+
+
 _CERTIFIED = "yes: the paper's gains (check-gains passes)"
 VARIANTS: dict[str, Variant] = {
     v.name: v
@@ -300,6 +318,15 @@ VARIANTS: dict[str, Variant] = {
             "for thrust and roll/pitch when the rotors cannot deliver all four",
             "no: κ = 2.0 > 0.051 (uncertified)",
             _yaw_last,
+            "attitude_first",
+        ),
+        Variant(
+            "fault_aware",
+            "stiff_observer told of the rotor faults (oracle flag): the weakened rotor's "
+            "share is divided by its thrust factor, arm swings routed round it, yaw held; "
+            "estimate frozen",
+            "no: κ = 2.0 > 0.051 (uncertified)",
+            _fault_aware,
             "attitude_first",
         ),
     )
