@@ -139,6 +139,10 @@ class GroundContact:
             reach = max(reach, bound + point.radius_m)
         self.reach_m = reach
         self._radius = np.array([p.radius_m for p in self.points])
+        self._groups = []  # (joint, point indices, their centres in the joint's frame (3, n))
+        for j in sorted(set(self._joint)):
+            idx = np.array([i for i, jj in enumerate(self._joint) if jj == j])
+            self._groups.append((j, idx, np.array([self._local[i] for i in idx]).T.copy()))
         self._kind = [p.kind for p in self.points]
         if ground.height_m is None:
             q0 = pin.neutral(pmodel)
@@ -170,43 +174,45 @@ class GroundContact:
         pmodel, data, g = self.model.model, self._data, self.ground
         pin.forwardKinematics(pmodel, data, q, v)
         n = len(self.points)
-        depth, speed = np.empty(n), np.empty(n)
-        force, where = np.zeros((n, 3)), np.empty((n, 3))
-        h = self.height_m
-        k, c = g.stiffness_N_per_m, g.damping_N_s_per_m
-        mu, v_f, c_f = g.friction_coefficient, g.friction_velocity_m_s, \
-            g.max_friction_damping_N_s_per_m
-        for i in range(n):
-            o_m_i = data.oMi[self._joint[i]]
-            twist = data.v[self._joint[i]]  # LOCAL spatial velocity of the joint
+        centre, vel = np.empty((3, n)), np.empty((3, n))
+        for j, idx, local in self._groups:  # the points of one joint at once
+            o_m_i = data.oMi[j]
             rot = o_m_i.rotation
-            r = self._radius[i]
-            centre = o_m_i.act(self._local[i])
-            low = centre.copy()
-            low[2] -= r
-            where[i] = low
-            depth[i] = h - low[2]
+            twist = data.v[j]  # LOCAL spatial velocity of the joint
+            wx, wy, wz = twist.angular
+            skew = np.array(((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0)))
+            centre[:, idx] = rot @ local + o_m_i.translation[:, None]
+            vel_local = twist.linear[:, None] + skew @ local
             omega = rot @ twist.angular
-            vel = rot @ (twist.linear + np.cross(twist.angular, self._local[i]))
-            if r:
-                vel = vel + np.cross(omega, (0.0, 0.0, -r))
-            speed[i] = -vel[2]
-            if depth[i] <= 0.0:
-                continue
-            fn = k * depth[i] + c * speed[i]
-            if fn <= 0.0:
-                continue
-            slip = math.hypot(vel[0], vel[1])
-            coeff = min(mu * fn / max(slip, v_f), c_f)
-            force[i] = (-coeff * vel[0], -coeff * vel[1], fn)
-        return ContactState(depth, speed, force, where)
+            # the velocity of the sphere's lowest point: + ω × (0, 0, -r)
+            r = self._radius[idx]
+            vel[:, idx] = rot @ vel_local + np.array((-omega[1] * r, omega[0] * r, 0.0 * r))
+        low = centre.copy()
+        low[2] -= self._radius
+        depth = self.height_m - low[2]
+        speed = -vel[2]
+        force = np.zeros((n, 3))
+        touching = np.flatnonzero(depth > 0.0)
+        if touching.size:
+            fn = g.stiffness_N_per_m * depth[touching] + g.damping_N_s_per_m * speed[touching]
+            pressing = fn > 0.0
+            i, fn = touching[pressing], fn[pressing]
+            slip = np.hypot(vel[0, i], vel[1, i])
+            coeff = np.minimum(g.friction_coefficient * fn
+                               / np.maximum(slip, g.friction_velocity_m_s),
+                               g.max_friction_damping_N_s_per_m)
+            force[i, 0] = -coeff * vel[0, i]
+            force[i, 1] = -coeff * vel[1, i]
+            force[i, 2] = fn
+        return ContactState(depth, speed, force, low.T.copy())
 
     def forces(self, q: np.ndarray, v: np.ndarray, base=None):
         """The ground's forces at ``(q, v)`` as ABA's external forces (LOCAL joint frames),
         added to ``base`` (a ``pin.StdVec_Force``, changed in place) if given; ``None`` when
         no point presses on the ground and ``base`` is ``None``."""
         st = self.state(q, v)
-        pressing = np.flatnonzero(st.force_world_N[:, 2] > 0.0)
+        f = st.force_world_N
+        pressing = np.flatnonzero(f[:, 2] > 0.0)
         if pressing.size == 0:
             return base
         fext = base
@@ -214,13 +220,12 @@ class GroundContact:
             fext = self._fext
             for j in range(len(fext)):
                 fext[j] = pin.Force.Zero()
+        torque = np.cross(st.contact_world_m[pressing], f[pressing])  # about the world origin
         data = self._data
-        for i in pressing:
-            j = self._joint[i]
-            o_m_i = data.oMi[j]
-            wrench_world = pin.Force(st.force_world_N[i],
-                                     np.cross(st.contact_world_m[i], st.force_world_N[i]))
-            fext[j] = fext[j] + o_m_i.actInv(wrench_world)
+        for j in {self._joint[i] for i in pressing}:
+            mine = [k for k, i in enumerate(pressing) if self._joint[i] == j]
+            wrench_world = pin.Force(f[pressing[mine]].sum(axis=0), torque[mine].sum(axis=0))
+            fext[j] = fext[j] + data.oMi[j].actInv(wrench_world)
         return fext
 
     def crash(self, q: np.ndarray, v: np.ndarray) -> str | None:

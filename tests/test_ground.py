@@ -206,3 +206,34 @@ def test_the_paper_scenario_takes_off_from_the_ground_unchanged():
     without = qm.simulate(sc.replace(ground=Ground(enabled=False)))
     np.testing.assert_array_equal(with_ground.q, without.q)
     assert with_ground.q[:, 2].min() == 0.0
+
+
+@pytest.fixture(scope="module")
+def takeoff_land():
+    return qm.simulate("takeoff_land")
+
+
+def test_take_off_fly_and_land_at_the_default_step(takeoff_land):
+    """The shipped scenario: it rests on its feet, climbs to 1 m, flies its arm moves, lands
+    below 1.5 m/s and settles on its feet with the ground and the rotors sharing the weight."""
+    r = takeoff_land
+    sc = qm.load_scenario("takeoff_land")
+    assert r.diagnostic is None, r.diagnostic
+    t, z = r.t_s, r.q[:, 2]
+    model = QuadManipModel.from_params()
+    model.set_load_mass(sc.load_mass_true_kg)
+    plant = Plant(model, ground=sc.ground)
+    assert z.min() >= -2e-3 and z[t < 0.5].max() < 0.5  # starts on the ground
+    assert abs(z[(t > 9.0) & (t < 12.0)] - 1.0).max() < 0.06  # hovers near 1 m
+    landed = np.flatnonzero((t > 24.0) & (z <= 1e-4))
+    assert landed.size and 25.0 < t[landed[0]] < 30.0
+    touchdown = landed[0]
+    approach = -float(r.v[touchdown - 20:touchdown + 1, 2].min())
+    assert 0.05 < approach < sc.ground.crash_speed_m_s, approach
+    q, v = r.final_q, r.final_v
+    assert abs(q[2]) < 2e-3 and float(np.linalg.norm(v[:6])) < 1e-3  # at rest on its feet
+    ground_N = plant.contact.state(q, v).total_force_world_N[2]
+    speeds = r.rotor_speed_rad_s[-1]
+    thrust_N = plant.rotors.thrust_coefficient_N_s2 * float(np.sum(speeds**2))
+    weight_N = model.total_mass_kg * model.gravity_m_s2
+    assert ground_N > 0.5 and ground_N + thrust_N == pytest.approx(weight_N, abs=0.02)
