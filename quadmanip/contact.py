@@ -19,7 +19,6 @@ the ground, or any point touching it faster than ``crash_speed_m_s``, is a crash
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -90,6 +90,15 @@ class MujocoPlant:
             defines ``q`` and ``v``; its load mass is copied into MuJoCo).
         rotors: Rotor parameters (default: those of ``model.params``).
         rotor_gyroscopic: Include the rotor gyroscopic torque of eq. (14).
+        ground: A :class:`~quadmanip.scenario.Ground` (free flyer): a plane at its height
+            (the same height as :class:`quadmanip.contact.GroundContact`'s) in contact with
+            every collision geom of the URDF (the feet's spheres, the frame's box, the arm's
+            rods and spheres), in MuJoCo's own contact model: a soft constraint (``solref``
+            = (time constant, damping ratio) of the four-foot stance of the Pinocchio model's
+            spring-damper, ``solimp`` MuJoCo's default) with an elliptic friction cone of
+            the ground's Coulomb coefficient. It is not the compliant spring-damper of
+            :mod:`quadmanip.contact`: both carry the same weight at rest, but they sink by
+            other depths and a touchdown's transient differs (``tests/test_ground.py``).
 
     Attributes:
         mj_model, mj_data: The compiled MuJoCo model and its data.
@@ -102,6 +111,7 @@ class MujocoPlant:
         model: QuadManipModel,
         rotors: RotorParams | None = None,
         rotor_gyroscopic: bool = True,
+        ground=None,
     ) -> None:
         mujoco = import_mujoco()
         self._mj = mujoco
@@ -128,9 +138,12 @@ class MujocoPlant:
             joint.frictionloss = 0.0
             joint.stiffness = np.zeros_like(joint.stiffness)
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
-        spec.option.disableflags |= (
-            mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
-        )
+        spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_LIMIT
+        self.ground_height_m = None
+        if ground is not None and ground.enabled and model.root == "free_flyer":
+            self._add_ground(spec, model, ground)
+        else:
+            spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
         spec.option.gravity = [0.0, 0.0, -model.gravity_m_s2]
         self.mj_model = spec.compile()
         self._spec = spec
@@ -159,6 +172,42 @@ class MujocoPlant:
         w0 = self._root_vadr + (3 if model.root == "free_flyer" else 0)
         self._w_adr = slice(w0, w0 + 3)
         self._set_mujoco_load(model.load_mass_kg)
+
+    def _add_ground(self, spec, model, ground) -> None:
+        """The plane and the contact settings of ``ground`` (class docstring)."""
+        from .contact import GroundContact
+
+        mujoco = self._mj
+        height = GroundContact(model, ground).height_m
+        mass = model.total_mass_kg
+        stiffness = 4.0 * ground.stiffness_N_per_m  # the four feet of a stance
+        damping = 4.0 * ground.damping_N_s_per_m
+        omega = math.sqrt(stiffness / mass)
+        zeta = damping / (2.0 * math.sqrt(stiffness * mass))
+        solref = [1.0 / (zeta * omega), min(1.0, zeta)]
+        for geom in spec.geoms:  # the vehicle's geoms touch the plane, never each other
+            geom.contype, geom.conaffinity = 1, 0
+            geom.condim = 3
+            geom.friction = [ground.friction_coefficient, 0.0, 0.0]
+            geom.solref = solref
+        spec.worldbody.add_geom(
+            name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0],
+            pos=[0.0, 0.0, height], contype=0, conaffinity=1, condim=3,
+            friction=[ground.friction_coefficient, 0.0, 0.0], solref=solref,
+        )
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        self.ground_height_m = height
+
+    def ground_force_world_N(self) -> np.ndarray:
+        """The total force of the ground on the vehicle at the last state [N], world frame
+        (MuJoCo's contact forces, summed)."""
+        mujoco, m, d = self._mj, self.mj_model, self.mj_data
+        total, local = np.zeros(3), np.zeros(6)
+        for i in range(d.ncon):
+            mujoco.mj_contactForce(m, d, i, local)
+            frame = np.asarray(d.contact[i].frame).reshape(3, 3)  # rows: normal, tangents
+            total += frame.T @ local[:3]
+        return total
 
     # ------------------------------------------------------------------------ conversions
     def to_mujoco(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

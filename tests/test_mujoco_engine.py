@@ -44,8 +44,9 @@ def test_same_masses_inertias_and_no_visual_meshes(model, rng, random_state):
     mj = MujocoPlant(model)
     m = mj.mj_model
     assert mj.total_mass_kg() == pytest.approx(model.total_mass_kg, rel=1e-14)
-    # visuals discarded: one primitive collision shape per link that has one, no mesh
-    assert m.nmesh == 0 and m.ngeom == 5
+    # visuals discarded: one primitive collision shape per link that has one (base, three arm
+    # links, load, four feet), no mesh
+    assert m.nmesh == 0 and m.ngeom == 9
     primitives = {
         mujoco.mjtGeom.mjGEOM_BOX,
         mujoco.mjtGeom.mjGEOM_SPHERE,
@@ -179,3 +180,58 @@ def test_the_exported_mjcf_is_the_flying_vehicle_for_plain_mujoco(model, tmp_pat
     t = 300 * 1e-3
     assert d.qpos[2] == pytest.approx(-0.5 * model.gravity_m_s2 * t**2, rel=1e-6)
     np.testing.assert_allclose(d.qpos[7:], 0.0, atol=1e-12)
+
+
+# ------------------------------------------------------------------ the ground in MuJoCo
+def _ground_pair(model):
+    from quadmanip.scenario import Ground
+
+    ground = Ground()
+    return MujocoPlant(model, ground=ground), Plant(model, ground=ground)
+
+
+def test_the_ground_carries_the_same_weight_in_mujoco(model):
+    """Resting on the feet with the rotors off: both engines' grounds carry the whole weight
+    (to 1e-6 N); MuJoCo's soft constraint sinks by another depth (0.44 mm against the
+    spring-damper's mg / 4k = 0.65 mm), which is what the two contact models allow."""
+    mj, pl = _ground_pair(model)
+    q = model.configuration((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    v = np.zeros(model.layout.nv)
+    inp = PlantInput(np.zeros(4))
+    qa, va, qb, vb = q.copy(), v.copy(), q.copy(), v.copy()
+    for _ in range(1500):
+        qa, va = mj.step(qa, va, inp, 0.001)
+        qb, vb = pl.step(qb, vb, inp, 0.001)
+    weight = model.total_mass_kg * model.gravity_m_s2
+    mj.acceleration(qa, va, inp)
+    np.testing.assert_allclose(mj.ground_force_world_N(), (0.0, 0.0, weight), atol=1e-6)
+    np.testing.assert_allclose(pl.contact.state(qb, vb).total_force_world_N,
+                               (0.0, 0.0, weight), atol=1e-6)
+    assert mj.ground_height_m == pl.contact.height_m
+    assert 0.0 < -qa[2] < 1e-3 and 0.0 < -qb[2] < 1e-3  # both sink below a millimetre
+
+
+def test_a_slow_landing_agrees_with_mujoco(model):
+    """From 2 cm with 90 % of the hover thrust the vehicle lands at 0.2 m/s: the heights
+    agree to 1.5 mm through the touchdown (the two contact transients differ by about a
+    millimetre) and to 0.05 mm at rest, where both grounds carry the remaining 10 %."""
+    mj, pl = _ground_pair(model)
+    weight = model.total_mass_kg * model.gravity_m_s2
+    speed = np.sqrt(0.9 * weight / (4.0 * pl.rotors.thrust_coefficient_N_s2))
+    inp = PlantInput(np.full(4, speed))
+    q = model.configuration((0.0, 0.0, 0.02), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    v = np.zeros(model.layout.nv)
+    qa, va, qb, vb = q.copy(), v.copy(), q.copy(), v.copy()
+    worst, fastest = 0.0, 0.0
+    for _ in range(1500):
+        qa, va = mj.step(qa, va, inp, 0.001)
+        qb, vb = pl.step(qb, vb, inp, 0.001)
+        worst = max(worst, abs(qa[2] - qb[2]))
+        fastest = max(fastest, -vb[2])
+    assert 0.15 < fastest < 0.25
+    assert worst < 1.5e-3, worst
+    assert abs(qa[2] - qb[2]) < 5e-5
+    mj.acceleration(qa, va, inp)
+    assert mj.ground_force_world_N()[2] == pytest.approx(0.1 * weight, abs=1e-5)
+    assert pl.contact.state(qb, vb).total_force_world_N[2] == pytest.approx(0.1 * weight,
+                                                                             abs=1e-5)
