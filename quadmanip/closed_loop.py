@@ -195,6 +195,15 @@ class ClosedLoop:
             float(load_mass_estimate_kg),
         )
 
+    def unclipped_load_estimate(self, state: LoopState) -> float:
+        """The estimator's estimate before its clip [kg] in ``state`` (the one the step's
+        command was computed with: :meth:`commands` updates the estimator after the
+        controller); NaN without an estimator, before its first estimate, or when it does not
+        say (:meth:`quadmanip.estimation.base.LoadMassEstimator.unclipped_estimate`)."""
+        read = getattr(self.estimator, "unclipped_estimate", None)
+        value = None if read is None or state.estimator is None else read(state.estimator)
+        return math.nan if value is None else float(value)
+
     # --------------------------------------------------------------------------- the parts
     def commands(
         self, state: LoopState, meas: Measurement, reference: Reference, dt_s: float
@@ -410,6 +419,7 @@ class ClosedLoop:
             rotor_speed_rad_s=act.rotor_speed_rad_s,
             rotor_saturated=act.rotor_saturated,
             load_mass_estimate_kg=state.load_mass_estimate_kg,
+            load_mass_estimate_unclipped_kg=self.unclipped_load_estimate(state),
         )
         values.update(zip(self.log_signals, command.log, strict=True))
         return values

@@ -17,9 +17,13 @@ Survival is the project's one rule (:func:`quadmanip.survival.survival`): the co
 
 Windows: "after the event" starts at the scenario's first dated departure from the paper's
 timeline (a rotor fault, a load change, a push the paper does not have), or at 15 s when it
-has none (the paper scenario, noise); peak tilt and yaw are over the whole run. The estimate
-settles when it stays within 5 % of the largest true load of the run from then on, counted
-from the last true load change (or from 0 s).
+has none (the paper scenario, noise); peak tilt and yaw are over the whole run. The estimate's
+error and settling are measured from the estimator's estimate BEFORE its clip to the certified
+load range where it has one (:meth:`quadmanip.results.SimulationResult.load_estimate_measured_kg`;
+the online estimator's m̂T − m0, the window's mean minus m0), else from the estimate the
+controller uses: an estimate held on its clip is reported with its true error, not as right.
+The estimate settles when it stays within 5 % of the largest true load of the run from then
+on, counted from the last true load change (or from 0 s).
 """
 
 from __future__ import annotations
@@ -79,8 +83,9 @@ COLUMNS = (
 """Columns of the table: the survival verdict (:data:`quadmanip.survival.SURVIVAL_COLUMNS`),
 the start of the "after the event" window [s], position errors [m] after the event (RMS,
 peak), the paper's target windows (after 15 s), tilt and |yaw − ψd| [deg], applied torques
-[N·m], time with a saturated rotor [s], final estimate − final true load [kg], settling time
-of the estimate [s], and the divergence diagnostic of a run that was stopped (empty otherwise)."""
+[N·m], time with a saturated rotor [s], final estimate − final true load [kg] and settling
+time of the estimate [s] (both from the estimate before its clip where there is one), and the
+divergence diagnostic of a run that was stopped (empty otherwise)."""
 
 _FIGURE_EVERY = 10  # overlay curves keep one sample in 10
 
@@ -151,6 +156,7 @@ def run_variant(scenario: str | Scenario, variant: str,
     tilt = result.tilt_deg()
     torque = np.abs(result.torque_applied_Nm)
     est = np.asarray(result.load_mass_estimate_kg, dtype=float)
+    measured = result.load_estimate_measured_kg()  # before the clip where there is one
     true = np.asarray(result.load_mass_true_kg, dtype=float)
     dt_record = sc.dt_s * sc.record_every
     diag = result.diagnostic
@@ -174,8 +180,8 @@ def run_variant(scenario: str | Scenario, variant: str,
         "peak_torque_yaw_Nm": peak(torque[:, 2]),
         "saturation_time_s": float(np.count_nonzero(np.any(result.rotor_saturated, axis=1)))
         * dt_record,
-        "load_estimate_error_kg": float(est[-1] - true[-1]) if est.size else None,
-        "estimate_settling_time_s": _settling_time_s(t, est, true),
+        "load_estimate_error_kg": float(measured[-1] - true[-1]) if measured.size else None,
+        "estimate_settling_time_s": _settling_time_s(t, measured, true),
         "diagnostic": "" if diag is None else f"{diag.cause}",
     }
     k = slice(None, None, _FIGURE_EVERY)

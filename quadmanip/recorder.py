@@ -40,10 +40,13 @@ class Recorder:
         self._thrust_app, self._torque_app = r.thrust_applied_N, r.torque_applied_Nm
         self._speed, self._saturated = r.rotor_speed_rad_s, r.rotor_saturated
         self._estimate, self._true = r.load_mass_estimate_kg, r.load_mass_true_kg
+        self._unclipped = r.load_mass_estimate_unclipped_kg
         self._log_arrays = tuple(getattr(r, name) for name in log_signals)
 
-    def write(self, t_s, q, v, command, actuation, load_estimate_kg, load_true_kg) -> None:
-        """Fill the next row: time [s], state, command, actuation, load estimate and truth."""
+    def write(self, t_s, q, v, command, actuation, load_estimate_kg, load_true_kg,
+              load_estimate_unclipped_kg=float("nan")) -> None:
+        """Fill the next row: time [s], state, command, actuation, load estimate, truth and
+        the estimator's estimate before its clip [kg] (NaN: none)."""
         n = self.count
         self._t[n] = t_s
         self._q[n] = q
@@ -57,6 +60,7 @@ class Recorder:
         self._saturated[n] = actuation.rotor_saturated
         self._estimate[n] = load_estimate_kg
         self._true[n] = load_true_kg
+        self._unclipped[n] = load_estimate_unclipped_kg
         for array, value in zip(self._log_arrays, command.log, strict=True):
             array[n] = value
         self.count = n + 1

@@ -224,6 +224,7 @@ class SimulationResult:
     first_moment_true_kg_m: np.ndarray
     com_offset_true_m: np.ndarray
     load_mass_estimate_kg: np.ndarray
+    load_mass_estimate_unclipped_kg: np.ndarray
     load_mass_true_kg: np.ndarray
     attitude_inner_saturated: np.ndarray
     attitude_outer_saturated: np.ndarray
@@ -430,16 +431,29 @@ class SimulationResult:
 
         The state, commands and rotor series are always recorded; a controller's own
         diagnostic series that is NaN throughout is one the controller does not declare
-        (:attr:`quadmanip.interfaces.Controller.log_signals`) and is not tested."""
+        (:attr:`quadmanip.interfaces.Controller.log_signals`) and is not tested; the
+        estimator's unclipped estimate is tested from its first estimate on."""
         arrays = [getattr(self, n) for n in _STATE_AND_COMMAND_NAMES + ("final_q", "final_v")]
         for name in _ARRAY_NAMES:
             if name not in _STATE_AND_COMMAND_NAMES:
                 a = getattr(self, name)
+                if name == "load_mass_estimate_unclipped_kg":  # NaN until the first estimate
+                    a = a[int(np.argmax(np.isfinite(a))):] if np.any(np.isfinite(a)) else a[:0]
                 if a.dtype.kind == "f" and not (a.size and np.all(np.isnan(a))):
                     arrays.append(a)
         return all(bool(np.all(np.isfinite(a))) for a in arrays if a.dtype.kind == "f") and (
             math.isfinite(self.final_t_s)
         )
+
+    def load_estimate_measured_kg(self) -> np.ndarray:
+        """The load estimate the error of the estimate is measured from (N,) [kg]: the
+        estimator's estimate before its clip (``load_mass_estimate_unclipped_kg``) where it
+        has one, else the estimate the controller uses (``load_mass_estimate_kg``: before the
+        first estimate, without an estimator, or for one that does not clip). A clipped
+        estimate held on its bound is thus not reported as the truth."""
+        unclipped = np.asarray(self.load_mass_estimate_unclipped_kg, dtype=float)
+        used = np.asarray(self.load_mass_estimate_kg, dtype=float)
+        return np.where(np.isfinite(unclipped), unclipped, used)
 
     # --------------------------------------------------------------------------- metrics
     def metrics(self, settle_time_s: float = 15.0) -> dict[str, Any]:
@@ -448,7 +462,11 @@ class SimulationResult:
         ``*_after_{settle}s`` keys use the samples with ``t_s >= settle_time_s``
         (``None`` if there are none). ``max_abs_yaw_deg`` is the largest |ψ - ψd| over the
         run; ``max_abs_torque_Nm`` and ``max_thrust_N`` use the applied values;
-        ``final_position_error_m`` uses the final state.
+        ``final_position_error_m`` uses the final state. ``load_mass_estimate_kg`` is the
+        final estimate the controller uses; ``load_mass_estimate_unclipped_kg`` the
+        estimator's final estimate before its clip (``None`` when it has none) and
+        ``load_estimate_error_kg`` the final error of the estimate, measured from
+        :meth:`load_estimate_measured_kg` (the unclipped value where it exists).
         """
         tag = f"after_{settle_time_s:g}s"
         after = self.t_s >= settle_time_s - TIME_TOLERANCE_S
@@ -474,6 +492,15 @@ class SimulationResult:
             "load_mass_true_kg": float(self.load_mass_true_kg[-1]) if self.n_samples else None,
             "load_mass_estimate_kg": (
                 float(self.load_mass_estimate_kg[-1]) if self.n_samples else None
+            ),
+            "load_mass_estimate_unclipped_kg": (
+                float(self.load_mass_estimate_unclipped_kg[-1])
+                if self.n_samples and math.isfinite(self.load_mass_estimate_unclipped_kg[-1])
+                else None
+            ),
+            "load_estimate_error_kg": (
+                float(self.load_estimate_measured_kg()[-1] - self.load_mass_true_kg[-1])
+                if self.n_samples else None
             ),
             f"max_horizontal_error_m_{tag}": peak(horiz[after]),
             f"max_vertical_error_m_{tag}": peak(vert[after]),
@@ -650,6 +677,9 @@ class SimulationResult:
                 last_good_v=arrays.pop("diagnostic_last_good_v"),
             )
         layout = meta["layout"]
+        if "load_mass_estimate_unclipped_kg" not in arrays and "t_s" in arrays:
+            # written before the unclipped estimate was recorded: none to report
+            arrays["load_mass_estimate_unclipped_kg"] = np.full(len(arrays["t_s"]), np.nan)
         return cls(
             scenario=Scenario.from_dict(meta["scenario"]),
             layout=SeriesLayout(

@@ -70,6 +70,9 @@ SERIES: tuple[SeriesSpec, ...] = (
     SeriesSpec("first_moment_true_kg_m", _XYZ, float, "true S about O, base frame [kg·m]"),
     SeriesSpec("com_offset_true_m", _XYZ, float, "true composite CoM offset from O, base [m]"),
     SeriesSpec("load_mass_estimate_kg", (), float, "controller's load estimate m̂l [kg]"),
+    SeriesSpec("load_mass_estimate_unclipped_kg", (), float,
+               "estimator's load estimate before its clip to a load range [kg] (NaN before "
+               "its first estimate, without an estimator, or for one that does not clip)"),
     SeriesSpec("load_mass_true_kg", (), float, "plant's load ml [kg]"),
     SeriesSpec("attitude_inner_saturated", _XYZ, bool, "inner attitude saturation active"),
     SeriesSpec("attitude_outer_saturated", _XYZ, bool, "outer attitude saturation (M_i2) active"),

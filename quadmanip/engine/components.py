@@ -96,7 +96,8 @@ class ComponentVehicle:
             return False
         if k % self.every == 0:
             self.recorder.write(
-                t, q, v, command, act, state.load_mass_estimate_kg, world.load_mass_true_kg
+                t, q, v, command, act, state.load_mass_estimate_kg, world.load_mass_true_kg,
+                loop.unclipped_load_estimate(state),
             )
         if on_sample is not None:
             on_sample(t, q)

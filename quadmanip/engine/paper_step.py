@@ -24,7 +24,12 @@ import numpy as np
 from ..kernels import ACTIVE, kernel
 from ..kernels.arm_servo import arm_servo
 from ..kernels.control import bumpless_integral, gamma_arm_free_flight
-from ..kernels.estimation import online_update, thrust_average_update
+from ..kernels.estimation import (
+    online_unclipped_kg,
+    online_update,
+    thrust_average_update,
+    window_unclipped_kg,
+)
 from ..kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS, FLIGHT_PARAMS, flight_control
 from ..kernels.flight import IN as FLIGHT_IN
 from ..kernels.flight import OUT as FLIGHT_OUT
@@ -90,12 +95,14 @@ OUT, NOUT = _layout([
     ("attitude_inner_saturated", 3), ("attitude_outer_saturated", 3),
     ("position_saturated", 3), ("thrust_clamped", 0),
     ("arm_reference_rad", 3), ("arm_torque_saturated", 3),
-    ("load_mass_estimate_kg", 0), ("new_estimate", 0), ("new_estimate_kg", 0),
+    ("load_mass_estimate_kg", 0), ("load_mass_estimate_unclipped_kg", 0),
+    ("new_estimate", 0), ("new_estimate_kg", 0),
     ("first_moment_true_kg_m", 3), ("com_offset_true_m", 3), ("gamma_arm_true_Nm", 3),
     ("load_mass_true_kg", 0),
 ])
 """One step's outputs: the recorded signals of :data:`quadmanip.series.SERIES` by name (flags
-as 0.0 / 1.0; the load estimate the step's command used), and whether the estimator released
+as 0.0 / 1.0; the load estimate the step's command used, and the estimator's estimate before
+its clip at the start of the step, NaN before its first), and whether the estimator released
 a new estimate [kg] this step (the runner then calls :func:`paper_switch`); the truth of the
 step for diagnostics (:func:`truth`)."""
 
@@ -135,6 +142,7 @@ O_INNER, O_OUTER = O["attitude_inner_saturated"], O["attitude_outer_saturated"]
 O_POS_SAT, O_CLAMPED = O["position_saturated"], O["thrust_clamped"]
 O_ARM_REF, O_ARM_SAT = O["arm_reference_rad"], O["arm_torque_saturated"]
 O_LOAD, O_NEW, O_NEW_KG = O["load_mass_estimate_kg"], O["new_estimate"], O["new_estimate_kg"]
+O_LOAD_UNCLIPPED = O["load_mass_estimate_unclipped_kg"]
 O_S_TRUE, O_COM_TRUE = O["first_moment_true_kg_m"], O["com_offset_true_m"]
 O_GAMMA_TRUE, O_LOAD_TRUE = O["gamma_arm_true_Nm"], O["load_mass_true_kg"]
 
@@ -269,6 +277,13 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     out[O_NEW] = 0.0
     out[O_NEW_KG] = 0.0
     kind = p[P_EST_KIND]
+    unclipped = math.nan  # the estimate before its clip, as the step starts (once there is one)
+    if x[X_DONE] != 0.0:
+        if kind == ESTIMATOR_WINDOW:
+            unclipped = window_unclipped_kg(x[X_SUM], x[X_COUNT], p[P_EST_M0])
+        elif kind == ESTIMATOR_ONLINE:
+            unclipped = online_unclipped_kg(x[X_OL + 3], p[P_EST_M0])
+    out[O_LOAD_UNCLIPPED] = unclipped
     if kind == ESTIMATOR_WINDOW:
         total, samples, done, value = thrust_average_update(
             x[X_SUM], x[X_COUNT], x[X_DONE] != 0.0, x[X_VALUE], t_s, fo[F_THRUST],

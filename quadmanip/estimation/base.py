@@ -32,3 +32,11 @@ class LoadMassEstimator(ABC):
     @abstractmethod
     def estimate(self, state: Any) -> float | None:
         """The load mass estimate m̂_l [kg] once available (``None`` before)."""
+
+    def unclipped_estimate(self, state: Any) -> float | None:
+        """The estimate before any clip to a range of loads [kg], what the error of the
+        estimate is measured from (recorded as ``load_mass_estimate_unclipped_kg``): it may be
+        negative or above the range the controller is handed. ``None`` while :meth:`estimate`
+        is ``None``, or when the estimator does not clip (this default): the error is then
+        measured from :meth:`estimate`."""
+        return None

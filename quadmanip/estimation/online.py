@@ -22,7 +22,10 @@ What it cannot tell apart from mass: while the arm moves, its centre of mass
 accelerates relative to O and the fit sees a transient error of about ``m_a z̈_c``; a thrust
 the rotors do not deliver (a rotor fault, a saturated rotor) and a lasting vertical force are
 seen as mass (u is the COMMANDED thrust). The controllers' builders clip the estimate to the
-certified load range for that reason (:func:`quadmanip.controllers.online_estimator`).
+certified load range for that reason (:func:`quadmanip.controllers.online_estimator`); the
+error of the estimate is measured from the fit before that clip
+(:meth:`OnlineLoadEstimator.unclipped_estimate`, recorded as
+``load_mass_estimate_unclipped_kg``), so an estimate held on the clip is not reported as right.
 """
 
 from __future__ import annotations
@@ -138,3 +141,12 @@ class OnlineLoadEstimator(LoadMassEstimator):
 
     def estimate(self, state: OnlineEstimatorState) -> float | None:
         return state.released_kg
+
+    def unclipped_estimate(self, state: OnlineEstimatorState) -> float | None:
+        """m̂T − m0 of the current fit [kg], neither clipped to ``[0, max_load_kg]`` nor held
+        between releases (``None`` before the first release)."""
+        from ..kernels.estimation import online_unclipped_kg
+
+        if state.released_kg is None:
+            return None
+        return float(online_unclipped_kg(float(state.total_mass_kg), self.mass_without_load_kg))

@@ -86,3 +86,13 @@ class ThrustAverageEstimator(LoadMassEstimator):
 
     def estimate(self, state: ThrustAverageState) -> float | None:
         return state.load_mass_kg
+
+    def unclipped_estimate(self, state: ThrustAverageState) -> float | None:
+        """The window mean minus m0 before the clip at 0 [kg] (the same value as
+        :meth:`estimate` unless the window saw less than m0)."""
+        from ..kernels.estimation import window_unclipped_kg
+
+        if state.load_mass_kg is None:
+            return None
+        return float(window_unclipped_kg(float(state.mass_sum_kg), float(state.samples),
+                                         self.mass_without_load_kg))

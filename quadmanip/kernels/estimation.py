@@ -4,7 +4,10 @@
   10), the update of ``quadmanip.estimation.thrust_average.ThrustAverageEstimator``;
 * :func:`online_update`: recursive least squares with forgetting on the vertical dynamics, the
   update of ``quadmanip.estimation.online.OnlineLoadEstimator`` (its module docstring gives the
-  design).
+  design);
+* :func:`window_unclipped_kg`, :func:`online_unclipped_kg`: each estimator's load estimate
+  before its clip (the window's ``max(0, ·)``, the online estimator's ``[0, max_load_kg]``),
+  what the updates clip and what the recorders report as ``load_mass_estimate_unclipped_kg``.
 """
 
 from __future__ import annotations
@@ -13,7 +16,20 @@ import math
 
 from . import kernel
 
-__all__ = ["thrust_average_update", "online_update"]
+__all__ = ["thrust_average_update", "online_update", "window_unclipped_kg", "online_unclipped_kg"]
+
+
+@kernel
+def window_unclipped_kg(mass_sum_kg, samples, mass_without_load_kg):
+    """The window estimate before its clip at 0: the mean of ``u (R e3)·e3 / g`` over the
+    ``samples`` (> 0) of the window, minus m0 [kg]."""
+    return mass_sum_kg / samples - mass_without_load_kg
+
+
+@kernel
+def online_unclipped_kg(total_mass_kg, mass_without_load_kg):
+    """The online estimate before its clip to ``[0, max_load_kg]``: m̂T − m0 [kg]."""
+    return total_mass_kg - mass_without_load_kg
 
 
 @kernel
@@ -34,8 +50,8 @@ def thrust_average_update(mass_sum_kg, samples, has_estimate, load_mass_kg, t_s,
         vertical = 1.0 - 2.0 * (x * x + y * y)  # (R e3)·e3
         return mass_sum_kg + thrust_N * vertical / gravity_m_s2, samples + 1, False, 0.0
     if t_s >= switch_time_s and samples > 0:
-        total = mass_sum_kg / samples
-        return mass_sum_kg, samples, True, max(0.0, total - mass_without_load_kg)
+        unclipped = window_unclipped_kg(mass_sum_kg, samples, mass_without_load_kg)
+        return mass_sum_kg, samples, True, max(0.0, unclipped)
     return mass_sum_kg, samples, False, load_mass_kg
 
 
@@ -74,7 +90,7 @@ def online_update(t_last_s, thrust_filtered_N, velocity_filtered_m_s, total_mass
     mass = total_mass_kg + gain * (yf - phi * total_mass_kg)
     p = (1.0 - gain * phi) * p / beta if beta > 0 else p
     if t_s >= release_s and t_s - released_t_s >= min_interval_s - 1e-12:
-        load = min(max(mass - mass_without_load_kg, 0.0), max_load_kg)
+        load = min(max(online_unclipped_kg(mass, mass_without_load_kg), 0.0), max_load_kg)
         if not has_release or abs(load - released_kg) > threshold_kg:
             has_release, released_kg, released_t_s = True, load, t_s
             handovers += 1
