@@ -6,8 +6,10 @@ Pinocchio plant with the paper gains; the runner stops a run at divergence (tilt
 non-finite state). Prints a Markdown table: survived by the survival rule
 (:mod:`quadmanip.survival`: no stop, and recovered over the last 5 s) or the criterion that
 failed, peak position error after the scenario's own event [m], max tilt [deg] and max
-|yaw - yaw_d| [deg] over the run, final load estimate [kg], fraction of steps with a saturated
-rotor; then the verdicts of the runs that did not survive.
+|yaw - yaw_d| [deg] over the run, final load estimate [kg] (the estimator's value before its
+clip where it has one, ``load_mass_estimate_unclipped_kg``: an estimate held on the clip is not
+shown as the truth), fraction of steps with a saturated rotor; then the verdicts of the runs
+that did not survive.
 
 Run: ``python tests/benchmarks/fault_table.py [--workers 2]``.
 """
@@ -66,7 +68,11 @@ def run_row(name: str) -> dict:
         "peak_error_m": float(err.max()) if err.size else math.nan,
         "max_tilt_deg": float(result.tilt_deg().max()),
         "max_abs_yaw_deg": float(metrics["max_abs_yaw_deg"]),
-        "load_estimate_kg": float(metrics["load_mass_estimate_kg"]),
+        "load_estimate_kg": float(
+            metrics["load_mass_estimate_kg"]
+            if metrics["load_mass_estimate_unclipped_kg"] is None
+            else metrics["load_mass_estimate_unclipped_kg"]
+        ),
         "saturation": float(metrics["rotor_saturation_fraction"]),
         "diverged_at_s": None if diag is None else diag.time_s,
         "wall_s": result.wall_time_s,
