@@ -139,6 +139,8 @@ def test_metrics_match_hand_computation():
         "settle_time_s",
         "load_mass_true_kg",
         "load_mass_estimate_kg",
+        "load_mass_estimate_unclipped_kg",
+        "load_estimate_error_kg",
         "max_horizontal_error_m_after_15s",
         "max_vertical_error_m_after_15s",
         "final_position_error_m",
