@@ -85,7 +85,8 @@ def test_cli_compare_with_two_workers(short_file, tmp_path, capsys):
     )
     assert code == 0
     text = capsys.readouterr().out
-    assert text.count("| short_") == 4
+    rows = [line for line in text.splitlines() if line.startswith(("| short_a", "| short_b"))]
+    assert len(rows) == 4, text  # 2 scenarios x 2 variants
     assert sorted(p.name for p in out.iterdir()) == [
         ".quadmanip-manifest.json",
         "compare.csv",

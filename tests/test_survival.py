@@ -278,12 +278,15 @@ def test_the_paper_controller_survives_the_paper_scenario():
 
 @pytest.mark.slow
 def test_yaw_last_does_not_survive_the_rotor_fault():
-    """It used to count as surviving: its run ended at 40 s, spinning up. From 20 s the
-    applied yaw torque stays negative and |ω_z| grows without limit, until the stop rule's
-    rate bound (30 rad/s) ends the run (at 35.3 s)."""
+    """It used to count as surviving: its run ended at 40 s, spinning up. Without air, from
+    20 s the applied yaw torque stays negative and |ω_z| grows without limit until the stop
+    rule's rate bound (30 rad/s) ends the run (at 35.3 s). In air (the scenario's literature
+    aerodynamics) the yaw damping holds the spin at a few rad/s, but it never settles: the
+    run is not stopped and still does not survive."""
     sc = qm.load_scenario("paper_rotor_fault").replace(controller="yaw_last", record_every=10)
-    assert sc.duration_s == 50.0
-    res = qm.simulate(sc)
+    assert sc.duration_s == 50.0 and sc.aero.enabled
+    still = sc.replace(aero=qm.scenario.Aerodynamics())
+    res = qm.simulate(still)
     verdict = survival(res)
     assert not verdict.survived and verdict.failed == "stopped", verdict
     assert "body rate" in verdict.detail
@@ -294,6 +297,13 @@ def test_yaw_last_does_not_survive_the_rotor_fault():
     at = [abs(wz[np.searchsorted(t, ts)]) for ts in (22.0, 26.0, 30.0, 34.0)]
     assert at == sorted(at) and at[0] > 1.0 and abs(wz[-1]) > 29.0  # it only speeds up
     assert np.all(wz[t >= 22.0] < 0.0)  # one way round
+    # in air: not stopped, spinning at a few rad/s in its last 5 s, not a survivor
+    res = qm.simulate(sc)
+    verdict = survival(res)
+    assert res.diagnostic is None and not verdict.survived, verdict
+    wz = res.angular_velocity_body_rad_s()[:, 2]
+    last = res.t_s >= res.t_s[-1] - 5.0
+    assert 1.0 < np.abs(wz[last]).max() < 10.0
 
 
 HOVER = """
