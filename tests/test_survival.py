@@ -278,14 +278,17 @@ def test_the_paper_controller_survives_the_paper_scenario():
 
 @pytest.mark.slow
 def test_yaw_last_does_not_survive_the_rotor_fault():
-    """It used to count as surviving: its run ended at 40 s, spinning up. Without air, from
-    20 s the applied yaw torque stays negative and |ω_z| grows without limit until the stop
+    """It used to count as surviving: its run ended at 40 s, spinning up. Without air (and
+    without a ground, the world it was judged in), from 20 s the applied yaw torque stays
+    negative and |ω_z| grows without limit until the stop
     rule's rate bound (30 rad/s) ends the run (at 35.3 s). In air (the scenario's literature
     aerodynamics) the yaw damping holds the spin at a few rad/s, but it never settles: the
     run is not stopped and still does not survive."""
     sc = qm.load_scenario("paper_rotor_fault").replace(controller="yaw_last", record_every=10)
     assert sc.duration_s == 50.0 and sc.aero.enabled
-    still = sc.replace(aero=qm.scenario.Aerodynamics())
+    # the world it was judged in: no air, and no ground (it sinks 1.6 m in the 25 s swing)
+    still = sc.replace(aero=qm.scenario.Aerodynamics(),
+                       ground=qm.scenario.Ground(enabled=False))
     res = qm.simulate(still)
     verdict = survival(res)
     assert not verdict.survived and verdict.failed == "stopped", verdict
