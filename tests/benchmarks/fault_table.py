@@ -30,6 +30,7 @@ from quadmanip.survival import survival
 SCENARIOS = (
     "paper",
     "paper_rotor_fault",
+    "paper_rotor_loss",
     "paper_load_drop",
     "paper_load_grasp",
     "paper_push_2N",
