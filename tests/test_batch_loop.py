@@ -82,8 +82,10 @@ def test_every_vehicle_equals_its_single_run(runs):
                 assert np.array_equal(x, y), (i, name)
             else:
                 # 1e-9 relative to the series' scale (rotor speeds are ~600 rad/s)
-                err = float(np.max(np.abs(x - y), initial=0.0))
-                err /= max(1.0, float(np.max(np.abs(y), initial=0.0)))
+                assert np.array_equal(np.isnan(x), np.isnan(y)), (i, name)  # NaN: none yet
+                both = np.isnan(x) & np.isnan(y)
+                err = float(np.max(np.where(both, 0.0, np.abs(x - y)), initial=0.0))
+                err /= max(1.0, float(np.nanmax(np.abs(y), initial=0.0)))
                 assert err <= 1e-9, (i, name, err)
                 worst = max(worst, err)
         scale = max(1.0, float(np.max(np.abs(a.final_q))))

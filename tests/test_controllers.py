@@ -33,6 +33,7 @@ EXPECTED = {
     "dynamic_coupling",
     "geometric",
     "disturbance_observer",
+    "fault_aware",
     "stiff_observer",
     "yaw_last",
 }

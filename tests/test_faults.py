@@ -17,6 +17,7 @@ import json
 import numpy as np
 import pytest
 
+import quadmanip as qm
 from quadmanip import quaternion as quat
 from quadmanip.cli import main as cli_main
 from quadmanip.model import QuadManipModel
@@ -96,7 +97,9 @@ def _model_with_load(mass_kg: float) -> QuadManipModel:
 def test_push_obeys_the_momentum_balance_and_is_survived(
     name, t_event_s, frame, force_world_N, duration_s
 ):
-    sc = short_variant(name, t_event_s, window_s=T_FAULT_S + duration_s + 0.5)
+    # in still air: the balance below has no aerodynamic term (tests/test_aero.py checks those)
+    sc = short_variant(name, t_event_s, window_s=T_FAULT_S + duration_s + 0.5).replace(
+        aero=qm.scenario.Aerodynamics())
     (push,) = sc.disturbances
     assert push.frame == frame and push.force_world_N == force_world_N
     assert push.duration_s == duration_s and push.start_s == pytest.approx(T_FAULT_S)
