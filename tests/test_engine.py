@@ -161,3 +161,51 @@ def test_engine_flies_motor_lag_and_prioritised_allocation_as_the_per_component_
     n = min(instant.n_samples, fused.n_samples)
     lag = np.max(np.abs(instant.rotor_speed_rad_s[:n] - fused.rotor_speed_rad_s[:n]))
     assert lag > 1.0  # [rad/s]: the lag really acts
+
+
+COMPOSED_VARIANTS = ("disturbance_observer",)
+"""The compositions of the paper's controller (torque observer, arm reaction, online estimate)
+the engine compiles."""
+
+
+@pytest.mark.parametrize("scenario", ["paper", "paper_rotor_fault", "paper_load_drop"])
+@pytest.mark.parametrize("variant", COMPOSED_VARIANTS)
+def test_engine_flies_the_composed_variants_as_the_per_component_loop(variant, scenario):
+    """The first 31 s (the arm moves, the rotor fault at 20 s, the drop at 22 s, the push at
+    30 s) against the ComposedController on the per-component loop, to 1e-9 relative (until
+    0.5 s before a tumble)."""
+    sc = qm.load_scenario(scenario).replace(controller=variant, duration_s=31.0,
+                                            record_every=5)
+    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
+    fused = qm.simulate(sc)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    assert fused.n_samples == split.n_samples
+    assert (fused.diagnostic is None) == (split.diagnostic is None)
+    upto = np.inf
+    if split.diagnostic is not None:
+        assert fused.diagnostic.time_s == split.diagnostic.time_s
+        upto = split.diagnostic.time_s - 0.5
+    worst = _series_diff(fused, split, upto)
+    assert max(worst.values()) <= 1e-9, worst
+    # The comparison can fail: the variant flies differently from the paper's controller.
+    paper = qm.simulate(sc.replace(controller="paper"))
+    n = min(paper.n_samples, fused.n_samples)
+    assert np.max(np.abs(paper.torque_cmd_Nm[:n] - fused.torque_cmd_Nm[:n])) > 1e-4
+
+
+def test_every_vehicle_of_a_batch_of_composed_variants_equals_its_run_alone():
+    """A batch mixing the composed variants with the paper's controller and the online
+    estimate (push, rotor fault, load drop, a tilted start): each row equals its run alone."""
+    scenarios, configs = _mixed(1)
+    variants = COMPOSED_VARIANTS + ("paper", "online_estimation")
+    scenarios = [sc.replace(controller=variants[i % len(variants)])
+                 for i, sc in enumerate(scenarios)]
+    assert {sc.controller for sc in scenarios} >= set(COMPOSED_VARIANTS)
+    params = qm.VehicleParams()
+    batch = engine.run(scenarios, configs, params)
+    for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True)):
+        [alone] = engine.run([sc], [cfg], params)
+        assert batch[i].n_samples == alone.n_samples, i
+        worst = _series_diff(batch[i], alone, np.inf)
+        assert max(worst.values()) == 0.0, (i, sc.controller, worst)
+        assert np.array_equal(batch[i].final_q, alone.final_q)

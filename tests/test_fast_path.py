@@ -19,6 +19,12 @@ import quadmanip as qm
 from quadmanip import kernels
 
 REFERENCE = Path(__file__).resolve().parent / "reference"
+VARIANT_RUNS = tuple(
+    f"{scenario}@{variant}"
+    for variant in ("disturbance_observer",)
+    for scenario in ("paper", "paper_rotor_fault", "paper_load_drop")
+)
+"""Compiled variants beyond the paper's settings, flown on both paths (``SCENARIO@VARIANT``)."""
 TOLERANCE = 1e-10
 """Largest accepted difference, relative to max(1, |value|)."""
 
@@ -61,7 +67,7 @@ def other_runs(tmp_path_factory):
     env = dict(os.environ, QUADMANIP_KERNELS=other)
     subprocess.run(
         [sys.executable, "-c", _RUN, str(REFERENCE / "make_reference.py"), str(path), other]
-        + qm.builtin_scenarios(),
+        + qm.builtin_scenarios() + list(VARIANT_RUNS),
         check=True,
         env=env,
         timeout=1800,
@@ -70,7 +76,7 @@ def other_runs(tmp_path_factory):
         return {k: data[k] for k in data.files}
 
 
-@pytest.mark.parametrize("name", qm.builtin_scenarios())
+@pytest.mark.parametrize("name", qm.builtin_scenarios() + list(VARIANT_RUNS))
 def test_compiled_and_pure_paths_agree(other_runs, name):
     here = _maker().reference_run(name)
     for key, value in here.items():

@@ -216,6 +216,7 @@ class FlightController:
             + state.position_integral_m_s.tolist()
             + s_hat.tolist()
             + [frozen.total_mass_kg, frozen.arm_mass_kg, float(dt_s)]
+            + [0.0] * 9  # no feed-forward (kernels.flight.IN)
         )
         kf = self._kernel_flight
         if self._kernel_pure:

@@ -4,7 +4,7 @@ Model: ``J ẇ + w × J w = Γ + Γ̂arm + d`` with J the vehicle's rotational i
 (arm locked, body frame, from Pinocchio's mass matrix at the build configuration), Γ the
 commanded torque, Γ̂arm what the controller already feeds forward, and d everything else
 (a rotor that lost thrust, a load dropped or grasped that the Γ̂arm model misses, the arm's
-dynamic reaction, a push). The observer
+dynamic reaction, a push). The observer (its formulas: :mod:`quadmanip.kernels.observer`)
 
     ż = Γ + Γ̂arm + d̂ − w × J w,        d̂ = L (J w − z)
 
@@ -72,15 +72,30 @@ class TorqueObserver:
         self.bandwidth_rad_s = val.positive(o, "bandwidth_rad_s", bandwidth_rad_s, "rad/s")
         self.limit_Nm = np.array(val.positive_vector(o, "limit_Nm", limit_Nm))
 
+    def _rows(self):
+        """J (row-major), L and d_max as the kernels of :mod:`quadmanip.kernels.observer`
+        take them."""
+        rows = self.__dict__.get("_kernel_rows")
+        if rows is None:
+            j = tuple(float(x) for x in self.inertia_body_kg_m2.ravel())
+            rows = self._kernel_rows = (
+                j, float(self.bandwidth_rad_s), tuple(float(x) for x in self.limit_Nm)
+            )
+        return rows
+
     def initial_state(self, measurement: Measurement) -> ObserverState:
         """d̂ = 0 at the first measurement."""
-        return ObserverState(self.inertia_body_kg_m2 @ measurement.rate_body_rad_s)
+        from ..kernels.observer import observer_momentum
+
+        j, _, _ = self._rows()
+        return ObserverState(np.array(observer_momentum(j, _floats(measurement.rate_body_rad_s))))
 
     def estimate(self, state: ObserverState, measurement: Measurement) -> np.ndarray:
         """d̂ (3,) [N·m], base frame, clipped to ±d_max."""
-        jw = self.inertia_body_kg_m2 @ measurement.rate_body_rad_s
-        raw = self.bandwidth_rad_s * (jw - state.z_Nms)
-        return np.clip(raw, -self.limit_Nm, self.limit_Nm)
+        from ..kernels.observer import observer_estimate
+
+        return np.array(observer_estimate(
+            *self._rows(), _floats(state.z_Nms), _floats(measurement.rate_body_rad_s)))
 
     def update(
         self,
@@ -91,13 +106,15 @@ class TorqueObserver:
         dt_s: float,
     ) -> ObserverState:
         """Advance ``z`` by ``dt_s`` [s] with the commanded torque and the known feed-forward
-        [N·m] of this step (explicit Euler; L dt ≪ 1)."""
-        w = measurement.rate_body_rad_s
-        jw = self.inertia_body_kg_m2 @ w
-        d_hat = self.estimate(state, measurement)
-        rate = torque_cmd_body_Nm + gamma_arm_hat_Nm + d_hat - np.cross(w, jw)
-        z = state.z_Nms + dt_s * rate
-        # anti-windup: keep z where d̂ = L (J w − z) stays within the clip
-        lo = jw - self.limit_Nm / self.bandwidth_rad_s
-        hi = jw + self.limit_Nm / self.bandwidth_rad_s
-        return ObserverState(np.clip(z, lo, hi))
+        [N·m] of this step (explicit Euler; L dt ≪ 1; anti-windup: ``z`` is kept where
+        d̂ = L (J w − z) stays within the clip)."""
+        from ..kernels.observer import observer_update
+
+        z = observer_update(
+            *self._rows(), _floats(state.z_Nms), _floats(measurement.rate_body_rad_s),
+            _floats(torque_cmd_body_Nm), _floats(gamma_arm_hat_Nm), float(dt_s))
+        return ObserverState(np.array(z))
+
+
+def _floats(x) -> tuple:
+    return (float(x[0]), float(x[1]), float(x[2]))

@@ -26,10 +26,13 @@ __all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles
 
 
 ENGINE_CONTROLLERS = (
-    "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation"
+    "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation",
+    "disturbance_observer",
 )
 """The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
-paper's controller and the variants that differ from it only in its settings or estimator."""
+paper's controller, the variants that differ from it only in its settings or estimator, and
+the compositions of it with a torque observer
+(:class:`~quadmanip.controllers.composed.ComposedController`)."""
 
 
 def engine_supports(scenario, config=None) -> str | None:
@@ -88,13 +91,13 @@ class Vehicle:
 
         check_certified_loads(scenario, config.certified_load_range_kg)
         template = templates.get(scenario, config, params)
-        model, controller, variant = template
+        model, controller, variant = template.model, template.controller, template.variant
         scenario.check_arm_limits(model.arm_joint_limits_rad)
         m0, gravity = controller.mass_without_load_kg, model.gravity_m_s2
         estimator = None  # the variant's estimator (as its builder makes it)
-        if scenario.controller == "online_estimation":
+        if template.estimator_kind == "online":
             estimator = online_estimator(m0, gravity, config)
-        elif scenario.controller != "no_estimation":
+        elif template.estimator_kind == "window":
             estimator = window_estimator(scenario, m0, gravity)
         flight, servo = controller.flight, controller.arm_servo
         self.index = index
@@ -139,6 +142,13 @@ class Vehicle:
         p[ps.P_G] = model.gravity_m_s2
         p[ps.P_TAU] = 0.0 if tau is None else tau
         p[ps.P_DT] = self.dt
+        observer = getattr(controller, "observer", None)
+        if observer is not None:
+            j, bandwidth, limit = observer._rows()
+            p[ps.P_OBS_ON] = 1.0
+            p[ps.P_OBS_J:ps.P_OBS_J + 9] = j
+            p[ps.P_OBS_L] = bandwidth
+            p[ps.P_OBS_LIM:ps.P_OBS_LIM + 3] = limit
         q, v = initial_configuration(model, scenario)
         x = np.zeros(ps.NX)
         load_hat = float(scenario.load_mass_estimate_initial_kg)
@@ -170,6 +180,9 @@ class Vehicle:
         self.ref = self._ref_rows[0].copy()
         self.q, self.v = q, v
         x[ps.X_FACTOR:ps.X_FACTOR + 4] = 1.0
+        if observer is not None:  # its state at the first measurement (perfect sensors)
+            x[ps.X_OBS_Z:ps.X_OBS_Z + 3] = observer.initial_state(
+                controller.flight.measure(q, v)).z_Nms
         self.p, self.x = p, x
         from ..kernels.aero import aero_coefficients
 
@@ -250,6 +263,23 @@ class Vehicle:
         return result
 
 
+class _Template:
+    """A built variant: the vehicle model, the controller and which load estimator the
+    variant's builder gives it: ``"online"``, ``None`` (``no_estimation``) or ``"window"``
+    (the paper's, when the scenario estimates the load)."""
+
+    def __init__(self, model, controller, estimator, variant) -> None:
+        from ..estimation.online import OnlineLoadEstimator
+
+        self.model, self.controller, self.variant = model, controller, variant
+        if isinstance(estimator, OnlineLoadEstimator):
+            self.estimator_kind = "online"
+        elif variant.name == "no_estimation":
+            self.estimator_kind = None
+        else:
+            self.estimator_kind = "window"
+
+
 class _Templates:
     """The vehicle model and the built controller, shared by the vehicles that fly the same
     variant with the same gains (they are read, never changed, during a run)."""
@@ -269,8 +299,8 @@ class _Templates:
         if entry is None:
             model = QuadManipModel.from_params(params)
             variant = VARIANTS[scenario.controller]
-            controller, _ = variant.build(scenario, model, params, config)
-            entry = self._built[key] = (model, controller, variant)
+            controller, estimator = variant.build(scenario, model, params, config)
+            entry = self._built[key] = _Template(model, controller, estimator, variant)
         return entry
 
 

@@ -34,6 +34,7 @@ from ..kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS, FLIGHT_PARAMS, fligh
 from ..kernels.flight import IN as FLIGHT_IN
 from ..kernels.flight import OUT as FLIGHT_OUT
 from ..kernels.flight import PARAM as FLIGHT_PARAM
+from ..kernels.observer import observer_estimate, observer_update
 from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
 
 __all__ = ["P", "X", "OUT", "REF", "TRUE", "NP", "NX", "NOUT", "NREF", "NTRUE", "paper_control",
@@ -60,11 +61,14 @@ P, NP = _layout([
     ("online_start_s", 0), ("online_release_s", 0), ("online_threshold_kg", 0),
     ("online_min_interval_s", 0), ("online_max_load_kg", 0),
     ("gravity_m_s2", 0), ("motor_time_constant_s", 0), ("dt_s", 0),
+    ("observer_on", 0), ("observer_inertia_kg_m2", 9), ("observer_bandwidth_rad_s", 0),
+    ("observer_limit_Nm", 3),
 ])
 """Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
 coefficients, the load estimator (kind: :data:`ESTIMATOR_NONE`, :data:`ESTIMATOR_WINDOW`
 with its window [s], :data:`ESTIMATOR_ONLINE` with its filter, forgetting, release and clip
-settings), g [m/s²], motor time constant [s] (0: none), step [s]."""
+settings), g [m/s²], motor time constant [s] (0: none), step [s]; the torque observer (flag
+1: on; J [kg·m²] row-major, L [rad/s], d_max [N·m]; :mod:`quadmanip.kernels.observer`)."""
 
 ESTIMATOR_NONE, ESTIMATOR_WINDOW, ESTIMATOR_ONLINE = 0.0, 1.0, 2.0
 """Values of the ``estimator_kind`` setting."""
@@ -78,11 +82,12 @@ X, NX = _layout([
     ("online_total_mass_kg", 0), ("online_covariance", 0), ("online_released_t_s", 0),
     ("online_handovers", 0),
     ("mass_hat_kg", 0), ("arm_mass_hat_kg", 0), ("rotor_factor_on", 0), ("rotor_factor", 4),
+    ("observer_z_Nms", 3),
 ])
 """Per-vehicle controller, estimator and actuator state: ∫e [m·s], servo reference [rad] and
 rate [rad/s], m̂l [kg], switched flag, window sum [kg] and count, estimate [kg], rotor speeds
 [rad/s], m̂T and arm + load mass [kg] the controller assumes, rotor thrust factors (faults,
-unknown to the controller; flag 0: all healthy)."""
+unknown to the controller; flag 0: all healthy), the torque observer's momentum z [N·m·s]."""
 
 REF, NREF = _layout([("position_world_m", 3), ("yaw_rad", 0), ("arm_targets_rad", 3)])
 """The reference of the step: position [m] (world), yaw [rad], arm joint targets [rad]."""
@@ -125,6 +130,8 @@ X_OL = X["online_t_last_s"]  # then the filtered thrust and velocity, m̂T, P, r
 # handovers: seven values in a row
 P_EST_SWITCH, P_EST_M0 = P["estimator_switch_s"], P["estimator_mass_without_load_kg"]
 P_G, P_TAU, P_DT = P["gravity_m_s2"], P["motor_time_constant_s"], P["dt_s"]
+P_OBS_ON, P_OBS_J = P["observer_on"], _start(P["observer_inertia_kg_m2"])
+P_OBS_L, P_OBS_LIM = P["observer_bandwidth_rad_s"], _start(P["observer_limit_Nm"])
 X_INT = _start(X["position_integral_m_s"])
 X_REF, X_RATE = _start(X["servo_reference_rad"]), _start(X["servo_reference_rate_rad_s"])
 X_LOAD, X_SWITCHED = X["load_mass_hat_kg"], X["switched"]
@@ -133,6 +140,7 @@ X_SUM, X_COUNT, X_DONE, X_VALUE = (X[n] for n in ("estimator_sum_kg", "estimator
 X_SPEED = _start(X["rotor_speed_rad_s"])
 X_MASS, X_ARM_MASS = X["mass_hat_kg"], X["arm_mass_hat_kg"]
 X_FACTOR_ON, X_FACTOR = X["rotor_factor_on"], _start(X["rotor_factor"])
+X_OBS_Z = _start(X["observer_z_Nms"])
 O = {name: _start(entry) for name, entry in OUT.items()}
 O_THRUST, O_TORQUE, O_ARM = O["thrust_cmd_N"], O["torque_cmd_Nm"], O["arm_torque_Nm"]
 O_U_APP, O_TQ_APP, O_SPEED = O["thrust_applied_N"], O["torque_applied_Nm"], O["rotor_speed_rad_s"]
@@ -152,6 +160,8 @@ I_POS, I_VEL, I_QUAT, I_RATE = (_start(FLIGHT_IN[n]) for n in (
 I_POS_REF, I_YAW_REF = _start(FLIGHT_IN["position_desired_world_m"]), FLIGHT_IN["yaw_desired_rad"]
 I_INT, I_S = _start(FLIGHT_IN["position_integral_m_s"]), _start(FLIGHT_IN["first_moment_hat_kg_m"])
 I_MASS, I_ARM_MASS, I_DT = (FLIGHT_IN[n] for n in ("mass_hat_kg", "arm_mass_hat_kg", "dt_s"))
+I_ACCEL_FF, I_TORQUE_FF, I_BIAS = (_start(FLIGHT_IN[n]) for n in (
+    "accel_ff_m_s2", "torque_ff_body_Nm", "torque_bias_hat_Nm"))
 F_THRUST, F_TORQUE = FLIGHT_OUT["thrust_N"], _start(FLIGHT_OUT["torque_body_Nm"])
 F_QD, F_ACCEL = _start(FLIGHT_OUT["quat_desired_wxyz"]), _start(FLIGHT_OUT["accel_m_s2"])
 F_GAMMA = _start(FLIGHT_OUT["gamma_arm_hat_Nm"])
@@ -264,9 +274,24 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     controller_quantities(m0, m1, load, (qx, qy, qz, qw), p[P_G], s_hat, g_arm, m_eff)
     inp[I_S], inp[I_S + 1], inp[I_S + 2] = s_hat[0], s_hat[1], s_hat[2]
     inp[I_MASS], inp[I_ARM_MASS], inp[I_DT] = x[X_MASS], x[X_ARM_MASS], p[P_DT]
+    # --- the torque observer's estimate d̂ (fed forward in the Γ̂arm slot)
+    observer = p[P_OBS_ON] != 0.0
+    if observer:
+        d_hat = observer_estimate(
+            p[P_OBS_J:P_OBS_J + 9], p[P_OBS_L], (p[P_OBS_LIM], p[P_OBS_LIM + 1], p[P_OBS_LIM + 2]),
+            (x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2]), (v[3], v[4], v[5]))
+        inp[I_BIAS], inp[I_BIAS + 1], inp[I_BIAS + 2] = d_hat[0], d_hat[1], d_hat[2]
     # --- flight controller
     fo = _zeros(FLIGHT_OUTPUTS)
     flight_control(p[0:FLIGHT_PARAMS], inp, fo)
+    if observer:  # z of the next step, with what was fed forward besides d̂
+        z_next = observer_update(
+            p[P_OBS_J:P_OBS_J + 9], p[P_OBS_L], (p[P_OBS_LIM], p[P_OBS_LIM + 1], p[P_OBS_LIM + 2]),
+            (x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2]), (v[3], v[4], v[5]),
+            (fo[F_TORQUE], fo[F_TORQUE + 1], fo[F_TORQUE + 2]),
+            (fo[F_GAMMA] - inp[I_BIAS], fo[F_GAMMA + 1] - inp[I_BIAS + 1],
+             fo[F_GAMMA + 2] - inp[I_BIAS + 2]), p[P_DT])
+        x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2] = z_next[0], z_next[1], z_next[2]
     # --- arm servo
     torque, sat, _, ref_next, rate_next = arm_servo(
         (x[X_REF], x[X_REF + 1], x[X_REF + 2]), (x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]),

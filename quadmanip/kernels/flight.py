@@ -49,10 +49,16 @@ IN = {
     "mass_hat_kg": 23,
     "arm_mass_hat_kg": 24,
     "dt_s": 25,
+    "accel_ff_m_s2": slice(26, 29),
+    "torque_ff_body_Nm": slice(29, 32),
+    "torque_bias_hat_Nm": slice(32, 35),
 }
 """Where each input lives in ``inp`` (measurement, reference, controller state, Ŝ in the base
-frame, m̂T, m̂a, the step)."""
-FLIGHT_INPUTS = 26
+frame, m̂T, m̂a, the step; then what a composed controller feeds forward, zeros for the
+paper's: an acceleration [m/s²] (world) added to the position law's output, a torque [N·m]
+(the arm's reaction) and an estimated torque bias [N·m] (an observer's d̂), both added to
+Γ̂arm in that order, base frame)."""
+FLIGHT_INPUTS = 35
 
 OUT = {
     "thrust_N": 0,
@@ -104,8 +110,9 @@ def flight_params(attitude_gains, position_gains, thrust_max_N: float, thrust_mi
 def flight_control(params, inp, out):
     """One step of the flight controller; writes ``out`` (see :data:`OUT`).
 
-    Same law and order of operations as ``FlightController.compute_from_measurement``: the
-    integral is held while the thrust is clamped.
+    Same law and order of operations as ``FlightController.compute_from_measurement`` and
+    ``ComposedController.compute`` (the feed-forward inputs): the integral is held while the
+    thrust is clamped; the recorded acceleration and Γ̂arm include the feed-forward.
     """
     p, x = params, inp
     ex, ey, ez = x[0] - x[13], x[1] - x[14], x[2] - x[15]
@@ -113,6 +120,7 @@ def flight_control(params, inp, out):
     r0, s0 = _position_axis(p[12:18], x[17], ex, vx)
     r1, s1 = _position_axis(p[18:24], x[18], ey, vy)
     r2, s2 = _position_axis(p[24:30], x[19], ez, vz)
+    r0, r1, r2 = r0 + x[26], r1 + x[27], r2 + x[28]
     thrust, qd, b3, clamped = desired_attitude_and_thrust(
         (r0, r1, r2), x[16], x[23], p[30], p[32], p[31]
     )
@@ -128,6 +136,7 @@ def flight_control(params, inp, out):
         dx, dy, dz = 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)
         g = -p[32]
         g0, g1, g2 = g * (sy * dz - sz * dy), g * (sz * dx - sx * dz), g * (sx * dy - sy * dx)
+    g0, g1, g2 = (g0 + x[29]) + x[32], (g1 + x[30]) + x[33], (g2 + x[31]) + x[34]
     torque, _, inner, outer = attitude_law(
         q, qd, (x[10], x[11], x[12]), (g0, g1, g2), p[0:3], p[3:6], p[6:9], p[9:12]
     )

@@ -37,8 +37,12 @@ SIGNALS = (
 
 
 def reference_run(name: str) -> dict[str, np.ndarray]:
-    """The arrays stored for built-in scenario ``name``."""
+    """The arrays stored for built-in scenario ``name`` (``"SCENARIO@VARIANT"``: that scenario
+    flown by another controller variant; not stored, for the path tests)."""
+    name, _, variant = name.partition("@")
     scenario = qm.load_scenario(name)
+    if variant:
+        scenario = scenario.replace(controller=variant)
     scenario = scenario.replace(record_every=RECORD_EVERY,
                                 duration_s=min(SPAN_S, scenario.duration_s))  # fmt: skip
     result = qm.simulate(scenario)
