@@ -60,6 +60,39 @@ def test_controller_quantities_equal_pinocchio_algorithms():
     assert np.linalg.norm(change) > 1e-3
 
 
+def test_arm_reaction_from_the_inertia_matrix_equals_pinocchio_rnea():
+    """The arm's reaction wrench the engine reads as ``M[base, arm] θ̈ + b_base`` (two CRBAs
+    and Pinocchio's RNEA at zero acceleration) equals ArmReaction's RNEA with the planned
+    accelerations, at 50 random states, rates, accelerations and loads, to 1e-12."""
+    from quadmanip.controllers.dynamic_coupling import ArmReaction
+
+    model = QuadManipModel.from_params()
+    vehicle = LoadDependentModel(model)
+    empty, unit = vehicle._affine
+    reaction = ArmReaction(model)
+    (r0, r1), (e0, e1) = reaction._models, reaction._buffers.data
+    rng = np.random.default_rng(5)
+    worst, largest = 0.0, 0.0
+    for i in range(50):
+        q = _random_state(rng, model)
+        rates, accel = rng.uniform(-3.0, 3.0, 3), rng.uniform(-20.0, 20.0, 3)
+        load = 0.0 if i == 0 else float(rng.uniform(0.0, 0.5))
+        m0 = pin.crba(empty.model, empty.data, q).copy()
+        m1 = pin.crba(unit.model, unit.data, q).copy()
+        v = np.zeros(model.layout.nv)
+        v[6:9] = rates
+        zero = np.zeros(model.layout.nv)
+        nle = np.array([pin.rnea(r0, e0, q, v, zero)[0:6], pin.rnea(r1, e1, q, v, zero)[0:6]])
+        got = np.zeros(6)
+        ps.arm_reaction(m0, m1, load, nle, tuple(accel), got)
+        force, torque = reaction.reaction(q, rates, accel, load)
+        want = np.r_[force, torque]
+        worst = max(worst, float(np.max(np.abs(got - want))) / max(1.0, np.max(np.abs(want))))
+        largest = max(largest, float(np.max(np.abs(nle))))
+    assert worst < 1e-12, worst
+    assert largest > 1e-3  # the velocity terms are there: M[base, arm] θ̈ alone is not RNEA
+
+
 def _series_diff(a, b, upto_s):
     mask = a.t_s <= upto_s
     worst = {}
@@ -163,7 +196,7 @@ def test_engine_flies_motor_lag_and_prioritised_allocation_as_the_per_component_
     assert lag > 1.0  # [rad/s]: the lag really acts
 
 
-COMPOSED_VARIANTS = ("disturbance_observer",)
+COMPOSED_VARIANTS = ("disturbance_observer", "stiff_observer", "yaw_last")
 """The compositions of the paper's controller (torque observer, arm reaction, online estimate)
 the engine compiles."""
 

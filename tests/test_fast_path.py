@@ -21,7 +21,7 @@ from quadmanip import kernels
 REFERENCE = Path(__file__).resolve().parent / "reference"
 VARIANT_RUNS = tuple(
     f"{scenario}@{variant}"
-    for variant in ("disturbance_observer",)
+    for variant in ("disturbance_observer", "stiff_observer", "yaw_last")
     for scenario in ("paper", "paper_rotor_fault", "paper_load_drop")
 )
 """Compiled variants beyond the paper's settings, flown on both paths (``SCENARIO@VARIANT``)."""

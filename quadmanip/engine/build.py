@@ -27,12 +27,12 @@ __all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles
 
 ENGINE_CONTROLLERS = (
     "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation",
-    "disturbance_observer",
+    "disturbance_observer", "stiff_observer", "yaw_last",
 )
 """The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
 paper's controller, the variants that differ from it only in its settings or estimator, and
-the compositions of it with a torque observer
-(:class:`~quadmanip.controllers.composed.ComposedController`)."""
+the compositions of it with a torque observer and the arm's reaction wrench
+(:class:`~quadmanip.controllers.composed.ComposedController` with eq. 20)."""
 
 
 def engine_supports(scenario, config=None) -> str | None:
@@ -149,6 +149,13 @@ class Vehicle:
             p[ps.P_OBS_J:ps.P_OBS_J + 9] = j
             p[ps.P_OBS_L] = bandwidth
             p[ps.P_OBS_LIM:ps.P_OBS_LIM + 3] = limit
+        coupling = getattr(controller, "coupling", None)
+        self.reaction_models = None  # RNEA models of the arm's reaction (load 0, 1 kg)
+        if coupling is not None:
+            (r0, r1), (e0, e1) = coupling._models, coupling._buffers.data
+            self.reaction_models = (r0, e0, r1, e1, np.zeros(model.layout.nv),
+                                    np.zeros(model.layout.nv))
+            p[ps.P_COUPLING] = 1.0
         q, v = initial_configuration(model, scenario)
         x = np.zeros(ps.NX)
         load_hat = float(scenario.load_mass_estimate_initial_kg)
@@ -216,10 +223,10 @@ class Vehicle:
             return self._ref_rows[self._i_ref + 1][0:3]
         return self.ref[0:3]
 
-    def switch_load(self, switch, p, x, q, v, ref, load_mass_kg: float) -> None:
+    def switch_load(self, switch, p, x, q, v, ref, m0, m1, nle, load_mass_kg: float) -> None:
         """The bumpless switch of this vehicle's row ``x`` to the estimate [kg]."""
         load = float(load_mass_kg)
-        switch(p, x, q, v, ref, load, self.vehicle.total_mass_kg(load),
+        switch(p, x, q, v, ref, m0, m1, nle, load, self.vehicle.total_mass_kg(load),
                self.vehicle.arm_mass_kg(load))
 
     def stop(self, diagnostic, t_good, q, v) -> None:

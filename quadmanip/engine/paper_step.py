@@ -35,10 +35,12 @@ from ..kernels.flight import IN as FLIGHT_IN
 from ..kernels.flight import OUT as FLIGHT_OUT
 from ..kernels.flight import PARAM as FLIGHT_PARAM
 from ..kernels.observer import observer_estimate, observer_update
+from ..kernels.quaternion import quat_rotate
 from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
 
 __all__ = ["P", "X", "OUT", "REF", "TRUE", "NP", "NX", "NOUT", "NREF", "NTRUE", "paper_control",
-           "paper_switch", "controller_quantities", "truth", "stop_screen"]
+           "paper_switch", "controller_quantities", "arm_reaction", "reaction_feedforward",
+           "truth", "stop_screen"]
 
 
 def _layout(fields):
@@ -62,13 +64,14 @@ P, NP = _layout([
     ("online_min_interval_s", 0), ("online_max_load_kg", 0),
     ("gravity_m_s2", 0), ("motor_time_constant_s", 0), ("dt_s", 0),
     ("observer_on", 0), ("observer_inertia_kg_m2", 9), ("observer_bandwidth_rad_s", 0),
-    ("observer_limit_Nm", 3),
+    ("observer_limit_Nm", 3), ("coupling_on", 0),
 ])
 """Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
 coefficients, the load estimator (kind: :data:`ESTIMATOR_NONE`, :data:`ESTIMATOR_WINDOW`
 with its window [s], :data:`ESTIMATOR_ONLINE` with its filter, forgetting, release and clip
 settings), g [m/s²], motor time constant [s] (0: none), step [s]; the torque observer (flag
-1: on; J [kg·m²] row-major, L [rad/s], d_max [N·m]; :mod:`quadmanip.kernels.observer`)."""
+1: on; J [kg·m²] row-major, L [rad/s], d_max [N·m]; :mod:`quadmanip.kernels.observer`), the
+arm's reaction wrench fed forward (flag 1: on; :func:`arm_reaction`)."""
 
 ESTIMATOR_NONE, ESTIMATOR_WINDOW, ESTIMATOR_ONLINE = 0.0, 1.0, 2.0
 """Values of the ``estimator_kind`` setting."""
@@ -132,6 +135,7 @@ P_EST_SWITCH, P_EST_M0 = P["estimator_switch_s"], P["estimator_mass_without_load
 P_G, P_TAU, P_DT = P["gravity_m_s2"], P["motor_time_constant_s"], P["dt_s"]
 P_OBS_ON, P_OBS_J = P["observer_on"], _start(P["observer_inertia_kg_m2"])
 P_OBS_L, P_OBS_LIM = P["observer_bandwidth_rad_s"], _start(P["observer_limit_Nm"])
+P_COUPLING = P["coupling_on"]
 X_INT = _start(X["position_integral_m_s"])
 X_REF, X_RATE = _start(X["servo_reference_rad"]), _start(X["servo_reference_rate_rad_s"])
 X_LOAD, X_SWITCHED = X["load_mass_hat_kg"], X["switched"]
@@ -241,13 +245,47 @@ def controller_quantities(m0, m1, load_mass_kg, quat_xyzw, gravity_m_s2, out_s, 
 
 
 @kernel
-def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
+def arm_reaction(m0, m1, load_mass_kg, nle, arm_accel_rad_s2, out):
+    """The wrench ``(F, τ)`` [N, N·m] about O, base frame, that a still base exerts to move the
+    arm at its rates and the accelerations ``arm_accel_rad_s2`` (what
+    :class:`~quadmanip.controllers.dynamic_coupling.ArmReaction` gets from Pinocchio's RNEA
+    with the base still and no gravity), at the load estimate [kg]: the base rows of
+    ``RNEA(q, v, a) = M(q) a + b(q, v)`` with ``v``, ``a`` zero on the base, i.e.
+    ``M[base, arm] θ̈ + b_base`` at loads 0 and 1 kg (``m0``, ``m1``: CRBA, whose upper
+    triangle holds ``M[base, arm]``; ``nle``: (2, 6) Pinocchio's RNEA at zero acceleration,
+    the velocity terms ``b_base``, at loads 0 and 1 kg), affine in the load as ArmReaction
+    takes it. Writes ``out`` (6: force, torque)."""
+    a0, a1, a2 = arm_accel_rad_s2[0], arm_accel_rad_s2[1], arm_accel_rad_s2[2]
+    m = load_mass_kg
+    for i in range(6):
+        w0 = m0[i, 6] * a0 + m0[i, 7] * a1 + m0[i, 8] * a2 + nle[0, i]
+        if m == 0.0:
+            out[i] = w0
+        else:
+            w1 = m1[i, 6] * a0 + m1[i, 7] * a1 + m1[i, 8] * a2 + nle[1, i]
+            out[i] = w0 + m * (w1 - w0)
+
+
+@kernel
+def reaction_feedforward(m0, m1, load_mass_kg, nle, arm_accel_rad_s2, quat_wxyz, mass_hat_kg):
+    """The composed controller's feed-forward of the arm's reaction (:func:`arm_reaction`):
+    ``(R F / m̂T, −τ)``, an acceleration [m/s²] (world) of the thrust vector and a torque [N·m]
+    (base frame) in the Γ̂arm slot (3-tuples)."""
+    w = _zeros(6)
+    arm_reaction(m0, m1, load_mass_kg, nle, arm_accel_rad_s2, w)
+    f = quat_rotate(quat_wxyz, (w[0], w[1], w[2]))
+    return (f[0] / mass_hat_kg, f[1] / mass_hat_kg, f[2] / mass_hat_kg), (-w[3], -w[4], -w[5])
+
+
+@kernel
+def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
     """One step of the paper's controller, estimator, mixer and motors for one vehicle.
 
     ``p``, ``x``, ``ref``, ``out``: rows of :data:`P`, :data:`X`, :data:`REF`, :data:`OUT`;
     ``(q, v)``: the true state (perfect sensors; free flyer: ``q = (p, quat_xyzw, arm)``,
     ``v = (v_lin body, ω body, arm rates)``); ``m0``, ``m1``: CRBA at loads 0 and 1 kg (see
-    :func:`controller_quantities`); ``t_s``: the step's time [s]. Updates ``x`` to the state
+    :func:`controller_quantities`); ``nle``: the arm's velocity terms for :func:`arm_reaction`
+    (read only with the reaction feed-forward on); ``t_s``: the step's time [s]. Updates ``x`` to the state
     of the next step (integral, servo filter, estimator, rotor speeds).
     """
     # --- sensing: position, world velocity R(q) v_lin, attitude (w, x, y, z), body rate
@@ -274,6 +312,17 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
     controller_quantities(m0, m1, load, (qx, qy, qz, qw), p[P_G], s_hat, g_arm, m_eff)
     inp[I_S], inp[I_S + 1], inp[I_S + 2] = s_hat[0], s_hat[1], s_hat[2]
     inp[I_MASS], inp[I_ARM_MASS], inp[I_DT] = x[X_MASS], x[X_ARM_MASS], p[P_DT]
+    # --- arm servo (its planned accelerations feed the reaction feed-forward)
+    torque, sat, planned, ref_next, rate_next = arm_servo(
+        (x[X_REF], x[X_REF + 1], x[X_REF + 2]), (x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]),
+        (ref[4], ref[5], ref[6]), (q[7], q[8], q[9]), (v[6], v[7], v[8]), m_eff, g_arm,
+        (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], p[P_DT])
+    if p[P_COUPLING] != 0.0:
+        accel_ff, torque_ff = reaction_feedforward(m0, m1, load, nle, planned,
+                                                   (qw, qx, qy, qz), x[X_MASS])
+        for i in range(3):
+            inp[I_ACCEL_FF + i] = accel_ff[i]
+            inp[I_TORQUE_FF + i] = torque_ff[i]
     # --- the torque observer's estimate d̂ (fed forward in the Γ̂arm slot)
     observer = p[P_OBS_ON] != 0.0
     if observer:
@@ -292,11 +341,6 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
             (fo[F_GAMMA] - inp[I_BIAS], fo[F_GAMMA + 1] - inp[I_BIAS + 1],
              fo[F_GAMMA + 2] - inp[I_BIAS + 2]), p[P_DT])
         x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2] = z_next[0], z_next[1], z_next[2]
-    # --- arm servo
-    torque, sat, _, ref_next, rate_next = arm_servo(
-        (x[X_REF], x[X_REF + 1], x[X_REF + 2]), (x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]),
-        (ref[4], ref[5], ref[6]), (q[7], q[8], q[9]), (v[6], v[7], v[8]), m_eff, g_arm,
-        (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], p[P_DT])
     # --- load estimator (the window average of u (R e3)·e3 / g, or the online RLS); a new
     # estimate asks the runner for the bumpless switch
     out[O_NEW] = 0.0
@@ -377,12 +421,14 @@ def paper_control(p, x, q, v, ref, m0, m1, t_s, out):
 
 
 @kernel
-def paper_switch(p, x, q, v, ref, load_mass_kg, mass_hat_kg, arm_mass_hat_kg):
+def paper_switch(p, x, q, v, ref, m0, m1, nle, load_mass_kg, mass_hat_kg, arm_mass_hat_kg):
     """The bumpless load switch (README, difference 10) to the estimate ``load_mass_kg`` [kg]
     with m̂T ``mass_hat_kg`` and arm + load mass ``arm_mass_hat_kg`` [kg]: the integral ∫e of
     ``x`` (already advanced by this step's :func:`paper_control`) is reset so that, at this
     measurement, the new m̂T gives the same thrust vector ``u b3`` as the old one (target
-    acceleration ``u_old b3 / m̂T_new − g e3``)."""
+    acceleration ``u_old b3 / m̂T_new − g e3``; with the reaction feed-forward on, less its
+    acceleration for the servo's planned accelerations at the advanced filter state, at the
+    old estimate, as ``ComposedController.switch_load_estimate``)."""
     qx, qy, qz, qw = q[3], q[4], q[5], q[6]
     vx, vy, vz = v[0], v[1], v[2]
     vel = (
@@ -396,8 +442,18 @@ def paper_switch(p, x, q, v, ref, load_mass_kg, mass_hat_kg, arm_mass_hat_kg):
     err = (q[0] - ref[0], q[1] - ref[1], q[2] - ref[2])
     c = FP_COEFFS
     coeffs = (p[c:c + 6], p[c + 6:c + 12], p[c + 12:c + 18])
+    accel_ff = (0.0, 0.0, 0.0)
+    if p[P_COUPLING] != 0.0:
+        zero = (0.0, 0.0, 0.0)
+        planned = arm_servo(
+            (x[X_REF], x[X_REF + 1], x[X_REF + 2]), (x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]),
+            (ref[4], ref[5], ref[6]), (q[7], q[8], q[9]), (v[6], v[7], v[8]),
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), zero,
+            (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], 0.0)[2]
+        accel_ff, _ = reaction_feedforward(m0, m1, x[X_LOAD], nle, planned, (qw, qx, qy, qz),
+                                           x[X_MASS])
     integral = bumpless_integral(coeffs, (x[X_INT], x[X_INT + 1], x[X_INT + 2]), err, vel,
-                                 (0.0, 0.0, 0.0), ref[3], x[X_MASS], mass_hat_kg,
+                                 accel_ff, ref[3], x[X_MASS], mass_hat_kg,
                                  p[FP_THRUST_MAX], p[FP_G], p[FP_THRUST_MIN])
     x[X_INT], x[X_INT + 1], x[X_INT + 2] = integral[0], integral[1], integral[2]
     x[X_LOAD] = load_mass_kg

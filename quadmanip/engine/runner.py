@@ -37,7 +37,9 @@ class EngineData:
 
     Attributes: ``p``, ``x``, ``ref``, ``true``, ``out`` (rows of the layouts of
     :mod:`.paper_step`); ``q``, ``v`` (the state, Pinocchio layout; the plant step overwrites
-    it); ``m0``, ``m1`` (controller CRBA at loads 0 and 1 kg); ``work`` (RKMK4 rows);
+    it); ``m0``, ``m1`` (controller CRBA at loads 0 and 1 kg); ``nle`` (the base rows of RNEA at the
+    arm rates, zero acceleration and no gravity, loads 0 and 1 kg: for the arm's reaction
+    wrench, :func:`~.paper_step.arm_reaction`; vehicles without it leave zeros); ``work`` (RKMK4 rows);
     ``ref_next`` (reference position [m] of the next step, for the stop screen); ``flags``;
     ``qc``, ``vc``, ``tauc``, ``ac`` (ABA columns, Fortran order); the logs ``log_t``,
     ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle).
@@ -54,6 +56,7 @@ class EngineData:
         self.v = np.array([veh.v for veh in vehicles], dtype=float)
         self.m0 = np.zeros((n, nv, nv))
         self.m1 = np.zeros((n, nv, nv))
+        self.nle = np.zeros((n, 2, 6))
         self.work = np.zeros((n, WORK_ROWS, nq))
         self.ref_next = self.ref[:, 0:3].copy()
         self.cos_tilt_min = np.array([veh.cos_tilt_min for veh in vehicles])
@@ -165,6 +168,10 @@ class _Runner:
         self.crba_rows = [
             (*self.c_models[n], d.q[n], d.m0[n], d.m1[n]) for n in self.active
         ]
+        self.rnea_rows = [
+            (*self.vehicles[n].reaction_models, d.q[n], d.v[n], d.nle[n])
+            for n in self.active if self.vehicles[n].reaction_models is not None
+        ]
         self.next_python_step = min(
             (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
         )
@@ -186,6 +193,12 @@ class _Runner:
         for c0, e0, c1, e1, q, m0, m1 in self.crba_rows:
             m0[:] = crba(c0, e0, q)
             m1[:] = crba(c1, e1, q)
+        if self.rnea_rows:  # the arm's velocity terms of its reaction wrench
+            rnea = pin.rnea
+            for r0, e0, r1, e1, rates, zero, q, v, nle in self.rnea_rows:
+                rates[6:9] = v[6:9]
+                nle[0] = rnea(r0, e0, q, rates, zero)[0:6]
+                nle[1] = rnea(r1, e1, q, rates, zero)[0:6]
 
     # ------------------------------------------------------------------ per-vehicle events
     def python_work(self, k: int) -> None:
@@ -395,13 +408,14 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
         run.python_work(k)
     run.crba()
     cols = run.cols
-    if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.true, t, d.out, run.idx,
+    if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.nle, d.true, t, d.out, run.idx,
                           k, d.every, d.count, d.log_t, d.log_q, d.log_v, d.log_out,
                           d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc):
         for n in run.active:
             if d.out[n, ps.O_NEW] != 0.0:
                 built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
-                                     d.ref[n], d.out[n, ps.O_NEW_KG])
+                                     d.ref[n], d.m0[n], d.m1[n], d.nle[n],
+                                     d.out[n, ps.O_NEW_KG])
     if sample_row is not None:
         on_sample(t, d.q[sample_row].copy())
     n_flagged = 0

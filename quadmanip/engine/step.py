@@ -37,13 +37,13 @@ next step may reach the ground (its plant step then evaluates the contact)."""
 
 
 @kernel
-def control_all(p, x, q, v, ref, m0, m1, true, t_s, out, idx):
+def control_all(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx):
     """:func:`~.paper_step.paper_control` and :func:`~.paper_step.truth` of the vehicles
     ``idx``; returns how many of them ask for a load switch this step."""
     n_new = 0
     for j in range(len(idx)):
         n = idx[j]
-        paper_control(p[n], x[n], q[n], v[n], ref[n], m0[n], m1[n], t_s, out[n])
+        paper_control(p[n], x[n], q[n], v[n], ref[n], m0[n], m1[n], nle[n], t_s, out[n])
         truth(m0[n], m1[n], true[n], out[n])
         if out[n, O_NEW] != 0.0:
             n_new += 1
@@ -51,12 +51,12 @@ def control_all(p, x, q, v, ref, m0, m1, true, t_s, out, idx):
 
 
 @kernel
-def before_dynamics(p, x, q, v, ref, m0, m1, true, t_s, out, idx, k, every, count, log_t,
+def before_dynamics(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx, k, every, count, log_t,
                     log_q, log_v, log_out, work, rotor_coeffs, aero, cols, qc, vc, tauc):
     """Everything of step ``k`` before the first ABA, in one call: :func:`control_all` of the
     vehicles ``idx``, :func:`record_all` of those that record this step, :func:`begin_all` of
     the batched vehicles ``cols``. Returns :func:`control_all`'s count of load switches."""
-    n_new = control_all(p, x, q, v, ref, m0, m1, true, t_s, out, idx)
+    n_new = control_all(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx)
     record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out)
     begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qc, vc, tauc)
     return n_new
