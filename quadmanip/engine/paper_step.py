@@ -285,8 +285,9 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
     ``(q, v)``: the true state (perfect sensors; free flyer: ``q = (p, quat_xyzw, arm)``,
     ``v = (v_lin body, ω body, arm rates)``); ``m0``, ``m1``: CRBA at loads 0 and 1 kg (see
     :func:`controller_quantities`); ``nle``: the arm's velocity terms for :func:`arm_reaction`
-    (read only with the reaction feed-forward on); ``t_s``: the step's time [s]. Updates ``x`` to the state
-    of the next step (integral, servo filter, estimator, rotor speeds).
+    (read only with the reaction feed-forward on); ``t_s``: the step's time [s]. Updates ``x``
+    to the state of the next step (integral, servo filter, estimator, observer, rotor
+    speeds).
     """
     # --- sensing: position, world velocity R(q) v_lin, attitude (w, x, y, z), body rate
     qx, qy, qz, qw = q[3], q[4], q[5], q[6]

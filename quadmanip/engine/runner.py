@@ -39,7 +39,8 @@ class EngineData:
     :mod:`.paper_step`); ``q``, ``v`` (the state, Pinocchio layout; the plant step overwrites
     it); ``m0``, ``m1`` (controller CRBA at loads 0 and 1 kg); ``nle`` (the base rows of RNEA at the
     arm rates, zero acceleration and no gravity, loads 0 and 1 kg: for the arm's reaction
-    wrench, :func:`~.paper_step.arm_reaction`; vehicles without it leave zeros); ``work`` (RKMK4 rows);
+    wrench, :func:`~.paper_step.arm_reaction`; vehicles without it leave zeros); ``work``
+    (RKMK4 rows);
     ``ref_next`` (reference position [m] of the next step, for the stop screen); ``flags``;
     ``qc``, ``vc``, ``tauc``, ``ac`` (ABA columns, Fortran order); the logs ``log_t``,
     ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle).
