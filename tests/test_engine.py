@@ -60,6 +60,39 @@ def test_controller_quantities_equal_pinocchio_algorithms():
     assert np.linalg.norm(change) > 1e-3
 
 
+def test_arm_reaction_from_the_inertia_matrix_equals_pinocchio_rnea():
+    """The arm's reaction wrench the engine reads as ``M[base, arm] θ̈ + b_base`` (two CRBAs
+    and Pinocchio's RNEA at zero acceleration) equals ArmReaction's RNEA with the planned
+    accelerations, at 50 random states, rates, accelerations and loads, to 1e-12."""
+    from quadmanip.controllers.dynamic_coupling import ArmReaction
+
+    model = QuadManipModel.from_params()
+    vehicle = LoadDependentModel(model)
+    empty, unit = vehicle._affine
+    reaction = ArmReaction(model)
+    (r0, r1), (e0, e1) = reaction._models, reaction._buffers.data
+    rng = np.random.default_rng(5)
+    worst, largest = 0.0, 0.0
+    for i in range(50):
+        q = _random_state(rng, model)
+        rates, accel = rng.uniform(-3.0, 3.0, 3), rng.uniform(-20.0, 20.0, 3)
+        load = 0.0 if i == 0 else float(rng.uniform(0.0, 0.5))
+        m0 = pin.crba(empty.model, empty.data, q).copy()
+        m1 = pin.crba(unit.model, unit.data, q).copy()
+        v = np.zeros(model.layout.nv)
+        v[6:9] = rates
+        zero = np.zeros(model.layout.nv)
+        nle = np.array([pin.rnea(r0, e0, q, v, zero)[0:6], pin.rnea(r1, e1, q, v, zero)[0:6]])
+        got = np.zeros(6)
+        ps.arm_reaction(m0, m1, load, nle, tuple(accel), got)
+        force, torque = reaction.reaction(q, rates, accel, load)
+        want = np.r_[force, torque]
+        worst = max(worst, float(np.max(np.abs(got - want))) / max(1.0, np.max(np.abs(want))))
+        largest = max(largest, float(np.max(np.abs(nle))))
+    assert worst < 1e-12, worst
+    assert largest > 1e-3  # the velocity terms are there: M[base, arm] θ̈ alone is not RNEA
+
+
 def _series_diff(a, b, upto_s):
     mask = a.t_s <= upto_s
     worst = {}
@@ -161,3 +194,51 @@ def test_engine_flies_motor_lag_and_prioritised_allocation_as_the_per_component_
     n = min(instant.n_samples, fused.n_samples)
     lag = np.max(np.abs(instant.rotor_speed_rad_s[:n] - fused.rotor_speed_rad_s[:n]))
     assert lag > 1.0  # [rad/s]: the lag really acts
+
+
+COMPOSED_VARIANTS = ("disturbance_observer", "stiff_observer", "yaw_last")
+"""The compositions of the paper's controller (torque observer, arm reaction, online estimate)
+the engine compiles."""
+
+
+@pytest.mark.parametrize("scenario", ["paper", "paper_rotor_fault", "paper_load_drop"])
+@pytest.mark.parametrize("variant", COMPOSED_VARIANTS)
+def test_engine_flies_the_composed_variants_as_the_per_component_loop(variant, scenario):
+    """The first 31 s (the arm moves, the rotor fault at 20 s, the drop at 22 s, the push at
+    30 s) against the ComposedController on the per-component loop, to 1e-9 relative (until
+    0.5 s before a tumble)."""
+    sc = qm.load_scenario(scenario).replace(controller=variant, duration_s=31.0,
+                                            record_every=5)
+    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
+    fused = qm.simulate(sc)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    assert fused.n_samples == split.n_samples
+    assert (fused.diagnostic is None) == (split.diagnostic is None)
+    upto = np.inf
+    if split.diagnostic is not None:
+        assert fused.diagnostic.time_s == split.diagnostic.time_s
+        upto = split.diagnostic.time_s - 0.5
+    worst = _series_diff(fused, split, upto)
+    assert max(worst.values()) <= 1e-9, worst
+    # The comparison can fail: the variant flies differently from the paper's controller.
+    paper = qm.simulate(sc.replace(controller="paper"))
+    n = min(paper.n_samples, fused.n_samples)
+    assert np.max(np.abs(paper.torque_cmd_Nm[:n] - fused.torque_cmd_Nm[:n])) > 1e-4
+
+
+def test_every_vehicle_of_a_batch_of_composed_variants_equals_its_run_alone():
+    """A batch mixing the composed variants with the paper's controller and the online
+    estimate (push, rotor fault, load drop, a tilted start): each row equals its run alone."""
+    scenarios, configs = _mixed(1)
+    variants = COMPOSED_VARIANTS + ("paper", "online_estimation")
+    scenarios = [sc.replace(controller=variants[i % len(variants)])
+                 for i, sc in enumerate(scenarios)]
+    assert {sc.controller for sc in scenarios} >= set(COMPOSED_VARIANTS)
+    params = qm.VehicleParams()
+    batch = engine.run(scenarios, configs, params)
+    for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True)):
+        [alone] = engine.run([sc], [cfg], params)
+        assert batch[i].n_samples == alone.n_samples, i
+        worst = _series_diff(batch[i], alone, np.inf)
+        assert max(worst.values()) == 0.0, (i, sc.controller, worst)
+        assert np.array_equal(batch[i].final_q, alone.final_q)
