@@ -19,12 +19,14 @@ import quadmanip as qm
 from quadmanip import kernels
 
 REFERENCE = Path(__file__).resolve().parent / "reference"
-VARIANT_RUNS = tuple(
-    f"{scenario}@{variant}"
-    for variant in ("disturbance_observer", "stiff_observer", "yaw_last")
-    for scenario in ("paper", "paper_rotor_fault", "paper_load_drop")
+VARIANT_RUNS = (
+    "paper_rotor_fault@disturbance_observer",
+    "paper_load_drop@stiff_observer",
+    "paper_rotor_fault@yaw_last",
 )
-"""Compiled variants beyond the paper's settings, flown on both paths (``SCENARIO@VARIANT``)."""
+"""Compiled variants beyond the paper's settings, flown on both paths (``SCENARIO@VARIANT``):
+each once, on a scenario where its observer, reaction wrench and allocation all act
+(``tests/test_engine.py`` flies each on three scenarios against the per-component loop)."""
 TOLERANCE = 1e-10
 """Largest accepted difference, relative to max(1, |value|)."""
 
