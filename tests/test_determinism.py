@@ -105,7 +105,7 @@ def test_two_processes_give_bit_identical_files(noisy, tmp_path):
         assert sorted(a.files) == sorted(b.files)
         for name in a.files:
             if name != "metadata_json":  # holds the wall time
-                assert np.array_equal(a[name], b[name]), name
+                assert np.array_equal(a[name], b[name], equal_nan=a[name].dtype.kind == "f"), name
     first, second = (SimulationResult.load(o) for o in outs)
     assert _same_run(first, second)
     assert _same_run(in_process, first), "the CLI run differs from the in-process run"
