@@ -415,12 +415,7 @@ def _run_run(args: argparse.Namespace) -> int:
 
         speed = 1.0 if args.speed is None else args.speed
         host = "127.0.0.1" if args.meshcat_host is None else args.meshcat_host
-        from .contact import ground_height_m
-
-        model = QuadManipModel.from_params()
-        ground = ground_height_m(model, scenario.ground)
-        viewer = LiveViewer(model, speed=speed, host=host,
-                            ground_height_m=0.0 if ground is None else ground).start()
+        viewer = LiveViewer(QuadManipModel.from_params(), speed=speed, host=host).start()
         print(f"Meshcat: {viewer.url} (playback at {speed:g}x real time)", flush=True)
     try:
         result = simulate(

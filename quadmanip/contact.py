@@ -26,14 +26,7 @@ import pinocchio as pin
 
 from .urdf import BASE_LINK, END_EFFECTOR_FRAME, FOOT_LINKS, LOAD_LINK, ROTOR_LINKS
 
-__all__ = [
-    "CONTACT_KINDS",
-    "ContactPoint",
-    "ContactState",
-    "GroundContact",
-    "contact_points",
-    "ground_height_m",
-]
+__all__ = ["CONTACT_KINDS", "ContactPoint", "ContactState", "GroundContact", "contact_points"]
 
 CONTACT_KINDS = ("gear", "rotor", "frame", "arm")
 """What a contact point belongs to: the landing gear and the arm may touch the ground (at
@@ -248,14 +241,3 @@ class GroundContact:
                 return (f"crash: {point.name} hit the ground at {speed:.3g} m/s > "
                         f"crash_speed_m_s = {limit:g}")
         return None
-
-
-def ground_height_m(model, ground) -> float | None:
-    """World z [m] of ``ground`` (a :class:`~quadmanip.scenario.Ground`) under the vehicle
-    ``model`` (its take-off height when the ground leaves it unset), or ``None`` when there
-    is no ground for it (disabled, or the pivot bench)."""
-    if not ground.enabled or model.root != "free_flyer":
-        return None
-    if ground.height_m is not None:
-        return float(ground.height_m)
-    return GroundContact(model, ground).height_m

@@ -212,11 +212,7 @@ def write_run_outputs(
             title = f"quadmanip: {result.scenario.name}"
             if result.diagnostic is not None:  # the page says the run stopped, when and why
                 title += f" — stopped: {result.diagnostic.cause}"
-            from .contact import ground_height_m
-
-            ground = ground_height_m(model, result.scenario.ground)
-            write_animation_html(stage / "animation.html", model, t, q, title=title,
-                                 ground_height_m=0.0 if ground is None else ground)
+            write_animation_html(stage / "animation.html", model, t, q, title=title)
         missing = [n for n in names if not (stage / n).is_file()]
         if missing:
             raise OutputError(f"internal: the run did not produce {missing}")

@@ -207,24 +207,6 @@ def test_camera_follows_the_vehicle(model):
         np.testing.assert_allclose(np.array(tf["matrix"]).reshape(4, 4).T[:3, 3], -q[0, :3])
 
 
-@pytest.mark.parametrize("follow", [True, False])
-def test_the_grid_lies_on_the_ground(model, follow):
-    """Meshcat's grid is drawn at the ground's height (the take-off height, under the feet),
-    followed or not; the other scene frames are not moved by it."""
-    t, q = hover_series(model)
-    page = animation_html(model, t, q, follow=follow, ground_height_m=-0.18)
-    tf = _commands_of(page, "set_transform", "/Grid")
-    np.testing.assert_allclose(np.array(tf[0]["matrix"]).reshape(4, 4).T[:3, 3],
-                               (-q[0, :3] if follow else 0.0) + np.array([0.0, 0.0, -0.18]))
-    if follow:
-        (anim,) = _commands_of(page, "set_animation")
-        clips = {a["path"]: a["clip"] for a in anim["animations"]}
-        grid = np.array([k["value"] for k in clips["/Grid"]["tracks"][0]["keys"]])
-        np.testing.assert_allclose(grid, -q[:, :3] + [0.0, 0.0, -0.18], atol=1e-12)
-        axes = np.array([k["value"] for k in clips["/Axes"]["tracks"][0]["keys"]])
-        np.testing.assert_allclose(axes, -q[:, :3], atol=1e-12)
-
-
 def test_camera_framing_the_whole_path_without_follow(model):
     t, q = hover_series(model)
     page = animation_html(model, t, q, follow=False)

@@ -36,9 +36,6 @@ __all__ = [
     "CameraView",
     "centring_matrix",
     "set_centre",
-    "place_grid",
-    "grid_offset_world_m",
-    "GRID_NODE",
 ]
 
 CENTRED_NODES = ("/meshcat", "/Grid", "/Axes")
@@ -126,31 +123,9 @@ def centring_matrix(centre_world_m: np.ndarray) -> np.ndarray:
     return m
 
 
-GRID_NODE = "/Grid"
-"""Meshcat's ground grid, drawn in its plane z = 0 unless moved to the ground's height."""
-
-
-def grid_offset_world_m(node: str, ground_height_m: float) -> np.ndarray:
-    """What ``node`` is moved by, besides the centring: Meshcat's grid to the ground's
-    height ``ground_height_m`` [m] (world z), nothing for the others."""
-    return np.array((0.0, 0.0, float(ground_height_m) if node == GRID_NODE else 0.0))
-
-
-def place_grid(viewer: Any, ground_height_m: float) -> None:
-    """Move Meshcat's grid of an uncentred scene to the ground's height [m] (world z);
-    nothing is sent for the grid's own plane z = 0."""
-    if ground_height_m != 0.0:
-        m = np.eye(4)
-        m[2, 3] = float(ground_height_m)
-        viewer[GRID_NODE].set_transform(m)
-
-
-def set_centre(viewer: Any, centre_world_m: np.ndarray, ground_height_m: float = 0.0) -> None:
+def set_centre(viewer: Any, centre_world_m: np.ndarray) -> None:
     """Draw the scene of the ``meshcat.Visualizer`` ``viewer`` centred on ``centre_world_m``
-    (world frame) [m]: the camera's orbit target is then that point; the grid lies at the
-    ground's height ``ground_height_m`` [m]."""
+    (world frame) [m]: the camera's orbit target is then that point."""
     m = centring_matrix(centre_world_m)
     for node in CENTRED_NODES:
-        moved = m.copy()
-        moved[:3, 3] += grid_offset_world_m(node, ground_height_m)
-        viewer[node].set_transform(moved)
+        viewer[node].set_transform(m)

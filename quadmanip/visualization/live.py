@@ -38,7 +38,7 @@ import pinocchio as pin
 
 from ..errors import ParameterError, StateError
 from ..model import QuadManipModel
-from .camera import CameraView, place_grid, set_centre
+from .camera import CameraView, set_centre
 from .meshcat_viewer import (
     _TRAIL_COLOR,
     ROBOT_NODE,
@@ -171,7 +171,6 @@ class LiveViewer:
             :meth:`CameraView.following`.
         host: Interface the server's web page listens on: this machine only by default;
             ``"0.0.0.0"`` to show the scene to other machines.
-        ground_height_m: World z of the ground [m], where the grid is drawn.
 
     The server (``quadmanip.visualization._server``) ends with this process whatever ends it
     (Ctrl-C, SIGTERM, SIGKILL): it asks the kernel for a signal at its parent's death and
@@ -190,13 +189,8 @@ class LiveViewer:
         camera: CameraView | None = None,
         trail: bool = True,
         host: str = "127.0.0.1",
-        ground_height_m: float = 0.0,
     ):
         self.host = check_host(host)
-        self.ground_height_m = float(ground_height_m)
-        if not np.isfinite(self.ground_height_m):
-            raise ParameterError(f"ground_height_m must be a finite number [m]; got "
-                                 f"{ground_height_m!r}")
         if not isinstance(model, QuadManipModel):
             raise ParameterError(f"model must be a QuadManipModel; got {model!r}"[:200])
         from ..scenario_bounds import BOUNDS
@@ -217,7 +211,6 @@ class LiveViewer:
         self.camera = camera or CameraView.following()
         self.trail = bool(trail)
         self._robot_hidden = False
-        self._grid_placed = False
         self._trail_world_m: list[np.ndarray] = []  # base positions shown [m], world frame
         self._trail_sent_t: float | None = None
         self._viz = None
@@ -404,10 +397,7 @@ class LiveViewer:
         viz.display(qq)
         base = base_positions(self.model, qq)[0]
         if self.follow:
-            set_centre(viz.viewer, base, self.ground_height_m)
-        elif not self._grid_placed:  # once: the grid at the ground
-            place_grid(viz.viewer, self.ground_height_m)
-            self._grid_placed = True
+            set_centre(viz.viewer, base)
             if self._robot_hidden and t_s is not None:  # the first sample: now show it
                 viz.viewer[ROBOT_NODE].set_property("visible", True)
                 self._robot_hidden = False

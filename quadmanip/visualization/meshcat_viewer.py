@@ -32,7 +32,7 @@ from .._files import atomic_write_text
 from ..errors import ModelError, OutputError, ParameterError, StateError
 from ..model import QuadManipModel
 from ..urdf import package_dirs
-from .camera import CENTRED_NODES, CameraView, grid_offset_world_m, place_grid, set_centre
+from .camera import CENTRED_NODES, CameraView, set_centre
 from .recording import RecordingWindow
 
 __all__ = [
@@ -221,20 +221,17 @@ class _Scene:
             mg.Line(mg.PointsGeometry(points), mg.LineBasicMaterial(color=_TRAIL_COLOR))
         )
 
-    def animate(self, series: ResampledSeries, centres_world_m: np.ndarray | None,
-                ground_height_m: float = 0.0) -> None:
+    def animate(self, series: ResampledSeries, centres_world_m: np.ndarray | None) -> None:
         """Animate the visuals along ``series``; with ``centres_world_m`` (F, 3) [m], also
         the frames :data:`~quadmanip.visualization.camera.CENTRED_NODES` (the scene is
-        drawn centred on those points, one per frame; the grid at ``ground_height_m``)."""
+        drawn centred on those points, one per frame)."""
         from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
         tracks: dict[str, dict[str, AnimationTrack]] = {}
         frames = list(range(series.q.shape[0]))
         if centres_world_m is not None:
+            shift = [[float(-c) for c in p] for p in centres_world_m]
             for node in CENTRED_NODES:
-                extra = grid_offset_world_m(node, ground_height_m)
-                shift = [[float(-c + e) for c, e in zip(p, extra, strict=True)]
-                         for p in centres_world_m]
                 tracks[node] = {"position": AnimationTrack("position", "vector3", frames, shift)}
         for qk in series.q:
             for name, pos, rot, scale in self.placements(qk):
@@ -278,7 +275,6 @@ def animation_html(
     camera: CameraView | None = None,
     show_robot: bool = True,
     follow: bool = True,
-    ground_height_m: float = 0.0,
 ) -> str:
     """A self-contained HTML page animating the configurations ``q`` at times ``t_s``.
 
@@ -296,8 +292,6 @@ def animation_html(
         follow: The camera follows the vehicle: every frame is drawn centred on the base
             position (see :mod:`quadmanip.visualization.camera`), so the vehicle stays at
             the centre of the view, seen from slightly above.
-        ground_height_m: World z of the ground [m], where the grid is drawn (the
-            scenario's, :attr:`quadmanip.contact.GroundContact.height_m`).
 
     The page plays once on load. A bar at its bottom has a play/pause button, a time slider
     and the simulated time ``t = ... s`` (``t_s`` of the frame shown); Meshcat's own controls
@@ -313,12 +307,11 @@ def animation_html(
         scene.trail(base)
     if follow:
         view = CameraView((0.0, 0.0, 0.0), (camera or CameraView.following()).offset_world_m)
-        set_centre(scene.viewer, base[0], ground_height_m)
+        set_centre(scene.viewer, base[0])
     else:
         view = camera or CameraView.framing(base)
-        place_grid(scene.viewer, ground_height_m)
     view.apply(scene.viewer)
-    scene.animate(series, base if follow else None, ground_height_m)
+    scene.animate(series, base if follow else None)
     return scene.viewer.static_html()
 
 
