@@ -150,6 +150,8 @@ class ClosedLoop:
         self.plant = plant
         self.controller = controller
         self.estimator = estimator
+        # optional (quadmanip.estimation.base.LoadMassEstimator): resolved once, not per step
+        self._unclipped_estimate = getattr(estimator, "unclipped_estimate", None)
         self.sensors = sensors if sensors is not None else PerfectSensors(plant.model.layout)
         self.allocation = allocation
         self.mixer = Mixer(plant.rotors, allocation)
@@ -200,7 +202,7 @@ class ClosedLoop:
         command was computed with: :meth:`commands` updates the estimator after the
         controller); NaN without an estimator, before its first estimate, or when it does not
         say (:meth:`quadmanip.estimation.base.LoadMassEstimator.unclipped_estimate`)."""
-        read = getattr(self.estimator, "unclipped_estimate", None)
+        read = self._unclipped_estimate
         value = None if read is None or state.estimator is None else read(state.estimator)
         return math.nan if value is None else float(value)
 

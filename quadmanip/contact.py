@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .kernels.contact import near_ground
 from .urdf import BASE_LINK, END_EFFECTOR_FRAME, FOOT_LINKS, LOAD_LINK, ROTOR_LINKS
 
 __all__ = ["CONTACT_KINDS", "ContactPoint", "ContactState", "GroundContact", "contact_points"]
@@ -162,11 +163,7 @@ class GroundContact:
         """False when no point can reach the ground during a step of ``dt_s`` [s] from
         ``(q, v)`` (free flyer: base height minus :attr:`reach_m`, less the distance the base
         travels at its speed, stays above the ground by :data:`SCREEN_MARGIN_M`)."""
-        lay = self.model.layout
-        z = float(q[lay.base_position][2])
-        lin = v[lay.base_linear_velocity]
-        speed = float(lin[0] * lin[0] + lin[1] * lin[1] + lin[2] * lin[2]) ** 0.5
-        return z - speed * dt_s <= self.ceiling_m
+        return bool(near_ground(q, v, self.ceiling_m, dt_s))
 
     def state(self, q: np.ndarray, v: np.ndarray) -> ContactState:
         """Every point's penetration, normal speed and ground force at ``(q, v)``."""

@@ -224,6 +224,9 @@ class Plant:
         self.model = model
         self.rotors = rotors or (model.params.rotors if model.params else RotorParams())
         self.aero = aero if aero is not None and aero.enabled else None
+        from .kernels.aero import aero_coefficients
+
+        self._aero_coeffs = np.array(aero_coefficients(self.aero, self.rotors.arm_length_m))
         self.contact = None
         if ground is not None and ground.enabled and model.root == "free_flyer":
             from .contact import GroundContact
@@ -336,14 +339,13 @@ class Plant:
         else:
             tau = tau_held
         if self.aero is not None:
-            from .kernels.aero import aero_coefficients, aero_weights, aero_wrench
+            from .kernels.aero import aero_weights, aero_wrench
 
             tau = tau.copy()
             weights = np.zeros(4)
             factor = inp.rotor_thrust_factor
             aero_weights(inp.rotor_speed_rad_s, np.ones(4) if factor is None else factor, weights)
-            aero_wrench(v, self._root_dim, np.array(aero_coefficients(
-                self.aero, self.rotors.arm_length_m)), weights, tau)
+            aero_wrench(v, self._root_dim, self._aero_coeffs, weights, tau)
         fext = self._external_forces(q, inp.external_forces)
         if contact and self.contact is not None:
             fext = self.contact.forces(q, v, fext)

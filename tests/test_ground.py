@@ -187,8 +187,7 @@ def test_far_from_the_ground_a_step_is_bit_for_bit_the_step_without_a_ground(mod
     free, grounded = Plant(model), Plant(model, ground=GROUND)
     lay = model.layout
     for _ in range(5):
-        q = model.configuration((0.1, -0.2, 1.0 + rng.random()), tuple(rng.normal(size=4) /
-                                np.linalg.norm(rng.normal(size=4)) * 0 + (1, 0, 0, 0)),
+        q = model.configuration((0.1, -0.2, 1.0 + rng.random()), (1.0, 0.0, 0.0, 0.0),
                                 tuple(rng.normal(size=3)))
         v = rng.normal(size=lay.nv)
         inp = PlantInput(np.full(4, 550.0) + rng.normal(size=4), rng.normal(size=3) * 0.01)

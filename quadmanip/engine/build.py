@@ -193,8 +193,7 @@ class Vehicle:
         self.p, self.x = p, x
         from ..kernels.aero import aero_coefficients
 
-        self.aero = np.array(aero_coefficients(
-            scenario.aero if scenario.aero.enabled else None, rotors.arm_length_m))
+        self.aero = np.array(aero_coefficients(scenario.aero, rotors.arm_length_m))
         self.cos_tilt_min = math.cos(math.radians(scenario.max_tilt_deg))
         self.max_distance_m = float(scenario.max_distance_m)
         self.max_body_rate_rad_s = float(scenario.max_body_rate_rad_s)

@@ -431,8 +431,8 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
         n_flagged = st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
                                  d.cos_tilt_min, d.max_distance_m, d.max_body_rate_rad_s,
                                  d.ground_ceiling_m, d.flags)
+    run.start_state.clear()  # this step's starts of the vehicles stepped by their plant
     if run.forced:
-        run.start_state.clear()
         for n in run.forced:
             run.forced_step(n, t, h)
             n_flagged += int(d.flags[n] != st.SCREEN_OK)
@@ -440,7 +440,6 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
             for n in run.leaving:
                 if n in run.forced:
                     run.forced.remove(n)
-                run.start_state.pop(n, None)  # its next start is in the work rows again
             run.leaving.clear()
             run.groups_dirty = True
     if n_flagged:

@@ -19,6 +19,7 @@ Column buffers are (n, N) arrays in Fortran order (one column per vehicle), as
 from __future__ import annotations
 
 from ..kernels import kernel
+from ..kernels.contact import near_ground
 from ..kernels.plant_step import (
     ROW_Q_STAGE,
     ROW_TAU,
@@ -114,16 +115,6 @@ def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_dis
         if flags[n] != SCREEN_OK:
             n_flagged += 1
     return n_flagged
-
-
-@kernel
-def near_ground(q, v, ground_ceiling_m, h):
-    """True when a step of ``h`` [s] from ``(q, v)`` (free flyer) may reach the ground: the
-    base height less the distance it travels at its speed is at most ``ground_ceiling_m``
-    (the ground's height plus the vehicle's reach and a margin,
-    :meth:`quadmanip.contact.GroundContact.may_touch`; -inf: no ground)."""
-    speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) ** 0.5
-    return q[2] - speed * h <= ground_ceiling_m
 
 
 @kernel
