@@ -323,7 +323,8 @@ def test_live_viewer_paces_centres_and_writes_the_time(tmp_path):
     points = np.frombuffer(position["array"].data, dtype=np.float32).reshape(-1, 3)
     assert len(points) >= 2  # how many: the frames the viewer showed (it may drop some)
     np.testing.assert_allclose(points[0], result.q[0, :3], atol=1e-6)
-    recorded = result.q[:, :3]
+    # Recorded states are the step starts (t < duration); the command adds the final state.
+    recorded = np.vstack([result.q[:, :3], result.final_q[None, :3]])
     gaps = np.min(np.linalg.norm(points[:, None, :] - recorded[None, :, :], axis=2), axis=1)
     assert gaps.max() < 1e-6, gaps.max()
 
