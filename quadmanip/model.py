@@ -47,15 +47,7 @@ overflow, far above anything a small aerial manipulator lifts)."""
 _QUAT_NORM_SQ_TOL = 1.9e-6
 """Tolerance on ``|q_quat|² - 1`` of the fast state check (about ``|q| - 1`` <= 1e-6)."""
 
-_E3 = np.array([0.0, 0.0, 1.0])
 _F64 = np.dtype(np.float64)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """3-vector cross product (14x cheaper than ``np.cross`` on small vectors)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
 
 
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
@@ -568,20 +560,26 @@ class QuadManipModel:
         quat_wxyz: np.ndarray | None = None,
         form: str = "free_flight",
     ) -> np.ndarray:
-        """:meth:`gamma_arm` for a known first moment ``S`` [kg·m] (base frame)."""
-        s = first_moment_kg_m
+        """:meth:`gamma_arm` for a known first moment ``S`` [kg·m] (base frame): the kernels
+        :func:`quadmanip.kernels.control.gamma_arm_free_flight` and
+        :func:`~quadmanip.kernels.control.gamma_arm_pivot` (the formulas' only copies)."""
+        s = tuple(float(x) for x in first_moment_kg_m)
         if form == "free_flight":
             if thrust_N is None:
                 raise ParameterError("the free-flight form of Γarm needs thrust_N (u [N])")
             if thrust_N.__class__ is not float:
                 thrust_N = val.real("thrust_N", thrust_N, "a finite number [N]", StateError)
-            return -(thrust_N / self.total_mass_kg) * _cross(s, _E3)
+            from .kernels.control import gamma_arm_free_flight
+
+            return np.array(gamma_arm_free_flight(s, thrust_N, float(self.total_mass_kg)))
         if form == "pivot":
             if quat_wxyz is None:
                 raise ParameterError("the pivot form of Γarm needs quat_wxyz (base attitude)")
             quat_wxyz = val.array("quat_wxyz", quat_wxyz, (4,), StateError)
-            down_body = quat.rotation_matrix(quat_wxyz).T @ _E3
-            return -self.gravity_m_s2 * _cross(s, down_body)
+            from .kernels.control import gamma_arm_pivot
+
+            return np.array(gamma_arm_pivot(s, tuple(float(x) for x in quat_wxyz),
+                                            float(self.gravity_m_s2)))
         raise ParameterError(f"Γarm form must be one of {GAMMA_ARM_FORMS}; got {form!r}")
 
     # -------------------------------------------------------------------------- kinematics

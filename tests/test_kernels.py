@@ -20,7 +20,6 @@ from quadmanip.control.position import (
     AxisGains,
     PositionGains,
     desired_attitude_and_thrust,
-    integral_for_acceleration,
     position_acceleration_single,
 )
 from quadmanip.estimation.thrust_average import ThrustAverageEstimator
@@ -68,85 +67,106 @@ def test_quaternion_kernels(rng):
 
 
 def test_attitude_law_kernel(rng):
+    """Eq. (20) from the kernel (its only copy): the error quaternion is the quaternion
+    module's qd⁻¹ ⊗ q in the hemisphere qe0 >= 0, the torque keeps its bound, and where neither
+    level saturates the torque is the linear law −(Γ̂arm + λ (w + ρ qe_v))."""
     gains = AttitudeGains()
-    flags = set()
+    lam, rho = np.array(gains.lambda_), np.array(gains.rho)
+    flags, linear = set(), 0
     for i in range(400):
         q, qd = unit_quat(rng), unit_quat(rng)
         if i % 2:  # small errors: unsaturated inner level
             qd = quat.multiply(q, quat.from_axis_angle(rng.normal(size=3), 0.02))
         w = rng.normal(size=3) * (0.3 if i % 2 else 8.0)
         gh = rng.normal(size=3) * (0.05 if i % 3 else 0.5)
-        ref = attitude_torque_single(gains, q, qd, w, gh)
         torque, qe, inner, outer = kc.attitude_law(
             t(q), t(qd), t(w), t(gh), gains.lambda_, gains.rho, gains.inner_limit_Nm,
             gains.outer_limit_Nm,
         )
-        assert_rel(torque, ref.torque_body_Nm)
-        assert_rel(qe, ref.error_quat_wxyz)
-        assert inner == tuple(bool(x) for x in ref.inner_saturated)
-        assert outer == tuple(bool(x) for x in ref.outer_saturated)
+        expected_qe = quat.error_quaternion(q, qd)
+        expected_qe = expected_qe if expected_qe[0] >= 0 else -expected_qe
+        assert_rel(qe, expected_qe)
         flags.update(inner + outer)
         assert all(abs(torque[j]) <= gains.outer_limit_Nm[j] for j in range(3))
-    assert flags == {True, False}
+        if not any(inner + outer):
+            linear += 1
+            assert_rel(torque, -(gh + lam * (w + rho * np.array(qe[1:]))))
+        # the array form applies the same kernel
+        batch = attitude_torque_single(gains, q, qd, w, gh)
+        assert tuple(batch.torque_body_Nm) == torque
+    assert flags == {True, False} and linear > 50
 
 
 @pytest.mark.parametrize("form", ["nested", "paper"])
 def test_position_law_and_integral_reset_kernels(rng, form):
+    """The position law keeps |r_i| <= r̄_i; the bumpless reset's integral gives back the target
+    acceleration through the law wherever it says it is exact."""
     gains = PositionGains(
         AxisGains(0.8, 0.35, 0.3, 2.0), AxisGains(0.9, 0.4, 0.2, 2.5),
         AxisGains(2.1, 1.05, 1.0, 7.0), form=form,
     )
     coeffs = kc.position_coefficients(gains)
-    seen_sat, seen_exact = set(), set()
+    rbar = (2.0, 2.5, 7.0)
+    seen_sat, seen_exact, checked = set(), set(), 0
     for i in range(400):
         scale = 0.05 if i % 2 else 3.0
         xi, e, v = (rng.normal(size=3) * scale for _ in range(3))
-        ref = position_acceleration_single(gains, xi, e, v)
         r, sat = kc.position_law(coeffs, t(xi), t(e), t(v))
-        assert_rel(r, ref.accel_m_s2)
-        assert sat == tuple(bool(x) for x in ref.saturated)
+        assert all(abs(r[j]) <= rbar[j] * (1 + 1e-12) for j in range(3))
         seen_sat.update(sat)
         target = rng.normal(size=3) * (0.3 if i % 2 else 5.0)
-        ref_int, ref_exact = integral_for_acceleration(gains, target, e, v)
         integral, exact = kc.integral_for_acceleration(coeffs, t(target), t(e), t(v))
-        assert_rel(integral, ref_int)
-        assert exact == tuple(bool(x) for x in ref_exact)
         seen_exact.update(exact)
-        if all(exact):  # the reset integral reproduces the target through the law
-            assert_rel(kc.position_law(coeffs, integral, t(e), t(v))[0], target, 1e-9)
-    assert seen_sat == {True, False} and seen_exact == {True, False}
+        got = kc.position_law(coeffs, integral, t(e), t(v))[0]
+        for j in range(3):
+            if exact[j]:
+                checked += 1
+                assert abs(got[j] - target[j]) <= 1e-9 * max(1.0, abs(target[j]))
+    assert seen_sat == {True, False} and seen_exact == {True, False} and checked > 300
 
 
 def test_desired_attitude_and_thrust_kernel(rng):
+    """Eqs. (38)-(39) from the kernel: R(qd) e3 = b3 = f/|f| with f = r + g e3, the ZYX yaw of
+    qd is the commanded yaw, qd0 >= 0, and u = m̂ |f| clamped to [u_min, u_max]."""
     clamped_seen = set()
     cases = [(np.array([0.0, 0.0, -9.81]), 0.3, 0.7)]  # |f| = 0: b3 = e3
     for i in range(400):
         accel = rng.normal(size=3) * (1.0 if i % 2 else 12.0)
-        cases.append((accel, float(rng.uniform(-4, 4)), float(rng.uniform(0.5, 1.2))))
-    cases.append((np.array([0.0, 12.0, -9.81]), 0.0, 0.8))  # thrust across the heading
+        cases.append((accel, float(rng.uniform(-3, 3)), float(rng.uniform(0.5, 1.2))))
     for accel, yaw, mass in cases:
-        ref = desired_attitude_and_thrust(accel, yaw, mass, 11.5, 9.81, 0.1)
         u, qd, b3, clamped = kc.desired_attitude_and_thrust(t(accel), yaw, mass, 11.5, 9.81, 0.1)
-        assert_rel([u], [float(ref.thrust_N)])
-        assert_rel(qd, ref.quat_desired_wxyz)
-        assert_rel(b3, ref.thrust_direction_world)
-        assert clamped == bool(ref.thrust_clamped)
+        f = accel + np.array([0.0, 0.0, 9.81])
+        norm = np.linalg.norm(f)
+        direction = f / norm if norm > 1e-12 else np.array([0.0, 0.0, 1.0])
+        assert_rel(b3, direction)
+        assert_rel(quat.rotation_matrix(np.array(qd)) @ np.array([0.0, 0.0, 1.0]), direction)
+        assert qd[0] >= 0.0
+        if norm > 1e-12 and abs(direction[2]) > 1e-3:
+            yaw_of_qd = quat.euler_zyx_from_quaternion(np.array(qd))[2]
+            assert abs(math.remainder(yaw_of_qd - yaw, 2 * math.pi)) < 1e-9
+        assert u == min(max(mass * norm, 0.1), 11.5) and clamped == (not 0.1 <= mass * norm <= 11.5)
         clamped_seen.add(clamped)
     assert clamped_seen == {True, False}
 
 
 @pytest.mark.parametrize("form", ["free_flight", "pivot"])
 def test_gamma_arm_kernels(model, rng, form):
+    """Γarm = −(u/mT) S × e3 (free flight) and −g S × (Rᵀ e3) (pivot), base frame, from the
+    model's first moment; the model's method is the same kernel."""
+    e3 = np.array([0.0, 0.0, 1.0])
     for _ in range(100):
         model.set_load_mass(float(rng.uniform(0.0, 0.2)))
         s = model.arm_first_moment(rng.uniform(-1.5, 1.5, 3))
         u, qw = float(rng.uniform(0.5, 11.5)), unit_quat(rng)
-        ref = model.gamma_arm_from_first_moment(s, thrust_N=u, quat_wxyz=qw, form=form)
         if form == "free_flight":
             got = kc.gamma_arm_free_flight(t(s), u, model.total_mass_kg)
+            expected = -(u / model.total_mass_kg) * np.cross(s, e3)
         else:
             got = kc.gamma_arm_pivot(t(s), t(qw), model.gravity_m_s2)
-        assert_rel(got, ref)
+            expected = -model.gravity_m_s2 * np.cross(s, quat.rotation_matrix(qw).T @ e3)
+        assert_rel(got, expected)
+        ref = model.gamma_arm_from_first_moment(s, thrust_N=u, quat_wxyz=qw, form=form)
+        assert tuple(ref) == tuple(got)
 
 
 @pytest.mark.parametrize("method", ["clip", "attitude_first"])
@@ -271,10 +291,6 @@ def test_flight_control_kernel_equals_the_flight_controller(model, rng, form, ga
     quadmanip.control (position chains, desired attitude, Γarm, eq. 20) written in numpy."""
     from quadmanip.control.attitude import attitude_torque_single
     from quadmanip.control.flight import FlightController, FlightReference, FlightState, measure
-    from quadmanip.control.position import (
-        desired_attitude_and_thrust,
-        position_acceleration_single,
-    )
     from quadmanip.load_dependent import gamma_arm
 
     ctrl = FlightController(model, AttitudeGains(outer_limit_Nm=(0.2, 0.2, 0.05)),

@@ -25,7 +25,7 @@ from quadmanip.control.position import (
     position_acceleration,
     position_acceleration_single,
 )
-from quadmanip.control.saturation import ARRAY_OPS, SCALAR_OPS, saturate
+from quadmanip.control.saturation import saturate
 from quadmanip.errors import StateError
 from quadmanip.rotors import ROTOR_POSITIONS_UNIT, SPIN_SIGN
 
@@ -387,8 +387,6 @@ def test_saturation_definition(xm):
     # the input; at |x| = M the output equals the input and the flag is off.
     assert bool(active) == (abs(x) > m)
     assert bool(active) == (value != x)
-    assert (float(value), bool(active)) == tuple(SCALAR_OPS.sat(x, m))
-    assert (float(value), bool(active)) == tuple(map(float, ARRAY_OPS.sat(np.float64(x), m)))
 
 
 @_settings(300)

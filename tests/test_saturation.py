@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadmanip.control.saturation import ARRAY_OPS, SCALAR_OPS, saturate, unit_saturation
+from quadmanip.control.saturation import saturate, unit_saturation
 
 
 def test_definition_and_flags(rng):
@@ -25,10 +25,3 @@ def test_nondecreasing_and_continuous():
     y = unit_saturation(s).value
     assert np.all(np.diff(y) >= 0.0)
     assert np.max(np.abs(np.diff(y))) <= 1e-3 + 1e-12  # Lipschitz 1: no jump
-
-
-def test_scalar_and_array_backends_agree(rng):
-    for x in rng.normal(scale=2.0, size=200):
-        v_s, a_s = SCALAR_OPS.sat(float(x), 1.3)
-        v_a, a_a = ARRAY_OPS.sat(np.array(x), 1.3)
-        assert v_s == float(v_a) and a_s == bool(a_a)

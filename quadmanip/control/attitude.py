@@ -4,6 +4,8 @@
 ``qe0 >= 0`` (README, conventions). The sign of eq. (20) is right: with an exact estimate
 ``Γ̂arm = Γarm`` and an unsaturated outer level, ``Γ + Γarm = −σ_Mi1(...)`` (README, difference 6).
 Everything broadcasts over leading batch axes: quaternions ``(..., 4)``, vectors ``(..., 3)``.
+The law is written once, on floats, in :func:`quadmanip.kernels.control.attitude_law`; the
+functions here apply it to arrays.
 """
 
 from __future__ import annotations
@@ -14,13 +16,11 @@ import numpy as np
 
 from .. import _validate as val
 from ..params import PAPER_TORQUE_BOUNDS_NM
-from .saturation import ARRAY_OPS, SCALAR_OPS
 
 __all__ = [
     "AttitudeGains",
     "AttitudeOutput",
     "AttitudeController",
-    "attitude_law",
     "attitude_torque",
     "attitude_torque_single",
 ]
@@ -98,31 +98,9 @@ class AttitudeOutput:
     outer_saturated: np.ndarray
 
 
-def attitude_law(ops, gains: AttitudeGains, q, qd, w, gamma_hat):
-    """Eq. (20) written once over a backend (:data:`SCALAR_OPS` or :data:`ARRAY_OPS`).
-
-    ``q``, ``qd``: 4 components each; ``w``, ``gamma_hat``: 3 components (floats or arrays).
-    Returns ``(torque, qe, inner_active, outer_active)`` as tuples of components.
-    ``qe = qd⁻¹ ⊗ q`` is the Hamilton product of :mod:`quadmanip.quaternion` written out,
-    then put in the hemisphere ``qe0 >= 0``.
-    """
-    q0, q1, q2, q3 = q
-    d0, d1, d2, d3 = qd
-    e0 = d0 * q0 + d1 * q1 + d2 * q2 + d3 * q3
-    e1 = d0 * q1 - d1 * q0 - d2 * q3 + d3 * q2
-    e2 = d0 * q2 + d1 * q3 - d2 * q0 - d3 * q1
-    e3 = d0 * q3 - d1 * q2 + d2 * q1 - d3 * q0
-    sign = ops.select(ops.lt(e0, 0.0), -1.0, 1.0)
-    qe = (sign * e0, sign * e1, sign * e2, sign * e3)
-    lam, rho, m1, m2 = gains.lambda_, gains.rho, gains.inner_limit_Nm, gains.outer_limit_Nm
-    torque, inner_active, outer_active = [], [], []
-    for i in range(3):
-        inner, a_in = ops.sat(lam[i] * (w[i] + rho[i] * qe[i + 1]), m1[i])
-        outer, a_out = ops.sat(gamma_hat[i] + inner, m2[i])
-        torque.append(-outer)
-        inner_active.append(a_in)
-        outer_active.append(a_out)
-    return tuple(torque), qe, tuple(inner_active), tuple(outer_active)
+def _rows(array: np.ndarray, shape: tuple, width: int) -> list:
+    """``array`` broadcast to ``shape + (width,)``, as one tuple of floats per state."""
+    return [tuple(r) for r in np.broadcast_to(array, shape + (width,)).reshape(-1, width).tolist()]
 
 
 def attitude_torque(
@@ -134,6 +112,9 @@ def attitude_torque(
 ) -> AttitudeOutput:
     """Eq. (20): ``Γ = −σ_M2(Γ̂arm + σ_M1(λ (w + ρ qe_v)))``, componentwise, broadcast.
 
+    The law is :func:`quadmanip.kernels.control.attitude_law` (its only copy), applied state
+    by state over the broadcast leading axes.
+
     Args:
         gains: The gains and levels.
         quat_wxyz: Attitude q (..., 4), ``(w, x, y, z)``, body to world.
@@ -141,22 +122,21 @@ def attitude_torque(
         rate_body_rad_s: Body angular velocity w (..., 3) [rad/s].
         gamma_arm_hat_Nm: Estimate of the arm torque on the base Γ̂arm (..., 3) [N·m].
     """
+    from ..kernels.control import attitude_law
+
     q, qd = np.asarray(quat_wxyz, dtype=float), np.asarray(quat_desired_wxyz, dtype=float)
     w, gh = np.asarray(rate_body_rad_s, dtype=float), np.asarray(gamma_arm_hat_Nm, dtype=float)
     shape = np.broadcast_shapes(q.shape[:-1], qd.shape[:-1], w.shape[:-1], gh.shape[:-1])
-    torque, qe, inner, outer = attitude_law(
-        ARRAY_OPS,
-        gains,
-        [q[..., i] for i in range(4)],
-        [qd[..., i] for i in range(4)],
-        [w[..., i] for i in range(3)],
-        [gh[..., i] for i in range(3)],
-    )
-
-    def stack(parts):
-        return np.stack([np.broadcast_to(p, shape) for p in parts], axis=-1)
-
-    return AttitudeOutput(stack(torque), stack(qe), stack(inner), stack(outer))
+    levels = (gains.lambda_, gains.rho, gains.inner_limit_Nm, gains.outer_limit_Nm)
+    rows = [
+        attitude_law(*state, *levels)
+        for state in zip(_rows(q, shape, 4), _rows(qd, shape, 4), _rows(w, shape, 3),
+                         _rows(gh, shape, 3), strict=True)
+    ]
+    torque, qe, inner, outer = (np.array([r[i] for r in rows]) for i in range(4))
+    return AttitudeOutput(torque.reshape(shape + (3,)), qe.reshape(shape + (4,)),
+                          inner.astype(bool).reshape(shape + (3,)),
+                          outer.astype(bool).reshape(shape + (3,)))
 
 
 def attitude_torque_single(
@@ -166,14 +146,15 @@ def attitude_torque_single(
     rate_body_rad_s: np.ndarray,
     gamma_arm_hat_Nm: np.ndarray,
 ) -> AttitudeOutput:
-    """:func:`attitude_torque` for one state (same law, Python-float backend)."""
+    """:func:`attitude_torque` for one state (one call of the kernel)."""
+    from ..kernels.control import attitude_law
+
     torque, qe, inner, outer = attitude_law(
-        SCALAR_OPS,
-        gains,
-        [float(x) for x in quat_wxyz],
-        [float(x) for x in quat_desired_wxyz],
-        [float(x) for x in rate_body_rad_s],
-        [float(x) for x in gamma_arm_hat_Nm],
+        tuple(float(x) for x in quat_wxyz),
+        tuple(float(x) for x in quat_desired_wxyz),
+        tuple(float(x) for x in rate_body_rad_s),
+        tuple(float(x) for x in gamma_arm_hat_Nm),
+        gains.lambda_, gains.rho, gains.inner_limit_Nm, gains.outer_limit_Nm,
     )
     return AttitudeOutput(np.array(torque), np.array(qe), np.array(inner), np.array(outer))
 
@@ -191,7 +172,7 @@ class AttitudeController:
         rate_body_rad_s: np.ndarray,
         gamma_arm_hat_Nm: np.ndarray,
     ) -> AttitudeOutput:
-        """See :func:`attitude_torque` (one state: the Python-float backend)."""
+        """See :func:`attitude_torque` (one state: one call of the kernel)."""
         if np.ndim(quat_wxyz) == 1 and np.ndim(quat_desired_wxyz) == 1:
             return attitude_torque_single(
                 self.gains, quat_wxyz, quat_desired_wxyz, rate_body_rad_s, gamma_arm_hat_Nm

@@ -22,7 +22,9 @@ needs no clamp; any clamp would change ``ż3`` and void the proof. The flight co
 holds the integral while the thrust is clamped, i.e. only where ``r`` is not realised and the
 chain model (hence the proof) does not apply anyway.
 
-All functions broadcast over leading batch axes ``(..., 3)`` (columns x, y, z).
+All functions broadcast over leading batch axes ``(..., 3)`` (columns x, y, z). The laws are
+written once, on floats, in :mod:`quadmanip.kernels.control`; the functions here apply them to
+arrays, state by state.
 """
 
 from __future__ import annotations
@@ -33,7 +35,6 @@ import numpy as np
 
 from .. import _validate as val
 from ..errors import ParameterError
-from .saturation import ARRAY_OPS, SCALAR_OPS, saturate
 
 __all__ = [
     "POSITION_FORMS",
@@ -41,10 +42,8 @@ __all__ = [
     "PositionGains",
     "PositionOutput",
     "PositionController",
-    "position_law",
     "position_acceleration",
     "position_acceleration_single",
-    "thrust_attitude_law",
     "integral_for_acceleration",
     "ThrustAttitude",
     "desired_attitude_and_thrust",
@@ -149,30 +148,17 @@ class PositionOutput:
     saturated: np.ndarray
 
 
-def position_law(ops, gains: PositionGains, integral, error, velocity):
-    """The position law written once over a backend (:data:`SCALAR_OPS` / :data:`ARRAY_OPS`).
-
-    Arguments are 3 components each (floats or arrays); returns ``(r, saturated)`` tuples.
-    """
-    r, active = [], []
-    for i, (a1, a2, a3, vs, c_int, c_err) in enumerate(gains._arrays["coeffs"]):
-        v, e = velocity[i], error[i]
-        s1, b1 = ops.sat(v / vs, 1.0)
-        s2, b2 = ops.sat((a1 * e + v) / vs, 1.0)
-        s3, b3 = ops.sat((c_int * integral[i] + c_err * e + v) / vs, 1.0)
-        r.append(-vs * (a1 * s1 + a2 * s2 + a3 * s3))
-        active.append(b1 | b2 | b3)
-    return tuple(r), tuple(active)
+def _rows(array: np.ndarray, shape: tuple, width: int) -> list:
+    """``array`` broadcast to ``shape + (width,)``, as one tuple of floats per state."""
+    return [tuple(r) for r in np.broadcast_to(array, shape + (width,)).reshape(-1, width).tolist()]
 
 
-def _components(*arrays: np.ndarray):
-    arrays = [np.asarray(a, dtype=float) for a in arrays]
-    shape = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
-    return shape, [[a[..., i] for i in range(a.shape[-1])] for a in arrays]
+def _scalars(array: np.ndarray, shape: tuple) -> list:
+    return np.broadcast_to(array, shape).reshape(-1).tolist()
 
 
-def _stack(parts, shape) -> np.ndarray:
-    return np.stack([np.broadcast_to(p, shape) for p in parts], axis=-1)
+def _leading(*arrays: np.ndarray) -> tuple:
+    return np.broadcast_shapes(*(np.shape(a)[:-1] for a in arrays))
 
 
 def position_acceleration(
@@ -181,10 +167,20 @@ def position_acceleration(
     error_m: np.ndarray,
     velocity_m_s: np.ndarray,
 ) -> PositionOutput:
-    """Commanded acceleration r (..., 3) [m/s²] of the chosen form (module docstring)."""
-    shape, (xi, e, v) = _components(integral_m_s, error_m, velocity_m_s)
-    r, active = position_law(ARRAY_OPS, gains, xi, e, v)
-    return PositionOutput(_stack(r, shape), _stack(active, shape))
+    """Commanded acceleration r (..., 3) [m/s²] of the chosen form (module docstring): the
+    kernel :func:`quadmanip.kernels.control.position_law` (the law's only copy) applied state
+    by state over the broadcast leading axes."""
+    from ..kernels.control import position_law
+
+    xi, e, v = (np.asarray(a, dtype=float) for a in (integral_m_s, error_m, velocity_m_s))
+    shape = _leading(xi, e, v)
+    coeffs = gains._arrays["coeffs"]
+    rows = [position_law(coeffs, *state)
+            for state in zip(_rows(xi, shape, 3), _rows(e, shape, 3), _rows(v, shape, 3),
+                             strict=True)]
+    accel = np.array([r[0] for r in rows]).reshape(shape + (3,))
+    saturated = np.array([r[1] for r in rows], dtype=bool).reshape(shape + (3,))
+    return PositionOutput(accel, saturated)
 
 
 def position_acceleration_single(
@@ -193,13 +189,14 @@ def position_acceleration_single(
     error_m: np.ndarray,
     velocity_m_s: np.ndarray,
 ) -> PositionOutput:
-    """:func:`position_acceleration` for one state (same law, Python-float backend)."""
+    """:func:`position_acceleration` for one state (one call of the kernel)."""
+    from ..kernels.control import position_law
+
     r, active = position_law(
-        SCALAR_OPS,
-        gains,
-        [float(x) for x in integral_m_s],
-        [float(x) for x in error_m],
-        [float(x) for x in velocity_m_s],
+        gains._arrays["coeffs"],
+        tuple(float(x) for x in integral_m_s),
+        tuple(float(x) for x in error_m),
+        tuple(float(x) for x in velocity_m_s),
     )
     return PositionOutput(np.array(r), np.array(active))
 
@@ -213,20 +210,21 @@ def integral_for_acceleration(
     """The integral state ∫e [m·s] (..., 3) for which the law returns ``accel_target_m_s2``.
 
     Used for bumpless transfer. Returns ``(integral, exact)``: where the target is out of the
-    integral channel's reach (``|c| >= a3`` below), the integral puts z3 at the edge of its
-    linear zone and ``exact`` is False.
+    integral channel's reach, the integral puts z3 at the edge of its linear zone and
+    ``exact`` is False (:func:`quadmanip.kernels.control.integral_for_acceleration`, applied
+    state by state).
     """
-    a = gains._arrays
-    vs = a["varsigma"]
-    v = np.asarray(velocity_m_s, dtype=float)
-    e = np.asarray(error_m, dtype=float)
-    s1 = saturate(v / vs, 1.0).value
-    s2 = saturate((a["a1"] * e + v) / vs, 1.0).value
-    c = -np.asarray(accel_target_m_s2) / vs - a["a1"] * s1 - a["a2"] * s2
-    ratio = c / a["a3"]
-    exact = np.abs(ratio) < 1.0
-    z3 = vs * np.clip(ratio, -1.0, 1.0)
-    return (z3 - a["c_err"] * e - v) / a["c_int"], exact
+    from ..kernels.control import integral_for_acceleration as kernel
+
+    r, e, v = (np.asarray(a, dtype=float) for a in (accel_target_m_s2, error_m, velocity_m_s))
+    shape = _leading(r, e, v)
+    coeffs = gains._arrays["coeffs"]
+    rows = [kernel(coeffs, *state)
+            for state in zip(_rows(r, shape, 3), _rows(e, shape, 3), _rows(v, shape, 3),
+                             strict=True)]
+    integral = np.array([row[0] for row in rows]).reshape(shape + (3,))
+    exact = np.array([row[1] for row in rows], dtype=bool).reshape(shape + (3,))
+    return integral, exact
 
 
 class PositionController:
@@ -238,7 +236,7 @@ class PositionController:
     def compute(
         self, integral_m_s: np.ndarray, error_m: np.ndarray, velocity_m_s: np.ndarray
     ) -> PositionOutput:
-        """See :func:`position_acceleration` (one state: the Python-float backend)."""
+        """See :func:`position_acceleration` (one state: one call of the kernel)."""
         if np.ndim(error_m) == 1:
             return position_acceleration_single(self.gains, integral_m_s, error_m, velocity_m_s)
         return position_acceleration(self.gains, integral_m_s, error_m, velocity_m_s)
@@ -261,37 +259,6 @@ class ThrustAttitude:
     thrust_clamped: np.ndarray
 
 
-def thrust_attitude_law(ops, accel, yaw, mass_hat, thrust_max, gravity, thrust_min):
-    """Desired attitude and thrust written once over a backend; see
-    :func:`desired_attitude_and_thrust`. Returns ``(u, qd, b3, clamped)`` (components)."""
-    fx, fy, fz = accel[0], accel[1], accel[2] + gravity
-    norm = ops.sqrt(fx * fx + fy * fy + fz * fz)
-    thrust, clamped = ops.clamp(mass_hat * norm, thrust_min, thrust_max)
-    tiny = ops.lt(norm, 1e-12)
-    inv = 1.0 / ops.select(tiny, 1.0, norm)
-    bx = ops.select(tiny, 0.0, fx * inv)
-    by = ops.select(tiny, 0.0, fy * inv)
-    bz = ops.select(tiny, 1.0, fz * inv)
-    cpsi, spsi = ops.cos(yaw), ops.sin(yaw)
-    px = cpsi * bx + spsi * by  # b' = Rz(−ψ) b3
-    py = -spsi * bx + cpsi * by
-    sign = ops.select(ops.lt(bz, 0.0), -1.0, 1.0)
-    theta = ops.atan2(sign * px, sign * bz)
-    phi = ops.atan2(-py, sign * ops.sqrt(px * px + bz * bz))
-    ch, sh = ops.cos(0.5 * phi), ops.sin(0.5 * phi)
-    ct, st = ops.cos(0.5 * theta), ops.sin(0.5 * theta)
-    cy, sy = ops.cos(0.5 * yaw), ops.sin(0.5 * yaw)
-    w = ch * ct * cy + sh * st * sy
-    hemi = ops.select(ops.lt(w, 0.0), -1.0, 1.0)
-    qd = (
-        hemi * w,
-        hemi * (sh * ct * cy - ch * st * sy),
-        hemi * (ch * st * cy + sh * ct * sy),
-        hemi * (ch * ct * sy - sh * st * cy),
-    )
-    return thrust, qd, (bx, by, bz), clamped
-
-
 def desired_attitude_and_thrust(
     accel_m_s2: np.ndarray,
     yaw_desired_rad: np.ndarray | float,
@@ -310,35 +277,27 @@ def desired_attitude_and_thrust(
     this is the projection of the heading-plane normal, which gives b2.)
     Degenerate case ``b' = ±e2`` (thrust horizontal, across the heading): ``θ = 0`` and
     ``R(qd) e1`` is the heading. ``|f| = 0`` gives ``b3 = e3``. Broadcasts over batch axes;
-    a single state (``accel (3,)``, scalar yaw and mass) runs the Python-float backend.
+    a single state (``accel (3,)``, scalar yaw and mass) is one call of the kernel
+    :func:`quadmanip.kernels.control.desired_attitude_and_thrust` (the law's only copy).
     """
+    from ..kernels.control import desired_attitude_and_thrust as kernel
+
     r = np.asarray(accel_m_s2, dtype=float)
     if r.shape == (3,) and np.ndim(yaw_desired_rad) == 0 and np.ndim(mass_hat_kg) == 0:
-        u, qd, b3, clamped = thrust_attitude_law(
-            SCALAR_OPS,
-            [float(x) for x in r],
-            float(yaw_desired_rad),
-            float(mass_hat_kg),
-            thrust_max_N,
-            gravity_m_s2,
-            thrust_min_N,
-        )
+        u, qd, b3, clamped = kernel(tuple(float(x) for x in r), float(yaw_desired_rad),
+                                    float(mass_hat_kg), float(thrust_max_N),
+                                    float(gravity_m_s2), float(thrust_min_N))
         return ThrustAttitude(np.float64(u), np.array(qd), np.array(b3), np.bool_(clamped))
     psi = np.asarray(yaw_desired_rad, dtype=float)
     mass = np.asarray(mass_hat_kg, dtype=float)
     shape = np.broadcast_shapes(r.shape[:-1], psi.shape, mass.shape)
-    u, qd, b3, clamped = thrust_attitude_law(
-        ARRAY_OPS,
-        [r[..., i] for i in range(3)],
-        psi,
-        mass,
-        thrust_max_N,
-        gravity_m_s2,
-        thrust_min_N,
-    )
+    limits = (float(thrust_max_N), float(gravity_m_s2), float(thrust_min_N))
+    rows = [kernel(accel, yaw, m, *limits)
+            for accel, yaw, m in zip(_rows(r, shape, 3), _scalars(psi, shape),
+                                     _scalars(mass, shape), strict=True)]
     return ThrustAttitude(
-        np.broadcast_to(u, shape).copy(),
-        _stack(qd, shape),
-        _stack(b3, shape),
-        np.broadcast_to(clamped, shape).copy(),
+        np.array([row[0] for row in rows]).reshape(shape),
+        np.array([row[1] for row in rows]).reshape(shape + (4,)),
+        np.array([row[2] for row in rows]).reshape(shape + (3,)),
+        np.array([row[3] for row in rows], dtype=bool).reshape(shape),
     )

@@ -1,8 +1,9 @@
 """Control-law kernels: attitude law eq. (20), position laws, desired attitude and thrust, Γ̂arm.
 
-The same laws as :mod:`quadmanip.control.attitude`, :mod:`quadmanip.control.position` and
-:meth:`quadmanip.model.QuadManipModel.gamma_arm_from_first_moment`, on floats and tuples (see
-:mod:`quadmanip.kernels`). Quaternions are ``(w, x, y, z)``; gains are passed as tuples, e.g.
+The only copy of each of these laws, on floats and tuples (see :mod:`quadmanip.kernels`):
+:mod:`quadmanip.control.attitude`, :mod:`quadmanip.control.position` and
+:mod:`quadmanip.control.saturation` apply them to arrays, the engine step and the flight
+controller call them directly. Quaternions are ``(w, x, y, z)``; gains are passed as tuples, e.g.
 ``AttitudeGains().lambda_`` or ``PositionGains()._arrays["coeffs"]`` (per axis
 ``(a1, a2, a3, ς, c_int, c_err)``, :func:`position_coefficients`).
 """
