@@ -26,10 +26,8 @@ Layout of the package (one concept per module):
 * :mod:`quadmanip.cli`: ``quadmanip run`` and ``quadmanip check-gains``.
 """
 
-from .closed_loop import ClosedLoop, LoopReference, StepLog
-from .control import AttitudeGains, PaperController, PositionGains
-from .control.arm_servo import ArmServo, ArmServoGains
-from .control.flight import FlightController
+from typing import TYPE_CHECKING
+
 from .errors import (
     IntegrationError,
     ModelError,
@@ -39,16 +37,61 @@ from .errors import (
     ScenarioError,
     StateError,
 )
-from .events import LoadChange, Push, RotorFault, SensorNoise
-from .interfaces import Command, Controller, Measurement, Reference
-from .model import QuadManipModel, StateLayout
-from .params import GRAVITY, ArmParams, BodyParams, LoadParams, RotorParams, VehicleParams
-from .plant import ExternalForce, Plant, PlantInput
-from .results import SimulationResult
-from .rotors import Mixer, MixerOutput, MotorLag
-from .scenario import Scenario, builtin_scenarios, load_scenario
-from .simulation import ControllerConfig, build_closed_loop, simulate, simulate_batch
-from .urdf import build_urdf, default_urdf_path, urdf_string, write_urdf
+
+if TYPE_CHECKING:  # what the names are, for type checkers and editors
+    from .closed_loop import ClosedLoop, LoopReference, StepLog
+    from .control import AttitudeGains, PaperController, PositionGains
+    from .control.arm_servo import ArmServo, ArmServoGains
+    from .control.flight import FlightController
+    from .events import LoadChange, Push, RotorFault, SensorNoise
+    from .interfaces import Command, Controller, Measurement, Reference
+    from .model import QuadManipModel, StateLayout
+    from .params import GRAVITY, ArmParams, BodyParams, LoadParams, RotorParams, VehicleParams
+    from .plant import ExternalForce, Plant, PlantInput
+    from .results import SimulationResult
+    from .rotors import Mixer, MixerOutput, MotorLag
+    from .scenario import Scenario, builtin_scenarios, load_scenario
+    from .simulation import ControllerConfig, build_closed_loop, simulate, simulate_batch
+    from .urdf import build_urdf, default_urdf_path, urdf_string, write_urdf
+
+_LAZY = {
+    "ClosedLoop": "closed_loop", "LoopReference": "closed_loop", "StepLog": "closed_loop",
+    "AttitudeGains": "control", "PaperController": "control", "PositionGains": "control",
+    "ArmServo": "control.arm_servo", "ArmServoGains": "control.arm_servo",
+    "FlightController": "control.flight",
+    "LoadChange": "events", "Push": "events", "RotorFault": "events", "SensorNoise": "events",
+    "Command": "interfaces", "Controller": "interfaces", "Measurement": "interfaces",
+    "Reference": "interfaces",
+    "QuadManipModel": "model", "StateLayout": "model",
+    "GRAVITY": "params", "ArmParams": "params", "BodyParams": "params", "LoadParams": "params",
+    "RotorParams": "params", "VehicleParams": "params",
+    "ExternalForce": "plant", "Plant": "plant", "PlantInput": "plant",
+    "SimulationResult": "results",
+    "Mixer": "rotors", "MixerOutput": "rotors", "MotorLag": "rotors",
+    "Scenario": "scenario", "builtin_scenarios": "scenario", "load_scenario": "scenario",
+    "ControllerConfig": "simulation", "build_closed_loop": "simulation",
+    "simulate": "simulation", "simulate_batch": "simulation",
+    "build_urdf": "urdf", "default_urdf_path": "urdf", "urdf_string": "urdf",
+    "write_urdf": "urdf",
+}
+"""Where each top-level name lives: ``import quadmanip`` loads none of them (nor numpy or
+Pinocchio); the first use of a name imports its module (PEP 562)."""
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'quadmanip' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __version__ = "0.1.0"
 

@@ -3,7 +3,9 @@
 Figures (keys of the JSON file):
 
 * ``import_s``: wall time of ``import quadmanip`` in a fresh interpreter, minus that of an
-  interpreter that imports nothing (median of several runs) [s];
+  interpreter that imports nothing (median of several runs) [s]; the package's names load
+  on first use, so this is the package alone; ``import_simulate_s``: the same for
+  ``from quadmanip import simulate`` (numpy, Pinocchio and the loop's modules);
 * ``rtf_paper``: the paper scenario end to end (40 s at 1 kHz, RKMK4 on the full coupled
   plant, recorded every step) as a real-time factor (simulated / wall time), a process's
   second run (``rtf_paper_first_run``: its first, which also loads the kernels), on the active
@@ -88,7 +90,7 @@ def check_json_path(path: str | os.PathLike) -> Path:
     return path
 
 
-def _import_seconds(repeats: int) -> float:
+def _import_seconds(repeats: int, code: str = "import quadmanip") -> float:
     def once(code: str) -> float:
         t0 = time.perf_counter()
         subprocess.run(
@@ -98,7 +100,7 @@ def _import_seconds(repeats: int) -> float:
         return time.perf_counter() - t0
 
     bare = statistics.median(once("pass") for _ in range(repeats))
-    full = statistics.median(once("import quadmanip") for _ in range(repeats))
+    full = statistics.median(once(code) for _ in range(repeats))
     return max(0.0, full - bare)
 
 
@@ -395,6 +397,8 @@ def _measure(figures: dict[str, Any], quick: bool, announce: _Announcer) -> None
 
     announce("import time")
     figures["import_s"] = _import_seconds(3 if quick else 7)
+    figures["import_simulate_s"] = _import_seconds(3 if quick else 7,
+                                                   "from quadmanip import simulate")
     paper = _short_paper(4.0 if quick else 40.0)
     announce("paper scenario")
     t0 = time.perf_counter()
@@ -449,6 +453,7 @@ def format_table(figures: dict[str, Any]) -> str:
     """The figures as an aligned text table."""
     rows = [
         ("import quadmanip [s]", figures.get("import_s")),
+        ("from quadmanip import simulate [s]", figures.get("import_simulate_s")),
         ("cached start to the first step [s]", figures.get("startup_s")),
         ("four pin.aba on the vehicle (yardstick) [µs]", figures.get("aba4_us")),
         (f"paper scenario, real-time factor ({figures.get('kernels')})", figures.get("rtf_paper")),
