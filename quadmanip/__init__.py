@@ -79,11 +79,16 @@ Pinocchio); the first use of a name imports its module (PEP 562)."""
 
 
 def __getattr__(name: str):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'quadmanip' has no attribute {name!r}")
     import importlib
 
+    module = _LAZY.get(name)
+    if module is None:  # a submodule (``quadmanip.quaternion``) is imported on first use too
+        if not name.startswith("_"):
+            import importlib.util
+
+            if importlib.util.find_spec(f"{__name__}.{name}") is not None:
+                return importlib.import_module(f".{name}", __name__)
+        raise AttributeError(f"module 'quadmanip' has no attribute {name!r}")
     value = getattr(importlib.import_module(f".{module}", __name__), name)
     globals()[name] = value  # later lookups skip this function
     return value

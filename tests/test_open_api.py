@@ -431,3 +431,23 @@ def test_a_plant_returning_the_wrong_thing_is_named(wrong, needle):  # fmt: skip
 
 def test_a_plant_of_yours_flies():
     assert qm.simulate(SHORT, loop=ClosedLoop(WrappedPlant(""), Hover())).diagnostic is None
+
+
+def test_import_loads_names_on_first_use():
+    """``import quadmanip`` loads neither numpy nor Pinocchio; each name of ``__all__`` and
+    each submodule (``quadmanip.quaternion``) resolves on first use; a wrong name raises
+    AttributeError naming it."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, quadmanip as qm\n"
+        "assert 'numpy' not in sys.modules and 'pinocchio' not in sys.modules, 'eager'\n"
+        "for name in qm.__all__: getattr(qm, name)\n"
+        "assert qm.quaternion.from_axis_angle and qm.scenario.Ground\n"
+        "try:\n    qm.no_such_name\nexcept AttributeError as exc:\n"
+        "    assert 'no_such_name' in str(exc)\nelse:\n    raise SystemExit('no error')\n"
+        "print('ok')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
