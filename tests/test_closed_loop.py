@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from quadmanip import Plant, QuadManipModel
+from quadmanip import quaternion as quat
 from quadmanip.closed_loop import ClosedLoop, LoopReference
 from quadmanip.control import (
     ArmServo,
@@ -132,7 +133,25 @@ def test_gamma_arm_hat_equals_true_with_the_true_load(model):
 
 
 def test_attitude_gains_object_is_used(model):
-    flight = FlightController(
-        model, AttitudeGains(lambda_=(0.03, 0.03, 0.05), rho=(5 / 3, 5 / 3, 1))
-    )
-    assert flight.attitude_gains.kappa.tolist() == pytest.approx([0.05] * 3)
+    """The attitude gains passed to the flight controller are the ones its torque follows:
+    at a small tilt and rate (no level saturates) the torque is eq. (20)'s linear law with
+    those gains, and differs from the default gains' torque."""
+    model.set_load_mass(LOAD_KG)
+    gains = AttitudeGains(lambda_=(0.03, 0.03, 0.05), rho=(5 / 3, 5 / 3, 1))
+    tilted = quat.from_axis_angle(np.array([1.0, -0.5, 0.2]), 0.02)
+    q = model.configuration(position_world_m=(0.0, 0.0, 1.0), quat_wxyz=tilted)
+    v = np.zeros(model.layout.nv)
+    v[model.layout.base_angular_velocity] = [0.05, -0.02, 0.01]
+    ref = FlightReference(np.array([0.0, 0.0, 1.0]), 0.0)
+    torques = []
+    for flight in (FlightController(model, gains), FlightController(model)):
+        cmd, _ = flight.compute(flight.initial_state(LOAD_KG), q, v, ref, DT)
+        g = flight.attitude_gains
+        assert not (cmd.flags.attitude_inner.any() or cmd.flags.attitude_outer.any())
+        qe = quat.error_quaternion(tilted, cmd.quat_desired_wxyz)
+        qe = qe if qe[0] >= 0 else -qe
+        w = v[model.layout.base_angular_velocity]
+        linear = -(cmd.gamma_arm_hat_Nm + g.lambda_array * (w + g.rho_array * qe[1:]))
+        np.testing.assert_allclose(cmd.torque_body_Nm, linear, atol=1e-15)
+        torques.append(cmd.torque_body_Nm)
+    assert np.abs(torques[0] - torques[1]).max() > 1e-4
