@@ -98,9 +98,9 @@ class AttitudeOutput:
     outer_saturated: np.ndarray
 
 
-def _rows(array: np.ndarray, shape: tuple, width: int) -> list:
-    """``array`` broadcast to ``shape + (width,)``, as one tuple of floats per state."""
-    return [tuple(r) for r in np.broadcast_to(array, shape + (width,)).reshape(-1, width).tolist()]
+def _rows(array: np.ndarray, shape: tuple, width: int) -> np.ndarray:
+    """``array`` broadcast to ``shape + (width,)``, one C-contiguous row per state."""
+    return np.ascontiguousarray(np.broadcast_to(array, shape + (width,)).reshape(-1, width))
 
 
 def attitude_torque(
@@ -113,7 +113,7 @@ def attitude_torque(
     """Eq. (20): ``Γ = −σ_M2(Γ̂arm + σ_M1(λ (w + ρ qe_v)))``, componentwise, broadcast.
 
     The law is :func:`quadmanip.kernels.control.attitude_law` (its only copy), applied state
-    by state over the broadcast leading axes.
+    by state over the broadcast leading axes (:func:`~quadmanip.kernels.control.attitude_rows`).
 
     Args:
         gains: The gains and levels.
@@ -122,21 +122,21 @@ def attitude_torque(
         rate_body_rad_s: Body angular velocity w (..., 3) [rad/s].
         gamma_arm_hat_Nm: Estimate of the arm torque on the base Γ̂arm (..., 3) [N·m].
     """
-    from ..kernels.control import attitude_law
-
     q, qd = np.asarray(quat_wxyz, dtype=float), np.asarray(quat_desired_wxyz, dtype=float)
     w, gh = np.asarray(rate_body_rad_s, dtype=float), np.asarray(gamma_arm_hat_Nm, dtype=float)
     shape = np.broadcast_shapes(q.shape[:-1], qd.shape[:-1], w.shape[:-1], gh.shape[:-1])
-    levels = (gains.lambda_, gains.rho, gains.inner_limit_Nm, gains.outer_limit_Nm)
-    rows = [
-        attitude_law(*state, *levels)
-        for state in zip(_rows(q, shape, 4), _rows(qd, shape, 4), _rows(w, shape, 3),
-                         _rows(gh, shape, 3), strict=True)
-    ]
-    torque, qe, inner, outer = (np.array([r[i] for r in rows]) for i in range(4))
+    from ..kernels.control import attitude_rows
+
+    rows = _rows(q, shape, 4)
+    n = rows.shape[0]
+    torque, qe = np.empty((n, 3)), np.empty((n, 4))
+    inner, outer = np.empty((n, 3)), np.empty((n, 3))
+    attitude_rows(rows, _rows(qd, shape, 4), _rows(w, shape, 3), _rows(gh, shape, 3),
+                  gains.lambda_, gains.rho, gains.inner_limit_Nm, gains.outer_limit_Nm,
+                  torque, qe, inner, outer)
     return AttitudeOutput(torque.reshape(shape + (3,)), qe.reshape(shape + (4,)),
-                          inner.astype(bool).reshape(shape + (3,)),
-                          outer.astype(bool).reshape(shape + (3,)))
+                          (inner != 0.0).reshape(shape + (3,)),
+                          (outer != 0.0).reshape(shape + (3,)))
 
 
 def attitude_torque_single(

@@ -148,13 +148,13 @@ class PositionOutput:
     saturated: np.ndarray
 
 
-def _rows(array: np.ndarray, shape: tuple, width: int) -> list:
-    """``array`` broadcast to ``shape + (width,)``, as one tuple of floats per state."""
-    return [tuple(r) for r in np.broadcast_to(array, shape + (width,)).reshape(-1, width).tolist()]
+def _rows(array: np.ndarray, shape: tuple, width: int) -> np.ndarray:
+    """``array`` broadcast to ``shape + (width,)``, one C-contiguous row per state."""
+    return np.ascontiguousarray(np.broadcast_to(array, shape + (width,)).reshape(-1, width))
 
 
-def _scalars(array: np.ndarray, shape: tuple) -> list:
-    return np.broadcast_to(array, shape).reshape(-1).tolist()
+def _scalars(array: np.ndarray, shape: tuple) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(array, shape).reshape(-1))
 
 
 def _leading(*arrays: np.ndarray) -> tuple:
@@ -170,17 +170,15 @@ def position_acceleration(
     """Commanded acceleration r (..., 3) [m/s²] of the chosen form (module docstring): the
     kernel :func:`quadmanip.kernels.control.position_law` (the law's only copy) applied state
     by state over the broadcast leading axes."""
-    from ..kernels.control import position_law
+    from ..kernels.control import position_rows
 
     xi, e, v = (np.asarray(a, dtype=float) for a in (integral_m_s, error_m, velocity_m_s))
     shape = _leading(xi, e, v)
-    coeffs = gains._arrays["coeffs"]
-    rows = [position_law(coeffs, *state)
-            for state in zip(_rows(xi, shape, 3), _rows(e, shape, 3), _rows(v, shape, 3),
-                             strict=True)]
-    accel = np.array([r[0] for r in rows]).reshape(shape + (3,))
-    saturated = np.array([r[1] for r in rows], dtype=bool).reshape(shape + (3,))
-    return PositionOutput(accel, saturated)
+    rows = _rows(e, shape, 3)
+    accel, saturated = np.empty(rows.shape), np.empty(rows.shape)
+    position_rows(gains._arrays["coeffs"], _rows(xi, shape, 3), rows, _rows(v, shape, 3), accel,
+                  saturated)
+    return PositionOutput(accel.reshape(shape + (3,)), (saturated != 0.0).reshape(shape + (3,)))
 
 
 def position_acceleration_single(
@@ -214,17 +212,15 @@ def integral_for_acceleration(
     ``exact`` is False (:func:`quadmanip.kernels.control.integral_for_acceleration`, applied
     state by state).
     """
-    from ..kernels.control import integral_for_acceleration as kernel
+    from ..kernels.control import integral_rows
 
     r, e, v = (np.asarray(a, dtype=float) for a in (accel_target_m_s2, error_m, velocity_m_s))
     shape = _leading(r, e, v)
-    coeffs = gains._arrays["coeffs"]
-    rows = [kernel(coeffs, *state)
-            for state in zip(_rows(r, shape, 3), _rows(e, shape, 3), _rows(v, shape, 3),
-                             strict=True)]
-    integral = np.array([row[0] for row in rows]).reshape(shape + (3,))
-    exact = np.array([row[1] for row in rows], dtype=bool).reshape(shape + (3,))
-    return integral, exact
+    rows = _rows(e, shape, 3)
+    integral, exact = np.empty(rows.shape), np.empty(rows.shape)
+    integral_rows(gains._arrays["coeffs"], _rows(r, shape, 3), rows, _rows(v, shape, 3),
+                  integral, exact)
+    return integral.reshape(shape + (3,)), (exact != 0.0).reshape(shape + (3,))
 
 
 class PositionController:
@@ -281,6 +277,7 @@ def desired_attitude_and_thrust(
     :func:`quadmanip.kernels.control.desired_attitude_and_thrust` (the law's only copy).
     """
     from ..kernels.control import desired_attitude_and_thrust as kernel
+    from ..kernels.control import thrust_attitude_rows
 
     r = np.asarray(accel_m_s2, dtype=float)
     if r.shape == (3,) and np.ndim(yaw_desired_rad) == 0 and np.ndim(mass_hat_kg) == 0:
@@ -291,13 +288,10 @@ def desired_attitude_and_thrust(
     psi = np.asarray(yaw_desired_rad, dtype=float)
     mass = np.asarray(mass_hat_kg, dtype=float)
     shape = np.broadcast_shapes(r.shape[:-1], psi.shape, mass.shape)
-    limits = (float(thrust_max_N), float(gravity_m_s2), float(thrust_min_N))
-    rows = [kernel(accel, yaw, m, *limits)
-            for accel, yaw, m in zip(_rows(r, shape, 3), _scalars(psi, shape),
-                                     _scalars(mass, shape), strict=True)]
-    return ThrustAttitude(
-        np.array([row[0] for row in rows]).reshape(shape),
-        np.array([row[1] for row in rows]).reshape(shape + (4,)),
-        np.array([row[2] for row in rows]).reshape(shape + (3,)),
-        np.array([row[3] for row in rows], dtype=bool).reshape(shape),
-    )
+    accel = _rows(r, shape, 3)
+    n = accel.shape[0]
+    thrust, qd, b3, clamped = np.empty(n), np.empty((n, 4)), np.empty((n, 3)), np.empty(n)
+    thrust_attitude_rows(accel, _scalars(psi, shape), _scalars(mass, shape), float(thrust_max_N),
+                         float(gravity_m_s2), float(thrust_min_N), thrust, qd, b3, clamped)
+    return ThrustAttitude(thrust.reshape(shape), qd.reshape(shape + (4,)),
+                          b3.reshape(shape + (3,)), (clamped != 0.0).reshape(shape))

@@ -31,13 +31,13 @@ class Saturated(NamedTuple):
 
 def saturate(x: np.ndarray, level: np.ndarray | float) -> Saturated:
     """``σ_M(x)`` of Definition 3.1 per component, with ``M = level`` (> 0, broadcast)."""
-    from ..kernels.control import saturate as kernel
+    from ..kernels.control import saturate_rows
 
     x, level = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(level, dtype=float))
-    value, active = np.empty(x.shape), np.empty(x.shape, dtype=bool)
-    for i, (xi, mi) in enumerate(zip(x.ravel().tolist(), level.ravel().tolist(), strict=True)):
-        value.flat[i], active.flat[i] = kernel(xi, mi)
-    return Saturated(value, active)
+    value, active = np.empty(x.size), np.empty(x.size)
+    saturate_rows(np.ascontiguousarray(x.reshape(-1)), np.ascontiguousarray(level.reshape(-1)),
+                  value, active)
+    return Saturated(value.reshape(x.shape), (active != 0.0).reshape(x.shape))
 
 
 def unit_saturation(x: np.ndarray) -> Saturated:

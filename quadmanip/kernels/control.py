@@ -203,3 +203,78 @@ def gamma_arm_pivot(first_moment_kg_m, quat_wxyz, gravity_m_s2):
         g * (s[2] * dx - s[0] * dz),
         g * (s[0] * dy - s[1] * dx),
     )
+
+
+# --- Array forms: loops over the laws above (the laws themselves are not restated). Every
+# argument is a C-contiguous float64 array with one row per state; results are written into
+# the ``*_out`` arrays (flags as 0.0 / 1.0).
+
+
+@kernel
+def saturate_rows(x, level, value_out, active_out):
+    """:func:`saturate` of each element of the 1-D arrays ``x`` and ``level``."""
+    for i in range(x.shape[0]):
+        value, active = saturate(x[i], level[i])
+        value_out[i] = value
+        active_out[i] = 1.0 if active else 0.0
+
+
+@kernel
+def attitude_rows(q, qd, rate_body_rad_s, gamma_arm_hat_Nm, lambda_, rho, inner_limit_Nm,
+                  outer_limit_Nm, torque_out, qe_out, inner_out, outer_out):
+    """:func:`attitude_law` of each row: ``q``, ``qd`` (M, 4); rates, Γ̂arm (M, 3)."""
+    for i in range(q.shape[0]):
+        torque, qe, inner, outer = attitude_law(
+            (q[i, 0], q[i, 1], q[i, 2], q[i, 3]), (qd[i, 0], qd[i, 1], qd[i, 2], qd[i, 3]),
+            (rate_body_rad_s[i, 0], rate_body_rad_s[i, 1], rate_body_rad_s[i, 2]),
+            (gamma_arm_hat_Nm[i, 0], gamma_arm_hat_Nm[i, 1], gamma_arm_hat_Nm[i, 2]),
+            lambda_, rho, inner_limit_Nm, outer_limit_Nm)
+        for j in range(3):
+            torque_out[i, j] = torque[j]
+            inner_out[i, j] = 1.0 if inner[j] else 0.0
+            outer_out[i, j] = 1.0 if outer[j] else 0.0
+        for j in range(4):
+            qe_out[i, j] = qe[j]
+
+
+@kernel
+def position_rows(coeffs, integral_m_s, error_m, velocity_m_s, accel_out, saturated_out):
+    """:func:`position_law` of each row (M, 3)."""
+    for i in range(error_m.shape[0]):
+        accel, sat = position_law(
+            coeffs, (integral_m_s[i, 0], integral_m_s[i, 1], integral_m_s[i, 2]),
+            (error_m[i, 0], error_m[i, 1], error_m[i, 2]),
+            (velocity_m_s[i, 0], velocity_m_s[i, 1], velocity_m_s[i, 2]))
+        for j in range(3):
+            accel_out[i, j] = accel[j]
+            saturated_out[i, j] = 1.0 if sat[j] else 0.0
+
+
+@kernel
+def integral_rows(coeffs, accel_target_m_s2, error_m, velocity_m_s, integral_out, exact_out):
+    """:func:`integral_for_acceleration` of each row (M, 3)."""
+    for i in range(error_m.shape[0]):
+        integral, exact = integral_for_acceleration(
+            coeffs, (accel_target_m_s2[i, 0], accel_target_m_s2[i, 1], accel_target_m_s2[i, 2]),
+            (error_m[i, 0], error_m[i, 1], error_m[i, 2]),
+            (velocity_m_s[i, 0], velocity_m_s[i, 1], velocity_m_s[i, 2]))
+        for j in range(3):
+            integral_out[i, j] = integral[j]
+            exact_out[i, j] = 1.0 if exact[j] else 0.0
+
+
+@kernel
+def thrust_attitude_rows(accel_m_s2, yaw_rad, mass_hat_kg, thrust_max_N, gravity_m_s2,
+                         thrust_min_N, thrust_out, qd_out, b3_out, clamped_out):
+    """:func:`desired_attitude_and_thrust` of each row: ``accel_m_s2`` (M, 3); yaw [rad] and
+    m̂ [kg] (M,)."""
+    for i in range(accel_m_s2.shape[0]):
+        thrust, qd, b3, clamped = desired_attitude_and_thrust(
+            (accel_m_s2[i, 0], accel_m_s2[i, 1], accel_m_s2[i, 2]), yaw_rad[i], mass_hat_kg[i],
+            thrust_max_N, gravity_m_s2, thrust_min_N)
+        thrust_out[i] = thrust
+        clamped_out[i] = 1.0 if clamped else 0.0
+        for j in range(3):
+            b3_out[i, j] = b3[j]
+        for j in range(4):
+            qd_out[i, j] = qd[j]
