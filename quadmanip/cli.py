@@ -415,7 +415,13 @@ def _run_run(args: argparse.Namespace) -> int:
 
         speed = 1.0 if args.speed is None else args.speed
         host = "127.0.0.1" if args.meshcat_host is None else args.meshcat_host
-        viewer = LiveViewer(QuadManipModel.from_params(), speed=speed, host=host).start()
+        from .simulation import initial_configuration
+
+        model = QuadManipModel.from_params()
+        viewer = LiveViewer(model, speed=speed, host=host,
+                            ground_height_m=scenario.ground.height_m)  # fmt: skip
+        # the first state, its clock and the grid are on the page before its URL is given
+        viewer.start(initial_configuration(model, scenario)[0], t_s=0.0)
         print(f"Meshcat: {viewer.url} (playback at {speed:g}x real time)", flush=True)
     try:
         result = simulate(

@@ -212,7 +212,8 @@ def write_run_outputs(
             title = f"quadmanip: {result.scenario.name}"
             if result.diagnostic is not None:  # the page says the run stopped, when and why
                 title += f" — stopped: {result.diagnostic.cause}"
-            write_animation_html(stage / "animation.html", model, t, q, title=title)
+            write_animation_html(stage / "animation.html", model, t, q, title=title,
+                                 ground_height_m=result.scenario.ground.height_m)
         missing = [n for n in names if not (stage / n).is_file()]
         if missing:
             raise OutputError(f"internal: the run did not produce {missing}")

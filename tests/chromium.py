@@ -64,6 +64,12 @@ def _pixels(png: bytes | Path) -> np.ndarray:
     return pixels
 
 
+def ground_grid_pixels(img: np.ndarray) -> np.ndarray:
+    """Pixels of the ground grid's lines in a Meshcat picture, by colour: neutral greys
+    (Meshcat's sky is a blue gradient; the vehicle's colours are only found where it is)."""
+    return (img.max(axis=-1) - img.min(axis=-1) < 45) & (img[..., 0] > 60)
+
+
 def _kill_group(proc: subprocess.Popen) -> None:
     with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signal.SIGKILL)  # Chromium and the helpers in its group

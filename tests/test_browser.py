@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from chromium import HEIGHT, WIDTH, LiveBrowser, screenshot
+from chromium import HEIGHT, WIDTH, LiveBrowser, ground_grid_pixels, screenshot
 
 from quadmanip import QuadManipModel, quaternion
 from quadmanip.visualization import animation_html, static_scene_html
@@ -151,6 +151,24 @@ def test_paper_animation_keeps_the_vehicle_large_and_central(paper_pictures, t_s
     assert rows.min() > 0 and cols.min() > 0 and cols.max() < WIDTH - 1, "vehicle cut off"
 
 
+def grid_under_the_vehicle(shown: np.ndarray, hidden: np.ndarray) -> int:
+    """Grid pixels of the bare scene ``hidden`` in the band under the vehicle: the rows from
+    its lowest pixel in ``shown`` down to the player bar. (Meshcat's own grid, drawn as a band
+    near the horizon in these views, has none there.)"""
+    rows, _ = np.nonzero(changed(shown, hidden))
+    return int(ground_grid_pixels(hidden)[rows.max() + 3 : HEIGHT - PLAYER_BAR_PX - 4].sum())
+
+
+@pytest.mark.parametrize("t_s", PAPER_TIMES_S)
+def test_paper_animation_draws_the_ground_under_the_vehicle(paper_pictures, t_s):
+    """The ground grid is seen under the vehicle (it lies at the take-off height, under the
+    feet at t = 0), not only as a band near the horizon."""
+    shown, hidden = paper_pictures[f"t{t_s:g}"], paper_pictures[f"hidden_t{t_s:g}"]
+    count = grid_under_the_vehicle(shown, hidden)
+    print(f"t = {t_s:g} s: {count} grid pixels under the vehicle")
+    assert count > 100, f"no ground grid under the vehicle at t = {t_s:g} s ({count} pixels)"
+
+
 def test_paper_animation_frames_differ_with_time(paper_pictures):
     """The pictures at 0, 20 and 40 s are different instants (the arm moves at 15-25 s)."""
     for a, b in (("t0", "t20"), ("t20", "t40")):
@@ -248,6 +266,15 @@ def test_vehicle_is_visible_at_the_centre(pictures):
     r, g, b = shown[..., 0], shown[..., 1], shown[..., 2]
     load_rows = np.nonzero(mask & (b > 120) & (b > 3.5 * r) & (g < 0.6 * b))[0]
     assert np.median(load_rows) > np.median(body_rows) + 20, "the load is not below the body"
+
+
+def test_ground_grid_under_a_hovering_vehicle(pictures):
+    """Hovering 1 m up, the grid lies 1.18 m under the vehicle: seen below it, down to the
+    bottom of the view, and over the whole lower half (a ground to read the height on)."""
+    count = grid_under_the_vehicle(pictures["t0"], pictures["hidden_t0"])
+    lower = ground_grid_pixels(pictures["hidden_t0"])[HEIGHT // 2 : HEIGHT - PLAYER_BAR_PX]
+    print(f"hover: {count} grid pixels under the vehicle, {lower.sum()} in the lower half")
+    assert count > 100 and lower.sum() > 2000, (count, lower.sum())
 
 
 def test_two_clip_times_give_different_pictures(pictures):

@@ -26,14 +26,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from chromium import HEIGHT, WIDTH, LiveBrowser
+from chromium import HEIGHT, WIDTH, LiveBrowser, ground_grid_pixels
 
 from quadmanip import QuadManipModel, simulate
 from quadmanip.cli import main
 from quadmanip.errors import ParameterError
 from quadmanip.scenario import load_scenario
 from quadmanip.visualization import CENTRED_NODES, LiveViewer, RealTimePacer
+from quadmanip.visualization.camera import GRID_NODE, grid_position
 from quadmanip.visualization.live import CLOCK_NODE, check_speed
+from quadmanip.visualization.meshcat_viewer import grid_height_m
 
 TRAIL_PATH = "/meshcat/trail"
 """Meshcat path of the trail (``meshcat_viewer.TRAIL_NODE`` under the centred scene)."""
@@ -48,8 +50,9 @@ pd_world_m = [2.0, -1.0, 1.5]
 [initial]
 position_world_m = [1.5, -1.5, 1.0]
 """
-SECOND_SHOT_S = 2.0
-"""The live page is screenshotted once it shows the clock, then this many seconds later."""
+SECOND_SHOT_S = 5.0
+"""The live page is screenshotted once it shows the clock, then this many seconds later (it
+shows the first state before the run streams: the clock has moved on by then)."""
 HUD_ROWS = HEIGHT // 7
 """Rows at the top of the view that hold the clock text (and Meshcat's Open Controls)."""
 
@@ -205,6 +208,22 @@ def test_live_page_shows_the_vehicle_at_the_centre_mid_run(live_run):
         assert central > 0.9 * mask.sum()
 
 
+def grid_under(img: np.ndarray, mask: np.ndarray) -> int:
+    """Grid pixels in the rows under the vehicle's ``mask`` (from its 99th percentile row,
+    so that a stray pixel does not count as the vehicle, down to the bottom)."""
+    rows, _ = np.nonzero(mask)
+    return int(ground_grid_pixels(img)[int(np.percentile(rows, 99)) + 3 :].sum())
+
+
+def test_live_page_draws_the_ground_under_the_vehicle(live_run):
+    """The grid lies on the ground under the vehicle (1.2 m and more below it here, 2 m from
+    the world origin), seen in the rows below it, not as a band near the horizon."""
+    for k, shot in enumerate(live_run["shots"]):
+        count = grid_under(shot, vehicle_mask(shot))
+        print(f"live picture {k}: {count} grid pixels under the vehicle")
+        assert count > 100, f"picture {k}: no ground grid under the vehicle ({count} pixels)"
+
+
 def test_live_page_writes_the_simulated_time(live_run):
     """Black text at the top centre of the view (the clock), changing as the run goes on."""
     assert all(shows_the_clock(s) for s in live_run["shots"]), "no clock text at the top"
@@ -313,7 +332,10 @@ def test_live_viewer_paces_centres_and_writes_the_time(tmp_path):
     for node in CENTRED_NODES:
         (tf,) = [c for c in commands if c["type"] == "set_transform" and c["path"] == node]
         shift = np.array(tf["matrix"]).reshape(4, 4).T[:3, 3]
-        np.testing.assert_allclose(shift, -result.final_q[:3], atol=1e-12)
+        expected = -result.final_q[:3]
+        if node == GRID_NODE:  # on the ground (the take-off height) under the vehicle
+            expected = grid_position(result.final_q[:3], grid_height_m(viewer.model))
+        np.testing.assert_allclose(shift, expected, atol=1e-12)
     (clock,) = [c for c in commands if c["type"] == "set_object" and c["path"] == CLOCK_NODE]
     (texture,) = clock["object"]["textures"]
     assert texture["type"] == "_text" and texture["text"] == f"t = {result.final_t_s:.1f} s"
@@ -327,6 +349,42 @@ def test_live_viewer_paces_centres_and_writes_the_time(tmp_path):
     recorded = np.vstack([result.q[:, :3], result.final_q[None, :3]])
     gaps = np.min(np.linalg.norm(points[:, None, :] - recorded[None, :, :], axis=2), axis=1)
     assert gaps.max() < 1e-6, gaps.max()
+
+
+def test_the_live_page_shows_the_first_state_before_any_sample(tmp_path):
+    """``start(q0, t_s=0.0)`` (what ``quadmanip run --meshcat`` does before it prints the URL)
+    sets the scene before the page is offered: the server holds the scene centred on q0, the
+    vehicle not hidden, the clock at 0.0 s and the grid on the ground under the vehicle (here
+    2.1 m from the world origin, 1 m up); a browser opening the page, while no sample is ever
+    sent, shows the vehicle large at the centre, the clock, and the ground under it."""
+    model = QuadManipModel.from_params()
+    p0 = np.array([1.5, -1.5, 1.0])
+    q0 = model.configuration(p0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    viewer = LiveViewer(model, ground_height_m=-0.3)
+    try:
+        viewer.start(q0, t_s=0.0)
+        commands = _server_commands(viewer)
+        with LiveBrowser(tmp_path) as browser:
+            shots = browser.capture_when(viewer.url, shows_the_scene, 0.5, timeout_s=60.0)
+    finally:
+        viewer.close()
+    transforms = {c["path"]: np.array(c["matrix"]).reshape(4, 4).T[:3, 3]
+                  for c in commands if c["type"] == "set_transform"}  # fmt: skip
+    np.testing.assert_allclose(transforms["/meshcat"], -p0, atol=1e-12)
+    np.testing.assert_allclose(transforms[GRID_NODE], [0.0, 0.0, -1.3], atol=1e-12)
+    (grid,) = [c for c in commands if c["type"] == "set_object" and c["path"] == GRID_NODE]
+    assert grid["object"]["object"]["type"] == "LineSegments"
+    shown = [c["value"] for c in commands if c["type"] == "set_property"
+             and c["path"] == "/meshcat/quadmanip" and c["property"] == "visible"]  # fmt: skip
+    assert False not in shown, shown  # the vehicle is not hidden until a sample comes
+    (clock,) = [c for c in commands if c["type"] == "set_object" and c["path"] == CLOCK_NODE]
+    assert clock["object"]["textures"][0]["text"] == "t = 0.0 s"
+    for k, shot in enumerate(shots):
+        mask = vehicle_mask(shot)
+        rows, cols = np.nonzero(mask)
+        dx, dy = (cols.mean() - WIDTH / 2) / WIDTH, (rows.mean() - HEIGHT / 2) / HEIGHT
+        assert mask.sum() > 0.01 * WIDTH * HEIGHT and abs(dx) < 0.125 and abs(dy) < 0.125
+        assert grid_under(shot, mask) > 100, f"picture {k}: no ground under the vehicle"
 
 
 def test_a_viewer_that_stops_answering_drops_frames_and_never_ends_the_run(tmp_path):

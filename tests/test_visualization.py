@@ -14,7 +14,9 @@ import pinocchio as pin
 import pytest
 
 from quadmanip import QuadManipModel, quaternion
+from quadmanip.contact import GroundContact
 from quadmanip.errors import OutputError, ParameterError, StateError
+from quadmanip.scenario import Ground
 from quadmanip.urdf import HECTOR_MESH_SCALE
 from quadmanip.visualization import (
     CENTRED_NODES,
@@ -30,6 +32,7 @@ from quadmanip.visualization import (
     static_scene_html,
     write_animation_html,
 )
+from quadmanip.visualization.camera import GRID_NODE, GRID_SPACING_M
 from quadmanip.visualization.recording import meshcat_javascript
 
 FPS = 30.0
@@ -199,12 +202,60 @@ def test_camera_follows_the_vehicle(model):
     (anim,) = _commands_of(page, "set_animation")
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
     for node in CENTRED_NODES:
+        if node == GRID_NODE:  # test_the_grid_lies_on_the_ground_under_the_vehicle
+            continue
         (track,) = clips[node]["tracks"]
         assert track["name"] == ".position"
         shift = np.array([k["value"] for k in track["keys"]])
         np.testing.assert_allclose(shift, -q[:, :3], atol=1e-12)
         (tf,) = _commands_of(page, "set_transform", node)  # the frame before the clip loads
         np.testing.assert_allclose(np.array(tf["matrix"]).reshape(4, 4).T[:3, 3], -q[0, :3])
+
+
+def _grid_lines_world_m(page: str, frame: int | None) -> np.ndarray:
+    """The end points (K, 2, 3) [m] of the page's grid pieces in the world frame at animation
+    frame ``frame`` (``None``: the page's transform before the clip), un-centring them
+    with the frame's /meshcat shift (the centred scene's -p)."""
+    (obj,) = _commands_of(page, "set_object", GRID_NODE)
+    geometry = obj["object"]["geometries"][0]["data"]["attributes"]["position"]
+    points = np.frombuffer(geometry["array"].data, dtype=np.float32).reshape(-1, 3)
+    if frame is None:
+        (tf,) = _commands_of(page, "set_transform", GRID_NODE)
+        grid = np.array(tf["matrix"]).reshape(4, 4).T[:3, 3]
+        scene = _commands_of(page, "set_transform", "/meshcat")
+        shift = np.array(scene[0]["matrix"]).reshape(4, 4).T[:3, 3] if scene else np.zeros(3)
+    else:
+        (anim,) = _commands_of(page, "set_animation")
+        clips = {a["path"]: a["clip"] for a in anim["animations"]}
+        grid = np.array(clips[GRID_NODE]["tracks"][0]["keys"][frame]["value"])
+        shift = np.array(clips["/meshcat"]["tracks"][0]["keys"][frame]["value"])
+    return (points + grid - shift).reshape(-1, 2, 3)
+
+
+@pytest.mark.parametrize("follow", [True, False])
+def test_the_grid_lies_on_the_ground_under_the_vehicle(model, follow):
+    """The page's grid (``GRID_NODE``), in the world frame: its pieces lie in the plane of the
+    ground (the take-off height by default, a scenario's height when given), they cover the
+    ground under the vehicle at every frame, and their lines are at fixed world positions
+    (multiples of the 0.5 m spacing) however far the vehicle flies (here 3 m from the
+    origin, outside the grid Meshcat draws around it)."""
+    t, q = hover_series(model)
+    q[:, 0] += 3.0  # fly far from the world origin
+    takeoff = GroundContact(model, Ground()).height_m
+    for ground, expected in ((None, takeoff), (-0.5, -0.5)):
+        page = animation_html(model, t, q, follow=follow, ground_height_m=ground)
+        frames = [0, len(t) - 1] if follow else [None]
+        for frame in frames:
+            lines = _grid_lines_world_m(page, frame)
+            np.testing.assert_allclose(lines[..., 2], expected, atol=1e-6)
+            ends = lines[..., :2] / GRID_SPACING_M  # one coordinate of each line is fixed
+            fixed = np.where(lines[:, 0, 0] == lines[:, 1, 0], ends[:, 0, 0], ends[:, 0, 1])
+            np.testing.assert_allclose(fixed, np.round(fixed), atol=1e-5)
+            pieces = np.linalg.norm(lines[:, 1] - lines[:, 0], axis=1)
+            np.testing.assert_allclose(pieces, GRID_SPACING_M, atol=1e-6)  # cut in pieces
+            k = 0 if frame is None else frame
+            lo, hi = lines[..., :2].min(axis=(0, 1)), lines[..., :2].max(axis=(0, 1))
+            assert np.all(lo + 5.0 < q[k, :2]) and np.all(q[k, :2] < hi - 5.0), (lo, hi)
 
 
 def test_camera_framing_the_whole_path_without_follow(model):
@@ -215,7 +266,9 @@ def test_camera_framing_the_whole_path_without_follow(model):
     x, y, z = (0.5 * (start + end)).tolist()
     np.testing.assert_allclose(target, [x, z, -y], atol=1e-12)  # three.js y-up coordinates
     assert 0.5 < np.linalg.norm(position - target) < 3.0
-    assert not any(c.get("path") in CENTRED_NODES for c in decode_commands(page))
+    moved = [c for c in decode_commands(page) if c.get("path") in CENTRED_NODES]
+    assert [(c["type"], c["path"]) for c in moved] == [("set_object", GRID_NODE),
+                                                       ("set_transform", GRID_NODE)]
 
 
 def test_player_bar_reads_the_simulated_time(model):

@@ -15,6 +15,18 @@ translating with the vehicle sees: the ground grid and the trail move past, the 
 where the orbit target is, and the camera keeps its offset (seen from slightly above, front
 right, :data:`FOLLOW_OFFSET_WORLD_M`). Dragging the view orbits about the vehicle.
 
+The ground grid is the exception. Meshcat's own ``/Grid`` is a 20 m square around the world
+origin whose lines run its whole width, so the camera, a few decimetres above it, is inside
+the span of most of them; a renderer that drops a line with an end behind the camera (the
+headless Chromium of the tests does) draws only the few lines entirely in front of it: a band
+near the horizon, never under the vehicle. :func:`draw_grid` replaces it by the same grid cut
+into :data:`GRID_SPACING_M` pieces (each piece is drawn or not on its own). It is drawn **at
+the ground's height** (:attr:`quadmanip.scenario.Ground.height_m`, the take-off
+height by default), **under the vehicle**: its centre is the grid point nearest below the
+base (:func:`grid_position`), so its lines stay at fixed world positions (multiples of
+:data:`GRID_SPACING_M`) and move past as the vehicle drifts, and the height above them reads
+the vehicle's height above the ground.
+
 The live viewer sets those transforms at every sample; an animation page carries them as
 animation tracks, one key per frame.
 """
@@ -36,10 +48,20 @@ __all__ = [
     "CameraView",
     "centring_matrix",
     "set_centre",
+    "GRID_NODE",
+    "GRID_SPACING_M",
+    "grid_position",
+    "place_grid",
+    "draw_grid",
 ]
 
-CENTRED_NODES = ("/meshcat", "/Grid", "/Axes")
-"""Meshcat frames translated by ``-p`` to draw the scene centred on the point ``p``."""
+GRID_NODE = "/Grid"
+"""Meshcat's ground grid (a 20 m square of 0.5 m squares in its plane z = 0)."""
+GRID_SPACING_M = 0.5
+"""Side [m] of the squares of Meshcat's grid (``THREE.GridHelper(20, 40)``)."""
+CENTRED_NODES = ("/meshcat", GRID_NODE, "/Axes")
+"""Meshcat frames moved to draw the scene centred on the point ``p``: ``/meshcat`` and
+``/Axes`` translated by ``-p``, the grid to :func:`grid_position`."""
 
 _VEHICLE_HALF_SPAN_M = 0.3
 """Half the extent [m] kept around the base path when framing the camera (mesh + arm)."""
@@ -123,9 +145,71 @@ def centring_matrix(centre_world_m: np.ndarray) -> np.ndarray:
     return m
 
 
-def set_centre(viewer: Any, centre_world_m: np.ndarray) -> None:
+GRID_HALF_SIZE_M = 10.0
+"""Half the side [m] of the ground grid (Meshcat's: 20 m)."""
+GRID_COLOR = 0x8C8C8C
+"""Colour of the ground grid's lines (a mid grey, as Meshcat's)."""
+
+
+def grid_segments_m() -> np.ndarray:
+    """(3, 2 K) float32 end points [m] of the ground grid's pieces, in its plane z = 0: the
+    lines x, y = k · :data:`GRID_SPACING_M` for |k| ≤ 20, each cut into pieces one square
+    long."""
+    n = int(round(GRID_HALF_SIZE_M / GRID_SPACING_M))
+    ticks = GRID_SPACING_M * np.arange(-n, n + 1)
+    starts, ends = ticks[:-1], ticks[1:]
+    lines, pieces = np.repeat(ticks, starts.size), np.tile(starts, ticks.size)
+    stops = np.tile(ends, ticks.size)
+    zero = np.zeros_like(lines)
+    along_x = np.stack([np.stack([pieces, lines, zero]), np.stack([stops, lines, zero])], axis=2)
+    along_y = np.stack([np.stack([lines, pieces, zero]), np.stack([lines, stops, zero])], axis=2)
+    points = np.concatenate([along_x, along_y], axis=1).reshape(3, -1)  # start, end, ...
+    return np.ascontiguousarray(points.astype(np.float32))
+
+
+def draw_grid(viewer: Any) -> None:
+    """Replace Meshcat's grid object in ``viewer`` (a ``meshcat.Visualizer``) by
+    :func:`grid_segments_m` (same size, spacing and plane; see the module docstring)."""
+    import meshcat.geometry as mg
+
+    viewer[GRID_NODE].set_object(
+        mg.LineSegments(mg.PointsGeometry(grid_segments_m()),
+                        mg.LineBasicMaterial(color=GRID_COLOR))  # fmt: skip
+    )
+
+
+def grid_position(
+    under_world_m: np.ndarray, ground_height_m: float | None, centred: bool = True
+) -> np.ndarray:
+    """Where Meshcat's grid is drawn [m] (its node's translation): centred on the grid point
+    nearest to ``under_world_m`` horizontally (multiples of :data:`GRID_SPACING_M`, so its
+    lines keep their world positions), at world height ``ground_height_m`` (``None``: no
+    ground, world z = 0). With ``centred`` (the scene drawn centred on ``under_world_m``) the
+    position is relative to that point, as the scene's other frames are."""
+    p = np.asarray(under_world_m, dtype=float).reshape(3)
+    z = 0.0 if ground_height_m is None else float(ground_height_m)
+    grid = np.array([*(GRID_SPACING_M * np.round(p[:2] / GRID_SPACING_M)), z])
+    return grid - p if centred else grid
+
+
+def place_grid(
+    viewer: Any, under_world_m: np.ndarray, ground_height_m: float | None, centred: bool
+) -> None:
+    """Move the grid of the ``meshcat.Visualizer`` ``viewer`` to :func:`grid_position`."""
+    m = np.eye(4)
+    m[:3, 3] = grid_position(under_world_m, ground_height_m, centred)
+    viewer[GRID_NODE].set_transform(m)
+
+
+def set_centre(
+    viewer: Any, centre_world_m: np.ndarray, ground_height_m: float | None = None
+) -> None:
     """Draw the scene of the ``meshcat.Visualizer`` ``viewer`` centred on ``centre_world_m``
-    (world frame) [m]: the camera's orbit target is then that point."""
+    (world frame) [m]: the camera's orbit target is then that point; the grid lies under it
+    at ``ground_height_m`` [m] (:func:`grid_position`)."""
     m = centring_matrix(centre_world_m)
     for node in CENTRED_NODES:
-        viewer[node].set_transform(m)
+        if node == GRID_NODE:
+            place_grid(viewer, centre_world_m, ground_height_m, centred=True)
+        else:
+            viewer[node].set_transform(m)

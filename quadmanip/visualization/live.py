@@ -3,8 +3,11 @@
 * :class:`LiveViewer` starts ``python -m meshcat.servers.zmqserver`` (its own process, stopped
   by its own pid), loads the robot, and shows configurations as they come. The camera follows
   the vehicle (the scene is drawn centred on its base, see
-  :mod:`quadmanip.visualization.camera`) and the simulated time is written in the view's top
-  centre (a text texture on a plane attached to the camera).
+  :mod:`quadmanip.visualization.camera`), the ground grid lies at the ground's height under
+  it, and the simulated time is written in the view's top centre (a text texture on a plane
+  attached to the camera). ``start(q0, t_s=0.0)`` shows the first state (the scene centred on
+  it, the vehicle and the clock) before the URL is handed out, so a browser opening the page
+  never sees Meshcat's default view.
 * :meth:`LiveViewer.on_sample` is the ``on_sample(t_s, q)`` callback of
   :func:`quadmanip.simulate`: it paces the stream with a :class:`RealTimePacer` (real time by
   default, ``speed`` times faster) and hands the sample to a sender thread. The simulation
@@ -38,7 +41,7 @@ import pinocchio as pin
 
 from ..errors import ParameterError, StateError
 from ..model import QuadManipModel
-from .camera import CameraView, set_centre
+from .camera import CameraView, draw_grid, place_grid, set_centre
 from .meshcat_viewer import (
     _TRAIL_COLOR,
     ROBOT_NODE,
@@ -46,6 +49,7 @@ from .meshcat_viewer import (
     base_positions,
     build_visual_model,
     check_series,
+    grid_height_m,
 )
 
 __all__ = ["CLOCK_NODE", "LiveViewer", "RealTimePacer", "check_speed"]
@@ -171,6 +175,10 @@ class LiveViewer:
             :meth:`CameraView.following`.
         host: Interface the server's web page listens on: this machine only by default;
             ``"0.0.0.0"`` to show the scene to other machines.
+        ground_height_m: World z of the ground [m] (a scenario's
+            :attr:`~quadmanip.scenario.Ground.height_m`), where the grid is drawn under the
+            vehicle; ``None``: the take-off height
+            (:func:`~quadmanip.visualization.meshcat_viewer.grid_height_m`).
 
     The server (``quadmanip.visualization._server``) ends with this process whatever ends it
     (Ctrl-C, SIGTERM, SIGKILL): it asks the kernel for a signal at its parent's death and
@@ -189,10 +197,13 @@ class LiveViewer:
         camera: CameraView | None = None,
         trail: bool = True,
         host: str = "127.0.0.1",
+        ground_height_m: float | None = None,
     ):
         self.host = check_host(host)
         if not isinstance(model, QuadManipModel):
             raise ParameterError(f"model must be a QuadManipModel; got {model!r}"[:200])
+        self.ground_height_m = grid_height_m(model, ground_height_m)
+        """World z of the ground [m], where the grid is drawn."""
         from ..scenario_bounds import BOUNDS
 
         bound = BOUNDS["LiveViewer.timeout_s"]
@@ -242,10 +253,16 @@ class LiveViewer:
         for a server that did not answer in time), or ``None``."""
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self) -> LiveViewer:
-        """Start the server and load the robot (no browser is opened)."""
+    def start(self, q0: np.ndarray | None = None, t_s: float | None = None) -> LiveViewer:
+        """Start the server and load the robot (no browser is opened).
+
+        With ``q0`` (nq,), the first state: the scene is set on it (centred, the grid under
+        it, the vehicle shown and, with ``t_s`` [s], the clock) before this returns, so the
+        page shows it from the moment it is opened. Without, the vehicle appears with the
+        first sample of :meth:`on_sample` (when following)."""
         if self._viz is not None:
             return self
+        first = None if q0 is None else self._checked(q0)
         self._stopping = False
         import zmq
         from pinocchio.visualize import MeshcatVisualizer
@@ -275,15 +292,19 @@ class LiveViewer:
             window.zmq_socket.setsockopt(zmq.REQ_RELAXED, 1)
             window.zmq_socket.setsockopt(zmq.REQ_CORRELATE, 1)
             viz.loadViewerModel(rootNodeName=ROBOT_NODE)
-            q0 = pin.neutral(self.model.model)
+            draw_grid(viz.viewer)
+            shown = pin.neutral(self.model.model) if first is None else first
             if self.follow:
                 CameraView((0.0, 0.0, 0.0), self.camera.offset_world_m).apply(viz.viewer)
             else:
-                CameraView.framing(base_positions(self.model, q0)).apply(viz.viewer)
+                view = CameraView.framing(base_positions(self.model, shown))
+                view.apply(viz.viewer)
+                place_grid(viz.viewer, np.asarray(view.target_world_m), self.ground_height_m,
+                           centred=False)  # fmt: skip
             if self.show_time:
                 _place_clock(viz.viewer)
-            self.display(q0)
-            if self.follow:
+            self.display(shown, t_s=None if first is None else t_s)
+            if self.follow and first is None:
                 # The robot appears with the first sample, once the scene is centred on it: a
                 # frame moves the robot and then the scene (two messages), which would show it
                 # off-centre by its whole distance from the origin in between.
@@ -397,7 +418,7 @@ class LiveViewer:
         viz.display(qq)
         base = base_positions(self.model, qq)[0]
         if self.follow:
-            set_centre(viz.viewer, base)
+            set_centre(viz.viewer, base, self.ground_height_m)
             if self._robot_hidden and t_s is not None:  # the first sample: now show it
                 viz.viewer[ROBOT_NODE].set_property("visible", True)
                 self._robot_hidden = False

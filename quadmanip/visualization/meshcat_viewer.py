@@ -32,7 +32,15 @@ from .._files import atomic_write_text
 from ..errors import ModelError, OutputError, ParameterError, StateError
 from ..model import QuadManipModel
 from ..urdf import package_dirs
-from .camera import CENTRED_NODES, CameraView, set_centre
+from .camera import (
+    CENTRED_NODES,
+    GRID_NODE,
+    CameraView,
+    draw_grid,
+    grid_position,
+    place_grid,
+    set_centre,
+)
 from .recording import RecordingWindow
 
 __all__ = [
@@ -43,6 +51,7 @@ __all__ = [
     "build_visual_model",
     "base_positions",
     "check_series",
+    "grid_height_m",
     "animation_html",
     "write_animation_html",
     "static_scene_html",
@@ -100,6 +109,25 @@ def check_series(model: QuadManipModel, t_s, q) -> tuple[np.ndarray, np.ndarray]
             f"base quaternions in q must be unit; got norm {norms[bad]:.9g} at sample {bad}"
         )
     return t, qs
+
+
+def grid_height_m(model: QuadManipModel, ground_height_m: float | None = None) -> float:
+    """World z [m] where the ground grid is drawn: ``ground_height_m`` (a scenario's
+    :attr:`~quadmanip.scenario.Ground.height_m`) when given, else the take-off height of
+    ``model`` (where the feet of the level vehicle with its base at the origin touch,
+    :attr:`quadmanip.contact.GroundContact.height_m`; 0 for the pivot bench)."""
+    if ground_height_m is not None:
+        value = float(ground_height_m)
+        if not np.isfinite(value):
+            raise ParameterError(f"ground_height_m must be a finite number [m]; got "
+                                 f"{ground_height_m!r}")  # fmt: skip
+        return value
+    if model.root != "free_flyer":
+        return 0.0
+    from ..contact import GroundContact
+    from ..scenario import Ground
+
+    return float(GroundContact(model, Ground()).height_m)
 
 
 def _check_fps(fps: float) -> float:
@@ -194,6 +222,7 @@ class _Scene:
             )
         if not show_robot:
             self.viewer[ROBOT_NODE].set_property("visible", False)
+        draw_grid(self.viewer)
 
     def node_name(self, geometry: pin.GeometryObject) -> str:
         return self.viz.getViewerNodeName(geometry, pin.GeometryType.VISUAL)
@@ -221,18 +250,24 @@ class _Scene:
             mg.Line(mg.PointsGeometry(points), mg.LineBasicMaterial(color=_TRAIL_COLOR))
         )
 
-    def animate(self, series: ResampledSeries, centres_world_m: np.ndarray | None) -> None:
+    def animate(
+        self, series: ResampledSeries, centres_world_m: np.ndarray | None, ground_height_m: float
+    ) -> None:
         """Animate the visuals along ``series``; with ``centres_world_m`` (F, 3) [m], also
         the frames :data:`~quadmanip.visualization.camera.CENTRED_NODES` (the scene is
-        drawn centred on those points, one per frame)."""
+        drawn centred on those points, one per frame, the grid under them at
+        ``ground_height_m`` [m], :func:`~quadmanip.visualization.camera.grid_position`)."""
         from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
         tracks: dict[str, dict[str, AnimationTrack]] = {}
         frames = list(range(series.q.shape[0]))
         if centres_world_m is not None:
             shift = [[float(-c) for c in p] for p in centres_world_m]
+            grid = [[float(c) for c in grid_position(p, ground_height_m)]
+                    for p in centres_world_m]  # fmt: skip
             for node in CENTRED_NODES:
-                tracks[node] = {"position": AnimationTrack("position", "vector3", frames, shift)}
+                values = grid if node == GRID_NODE else shift
+                tracks[node] = {"position": AnimationTrack("position", "vector3", frames, values)}
         for qk in series.q:
             for name, pos, rot, scale in self.placements(qk):
                 t = tracks.setdefault(
@@ -275,6 +310,7 @@ def animation_html(
     camera: CameraView | None = None,
     show_robot: bool = True,
     follow: bool = True,
+    ground_height_m: float | None = None,
 ) -> str:
     """A self-contained HTML page animating the configurations ``q`` at times ``t_s``.
 
@@ -292,6 +328,10 @@ def animation_html(
         follow: The camera follows the vehicle: every frame is drawn centred on the base
             position (see :mod:`quadmanip.visualization.camera`), so the vehicle stays at
             the centre of the view, seen from slightly above.
+        ground_height_m: World z of the ground [m] (a scenario's
+            :attr:`~quadmanip.scenario.Ground.height_m`); ``None``: the take-off height
+            (:func:`grid_height_m`). Meshcat's grid is drawn there, under the vehicle
+            (:func:`~quadmanip.visualization.camera.grid_position`).
 
     The page plays once on load. A bar at its bottom has a play/pause button, a time slider
     and the simulated time ``t = ... s`` (``t_s`` of the frame shown); Meshcat's own controls
@@ -299,6 +339,7 @@ def animation_html(
     time 0 is ``t_s[0]``).
     """
     series = resample(model, t_s, q, fps)
+    ground = grid_height_m(model, ground_height_m)
     scene = _Scene(model, title or "quadmanip animation", title is not None, show_robot)
     scene.window.player_start_time_s = float(series.time_s[0])
     base = base_positions(model, series.q)
@@ -307,11 +348,12 @@ def animation_html(
         scene.trail(base)
     if follow:
         view = CameraView((0.0, 0.0, 0.0), (camera or CameraView.following()).offset_world_m)
-        set_centre(scene.viewer, base[0])
+        set_centre(scene.viewer, base[0], ground)
     else:
         view = camera or CameraView.framing(base)
+        place_grid(scene.viewer, np.asarray(view.target_world_m), ground, centred=False)
     view.apply(scene.viewer)
-    scene.animate(series, base if follow else None)
+    scene.animate(series, base if follow else None, ground)
     return scene.viewer.static_html()
 
 
@@ -341,22 +383,26 @@ def static_scene_html(
     *,
     camera: CameraView | None = None,
     follow: bool = True,
+    ground_height_m: float | None = None,
 ) -> str:
     """A self-contained HTML page of one configuration ``q`` (no animation, no trail).
 
-    ``camera`` and ``follow`` as in :func:`animation_html`: by default the view is centred
-    on the vehicle's base, seen from :meth:`CameraView.following`.
+    ``camera``, ``follow`` and ``ground_height_m`` as in :func:`animation_html`: by default
+    the view is centred on the vehicle's base, seen from :meth:`CameraView.following`, the
+    grid at the take-off height under it.
     """
     qq = np.asarray(q, dtype=float)
     check_series(model, [0.0], qq.reshape(1, -1) if qq.ndim == 1 else qq)
     scene = _Scene(model, title or "quadmanip", title is not None, show_robot=True)
     scene.viz.display(qq)
     base = base_positions(model, qq)
+    ground = grid_height_m(model, ground_height_m)
     if follow:
         view = CameraView((0.0, 0.0, 0.0), (camera or CameraView.following()).offset_world_m)
-        set_centre(scene.viewer, base[0])
+        set_centre(scene.viewer, base[0], ground)
     else:
         view = camera or CameraView.framing(base)
+        place_grid(scene.viewer, np.asarray(view.target_world_m), ground, centred=False)
     view.apply(scene.viewer)
     return scene.viewer.static_html()
 
