@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import quadmanip
-from quadmanip.sweep import fly_chunk, load_sweep
+from quadmanip.sweep import SweepTable, fly_chunk, load_sweep, summary_figure
 
 STUDIES = Path(quadmanip.__file__).resolve().parent / "studies"
 
@@ -75,3 +75,50 @@ def test_the_load_sensitivity_figure_data_is_what_the_shipped_study_flies():
             assert row[name] == pytest.approx(float(old[name]), rel=1e-6), (row["flight"], name)
     paper = next(r for r in rows if r["load_mass_true_kg"] == 0.11)
     assert round(paper["max_horizontal_error_m_after_15s"], 3) == 0.291  # the README's figure
+
+
+FIGURES = Path(__file__).resolve().parents[1] / "notebooks" / "figures"
+
+
+def _study_table(name: str) -> SweepTable:
+    """The README's table of the shipped study ``name`` (notebooks/figures/<name>.csv, what
+    ``quadmanip sweep quadmanip/studies/<name>.toml`` wrote) with its spec."""
+    back = SweepTable.read_csv(FIGURES / f"{name}.csv")
+    return SweepTable(back.columns, back.rows, load_sweep(STUDIES / f"{name}.toml"))
+
+
+def test_the_domain_of_attraction_figure_draws_its_criteria():
+    """Its axes in words and units, a dashed line at the 5° settle tilt (x: initial tilt) and
+    one at 15 s (y: the time to settle), and a legend that counts the flights by outcome."""
+    table = _study_table("domain_of_attraction")
+    (ax,) = summary_figure(table).axes
+    assert ax.get_xlabel() == "initial tilt [deg]"
+    assert ax.get_ylabel() == "time to settle below 5° tilt [s]"
+    vertical = [ln for ln in ax.get_lines() if list(ln.get_xdata()) == [5.0, 5.0]]
+    horizontal = [ln for ln in ax.get_lines() if list(ln.get_ydata()) == [15.0, 15.0]]
+    assert len(vertical) == 1 and len(horizontal) == 1
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert texts == [
+        "flown to the end (142)",
+        "not survived, not stopped (131)",
+        "not survived: stopped (358)",
+        "settled: tilt < 5°",
+        "15 s: the metrics 'after 15 s' start",
+    ], texts
+    assert ax.get_ylim()[1] > 15.0  # the 15 s line and the stopped flights above it shown
+
+
+def test_the_load_arm_envelope_figure_draws_each_stopped_flight():
+    """The four flights stopped at 0.2 kg are four ✕ (not one), each in its pose's colour; the
+    legend names the pose by its parameter path; the axes are in words with units."""
+    table = _study_table("load_arm_envelope")
+    (ax,) = summary_figure(table).axes
+    assert ax.get_xlabel() == "true load mass [kg]"
+    assert ax.get_ylabel() == "max horizontal error after 15 s [m]"
+    (marks,) = [c for c in ax.collections if c.get_gid() == "stopped"]
+    points = marks.get_offsets()
+    assert len(points) == 4 and len({tuple(p) for p in points.tolist()}) == 4
+    assert set(points[:, 0].tolist()) == {0.2}
+    assert len({tuple(c) for c in marks.get_edgecolors().round(3).tolist()}) == 4
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "arm_targets[0].angles_deg = [0, 45, 45]" in texts, texts

@@ -19,8 +19,10 @@ from quadmanip.sweep import (
     SweepError,
     SweepSpec,
     SweepTable,
+    column_label,
     convergence_time_s,
     load_sweep,
+    summary_figure,
     sweep,
 )
 
@@ -216,6 +218,71 @@ def test_a_diverging_flight_is_diagnosed_in_its_row():
     assert bad["survival_failed"] == "stopped" and "tilt" in bad["survival_detail"]
     assert "tilt" in bad["divergence_cause"] and bad["divergence_time_s"] <= 0.01
     assert math.isnan(bad["tilt_convergence_time_s"])
+
+
+@pytest.fixture(scope="module")
+def figure_table() -> SweepTable:
+    """A real sweep grouped by a gain: two of its flights per true load start tilted 120°
+    and are stopped at once (four stopped flights, two at each x)."""
+    return sweep(
+        base="paper",
+        scenario=SHORT,
+        grid={
+            "load_mass_true_kg": [0.05, 0.11],
+            "gains.position.z.a1": [2.1, 2.4],
+            "initial.quat_wxyz": [[1.0, 0.0, 0.0, 0.0], [0.5, 0.8660254037844386, 0.0, 0.0]],
+        },
+        metrics=["max_horizontal_error_m_after_0.1s", "tilt_convergence_time_s",
+                 "max_abs_torque_Nm"],
+        metrics_after_s=0.1,
+        figure={"x": "load_mass_true_kg", "y": "max_horizontal_error_m_after_0.1s",
+                "group": "gains.position.z.a1"},
+    )
+
+
+def test_summary_figure_labels_in_words_with_units(figure_table):
+    """Axis labels are words with units, never the raw column names; the legend names the
+    grouping parameter by its whole path and its value."""
+    (ax,) = summary_figure(figure_table).axes
+    assert ax.get_xlabel() == "true load mass [kg]"
+    assert ax.get_ylabel() == "max horizontal error after 0.1 s [m]"
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "gains.position.z.a1 = 2.1" in texts and "gains.position.z.a1 = 2.4" in texts, texts
+    (ax,) = summary_figure(figure_table, y="max_abs_torque_Nm", x="initial.quat_wxyz[0]").axes
+    assert ax.get_ylabel() == "max |Γ1| [N·m]" and ax.get_xlabel() == "initial.quat_wxyz[0]"
+
+
+@pytest.mark.parametrize(
+    ("column", "label"),
+    [
+        ("max_horizontal_error_m_after_15s", "max horizontal error after 15 s [m]"),
+        ("max_tilt_deg_after_15s", "max tilt after 15 s [deg]"),
+        ("tilt_convergence_time_s", "time to settle below 5° tilt [s]"),
+        ("initial_rate_rad_s", "initial body rate |ω| [rad/s]"),
+        ("max_thrust_N", "max thrust [N]"),
+        ("max_abs_torque_Nm[2]", "max |Γ3| [N·m]"),
+        ("rotor_saturation_fraction", "share of the run with a rotor saturated"),
+        ("arm_targets[0].angles_deg[1]", "arm_targets[0].angles_deg[1] [deg]"),
+        ("gains.position.z.a1", "gains.position.z.a1"),
+    ],
+)
+def test_column_labels(column, label):
+    assert column_label(column, _grid_spec()) == label
+
+
+def test_summary_figure_draws_every_stopped_flight(figure_table):
+    """The four stopped flights (two at each true load) are four ✕, none on another, each in
+    its group's colour, counted in the legend."""
+    stopped = [r for r in figure_table.rows if math.isfinite(r["divergence_time_s"])]
+    assert len(stopped) == 4
+    (ax,) = summary_figure(figure_table).axes
+    (marks,) = [c for c in ax.collections if c.get_gid() == "stopped"]
+    points = marks.get_offsets()
+    assert len(points) == 4 and len({tuple(p) for p in points.tolist()}) == 4, points
+    assert sorted(points[:, 0].tolist()) == [0.05, 0.05, 0.11, 0.11]
+    colours = {tuple(c) for c in marks.get_edgecolors().round(3).tolist()}
+    assert len(colours) == 2  # one per value of the gain
+    assert "not survived: stopped (4)" in [t.get_text() for t in ax.get_legend().get_texts()]
 
 
 def test_convergence_time():
