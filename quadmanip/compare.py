@@ -54,6 +54,8 @@ __all__ = [
     "run_variant",
     "compare",
     "write_comparison",
+    "overlay_figure",
+    "load_schedule",
     "markdown_table",
     "add_compare_command",
 ]
@@ -101,6 +103,9 @@ class ComparisonRun:
         tilt_deg: Tilt of z_b from world z [deg].
         load_estimate_kg: The controller's load estimate [kg].
         load_true_kg: The true load [kg].
+        schedule_t_s: Times [s] of the scenario's true load schedule over its whole horizon
+            (0, each load change, the scenario's end), whether the run got there or not.
+        schedule_load_kg: The true load [kg] from each of those times on.
     """
 
     row: dict[str, Any]
@@ -109,6 +114,17 @@ class ComparisonRun:
     tilt_deg: np.ndarray
     load_estimate_kg: np.ndarray
     load_true_kg: np.ndarray
+    schedule_t_s: np.ndarray | None = None
+    schedule_load_kg: np.ndarray | None = None
+
+
+def load_schedule(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The true load of ``scenario`` over its horizon, as steps: times [s] (0, each load
+    change, ``duration_s``) and the load [kg] from each time on."""
+    times = sorted({0.0, *(c.time_s for c in scenario.load_mass_changes
+                           if c.time_s < scenario.duration_s)})  # fmt: skip
+    masses = [scenario.load_mass_at(t) for t in times]
+    return np.array([*times, scenario.duration_s]), np.array([*masses, masses[-1]])
 
 
 def event_time_s(scenario: Scenario, paper: Scenario | None = None) -> float:
@@ -185,7 +201,8 @@ def run_variant(scenario: str | Scenario, variant: str,
         "diagnostic": "" if diag is None else f"{diag.cause}",
     }
     k = slice(None, None, _FIGURE_EVERY)
-    return ComparisonRun(row, t[k].copy(), err[k].copy(), tilt[k].copy(), est[k].copy(), true[k])
+    return ComparisonRun(row, t[k].copy(), err[k].copy(), tilt[k].copy(), est[k].copy(), true[k],
+                         *load_schedule(sc))  # fmt: skip
 
 
 def _run_pair(pair: tuple[str | Scenario, str]) -> ComparisonRun:
@@ -344,13 +361,15 @@ def _csv_text(runs: Sequence[ComparisonRun]) -> str:
     return buf.getvalue()
 
 
-def _overlay_png(scenario: str, runs: Sequence[ComparisonRun]) -> bytes:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
+def overlay_figure(scenario: str, runs: Sequence[ComparisonRun]):
+    """The overlay figure of ``overlay_<scenario>.png``: position error, tilt and load
+    estimate of each variant's run over time, and the scenario's true load over its whole
+    horizon (:attr:`ComparisonRun.schedule_t_s`)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(9, 7), layout="constrained")
+    FigureCanvasAgg(fig)
     ax_err, ax_tilt, ax_est = fig.subplots(3, 1, sharex=True)
     for run in runs:
         failed = run.row.get("survival_failed", "")  # a kept row of an older comparison
@@ -359,7 +378,18 @@ def _overlay_png(scenario: str, runs: Sequence[ComparisonRun]) -> bytes:
         ax_tilt.plot(run.t_s, run.tilt_deg, lw=1)
         ax_est.plot(run.t_s, run.load_estimate_kg, lw=1)
     if runs:
-        ax_est.plot(runs[0].t_s, runs[0].load_true_kg, "k--", lw=1, label="true load")
+        # The true load is the scenario's, over its whole horizon (a variant that stopped
+        # early does not end it); a run kept by an older comparison has its samples only.
+        with_schedule = [r for r in runs if r.schedule_t_s is not None]
+        if with_schedule:
+            first = with_schedule[0]
+            line = ax_est.plot(first.schedule_t_s, first.schedule_load_kg, "k--", lw=1,
+                               drawstyle="steps-post", label="true load")[0]  # fmt: skip
+        else:
+            longest = max(runs, key=lambda r: float(r.t_s[-1]) if r.t_s.size else -math.inf)
+            line = ax_est.plot(longest.t_s, longest.load_true_kg, "k--", lw=1,
+                               label="true load")[0]  # fmt: skip
+        line.set_gid("true_load")
         ax_est.legend(loc="best", fontsize=7)
     ax_err.set_yscale("log")
     ax_err.set_ylabel("position error [m]")
@@ -368,8 +398,12 @@ def _overlay_png(scenario: str, runs: Sequence[ComparisonRun]) -> bytes:
     ax_est.set_xlabel("t [s]")
     ax_err.set_title(f"{scenario}: the variants overlaid")
     ax_err.legend(loc="best", fontsize=7, ncol=2)
+    return fig
+
+
+def _overlay_png(scenario: str, runs: Sequence[ComparisonRun]) -> bytes:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
+    overlay_figure(scenario, runs).savefig(buf, format="png", dpi=100)
     return buf.getvalue()
 
 
@@ -485,6 +519,8 @@ def _save_run(run: ComparisonRun, path: Path) -> None:
         "load_estimate_kg": run.load_estimate_kg, "load_true_kg": run.load_true_kg,
         "row_json": np.array(json.dumps(run.row)),
     }  # fmt: skip
+    if run.schedule_t_s is not None:
+        arrays["schedule_t_s"], arrays["schedule_load_kg"] = run.schedule_t_s, run.schedule_load_kg
     with atomic_write(path, "wb") as fh:
         np.savez(fh, **arrays)
 
@@ -493,9 +529,11 @@ def _load_run(path: Path) -> ComparisonRun:
     import json
 
     with np.load(path, allow_pickle=False) as data:
+        schedule = ((data["schedule_t_s"], data["schedule_load_kg"])
+                    if "schedule_t_s" in data.files else (None, None))  # fmt: skip
         return ComparisonRun(
             json.loads(str(data["row_json"])), data["t_s"], data["position_error_m"],
-            data["tilt_deg"], data["load_estimate_kg"], data["load_true_kg"],
+            data["tilt_deg"], data["load_estimate_kg"], data["load_true_kg"], *schedule,
         )  # fmt: skip
 
 

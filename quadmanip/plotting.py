@@ -57,6 +57,9 @@ EVENT_COLORS = {
     "rotor_fault": "black",
 }
 """Colour of the vertical line of each event kind."""
+SAMPLE_ESTIMATE_COLOR = "#b35806"
+"""Colour of the per-sample load estimate in Fig. 4's window zoom: a dark orange, clear on
+white (contrast 4.9:1) and apart from the running mean's green."""
 DIVERGENCE_COLOR = "red"
 """Colour of the solid vertical line at the time a stopped run diverged."""
 PLOT_LIMIT = 1e200
@@ -470,15 +473,16 @@ def _plot_window_zoom(ax: Axes, result: SimulationResult, kw: dict) -> None:
     run = running_load_estimate(result)
     shown: list[np.ndarray] = []
     if run.t_s.size:
-        _plot(
+        sample = _plot(
             ax,
             run.t_s,
             run.sample_load_mass_kg,
-            color="tab:olive",
-            linewidth=1.2,
+            color=SAMPLE_ESTIMATE_COLOR,
+            linewidth=1.6,
             label="u (R e3)·e3 / g − m0 per sample",
             **kw,
         )
+        sample.set_gid("sample_estimate")
         _plot(
             ax,
             run.t_s,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quadmanip.cli import main
-from quadmanip.compare import COLUMNS, compare, event_time_s, write_comparison
+from quadmanip.compare import COLUMNS, compare, event_time_s, overlay_figure, write_comparison
 from quadmanip.errors import ParameterError
 from quadmanip.scenario import load_scenario
 
@@ -64,6 +64,24 @@ def test_compare_rows_and_files(short_file, tmp_path):
     md = written["compare.md"].read_text().splitlines()
     assert md[0].startswith("| scenario | variant | survived |") and len(md) == 4
     assert written["overlay_short_a.png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_overlays_true_load_spans_the_horizon_when_the_first_variant_stops(tmp_path):
+    """Released upside down, the first variant is stopped within a few steps; the overlay's
+    true load is still the scenario's over its whole 4 s (with the drop at 2.5 s), not the
+    first run's few samples."""
+    path = tmp_path / "short_a.toml"
+    upside_down = "[initial]\nquat_wxyz = [0.0, 1.0, 0.0, 0.0]\n"
+    text = SHORT.format(tag="a").replace("[initial]\n", upside_down)
+    path.write_text(text)
+    runs = compare([str(path)], ["paper", "stiff_observer"], workers=1)
+    assert runs[0].row["diagnostic"] != "" and runs[0].t_s[-1] < 1.0  # stopped early
+    ax_est = overlay_figure("short_a", runs).axes[2]
+    (true,) = [ln for ln in ax_est.get_lines() if ln.get_gid() == "true_load"]
+    t, m = np.asarray(true.get_xdata()), np.asarray(true.get_ydata())
+    assert t[0] == 0.0 and t[-1] == 4.0, t
+    assert m[t < 2.5].tolist() == [0.11] * int(np.sum(t < 2.5)) and m[-1] == 0.0
+    assert "true load" in [x.get_text() for x in ax_est.get_legend().get_texts()]
 
 
 def test_cli_compare_with_two_workers(short_file, tmp_path, capsys):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.path import Path as MplPath
 
@@ -365,6 +366,15 @@ def test_fig4_draws_the_running_estimate(paper_run):
     np.testing.assert_array_equal(line.get_ydata(), run.running_load_mass_kg)
     labels = [ln.get_label() for ln in zoom.get_lines()]
     assert "u (R e3)·e3 / g − m0 per sample" in labels
+    (sample,) = [ln for ln in zoom.get_lines() if ln.get_gid() == "sample_estimate"]
+    np.testing.assert_array_equal(sample.get_ydata(), run.sample_load_mass_kg)
+    # Not faint: a solid line at least 1.5 pt wide whose colour stands out on white by at
+    # least 3:1 (WCAG contrast of relative luminances; tab:olive, the old one, is 2.0:1).
+    rgb = np.array(to_rgb(sample.get_color()))
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    luminance = float(linear @ [0.2126, 0.7152, 0.0722])
+    assert sample.get_linestyle() == "-" and sample.get_linewidth() >= 1.5
+    assert 1.05 / (luminance + 0.05) >= 3.0, sample.get_color()
     assert "running mean (m0 = 0.68 kg, default vehicle)" in labels
     lo, hi = zoom.get_ylim()  # magnified around the estimate, the truth and the samples
     assert lo < float(run.sample_load_mass_kg.min()) and hi > 0.110 and hi - lo < 1e-3
