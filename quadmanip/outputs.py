@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 import zipfile
 from pathlib import Path
@@ -210,10 +211,14 @@ def write_run_outputs(
             else:  # stopped before the first sample: show the last good state
                 t, q = np.array([result.final_t_s]), result.final_q[None, :]
             title = f"quadmanip: {result.scenario.name}"
+            note = None
             if result.diagnostic is not None:  # the page says the run stopped, when and why
                 title += f" — stopped: {result.diagnostic.cause}"
+                cause = re.sub(r" at t = \S+ s$", "", result.diagnostic.cause)  # said first
+                note = f"■ stopped at t = {result.diagnostic.time_s:.6g} s: {cause}"
             write_animation_html(stage / "animation.html", model, t, q, title=title,
-                                 ground_height_m=result.scenario.ground.height_m)
+                                 ground_height_m=result.scenario.ground.height_m,
+                                 note=note)  # fmt: skip
         missing = [n for n in names if not (stage / n).is_file()]
         if missing:
             raise OutputError(f"internal: the run did not produce {missing}")

@@ -197,6 +197,75 @@ def test_paper_animation_player_reads_the_time(paper_views):
         assert abs(float(slider) - t) < 0.04, (t, slider)
 
 
+_PLAYBACK_PROBE = (
+    "new Promise(function (r) { var a = viewer.animator.time, w = performance.now();"
+    " setTimeout(function () { r([viewer.animator.time - a, (performance.now() - w) / 1000,"
+    " viewer.animator.duration, viewer.animator.playing]); }, 3000); })"
+)
+
+
+def test_paper_animation_plays_at_the_recorded_pace(paper_page, tmp_path):
+    """Playing, the page advances one second of the run per second of wall time (its clip
+    time is the recorded time: frame k at t0 + k / fps), and the clip lasts the run's 40 s
+    (to its last 30 fps frame)."""
+    with LiveBrowser(tmp_path) as browser:
+        ((_, (advanced, wall, duration, playing)),) = browser.step_fragments(
+            paper_page, [], _PLAYBACK_PROBE
+        )
+    print(f"playing: {advanced:.3f} s of the run in {wall:.3f} s of wall time")
+    assert playing and abs(duration - 39.9667) < 1e-3, (playing, duration)
+    assert 0.85 < advanced / wall < 1.15, (advanced, wall)
+
+
+_STOPPED_TOML = """
+base = "paper"
+name = "knocked_over"
+duration_s = 4.0
+estimate_load = false
+arm_targets = []
+
+[initial]
+position_world_m = [0.0, 0.0, 1.0]
+
+[[disturbances]]  # 30 N on the end effector for 0.5 s: tilted past 90 deg at 1.168 s
+frame = "end_effector"
+point_local_m = [0.0, 0.0, 0.0]
+force_world_N = [30.0, 0.0, 0.0]
+start_s = 1.0
+duration_s = 0.5
+"""
+
+_NOTE_PROBE = (
+    "(function () { var e = document.getElementById('quadmanip-note'); return e === null ?"
+    " null : [e.textContent, getComputedStyle(e).color, e.offsetWidth, e.scrollWidth,"
+    " e.clientWidth, viewer.animator.duration]; })()"
+)
+
+
+def test_a_stopped_runs_animation_says_when_and_why_it_stopped(tmp_path):
+    """``quadmanip run`` of a run knocked over at 1.168 s: its page's player bar says, in
+    dark red and in full, when and why the run stopped; the clip ends there."""
+    scenario = tmp_path / "knocked_over.toml"
+    scenario.write_text(_STOPPED_TOML)
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "quadmanip", "run", str(scenario), "--out", str(out),
+         "--no-progress", "--no-figures"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode != 0 and "diverged at t = 1.168 s" in proc.stderr + proc.stdout
+    with LiveBrowser(tmp_path) as browser:
+        ((picture, probe),) = browser.step_fragments(out / "animation.html", [], _NOTE_PROBE)
+    assert probe is not None, "no note in the player bar"
+    text, colour, width, scroll, client, duration = probe
+    assert text == "■ stopped at t = 1.168 s: tilt 90.08 deg > max_tilt_deg = 90", text
+    assert colour == "rgb(176, 0, 0)" and width > 0 and scroll <= client + 1, probe
+    assert abs(duration - 1.1667) < 1e-3  # the last 30 fps frame before the stop
+    bar = picture[HEIGHT - PLAYER_BAR_PX :]
+    red = (bar[..., 0] > 130) & (bar[..., 1] < 70) & (bar[..., 2] < 70)
+    assert red.sum() > 300, f"no red note drawn in the player bar ({red.sum()} pixels)"
+
+
 # ------------------------------------------------------------------ a made-up hover clip
 def hover_series(model: QuadManipModel):
     """Hover at 1 m while the arm swings out (2 s on the frame grid)."""

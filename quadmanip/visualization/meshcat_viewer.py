@@ -311,6 +311,7 @@ def animation_html(
     show_robot: bool = True,
     follow: bool = True,
     ground_height_m: float | None = None,
+    note: str | None = None,
 ) -> str:
     """A self-contained HTML page animating the configurations ``q`` at times ``t_s``.
 
@@ -332,6 +333,8 @@ def animation_html(
             :attr:`~quadmanip.scenario.Ground.height_m`); ``None``: the take-off height
             (:func:`grid_height_m`). Meshcat's grid is drawn there, under the vehicle
             (:func:`~quadmanip.visualization.camera.grid_position`).
+        note: A line written in dark red in the player bar, after the clock (a stopped
+            run's page says there when and why it stopped).
 
     The page plays once on load. A bar at its bottom has a play/pause button, a time slider
     and the simulated time ``t = ... s`` (``t_s`` of the frame shown); Meshcat's own controls
@@ -342,6 +345,7 @@ def animation_html(
     ground = grid_height_m(model, ground_height_m)
     scene = _Scene(model, title or "quadmanip animation", title is not None, show_robot)
     scene.window.player_start_time_s = float(series.time_s[0])
+    scene.window.player_note = note
     base = base_positions(model, series.q)
     scene.viz.display(series.q[0])
     if trail:

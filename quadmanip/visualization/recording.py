@@ -79,6 +79,7 @@ body {{ margin: 0; }}
 #quadmanip-play {{ font: 15px sans-serif; min-width: 6em; }}
 #quadmanip-slider {{ flex: 1; }}
 #quadmanip-clock {{ font: bold 16px monospace; min-width: 9em; text-align: right; }}
+#quadmanip-note {{ font: bold 14px sans-serif; color: #b00000; max-width: 50%; }}
 </style>
 </head>
 <body>
@@ -130,7 +131,9 @@ _PLAYER = """<div id="quadmanip-player">
 <input id="quadmanip-slider" type="range" min="0" max="0" step="any" value="0"
   aria-label="animation time">
 <span id="quadmanip-clock">t = {start:.2f} s</span>
-</div>"""
+{note}</div>"""
+_NOTE = '<span id="quadmanip-note" title="{text}">{text}</span>\n'
+"""The player bar's note (a stopped run: when and why), dark red after the clock."""
 
 _PLAYER_JS = """<script>
 // Player bar: play/pause, time slider (clip time) and the simulated time of the frame shown.
@@ -188,6 +191,8 @@ class RecordingWindow:
         player_start_time_s: ``None``: no player bar. Otherwise the page shows a player bar
             (play/pause, time slider, clock) and its clock reads this time [s] plus the
             animation's clip time.
+        player_note: A line the player bar shows after its clock, in dark red (the stop of
+            a stopped run: when and why), or ``None``.
     """
 
     server_proc = None
@@ -202,6 +207,7 @@ class RecordingWindow:
         self.command_count = 0
         self.camera_target_world_m: tuple[float, float, float] | None = None
         self.player_start_time_s: float | None = None
+        self.player_note: str | None = None
 
     # The subset of ViewerWindow's interface that meshcat.Visualizer uses.
     def send(self, command: Any) -> None:
@@ -269,7 +275,8 @@ class RecordingWindow:
         player = player_js = ""
         if self.player_start_time_s is not None:
             start = float(self.player_start_time_s)
-            player = _PLAYER.format(start=start)
+            note = "" if not self.player_note else _NOTE.format(text=html.escape(self.player_note))
+            player = _PLAYER.format(start=start, note=note)
             player_js = _PLAYER_JS.format(start=json.dumps(start))
         return _PAGE.format(
             player=player,
