@@ -296,10 +296,10 @@ def compare(
     loaded = _load_all(scenarios)
     pairs = [(s, v) for s in loaded for v in names]
     check_pairs(pairs)
-    from tqdm.auto import tqdm
+    from .simulation import tqdm_class
 
-    bar = tqdm(total=len(pairs), desc="compare", unit="flight", disable=not progress,
-               leave=False)  # fmt: skip
+    bar = tqdm_class()(total=len(pairs), desc="compare", unit="flight", disable=not progress,
+                       leave=False)  # fmt: skip
     runs: dict[int, ComparisonRun] = dict(done or {})
     bar.update(len(runs))
     todo = [(i, p) for i, p in enumerate(pairs) if i not in runs]

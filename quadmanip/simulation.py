@@ -236,14 +236,20 @@ def build_closed_loop(
     )
 
 
-def _progress_bar(total: int, desc: str):
-    """A tqdm bar: the notebook widget when ipywidgets is there, plain text otherwise."""
+def tqdm_class():
+    """tqdm's bar class: the notebook widget when ipywidgets is there, plain text otherwise
+    (``tqdm.auto`` without ipywidgets would warn in a notebook)."""
     try:
         import ipywidgets  # noqa: F401
         from tqdm.auto import tqdm
     except ImportError:
         from tqdm import tqdm
-    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, leave=False)
+    return tqdm
+
+
+def _progress_bar(total: int, desc: str):
+    """A tqdm bar (:func:`tqdm_class`)."""
+    return tqdm_class()(total=total, desc=desc, unit="step", unit_scale=True, leave=False)
 
 
 def warm_up(

@@ -938,9 +938,9 @@ def _parse_cell(column: str, text: str) -> Any:
 
 # -------------------------------------------------------------------------------- sweep
 def _progress(total: int, desc: str, enabled: bool):
-    from tqdm.auto import tqdm
+    from .simulation import tqdm_class
 
-    return tqdm(total=total, desc=desc, unit="flight", disable=not enabled, leave=False)
+    return tqdm_class()(total=total, desc=desc, unit="flight", disable=not enabled, leave=False)
 
 
 def spec_fingerprint(spec: SweepSpec, flights: Sequence[Flight]) -> str:

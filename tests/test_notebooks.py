@@ -1,4 +1,5 @@
-"""The notebooks: committed without outputs, and each runs headless from top to bottom.
+"""The notebooks: committed with their outputs (``notebooks/store_outputs.py``: executed in
+full, Meshcat pages left out), and each runs headless from top to bottom.
 
 Each notebook is executed with nbclient in a kernel that runs this interpreter (a kernelspec
 written into a temporary folder), with ``MPLBACKEND=Agg`` and ``QUADMANIP_NOTEBOOK_FAST=1``,
@@ -110,15 +111,47 @@ def test_the_expected_notebooks_are_tested():
     assert tuple(p.name for p in NOTEBOOKS) == EXPECTED
 
 
+def _store_outputs():
+    """``notebooks/store_outputs.py`` as a module (it writes the stored notebooks)."""
+    import importlib.util
+
+    path = NOTEBOOK_DIR / "store_outputs.py"
+    spec = importlib.util.spec_from_file_location("store_outputs", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _check_quiet(name: str, nb) -> None:
+    """No error, nothing on stderr (a warning, a progress bar), no progress bar's remnant."""
+    for index, cell in enumerate(nb.cells):
+        if cell.cell_type != "code":
+            continue
+        kinds = [(o.output_type, o.get("name")) for o in cell.outputs]
+        assert ("error", None) not in kinds, f"{name} cell {index}: an error"
+        assert ("stream", "stderr") not in kinds, f"{name} cell {index}: {_stream_text(cell)!r}"
+        assert "%|" not in _stream_text(cell), f"{name} cell {index}: a progress bar is left"
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_is_committed_without_outputs(path):
+def test_notebook_is_committed_with_its_outputs(path):
+    """A reader on the web sees what a run shows: every code cell ran once, in order, in the
+    full mode; no error, warning or progress bar; the figures as PNG; a Meshcat page (over
+    1 MB) is left out with a note; the file stays under 1 MB."""
+    store = _store_outputs()
     nb = nbformat.read(path, as_version=4)
     nbformat.validate(nb)
-    for index, cell in enumerate(nb.cells):
-        if cell.cell_type == "code":
-            assert cell.outputs == [], f"{path.name} cell {index} has stored outputs"
-            assert cell.execution_count is None, f"{path.name} cell {index} has an execution count"
+    codes = [c for c in nb.cells if c.cell_type == "code"]
+    assert [c.execution_count for c in codes] == list(range(1, len(codes) + 1)), path.name
+    assert all(c.outputs for c in codes if "display(" in c.source or "print(" in c.source)
+    for cell in codes:
+        for output in cell.outputs:
+            assert len(json.dumps(output)) < store.MAX_OUTPUT_BYTES, path.name
+            assert "execution" not in cell.metadata
+    _check_quiet(path.name, nb)
     assert "widgets" not in nb.metadata, f"{path.name} stores widget state"
+    assert path.stat().st_size < 1_000_000, f"{path.name}: {path.stat().st_size} bytes"
+    _check_content(path.name, nb, fast=False)
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
@@ -173,14 +206,17 @@ def test_notebook_runs_headless_and_leaves_nothing_behind(path, kernel_spec_mana
         if cell.cell_type == "code":
             errors = [o for o in cell.outputs if o.output_type == "error"]
             assert errors == [], f"{path.name} cell {index}: {errors}"
+    _check_quiet(path.name, nb)
     _check_content(path.name, nb)
 
 
-def _check_content(name: str, nb) -> None:
-    """What each notebook must show: its figures, its Meshcat pages and its checks."""
+def _check_content(name: str, nb, fast: bool = True) -> None:
+    """What each notebook must show: its figures, its Meshcat pages (run) or the notes that
+    stand for them (stored) and its checks; ``fast``: run with QUADMANIP_NOTEBOOK_FAST."""
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     images = [o for o in outputs if "image/png" in o.get("data", {})]
-    pages = [o for o in outputs if "<iframe srcdoc=" in o.get("data", {}).get("text/html", "")]
+    mark = "<iframe srcdoc=" if fast else "not stored in the notebook: run the cell"
+    pages = [o for o in outputs if mark in o.get("data", {}).get("text/html", "")]
     text = "".join(_stream_text(c) for c in nb.cells if c.cell_type == "code")
     if name == "00_model_tour.ipynb":
         assert len(images) == 1 and len(pages) == 1
@@ -189,11 +225,11 @@ def _check_content(name: str, nb) -> None:
         assert "default passes: True; variant passes: False" in text
     elif name == "01_paper_scenario.ipynb":
         assert len(images) == 4 and len(pages) == 2
-        assert "fast mode: True" in text
+        assert f"fast mode: {fast}" in text
         assert "all targets met: True" in text
         assert "diverged: False" in text
     elif name == "02_beyond_the_paper.ipynb":
         assert len(images) == 1
-        assert "fast mode: True" in text
+        assert f"fast mode: {fast}" in text
         assert "stiff_observer survived: True" in text
         assert "observer cuts the peak error after the drop: True" in text

@@ -419,3 +419,19 @@ def test_cli_run_with_meshcat_stops_its_server(tmp_path, capsys):
                 os.kill(pid, signal.SIGKILL)
             with contextlib.suppress(ChildProcessError):
                 os.waitpid(pid, 0)
+
+
+def test_a_model_read_from_a_urdf_alone_has_its_grid_at_its_feet(tmp_path):
+    """A model from ``QuadManipModel.from_urdf`` carries no vehicle parameters (no contact
+    points): its page still draws, the grid at its lowest frame origin (the feet)."""
+    import quadmanip as qm
+
+    model = qm.QuadManipModel.from_urdf(qm.write_urdf(tmp_path / "v.urdf", qm.VehicleParams()))
+    assert model.params is None
+    page = static_scene_html(model, pin.neutral(model.model))
+    lines = _grid_lines_world_m(page, None)
+    data = model.model.createData()
+    pin.framesForwardKinematics(model.model, data, pin.neutral(model.model))
+    lowest = min(f.translation[2] for f in data.oMf)
+    np.testing.assert_allclose(lines[..., 2], lowest, atol=1e-6)
+    assert -0.25 < lowest < -0.1  # near the take-off height of the parametrised vehicle

@@ -115,7 +115,9 @@ def grid_height_m(model: QuadManipModel, ground_height_m: float | None = None) -
     """World z [m] where the ground grid is drawn: ``ground_height_m`` (a scenario's
     :attr:`~quadmanip.scenario.Ground.height_m`) when given, else the take-off height of
     ``model`` (where the feet of the level vehicle with its base at the origin touch,
-    :attr:`quadmanip.contact.GroundContact.height_m`; 0 for the pivot bench)."""
+    :attr:`quadmanip.contact.GroundContact.height_m`; for a model read from a URDF alone,
+    without vehicle parameters, the lowest frame origin of that vehicle; 0 for the pivot
+    bench)."""
     if ground_height_m is not None:
         value = float(ground_height_m)
         if not np.isfinite(value):
@@ -124,6 +126,10 @@ def grid_height_m(model: QuadManipModel, ground_height_m: float | None = None) -
         return value
     if model.root != "free_flyer":
         return 0.0
+    if model.params is None:
+        data = model.model.createData()
+        pin.framesForwardKinematics(model.model, data, pin.neutral(model.model))
+        return float(min(f.translation[2] for f in data.oMf))
     from ..contact import GroundContact
     from ..scenario import Ground
 
