@@ -8,12 +8,13 @@ origin; it does not keep a flying vehicle in view.
 
 What keeps the vehicle at the centre is the reverse move: the scene is drawn **centred on the
 vehicle**. The frames that hold the world's content, :data:`CENTRED_NODES` (``/meshcat``,
-under which the robot, its trail and anything drawn with the visualizer live, and Meshcat's
-``/Grid`` and ``/Axes``), are all translated by ``-p``, where ``p`` is the base position
-(world frame) [m]. Relative positions are unchanged, so the picture is exactly what a camera
-translating with the vehicle sees: the ground grid and the trail move past, the vehicle stays
-where the orbit target is, and the camera keeps its offset (seen from slightly above, front
-right, :data:`FOLLOW_OFFSET_WORLD_M`). Dragging the view orbits about the vehicle.
+under which the robot, its trail and anything drawn with the visualizer live, Meshcat's
+``/Axes``, and its ``/Grid``, placed as said below), are translated by ``-p``, where ``p`` is
+the base position (world frame) [m]. Relative positions are unchanged, so the picture is
+exactly what a camera translating with the vehicle sees: the ground grid and the trail move
+past, the vehicle stays where the orbit target is, and the camera keeps its offset (seen from
+slightly above, front right, :data:`FOLLOW_OFFSET_WORLD_M`). Dragging the view orbits about
+the vehicle.
 
 The ground grid is the exception. Meshcat's own ``/Grid`` is a 20 m square around the world
 origin whose lines run its whole width, so the camera, a few decimetres above it, is inside
