@@ -1,5 +1,5 @@
 """The notebooks: committed with their outputs (``notebooks/store_outputs.py``: executed in
-full, Meshcat pages left out), and each runs headless from top to bottom.
+full, each Meshcat page stored as a still), and each runs headless from top to bottom.
 
 Each notebook is executed with nbclient in a kernel that runs this interpreter (a kernelspec
 written into a temporary folder), with ``MPLBACKEND=Agg`` and ``QUADMANIP_NOTEBOOK_FAST=1``,
@@ -137,7 +137,7 @@ def _check_quiet(name: str, nb) -> None:
 def test_notebook_is_committed_with_its_outputs(path):
     """A reader on the web sees what a run shows: every code cell ran once, in order, in the
     full mode; no error, warning or progress bar; the figures as PNG; a Meshcat page (over
-    1 MB) is left out with a note; the file stays under 1 MB."""
+    1 MB) is stored as a still with a note; the file stays under 1 MB."""
     store = _store_outputs()
     nb = nbformat.read(path, as_version=4)
     nbformat.validate(nb)
@@ -214,9 +214,13 @@ def _check_content(name: str, nb, fast: bool = True) -> None:
     """What each notebook must show: its figures, its Meshcat pages (run) or the notes that
     stand for them (stored) and its checks; ``fast``: run with QUADMANIP_NOTEBOOK_FAST."""
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
-    images = [o for o in outputs if "image/png" in o.get("data", {})]
-    mark = "<iframe srcdoc=" if fast else "not stored in the notebook: run the cell"
-    pages = [o for o in outputs if mark in o.get("data", {}).get("text/html", "")]
+    if fast:  # run: the pages themselves
+        pages = [o for o in outputs if "<iframe srcdoc=" in o.get("data", {}).get("text/html", "")]
+    else:  # stored: each page's still (a PNG) and its note
+        mark = "not stored in the notebook: run the cell to see it; above: a still"
+        pages = [o for o in outputs if mark in o.get("data", {}).get("text/plain", "")
+                 and "image/png" in o["data"]]  # fmt: skip
+    images = [o for o in outputs if "image/png" in o.get("data", {}) and o not in pages]
     text = "".join(_stream_text(c) for c in nb.cells if c.cell_type == "code")
     if name == "00_model_tour.ipynb":
         assert len(images) == 1 and len(pages) == 1
