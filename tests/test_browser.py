@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from chromium import HEIGHT, WIDTH, LiveBrowser, screenshot
+from chromium import HEIGHT, WIDTH, LiveBrowser, ground_grid_pixels, screenshot
 
 from quadmanip import QuadManipModel, quaternion
 from quadmanip.visualization import animation_html, static_scene_html
@@ -151,6 +151,24 @@ def test_paper_animation_keeps_the_vehicle_large_and_central(paper_pictures, t_s
     assert rows.min() > 0 and cols.min() > 0 and cols.max() < WIDTH - 1, "vehicle cut off"
 
 
+def grid_under_the_vehicle(shown: np.ndarray, hidden: np.ndarray) -> int:
+    """Grid pixels of the bare scene ``hidden`` in the band under the vehicle: the rows from
+    its lowest pixel in ``shown`` down to the player bar. (Meshcat's own grid, drawn as a band
+    near the horizon in these views, has none there.)"""
+    rows, _ = np.nonzero(changed(shown, hidden))
+    return int(ground_grid_pixels(hidden)[rows.max() + 3 : HEIGHT - PLAYER_BAR_PX - 4].sum())
+
+
+@pytest.mark.parametrize("t_s", PAPER_TIMES_S)
+def test_paper_animation_draws_the_ground_under_the_vehicle(paper_pictures, t_s):
+    """The ground grid is seen under the vehicle (it lies at the take-off height, under the
+    feet at t = 0), not only as a band near the horizon."""
+    shown, hidden = paper_pictures[f"t{t_s:g}"], paper_pictures[f"hidden_t{t_s:g}"]
+    count = grid_under_the_vehicle(shown, hidden)
+    print(f"t = {t_s:g} s: {count} grid pixels under the vehicle")
+    assert count > 100, f"no ground grid under the vehicle at t = {t_s:g} s ({count} pixels)"
+
+
 def test_paper_animation_frames_differ_with_time(paper_pictures):
     """The pictures at 0, 20 and 40 s are different instants (the arm moves at 15-25 s)."""
     for a, b in (("t0", "t20"), ("t20", "t40")):
@@ -177,6 +195,75 @@ def test_paper_animation_player_reads_the_time(paper_views):
         shown = min(t, 39.967)  # the last frame of the 30 fps clip is at 39.967 s
         assert clock == f"t = {shown:.2f} s" and button == "\u25b6 play", (t, clock, button)
         assert abs(float(slider) - t) < 0.04, (t, slider)
+
+
+_PLAYBACK_PROBE = (
+    "new Promise(function (r) { var a = viewer.animator.time, w = performance.now();"
+    " setTimeout(function () { r([viewer.animator.time - a, (performance.now() - w) / 1000,"
+    " viewer.animator.duration, viewer.animator.playing]); }, 3000); })"
+)
+
+
+def test_paper_animation_plays_at_the_recorded_pace(paper_page, tmp_path):
+    """Playing, the page advances one second of the run per second of wall time (its clip
+    time is the recorded time: frame k at t0 + k / fps), and the clip lasts the run's 40 s
+    (to its last 30 fps frame)."""
+    with LiveBrowser(tmp_path) as browser:
+        ((_, (advanced, wall, duration, playing)),) = browser.step_fragments(
+            paper_page, [], _PLAYBACK_PROBE
+        )
+    print(f"playing: {advanced:.3f} s of the run in {wall:.3f} s of wall time")
+    assert playing and abs(duration - 39.9667) < 1e-3, (playing, duration)
+    assert 0.85 < advanced / wall < 1.15, (advanced, wall)
+
+
+_STOPPED_TOML = """
+base = "paper"
+name = "knocked_over"
+duration_s = 4.0
+estimate_load = false
+arm_targets = []
+
+[initial]
+position_world_m = [0.0, 0.0, 1.0]
+
+[[disturbances]]  # 30 N on the end effector for 0.5 s: tilted past 90 deg at 1.168 s
+frame = "end_effector"
+point_local_m = [0.0, 0.0, 0.0]
+force_world_N = [30.0, 0.0, 0.0]
+start_s = 1.0
+duration_s = 0.5
+"""
+
+_NOTE_PROBE = (
+    "(function () { var e = document.getElementById('quadmanip-note'); return e === null ?"
+    " null : [e.textContent, getComputedStyle(e).color, e.offsetWidth, e.scrollWidth,"
+    " e.clientWidth, viewer.animator.duration]; })()"
+)
+
+
+def test_a_stopped_runs_animation_says_when_and_why_it_stopped(tmp_path):
+    """``quadmanip run`` of a run knocked over at 1.168 s: its page's player bar says, in
+    dark red and in full, when and why the run stopped; the clip ends there."""
+    scenario = tmp_path / "knocked_over.toml"
+    scenario.write_text(_STOPPED_TOML)
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "quadmanip", "run", str(scenario), "--out", str(out),
+         "--no-progress", "--no-figures"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode != 0 and "diverged at t = 1.168 s" in proc.stderr + proc.stdout
+    with LiveBrowser(tmp_path) as browser:
+        ((picture, probe),) = browser.step_fragments(out / "animation.html", [], _NOTE_PROBE)
+    assert probe is not None, "no note in the player bar"
+    text, colour, width, scroll, client, duration = probe
+    assert text == "■ stopped at t = 1.168 s: tilt 90.08 deg > max_tilt_deg = 90", text
+    assert colour == "rgb(176, 0, 0)" and width > 0 and scroll <= client + 1, probe
+    assert abs(duration - 1.1667) < 1e-3  # the last 30 fps frame before the stop
+    bar = picture[HEIGHT - PLAYER_BAR_PX :]
+    red = (bar[..., 0] > 130) & (bar[..., 1] < 70) & (bar[..., 2] < 70)
+    assert red.sum() > 300, f"no red note drawn in the player bar ({red.sum()} pixels)"
 
 
 # ------------------------------------------------------------------ a made-up hover clip
@@ -248,6 +335,15 @@ def test_vehicle_is_visible_at_the_centre(pictures):
     r, g, b = shown[..., 0], shown[..., 1], shown[..., 2]
     load_rows = np.nonzero(mask & (b > 120) & (b > 3.5 * r) & (g < 0.6 * b))[0]
     assert np.median(load_rows) > np.median(body_rows) + 20, "the load is not below the body"
+
+
+def test_ground_grid_under_a_hovering_vehicle(pictures):
+    """Hovering 1 m up, the grid lies 1.18 m under the vehicle: seen below it, down to the
+    bottom of the view, and over the whole lower half (a ground to read the height on)."""
+    count = grid_under_the_vehicle(pictures["t0"], pictures["hidden_t0"])
+    lower = ground_grid_pixels(pictures["hidden_t0"])[HEIGHT // 2 : HEIGHT - PLAYER_BAR_PX]
+    print(f"hover: {count} grid pixels under the vehicle, {lower.sum()} in the lower half")
+    assert count > 100 and lower.sum() > 2000, (count, lower.sum())
 
 
 def test_two_clip_times_give_different_pictures(pictures):
