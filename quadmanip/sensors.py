@@ -4,7 +4,9 @@
   (Pinocchio's ``v`` holds it in the LOCAL base frame).
 * :class:`NoisySensors`: zero-mean Gaussian noise on the attitude (a small body rotation),
   the body rates, the position and the velocity, from one seeded generator (deterministic for
-  a given seed; a new instance starts the sequence again).
+  a given seed; a new instance starts the sequence again). Its draws come in rows of
+  :data:`NOISE_ROW` (:meth:`NoisySensors.noise_rows`), one per measurement: the engine reads
+  the same rows in blocks (``quadmanip.engine``), so both give the same measurements.
 
 Both implement :class:`quadmanip.interfaces.Sensors`.
 """
@@ -13,10 +15,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import quaternion as quat
 from .interfaces import Measurement
+from .kernels.quaternion import quat_times_rotation
 
-__all__ = ["measure_state", "PerfectSensors", "NoisySensors"]
+__all__ = ["NOISE_ROW", "NOISE_ROW_SIZE", "measure_state", "PerfectSensors", "NoisySensors"]
+
+NOISE_ROW = {
+    "attitude_rad": slice(0, 3),
+    "rate_body_rad_s": slice(3, 6),
+    "position_world_m": slice(6, 9),
+    "velocity_world_m_s": slice(9, 12),
+}
+"""The noise of one measurement, by field: the rotation vector [rad] (body frame) that turns
+the true attitude into the measured one, and what is added to the body rates [rad/s] (body
+frame), the position [m] and the velocity [m/s] (world frame); zeros for a signal without
+noise."""
+NOISE_ROW_SIZE = 12
 
 
 def measure_state(layout, q: np.ndarray, v: np.ndarray) -> Measurement:
@@ -59,6 +73,10 @@ class PerfectSensors:
 class NoisySensors:
     """Gaussian noise on the attitude, rates, position and velocity; arm angles exact.
 
+    Each measurement draws, in this order, three values per signal whose standard deviation
+    is > 0: attitude, rates, position, velocity (``rng.normal(0, std)``); a block of k rows
+    (:meth:`noise_rows`) is the same numbers as k measurements in a row.
+
     Args:
         layout: The plant model's state layout.
         noise: The standard deviations and the seed
@@ -69,24 +87,33 @@ class NoisySensors:
         self.layout = layout
         self.noise = noise
         self.rng = np.random.default_rng(noise.seed)
+        n = noise
+        stds = (n.attitude_std_rad, n.rate_std_rad_s, n.position_std_m, n.velocity_std_m_s)
+        self._columns = [i for i, std in enumerate(stds) if std > 0]
+        self._scales = np.repeat([stds[i] for i in self._columns], 3)
+        self.attitude_noise = n.attitude_std_rad > 0
+        """Whether the attitude is rotated (False: the true attitude, exactly)."""
+
+    def noise_rows(self, n_rows: int) -> np.ndarray:
+        """The noise of the next ``n_rows`` measurements, (n_rows, :data:`NOISE_ROW_SIZE`)
+        rows of :data:`NOISE_ROW` (the generator advances by as many measurements)."""
+        drawn = self.rng.normal(0.0, self._scales, size=(n_rows, self._scales.size))
+        rows = np.zeros((n_rows, NOISE_ROW_SIZE))
+        for j, i in enumerate(self._columns):
+            rows[:, 3 * i:3 * i + 3] = drawn[:, 3 * j:3 * j + 3]
+        return rows
 
     def measure(self, q: np.ndarray, v: np.ndarray) -> Measurement:
         meas = measure_state(self.layout, q, v)
-        n, rng = self.noise, self.rng
-        att = rng.normal(0.0, n.attitude_std_rad, 3) if n.attitude_std_rad > 0 else None
-        rate = rng.normal(0.0, n.rate_std_rad_s, 3) if n.rate_std_rad_s > 0 else 0.0
-        pos = rng.normal(0.0, n.position_std_m, 3) if n.position_std_m > 0 else 0.0
-        vel = rng.normal(0.0, n.velocity_std_m_s, 3) if n.velocity_std_m_s > 0 else 0.0
+        row = self.noise_rows(1)[0]
         qm = meas.quat_wxyz
-        if att is not None:
-            angle = float(np.linalg.norm(att))
-            dq = quat.from_axis_angle(att, angle) if angle > 0 else quat.IDENTITY_WXYZ
-            qm = quat.multiply(qm, dq)
+        if self.attitude_noise:
+            qm = np.array(quat_times_rotation(qm, row[0:3]))
         return Measurement(
-            meas.position_world_m + pos,
-            meas.velocity_world_m_s + vel,
+            meas.position_world_m + row[6:9],
+            meas.velocity_world_m_s + row[9:12],
             qm,
-            meas.rate_body_rad_s + rate,
+            meas.rate_body_rad_s + row[3:6],
             meas.arm_angles_rad,
             meas.arm_rates_rad_s,
         )

@@ -5,6 +5,8 @@
 * The fused engine flies the built-in scenarios as the per-component loop does (the paper's
   controller, estimator, mixer and plant as separate Python components), to round-off: to
   1e-9 until 0.5 s before a tumble (which amplifies round-off), with the same stop.
+* Sensor noise on the engine reads the same draws as the per-component loop's
+  :class:`~quadmanip.sensors.NoisySensors` (the same generator, in blocks), to 1e-12.
 * Every vehicle of a mixed batch equals its own run alone: exactly where ABA runs per vehicle,
   to 1e-12 where it runs as ``pin.abaInParallel``.
 """
@@ -21,7 +23,7 @@ from quadmanip.engine import paper_step as ps
 from quadmanip.engine.runner import PARALLEL_MIN_GROUP
 from quadmanip.load_dependent import LoadDependentModel
 from quadmanip.model import QuadManipModel
-from quadmanip.scenario import ArmTarget
+from quadmanip.scenario import ArmTarget, Disturbance, MeasurementNoise
 from quadmanip.series import SERIES
 
 
@@ -108,9 +110,7 @@ def _series_diff(a, b, upto_s):
     return worst
 
 
-@pytest.mark.parametrize(
-    "name", [n for n in qm.builtin_scenarios() if n != "paper_noise"]
-)
+@pytest.mark.parametrize("name", qm.builtin_scenarios())
 def test_engine_flies_the_scenario_as_the_per_component_loop(name):
     sc = qm.load_scenario(name).replace(record_every=5)
     assert engine.engine_supports(sc, qm.ControllerConfig()) is None
@@ -242,3 +242,59 @@ def test_every_vehicle_of_a_batch_of_composed_variants_equals_its_run_alone():
         worst = _series_diff(batch[i], alone, np.inf)
         assert max(worst.values()) == 0.0, (i, sc.controller, worst)
         assert np.array_equal(batch[i].final_q, alone.final_q)
+
+
+def _short(name: str, **changes):
+    """``name`` cut to 8 s with its whole timeline inside: the estimator's window [2, 4) s,
+    the switch at 4 s, an arm move at 5 s, a 0.5 N push on the load at 6.5 s."""
+    return qm.load_scenario(name).replace(
+        duration_s=8.0, record_every=5, estimator_window_start_s=2.0,
+        estimator_window_end_s=4.0, switch_time_s=4.0,
+        arm_targets=(ArmTarget(5.0, (0.3, 0.9, 0.6)),),
+        disturbances=(Disturbance(force_world_N=(0.5, 0.0, 0.0), start_s=6.5, duration_s=0.1,
+                                  frame="load"),), **changes)
+
+
+def test_noise_rows_in_blocks_are_the_draws_of_one_measurement_at_a_time():
+    """NoisySensors.noise_rows(k) (the engine's blocks) are the numbers of k measurements in a
+    row, each drawing rng.normal(0, std, 3) per noisy signal (attitude, rate, position,
+    velocity), bit for bit, for any split of the steps into blocks."""
+    from quadmanip.sensors import NoisySensors
+
+    layout = QuadManipModel.from_params().layout
+    for stds in [(0.005, 0.02, 0.0, 0.0), (0.01, 0.05, 0.01, 0.02), (0.0, 0.02, 0.0, 0.3)]:
+        noise = MeasurementNoise(*stds, seed=11)
+        rng = np.random.default_rng(11)
+        one_by_one = np.array([
+            np.concatenate([rng.normal(0.0, s, 3) if s > 0 else np.zeros(3) for s in stds])
+            for _ in range(700)])
+        sensors = NoisySensors(layout, noise)
+        blocks = np.concatenate([sensors.noise_rows(k) for k in (1, 256, 187, 256)])
+        assert np.array_equal(blocks, one_by_one), stds
+        assert np.all(blocks[:, [3 * i for i, s in enumerate(stds) if s > 0]] != 0.0)
+
+
+@pytest.mark.parametrize("variant", ["paper", "disturbance_observer", "online_estimation"])
+def test_engine_flies_sensor_noise_as_the_per_component_loop(variant):
+    """paper_noise (attitude and rate noise) with position and velocity noise too, 8 s (the
+    window estimate, the switch, an arm move, a push): the engine equals the per-component
+    loop with its NoisySensors to 1e-12, and the noise acts."""
+    noise = MeasurementNoise(0.005, 0.02, 0.01, 0.02, seed=1)
+    sc = _short("paper_noise", controller=variant, noise=noise)
+    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
+    fused = qm.simulate(sc)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    assert fused.diagnostic is None and split.diagnostic is None
+    worst = _series_diff(fused, split, np.inf)
+    assert max(worst.values()) <= 1e-12, worst
+    quiet = qm.simulate(sc.replace(noise=MeasurementNoise()))
+    assert np.max(np.abs(quiet.torque_cmd_Nm - fused.torque_cmd_Nm)) > 1e-3  # the noise acts
+
+
+def test_two_seeds_give_two_runs_and_one_seed_one_run_on_the_engine():
+    sc = _short("paper_noise")
+    first, again = qm.simulate(sc), qm.simulate(sc)
+    other = qm.simulate(sc.replace(noise=MeasurementNoise(0.005, 0.02, seed=2)))
+    assert np.array_equal(first.q, again.q) and np.array_equal(first.v, again.v)
+    assert np.max(np.abs(first.q - other.q)) > 1e-5
+    assert np.max(np.abs(first.torque_cmd_Nm - other.torque_cmd_Nm)) > 1e-3

@@ -1,7 +1,8 @@
 """Build the engine's vehicles: scenario + vehicle parameters + gains → packed rows and pools.
 
 :func:`engine_supports` says whether the engine flies a scenario (the paper's controller and
-the variants that only change its settings (:data:`ENGINE_CONTROLLERS`), perfect sensors,
+the variants that only change its settings (:data:`ENGINE_CONTROLLERS`), perfect or noisy
+sensors (the noise of :class:`quadmanip.sensors.NoisySensors`, the same draws per seed),
 RKMK4, free flyer; motor lag, both allocations, pushes, gusts, rotor faults and load changes
 included). :func:`build_vehicles` packs each vehicle's
 settings into a :data:`~quadmanip.engine.paper_step.P` row and its state into an
@@ -41,8 +42,6 @@ def engine_supports(scenario, config=None) -> str | None:
     (one line)."""
     if scenario.controller not in ENGINE_CONTROLLERS:
         return f"controller {scenario.controller!r} runs on the per-component loop"
-    if scenario.noise.enabled:
-        return "sensor noise runs on the per-component loop"
     if scenario.integrator != "rkmk4":
         return f"integrator {scenario.integrator!r} runs on the per-component loop"
     if scenario.plant != "free_flyer":
@@ -204,12 +203,14 @@ class Vehicle:
         self.diagnostic = None
         self.t_good = None
         self.final_q = self.final_v = None
+        self.noise_refill_step = math.inf  # the step of the next block of sensor noise
 
     # ------------------------------------------------------------------ during the run
     def next_python_step(self) -> float:
-        """The next step at which the runner must look at this vehicle (an event, or the
-        step before a reference change: the stop screen reads the next step's reference)."""
-        return min(self.timeline.next_step, self.next_ref - 1)
+        """The next step at which the runner must look at this vehicle (an event, the step
+        before a reference change: the stop screen reads the next step's reference; the
+        next block of sensor noise)."""
+        return min(self.timeline.next_step, self.next_ref - 1, self.noise_refill_step)
 
     def advance_reference(self) -> None:
         self._i_ref += 1

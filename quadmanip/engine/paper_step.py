@@ -1,6 +1,7 @@
 """The paper's closed loop before the dynamics, in one kernel call per vehicle and step.
 
-:func:`paper_control` runs, for one vehicle: perfect sensing of ``(q, v)`` → the flight
+:func:`paper_control` runs, for one vehicle: sensing of ``(q, v)`` (:func:`sense`: perfect, or
+with the step's sensor noise) → the flight
 controller (:func:`quadmanip.kernels.flight.flight_control`: position law, desired attitude and
 thrust, Γ̂arm, eq. 20) → the controller's Pinocchio quantities from the joint-space inertia
 matrix (:func:`controller_quantities`) → the arm servo
@@ -35,11 +36,11 @@ from ..kernels.flight import IN as FLIGHT_IN
 from ..kernels.flight import OUT as FLIGHT_OUT
 from ..kernels.flight import PARAM as FLIGHT_PARAM
 from ..kernels.observer import observer_estimate, observer_update
-from ..kernels.quaternion import quat_rotate
+from ..kernels.quaternion import quat_rotate, quat_times_rotation
 from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
 
 __all__ = ["P", "X", "OUT", "REF", "TRUE", "NP", "NX", "NOUT", "NREF", "NTRUE", "paper_control",
-           "paper_switch", "controller_quantities", "arm_reaction", "reaction_feedforward",
+           "paper_switch", "sense", "controller_quantities", "arm_reaction", "reaction_feedforward",
            "truth", "stop_screen"]
 
 
@@ -86,11 +87,15 @@ X, NX = _layout([
     ("online_handovers", 0),
     ("mass_hat_kg", 0), ("arm_mass_hat_kg", 0), ("rotor_factor_on", 0), ("rotor_factor", 4),
     ("observer_z_Nms", 3),
+    ("noise_on", 0), ("noise_attitude_on", 0), ("noise", 12),
 ])
 """Per-vehicle controller, estimator and actuator state: ∫e [m·s], servo reference [rad] and
 rate [rad/s], m̂l [kg], switched flag, window sum [kg] and count, estimate [kg], rotor speeds
 [rad/s], m̂T and arm + load mass [kg] the controller assumes, rotor thrust factors (faults,
-unknown to the controller; flag 0: all healthy), the torque observer's momentum z [N·m·s]."""
+unknown to the controller; flag 0: all healthy), the torque observer's momentum z [N·m·s];
+the sensor noise of the step (flag 0: perfect sensors; attitude flag 0: the attitude is read
+exactly; the row of :data:`quadmanip.sensors.NOISE_ROW`, written by the runner each step:
+rotation vector [rad], rate [rad/s], position [m], velocity [m/s]), see :func:`sense`."""
 
 REF, NREF = _layout([("position_world_m", 3), ("yaw_rad", 0), ("arm_targets_rad", 3)])
 """The reference of the step: position [m] (world), yaw [rad], arm joint targets [rad]."""
@@ -145,6 +150,7 @@ X_SPEED = _start(X["rotor_speed_rad_s"])
 X_MASS, X_ARM_MASS = X["mass_hat_kg"], X["arm_mass_hat_kg"]
 X_FACTOR_ON, X_FACTOR = X["rotor_factor_on"], _start(X["rotor_factor"])
 X_OBS_Z = _start(X["observer_z_Nms"])
+X_NOISE_ON, X_NOISE_ATT, X_NOISE = X["noise_on"], X["noise_attitude_on"], _start(X["noise"])
 O = {name: _start(entry) for name, entry in OUT.items()}
 O_THRUST, O_TORQUE, O_ARM = O["thrust_cmd_N"], O["torque_cmd_Nm"], O["arm_torque_Nm"]
 O_U_APP, O_TQ_APP, O_SPEED = O["thrust_applied_N"], O["torque_applied_Nm"], O["rotor_speed_rad_s"]
@@ -278,21 +284,16 @@ def reaction_feedforward(m0, m1, load_mass_kg, nle, arm_accel_rad_s2, quat_wxyz,
 
 
 @kernel
-def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
-    """One step of the paper's controller, estimator, mixer and motors for one vehicle.
-
-    ``p``, ``x``, ``ref``, ``out``: rows of :data:`P`, :data:`X`, :data:`REF`, :data:`OUT`;
-    ``(q, v)``: the true state (perfect sensors; free flyer: ``q = (p, quat_xyzw, arm)``,
-    ``v = (v_lin body, ω body, arm rates)``); ``m0``, ``m1``: CRBA at loads 0 and 1 kg (see
-    :func:`controller_quantities`); ``nle``: the arm's velocity terms for :func:`arm_reaction`
-    (read only with the reaction feed-forward on); ``t_s``: the step's time [s]. Updates ``x``
-    to the state of the next step (integral, servo filter, estimator, observer, rotor
-    speeds).
-    """
-    # --- sensing: position, world velocity R(q) v_lin, attitude (w, x, y, z), body rate
+def sense(q, v, x, inp):
+    """What the controller reads of the state ``(q, v)`` (free flyer), into the flight kernel's
+    input row ``inp`` (:data:`quadmanip.kernels.flight.IN`): position [m], world velocity
+    ``R(q) v_lin`` [m/s], attitude ``(w, x, y, z)``, body rate [rad/s]; with the noise of
+    ``x`` on (:data:`X`: ``noise_on``), the measurement of
+    :class:`quadmanip.sensors.NoisySensors` with the step's noise row: the attitude turned by
+    its rotation vector (:func:`~quadmanip.kernels.quaternion.quat_times_rotation`, when the
+    attitude is noisy), the noise added to the rate, position and velocity."""
     qx, qy, qz, qw = q[3], q[4], q[5], q[6]
     vx, vy, vz = v[0], v[1], v[2]
-    inp = _zeros(FLIGHT_INPUTS)
     inp[I_POS], inp[I_POS + 1], inp[I_POS + 2] = q[0], q[1], q[2]
     inp[I_VEL] = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy - qw * qz) * vy
                   + 2 * (qx * qz + qw * qy) * vz)
@@ -302,6 +303,36 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
                       + (1 - 2 * (qx * qx + qy * qy)) * vz)
     inp[I_QUAT], inp[I_QUAT + 1], inp[I_QUAT + 2], inp[I_QUAT + 3] = qw, qx, qy, qz
     inp[I_RATE], inp[I_RATE + 1], inp[I_RATE + 2] = v[3], v[4], v[5]
+    if x[X_NOISE_ON] == 0.0:
+        return
+    if x[X_NOISE_ATT] != 0.0:
+        m = quat_times_rotation((qw, qx, qy, qz), (x[X_NOISE], x[X_NOISE + 1], x[X_NOISE + 2]))
+        inp[I_QUAT], inp[I_QUAT + 1], inp[I_QUAT + 2], inp[I_QUAT + 3] = m[0], m[1], m[2], m[3]
+    for i in range(3):
+        inp[I_RATE + i] = inp[I_RATE + i] + x[X_NOISE + 3 + i]
+        inp[I_POS + i] = inp[I_POS + i] + x[X_NOISE + 6 + i]
+        inp[I_VEL + i] = inp[I_VEL + i] + x[X_NOISE + 9 + i]
+
+
+@kernel
+def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
+    """One step of the paper's controller, estimator, mixer and motors for one vehicle.
+
+    ``p``, ``x``, ``ref``, ``out``: rows of :data:`P`, :data:`X`, :data:`REF`, :data:`OUT`;
+    ``(q, v)``: the true state (free flyer: ``q = (p, quat_xyzw, arm)``,
+    ``v = (v_lin body, ω body, arm rates)``), read through :func:`sense` (perfect sensors,
+    or the step's noise in ``x``); ``m0``, ``m1``: CRBA at loads 0 and 1 kg (see
+    :func:`controller_quantities`); ``nle``: the arm's velocity terms for :func:`arm_reaction`
+    (read only with the reaction feed-forward on); ``t_s``: the step's time [s]. Updates ``x``
+    to the state of the next step (integral, servo filter, estimator, observer, rotor
+    speeds).
+    """
+    # --- sensing (sense): position, world velocity, attitude (w, x, y, z), body rate; the
+    # controller reads only these and the exact arm angles and rates
+    inp = _zeros(FLIGHT_INPUTS)
+    sense(q, v, x, inp)
+    qw, qx, qy, qz = inp[I_QUAT], inp[I_QUAT + 1], inp[I_QUAT + 2], inp[I_QUAT + 3]
+    wx, wy, wz = inp[I_RATE], inp[I_RATE + 1], inp[I_RATE + 2]
     inp[I_POS_REF], inp[I_POS_REF + 1], inp[I_POS_REF + 2] = ref[0], ref[1], ref[2]
     inp[I_YAW_REF] = ref[3]
     inp[I_INT], inp[I_INT + 1], inp[I_INT + 2] = x[X_INT], x[X_INT + 1], x[X_INT + 2]
@@ -329,7 +360,7 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
     if observer:
         d_hat = observer_estimate(
             p[P_OBS_J:P_OBS_J + 9], p[P_OBS_L], (p[P_OBS_LIM], p[P_OBS_LIM + 1], p[P_OBS_LIM + 2]),
-            (x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2]), (v[3], v[4], v[5]))
+            (x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2]), (wx, wy, wz))
         inp[I_BIAS], inp[I_BIAS + 1], inp[I_BIAS + 2] = d_hat[0], d_hat[1], d_hat[2]
     # --- flight controller
     fo = _zeros(FLIGHT_OUTPUTS)
@@ -337,7 +368,7 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
     if observer:  # z of the next step, with what was fed forward besides d̂
         z_next = observer_update(
             p[P_OBS_J:P_OBS_J + 9], p[P_OBS_L], (p[P_OBS_LIM], p[P_OBS_LIM + 1], p[P_OBS_LIM + 2]),
-            (x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2]), (v[3], v[4], v[5]),
+            (x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2]), (wx, wy, wz),
             (fo[F_TORQUE], fo[F_TORQUE + 1], fo[F_TORQUE + 2]),
             (fo[F_GAMMA] - inp[I_BIAS], fo[F_GAMMA + 1] - inp[I_BIAS + 1],
              fo[F_GAMMA + 2] - inp[I_BIAS + 2]), p[P_DT])
@@ -429,18 +460,13 @@ def paper_switch(p, x, q, v, ref, m0, m1, nle, load_mass_kg, mass_hat_kg, arm_ma
     measurement, the new m̂T gives the same thrust vector ``u b3`` as the old one (target
     acceleration ``u_old b3 / m̂T_new − g e3``; with the reaction feed-forward on, less its
     acceleration for the servo's planned accelerations at the advanced filter state, at the
-    old estimate, as ``ComposedController.switch_load_estimate``)."""
-    qx, qy, qz, qw = q[3], q[4], q[5], q[6]
-    vx, vy, vz = v[0], v[1], v[2]
-    vel = (
-        (1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy - qw * qz) * vy
-        + 2 * (qx * qz + qw * qy) * vz,
-        2 * (qx * qy + qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
-        + 2 * (qy * qz - qw * qx) * vz,
-        2 * (qx * qz - qw * qy) * vx + 2 * (qy * qz + qw * qx) * vy
-        + (1 - 2 * (qx * qx + qy * qy)) * vz,
-    )
-    err = (q[0] - ref[0], q[1] - ref[1], q[2] - ref[2])
+    old estimate, as ``ComposedController.switch_load_estimate``). ``(q, v)``: the true state
+    of the step, read through :func:`sense` with the step's noise."""
+    meas = _zeros(FLIGHT_INPUTS)
+    sense(q, v, x, meas)  # the step's measurement (its noise is still in x)
+    qw, qx, qy, qz = meas[I_QUAT], meas[I_QUAT + 1], meas[I_QUAT + 2], meas[I_QUAT + 3]
+    vel = (meas[I_VEL], meas[I_VEL + 1], meas[I_VEL + 2])
+    err = (meas[I_POS] - ref[0], meas[I_POS + 1] - ref[1], meas[I_POS + 2] - ref[2])
     c = FP_COEFFS
     coeffs = (p[c:c + 6], p[c + 6:c + 12], p[c + 12:c + 18])
     accel_ff = (0.0, 0.0, 0.0)

@@ -22,6 +22,7 @@ from ..events import EventTimeline, World, scenario_events
 from ..kernels.plant_step import ROW_Q, ROW_V, WORK_ROWS
 from ..plant import IntegrationError, PlantInput
 from ..results import DivergenceDiagnostic
+from ..sensors import NOISE_ROW_SIZE, NoisySensors
 from . import paper_step as ps
 from . import step as st
 
@@ -30,6 +31,9 @@ __all__ = ["EngineData", "fly"]
 PARALLEL_MIN_GROUP = 8
 """Vehicles of one true load from which ABA runs as ``pin.abaInParallel`` (``pin.aba`` in a
 loop below: it is faster for a handful of states)."""
+NOISE_BLOCK_STEPS = 256
+"""Steps of sensor noise drawn at once per noisy vehicle (the same numbers as one draw per
+step: :meth:`quadmanip.sensors.NoisySensors.noise_rows`)."""
 
 
 class EngineData:
@@ -43,7 +47,10 @@ class EngineData:
     (RKMK4 rows);
     ``ref_next`` (reference position [m] of the next step, for the stop screen); ``flags``;
     ``qc``, ``vc``, ``tauc``, ``ac`` (ABA columns, Fortran order); the logs ``log_t``,
-    ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle).
+    ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle); the sensor
+    noise: ``noise_rows`` (one block of :data:`NOISE_BLOCK_STEPS` rows of
+    :data:`quadmanip.sensors.NOISE_ROW` per noisy vehicle), ``noise_slot`` (its block, -1:
+    perfect sensors), ``noise_cursor`` (the row of the next step).
     """
 
     def __init__(self, vehicles, nq: int, nv: int) -> None:
@@ -77,6 +84,9 @@ class EngineData:
         self.log_v = np.full((n, n_samples, nv), np.nan)
         self.log_out = np.full((n, n_samples, ps.NOUT), np.nan)
         self.count = np.zeros(n, dtype=np.int64)
+        self.noise_rows = np.zeros((0, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
+        self.noise_slot = np.full(n, -1, dtype=np.int64)
+        self.noise_cursor = np.zeros(n, dtype=np.int64)
 
 
 class _TrueLoad:
@@ -119,6 +129,7 @@ class _Runner:
             veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps,
                                          model=veh.model)
             veh.factor_seen = None
+            veh.sensors_seen = None
         self.active = list(range(len(vehicles)))
         self.forced: list[int] = []
         self.near_ground: set[int] = set()  # vehicles whose next step may touch the ground
@@ -216,11 +227,15 @@ class _Runner:
                     veh.factor_seen = factor
                     d.x[n, ps.X_FACTOR_ON] = 1.0
                     d.x[n, ps.X_FACTOR:ps.X_FACTOR + 4] = factor
+                if world.sensors is not veh.sensors_seen:
+                    self.sensors_changed(n, k)
                 if world.external_forces and n not in self.forced:
                     self.forced.append(n)
                 elif (not world.external_forces and n in self.forced
                       and n not in self.near_ground):
                     self.forced.remove(n)
+            if k >= veh.noise_refill_step:
+                self.draw_noise(n, k)
             if k >= veh.next_ref:
                 veh.advance_reference()
                 d.ref[n] = veh.ref
@@ -233,6 +248,35 @@ class _Runner:
             self.next_python_step = min(
                 (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
             )
+
+    def sensors_changed(self, n: int, k: int) -> None:
+        """Vehicle ``n``'s sensors were set by an event at step ``k``: noisy sensors
+        (:class:`~quadmanip.sensors.NoisySensors`) get a block of noise rows, drawn from
+        their generator from this step on; other sensors mean perfect sensing."""
+        d, veh = self.data, self.vehicles[n]
+        sensors = veh.world.sensors
+        veh.sensors_seen = sensors
+        if not isinstance(sensors, NoisySensors):
+            d.x[n, ps.X_NOISE_ON] = 0.0
+            d.noise_slot[n] = -1
+            veh.noise_refill_step = math.inf
+            return
+        if d.noise_slot[n] < 0:
+            slot = d.noise_rows.shape[0]
+            grown = np.zeros((slot + 1, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
+            grown[:slot] = d.noise_rows
+            d.noise_rows = grown
+            d.noise_slot[n] = slot
+        d.x[n, ps.X_NOISE_ON] = 1.0
+        d.x[n, ps.X_NOISE_ATT] = 1.0 if sensors.attitude_noise else 0.0
+        self.draw_noise(n, k)
+
+    def draw_noise(self, n: int, k: int) -> None:
+        """The noise rows of vehicle ``n``'s steps ``k`` to ``k + NOISE_BLOCK_STEPS - 1``."""
+        d, veh = self.data, self.vehicles[n]
+        d.noise_rows[d.noise_slot[n]] = veh.world.sensors.noise_rows(NOISE_BLOCK_STEPS)
+        d.noise_cursor[n] = 0
+        veh.noise_refill_step = k + NOISE_BLOCK_STEPS
 
     def forced_step(self, n: int, t: float, dt: float) -> None:
         """The plant step of vehicle ``n`` under external forces or near the ground
@@ -411,7 +455,8 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
     cols = run.cols
     if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.nle, d.true, t, d.out, run.idx,
                           k, d.every, d.count, d.log_t, d.log_q, d.log_v, d.log_out,
-                          d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc):
+                          d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc,
+                          d.noise_slot, d.noise_cursor, d.noise_rows):
         for n in run.active:
             if d.out[n, ps.O_NEW] != 0.0:
                 built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],

@@ -5,8 +5,9 @@ the vehicles whose plant step is batched, in the order of the ABA columns) and c
 per-vehicle kernels that hold the laws (:mod:`.paper_step`) and the RKMK4 stages
 (:mod:`quadmanip.kernels.plant_step`); the loop of the runner calls, per step and whatever N:
 
-1. :func:`before_dynamics`: :func:`control_all` (controller, estimator, mixer, motors and
-   the step's truth), :func:`record_all` (the log rows of the vehicles that record this
+1. :func:`before_dynamics`: :func:`noise_all` (the step's sensor noise of the vehicles with
+   noisy sensors), :func:`control_all` (controller, estimator, mixer, motors and the step's
+   truth), :func:`record_all` (the log rows of the vehicles that record this
    step) and :func:`begin_all` (the held force and the first stage's columns for ABA);
 3. four times ABA on the columns (``pin.abaInParallel`` per true-load group, ``pin.aba`` for a
    group of one), with :func:`stage_all` between them;
@@ -28,9 +29,19 @@ from ..kernels.plant_step import (
     rkmk4_final,
     rkmk4_stage,
 )
-from .paper_step import O_ARM, O_NEW, O_SPEED, X_FACTOR, paper_control, stop_screen, truth
+from .paper_step import (
+    O_ARM,
+    O_NEW,
+    O_SPEED,
+    X_FACTOR,
+    X_NOISE,
+    paper_control,
+    stop_screen,
+    truth,
+)
 
-__all__ = ["before_dynamics", "control_all", "begin_all", "stage_all", "final_all", "record_all"]
+__all__ = ["before_dynamics", "noise_all", "control_all", "begin_all", "stage_all", "final_all",
+           "record_all"]
 
 SCREEN_OK, SCREEN_CHECK, SCREEN_NON_FINITE, SCREEN_GROUND = 0, 1, 2, 3
 """Codes of :func:`final_all`'s flags: go on; apply the stop rule; the step overflowed; the
@@ -52,11 +63,31 @@ def control_all(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx):
 
 
 @kernel
+def noise_all(x, noise_slot, noise_cursor, noise_rows, idx):
+    """Copy the step's sensor noise of the vehicles ``idx`` with noisy sensors (``noise_slot``
+    >= 0) into their rows ``x`` (:data:`~.paper_step.X` ``noise``): row ``noise_cursor[n]``
+    of their block ``noise_rows[noise_slot[n]]`` (rows of
+    :data:`quadmanip.sensors.NOISE_ROW`, drawn by the runner), then advance the cursor."""
+    for j in range(len(idx)):
+        n = idx[j]
+        s = noise_slot[n]
+        if s < 0:
+            continue
+        c = noise_cursor[n]
+        for i in range(12):
+            x[n, X_NOISE + i] = noise_rows[s, c, i]
+        noise_cursor[n] = c + 1
+
+
+@kernel
 def before_dynamics(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx, k, every, count, log_t,
-                    log_q, log_v, log_out, work, rotor_coeffs, aero, cols, qc, vc, tauc):
-    """Everything of step ``k`` before the first ABA, in one call: :func:`control_all` of the
-    vehicles ``idx``, :func:`record_all` of those that record this step, :func:`begin_all` of
-    the batched vehicles ``cols``. Returns :func:`control_all`'s count of load switches."""
+                    log_q, log_v, log_out, work, rotor_coeffs, aero, cols, qc, vc, tauc,
+                    noise_slot, noise_cursor, noise_rows):
+    """Everything of step ``k`` before the first ABA, in one call: :func:`noise_all` and
+    :func:`control_all` of the vehicles ``idx``, :func:`record_all` of those that record this
+    step, :func:`begin_all` of the batched vehicles ``cols``. Returns :func:`control_all`'s
+    count of load switches."""
+    noise_all(x, noise_slot, noise_cursor, noise_rows, idx)
     n_new = control_all(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx)
     record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out)
     begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qc, vc, tauc)

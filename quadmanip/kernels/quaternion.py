@@ -6,9 +6,12 @@ floats or float64 arrays; outputs are tuples of floats.
 
 from __future__ import annotations
 
+import math
+
 from . import kernel
 
-__all__ = ["quat_multiply", "quat_rotate", "quat_rotate_inverse", "quat_error"]
+__all__ = ["quat_multiply", "quat_rotate", "quat_rotate_inverse", "quat_error",
+           "quat_times_rotation"]
 
 
 @kernel
@@ -59,3 +62,20 @@ def quat_error(q, qd):
     e3 = d0 * q3 - d1 * q2 + d2 * q1 - d3 * q0
     sign = -1.0 if e0 < 0.0 else 1.0
     return (sign * e0, sign * e1, sign * e2, sign * e3)
+
+
+@kernel
+def quat_times_rotation(q, rotation_vector_rad):
+    """``q ⊗ δq`` with ``δq = (cos(β/2), e sin(β/2))`` the rotation by ``β = |θ|`` [rad] about
+    ``e = θ / |θ|`` of the rotation vector ``θ`` [rad] given in the body frame of ``q``
+    (``δq`` = identity for ``θ = 0``) -> 4-tuple. The attitude a noisy sensor reads
+    (:class:`quadmanip.sensors.NoisySensors`, and the engine's
+    :func:`quadmanip.engine.paper_step.sense`)."""
+    a, b, c = rotation_vector_rad[0], rotation_vector_rad[1], rotation_vector_rad[2]
+    angle = math.sqrt(a * a + b * b + c * c)
+    if angle > 0.0:
+        half = 0.5 * angle
+        s = math.sin(half)
+        return quat_multiply(q, (math.cos(half), s * (a / angle), s * (b / angle),
+                                 s * (c / angle)))
+    return quat_multiply(q, (1.0, 0.0, 0.0, 0.0))
