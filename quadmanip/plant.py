@@ -240,6 +240,7 @@ class Plant:
             self._fext.append(pin.Force.Zero())
         self._frame_cache: dict[str, tuple[int, pin.SE3]] = {}
         self._fast_rkmk4 = None
+        self._fast_euler = None
         lay = model.layout
         self._quat_slice = lay.base_quat_xyzw
         self._q_shape, self._v_shape = (lay.nq,), (lay.nv,)
@@ -430,8 +431,10 @@ class Plant:
 
         RKMK4 steps without external forces run in the kernel driver
         :class:`quadmanip.kernels.plant_step.FastRKMK4` (the same scheme with an exact
-        ``dexp⁻¹``, compiled when numba is there; Pinocchio's ABA still gives the dynamics);
-        the other steps run here."""
+        ``dexp⁻¹``, compiled when numba is there; Pinocchio's ABA still gives the dynamics),
+        semi-implicit Euler steps in
+        :class:`~quadmanip.kernels.plant_step.FastSemiImplicitEuler`; RKMK4 steps under
+        external forces run here."""
         touch = self.contact is not None and self.contact.may_touch(q, v, dt_s)
         if self.integrator == "rkmk4" and not inp.external_forces:
             fast = self._fast_rkmk4
@@ -443,11 +446,27 @@ class Plant:
                 q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s, inp.rotor_thrust_factor,
                 self.contact.forces if touch else None,
             )
-        tau, momentum = self._held_force(inp)
         if self.integrator == "semi_implicit_euler":
-            v_next = v + dt_s * self._accel(q, v, tau, momentum, inp, touch)
-            return pin.integrate(self.model.model, q, dt_s * v_next), v_next
+            return self._semi_implicit_euler(q, v, inp, dt_s, touch)
+        tau, momentum = self._held_force(inp)
         return self._rkmk4(q, v, inp, dt_s, tau, momentum, touch)
+
+    def _semi_implicit_euler(self, q, v, inp: PlantInput, dt_s: float, touch: bool):
+        """``v⁺ = v + dt a(q, v)``, ``q⁺ = q ⊕ dt v⁺`` in the kernels the engine's batched
+        step shares (:class:`quadmanip.kernels.plant_step.FastSemiImplicitEuler`), with the
+        external forces and the ground (``touch``) at the step's start."""
+        fast = self._fast_euler
+        if fast is None or fast.rotors is not self.rotors:
+            from .kernels.plant_step import FastSemiImplicitEuler
+
+            fast = self._fast_euler = FastSemiImplicitEuler(self)
+        forces = None
+        if inp.external_forces or touch:
+            def forces(q_s, v_s):
+                fext = self._external_forces(q_s, inp.external_forces)
+                return self.contact.forces(q_s, v_s, fext) if touch else fext
+        return fast.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s,
+                         inp.rotor_thrust_factor, forces)
 
     def _blow_up_message(self, q, v, inp: PlantInput, dt_s: float, q_next, v_next) -> str:
         """Which parts of the state became non-finite, and the largest inputs of the step."""

@@ -2,9 +2,10 @@
 ``simulate_batch`` (many), both on the engine's runner (:mod:`quadmanip.engine`).
 
 :func:`simulate` flies the scenario's built-in controller on the engine's compiled step when
-the engine supports it (:func:`quadmanip.engine.engine_supports`), and otherwise (your own
-controller, plant, sensors or events through ``loop``, ``plant_factory``, ``events``; the
-variants with Python components; noise; the Euler integrator; the pivot bench) as a vehicle of
+the engine supports it (:func:`quadmanip.engine.engine_supports`; sensor noise and both
+integrators included), and otherwise (your own controller, plant, sensors or events through
+``loop``, ``plant_factory``, ``events``; the variants with Python components; the pivot
+bench) as a vehicle of
 Python components (:class:`quadmanip.engine.components.ComponentVehicle`, the per-component
 loop built by :func:`build_closed_loop`) on the same runner: one clock, one timing rule for
 references and events, one stop rule (:func:`stop_cause`). Both return a
@@ -479,9 +480,9 @@ def simulate_batch(
         progress: Show a progress bar over the time steps.
 
     The scenarios fly together, one run per time step ``dt_s``: those the engine compiles
-    (:func:`quadmanip.engine.engine_supports`) in its batched step, the others (sensor noise,
-    the variants with observers, RLS or the geometric law, the semi-implicit Euler integrator,
-    the pivot bench) as Python components on the same clock. Every scenario is checked (e.g.
+    (:func:`quadmanip.engine.engine_supports`: sensor noise and both integrators included) in
+    its batched step, the others (the variants with Python components, the pivot bench) as
+    Python components on the same clock. Every scenario is checked (e.g.
     a load outside the certified range) before any flies.
     """
     from . import engine

@@ -119,13 +119,17 @@ def test_scenarios_the_engine_does_not_batch_fly_alone_and_bad_ones_are_refused_
     paper = qm.load_scenario("paper").replace(duration_s=0.2, estimate_load=False,
                                               arm_targets=(), disturbances=())
     noisy = paper.replace(noise=MeasurementNoise(attitude_std_rad=0.01))
-    assert "noise" in batch_supports(noisy) and batch_supports(paper) is None
+    bench = paper.replace(plant="pivot", pd_world_m=(0.0, 0.0, 0.0))
+    assert "pivot" in batch_supports(bench) and batch_supports(paper) is None
+    assert batch_supports(noisy) is None  # noise flies in the batch
     coarse = paper.replace(dt_s=0.002)
-    batch = simulate_batch([paper, noisy, coarse])
-    for scenario, result in zip([paper, noisy, coarse], batch, strict=True):
+    flights = [paper, noisy, bench, coarse]
+    batch = simulate_batch(flights)
+    for scenario, result in zip(flights, batch, strict=True):
         alone = qm.simulate(scenario)
         assert np.array_equal(result.q, alone.q) and np.array_equal(result.t_s, alone.t_s)
     assert not np.array_equal(batch[0].q, batch[1].q[: batch[0].n_samples])  # the noise flew
+    assert batch[2].q.shape[1] != batch[0].q.shape[1]  # the bench flew its own plant
     with pytest.raises(qm.ScenarioError, match="one per scenario"):
         simulate_batch([paper, paper], [qm.ControllerConfig()])
     with pytest.raises(qm.ScenarioError, match="outside the load range"):

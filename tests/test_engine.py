@@ -132,9 +132,18 @@ def test_engine_flies_the_scenario_as_the_per_component_loop(name):
 
 
 def _mixed(n_copies: int):
+    """test_batch_loop's mixed batch, with sensor noise (at its own load) and the
+    semi-implicit Euler integrator (at the common load: its own plant) added."""
     from test_batch_loop import _mixed_batch
 
     scenarios, configs = _mixed_batch()
+    base = scenarios[0]
+    scenarios = scenarios + [
+        base.replace(load_mass_true_kg=0.09,
+                     noise=MeasurementNoise(0.005, 0.02, 0.01, 0.02, seed=3)),
+        base.replace(integrator="semi_implicit_euler"),
+    ]
+    configs = configs + [qm.ControllerConfig()] * 2
     return scenarios * n_copies, configs * n_copies
 
 
@@ -143,8 +152,8 @@ def test_every_vehicle_of_a_batch_equals_its_run_alone(n_copies):
     scenarios, configs = _mixed(n_copies)
     params = qm.VehicleParams()
     batch = engine.run(scenarios, configs, params)
-    loads = [s.load_mass_true_kg for s in scenarios]
-    largest_group = max(loads.count(x) for x in set(loads))
+    plants = [(s.load_mass_true_kg, s.integrator) for s in scenarios]
+    largest_group = max(plants.count(x) for x in set(plants))
     assert (largest_group >= PARALLEL_MIN_GROUP) == (n_copies == 2)  # both ABA forms tried
     tolerance = 0.0 if n_copies == 1 else 1e-12
     for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True)):
@@ -156,6 +165,11 @@ def test_every_vehicle_of_a_batch_equals_its_run_alone(n_copies):
         if alone.diagnostic is not None:
             assert batch[i].diagnostic.cause == alone.diagnostic.cause
         assert np.array_equal(batch[i].final_q, alone.final_q) or tolerance > 0
+        if n_copies == 1 and (sc.noise.enabled or sc.integrator != "rkmk4"):
+            # the rows the engine flew only since it flies noise and Euler: as the loop does
+            split = qm.simulate(sc, config=cfg, loop=qm.build_closed_loop(sc, config=cfg))
+            worst = _series_diff(batch[i], split, np.inf)
+            assert max(worst.values()) <= 1e-12, (i, worst)
 
 
 @pytest.mark.parametrize(
@@ -298,3 +312,18 @@ def test_two_seeds_give_two_runs_and_one_seed_one_run_on_the_engine():
     assert np.array_equal(first.q, again.q) and np.array_equal(first.v, again.v)
     assert np.max(np.abs(first.q - other.q)) > 1e-5
     assert np.max(np.abs(first.torque_cmd_Nm - other.torque_cmd_Nm)) > 1e-3
+
+
+def test_engine_flies_the_semi_implicit_euler_integrator_as_the_per_component_loop():
+    """paper with the semi-implicit Euler integrator, 8 s (the window estimate, the switch, an
+    arm move, a push): the engine (one ABA a step) equals the per-component loop's
+    ``Plant.step`` to 1e-12, and the integrator is not RKMK4."""
+    sc = _short("paper", integrator="semi_implicit_euler")
+    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
+    fused = qm.simulate(sc)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    assert fused.diagnostic is None and split.diagnostic is None
+    worst = _series_diff(fused, split, np.inf)
+    assert max(worst.values()) <= 1e-12, worst
+    rkmk4 = qm.simulate(sc.replace(integrator="rkmk4"))
+    assert np.max(np.abs(rkmk4.q - fused.q)) > 1e-7  # [m, rad]: another scheme

@@ -287,3 +287,33 @@ def test_plant_constructor_and_diagnostics_refuse_wrong_types(model):
         plant.energy(q[:4], v)
     with pytest.raises(StateError, match="PlantInput"):
         plant.acceleration(q, v, [1.0, 2.0, 3.0, 4.0])
+
+
+@pytest.mark.parametrize("root", ["free_flyer", "pivot"])
+def test_semi_implicit_euler_step_is_v_plus_dt_a_then_q_integrated(model, pivot_model, rng,
+                                                                   random_state, root):
+    """The Euler step (the kernels the engine's batched step shares) is
+    ``v⁺ = v + dt a(q, v)`` with ``a`` Pinocchio's ABA of the plant's forces
+    (:meth:`Plant.acceleration`: rotors, gyroscopic torque, air, external forces) and
+    ``q⁺ = pin.integrate(q, dt v⁺)``, to round-off, at random states, with and without a push
+    and air."""
+    from quadmanip.scenario import Aerodynamics
+
+    m = model if root == "free_flyer" else pivot_model
+    air = Aerodynamics(rotor_drag_N_s2_per_m_rad=1.19e-4, yaw_drag_N_m_s_per_rad=2.75e-3,
+                       body_drag_N_s2_per_m2=(0.00997, 0.00997, 0.0619))
+    push = (ExternalForce((0.5, -0.2, 0.3), "end_effector"),)
+    dt = 1e-3
+    for aero in (None, air):
+        plant = Plant(m, integrator="semi_implicit_euler", aero=aero)
+        for i in range(10):
+            q, v = random_state(m, rng)
+            speeds = rng.uniform(300.0, 600.0, 4)
+            inp = PlantInput(speeds, rng.uniform(-0.1, 0.1, 3), push if i % 2 else (),
+                             rng.uniform(0.5, 1.0, 4) if i % 3 == 0 else None)
+            v_want = v + dt * plant.acceleration(q, v, inp)
+            q_want = pin.integrate(m.model, q, dt * v_want)
+            q_got, v_got = plant.step(q, v, inp, dt)
+            assert np.max(np.abs(v_got - v_want)) <= 1e-12 * max(1.0, np.max(np.abs(v_want)))
+            assert np.max(np.abs(q_got - q_want)) <= 1e-13
+            assert np.max(np.abs(q_got - q)) > 1e-6  # the step moved

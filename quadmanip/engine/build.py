@@ -3,8 +3,8 @@
 :func:`engine_supports` says whether the engine flies a scenario (the paper's controller and
 the variants that only change its settings (:data:`ENGINE_CONTROLLERS`), perfect or noisy
 sensors (the noise of :class:`quadmanip.sensors.NoisySensors`, the same draws per seed),
-RKMK4, free flyer; motor lag, both allocations, pushes, gusts, rotor faults and load changes
-included). :func:`build_vehicles` packs each vehicle's
+RKMK4 or semi-implicit Euler, free flyer; motor lag, both allocations, pushes, gusts, rotor
+faults and load changes included). :func:`build_vehicles` packs each vehicle's
 settings into a :data:`~quadmanip.engine.paper_step.P` row and its state into an
 :data:`~quadmanip.engine.paper_step.X` row, from the same objects the per-component loop uses
 (the variant's builder in :data:`quadmanip.controllers.VARIANTS`), so both fly the same
@@ -39,34 +39,34 @@ the compositions of it with a torque observer and the arm's reaction wrench
 def engine_supports(scenario, config=None) -> str | None:
     """``None`` if the engine flies ``scenario`` with ``config`` (a
     :class:`~quadmanip.simulation.ControllerConfig`; default: the paper's gains), else why not
-    (one line)."""
+    (one line): a controller outside :data:`ENGINE_CONTROLLERS`, or the pivot bench. Sensor
+    noise (``scenario.noise``) and both integrators (``scenario.integrator``) fly on it."""
     if scenario.controller not in ENGINE_CONTROLLERS:
         return f"controller {scenario.controller!r} runs on the per-component loop"
-    if scenario.integrator != "rkmk4":
-        return f"integrator {scenario.integrator!r} runs on the per-component loop"
     if scenario.plant != "free_flyer":
         return f"plant {scenario.plant!r} runs on the per-component loop"
     return None
 
 
 class PlantPool:
-    """Plants of one vehicle design by true load [kg] and world (ground, air): built on first
-    use, never changed."""
+    """Plants of one vehicle design by true load [kg], world (ground, air) and integrator:
+    built on first use, never changed."""
 
     def __init__(self, params) -> None:
         self.params = params
         self._plants: dict[tuple, Plant] = {}
 
-    def get(self, load_mass_kg: float, ground=None, aero=None) -> Plant:
+    def get(self, load_mass_kg: float, ground=None, aero=None, integrator="rkmk4") -> Plant:
         """The plant carrying ``load_mass_kg`` [kg] over ``ground`` in the air ``aero``
-        (:class:`~quadmanip.scenario.Ground`, :class:`~quadmanip.scenario.Aerodynamics`;
-        RKMK4; its model is never changed)."""
-        key = (float(load_mass_kg), ground, aero)
+        (:class:`~quadmanip.scenario.Ground`, :class:`~quadmanip.scenario.Aerodynamics`)
+        with ``integrator`` (:data:`quadmanip.plant.INTEGRATORS`; its model is never
+        changed)."""
+        key = (float(load_mass_kg), ground, aero, integrator)
         plant = self._plants.get(key)
         if plant is None:
             model = QuadManipModel.from_params(self.params)
             model.set_load_mass(key[0])  # once, at creation: the pool's models never change
-            plant = self._plants[key] = Plant(model, integrator="rkmk4", ground=ground,
+            plant = self._plants[key] = Plant(model, integrator=integrator, ground=ground,
                                               aero=aero)
         return plant
 

@@ -99,7 +99,7 @@ class _TrueLoad:
 
     def set_load_mass(self, mass_kg: float) -> None:
         sc = self._runner.vehicles[self._index].scenario
-        self.plant = self._runner.pool.get(mass_kg, sc.ground, sc.aero)
+        self.plant = self._runner.pool.get(mass_kg, sc.ground, sc.aero, sc.integrator)
         self._runner.load_changed(self._index, self.plant)
 
     @property
@@ -153,7 +153,9 @@ class _Runner:
         self.groups_dirty = True
 
     def regroup(self) -> None:
-        """Index arrays of the active vehicles and their batched columns by true load."""
+        """Index arrays of the active vehicles and their batched columns by plant (true load,
+        world, integrator): the RKMK4 columns ``cols_rkmk4``, then the semi-implicit Euler
+        columns ``cols_euler`` (ABA output ``ac_euler``)."""
         d = self.data
         self.idx = np.array(self.active, dtype=np.int64)
         batched = [n for n in self.active if n not in self.forced]
@@ -161,22 +163,33 @@ class _Runner:
         for n in batched:
             by_plant.setdefault(id(self.plants[n]), []).append(n)
         cols, groups = [], []
-        for members in by_plant.values():
-            j0 = len(cols)
-            cols.extend(members)
-            plant = self.plants[members[0]]
-            groups.append((plant, j0, len(cols)))
+        # the RKMK4 vehicles' columns first, then those of the semi-implicit Euler integrator
+        # (their step ends after the first ABA)
+        for euler in (False, True):
+            for members in by_plant.values():
+                plant = self.plants[members[0]]
+                if (plant.integrator == "semi_implicit_euler") != euler:
+                    continue
+                j0 = len(cols)
+                cols.extend(members)
+                groups.append((plant, j0, len(cols)))
         self.cols = np.array(cols, dtype=np.int64)
-        self.aba_groups = []
+        n_rk = sum(j1 - j0 for plant, j0, j1 in groups
+                                  if plant.integrator == "rkmk4")
+        self.cols_rkmk4, self.cols_euler = self.cols[:n_rk].copy(), self.cols[n_rk:].copy()
+        self.ac_euler = d.ac[:, n_rk:]
+        self.aba_groups, self.aba_groups_rkmk4 = [], []  # all; those of the RKMK4 stages 2-4
         for plant, j0, j1 in groups:
             model, data = plant.model.model, plant.model.data
             if j1 - j0 >= PARALLEL_MIN_GROUP:
                 views = (d.qc[:, j0:j1], d.vc[:, j0:j1], d.tauc[:, j0:j1], d.ac[:, j0:j1])
-                self.aba_groups.append((True, self.pool.model_pool(plant), views))
+                entries = [(True, self.pool.model_pool(plant), views)]
             else:
-                for j in range(j0, j1):
-                    views = (d.qc[:, j], d.vc[:, j], d.tauc[:, j], d.ac[:, j])
-                    self.aba_groups.append((False, (model, data), views))
+                entries = [(False, (model, data), (d.qc[:, j], d.vc[:, j], d.tauc[:, j],
+                                                   d.ac[:, j])) for j in range(j0, j1)]
+            self.aba_groups += entries
+            if plant.integrator == "rkmk4":
+                self.aba_groups_rkmk4 += entries
         self.crba_rows = [
             (*self.c_models[n], d.q[n], d.m0[n], d.m1[n]) for n in self.active
         ]
@@ -189,11 +202,11 @@ class _Runner:
         )
         self.groups_dirty = False
 
-    def aba(self, n_threads: int) -> None:
-        """ABA on the columns: ``pin.abaInParallel`` per large true-load group, ``pin.aba``
-        per vehicle otherwise."""
+    def aba(self, n_threads: int, groups=None) -> None:
+        """ABA on the columns of ``groups`` (default: all): ``pin.abaInParallel`` per large
+        true-load group, ``pin.aba`` per vehicle otherwise."""
         aba, parallel_aba = pin.aba, pin.abaInParallel
-        for parallel, handle, (qc, vc, tauc, ac) in self.aba_groups:
+        for parallel, handle, (qc, vc, tauc, ac) in self.aba_groups if groups is None else groups:
             if parallel:
                 parallel_aba(n_threads, handle, qc, vc, tauc, ac)
             else:
@@ -466,16 +479,22 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
         on_sample(t, d.q[sample_row].copy())
     n_flagged = 0
     if len(cols):
-        run.aba(n_threads)
+        run.aba(n_threads)  # the first stage of RKMK4; the one ABA of semi-implicit Euler
+        if len(run.cols_euler):
+            n_flagged = st.euler_final_all(d.work, run.ac_euler, h, run.cols_euler, d.q, d.v,
+                                           d.ref_next, d.cos_tilt_min, d.max_distance_m,
+                                           d.max_body_rate_rad_s, d.ground_ceiling_m, d.flags)
+        cols, groups = run.cols_rkmk4, run.aba_groups_rkmk4
+    if len(cols):
         st.stage_all(d.work, d.ac, 1, c, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads)
+        run.aba(n_threads, groups)
         st.stage_all(d.work, d.ac, 2, c, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads)
+        run.aba(n_threads, groups)
         st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads)
-        n_flagged = st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
-                                 d.cos_tilt_min, d.max_distance_m, d.max_body_rate_rad_s,
-                                 d.ground_ceiling_m, d.flags)
+        run.aba(n_threads, groups)
+        n_flagged += st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
+                                  d.cos_tilt_min, d.max_distance_m, d.max_body_rate_rad_s,
+                                  d.ground_ceiling_m, d.flags)
     run.start_state.clear()  # this step's starts of the vehicles stepped by their plant
     if run.forced:
         for n in run.forced:

@@ -9,9 +9,11 @@ per-vehicle kernels that hold the laws (:mod:`.paper_step`) and the RKMK4 stages
    noisy sensors), :func:`control_all` (controller, estimator, mixer, motors and the step's
    truth), :func:`record_all` (the log rows of the vehicles that record this
    step) and :func:`begin_all` (the held force and the first stage's columns for ABA);
-3. four times ABA on the columns (``pin.abaInParallel`` per true-load group, ``pin.aba`` for a
-   group of one), with :func:`stage_all` between them;
-4. :func:`final_all`: the new state and the stop screen;
+3. ABA on the columns (``pin.abaInParallel`` per true-load group, ``pin.aba`` for a group of
+   one): the vehicles of the semi-implicit Euler integrator end their step after the first
+   (:func:`euler_final_all`: the new state and the stop screen), those of RKMK4 take it four
+   times, with :func:`stage_all` between them;
+4. :func:`final_all`: the new state of the RKMK4 vehicles and the stop screen;
 
 Column buffers are (n, N) arrays in Fortran order (one column per vehicle), as
 ``abaInParallel`` reads and writes them.
@@ -25,6 +27,7 @@ from ..kernels.plant_step import (
     ROW_Q_STAGE,
     ROW_TAU,
     ROW_V_STAGE,
+    euler_final,
     rkmk4_begin,
     rkmk4_final,
     rkmk4_stage,
@@ -41,7 +44,7 @@ from .paper_step import (
 )
 
 __all__ = ["before_dynamics", "noise_all", "control_all", "begin_all", "stage_all", "final_all",
-           "record_all"]
+           "euler_final_all", "record_all"]
 
 SCREEN_OK, SCREEN_CHECK, SCREEN_NON_FINITE, SCREEN_GROUND = 0, 1, 2, 3
 """Codes of :func:`final_all`'s flags: go on; apply the stop rule; the step overflowed; the
@@ -139,13 +142,36 @@ def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_dis
     for j in range(len(cols)):
         n = cols[j]
         rkmk4_final(work[n], ac[:, j], h, q_next[n], v_next[n])
-        flags[n] = screen_one(q_next[n], v_next[n], ref_next[n], cos_tilt_min[n],
-                              max_distance_m[n], max_body_rate_rad_s[n])
-        if flags[n] == SCREEN_OK and near_ground(q_next[n], v_next[n], ground_ceiling_m[n], h):
-            flags[n] = SCREEN_GROUND
-        if flags[n] != SCREEN_OK:
-            n_flagged += 1
+        n_flagged += flag_one(n, h, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
+                              max_body_rate_rad_s, ground_ceiling_m, flags)
     return n_flagged
+
+
+@kernel
+def euler_final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
+                    max_body_rate_rad_s, ground_ceiling_m, flags):
+    """:func:`final_all` for the vehicles ``cols`` that fly the semi-implicit Euler
+    integrator: their step is :func:`~quadmanip.kernels.plant_step.euler_final` of the one
+    ABA column ``ac[:, j]`` of the step's start (``h`` [s])."""
+    n_flagged = 0
+    for j in range(len(cols)):
+        n = cols[j]
+        euler_final(work[n], ac[:, j], h, q_next[n], v_next[n])
+        n_flagged += flag_one(n, h, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
+                              max_body_rate_rad_s, ground_ceiling_m, flags)
+    return n_flagged
+
+
+@kernel
+def flag_one(n, h, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
+             max_body_rate_rad_s, ground_ceiling_m, flags):
+    """Screen vehicle ``n``'s new state into ``flags[n]`` (:func:`screen_one`, then
+    :func:`near_ground` for the next step of ``h`` [s]); 1 if flagged, else 0."""
+    flags[n] = screen_one(q_next[n], v_next[n], ref_next[n], cos_tilt_min[n],
+                          max_distance_m[n], max_body_rate_rad_s[n])
+    if flags[n] == SCREEN_OK and near_ground(q_next[n], v_next[n], ground_ceiling_m[n], h):
+        flags[n] = SCREEN_GROUND
+    return 0 if flags[n] == SCREEN_OK else 1
 
 
 @kernel

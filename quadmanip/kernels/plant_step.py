@@ -21,10 +21,12 @@ the pivot (``q = (quat_xyzw, arm)``, ``v = (w, arm rates)``). The Lie-group part
 ``dexp⁻¹`` for stage rotation angles between ~1.2e-4 and 3e-3 rad, so the two steps agree to
 about 1e-11 there and to round-off elsewhere.
 
-External forces and the ``semi_implicit_euler`` integrator stay on the slow path:
-:func:`rkmk4_step_fast` hands such steps, and plants with a ground, to ``Plant.step`` (same
+External forces stay on the slow path: :func:`rkmk4_step_fast` hands such steps, plants with
+a ground and plants with the ``semi_implicit_euler`` integrator to ``Plant.step`` (same
 answer, no speed-up); the ground's forces reach :class:`FastRKMK4` through its ``forces``
-argument, evaluated at each stage.
+argument, evaluated at each stage. The ``semi_implicit_euler`` step is :func:`rkmk4_begin`,
+one ABA and :func:`euler_final` (:class:`FastSemiImplicitEuler`, which ``Plant.step`` runs
+for that integrator, external forces and ground included, and the engine's batched step).
 :class:`FastRKMK4` is the driver without ``PlantInput`` (explicit arrays, no checks), for a
 closed loop that validates its inputs once.
 """
@@ -48,8 +50,10 @@ __all__ = [
     "integrate_config",
     "rkmk4_stage",
     "rkmk4_final",
+    "euler_final",
     "rkmk4_step_fast",
     "FastRKMK4",
+    "FastSemiImplicitEuler",
     "WORK_ROWS",
 ]
 
@@ -213,6 +217,20 @@ def rkmk4_final(work, a4, h, q_out, v_out):
     integrate_config(work[ROW_Q], theta[:nv], root_dim, q_out)
 
 
+@kernel
+def euler_final(work, a, h, q_out, v_out):
+    """A semi-implicit Euler step (``Plant``'s ``semi_implicit_euler``) from a step started by
+    :func:`rkmk4_begin` and its one ABA output ``a`` (at the step's start, with the first
+    stage's torque): ``v_out = v + h a``, ``q_out = q ⊕ h v_out`` (``h`` [s])."""
+    sc = work[ROW_SCALARS]
+    root_dim, nv = int(sc[1]), int(sc[2])
+    v, theta = work[ROW_V], work[ROW_THETA]
+    for i in range(nv):
+        v_out[i] = v[i] + h * a[i]
+        theta[i] = h * v_out[i]
+    integrate_config(work[ROW_Q], theta[:nv], root_dim, q_out)
+
+
 _PURE = ACTIVE == "pure"
 
 
@@ -224,13 +242,16 @@ class FastRKMK4:
     Raises :class:`quadmanip.errors.IntegrationError` for a plant with another integrator.
     """
 
+    INTEGRATOR = "rkmk4"
+
     def __init__(self, plant) -> None:
         from ..errors import IntegrationError
         from .aero import aero_coefficients
 
-        if plant.integrator != "rkmk4":
+        if plant.integrator != self.INTEGRATOR:
             raise IntegrationError(
-                f"FastRKMK4 needs a plant with integrator 'rkmk4'; got {plant.integrator!r}"
+                f"{type(self).__name__} needs a plant with integrator {self.INTEGRATOR!r}; "
+                f"got {plant.integrator!r}"
             )
         model = plant.model
         self.plant = plant
@@ -315,6 +336,41 @@ class FastRKMK4:
             a = _aba(aba, model, data, qs[2], vs[2], tau[3], forces)
         q_next, v_next = np.empty(self.nq), np.empty(self.nv)
         rkmk4_final(work, a, h, q_next, v_next)
+        return q_next, v_next
+
+
+class FastSemiImplicitEuler(FastRKMK4):
+    """Semi-implicit Euler steps of one ``Plant`` (``semi_implicit_euler``): the held force
+    and the torque at the step's start (:func:`rkmk4_begin`), one ``pin.aba``, then
+    :func:`euler_final`; what ``Plant.step`` runs for that integrator and the engine's batched
+    step shares. Raises :class:`quadmanip.errors.IntegrationError` for another integrator."""
+
+    INTEGRATOR = "semi_implicit_euler"
+
+    def step(self, q: np.ndarray, v: np.ndarray, rotor_speed_rad_s: np.ndarray,
+             arm_torque_Nm: np.ndarray, dt_s: float, rotor_thrust_factor: np.ndarray | None = None,
+             forces=None):
+        """One step of ``dt_s`` [s]; arguments as :meth:`FastRKMK4.step` (``forces(q, v)``:
+        the external forces at the step's start, or ``None``). Returns new arrays
+        ``(q_next, v_next)``."""
+        model, data, work = self.model, self.data, self._work
+        h = float(dt_s)
+        coeffs = self._coeffs[bool(self.plant.rotor_gyroscopic)]
+        factor = self._ones if rotor_thrust_factor is None else rotor_thrust_factor
+        if _PURE:
+            arr, nv = np.array, self.nv
+            rkmk4_begin(work, q.tolist(), v.tolist(), rotor_speed_rad_s.tolist(),
+                        factor if rotor_thrust_factor is None else factor.tolist(),
+                        arm_torque_Nm.tolist(), coeffs, self._aero, self.root_dim)
+            a = _aba(pin.aba, model, data, q, v, arr(work[ROW_TAU][:nv]), forces).tolist()
+            q_next, v_next = [0.0] * self.nq, [0.0] * nv
+            euler_final(work, a, h, q_next, v_next)
+            return arr(q_next), arr(v_next)
+        rkmk4_begin(work, q, v, rotor_speed_rad_s, factor, arm_torque_Nm, coeffs, self._aero,
+                    self.root_dim)
+        a = _aba(pin.aba, model, data, q, v, self._tau[0], forces)
+        q_next, v_next = np.empty(self.nq), np.empty(self.nv)
+        euler_final(work, a, h, q_next, v_next)
         return q_next, v_next
 
 
