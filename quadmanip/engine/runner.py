@@ -174,8 +174,7 @@ class _Runner:
                 cols.extend(members)
                 groups.append((plant, j0, len(cols)))
         self.cols = np.array(cols, dtype=np.int64)
-        n_rk = sum(j1 - j0 for plant, j0, j1 in groups
-                                  if plant.integrator == "rkmk4")
+        n_rk = sum(j1 - j0 for plant, j0, j1 in groups if plant.integrator == "rkmk4")
         self.cols_rkmk4, self.cols_euler = self.cols[:n_rk].copy(), self.cols[n_rk:].copy()
         self.ac_euler = d.ac[:, n_rk:]
         self.aba_groups, self.aba_groups_rkmk4 = [], []  # all; those of the RKMK4 stages 2-4
