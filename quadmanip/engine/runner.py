@@ -22,6 +22,7 @@ from ..events import EventTimeline, World, scenario_events
 from ..kernels.plant_step import ROW_Q, ROW_V, WORK_ROWS
 from ..plant import IntegrationError, PlantInput
 from ..results import DivergenceDiagnostic
+from ..sensors import NOISE_ROW_SIZE, NoisySensors
 from . import paper_step as ps
 from . import step as st
 
@@ -30,6 +31,9 @@ __all__ = ["EngineData", "fly"]
 PARALLEL_MIN_GROUP = 8
 """Vehicles of one true load from which ABA runs as ``pin.abaInParallel`` (``pin.aba`` in a
 loop below: it is faster for a handful of states)."""
+NOISE_BLOCK_STEPS = 256
+"""Steps of sensor noise drawn at once per noisy vehicle (the same numbers as one draw per
+step: :meth:`quadmanip.sensors.NoisySensors.noise_rows`)."""
 
 
 class EngineData:
@@ -43,7 +47,10 @@ class EngineData:
     (RKMK4 rows);
     ``ref_next`` (reference position [m] of the next step, for the stop screen); ``flags``;
     ``qc``, ``vc``, ``tauc``, ``ac`` (ABA columns, Fortran order); the logs ``log_t``,
-    ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle).
+    ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle); the sensor
+    noise: ``noise_rows`` (one block of :data:`NOISE_BLOCK_STEPS` rows of
+    :data:`quadmanip.sensors.NOISE_ROW` per noisy vehicle), ``noise_slot`` (its block, -1:
+    perfect sensors), ``noise_cursor`` (the row of the next step).
     """
 
     def __init__(self, vehicles, nq: int, nv: int) -> None:
@@ -77,6 +84,9 @@ class EngineData:
         self.log_v = np.full((n, n_samples, nv), np.nan)
         self.log_out = np.full((n, n_samples, ps.NOUT), np.nan)
         self.count = np.zeros(n, dtype=np.int64)
+        self.noise_rows = np.zeros((0, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
+        self.noise_slot = np.full(n, -1, dtype=np.int64)
+        self.noise_cursor = np.zeros(n, dtype=np.int64)
 
 
 class _TrueLoad:
@@ -89,7 +99,7 @@ class _TrueLoad:
 
     def set_load_mass(self, mass_kg: float) -> None:
         sc = self._runner.vehicles[self._index].scenario
-        self.plant = self._runner.pool.get(mass_kg, sc.ground, sc.aero)
+        self.plant = self._runner.pool.get(mass_kg, sc.ground, sc.aero, sc.integrator)
         self._runner.load_changed(self._index, self.plant)
 
     @property
@@ -119,6 +129,7 @@ class _Runner:
             veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps,
                                          model=veh.model)
             veh.factor_seen = None
+            veh.sensors_seen = None
         self.active = list(range(len(vehicles)))
         self.forced: list[int] = []
         self.near_ground: set[int] = set()  # vehicles whose next step may touch the ground
@@ -142,7 +153,9 @@ class _Runner:
         self.groups_dirty = True
 
     def regroup(self) -> None:
-        """Index arrays of the active vehicles and their batched columns by true load."""
+        """Index arrays of the active vehicles and their batched columns by plant (true load,
+        world, integrator): the RKMK4 columns ``cols_rkmk4``, then the semi-implicit Euler
+        columns ``cols_euler`` (ABA output ``ac_euler``)."""
         d = self.data
         self.idx = np.array(self.active, dtype=np.int64)
         batched = [n for n in self.active if n not in self.forced]
@@ -150,22 +163,32 @@ class _Runner:
         for n in batched:
             by_plant.setdefault(id(self.plants[n]), []).append(n)
         cols, groups = [], []
-        for members in by_plant.values():
-            j0 = len(cols)
-            cols.extend(members)
-            plant = self.plants[members[0]]
-            groups.append((plant, j0, len(cols)))
+        # the RKMK4 vehicles' columns first, then those of the semi-implicit Euler integrator
+        # (their step ends after the first ABA)
+        for euler in (False, True):
+            for members in by_plant.values():
+                plant = self.plants[members[0]]
+                if (plant.integrator == "semi_implicit_euler") != euler:
+                    continue
+                j0 = len(cols)
+                cols.extend(members)
+                groups.append((plant, j0, len(cols)))
         self.cols = np.array(cols, dtype=np.int64)
-        self.aba_groups = []
+        n_rk = sum(j1 - j0 for plant, j0, j1 in groups if plant.integrator == "rkmk4")
+        self.cols_rkmk4, self.cols_euler = self.cols[:n_rk].copy(), self.cols[n_rk:].copy()
+        self.ac_euler = d.ac[:, n_rk:]
+        self.aba_groups, self.aba_groups_rkmk4 = [], []  # all; those of the RKMK4 stages 2-4
         for plant, j0, j1 in groups:
             model, data = plant.model.model, plant.model.data
             if j1 - j0 >= PARALLEL_MIN_GROUP:
                 views = (d.qc[:, j0:j1], d.vc[:, j0:j1], d.tauc[:, j0:j1], d.ac[:, j0:j1])
-                self.aba_groups.append((True, self.pool.model_pool(plant), views))
+                entries = [(True, self.pool.model_pool(plant), views)]
             else:
-                for j in range(j0, j1):
-                    views = (d.qc[:, j], d.vc[:, j], d.tauc[:, j], d.ac[:, j])
-                    self.aba_groups.append((False, (model, data), views))
+                entries = [(False, (model, data), (d.qc[:, j], d.vc[:, j], d.tauc[:, j],
+                                                   d.ac[:, j])) for j in range(j0, j1)]
+            self.aba_groups += entries
+            if plant.integrator == "rkmk4":
+                self.aba_groups_rkmk4 += entries
         self.crba_rows = [
             (*self.c_models[n], d.q[n], d.m0[n], d.m1[n]) for n in self.active
         ]
@@ -178,11 +201,11 @@ class _Runner:
         )
         self.groups_dirty = False
 
-    def aba(self, n_threads: int) -> None:
-        """ABA on the columns: ``pin.abaInParallel`` per large true-load group, ``pin.aba``
-        per vehicle otherwise."""
+    def aba(self, n_threads: int, groups=None) -> None:
+        """ABA on the columns of ``groups`` (default: all): ``pin.abaInParallel`` per large
+        true-load group, ``pin.aba`` per vehicle otherwise."""
         aba, parallel_aba = pin.aba, pin.abaInParallel
-        for parallel, handle, (qc, vc, tauc, ac) in self.aba_groups:
+        for parallel, handle, (qc, vc, tauc, ac) in self.aba_groups if groups is None else groups:
             if parallel:
                 parallel_aba(n_threads, handle, qc, vc, tauc, ac)
             else:
@@ -216,11 +239,15 @@ class _Runner:
                     veh.factor_seen = factor
                     d.x[n, ps.X_FACTOR_ON] = 1.0
                     d.x[n, ps.X_FACTOR:ps.X_FACTOR + 4] = factor
+                if world.sensors is not veh.sensors_seen:
+                    self.sensors_changed(n, k)
                 if world.external_forces and n not in self.forced:
                     self.forced.append(n)
                 elif (not world.external_forces and n in self.forced
                       and n not in self.near_ground):
                     self.forced.remove(n)
+            if k >= veh.noise_refill_step:
+                self.draw_noise(n, k)
             if k >= veh.next_ref:
                 veh.advance_reference()
                 d.ref[n] = veh.ref
@@ -233,6 +260,35 @@ class _Runner:
             self.next_python_step = min(
                 (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
             )
+
+    def sensors_changed(self, n: int, k: int) -> None:
+        """Vehicle ``n``'s sensors were set by an event at step ``k``: noisy sensors
+        (:class:`~quadmanip.sensors.NoisySensors`) get a block of noise rows, drawn from
+        their generator from this step on; other sensors mean perfect sensing."""
+        d, veh = self.data, self.vehicles[n]
+        sensors = veh.world.sensors
+        veh.sensors_seen = sensors
+        if not isinstance(sensors, NoisySensors):
+            d.x[n, ps.X_NOISE_ON] = 0.0
+            d.noise_slot[n] = -1
+            veh.noise_refill_step = math.inf
+            return
+        if d.noise_slot[n] < 0:
+            slot = d.noise_rows.shape[0]
+            grown = np.zeros((slot + 1, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
+            grown[:slot] = d.noise_rows
+            d.noise_rows = grown
+            d.noise_slot[n] = slot
+        d.x[n, ps.X_NOISE_ON] = 1.0
+        d.x[n, ps.X_NOISE_ATT] = 1.0 if sensors.attitude_noise else 0.0
+        self.draw_noise(n, k)
+
+    def draw_noise(self, n: int, k: int) -> None:
+        """The noise rows of vehicle ``n``'s steps ``k`` to ``k + NOISE_BLOCK_STEPS - 1``."""
+        d, veh = self.data, self.vehicles[n]
+        d.noise_rows[d.noise_slot[n]] = veh.world.sensors.noise_rows(NOISE_BLOCK_STEPS)
+        d.noise_cursor[n] = 0
+        veh.noise_refill_step = k + NOISE_BLOCK_STEPS
 
     def forced_step(self, n: int, t: float, dt: float) -> None:
         """The plant step of vehicle ``n`` under external forces or near the ground
@@ -411,7 +467,8 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
     cols = run.cols
     if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.nle, d.true, t, d.out, run.idx,
                           k, d.every, d.count, d.log_t, d.log_q, d.log_v, d.log_out,
-                          d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc):
+                          d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc,
+                          d.noise_slot, d.noise_cursor, d.noise_rows):
         for n in run.active:
             if d.out[n, ps.O_NEW] != 0.0:
                 built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
@@ -421,16 +478,22 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
         on_sample(t, d.q[sample_row].copy())
     n_flagged = 0
     if len(cols):
-        run.aba(n_threads)
+        run.aba(n_threads)  # the first stage of RKMK4; the one ABA of semi-implicit Euler
+        if len(run.cols_euler):
+            n_flagged = st.euler_final_all(d.work, run.ac_euler, h, run.cols_euler, d.q, d.v,
+                                           d.ref_next, d.cos_tilt_min, d.max_distance_m,
+                                           d.max_body_rate_rad_s, d.ground_ceiling_m, d.flags)
+        cols, groups = run.cols_rkmk4, run.aba_groups_rkmk4
+    if len(cols):
         st.stage_all(d.work, d.ac, 1, c, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads)
+        run.aba(n_threads, groups)
         st.stage_all(d.work, d.ac, 2, c, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads)
+        run.aba(n_threads, groups)
         st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads)
-        n_flagged = st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
-                                 d.cos_tilt_min, d.max_distance_m, d.max_body_rate_rad_s,
-                                 d.ground_ceiling_m, d.flags)
+        run.aba(n_threads, groups)
+        n_flagged += st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
+                                  d.cos_tilt_min, d.max_distance_m, d.max_body_rate_rad_s,
+                                  d.ground_ceiling_m, d.flags)
     run.start_state.clear()  # this step's starts of the vehicles stepped by their plant
     if run.forced:
         for n in run.forced:
