@@ -242,3 +242,39 @@ def test_every_vehicle_of_a_batch_of_composed_variants_equals_its_run_alone():
         worst = _series_diff(batch[i], alone, np.inf)
         assert max(worst.values()) == 0.0, (i, sc.controller, worst)
         assert np.array_equal(batch[i].final_q, alone.final_q)
+
+
+LATER_VARIANTS = ("dynamic_coupling",)
+"""The variants brought onto the engine after the composed ones (their own attitude,
+position or allocation laws, or the reaction wrench alone with the window estimate)."""
+LATER_SPAN_S = 31.0
+"""How long each scenario is flown [s]: past its last event (the arm moves at 15, 20 and
+25 s, the rotor fault at 20 s, the drop at 22 s, the pushes at 30 s)."""
+
+
+@pytest.mark.parametrize(
+    "scenario", ["paper", "paper_rotor_fault", "paper_push_2N", "paper_load_drop"])
+@pytest.mark.parametrize("variant", LATER_VARIANTS)
+def test_engine_flies_the_later_variants_as_the_per_component_loop(variant, scenario):
+    """Against the variant's Python controller on the per-component loop
+    (``build_closed_loop``), to 1e-12 relative on q, v and every recorded signal up to the
+    end of the run (a tumble included), with the same stop (time and cause)."""
+    sc = qm.load_scenario(scenario).replace(controller=variant, record_every=5,
+                                            duration_s=LATER_SPAN_S)
+    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
+    fused = qm.simulate(sc)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    assert fused.n_samples == split.n_samples
+    assert np.array_equal(fused.t_s, split.t_s)
+    assert (fused.diagnostic is None) == (split.diagnostic is None)
+    if split.diagnostic is not None:
+        assert fused.diagnostic.time_s == split.diagnostic.time_s
+        assert fused.diagnostic.cause == split.diagnostic.cause
+    worst = _series_diff(fused, split, np.inf)
+    assert max(worst.values()) <= 1e-12, {k: v for k, v in worst.items() if v > 1e-12}
+    scale = np.maximum(1.0, np.abs(split.final_q))
+    assert np.max(np.abs(fused.final_q - split.final_q) / scale) <= 1e-12
+    # The comparison can fail: the variant flies differently from the paper's controller.
+    paper = qm.simulate(sc.replace(controller="paper"))
+    n = min(paper.n_samples, fused.n_samples)
+    assert np.max(np.abs(paper.torque_cmd_Nm[:n] - fused.torque_cmd_Nm[:n])) > 1e-4

@@ -27,12 +27,13 @@ __all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles
 
 ENGINE_CONTROLLERS = (
     "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation",
-    "disturbance_observer", "stiff_observer", "yaw_last",
+    "disturbance_observer", "stiff_observer", "yaw_last", "dynamic_coupling",
 )
 """The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
 paper's controller, the variants that differ from it only in its settings or estimator, and
 the compositions of it with a torque observer and the arm's reaction wrench
-(:class:`~quadmanip.controllers.composed.ComposedController` with eq. 20)."""
+(:class:`~quadmanip.controllers.composed.ComposedController` with eq. 20; ``dynamic_coupling``:
+the reaction wrench alone, with the paper's window estimate)."""
 
 
 def engine_supports(scenario, config=None) -> str | None:

@@ -102,12 +102,13 @@ class ComponentVehicle:
         if on_sample is not None:
             on_sample(t, q)
         ref_next = self._refs[self._i_ref + 1] if k + 1 >= self._next_ref else reference
+        t_next = (k + 1) * dt  # from the index, as the engine's stop (never t + dt)
         cause = stop_cause(
-            self.scenario, self.layout, t + dt, q_next, v_next, ref_next.position_world_m,
+            self.scenario, self.layout, t_next, q_next, v_next, ref_next.position_world_m,
             self.contact,
         )
         if cause is not None:
-            self.diagnostic = DivergenceDiagnostic(t + dt, cause, q, v)
+            self.diagnostic = DivergenceDiagnostic(t_next, cause, q, v)
             return False
         self.q, self.v, self.state = q_next, v_next, state_next
         return True
