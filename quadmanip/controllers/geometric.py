@@ -6,6 +6,9 @@ world axis to the position gains' r̄ (the same acceleration limits as the paper
 (:func:`~quadmanip.control.position.desired_attitude_and_thrust`, README, difference 9); the
 thrust is the projection ``u = f · R e3``, clamped to ``[u_min, u_max]``.
 
+Both laws are written once, in :mod:`quadmanip.kernels.geometric` (called here and by the
+engine's step).
+
 Attitude (their eq. 13 with ``Ωd = 0``, the set-point form: the desired attitude changes
 slowly; its derivatives are not differentiated numerically):
 ``eR = ½ (Rdᵀ R − Rᵀ Rd)^∨``, ``eΩ = Ω``,
@@ -26,7 +29,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as val
-from .. import quaternion as quat
 from ..control.attitude import AttitudeOutput
 from ..control.position import PositionOutput, ThrustAttitude, desired_attitude_and_thrust
 from ..interfaces import Measurement, Reference
@@ -58,31 +60,30 @@ class GeometricGains:
             )
 
 
-def _vee(m: np.ndarray) -> np.ndarray:
-    return np.array([m[2, 1], m[0, 2], m[1, 0]])
+def _floats(x) -> tuple:
+    return tuple(float(v) for v in x)
 
 
 def geometric_attitude_law(
     gains: GeometricGains, inertia_body_kg_m2: np.ndarray, outer_limit_Nm: np.ndarray
 ):
-    """Lee et al.'s attitude law (module docstring) as an attitude law of
+    """Lee et al.'s attitude law (module docstring; its formula:
+    :func:`quadmanip.kernels.geometric.geometric_attitude`) as an attitude law of
     :class:`~quadmanip.controllers.composed.ComposedController`."""
-    j = np.array(inertia_body_kg_m2, dtype=float)
-    lim = np.array(outer_limit_Nm, dtype=float)
+    from ..kernels.geometric import geometric_attitude
+
+    j = _floats(np.asarray(inertia_body_kg_m2, dtype=float).ravel())
+    lim = _floats(np.asarray(outer_limit_Nm, dtype=float))
+    k_r, k_omega = float(gains.kR), float(gains.kOmega)
 
     def law(meas: Measurement, qd: np.ndarray, gamma_hat: np.ndarray) -> AttitudeOutput:
-        r = quat.rotation_matrix(meas.quat_wxyz)
-        rd = quat.rotation_matrix(qd)
-        e_r = 0.5 * _vee(rd.T @ r - r.T @ rd)
-        w = meas.rate_body_rad_s
-        raw = -gains.kR * e_r - gains.kOmega * w + np.cross(w, j @ w) - gamma_hat
-        torque = np.clip(raw, -lim, lim)
-        qe = quat.multiply(quat.conjugate(qd), meas.quat_wxyz)
-        if qe[0] < 0:
-            qe = -qe
+        torque, qe, outer = geometric_attitude(
+            _floats(meas.quat_wxyz), _floats(qd), _floats(meas.rate_body_rad_s),
+            _floats(gamma_hat), j, k_r, k_omega, lim)
         none = np.zeros(3, dtype=bool)
-        return AttitudeOutput(torque, qe, none, np.abs(raw) > lim)
+        return AttitudeOutput(np.array(torque), np.array(qe), none, np.array(outer))
 
+    law.kernel_rows = (j, k_r, k_omega)  # what the engine packs (kernels.geometric)
     return law
 
 
@@ -111,32 +112,36 @@ class GeometricController(ComposedController):
             gains, inertia_body_kg_m2, flight.attitude_gains.outer_limit_array
         )
         super().__init__(flight, arm_servo, coupling, observer, law)
-        self._rbar = flight.position_gains.array("rbar")
+        self._rbar = _floats(flight.position_gains.array("rbar"))
+
+    def kernel_rows(self) -> tuple:
+        """The ``geo`` row of :func:`quadmanip.kernels.geometric.geometric_flight`: the gains
+        ``(kx, kv, kR, kΩ)``, J (row-major) and r̄ [m/s²] per world axis."""
+        g = self.geometric_gains
+        j = self.attitude_law.kernel_rows[0]
+        return (float(g.kx), float(g.kv), float(g.kR), float(g.kOmega), *j, *self._rbar)
 
     def _outer(self, state: ComposedState, meas: Measurement, reference: Reference, accel_ff):
+        from ..kernels.geometric import geometric_position, geometric_thrust
+
         fl, g = self.flight, self.geometric_gains
         error = meas.position_world_m - reference.position_world_m
-        raw = -g.kx * error - g.kv * meas.velocity_world_m_s
-        accel = np.clip(raw, -self._rbar, self._rbar)
+        accel, saturated = geometric_position(
+            float(g.kx), float(g.kv), self._rbar, _floats(error),
+            _floats(meas.velocity_world_m_s))
+        accel = np.array(accel)
+        demand = accel + accel_ff
         mass = fl.vehicle.total_mass_kg(state.load_mass_estimate_kg)
         ta = desired_attitude_and_thrust(
-            accel + accel_ff,
-            reference.yaw_rad,
-            mass,
-            fl.thrust_max_N,
-            fl.gravity_m_s2,
-            fl.thrust_min_N,
+            demand, reference.yaw_rad, mass, fl.thrust_max_N, fl.gravity_m_s2, fl.thrust_min_N
         )
-        force = mass * (accel + accel_ff + np.array([0.0, 0.0, fl.gravity_m_s2]))
-        projected = float(force @ quat.rotation_matrix(meas.quat_wxyz)[:, 2])
-        u = min(max(projected, fl.thrust_min_N), fl.thrust_max_N)
+        u, clamped = geometric_thrust(_floats(demand), float(mass), _floats(meas.quat_wxyz),
+                                      float(fl.gravity_m_s2), float(fl.thrust_min_N),
+                                      float(fl.thrust_max_N))
         ta = ThrustAttitude(
-            np.float64(u),
-            ta.quat_desired_wxyz,
-            ta.thrust_direction_world,
-            np.bool_(u != projected),
+            np.float64(u), ta.quat_desired_wxyz, ta.thrust_direction_world, np.bool_(clamped)
         )
-        return error, PositionOutput(accel, np.abs(raw) > self._rbar), ta
+        return error, PositionOutput(accel, np.array(saturated)), ta
 
     def switch_load_estimate(self, state, load_mass_kg, measurement, reference):
         """The new estimate [kg] from this step on (no integral to reset)."""

@@ -27,13 +27,14 @@ __all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles
 
 ENGINE_CONTROLLERS = (
     "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation",
-    "disturbance_observer", "stiff_observer", "yaw_last", "dynamic_coupling",
+    "disturbance_observer", "stiff_observer", "yaw_last", "dynamic_coupling", "geometric",
 )
 """The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
 paper's controller, the variants that differ from it only in its settings or estimator, and
 the compositions of it with a torque observer and the arm's reaction wrench
 (:class:`~quadmanip.controllers.composed.ComposedController` with eq. 20; ``dynamic_coupling``:
-the reaction wrench alone, with the paper's window estimate)."""
+the reaction wrench alone, with the paper's window estimate), and Lee et al.'s geometric laws
+in its place (``geometric``, :mod:`quadmanip.kernels.geometric`)."""
 
 
 def engine_supports(scenario, config=None) -> str | None:
@@ -157,6 +158,11 @@ class Vehicle:
             self.reaction_models = (r0, e0, r1, e1, np.zeros(model.layout.nv),
                                     np.zeros(model.layout.nv))
             p[ps.P_COUPLING] = 1.0
+        from ..controllers.geometric import GeometricController
+
+        if isinstance(controller, GeometricController):
+            p[ps.P_GEO_ON] = 1.0
+            p[ps.P_GEO:ps.P_GEO + len(controller.kernel_rows())] = controller.kernel_rows()
         q, v = initial_configuration(model, scenario)
         x = np.zeros(ps.NX)
         load_hat = float(scenario.load_mass_estimate_initial_kg)

@@ -34,6 +34,7 @@ from ..kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS, FLIGHT_PARAMS, fligh
 from ..kernels.flight import IN as FLIGHT_IN
 from ..kernels.flight import OUT as FLIGHT_OUT
 from ..kernels.flight import PARAM as FLIGHT_PARAM
+from ..kernels.geometric import GEOMETRIC_PARAMS, geometric_flight
 from ..kernels.observer import observer_estimate, observer_update
 from ..kernels.quaternion import quat_rotate
 from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
@@ -65,13 +66,16 @@ P, NP = _layout([
     ("gravity_m_s2", 0), ("motor_time_constant_s", 0), ("dt_s", 0),
     ("observer_on", 0), ("observer_inertia_kg_m2", 9), ("observer_bandwidth_rad_s", 0),
     ("observer_limit_Nm", 3), ("coupling_on", 0),
+    ("geometric_on", 0), ("geometric", GEOMETRIC_PARAMS),
 ])
 """Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
 coefficients, the load estimator (kind: :data:`ESTIMATOR_NONE`, :data:`ESTIMATOR_WINDOW`
 with its window [s], :data:`ESTIMATOR_ONLINE` with its filter, forgetting, release and clip
 settings), g [m/s²], motor time constant [s] (0: none), step [s]; the torque observer (flag
 1: on; J [kg·m²] row-major, L [rad/s], d_max [N·m]; :mod:`quadmanip.kernels.observer`), the
-arm's reaction wrench fed forward (flag 1: on; :func:`arm_reaction`)."""
+arm's reaction wrench fed forward (flag 1: on; :func:`arm_reaction`); Lee et al.'s geometric
+flight law in place of eq. (20) and the position chains (flag 1: on; its gains, J and r̄:
+:data:`quadmanip.kernels.geometric.GEOMETRIC_PARAMS`)."""
 
 ESTIMATOR_NONE, ESTIMATOR_WINDOW, ESTIMATOR_ONLINE = 0.0, 1.0, 2.0
 """Values of the ``estimator_kind`` setting."""
@@ -136,6 +140,7 @@ P_G, P_TAU, P_DT = P["gravity_m_s2"], P["motor_time_constant_s"], P["dt_s"]
 P_OBS_ON, P_OBS_J = P["observer_on"], _start(P["observer_inertia_kg_m2"])
 P_OBS_L, P_OBS_LIM = P["observer_bandwidth_rad_s"], _start(P["observer_limit_Nm"])
 P_COUPLING = P["coupling_on"]
+P_GEO_ON, P_GEO = P["geometric_on"], _start(P["geometric"])
 X_INT = _start(X["position_integral_m_s"])
 X_REF, X_RATE = _start(X["servo_reference_rad"]), _start(X["servo_reference_rate_rad_s"])
 X_LOAD, X_SWITCHED = X["load_mass_hat_kg"], X["switched"]
@@ -333,7 +338,10 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
         inp[I_BIAS], inp[I_BIAS + 1], inp[I_BIAS + 2] = d_hat[0], d_hat[1], d_hat[2]
     # --- flight controller
     fo = _zeros(FLIGHT_OUTPUTS)
-    flight_control(p[0:FLIGHT_PARAMS], inp, fo)
+    if p[P_GEO_ON] != 0.0:
+        geometric_flight(p[0:FLIGHT_PARAMS], p[P_GEO:P_GEO + GEOMETRIC_PARAMS], inp, fo)
+    else:
+        flight_control(p[0:FLIGHT_PARAMS], inp, fo)
     if observer:  # z of the next step, with what was fed forward besides d̂
         z_next = observer_update(
             p[P_OBS_J:P_OBS_J + 9], p[P_OBS_L], (p[P_OBS_LIM], p[P_OBS_LIM + 1], p[P_OBS_LIM + 2]),
@@ -429,7 +437,8 @@ def paper_switch(p, x, q, v, ref, m0, m1, nle, load_mass_kg, mass_hat_kg, arm_ma
     measurement, the new m̂T gives the same thrust vector ``u b3`` as the old one (target
     acceleration ``u_old b3 / m̂T_new − g e3``; with the reaction feed-forward on, less its
     acceleration for the servo's planned accelerations at the advanced filter state, at the
-    old estimate, as ``ComposedController.switch_load_estimate``)."""
+    old estimate, as ``ComposedController.switch_load_estimate``). The geometric law has no
+    integral action: its ∫e is reset to zero (``GeometricController.switch_load_estimate``)."""
     qx, qy, qz, qw = q[3], q[4], q[5], q[6]
     vx, vy, vz = v[0], v[1], v[2]
     vel = (
@@ -453,9 +462,12 @@ def paper_switch(p, x, q, v, ref, m0, m1, nle, load_mass_kg, mass_hat_kg, arm_ma
             (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], 0.0)[2]
         accel_ff, _ = reaction_feedforward(m0, m1, x[X_LOAD], nle, planned, (qw, qx, qy, qz),
                                            x[X_MASS])
-    integral = bumpless_integral(coeffs, (x[X_INT], x[X_INT + 1], x[X_INT + 2]), err, vel,
-                                 accel_ff, ref[3], x[X_MASS], mass_hat_kg,
-                                 p[FP_THRUST_MAX], p[FP_G], p[FP_THRUST_MIN])
+    if p[P_GEO_ON] != 0.0:
+        integral = (0.0, 0.0, 0.0)
+    else:
+        integral = bumpless_integral(coeffs, (x[X_INT], x[X_INT + 1], x[X_INT + 2]), err, vel,
+                                     accel_ff, ref[3], x[X_MASS], mass_hat_kg,
+                                     p[FP_THRUST_MAX], p[FP_G], p[FP_THRUST_MIN])
     x[X_INT], x[X_INT + 1], x[X_INT + 2] = integral[0], integral[1], integral[2]
     x[X_LOAD] = load_mass_kg
     x[X_SWITCHED] = 1.0

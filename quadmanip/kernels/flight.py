@@ -25,6 +25,7 @@ __all__ = [
     "OUT",
     "flight_params",
     "flight_control",
+    "gamma_arm_hat",
     "measure_into",
 ]
 
@@ -107,6 +108,27 @@ def flight_params(attitude_gains, position_gains, thrust_max_N: float, thrust_mi
 
 
 @kernel
+def gamma_arm_hat(params, inp, thrust_N):
+    """Γ̂arm [N·m] (base frame, 3-tuple) the flight law feeds forward at the thrust u
+    ``thrust_N`` [N]: the arm's static torque from Ŝ and m̂T of ``inp`` (free-flight form
+    ``−(u/m̂T) Ŝ × e3``, or the pivot form ``−g Ŝ × (Rᵀ e3)``, as ``params`` says; zero with
+    the feed-forward off), plus the reaction torque and then the estimated bias of ``inp``."""
+    p, x = params, inp
+    sx, sy, sz = x[20], x[21], x[22]
+    if p[34] == 0.0:
+        g0, g1, g2 = 0.0, 0.0, 0.0
+    elif p[33] == 0.0:  # free flight: -(u/mT) S × e3
+        k = -(thrust_N / x[23])
+        g0, g1, g2 = k * sy, k * -sx, k * 0.0
+    else:  # pivot: -g S × (Rᵀ e3)
+        w, qx, qy, qz = x[6], x[7], x[8], x[9]
+        dx, dy, dz = 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)
+        g = -p[32]
+        g0, g1, g2 = g * (sy * dz - sz * dy), g * (sz * dx - sx * dz), g * (sx * dy - sy * dx)
+    return (g0 + x[29]) + x[32], (g1 + x[30]) + x[33], (g2 + x[31]) + x[34]
+
+
+@kernel
 def flight_control(params, inp, out):
     """One step of the flight controller; writes ``out`` (see :data:`OUT`).
 
@@ -126,17 +148,7 @@ def flight_control(params, inp, out):
     )
     q = (x[6], x[7], x[8], x[9])
     sx, sy, sz = x[20], x[21], x[22]
-    if p[34] == 0.0:
-        g0, g1, g2 = 0.0, 0.0, 0.0
-    elif p[33] == 0.0:  # free flight: -(u/mT) S × e3
-        k = -(thrust / x[23])
-        g0, g1, g2 = k * sy, k * -sx, k * 0.0
-    else:  # pivot: -g S × (Rᵀ e3)
-        w, qx, qy, qz = q
-        dx, dy, dz = 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)
-        g = -p[32]
-        g0, g1, g2 = g * (sy * dz - sz * dy), g * (sz * dx - sx * dz), g * (sx * dy - sy * dx)
-    g0, g1, g2 = (g0 + x[29]) + x[32], (g1 + x[30]) + x[33], (g2 + x[31]) + x[34]
+    g0, g1, g2 = gamma_arm_hat(p, x, thrust)
     torque, _, inner, outer = attitude_law(
         q, qd, (x[10], x[11], x[12]), (g0, g1, g2), p[0:3], p[3:6], p[6:9], p[9:12]
     )
