@@ -244,7 +244,7 @@ def test_every_vehicle_of_a_batch_of_composed_variants_equals_its_run_alone():
         assert np.array_equal(batch[i].final_q, alone.final_q)
 
 
-LATER_VARIANTS = ("dynamic_coupling", "geometric")
+LATER_VARIANTS = ("dynamic_coupling", "geometric", "fault_aware")
 """The variants brought onto the engine after the composed ones (their own attitude,
 position or allocation laws, or the reaction wrench alone with the window estimate)."""
 LATER_SPAN_S = 31.0
@@ -258,10 +258,14 @@ LATER_SPAN_S = 31.0
 def test_engine_flies_the_later_variants_as_the_per_component_loop(variant, scenario):
     """Against the variant's Python controller on the per-component loop
     (``build_closed_loop``), to 1e-12 relative on q, v and every recorded signal until the
-    plant's load changes or 0.5 s before a tumble, to 1e-9 to the end of the run, with the
-    same stop (time and cause). (The paper's controller shows the same: its runs are equal
-    to the last bit until the arm moves, and the drop's step leaves a 1e-13 difference that
-    the flight after it grows.)"""
+    plant's load changes, a push starts or 0.5 s before a tumble, to 1e-9 to the end of the
+    run, with the same stop (time and cause). (The engine flies the paper's controller the
+    same way: equal to the last bit until the arm moves; the drop's step leaves a 1e-13
+    difference and the stiff gains' saturations after a push a 1e-11 one, which the flight
+    after them grows.) After the tight span the rotor speeds are compared through the wrench
+    they produce (the applied thrust and torque): a rotor the push brings near standstill
+    turns at the square root of a tiny s², which makes a 1e-11 difference of s² a 1e-6 rad/s
+    one of its speed."""
     sc = qm.load_scenario(scenario).replace(controller=variant, record_every=5,
                                             duration_s=LATER_SPAN_S)
     assert engine.engine_supports(sc, qm.ControllerConfig()) is None
@@ -270,7 +274,8 @@ def test_engine_flies_the_later_variants_as_the_per_component_loop(variant, scen
     assert fused.n_samples == split.n_samples
     assert np.array_equal(fused.t_s, split.t_s)
     assert (fused.diagnostic is None) == (split.diagnostic is None)
-    tight = min([c.time_s for c in sc.load_mass_changes], default=np.inf)
+    tight = min([c.time_s for c in sc.load_mass_changes]
+                + [d.start_s for d in sc.disturbances], default=np.inf)
     if split.diagnostic is not None:
         assert fused.diagnostic.time_s == split.diagnostic.time_s
         assert fused.diagnostic.cause == split.diagnostic.cause
@@ -278,6 +283,7 @@ def test_engine_flies_the_later_variants_as_the_per_component_loop(variant, scen
     worst = _series_diff(fused, split, tight)
     assert max(worst.values()) <= 1e-12, {k: v for k, v in worst.items() if v > 1e-12}
     worst = _series_diff(fused, split, np.inf)
+    worst.pop("rotor_speed_rad_s")
     assert max(worst.values()) <= 1e-9, worst
     scale = np.maximum(1.0, np.abs(split.final_q))
     assert np.max(np.abs(fused.final_q - split.final_q) / scale) <= 1e-9
@@ -285,3 +291,29 @@ def test_engine_flies_the_later_variants_as_the_per_component_loop(variant, scen
     paper = qm.simulate(sc.replace(controller="paper"))
     n = min(paper.n_samples, fused.n_samples)
     assert np.max(np.abs(paper.torque_cmd_Nm[:n] - fused.torque_cmd_Nm[:n])) > 1e-4
+    if variant == "fault_aware" and sc.rotor_faults:  # and its fault awareness acts
+        plain = qm.simulate(sc.replace(controller="stiff_observer"))
+        n = min(plain.n_samples, fused.n_samples)
+        after = fused.t_s[:n] >= sc.rotor_faults[0].time_s
+        assert np.max(np.abs(plain.thrust_cmd_N[:n][after] - fused.thrust_cmd_N[:n][after])) > 1e-3
+        assert np.max(np.abs(plain.q[:n][~after] - fused.q[:n][~after])) == 0.0
+
+
+def test_every_vehicle_of_a_batch_of_the_later_variants_equals_its_run_alone():
+    """A batch flying the later variants beside the composed ones and the paper's controller
+    (push, rotor fault under fault_aware, load drop under geometric, waypoints, a tilted
+    start, a diverging one): each row equals its run alone, to the last bit."""
+    scenarios, configs = _mixed(1)
+    controllers = ["geometric", "dynamic_coupling", "fault_aware", "fault_aware", "geometric",
+                   "dynamic_coupling", "paper", "stiff_observer", "geometric"]
+    scenarios = [sc.replace(controller=c) for sc, c in zip(scenarios, controllers, strict=True)]
+    assert scenarios[3].rotor_faults and scenarios[4].load_mass_changes
+    params = qm.VehicleParams()
+    batch = engine.run(scenarios, configs, params)
+    for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True)):
+        [alone] = engine.run([sc], [cfg], params)
+        assert batch[i].n_samples == alone.n_samples, i
+        worst = _series_diff(batch[i], alone, np.inf)
+        assert max(worst.values()) == 0.0, (i, sc.controller, worst)
+        assert np.array_equal(batch[i].final_q, alone.final_q)
+        assert (batch[i].diagnostic is None) == (alone.diagnostic is None)

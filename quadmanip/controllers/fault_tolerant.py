@@ -3,7 +3,8 @@ loss of one rotor asks of this vehicle.
 
 :class:`FaultAwareController` wraps a controller of the whole vehicle (here the
 ``stiff_observer`` laws) and re-allocates its wrench demand knowing which rotor lost how much
-thrust from when. The knowledge is an **oracle fault flag**: the builder reads the scenario's
+thrust from when (the formulas: :mod:`quadmanip.kernels.fault`, called here and by the
+engine's step). The knowledge is an **oracle fault flag**: the builder reads the scenario's
 ``[[rotor_faults]]`` (rotor, time, thrust factor); nothing is detected. For a partial loss
 (thrust factor f > 0) it asks the weakened rotor for ``1/f`` times the squared speed that the
 wanted wrench needs from it, so that the rotors really produce the wrench the flight law asks
@@ -77,6 +78,10 @@ class FaultAwareController:
         self.inner = inner
         self.mixer = mixer
         self.schedule = _factor_schedule(faults)
+        self.rotor_bearing_rad = tuple(
+            math.atan2(float(p[1]), float(p[0])) for p in ROTOR_POSITIONS_UNIT
+        )
+        """Bearing [rad] of rotors 1..4 about z_b from +x_b (arm yaw 0)."""
         self.log_signals = tuple(inner.log_signals)
         for name in ("mass_without_load_kg", "torque_limit_body_Nm"):
             if hasattr(inner, name):
@@ -93,26 +98,16 @@ class FaultAwareController:
     def arm_reference(self, reference, measurement, factor: np.ndarray):
         """``reference`` with the arm yaw target moved by whole turns so that the arm's
         swing from its measured yaw does not sweep over a weakened rotor (its weight would ask
-        that rotor for the thrust it no longer has). Arm yaw 0 points along +x_b."""
-        weak = [j for j in range(4) if factor[j] < 1.0]
-        if not weak:
+        that rotor for the thrust it no longer has; the rule:
+        :func:`quadmanip.kernels.fault.fault_arm_yaw_target`). Arm yaw 0 points along +x_b."""
+        from ..kernels.fault import fault_arm_yaw_target
+
+        if not np.any(factor < 1.0):
             return reference
         target = np.array(reference.arm_targets_rad, dtype=float)
-        now = float(measurement.arm_angles_rad[0])
-        best, best_cost = target[0], math.inf
-        for turns in (-1, 0, 1):
-            cand = target[0] + 2.0 * math.pi * turns
-            if abs(cand) > 2.0 * math.pi:
-                continue
-            lo, hi = min(now, cand), max(now, cand)
-            crosses = 0
-            for j in weak:
-                bearing = math.atan2(ROTOR_POSITIONS_UNIT[j, 1], ROTOR_POSITIONS_UNIT[j, 0])
-                crosses += sum(lo < bearing + 2.0 * math.pi * n < hi for n in (-2, -1, 0, 1, 2))
-            cost = crosses * 10.0 + abs(cand - now)
-            if cost < best_cost:
-                best, best_cost = cand, cost
-        target[0] = best
+        target[0] = fault_arm_yaw_target(
+            float(target[0]), float(measurement.arm_angles_rad[0]),
+            tuple(float(f) for f in factor), self.rotor_bearing_rad)
         return replace(reference, arm_targets_rad=target)
 
     def initial_state(self, measurement, load_mass_estimate_kg: float = 0.0) -> FaultAwareState:
@@ -127,10 +122,14 @@ class FaultAwareController:
         nxt = FaultAwareState(inner, state.t_s + dt_s)
         if np.all(factor == 1.0) or np.any(factor <= 0.0):
             return command, nxt  # nothing to compensate (a lost rotor: see the module)
-        wanted = np.array([command.thrust_N, *command.torque_body_Nm])
-        demand = self.mixer.unclipped(wanted) / factor  # s² that give ``wanted`` with the fault
-        sent = self.mixer.wrench(demand)  # what the nominal mixer inverts back to ``demand``
-        return Command(float(sent[0]), sent[1:], command.arm_torque_Nm, command.log), nxt
+        from ..kernels.fault import fault_aware_wrench
+
+        r = self.mixer.rotors
+        sent = fault_aware_wrench(
+            (float(command.thrust_N), *(float(x) for x in command.torque_body_Nm)),
+            tuple(float(f) for f in factor), r.thrust_coefficient_N_s2,
+            r.drag_coefficient_Nm_s2, r.arm_length_m)
+        return Command(sent[0], np.array(sent[1:]), command.arm_torque_Nm, command.log), nxt
 
     def switch_load_estimate(self, state: FaultAwareState, load_mass_kg, measurement, reference):
         """The wrapped controller's hand-over."""
@@ -158,6 +157,12 @@ class FrozenAfterFault:
     def estimate(self, state):
         """The wrapped estimator's."""
         return self.estimator.estimate(state)
+
+    def unclipped_estimate(self, state):
+        """The wrapped estimator's estimate before its clip [kg] (``None`` when it does not
+        say; :meth:`quadmanip.estimation.base.LoadMassEstimator.unclipped_estimate`)."""
+        read = getattr(self.estimator, "unclipped_estimate", None)
+        return None if read is None else read(state)
 
 
 @dataclass(frozen=True)

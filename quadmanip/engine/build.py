@@ -28,13 +28,15 @@ __all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles
 ENGINE_CONTROLLERS = (
     "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation",
     "disturbance_observer", "stiff_observer", "yaw_last", "dynamic_coupling", "geometric",
+    "fault_aware",
 )
 """The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
 paper's controller, the variants that differ from it only in its settings or estimator, and
 the compositions of it with a torque observer and the arm's reaction wrench
 (:class:`~quadmanip.controllers.composed.ComposedController` with eq. 20; ``dynamic_coupling``:
 the reaction wrench alone, with the paper's window estimate), and Lee et al.'s geometric laws
-in its place (``geometric``, :mod:`quadmanip.kernels.geometric`)."""
+in its place (``geometric``, :mod:`quadmanip.kernels.geometric`); ``fault_aware``: stiff_observer
+with the fault-aware allocation and arm routing (:mod:`quadmanip.kernels.fault`)."""
 
 
 def engine_supports(scenario, config=None) -> str | None:
@@ -94,6 +96,9 @@ class Vehicle:
         check_certified_loads(scenario, config.certified_load_range_kg)
         template = templates.get(scenario, config, params)
         model, controller, variant = template.model, template.controller, template.variant
+        fault_aware = template.fault_aware
+        if fault_aware is not None:  # the controller it wraps holds the laws
+            controller = fault_aware.inner
         scenario.check_arm_limits(model.arm_joint_limits_rad)
         m0, gravity = controller.mass_without_load_kg, model.gravity_m_s2
         estimator = None  # the variant's estimator (as its builder makes it)
@@ -163,6 +168,9 @@ class Vehicle:
         if isinstance(controller, GeometricController):
             p[ps.P_GEO_ON] = 1.0
             p[ps.P_GEO:ps.P_GEO + len(controller.kernel_rows())] = controller.kernel_rows()
+        if fault_aware is not None:  # told the rotor factors (X_FACTOR) of the fault events
+            p[ps.P_FAULT_AWARE] = 1.0
+            p[ps.P_BEARING:ps.P_BEARING + 4] = fault_aware.rotor_bearing_rad
         q, v = initial_configuration(model, scenario)
         x = np.zeros(ps.NX)
         load_hat = float(scenario.load_mass_estimate_initial_kg)
@@ -279,12 +287,19 @@ class Vehicle:
 class _Template:
     """A built variant: the vehicle model, the controller and which load estimator the
     variant's builder gives it: ``"online"``, ``None`` (``no_estimation``) or ``"window"``
-    (the paper's, when the scenario estimates the load)."""
+    (the paper's, when the scenario estimates the load); ``fault_aware``: the
+    :class:`~quadmanip.controllers.fault_tolerant.FaultAwareController` that wraps the
+    controller, or ``None`` (its estimator's freeze at the first fault is the engine's, from
+    the rotor-factor events)."""
 
     def __init__(self, model, controller, estimator, variant) -> None:
+        from ..controllers.fault_tolerant import FaultAwareController, FrozenAfterFault
         from ..estimation.online import OnlineLoadEstimator
 
         self.model, self.controller, self.variant = model, controller, variant
+        self.fault_aware = controller if isinstance(controller, FaultAwareController) else None
+        if isinstance(estimator, FrozenAfterFault):
+            estimator = estimator.estimator
         if isinstance(estimator, OnlineLoadEstimator):
             self.estimator_kind = "online"
         elif variant.name == "no_estimation":

@@ -30,6 +30,7 @@ from ..kernels.estimation import (
     thrust_average_update,
     window_unclipped_kg,
 )
+from ..kernels.fault import fault_arm_yaw_target, fault_aware_wrench
 from ..kernels.flight import FLIGHT_INPUTS, FLIGHT_OUTPUTS, FLIGHT_PARAMS, flight_control
 from ..kernels.flight import IN as FLIGHT_IN
 from ..kernels.flight import OUT as FLIGHT_OUT
@@ -67,6 +68,7 @@ P, NP = _layout([
     ("observer_on", 0), ("observer_inertia_kg_m2", 9), ("observer_bandwidth_rad_s", 0),
     ("observer_limit_Nm", 3), ("coupling_on", 0),
     ("geometric_on", 0), ("geometric", GEOMETRIC_PARAMS),
+    ("fault_aware", 0), ("rotor_bearing_rad", 4),
 ])
 """Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
 coefficients, the load estimator (kind: :data:`ESTIMATOR_NONE`, :data:`ESTIMATOR_WINDOW`
@@ -75,7 +77,9 @@ settings), g [m/s²], motor time constant [s] (0: none), step [s]; the torque ob
 1: on; J [kg·m²] row-major, L [rad/s], d_max [N·m]; :mod:`quadmanip.kernels.observer`), the
 arm's reaction wrench fed forward (flag 1: on; :func:`arm_reaction`); Lee et al.'s geometric
 flight law in place of eq. (20) and the position chains (flag 1: on; its gains, J and r̄:
-:data:`quadmanip.kernels.geometric.GEOMETRIC_PARAMS`)."""
+:data:`quadmanip.kernels.geometric.GEOMETRIC_PARAMS`); the fault-aware allocation and arm
+routing, told the rotor thrust factors of ``x`` (flag 1: on; the rotors' bearings [rad] about
+z_b; :mod:`quadmanip.kernels.fault`; the load estimate then freezes at the first fault)."""
 
 ESTIMATOR_NONE, ESTIMATOR_WINDOW, ESTIMATOR_ONLINE = 0.0, 1.0, 2.0
 """Values of the ``estimator_kind`` setting."""
@@ -94,7 +98,8 @@ X, NX = _layout([
 """Per-vehicle controller, estimator and actuator state: ∫e [m·s], servo reference [rad] and
 rate [rad/s], m̂l [kg], switched flag, window sum [kg] and count, estimate [kg], rotor speeds
 [rad/s], m̂T and arm + load mass [kg] the controller assumes, rotor thrust factors (faults,
-unknown to the controller; flag 0: all healthy), the torque observer's momentum z [N·m·s]."""
+unknown to the controller but a fault-aware one; flag 0: all healthy), the torque observer's
+momentum z [N·m·s]."""
 
 REF, NREF = _layout([("position_world_m", 3), ("yaw_rad", 0), ("arm_targets_rad", 3)])
 """The reference of the step: position [m] (world), yaw [rad], arm joint targets [rad]."""
@@ -141,6 +146,7 @@ P_OBS_ON, P_OBS_J = P["observer_on"], _start(P["observer_inertia_kg_m2"])
 P_OBS_L, P_OBS_LIM = P["observer_bandwidth_rad_s"], _start(P["observer_limit_Nm"])
 P_COUPLING = P["coupling_on"]
 P_GEO_ON, P_GEO = P["geometric_on"], _start(P["geometric"])
+P_FAULT_AWARE, P_BEARING = P["fault_aware"], _start(P["rotor_bearing_rad"])
 X_INT = _start(X["position_integral_m_s"])
 X_REF, X_RATE = _start(X["servo_reference_rad"]), _start(X["servo_reference_rate_rad_s"])
 X_LOAD, X_SWITCHED = X["load_mass_hat_kg"], X["switched"]
@@ -318,10 +324,19 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
     controller_quantities(m0, m1, load, (qx, qy, qz, qw), p[P_G], s_hat, g_arm, m_eff)
     inp[I_S], inp[I_S + 1], inp[I_S + 2] = s_hat[0], s_hat[1], s_hat[2]
     inp[I_MASS], inp[I_ARM_MASS], inp[I_DT] = x[X_MASS], x[X_ARM_MASS], p[P_DT]
+    # --- a fault-aware controller knows the rotor thrust factors (the oracle fault flag)
+    aware = p[P_FAULT_AWARE] != 0.0 and x[X_FACTOR_ON] != 0.0
+    factor = (1.0, 1.0, 1.0, 1.0)
+    arm_yaw_target = ref[4]
+    if aware:  # the arm's yaw routed round a weakened rotor
+        factor = (x[X_FACTOR], x[X_FACTOR + 1], x[X_FACTOR + 2], x[X_FACTOR + 3])
+        arm_yaw_target = fault_arm_yaw_target(
+            ref[4], q[7], factor,
+            (p[P_BEARING], p[P_BEARING + 1], p[P_BEARING + 2], p[P_BEARING + 3]))
     # --- arm servo (its planned accelerations feed the reaction feed-forward)
     torque, sat, planned, ref_next, rate_next = arm_servo(
         (x[X_REF], x[X_REF + 1], x[X_REF + 2]), (x[X_RATE], x[X_RATE + 1], x[X_RATE + 2]),
-        (ref[4], ref[5], ref[6]), (q[7], q[8], q[9]), (v[6], v[7], v[8]), m_eff, g_arm,
+        (arm_yaw_target, ref[5], ref[6]), (q[7], q[8], q[9]), (v[6], v[7], v[8]), m_eff, g_arm,
         (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], p[P_DT])
     if p[P_COUPLING] != 0.0:
         accel_ff, torque_ff = reaction_feedforward(m0, m1, load, nle, planned,
@@ -350,11 +365,16 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
             (fo[F_GAMMA] - inp[I_BIAS], fo[F_GAMMA + 1] - inp[I_BIAS + 1],
              fo[F_GAMMA + 2] - inp[I_BIAS + 2]), p[P_DT])
         x[X_OBS_Z], x[X_OBS_Z + 1], x[X_OBS_Z + 2] = z_next[0], z_next[1], z_next[2]
+    # --- the wrench sent to the mixer: the flight law's, or re-allocated for the faults
+    wrench = (fo[F_THRUST], fo[F_TORQUE], fo[F_TORQUE + 1], fo[F_TORQUE + 2])
+    if aware:
+        wrench = fault_aware_wrench(wrench, factor, p[P_B], p[P_K], p[P_D])
     # --- load estimator (the window average of u (R e3)·e3 / g, or the online RLS); a new
     # estimate asks the runner for the bumpless switch
     out[O_NEW] = 0.0
     out[O_NEW_KG] = 0.0
     kind = p[P_EST_KIND]
+    frozen = aware  # a fault-aware controller's estimator drops its samples from the fault on
     unclipped = math.nan  # the estimate before its clip, as the step starts (once there is one)
     if x[X_DONE] != 0.0:
         if kind == ESTIMATOR_WINDOW:
@@ -362,19 +382,19 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
         elif kind == ESTIMATOR_ONLINE:
             unclipped = online_unclipped_kg(x[X_OL + 3], p[P_EST_M0])
     out[O_LOAD_UNCLIPPED] = unclipped
-    if kind == ESTIMATOR_WINDOW:
+    if kind == ESTIMATOR_WINDOW and not frozen:
         total, samples, done, value = thrust_average_update(
-            x[X_SUM], x[X_COUNT], x[X_DONE] != 0.0, x[X_VALUE], t_s, fo[F_THRUST],
+            x[X_SUM], x[X_COUNT], x[X_DONE] != 0.0, x[X_VALUE], t_s, wrench[0],
             (qw, qx, qy, qz), p[P_EST_START], p[P_EST_END], p[P_EST_SWITCH], p[P_EST_M0],
             p[P_G])
         x[X_SUM], x[X_COUNT], x[X_VALUE] = total, samples, value
         x[X_DONE] = 1.0 if done else 0.0
         if done and (x[X_SWITCHED] == 0.0 or value != load):
             out[O_NEW], out[O_NEW_KG] = 1.0, value
-    elif kind == ESTIMATOR_ONLINE:
+    elif kind == ESTIMATOR_ONLINE and not frozen:
         (t_last, yf, vf, mass, cov, done, value, t_rel, count) = online_update(
             x[X_OL], x[X_OL + 1], x[X_OL + 2], x[X_OL + 3], x[X_OL + 4], x[X_DONE] != 0.0,
-            x[X_VALUE], x[X_OL + 5], x[X_OL + 6], t_s, fo[F_THRUST], (qw, qx, qy, qz),
+            x[X_VALUE], x[X_OL + 5], x[X_OL + 6], t_s, wrench[0], (qw, qx, qy, qz),
             inp[I_VEL + 2],
             p[P_EST_M0], p[P_G], p[P_OL], p[P_OL + 1], p[P_OL + 2], p[P_OL + 3], p[P_OL + 4],
             p[P_OL + 5], p[P_OL + 6])
@@ -385,9 +405,8 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
             out[O_NEW], out[O_NEW_KG] = 1.0, value
     # --- mixer and motors
     b, k, d = p[P_B], p[P_K], p[P_D]
-    _, speed, produced, rotor_sat = mixer_allocate(
-        (fo[F_THRUST], fo[F_TORQUE], fo[F_TORQUE + 1], fo[F_TORQUE + 2]), b, k, d, p[P_SMAX2],
-        p[P_ATT_FIRST] != 0.0)
+    _, speed, produced, rotor_sat = mixer_allocate(wrench, b, k, d, p[P_SMAX2],
+                                                   p[P_ATT_FIRST] != 0.0)
     tau_m = p[P_TAU]
     if tau_m > 0.0:
         speed = motor_lag_step(
@@ -400,10 +419,10 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
             (speed[0] * speed[0] * f0, speed[1] * speed[1] * f1,
              speed[2] * speed[2] * f2, speed[3] * speed[3] * f3), b, k, d)
     # --- outputs
-    out[O_THRUST] = fo[F_THRUST]
+    out[O_THRUST] = wrench[0]
     out[O_U_APP] = produced[0]
     for i in range(3):
-        out[O_TORQUE + i] = fo[F_TORQUE + i]
+        out[O_TORQUE + i] = wrench[1 + i]
         out[O_ARM + i] = torque[i]
         out[O_TQ_APP + i] = produced[1 + i]
         out[O_ACCEL + i] = fo[F_ACCEL + i]
