@@ -23,10 +23,14 @@ VARIANT_RUNS = (
     "paper_rotor_fault@disturbance_observer",
     "paper_load_drop@stiff_observer",
     "paper_rotor_fault@yaw_last",
+    "paper_rotor_fault@dynamic_coupling",
+    "paper_load_drop@geometric",
+    "paper_rotor_fault@fault_aware",
 )
 """Compiled variants beyond the paper's settings, flown on both paths (``SCENARIO@VARIANT``):
-each once, on a scenario where its observer, reaction wrench and allocation all act
-(``tests/test_engine.py`` flies each on three scenarios against the per-component loop)."""
+each once, on a scenario where its observer, reaction wrench, own laws, fault awareness and
+allocation act (``tests/test_engine.py`` flies each on three or four scenarios against the
+per-component loop)."""
 TOLERANCE = 1e-10
 """Largest accepted difference, relative to max(1, |value|)."""
 
