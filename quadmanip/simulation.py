@@ -479,10 +479,10 @@ def simulate_batch(
         progress: Show a progress bar over the time steps.
 
     The scenarios fly together, one run per time step ``dt_s``: those the engine compiles
-    (:func:`quadmanip.engine.engine_supports`) in its batched step, the others (sensor noise,
-    the variants with observers, RLS or the geometric law, the semi-implicit Euler integrator,
-    the pivot bench) as Python components on the same clock. Every scenario is checked (e.g.
-    a load outside the certified range) before any flies.
+    (:func:`quadmanip.engine.engine_supports`: every registered controller variant) in its
+    batched step, the others (sensor noise, the semi-implicit Euler integrator, the pivot
+    bench, components of your own) as Python components on the same clock. Every scenario is
+    checked (e.g. a load outside the certified range) before any flies.
     """
     from . import engine
 

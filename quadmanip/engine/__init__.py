@@ -1,6 +1,7 @@
 """The engine: N ≥ 1 vehicles with the built-in components, one step over all of them.
 
-* :mod:`.paper_step`: the paper's controller, estimator, mixer and motors in one compiled call
+* :mod:`.paper_step`: the paper's controller and its variants (observer, reaction wrench,
+  geometric laws, fault-aware allocation), estimator, mixer and motors in one compiled call
   per vehicle and step, composed from the law kernels of :mod:`quadmanip.kernels`;
 * :mod:`.build`: scenario + vehicle + gains → packed per-vehicle rows and plant pools by true
   load (:func:`engine_supports` says what it flies);

@@ -1,13 +1,12 @@
 """Build the engine's vehicles: scenario + vehicle parameters + gains → packed rows and pools.
 
-:func:`engine_supports` says whether the engine flies a scenario (the paper's controller and
-the variants that only change its settings (:data:`ENGINE_CONTROLLERS`), perfect sensors,
-RKMK4, free flyer; motor lag, both allocations, pushes, gusts, rotor faults and load changes
-included). :func:`build_vehicles` packs each vehicle's
-settings into a :data:`~quadmanip.engine.paper_step.P` row and its state into an
-:data:`~quadmanip.engine.paper_step.X` row, from the same objects the per-component loop uses
-(the variant's builder in :data:`quadmanip.controllers.VARIANTS`), so both fly the same
-gains. The plant models are looked up by true load in a :class:`PlantPool`.
+:func:`engine_supports` says whether the engine flies a scenario (every registered controller
+variant, :data:`ENGINE_CONTROLLERS`; perfect sensors, RKMK4, free flyer; motor lag, both
+allocations, pushes, gusts, rotor faults and load changes included). :func:`build_vehicles`
+packs each vehicle's settings into a :data:`~quadmanip.engine.paper_step.P` row and its state
+into an :data:`~quadmanip.engine.paper_step.X` row, from the same objects the per-component
+loop uses (the variant's builder in :data:`quadmanip.controllers.VARIANTS`), so both fly the
+same gains. The plant models are looked up by true load in a :class:`PlantPool`.
 """
 
 from __future__ import annotations
