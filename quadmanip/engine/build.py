@@ -1,11 +1,11 @@
 """Build the engine's vehicles: scenario + vehicle parameters + gains → packed rows and pools.
 
-:func:`engine_supports` says whether the engine flies a scenario (the paper's controller and
-the variants that only change its settings (:data:`ENGINE_CONTROLLERS`), perfect or noisy
-sensors (the noise of :class:`quadmanip.sensors.NoisySensors`, the same draws per seed),
-RKMK4 or semi-implicit Euler, free flyer; motor lag, both allocations, pushes, gusts, rotor
-faults and load changes included). :func:`build_vehicles` packs each vehicle's
-settings into a :data:`~quadmanip.engine.paper_step.P` row and its state into an
+:func:`engine_supports` says whether the engine flies a scenario (every registered controller
+variant, :data:`ENGINE_CONTROLLERS`; perfect or noisy sensors (the noise of
+:class:`quadmanip.sensors.NoisySensors`, the same draws per seed), RKMK4 or semi-implicit
+Euler, free flyer; motor lag, both allocations, pushes, gusts, rotor faults and load changes
+included). :func:`build_vehicles` packs each vehicle's settings into a
+:data:`~quadmanip.engine.paper_step.P` row and its state into an
 :data:`~quadmanip.engine.paper_step.X` row, from the same objects the per-component loop uses
 (the variant's builder in :data:`quadmanip.controllers.VARIANTS`), so both fly the same
 gains. The plant models are looked up by true load in a :class:`PlantPool`.
@@ -28,12 +28,16 @@ __all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles
 
 ENGINE_CONTROLLERS = (
     "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation",
-    "disturbance_observer", "stiff_observer", "yaw_last",
+    "disturbance_observer", "stiff_observer", "yaw_last", "dynamic_coupling", "geometric",
+    "fault_aware",
 )
 """The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
 paper's controller, the variants that differ from it only in its settings or estimator, and
 the compositions of it with a torque observer and the arm's reaction wrench
-(:class:`~quadmanip.controllers.composed.ComposedController` with eq. 20)."""
+(:class:`~quadmanip.controllers.composed.ComposedController` with eq. 20; ``dynamic_coupling``:
+the reaction wrench alone, with the paper's window estimate), and Lee et al.'s geometric laws
+in its place (``geometric``, :mod:`quadmanip.kernels.geometric`); ``fault_aware``: stiff_observer
+with the fault-aware allocation and arm routing (:mod:`quadmanip.kernels.fault`)."""
 
 
 def engine_supports(scenario, config=None) -> str | None:
@@ -91,6 +95,9 @@ class Vehicle:
         check_certified_loads(scenario, config.certified_load_range_kg)
         template = templates.get(scenario, config, params)
         model, controller, variant = template.model, template.controller, template.variant
+        fault_aware = template.fault_aware
+        if fault_aware is not None:  # the controller it wraps holds the laws
+            controller = fault_aware.inner
         scenario.check_arm_limits(model.arm_joint_limits_rad)
         m0, gravity = controller.mass_without_load_kg, model.gravity_m_s2
         estimator = None  # the variant's estimator (as its builder makes it)
@@ -155,6 +162,14 @@ class Vehicle:
             self.reaction_models = (r0, e0, r1, e1, np.zeros(model.layout.nv),
                                     np.zeros(model.layout.nv))
             p[ps.P_COUPLING] = 1.0
+        from ..controllers.geometric import GeometricController
+
+        if isinstance(controller, GeometricController):
+            p[ps.P_GEO_ON] = 1.0
+            p[ps.P_GEO:ps.P_GEO + len(controller.kernel_rows())] = controller.kernel_rows()
+        if fault_aware is not None:  # told the rotor factors (X_FACTOR) of the fault events
+            p[ps.P_FAULT_AWARE] = 1.0
+            p[ps.P_BEARING:ps.P_BEARING + 4] = fault_aware.rotor_bearing_rad
         q, v = initial_configuration(model, scenario)
         x = np.zeros(ps.NX)
         load_hat = float(scenario.load_mass_estimate_initial_kg)
@@ -273,12 +288,19 @@ class Vehicle:
 class _Template:
     """A built variant: the vehicle model, the controller and which load estimator the
     variant's builder gives it: ``"online"``, ``None`` (``no_estimation``) or ``"window"``
-    (the paper's, when the scenario estimates the load)."""
+    (the paper's, when the scenario estimates the load); ``fault_aware``: the
+    :class:`~quadmanip.controllers.fault_tolerant.FaultAwareController` that wraps the
+    controller, or ``None`` (its estimator's freeze at the first fault is the engine's, from
+    the rotor-factor events)."""
 
     def __init__(self, model, controller, estimator, variant) -> None:
+        from ..controllers.fault_tolerant import FaultAwareController, FrozenAfterFault
         from ..estimation.online import OnlineLoadEstimator
 
         self.model, self.controller, self.variant = model, controller, variant
+        self.fault_aware = controller if isinstance(controller, FaultAwareController) else None
+        if isinstance(estimator, FrozenAfterFault):
+            estimator = estimator.estimator
         if isinstance(estimator, OnlineLoadEstimator):
             self.estimator_kind = "online"
         elif variant.name == "no_estimation":
