@@ -24,20 +24,10 @@ import threading
 import numpy as np
 import pinocchio as pin
 
-from . import quaternion as quat
 from .errors import ParameterError
 from .model import GAMMA_ARM_FORMS, QuadManipModel
 
 __all__ = ["LoadDependentModel", "gamma_arm"]
-
-_E3 = np.array([0.0, 0.0, 1.0])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
 
 def gamma_arm(
     first_moment_kg_m: np.ndarray,
@@ -53,17 +43,22 @@ def gamma_arm(
     * ``free_flight``: ``Γarm = -(u / mT) S × e3``; needs ``thrust_N`` = u [N];
     * ``pivot``: ``Γarm = -g S × (Rᵀ e3)``; needs ``quat_wxyz``; right only for a base turning
       on a fixed pivot at O.
+
+    The formulas are the kernels :func:`quadmanip.kernels.control.gamma_arm_free_flight` and
+    :func:`~quadmanip.kernels.control.gamma_arm_pivot`.
     """
-    s = first_moment_kg_m
+    from .kernels.control import gamma_arm_free_flight, gamma_arm_pivot
+
+    s = tuple(float(x) for x in first_moment_kg_m)
     if form == "free_flight":
         if thrust_N is None:
             raise ParameterError("the free-flight form of Γarm needs thrust_N (u [N])")
-        return -(float(thrust_N) / total_mass_kg) * _cross(s, _E3)
+        return np.array(gamma_arm_free_flight(s, float(thrust_N), float(total_mass_kg)))
     if form == "pivot":
         if quat_wxyz is None:
             raise ParameterError("the pivot form of Γarm needs quat_wxyz (base attitude)")
-        down_body = quat.rotation_matrix(quat_wxyz).T @ _E3
-        return -gravity_m_s2 * _cross(s, down_body)
+        return np.array(gamma_arm_pivot(s, tuple(float(x) for x in quat_wxyz),
+                                        float(gravity_m_s2)))
     raise ParameterError(f"Γarm form must be one of {GAMMA_ARM_FORMS}; got {form!r}")
 
 

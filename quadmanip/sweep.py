@@ -1355,10 +1355,12 @@ def summary_figure(
     nan_sel = ~stopped & ~np.isfinite(ys)
     if nan_sel.any():
         ax.plot(xs[nan_sel], np.full(nan_sel.sum(), top), "v", color="tab:red", ms=4,
-                label=f"{y} undefined ({nan_sel.sum()})")  # fmt: skip
+                label=f"no value of {column_label(y_col, spec)} ({nan_sel.sum()})")  # fmt: skip
     ringed = ~stopped & ~survived & np.isfinite(ys)
     if ringed.any():
-        ax.plot(xs[ringed], ys[ringed], "o", mfc="none", mec="tab:red", ms=7,
+        many = ringed.sum() > 1000  # thinner rings, so that thousands stay readable
+        ax.plot(xs[ringed], ys[ringed], "o", mfc="none", mec="tab:red", ms=4 if many else 7,
+                mew=0.4 if many else 1.0, alpha=0.6 if many else 1.0,
                 label=f"not survived, not stopped ({ringed.sum()})")  # fmt: skip
     if stopped.any():
         # One ✕ per stopped flight: those at the same x are stacked one step apart.
