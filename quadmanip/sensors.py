@@ -37,14 +37,10 @@ def measure_state(layout, q: np.ndarray, v: np.ndarray) -> Measurement:
     """The exact measurement of ``(q, v)`` for a model with state layout ``layout``."""
     x, y, z, w = q[layout.base_quat_xyzw]
     vx, vy, vz = v[layout.base_linear_velocity] if layout.root == "free_flyer" else (0.0, 0.0, 0.0)
-    # R(q) v with R of eq. (3), written out (cheaper than building R for one vector).
-    vel = np.array(
-        [
-            (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz,
-            2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz,
-            2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz,
-        ]
-    )
+    from .kernels.quaternion import quat_rotate  # R(q) v with R of eq. (3)
+
+    vel = np.array(quat_rotate((float(w), float(x), float(y), float(z)),
+                               (float(vx), float(vy), float(vz))))
     position = q[layout.base_position].copy() if layout.root == "free_flyer" else np.zeros(3)
     return Measurement(
         position,

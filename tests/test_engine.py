@@ -387,10 +387,12 @@ def test_engine_flies_the_later_variants_as_the_per_component_loop(variant, scen
 def test_every_vehicle_of_a_batch_of_the_later_variants_equals_its_run_alone():
     """A batch flying the later variants beside the composed ones and the paper's controller
     (push, rotor fault under fault_aware, load drop under geometric, waypoints, a tilted
-    start, a diverging one): each row equals its run alone, to the last bit."""
+    start, a diverging one, sensor noise under fault_aware, Euler under geometric): each row
+    equals its run alone, to the last bit."""
     scenarios, configs = _mixed(1)
     controllers = ["geometric", "dynamic_coupling", "fault_aware", "fault_aware", "geometric",
-                   "dynamic_coupling", "paper", "stiff_observer", "geometric"]
+                   "dynamic_coupling", "paper", "stiff_observer", "geometric",
+                   "fault_aware", "geometric"]  # the last two: sensor noise, Euler
     scenarios = [sc.replace(controller=c) for sc, c in zip(scenarios, controllers, strict=True)]
     assert scenarios[3].rotor_faults and scenarios[4].load_mass_changes
     params = qm.VehicleParams()

@@ -306,12 +306,7 @@ def sense(q, v, x, inp):
     qx, qy, qz, qw = q[3], q[4], q[5], q[6]
     vx, vy, vz = v[0], v[1], v[2]
     inp[I_POS], inp[I_POS + 1], inp[I_POS + 2] = q[0], q[1], q[2]
-    inp[I_VEL] = ((1 - 2 * (qy * qy + qz * qz)) * vx + 2 * (qx * qy - qw * qz) * vy
-                  + 2 * (qx * qz + qw * qy) * vz)
-    inp[I_VEL + 1] = (2 * (qx * qy + qw * qz) * vx + (1 - 2 * (qx * qx + qz * qz)) * vy
-                      + 2 * (qy * qz - qw * qx) * vz)
-    inp[I_VEL + 2] = (2 * (qx * qz - qw * qy) * vx + 2 * (qy * qz + qw * qx) * vy
-                      + (1 - 2 * (qx * qx + qy * qy)) * vz)
+    inp[I_VEL], inp[I_VEL + 1], inp[I_VEL + 2] = quat_rotate((qw, qx, qy, qz), (vx, vy, vz))
     inp[I_QUAT], inp[I_QUAT + 1], inp[I_QUAT + 2], inp[I_QUAT + 3] = qw, qx, qy, qz
     inp[I_RATE], inp[I_RATE + 1], inp[I_RATE + 2] = v[3], v[4], v[5]
     if x[X_NOISE_ON] == 0.0:
