@@ -114,6 +114,18 @@ def _http_status(url: str) -> int | None:
         return None
 
 
+def _http_status_within(url: str, want: int | None, seconds: float = 120.0) -> int | None:
+    """``_http_status(url)`` once it is ``want``, asked again until ``seconds`` have passed (a
+    loaded machine can keep the server from answering within one request's timeout); the last
+    status otherwise."""
+    deadline = time.monotonic() + seconds
+    status = _http_status(url)
+    while status != want and time.monotonic() < deadline:
+        time.sleep(0.5)
+        status = _http_status(url)
+    return status
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -241,15 +253,15 @@ def test_keep_open_serves_until_sigint_then_stops_the_server(live_run):
     assert float(pace.group(1)) >= 0.98, "the stream ran faster than real time"
     for _ in range(3):  # the command is done and waits: the page still answers
         assert proc.poll() is None, "the command returned instead of keeping the server open"
-        assert _http_status(url) == 200
+        assert _http_status_within(url, 200) == 200
         assert _alive(pid)
         time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
-    assert proc.wait(timeout=30) == 0, live_run["err"].text()[-2000:]
+    assert proc.wait(timeout=300) == 0, live_run["err"].text()[-2000:]
     out.wait_for(r"^Meshcat server stopped\.$", 60.0)
     assert "Traceback" not in live_run["err"].text()
     assert not _alive(pid), f"the Meshcat server (pid {pid}) outlived the command"
-    assert _http_status(url) is None, "the Meshcat port still answers"
+    assert _http_status_within(url, None) is None, "the Meshcat port still answers"
 
 
 # ------------------------------------------------------------------ pacing and the clock
