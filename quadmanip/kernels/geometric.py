@@ -17,7 +17,7 @@ Quaternions are ``(w, x, y, z)``; ``inertia`` is J [kg·m²] about O, base frame
 from __future__ import annotations
 
 from . import kernel
-from .control import desired_attitude_and_thrust
+from .control import desired_attitude_and_thrust, saturate
 from .flight import gamma_arm_hat
 from .quaternion import quat_error
 
@@ -30,22 +30,12 @@ row-major), r̄ [m/s²] per world axis (13:16)."""
 
 
 @kernel
-def _clip(x, level):
-    """``(x clipped to ±level, |x| > level)``."""
-    if x > level:
-        return level, True
-    if x < -level:
-        return -level, True
-    return x, False
-
-
-@kernel
 def geometric_position(kx, kv, rbar_m_s2, error_m, velocity_m_s):
     """``A = clip(−kx e − kv v, ±r̄)`` [m/s²] per world axis, from the position error e [m]
     and velocity v [m/s] (world). Returns ``(accel, saturated)`` (3-tuples)."""
-    a0, s0 = _clip(-kx * error_m[0] - kv * velocity_m_s[0], rbar_m_s2[0])
-    a1, s1 = _clip(-kx * error_m[1] - kv * velocity_m_s[1], rbar_m_s2[1])
-    a2, s2 = _clip(-kx * error_m[2] - kv * velocity_m_s[2], rbar_m_s2[2])
+    a0, s0 = saturate(-kx * error_m[0] - kv * velocity_m_s[0], rbar_m_s2[0])
+    a1, s1 = saturate(-kx * error_m[1] - kv * velocity_m_s[1], rbar_m_s2[1])
+    a2, s2 = saturate(-kx * error_m[2] - kv * velocity_m_s[2], rbar_m_s2[2])
     return (a0, a1, a2), (s0, s1, s2)
 
 
@@ -100,9 +90,9 @@ def geometric_attitude(quat_wxyz, quat_desired_wxyz, rate_body_rad_s, gamma_arm_
     h1 = j[3] * w0 + j[4] * w1 + j[5] * w2
     h2 = j[6] * w0 + j[7] * w1 + j[8] * w2
     gh, lim = gamma_arm_hat_Nm, outer_limit_Nm
-    t0, s0 = _clip(-kR * e0 - kOmega * w0 + (w1 * h2 - w2 * h1) - gh[0], lim[0])
-    t1, s1 = _clip(-kR * e1 - kOmega * w1 + (w2 * h0 - w0 * h2) - gh[1], lim[1])
-    t2, s2 = _clip(-kR * e2 - kOmega * w2 + (w0 * h1 - w1 * h0) - gh[2], lim[2])
+    t0, s0 = saturate(-kR * e0 - kOmega * w0 + (w1 * h2 - w2 * h1) - gh[0], lim[0])
+    t1, s1 = saturate(-kR * e1 - kOmega * w1 + (w2 * h0 - w0 * h2) - gh[1], lim[1])
+    t2, s2 = saturate(-kR * e2 - kOmega * w2 + (w0 * h1 - w1 * h0) - gh[2], lim[2])
     return (t0, t1, t2), quat_error(quat_wxyz, quat_desired_wxyz), (s0, s1, s2)
 
 
