@@ -445,7 +445,7 @@ def _run_run(args: argparse.Namespace) -> int:
         _STATE.written = True
     except BaseException:
         if viewer is not None:
-            viewer.close()
+            _close_viewer_keeping(viewer)  # the stop or the error is what the user sees
         raise
     if viewer is not None:
         print(viewer.pace_report())
@@ -690,6 +690,15 @@ def build_parser() -> argparse.ArgumentParser:
     for add in _COMMANDS:
         add(sub)
     return parser
+
+
+def _close_viewer_keeping(viewer) -> None:
+    """Stop the live viewer while another exception (Ctrl-C, SIGTERM, a failed run) is on
+    its way: a failure to stop it is said in one line and does not replace that exception."""
+    try:
+        viewer.close()
+    except Exception as exc:  # noqa: BLE001 - the exception in flight is the one to report
+        print(f"quadmanip: the Meshcat server did not stop cleanly: {exc}", file=sys.stderr)
 
 
 def _silence_stdout() -> None:

@@ -391,7 +391,9 @@ def overlay_figure(scenario: str, runs: Sequence[ComparisonRun]):
                                label="true load")[0]  # fmt: skip
         line.set_gid("true_load")
         ax_est.legend(loc="best", fontsize=7)
-    ax_err.set_yscale("log")
+    positive = any(np.any(np.asarray(r.position_error_m) > 0) for r in runs)
+    if positive:  # no positive error at all (e.g. runs stopped at their first sample): linear
+        ax_err.set_yscale("log")
     ax_err.set_ylabel("position error [m]")
     ax_tilt.set_ylabel("tilt [deg]")
     ax_est.set_ylabel("load estimate [kg]")

@@ -390,9 +390,10 @@ class Plant:
         try:
             speed, arm, factor = inp.rotor_speed_rad_s, inp.arm_torque_Nm, inp.rotor_thrust_factor
             quat = q[self._quat_slice]
-            total = float(q.dot(q) + v.dot(v) + speed.dot(speed) + arm.dot(arm))
-            if factor is not None:
-                total += float(factor.dot(factor))
+            with np.errstate(over="ignore", invalid="ignore"):  # huge entries: checked below
+                total = float(q.dot(q) + v.dot(v) + speed.dot(speed) + arm.dot(arm))
+                if factor is not None:
+                    total += float(factor.dot(factor))
             quiet = (
                 total < _QUIET_SUM_SQ
                 and inp.__class__ is PlantInput

@@ -208,7 +208,8 @@ def test_compare_workers_die_with_the_command(tmp_path, sig):
         _cleanup(proc)
     _assert_all_gone(workers)
     if sig != signal.SIGKILL:
-        assert code == (130 if sig == signal.SIGINT else 128 + signal.SIGTERM)
+        expected = 130 if sig == signal.SIGINT else 128 + signal.SIGTERM
+        assert code == expected, (stdout.lines, stderr.lines)
         stderr.wait_for(r"^interrupted; " if sig == signal.SIGINT else r"stopped by SIGTERM")
         assert "Traceback" not in "\n".join(stderr.lines), stderr.lines
 
@@ -232,7 +233,7 @@ def test_meshcat_server_dies_with_the_run_and_listens_on_localhost(tmp_path, sig
         _cleanup(proc)
     _assert_all_gone(server, [p for _, p in listening])
     if sig == signal.SIGTERM:
-        assert code == 128 + signal.SIGTERM
+        assert code == 128 + signal.SIGTERM, (stdout.lines, stderr.lines)
         assert "Traceback" not in "\n".join(stderr.lines), stderr.lines
         assert not (tmp_path / "out").exists()  # stopped mid-run: nothing written
 
@@ -259,7 +260,7 @@ def test_bench_measuring_interpreters_die_with_the_command(tmp_path, sig):
         _cleanup(proc)
     _assert_all_gone(kids)
     if sig == signal.SIGTERM:
-        assert code == 128 + signal.SIGTERM
+        assert code == 128 + signal.SIGTERM, (stdout.lines, stderr.lines)
 
 
 # --------------------------------------------------------------------- sizes and rates

@@ -10,6 +10,16 @@
   pages (no server, no port).
 """
 
+import warnings as _warnings
+
+with _warnings.catch_warnings():
+    # meshcat 0.3.2 imports pyzmq's deprecated ``zmq.eventloop.ioloop`` (for its server, which
+    # runs in a process of its own): a warning about meshcat's code, not the user's.
+    _warnings.filterwarnings(
+        "ignore", message="zmq.eventloop.ioloop is deprecated", category=DeprecationWarning
+    )
+    import meshcat as _meshcat  # noqa: F401
+
 from .camera import CENTRED_NODES, FOLLOW_OFFSET_WORLD_M, CameraView, centring_matrix
 from .live import LiveViewer, RealTimePacer
 from .meshcat_viewer import (

@@ -655,8 +655,8 @@ def _stop_process(
         try:
             proc.wait(timeout=grace_s)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=grace_s)
+            proc.kill()  # SIGKILL cannot be caught: the wait ends (no timeout to raise)
+            proc.wait()
     for thread in drains or ():
         thread.join(timeout=1.0)
     for stream in (proc.stdout, proc.stderr, proc.stdin):
