@@ -492,8 +492,8 @@ class Plant:
 
         J is block diagonal: the root's block is Jexp6 (free flyer, SE(3)) or Jexp3 (pivot,
         SO(3)); the revolute joints' block is the identity. Jlog(exp(θ)) = Jexp(θ)⁻¹, from the
-        exact closed forms of :mod:`quadmanip.kernels.lie` (``pin.Jlog6`` loses up to ~1e-8
-        for rotation angles between ~1.2e-4 and 3e-3 rad, which a 1 ms step meets).
+        closed forms of :mod:`quadmanip.kernels.lie` (exact at every angle; that module says
+        why not ``pin.Jlog6``).
         """
         from .kernels.lie import dexp_inv_se3, dexp_inv_so3
 

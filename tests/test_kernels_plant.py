@@ -1,10 +1,9 @@
 """The kernel RKMK4 step (``rkmk4_step_fast``) equals ``Plant.step`` (rkmk4) to 1e-12.
 
-``Plant.step`` maps stage velocities with ``pin.Jlog6``, which loses up to ~1e-8 for stage
-rotation angles between ~1.2e-4 and 3e-3 rad (body rates of ~0.1-6 rad/s at 1 ms), while the
-kernels are exact there (tests/test_kernels_lie.py). So the kernel step is compared with
-``Plant.step`` itself for rates outside that band, and, for every rate, with ``Plant.step``
-whose dexp⁻¹ is replaced by the exact one (same algorithm, same ABA calls).
+Both map stage velocities with the exact dexp⁻¹ of :mod:`quadmanip.kernels.lie`. The kernel
+step is compared with ``Plant.step`` itself, and, for every rate, with a ``Plant`` whose dexp⁻¹
+is ``pin.Jlog6`` / ``pin.Jlog3`` (inexact in the band :mod:`quadmanip.kernels.lie` states):
+within that loss of both.
 """
 
 from __future__ import annotations

@@ -6,21 +6,14 @@ With ``ς = r̄ / (a1 + a2 + a3)`` and the unit saturation σ:
 
 * ``nested`` (default; README, difference 8, Teel / Marchand-Hably):
   ``z1 = v``, ``z2 = a1 e + v``, ``z3 = a1 a2 ∫e + (a1 + a2) e + v``,
-  ``r = −ς [a1 σ(z1/ς) + a2 σ(z2/ς) + a3 σ(z3/ς)]``; linear poles −a1, −a2, −a3.
-  Proof of global stability for ``a1 > a2 + a3``, ``a2 > a3``: ``ż1 = r``,
-  ``ż2 = a1 z1 + r``, ``ż3 = a1 z1 + a2 z2 + r``. At ``|z1| = ς``, ``z1 ż1 < 0`` because
-  ``a1 > a2 + a3``, so z1 enters ``[−ς, ς]`` in finite time (``|ż1| <= r̄``) and stays there;
-  then ``ż2 = −a2 σ(z2/ς) ς − a3 σ(z3/ς) ς`` and ``a2 > a3`` brings z2 into its linear zone
-  likewise; then ``ż3 = −a3 ς σ(z3/ς)`` brings z3 to 0 and the closed loop is linear and
-  Hurwitz. No state escapes in finite time since every ``ż`` grows at most linearly.
+  ``r = −ς [a1 σ(z1/ς) + a2 σ(z2/ς) + a3 σ(z3/ς)]``; linear poles −a1, −a2, −a3; globally
+  stable for ``a1 > a2 + a3``, ``a2 > a3``;
 * ``paper``: eq. (43) with the index fixes of item 8 (1/ς2, 1/ς3; level-1 saturations):
   ``z1 = v``, ``z2 = a1 e + v``, ``z3 = a2 ∫e + e + v``, same combination; locally
-  exponentially stable (characteristic polynomial ``s³ + Σa s² + (a1 a2 + a3) s + a2 a3``).
+  exponentially stable.
 
-Anti-windup: the integral is a state of the chain and the proof above is global in it, so it
-needs no clamp; any clamp would change ``ż3`` and void the proof. The flight controller only
-holds the integral while the thrust is clamped, i.e. only where ``r`` is not realised and the
-chain model (hence the proof) does not apply anyway.
+The integral needs no clamp (it is a state of the chain). The stability argument and the
+anti-windup reasoning: README, "Design notes: why the laws hold".
 
 All functions broadcast over leading batch axes ``(..., 3)`` (columns x, y, z). The laws are
 written once, on floats, in :mod:`quadmanip.kernels.control`; the functions here apply them to

@@ -9,21 +9,9 @@ dynamic reaction, a push). The observer (its formulas: :mod:`quadmanip.kernels.o
     ż = Γ + Γ̂arm + d̂ − w × J w,        d̂ = L (J w − z)
 
 has ``d/dt d̂ = L (d − d̂)``: d̂ is d through a first-order low-pass of bandwidth L [rad/s],
-without differentiating the rates. d̂ is clipped to ``±d_max`` (anti-windup: when the rotors
-or σ_M2 clip, the deficit is seen as a disturbance; the clip keeps d̂ bounded).
-
-Stability argument (stated, with its limits). For a constant d the observer error
-``e = d − d̂`` obeys ``ė = −L e`` whatever the attitude loop does, as long as J is the true
-inertia and no clip is active; the controller adds d̂ to the Γ̂arm slot of eq. (20), so the
-attitude loop sees an arm-torque estimate whose error ``Γarm + d − (Γ̂arm + d̂)`` decays
-exponentially. With gains that satisfy Theorem 3.2 (``quadmanip check-gains``: the paper's
-gains pass) the theorem's ultimate bound then shrinks with e, a cascade of an exponentially
-stable observer and the certified loop. The limits: J is the locked-arm inertia (the arm's
-motion and the base's translation add terms that are part of d and not constant), and the
-clip of d̂ breaks the linear error equation while active; with a nominal inertia J_n the
-scalar loop's poles stay in the left half plane for any ``J_n > 0`` (the plant behaves like
-``1/(J_n s)`` below L). Variants with stiffer attitude gains than the theorem allows are
-uncertified (:data:`quadmanip.controllers.VARIANTS` says which).
+without differentiating the rates, clipped to ``±d_max``. Why the cascade with the certified
+attitude loop is stable, and where that argument stops: README, "Design notes: why the laws
+hold".
 """
 
 from __future__ import annotations

@@ -1,31 +1,17 @@
 """An online load-mass estimator that runs for the whole flight: recursive least squares with
 exponential forgetting on the vertical dynamics.
 
-Model (the vehicle as one body; the arm's own vertical motion is neglected, see below):
-``u (R e3)·e3 = mT (a_z + g)`` with u the commanded collective thrust [N], ``(R e3)·e3`` the
-vertical component of the thrust axis and a_z the vertical acceleration of O [m/s²]. The
-acceleration is not measured: both sides go through the same first-order low-pass filter of
-time constant τ, ``y = F[u (R e3)·e3]`` and ``φ = g + F[v̇_z]`` where ``F[v̇_z] = (v_z − v_f)/τ``
-with ``v_f = F[v_z]`` (a filtered derivative of the measured vertical velocity, no
-differencing of noise at the step rate). Scalar RLS with forgetting factor
-``β = 1 − dt/T_forget`` (an exponentially weighted least-squares fit over about T_forget):
-``k = P φ / (β + φ² P)``, ``m̂T += k (y − φ m̂T)``, ``P = (1 − k φ) P / β``. Since φ ≈ g never
-vanishes, P stays bounded (no covariance wind-up) and the estimate follows a change of the
-load with a time constant of about T_forget + τ.
-
-Hand-over policy: the estimate ``m̂l = m̂T − m0`` (clipped to ``[0, max_load_kg]``) is released
-from ``release_s`` on, and then only when it differs from the last released value by more than
-``threshold_kg`` (default 2 g, 1.8 % of the paper's load), and at most once every
-``min_interval_s`` (default 0.1 s): about ten hand-overs while it follows a load change,
-none in a steady hover, rather than one per step (each is bumpless in the controllers).
-What it cannot tell apart from mass: while the arm moves, its centre of mass
-accelerates relative to O and the fit sees a transient error of about ``m_a z̈_c``; a thrust
-the rotors do not deliver (a rotor fault, a saturated rotor) and a lasting vertical force are
-seen as mass (u is the COMMANDED thrust). The controllers' builders clip the estimate to the
-certified load range for that reason (:func:`quadmanip.controllers.online_estimator`); the
-error of the estimate is measured from the fit before that clip
+Model: ``u (R e3)·e3 = mT (a_z + g)`` (u the commanded collective thrust [N], a_z the vertical
+acceleration of O [m/s²], the vehicle as one body), both sides through the same first-order
+low-pass of time constant τ; scalar RLS with forgetting factor ``β = 1 − dt/T_forget``. The
+estimate ``m̂l = m̂T − m0``, clipped to ``[0, max_load_kg]``, is handed over from ``release_s``
+on when it moved by more than ``threshold_kg`` (default 2 g), at most once every
+``min_interval_s`` (default 0.1 s). The controllers' builders clip it to the certified load
+range (:func:`quadmanip.controllers.online_estimator`); its error is measured before that clip
 (:meth:`OnlineLoadEstimator.unclipped_estimate`, recorded as
-``load_mass_estimate_unclipped_kg``), so an estimate held on the clip is not reported as right.
+``load_mass_estimate_unclipped_kg``). The design, and what the fit cannot tell apart from mass
+(the arm's own vertical motion, thrust the rotors do not deliver, a lasting vertical force):
+README, "Design notes: why the laws hold".
 """
 
 from __future__ import annotations

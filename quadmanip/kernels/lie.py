@@ -12,8 +12,10 @@ LOCAL (body) frame, as Pinocchio's ``v``. The functions match Pinocchio's:
 * :func:`integrate_so3`, :func:`dexp_inv_so3`: the same for the spherical root of the pivot.
 
 Unlike ``pin.Jlog6`` / ``pin.Jlog3`` (whose ``1 − cos θ`` loses up to ~1e-8 for rotation
-angles between ~1.2e-4 and 3e-3 rad), the coefficients here are exact to round-off at every
-angle: Taylor series (Bernoulli numbers) below 0.25 rad, closed forms in half angles above.
+angles between ~1.2e-4 and 3e-3 rad, which a 1 ms step meets at body rates of ~0.1-3 rad/s;
+measured in ``tests/test_kernels_lie.py``), the coefficients here are exact to round-off at
+every angle: Taylor series (Bernoulli numbers) below 0.25 rad, closed forms in half angles
+above. This is the project's one statement of that loss; other modules point here.
 """
 
 from __future__ import annotations

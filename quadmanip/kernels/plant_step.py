@@ -16,10 +16,9 @@ gyroscopic torque at each stage's rate, the final combination):
 
 The root joint comes first in ``q`` and ``v`` (``Plant`` checks it): ``root_dim`` is 6 for a
 free flyer (``q = (p, quat_xyzw, arm)``, ``v = (v_lin, w, arm rates)``, body frame) and 3 for
-the pivot (``q = (quat_xyzw, arm)``, ``v = (w, arm rates)``). The Lie-group parts are exact
-(:mod:`quadmanip.kernels.lie`); ``Plant.step`` uses ``pin.Jlog6``, which loses up to ~1e-8 in
-``dexp⁻¹`` for stage rotation angles between ~1.2e-4 and 3e-3 rad, so the two steps agree to
-about 1e-11 there and to round-off elsewhere.
+the pivot (``q = (quat_xyzw, arm)``, ``v = (w, arm rates)``). The Lie-group parts are those
+of :mod:`quadmanip.kernels.lie`, which ``Plant.step`` uses too: the two steps agree to
+round-off.
 
 External forces stay on the slow path: :func:`rkmk4_step_fast` hands such steps, plants with
 a ground and plants with the ``semi_implicit_euler`` integrator to ``Plant.step`` (same
