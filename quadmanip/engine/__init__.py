@@ -16,9 +16,9 @@
 from __future__ import annotations
 
 from .build import build_vehicles, engine_supports
-from .runner import fly
+from .runner import Session, fly
 
-__all__ = ["build_vehicles", "engine_supports", "fly", "run"]
+__all__ = ["Session", "build_vehicles", "engine_supports", "fly", "run"]
 
 
 def run(scenarios, configs, params, *, n_threads: int = 1, progress_bar=None, on_sample=None,

@@ -26,7 +26,7 @@ from ..sensors import NOISE_ROW_SIZE, NoisySensors
 from . import paper_step as ps
 from . import step as st
 
-__all__ = ["EngineData", "fly"]
+__all__ = ["EngineData", "Session", "fly"]
 
 PARALLEL_MIN_GROUP = 8
 """Vehicles of one true load from which ABA runs as ``pin.abaInParallel`` (``pin.aba`` in a
@@ -387,38 +387,96 @@ class _Runner:
         self.groups_dirty = True
 
 
-def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
-        sample_period_s: float = 1.0 / 30.0) -> float:
-    """Step ``vehicles`` (same ``dt_s``) to the end of each scenario or to its stop; fills the
-    vehicles' logs and final states; returns the wall time [s].
+class Session:
+    """A run of ``vehicles`` (same ``dt_s``) that the caller steps: :meth:`step` takes one
+    step of every vehicle still flying, on one clock; :meth:`close` ends the run and fills the
+    vehicles' logs and final states. :func:`fly` is ``Session(...).run()``: stepping by hand
+    gives the same trajectories to the bit (``tests/test_engine_session.py``).
 
     ``vehicles`` mixes built vehicles (:func:`~quadmanip.engine.build.build_vehicles`: the
     compiled step over all of them) and :class:`~quadmanip.engine.components.ComponentVehicle`
-    (Python components, one call each per step), on one clock. ``on_sample(t_s, q)`` follows
-    ``vehicles[0]``, every ``sample_period_s`` of simulated time; ``progress_bar`` (tqdm)
-    advances by steps; ``n_threads``: threads of ``pin.abaInParallel``."""
-    from .components import ComponentVehicle
+    (Python components, one call each per step). ``on_sample(t_s, q)`` follows
+    ``vehicles[0]``, every ``sample_period_s`` of simulated time; ``n_threads``: threads of
+    ``pin.abaInParallel``.
 
-    built = [veh for veh in vehicles if not isinstance(veh, ComponentVehicle)]
-    parts = [veh for veh in vehicles if isinstance(veh, ComponentVehicle)]
-    dts = {veh.dt for veh in vehicles}
-    if len(dts) != 1:
-        raise ValueError(f"the vehicles of one run need one time step; got {sorted(dts)}")
-    dt = dts.pop()
-    h, c = float(dt), 0.5 * float(dt)
-    n_steps_max = max(veh.n_steps for veh in vehicles)
-    first = vehicles[0]
-    run = _Runner(built) if built else None
-    d = run.data if run is not None else None
-    first_row = built.index(first) if first in built else None
-    ends = sorted({veh.n_steps for veh in built})
-    parts_active = list(parts)
-    next_sample_t = 0.0
-    wall_start = time.perf_counter()
-    for k in range(n_steps_max):
+    Between steps, :attr:`k` is the index of the next step (its start time :attr:`t_s` [s]),
+    :attr:`active` the indices (into ``vehicles``) of the vehicles still flying and
+    :meth:`state` a vehicle's current ``(q, v)`` (copies; Pinocchio's layout: position in the
+    world frame [m], quaternion xyzw, arm angles [rad]; base velocities in the base frame).
+    """
+
+    def __init__(self, vehicles, *, n_threads: int = 1, on_sample=None,
+                 sample_period_s: float = 1.0 / 30.0) -> None:
+        from .components import ComponentVehicle
+
+        vehicles = list(vehicles)
+        if not vehicles:
+            raise ValueError("a session needs at least one vehicle; got none")
+        self.vehicles = vehicles
+        self.built = [veh for veh in vehicles if not isinstance(veh, ComponentVehicle)]
+        self.parts = [veh for veh in vehicles if isinstance(veh, ComponentVehicle)]
+        dts = {veh.dt for veh in vehicles}
+        if len(dts) != 1:
+            raise ValueError(f"the vehicles of one run need one time step; got {sorted(dts)}")
+        self.dt_s = float(dts.pop())
+        self.n_steps_max = max(veh.n_steps for veh in vehicles)
+        self._n_threads = n_threads
+        self._on_sample = on_sample
+        self._sample_period_s = float(sample_period_s)
+        self._run = _Runner(self.built) if self.built else None
+        first = vehicles[0]
+        self._first_row = self.built.index(first) if first in self.built else None
+        self._ends = sorted({veh.n_steps for veh in self.built})
+        self._parts_active = list(self.parts)
+        self._next_sample_t = 0.0
+        self.k = 0
+        self.closed = False
+
+    # ------------------------------------------------------------------ state
+    @property
+    def t_s(self) -> float:
+        """Start time [s] of the next step (``k · dt_s``)."""
+        return self.k * self.dt_s
+
+    @property
+    def active(self) -> list[int]:
+        """Indices into ``vehicles`` of the vehicles still flying."""
+        out = [] if self._run is None else [self.vehicles.index(self.built[n])
+                                            for n in self._run.active]
+        out += [self.vehicles.index(veh) for veh in self._parts_active]
+        return sorted(out)
+
+    @property
+    def done(self) -> bool:
+        """Whether no vehicle is flying any more (each reached its end or stopped)."""
+        return not self._parts_active and (self._run is None or not self._run.active)
+
+    def state(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, v)`` of ``vehicles[index]`` now (copies; its last state once it stopped)."""
+        veh = self.vehicles[index]
+        if veh in self.parts:
+            return veh.q.copy(), veh.v.copy()
+        n = self.built.index(veh)
+        d = self._run.data
+        return d.q[n].copy(), d.v[n].copy()
+
+    # ------------------------------------------------------------------ stepping
+    def step(self) -> bool:
+        """Take step :attr:`k` of every vehicle still flying; returns whether any still
+        flies afterwards (False: the run is over, :meth:`close` it)."""
+        if self.closed:
+            raise RuntimeError("this session is closed; start a new one to fly again")
+        if self.done or self.k >= self.n_steps_max:
+            return False
+        run, built, k = self._run, self.built, self.k
+        dt = self.dt_s
+        h, c = dt, 0.5 * dt
         t = k * dt
-        sample_due = on_sample is not None and t + 1e-12 >= next_sample_t
+        on_sample = self._on_sample
+        sample_due = on_sample is not None and t + 1e-12 >= self._next_sample_t
+        ends = self._ends
         if run is not None and ends and k >= ends[0]:
+            d = run.data
             while ends and k >= ends[0]:
                 ends.pop(0)
             for n in list(run.active):
@@ -429,11 +487,14 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
                         run.forced.remove(n)
                     run.groups_dirty = True
         if run is not None and run.active:
+            first_row = self._first_row
             sample_row = first_row if sample_due and first_row in run.active else None
-            _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row)
+            _engine_step(run, built, k, t, h, c, self._n_threads, on_sample, sample_row)
             if sample_row is not None:
-                next_sample_t += sample_period_s
+                self._next_sample_t += self._sample_period_s
+        parts_active = self._parts_active
         if parts_active:
+            first = self.vehicles[0]
             for veh in list(parts_active):
                 if k >= veh.n_steps:
                     parts_active.remove(veh)
@@ -442,18 +503,62 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
                 if not veh.step(k, sample):
                     parts_active.remove(veh)
                 elif sample is not None:
-                    next_sample_t += sample_period_s
-        if not parts_active and (run is None or not run.active):
-            break
-        if progress_bar is not None and (k % 1000 == 999 or k == n_steps_max - 1):
-            progress_bar.update(k + 1 - progress_bar.n)
-    wall = time.perf_counter() - wall_start
-    if run is not None:
-        for n in run.active:
-            built[n].finish(d.q[n].copy(), d.v[n].copy())
-        for n, veh in enumerate(built):
-            veh.take_log(d, n)
-    return wall
+                    self._next_sample_t += self._sample_period_s
+        self.k = k + 1
+        if self.k >= self.n_steps_max:  # every vehicle's last step is taken
+            return not self._finish_ended()
+        return not self.done
+
+    def _finish_ended(self) -> bool:
+        """At the end of the longest horizon: the vehicles still flying reached their end."""
+        run = self._run
+        if run is not None:
+            d = run.data
+            for n in list(run.active):
+                self.built[n].finish(d.q[n].copy(), d.v[n].copy())
+                run.active.remove(n)
+        self._parts_active.clear()
+        return True
+
+    def run(self, progress_bar=None) -> float:
+        """Step to the end of every vehicle's scenario (or its stop), then :meth:`close`;
+        returns the wall time [s] of the steps. ``progress_bar`` (tqdm) advances by steps."""
+        wall_start = time.perf_counter()
+        n_max = self.n_steps_max
+        while self.step():
+            k = self.k - 1
+            if progress_bar is not None and k % 1000 == 999:
+                progress_bar.update(k + 1 - progress_bar.n)
+        if progress_bar is not None:
+            progress_bar.update(min(self.k, n_max) - progress_bar.n)
+        wall = time.perf_counter() - wall_start
+        self.close()
+        return wall
+
+    def close(self) -> None:
+        """End the run: the vehicles still flying end here (their final state is the current
+        one), and every built vehicle takes its log. Closing twice does nothing."""
+        if self.closed:
+            return
+        self.closed = True
+        run = self._run
+        if run is not None:
+            d = run.data
+            for n in run.active:
+                self.built[n].finish(d.q[n].copy(), d.v[n].copy())
+            run.active = []
+            for n, veh in enumerate(self.built):
+                veh.take_log(d, n)
+
+
+def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
+        sample_period_s: float = 1.0 / 30.0) -> float:
+    """Step ``vehicles`` (same ``dt_s``) to the end of each scenario or to its stop; fills the
+    vehicles' logs and final states; returns the wall time [s] (:class:`Session`, stepped to
+    its end)."""
+    session = Session(vehicles, n_threads=n_threads, on_sample=on_sample,
+                      sample_period_s=sample_period_s)
+    return session.run(progress_bar)
 
 
 def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> None:

@@ -1,0 +1,152 @@
+"""The engine stepped by hand (:class:`quadmanip.engine.Session`): the same trajectories as
+:func:`quadmanip.engine.fly` to the bit, its clock, its state between steps, vehicles that end
+or stop on the way, and a session that is over.
+
+The batch is test_batch_loop's mixed batch (loads, a push, a rotor fault, a load change, a
+waypoint, tilted and diverging starts, a shorter horizon) with sensor noise and the
+semi-implicit Euler integrator added, and a vehicle of Python components beside them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import quadmanip as qm
+from quadmanip import engine
+from quadmanip.engine import Session, build_vehicles
+from quadmanip.engine.components import ComponentVehicle
+from quadmanip.series import SERIES
+from quadmanip.simulation import build_closed_loop
+
+
+def _batch():
+    from test_engine import _mixed
+
+    return _mixed(1)
+
+
+def _short(duration_s: float, **changes):
+    """The paper scenario, ``duration_s`` long, load known, no push and no arm move."""
+    paper = qm.load_scenario("paper")
+    return paper.replace(duration_s=duration_s, estimate_load=False,
+                         load_mass_estimate_initial_kg=paper.load_mass_true_kg,
+                         disturbances=(), arm_targets=(), **changes)
+
+
+def _vehicles(scenarios, configs, params, with_components: bool):
+    vehicles = build_vehicles(scenarios, configs, params)
+    if with_components:  # a vehicle of Python components, flown beside the compiled ones
+        sc = scenarios[0]
+        vehicles.append(ComponentVehicle(sc, build_closed_loop(sc, params, configs[0]), ()))
+    return vehicles
+
+
+def _assert_same(a, b) -> None:
+    assert a.n_samples == b.n_samples
+    for name in ("t_s", "q", "v", *(spec.name for spec in SERIES)):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.array_equal(x, y, equal_nan=True), name
+    assert np.array_equal(a.final_q, b.final_q) and np.array_equal(a.final_v, b.final_v)
+    assert (a.diagnostic is None) == (b.diagnostic is None)
+    if a.diagnostic is not None:
+        assert a.diagnostic.cause == b.diagnostic.cause
+        assert a.diagnostic.time_s == b.diagnostic.time_s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("with_components", [False, True])
+def test_stepping_by_hand_gives_the_trajectories_of_fly_to_the_bit(with_components):
+    scenarios, configs = _batch()
+    params = qm.VehicleParams()
+    flown = _vehicles(scenarios, configs, params, with_components)
+    engine.fly(flown)
+    stepped = _vehicles(scenarios, configs, params, with_components)
+    session = Session(stepped)
+    dt = scenarios[0].dt_s
+    steps = 0
+    while True:
+        assert session.k == steps and session.t_s == steps * dt
+        more = session.step()
+        steps += 1
+        if not more:
+            break
+    assert session.done and session.active == []
+    assert steps == max(sc.n_steps for sc in scenarios)
+    session.close()
+    stopped = 0
+    for a, b in zip(flown, stepped, strict=True):
+        _assert_same(a.result(0.0), b.result(0.0))
+        stopped += a.result(0.0).diagnostic is not None
+    assert stopped >= 1  # the diverging start stopped on the way, in both
+
+
+def test_the_state_between_steps_is_the_state_the_next_step_records():
+    sc = _short(0.4, record_every=1)
+    params = qm.VehicleParams()
+    vehicles = build_vehicles([sc, sc.replace(load_mass_true_kg=0.05)], [qm.ControllerConfig()] * 2,
+                              params)
+    session = Session(vehicles)
+    seen = {}
+    for _ in range(250):
+        for i in (0, 1):
+            seen[(session.k, i)] = session.state(i)
+        assert session.step()
+    # a copy: changing it changes nothing in the run
+    q, v = session.state(0)
+    q[:] = np.nan
+    assert np.isfinite(session.state(0)[0]).all()
+    while session.step():
+        pass
+    session.close()
+    for i, veh in enumerate(vehicles):
+        result = veh.result(0.0)
+        for (k, j), (q, v) in seen.items():
+            if j == i:
+                assert np.array_equal(result.q[k], q) and np.array_equal(result.v[k], v), (k, i)
+    # the two vehicles differ (another load): the state read is the vehicle's own
+    assert not np.array_equal(seen[(200, 0)][0], seen[(200, 1)][0])
+
+
+def test_vehicles_leave_the_session_when_their_horizon_ends():
+    short, long_ = _short(0.05), _short(0.1)
+    vehicles = build_vehicles([long_, short], [qm.ControllerConfig()] * 2, qm.VehicleParams())
+    session = Session(vehicles)
+    while session.k < short.n_steps:
+        assert session.active == [0, 1]
+        assert session.step()
+    assert session.step()  # the short one ends at the start of its step n_steps
+    assert session.active == [0]
+    while session.step():
+        pass
+    assert session.k == long_.n_steps and session.done
+    assert session.step() is False  # an ended run takes no step
+    assert session.k == long_.n_steps
+    session.close()
+    session.close()  # twice: nothing more happens
+    with pytest.raises(RuntimeError, match="closed"):
+        session.step()
+    r_long, r_short = (veh.result(0.0) for veh in vehicles)
+    assert r_short.final_t_s == pytest.approx(0.05) and r_long.final_t_s == pytest.approx(0.1)
+
+
+def test_closing_early_ends_every_vehicle_at_its_current_state():
+    sc = _short(0.2, record_every=1)
+    [veh] = build_vehicles([sc], [qm.ControllerConfig()], qm.VehicleParams())
+    session = Session([veh])
+    for _ in range(37):
+        session.step()
+    q, v = session.state(0)
+    session.close()
+    assert np.array_equal(veh.final_q, q) and np.array_equal(veh.final_v, v)
+    assert veh.count == 37
+
+
+def test_a_session_needs_vehicles_on_one_clock():
+    with pytest.raises(ValueError, match="at least one vehicle"):
+        Session([])
+    sc = _short(0.1)
+    vehicles = build_vehicles([sc, sc.replace(dt_s=0.002)], [qm.ControllerConfig()] * 2,
+                              qm.VehicleParams())
+    with pytest.raises(ValueError, match="one time step"):
+        Session(vehicles)
