@@ -25,6 +25,7 @@ __all__ = [
     "OUT",
     "flight_params",
     "flight_control",
+    "write_flight_output",
     "gamma_arm_hat",
     "measure_into",
 ]
@@ -147,31 +148,45 @@ def flight_control(params, inp, out):
         (r0, r1, r2), x[16], x[23], p[30], p[32], p[31]
     )
     q = (x[6], x[7], x[8], x[9])
-    sx, sy, sz = x[20], x[21], x[22]
     g0, g1, g2 = gamma_arm_hat(p, x, thrust)
     torque, _, inner, outer = attitude_law(
         q, qd, (x[10], x[11], x[12]), (g0, g1, g2), p[0:3], p[3:6], p[6:9], p[9:12]
     )
-    out[0] = thrust
-    out[1], out[2], out[3] = torque[0], torque[1], torque[2]
+    write_flight_output(out, x, thrust, torque, qd, (r0, r1, r2), (g0, g1, g2), b3, clamped,
+                        inner, outer, (s0, s1, s2))
+
+
+@kernel
+def write_flight_output(out, inp, thrust_N, torque_body_Nm, quat_desired_wxyz, accel_m_s2,
+                        gamma_arm_hat_Nm, thrust_direction_world, thrust_clamped,
+                        inner_saturated, outer_saturated, position_saturated):
+    """Write one flight-law step into ``out`` (layout :data:`OUT`, flags as 0.0 / 1.0), the
+    one packing of every flight law (:func:`flight_control`, the geometric law of
+    :mod:`quadmanip.kernels.geometric`). Also computed here from ``inp`` (layout :data:`IN`):
+    the next position integral ∫e [m·s] (held while the thrust is clamped, else
+    ``∫e + dt e``) and the CoM offset estimate ``Ŝ / m̂a`` [m] (base frame)."""
+    x = inp
+    out[0] = thrust_N
+    out[1], out[2], out[3] = torque_body_Nm[0], torque_body_Nm[1], torque_body_Nm[2]
+    qd = quat_desired_wxyz
     out[4], out[5], out[6], out[7] = qd[0], qd[1], qd[2], qd[3]
-    out[8], out[9], out[10] = r0, r1, r2
-    out[11], out[12], out[13] = g0, g1, g2
-    h = x[25]
-    if clamped:
+    out[8], out[9], out[10] = accel_m_s2[0], accel_m_s2[1], accel_m_s2[2]
+    out[11], out[12], out[13] = gamma_arm_hat_Nm[0], gamma_arm_hat_Nm[1], gamma_arm_hat_Nm[2]
+    if thrust_clamped:
         out[14], out[15], out[16] = x[17], x[18], x[19]
     else:
+        h = x[25]
+        ex, ey, ez = x[0] - x[13], x[1] - x[14], x[2] - x[15]
         out[14], out[15], out[16] = x[17] + h * ex, x[18] + h * ey, x[19] + h * ez
+    b3 = thrust_direction_world
     out[17], out[18], out[19] = b3[0], b3[1], b3[2]
     for i in range(3):
-        out[20 + i] = 1.0 if inner[i] else 0.0
-        out[23 + i] = 1.0 if outer[i] else 0.0
-    out[26] = 1.0 if s0 else 0.0
-    out[27] = 1.0 if s1 else 0.0
-    out[28] = 1.0 if s2 else 0.0
-    out[29] = 1.0 if clamped else 0.0
+        out[20 + i] = 1.0 if inner_saturated[i] else 0.0
+        out[23 + i] = 1.0 if outer_saturated[i] else 0.0
+        out[26 + i] = 1.0 if position_saturated[i] else 0.0
+    out[29] = 1.0 if thrust_clamped else 0.0
     ma = x[24]
-    out[30], out[31], out[32] = sx / ma, sy / ma, sz / ma
+    out[30], out[31], out[32] = x[20] / ma, x[21] / ma, x[22] / ma
 
 
 @kernel

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from . import kernel
 from .control import desired_attitude_and_thrust, saturate
-from .flight import gamma_arm_hat
+from .flight import gamma_arm_hat, write_flight_output
 from .quaternion import quat_error
 
 __all__ = ["geometric_position", "geometric_thrust", "geometric_attitude", "geometric_flight",
@@ -117,21 +117,6 @@ def geometric_flight(params, geo, inp, out):
     g0, g1, g2 = gamma_arm_hat(p, x, thrust)
     torque, _, outer = geometric_attitude(q, qd, (x[10], x[11], x[12]), (g0, g1, g2), geo[4:13],
                                           geo[2], geo[3], p[9:12])
-    out[0] = thrust
-    out[1], out[2], out[3] = torque[0], torque[1], torque[2]
-    out[4], out[5], out[6], out[7] = qd[0], qd[1], qd[2], qd[3]
-    out[8], out[9], out[10] = r0, r1, r2
-    out[11], out[12], out[13] = g0, g1, g2
-    h = x[25]
-    if clamped:
-        out[14], out[15], out[16] = x[17], x[18], x[19]
-    else:
-        out[14], out[15], out[16] = x[17] + h * ex, x[18] + h * ey, x[19] + h * ez
-    out[17], out[18], out[19] = b3[0], b3[1], b3[2]
-    for i in range(3):
-        out[20 + i] = 0.0  # no inner saturation in this law
-        out[23 + i] = 1.0 if outer[i] else 0.0
-        out[26 + i] = 1.0 if sat[i] else 0.0
-    out[29] = 1.0 if clamped else 0.0
-    ma = x[24]
-    out[30], out[31], out[32] = x[20] / ma, x[21] / ma, x[22] / ma
+    no_inner = (False, False, False)  # this law has no inner saturation
+    write_flight_output(out, x, thrust, torque, qd, (r0, r1, r2), (g0, g1, g2), b3, clamped,
+                        no_inner, outer, sat)
