@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InterfaceError, ParameterError
-from .plant import ExternalForce
+from .plant_inputs import ExternalForce
 from .scenario import TIME_TOLERANCE_S, MeasurementNoise, Scenario
 from .scenario_bounds import BOUNDS, _integer, _ranged, _vector
 from .sensors import NoisySensors

@@ -126,7 +126,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 from .errors import ScenarioError
 from .params import ArmParams
-from .plant import INTEGRATORS
+from .plant_inputs import INTEGRATORS, ExternalForce
 from .rotors import ALLOCATION_METHODS
 from .scenario_bounds import (  # the range table and validators, re-exported
     _NORM_TOL,
@@ -163,6 +163,7 @@ __all__ = [
     "DISTURBANCE_FRAMES",
     "GAMMA_ARM_FORMS",
     "PLANT_TYPES",
+    "CONTROLLER_VARIANTS",
     "InitialState",
     "PositionWaypoint",
     "ArmTarget",
@@ -194,6 +195,22 @@ GAMMA_ARM_FORMS = ("free_flight", "pivot")
 """Controller's Γarm model (same names as :data:`quadmanip.model.GAMMA_ARM_FORMS`)."""
 PLANT_TYPES = ("free_flyer", "pivot")
 """Plant roots (same names as :data:`quadmanip.model.ROOT_TYPES`)."""
+CONTROLLER_VARIANTS = (
+    "paper",
+    "no_feedforward",
+    "no_estimation",
+    "pivot_literal",
+    "online_estimation",
+    "dynamic_coupling",
+    "geometric",
+    "disturbance_observer",
+    "stiff_observer",
+    "yaw_last",
+    "fault_aware",
+)
+"""Controller variants a scenario may fly (the names of
+:data:`quadmanip.controllers.VARIANTS`, in its order; ``tests/test_layers.py`` checks that
+they agree: the scenario imports no controller code)."""
 _BUILTIN_PACKAGE = "quadmanip"
 _BUILTIN_FOLDER = "scenarios"
 
@@ -313,8 +330,6 @@ class Disturbance:
 
     def to_external_force(self):
         """The same force as a :class:`quadmanip.plant.ExternalForce` for ``Plant.step``."""
-        from .plant import ExternalForce
-
         return ExternalForce(
             force_world_N=self.force_world_N, frame=self.frame, point_local_m=self.point_local_m
         )
@@ -611,9 +626,9 @@ class Scenario:
             "gamma_arm_form",
             _choice(f"{o}.gamma_arm_form", self.gamma_arm_form, GAMMA_ARM_FORMS),
         )
-        from .controllers import VARIANT_NAMES  # the registry imports no scenario code
-
-        _set(self, "controller", _choice(f"{o}.controller", self.controller, VARIANT_NAMES))
+        _set(
+            self, "controller", _choice(f"{o}.controller", self.controller, CONTROLLER_VARIANTS)
+        )
         _set(self, "plant", _choice(f"{o}.plant", self.plant, PLANT_TYPES))
         for name, cls in _TABLE_FIELDS.items():
             if not isinstance(getattr(self, name), cls):

@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .errors import ScenarioError
-from .plant import MAX_STEP_S
+from .plant_inputs import MAX_STEP_S
 
 __all__ = [
     "Bound",

@@ -399,7 +399,7 @@ def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check
         return plant.step(q, v, inp, dt_s)
     if check:
         from ..errors import IntegrationError
-        from ..plant import MAX_STEP_S
+        from ..plant_inputs import MAX_STEP_S
 
         if not (0.0 < dt_s <= MAX_STEP_S):
             raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
