@@ -28,6 +28,7 @@ Layout of the package (one concept per module):
 
 from typing import TYPE_CHECKING
 
+from ._version import __version__
 from .errors import (
     IntegrationError,
     ModelError,
@@ -98,7 +99,6 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))
 
 
-__version__ = "0.1.0"
 
 __all__ = [
     "__version__",

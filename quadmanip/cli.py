@@ -682,7 +682,7 @@ _COMMANDS = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with one sub-parser per command."""
-    from . import __version__
+    from ._version import __version__
 
     parser = _Parser(prog="quadmanip", description="Quadrotor with a 3-joint arm.")
     parser.add_argument("--version", action="version", version=f"quadmanip {__version__}")

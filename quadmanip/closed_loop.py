@@ -405,7 +405,7 @@ class ClosedLoop:
         self, state: LoopState, command: Command, act: Actuation, dt_s: float
     ) -> dict[str, Any]:
         """The recorded signals of one step (the controller's own ones by name)."""
-        from .results import SERIES
+        from .series import SERIES
 
         values: dict[str, Any] = {
             s.name: (np.zeros(s.shape, dtype=bool) if s.dtype is bool else np.full(s.shape, np.nan))

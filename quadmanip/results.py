@@ -137,7 +137,7 @@ def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
 
 def collect_versions() -> dict[str, str]:
     """Versions of quadmanip, Pinocchio, NumPy and Python (for the result metadata)."""
-    from . import __version__
+    from ._version import __version__
 
     try:
         import pinocchio
@@ -163,7 +163,7 @@ def divergence_cause(
     ``scenario.max_distance_m`` (free flyer only); a base rate |ω| above
     ``scenario.max_body_rate_rad_s``.
     """
-    from .simulation import stop_cause  # the runner owns the criterion
+    from .stopping import stop_cause  # the runner's criterion
 
     reference = scenario.reference_at(t_s).position_world_m
     return stop_cause(

@@ -23,23 +23,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import quaternion as quat
 from .closed_loop import ClosedLoop
 from .control.arm_servo import ArmServo, ArmServoGains
 from .control.attitude import AttitudeGains
-from .control.certifier import DEFAULT_LOAD_RANGE_KG
 from .control.flight import FlightController
 from .control.paper import PaperController
 from .control.position import PositionGains
 from .errors import ParameterError, ScenarioError
 from .estimation.thrust_average import ThrustAverageEstimator
-from .events import first_step_at
-from .interfaces import Reference
 from .model import QuadManipModel
 from .params import VehicleParams
 from .plant import Plant
-from .results import SeriesLayout, SimulationResult
+from .results import SimulationResult
+from .run_setup import (  # declared there, re-exported
+    CERTIFIED_LOAD_RANGE_KG,
+    check_certified_loads,
+    initial_configuration,
+    reference_schedule,
+)
 from .scenario import Scenario, load_scenario
+from .stopping import stop_cause  # declared there, re-exported
 
 __all__ = [
     "CERTIFIED_LOAD_RANGE_KG",
@@ -53,10 +56,6 @@ __all__ = [
     "stop_cause",
     "warm_up",
 ]
-
-
-CERTIFIED_LOAD_RANGE_KG = DEFAULT_LOAD_RANGE_KG
-"""Load range [kg] the default gains are certified for (``certify_gains``' default)."""
 
 
 @dataclass(frozen=True)
@@ -126,47 +125,6 @@ def _pinocchio_plant(model: QuadManipModel, integrator: str, scenario: Scenario 
     if scenario is None:
         return Plant(model, integrator=integrator)
     return Plant(model, integrator=integrator, ground=scenario.ground, aero=scenario.aero)
-
-
-def initial_configuration(model: QuadManipModel, scenario: Scenario):
-    """``(q, v)`` of the scenario's initial state (``v``'s linear part in the base frame)."""
-    ini = scenario.initial
-    q = model.configuration(ini.position_world_m, ini.quat_wxyz, ini.arm_angles_rad)
-    v = np.zeros(model.layout.nv)
-    rot = quat.rotation_matrix(np.asarray(ini.quat_wxyz, dtype=float))
-    lin = rot.T @ np.asarray(ini.linear_velocity_world_m_s, dtype=float)
-    v[model.layout.base_linear_velocity] = lin[: model.layout.base_linear_velocity.stop]
-    v[model.layout.base_angular_velocity] = ini.angular_velocity_body_rad_s
-    return q, v
-
-
-def check_certified_loads(
-    scenario: Scenario, load_range_kg: tuple[float, float] | None = CERTIFIED_LOAD_RANGE_KG
-) -> None:
-    """Raise :class:`ScenarioError` if a load of ``scenario`` (the true load at t = 0, each
-    load change, the controller's initial estimate) is outside ``load_range_kg`` [kg]."""
-    if load_range_kg is None:
-        return
-    lo, hi = load_range_kg
-    loads = [
-        ("Scenario.load_mass_true_kg", scenario.load_mass_true_kg),
-        ("Scenario.load_mass_estimate_initial_kg", scenario.load_mass_estimate_initial_kg),
-    ]
-    loads += [
-        (f"Scenario.load_mass_changes[{i}].mass_kg", c.mass_kg)
-        for i, c in enumerate(scenario.load_mass_changes)
-    ]
-    for where, mass in loads:
-        if not lo <= mass <= hi:
-            raise ScenarioError(
-                f"{where} = {mass!r} kg is outside the load range the gains are certified "
-                f"for; expected a mass in [{lo:g}, {hi:g}] kg. To fly it, copy "
-                "quadmanip/gains/paper.toml, set [certifier] load_mass_range_kg to cover "
-                f"{mass!r} kg and run with --gains FILE: if 'quadmanip check-gains --gains "
-                "FILE' passes, that range is certified; if it fails, the run flies "
-                "uncertified and says so (in Python: ControllerConfig("
-                "certified_load_range_kg=None))"
-            )
 
 
 def paper_controller(
@@ -316,66 +274,6 @@ class _TimedCallback:
             self._on_sample(t_s, q)
         finally:
             self.seconds += time.perf_counter() - start
-
-
-def reference_schedule(scenario: Scenario, n_steps: int) -> tuple[list[int], list[Reference]]:
-    """The scenario's references as change points: ``(steps, references)`` with
-    ``references[i]`` in force from step ``steps[i]`` on (``steps[0] == 0``); waypoints and
-    arm targets change at the first step at or after their time."""
-    dt = scenario.dt_s
-    changes = {0}
-    for event in (*scenario.waypoints, *scenario.arm_targets):
-        k = first_step_at(event.time_s, dt, n_steps)
-        if k is not None:
-            changes.add(k)
-    steps = sorted(changes)
-    refs = []
-    for k in steps:
-        ref = scenario.reference_at(k * dt)
-        refs.append(Reference(ref.position_world_m, ref.yaw_rad, scenario.arm_target_at(k * dt)))
-    return steps, refs
-
-
-def stop_cause(
-    scenario: Scenario, layout: SeriesLayout, t_s: float, q, v, reference_position_world_m,
-    contact=None,
-) -> str | None:
-    """Why the state ``(q, v)`` at ``t_s`` [s] counts as diverged, or ``None``: a non-finite
-    value; a crash on the ground (``contact``, the plant's
-    :class:`~quadmanip.contact.GroundContact`, if any: a rotor or the frame touching it, or
-    a point hitting it faster than ``scenario.ground.crash_speed_m_s``); a tilt of z_b from
-    world z above ``scenario.max_tilt_deg``; a distance from the reference position above
-    ``scenario.max_distance_m`` (free flyer only); a base rate |ω| (body frame, ω_z
-    included) above ``scenario.max_body_rate_rad_s``. The engine's compiled screen
-    (:func:`quadmanip.engine.paper_step.stop_screen`) flags the same states but the crash."""
-    if not (math.isfinite(float(q.sum())) and math.isfinite(float(v.sum()))):
-        return f"non-finite state at t = {t_s:.6g} s"
-    if contact is not None and contact.may_touch(q, v, 0.0):
-        crash = contact.crash(q, v)
-        if crash is not None:
-            return f"{crash} at t = {t_s:.6g} s"
-    x, y, z, w = q[layout.slice("base_quat_xyzw")].tolist()
-    # R[2, 2] = 1 - 2 (x² + y²) for a unit quaternion; normalised in case it is not.
-    r22 = 1.0 - 2.0 * (x * x + y * y) / max(x * x + y * y + z * z + w * w, 1e-300)
-    tilt = math.degrees(math.acos(min(1.0, max(-1.0, r22))))
-    if tilt > scenario.max_tilt_deg:
-        return f"tilt {tilt:.4g} deg > max_tilt_deg = {scenario.max_tilt_deg:g} at t = {t_s:.6g} s"
-    pos = q[layout.slice("base_position")]
-    if pos.size == 3:
-        dist = math.dist(pos.tolist(), list(reference_position_world_m))
-        if dist > scenario.max_distance_m:
-            return (
-                f"distance {dist:.4g} m from the reference > max_distance_m = "
-                f"{scenario.max_distance_m:g} at t = {t_s:.6g} s"
-            )
-    wx, wy, wz = v[layout.slice("base_angular_velocity")].tolist()
-    rate = math.sqrt(wx * wx + wy * wy + wz * wz)
-    if rate > scenario.max_body_rate_rad_s:
-        return (
-            f"body rate |ω| {rate:.6g} rad/s (ω_z {wz:.6g}) > max_body_rate_rad_s = "
-            f"{scenario.max_body_rate_rad_s:g} at t = {t_s:.6g} s"
-        )
-    return None
 
 
 def simulate(

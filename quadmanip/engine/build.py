@@ -90,7 +90,7 @@ class Vehicle:
 
     def __init__(self, index, scenario, config, params, pool, templates) -> None:
         from ..controllers.variants import online_estimator, window_estimator
-        from ..simulation import check_certified_loads, initial_configuration
+        from ..run_setup import check_certified_loads, initial_configuration
 
         check_certified_loads(scenario, config.certified_load_range_kg)
         template = templates.get(scenario, config, params)
@@ -188,7 +188,7 @@ class Vehicle:
                 start.t_last_s, start.thrust_filtered_N, start.velocity_filtered_m_s,
                 start.total_mass_kg, start.covariance, start.released_t_s, start.handovers,
             )
-        from ..simulation import reference_schedule
+        from ..run_setup import reference_schedule
 
         steps, refs = reference_schedule(scenario, self.n_steps + 1)
         self._ref_steps = steps + [math.inf]

@@ -34,7 +34,7 @@ class ComponentVehicle:
     """
 
     def __init__(self, scenario, loop, events=()) -> None:
-        from ..simulation import initial_configuration, reference_schedule
+        from ..run_setup import initial_configuration, reference_schedule
 
         self.scenario = scenario
         self.loop = loop
@@ -69,7 +69,7 @@ class ComponentVehicle:
     def step(self, k: int, on_sample=None) -> bool:
         """Take step ``k``; False when the vehicle stopped (a diagnostic is then set).
         ``on_sample(t_s, q)`` is called with the state the step starts from."""
-        from ..simulation import stop_cause
+        from ..stopping import stop_cause
 
         loop, world, dt = self.loop, self.world, self.dt
         t = k * dt

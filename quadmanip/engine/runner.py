@@ -341,7 +341,7 @@ class _Runner:
     def flagged(self, k: int, t: float, dt: float) -> None:
         """The stop rule on the vehicles the screen flagged after step ``k`` (their new state
         is in ``data.q``, ``data.v``)."""
-        from ..simulation import stop_cause
+        from ..stopping import stop_cause
 
         d = self.data
         for n in list(self.active):
