@@ -18,221 +18,22 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
+from . import _cli_base
+from ._cli_base import _Parser, _RunState, _UsageError, output_folder
 from ._lifeline import Terminated, clear_stop, request_stop
 from .compare import add_compare_command
 from .errors import QuadmanipError
+from .gains_file import (  # declared there, re-exported
+    GainsFile,
+    builtin_gains_path,
+    config_from_gains_file,
+    load_gains_toml,
+    resolve_gains_path,
+)
 from .sweep_cli import add_parser as _add_sweep
 
 __all__ = ["main", "load_gains_toml", "GainsFile", "builtin_gains_path", "resolve_gains_path"]
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
-
-class _Parser(argparse.ArgumentParser):
-    """Argument errors as one line on stderr and exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-class _UsageError(QuadmanipError):
-    """A bad argument or input file (exit code 2)."""
-
-
-def output_folder(text: str) -> Path:
-    """The ``--out`` argument as a Path; an empty one is refused (it would be the current
-    folder, which nobody means)."""
-    if not text.strip():
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not an output folder; give a folder path (e.g. out/run)"
-        )
-    return Path(text)
-
-
-_ATTITUDE_KEYS = {
-    "lambda": "lambda_",
-    "rho": "rho",
-    "inner_limit_Nm": "inner_limit_Nm",
-    "outer_limit_Nm": "outer_limit_Nm",
-}
-_AXIS_KEYS = ("a1", "a2", "a3", "accel_limit_m_s2")
-_CERTIFIER_KEYS = ("load_mass_range_kg", "thrust_max_N", "gamma_arm_form")
-_BUILTIN_GAINS = ("paper",)
-
-
-def _check_keys(table: dict, accepted: Sequence[str], where: str) -> None:
-    for key in table:
-        if key not in accepted:
-            raise _UsageError(
-                f"unknown key {key!r} in [{where}]; accepted keys: {', '.join(accepted)}"
-            )
-
-
-def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def _number(value: Any, where: str) -> float:
-    if not _is_number(value):
-        raise _UsageError(f"{where} must be a number; got {value!r}")
-    return float(value)
-
-
-def _numbers(value: Any, size: int, where: str) -> tuple[float, ...]:
-    if not (isinstance(value, list) and len(value) == size and all(map(_is_number, value))):
-        raise _UsageError(f"{where} must be a list of {size} numbers; got {value!r}")
-    return tuple(float(x) for x in value)
-
-
-def _text(value: Any, where: str) -> str:
-    if not isinstance(value, str):
-        raise _UsageError(f"{where} must be a string; got {value!r}")
-    return value
-
-
-class GainsFile:
-    """Gains and certifier settings read from a TOML file (see :func:`load_gains_toml`)."""
-
-    def __init__(self, attitude, position, certifier: dict) -> None:
-        self.attitude = attitude
-        self.position = position
-        self.certifier = certifier
-
-
-def builtin_gains_path(name: str) -> Path:
-    """Path of a gains file shipped with quadmanip (``"paper"``: the paper's gains)."""
-    from importlib import resources
-
-    if name not in _BUILTIN_GAINS:
-        raise _UsageError(f"no built-in gains {name!r}; built-in: {', '.join(_BUILTIN_GAINS)}")
-    return Path(str(resources.files("quadmanip") / "gains" / f"{name}.toml"))
-
-
-def resolve_gains_path(path: str | Path) -> tuple[Path, str]:
-    """The file ``--gains`` names, and how it was chosen: a bare built-in name (``paper``)
-    is always the built-in set, even when a local file of that name exists (then the text
-    says so: pass ``./paper`` for the local file)."""
-    text = str(path)
-    if text in _BUILTIN_GAINS:
-        chosen = builtin_gains_path(text)
-        note = f"the built-in {text!r} gains ({chosen})"
-        if Path(text).exists():
-            note += f"; the local file {text!r} is not used (pass ./{text} to use it)"
-        return chosen, note
-    return Path(path), str(path)
-
-
-def _duplicate_key(text: str) -> str | None:
-    """The first key assigned twice in the same table of ``text`` (a line-based scan used only
-    to name the key after tomllib reported an overwrite)."""
-    import re
-
-    seen: set[tuple[str, str]] = set()
-    table = ""
-    for line in text.splitlines():
-        stripped = line.strip()
-        header = re.match(r"^\[\[?\s*([^\]]+?)\s*\]\]?", stripped)
-        if header:
-            table = header.group(1).replace(" ", "")
-            continue
-        assign = re.match(r"^([A-Za-z0-9_.\-\"' ]+?)\s*=", stripped)
-        if assign:
-            key = assign.group(1).replace(" ", "").replace('"', "").replace("'", "")
-            if (table, key) in seen:
-                return f"{table}.{key}" if table else key
-            seen.add((table, key))
-    return None
-
-
-def _read_toml(path: Path, what: str) -> dict:
-    """The TOML table of the file ``path``; one-line :class:`_UsageError` when it cannot be
-    read, is not UTF-8 or not valid TOML (a duplicated key is named)."""
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise _UsageError(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise _UsageError(
-            f"{what} {str(path)!r} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
-            f"{exc.start}); save it as UTF-8"
-        ) from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        detail = str(exc)
-        if detail.startswith("Cannot overwrite a value"):
-            key = _duplicate_key(text)
-            if key is not None:
-                detail = f"key {key!r} is defined twice ({detail})"
-        raise _UsageError(f"{what} {str(path)!r} is not valid TOML: {detail}") from None
-
-
-def load_gains_toml(path: str | Path) -> GainsFile:
-    """Read a gains file (schema: ``quadmanip/gains/paper.toml``, the paper's gains).
-
-    Tables ``[attitude]`` (``lambda``, ``rho``, ``inner_limit_Nm``, ``outer_limit_Nm``: 3
-    numbers each, roll/pitch/yaw), ``[position]`` (``form``; ``[position.x|y|z]`` with
-    numbers ``a1``, ``a2``, ``a3``, ``accel_limit_m_s2``) and ``[certifier]``
-    (``load_mass_range_kg = [min, max]``, ``thrust_max_N``, ``gamma_arm_form``). Missing keys
-    keep the defaults; an unknown key, a value of the wrong type or shape, a non-UTF-8 file or
-    a duplicated key raise a :class:`QuadmanipError` naming the key and what is accepted.
-    ``path`` may also be the name of a built-in gains file (``"paper"``).
-    """
-    path, _ = resolve_gains_path(path)
-    data = _read_toml(path, "gains file")
-    try:
-        return _gains_from_table(data)
-    except _UsageError as exc:
-        raise _UsageError(f"gains file {str(path)!r}: {exc}") from None
-
-
-def _gains_from_table(data: dict) -> GainsFile:
-    from dataclasses import replace
-
-    from .control.attitude import AttitudeGains
-    from .control.position import PositionGains
-
-    _check_keys(data, ("attitude", "position", "certifier"), "top level")
-    for name, table in data.items():
-        if not isinstance(table, dict):
-            raise _UsageError(f"{name!r} must be a table ([{name}]); got {table!r}")
-    att_table = data.get("attitude", {})
-    _check_keys(att_table, tuple(_ATTITUDE_KEYS), "attitude")
-    attitude = AttitudeGains(
-        **{_ATTITUDE_KEYS[k]: _numbers(v, 3, f"[attitude] {k}") for k, v in att_table.items()}
-    )
-    pos_table = dict(data.get("position", {}))
-    _check_keys(pos_table, ("form", "x", "y", "z"), "position")
-    position = PositionGains()
-    axes = {}
-    for ax in ("x", "y", "z"):
-        sub = pos_table.pop(ax, {})
-        if not isinstance(sub, dict):
-            raise _UsageError(f"position.{ax} must be a table ([position.{ax}]); got {sub!r}")
-        _check_keys(sub, _AXIS_KEYS, f"position.{ax}")
-        values = {k: _number(v, f"[position.{ax}] {k}") for k, v in sub.items()}
-        axes[ax] = replace(getattr(position, ax), **values)
-    form = _text(pos_table.get("form", position.form), "[position] form")
-    position = PositionGains(**axes, form=form)
-    cert = dict(data.get("certifier", {}))
-    _check_keys(cert, _CERTIFIER_KEYS, "certifier")
-    if "load_mass_range_kg" in cert:
-        cert["load_mass_range_kg"] = _numbers(
-            cert["load_mass_range_kg"], 2, "[certifier] load_mass_range_kg ([min, max] in kg)"
-        )
-    if "thrust_max_N" in cert:
-        cert["thrust_max_N"] = _number(cert["thrust_max_N"], "[certifier] thrust_max_N")
-    if "gamma_arm_form" in cert:
-        cert["gamma_arm_form"] = _text(cert["gamma_arm_form"], "[certifier] gamma_arm_form")
-    return GainsFile(attitude, position, cert)
-
 
 # ------------------------------------------------------------------------------ check-gains
 def _add_check_gains(sub) -> None:
@@ -401,7 +202,7 @@ def _run_run(args: argparse.Namespace) -> int:
     _check_recording_fits(scenario)
     config = None
     if args.gains is not None:
-        config = _config_from_gains_file(args.gains, ControllerConfig)
+        config = config_from_gains_file(args.gains, ControllerConfig)
     # every file the run will write is checked before it flies (a figure needs a sample)
     out = check_run_folder(args.out, run_names(not args.no_animation, not args.no_figures,
                                                args.csv))  # fmt: skip
@@ -428,9 +229,9 @@ def _run_run(args: argparse.Namespace) -> int:
             scenario,
             config=config,
             progress=not args.no_progress,
-            on_sample=_STATE.clocked(None if viewer is None else viewer.on_sample),
+            on_sample=_cli_base._STATE.clocked(None if viewer is None else viewer.on_sample),
         )
-        _STATE.time_s = result.final_t_s
+        _cli_base._STATE.time_s = result.final_t_s
         if viewer is not None:
             viewer.on_sample(result.final_t_s, result.final_q)
             viewer.flush()  # the last frame on screen (bounded: a stalled viewer is dropped)
@@ -442,7 +243,7 @@ def _run_run(args: argparse.Namespace) -> int:
             csv=args.csv,
             save_every=save_every,
         )
-        _STATE.written = True
+        _cli_base._STATE.written = True
     except BaseException:
         if viewer is not None:
             _close_viewer_keeping(viewer)  # the stop or the error is what the user sees
@@ -498,29 +299,6 @@ def _warm_up(scenario, config, quiet: bool = False) -> None:
             file=sys.stderr,
             flush=True,
         )
-
-
-class _RunState:
-    """What an interrupted command can report: the simulated time reached [s] and whether
-    the run's files are in place."""
-
-    def __init__(self) -> None:
-        self.time_s: float | None = None
-        self.written = False
-        self.kept: str | None = None  # what an interrupted sweep or comparison kept
-
-    def clocked(self, on_sample):
-        """``on_sample`` (or nothing) wrapped to remember the simulated time it is called at."""
-
-        def tick(t_s, q):
-            self.time_s = float(t_s)
-            if on_sample is not None:
-                on_sample(t_s, q)
-
-        return tick
-
-
-_STATE = _RunState()
 
 
 def _whole_steps(period_s: float, step_s: float, option: str) -> int:
@@ -586,42 +364,6 @@ def _check_recording_fits(scenario) -> None:
             f"the limit of {RECORDING_LIMIT_BYTES / 1e9:.3g} GB; record fewer samples "
             "(--record-every N, or record_every in the scenario) or shorten duration_s"
         )
-
-
-def _config_from_gains_file(path: Path, config_type):
-    """A controller configuration from a gains file; prints whether Theorem 3.2 certifies it
-    (an uncertified set still runs: it is the user's experiment). The file's
-    ``[certifier] load_mass_range_kg`` is the certified load range only when the certificate
-    passes (as ``quadmanip check-gains --gains FILE``); otherwise nothing is certified and
-    the run flies any load, uncertified."""
-    from .control.certifier import DEFAULT_LOAD_RANGE_KG, certify_gains
-    from .model import QuadManipModel
-
-    gains = load_gains_toml(path)
-    load_range = tuple(gains.certifier.get("load_mass_range_kg", DEFAULT_LOAD_RANGE_KG))
-    settings = {k: v for k, v in gains.certifier.items() if k != "load_mass_range_kg"}
-    cert = certify_gains(
-        QuadManipModel.from_params(),
-        gains.attitude,
-        gains.position,
-        load_mass_range_kg=load_range,
-        **settings,
-    )
-    source = resolve_gains_path(path)[1]
-    loads = f"loads {load_range[0]:g}-{load_range[1]:g} kg"
-    if cert.passed:
-        print(f"gains from {source}: certified for {loads}")
-    else:
-        print(
-            f"gains from {source}: NOT certified for {loads} ({len(cert.failures)} required "
-            f"condition(s) fail: see quadmanip check-gains --gains {path}); flying "
-            "uncertified, any load"
-        )
-    return config_type(
-        attitude=gains.attitude,
-        position=gains.position,
-        certified_load_range_kg=load_range if cert.passed else None,
-    )
 
 
 # -------------------------------------------------------------------------------- scenarios
@@ -729,8 +471,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     import signal
 
-    global _STATE
-    _STATE = _RunState()
+    _cli_base._STATE = _RunState()
+    state = _cli_base._STATE
     clear_stop()
     parser = build_parser()
     previous = _stop_signals_raise()
@@ -743,9 +485,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"quadmanip {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        where = "" if _STATE.time_s is None else f" at t = {_STATE.time_s:.6g} s"
-        done = _STATE.kept or (
-            "the run's files were written" if _STATE.written else "nothing written"
+        where = "" if state.time_s is None else f" at t = {state.time_s:.6g} s"
+        done = state.kept or (
+            "the run's files were written" if state.written else "nothing written"
         )
         what = "interrupted"
         if isinstance(exc, Terminated):

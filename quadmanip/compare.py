@@ -465,7 +465,7 @@ def write_comparison(runs: Sequence[ComparisonRun], out_dir: str | Path) -> dict
 
 # ------------------------------------------------------------------------- command line
 def _output_folder(text: str) -> Path:
-    from .cli import output_folder
+    from ._cli_base import output_folder
 
     return output_folder(text)
 
@@ -540,7 +540,7 @@ def _load_run(path: Path) -> ComparisonRun:
 
 
 def _run_compare(args: argparse.Namespace) -> int:
-    from . import cli
+    from . import _cli_base
     from ._files import (
         check_replaceable,
         file_record,
@@ -591,7 +591,7 @@ def _run_compare(args: argparse.Namespace) -> int:
         written = write_comparison(runs, out)
     except BaseException:
         kept = len(partial.rows)
-        cli._STATE.kept = (
+        _cli_base._STATE.kept = (
             f"{kept} of {len(pairs)} flights kept in {str(partial.path)!r} (rerun with "
             "--resume to fly the others)"
         )
@@ -600,7 +600,7 @@ def _run_compare(args: argparse.Namespace) -> int:
 
             partial.discard()
             _remove_if_only_manifest(out, created)
-            cli._STATE.kept = "nothing written"
+            _cli_base._STATE.kept = "nothing written"
         raise
     print(markdown_table(runs), end="")
     print("\nwrote " + ", ".join(str(p) for p in written.values()))

@@ -70,7 +70,7 @@ import csv
 import math
 import re
 import sys
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
 from itertools import product
@@ -81,9 +81,8 @@ import numpy as np
 
 from . import quaternion as quat
 from ._lifeline import raise_if_stop_requested
-from .control.attitude import AttitudeGains
-from .control.position import AxisGains, PositionGains
 from .errors import QuadmanipError
+from .gains_file import config_from_gains_tables, gains_tables
 from .results import SimulationResult
 from .scenario import Scenario, load_scenario
 from .scenario_bounds import BOUNDS
@@ -150,13 +149,6 @@ _NOT_BY_DEFAULT = {
 _FILE_STEM = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]{0,119}")
 _PREPARE_BAR_FROM = 2000  # flights: from this many, building them shows a progress bar
 _PATH_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
-_ATTITUDE_KEYS = {
-    "lambda": "lambda_",
-    "rho": "rho",
-    "inner_limit_Nm": "inner_limit_Nm",
-    "outer_limit_Nm": "outer_limit_Nm",
-}
-_AXIS_KEYS = ("a1", "a2", "a3", "accel_limit_m_s2")
 
 
 class SweepError(QuadmanipError, ValueError):
@@ -263,56 +255,6 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
-
-
-# ------------------------------------------------------------------------------ gains
-def _gains_dict(config: ControllerConfig) -> dict[str, Any]:
-    att = config.attitude
-    pos = config.position
-    return {
-        "attitude": {k: list(getattr(att, f)) for k, f in _ATTITUDE_KEYS.items()},
-        "position": {
-            "form": pos.form,
-            **{ax: {k: getattr(getattr(pos, ax), k) for k in _AXIS_KEYS} for ax in "xyz"},
-        },
-    }
-
-
-def _config_from_gains(
-    gains: Mapping[str, Any], load_range: tuple[float, float] | None, where: str
-) -> ControllerConfig:
-    def check(table: Any, accepted: Iterable[str], name: str) -> dict:
-        if not isinstance(table, Mapping):
-            raise SweepError(f"{where}: [{name}] must be a table; got {table!r}")
-        for key in table:
-            if key not in accepted:
-                raise SweepError(
-                    f"{where}: unknown key {key!r} in [{name}]; accepted: {', '.join(accepted)}"
-                )
-        return dict(table)
-
-    top = check(gains, ("attitude", "position"), "gains")
-    att = check(top.get("attitude", {}), tuple(_ATTITUDE_KEYS), "gains.attitude")
-    pos = check(top.get("position", {}), ("form", "x", "y", "z"), "gains.position")
-    for key, value in att.items():
-        ok = isinstance(value, (list, tuple)) and len(value) == 3
-        if not ok or not all(_is_numeric(x) and not isinstance(x, bool) for x in value):
-            raise SweepError(
-                f"{where}: gains.attitude.{key} = {value!r} is not accepted; expected 3 numbers "
-                "(roll, pitch, yaw)"
-            )
-    try:
-        attitude = AttitudeGains(**{_ATTITUDE_KEYS[k]: tuple(v) for k, v in att.items()})
-        axes = {}
-        for ax in "xyz":
-            sub = check(pos.get(ax, {}), _AXIS_KEYS, f"gains.position.{ax}")
-            axes[ax] = AxisGains(**sub)
-        position = PositionGains(**axes, form=pos.get("form", "nested"))
-        return ControllerConfig(attitude, position, certified_load_range_kg=load_range)
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, QuadmanipError):
-            raise SweepError(f"{where}: {exc}") from None
-        raise SweepError(f"{where}: bad gain value: {exc}") from None
 
 
 # ------------------------------------------------------------------------ distributions
@@ -676,7 +618,7 @@ class SweepSpec:
         while they are built (about 1 ms per flight)."""
         base_scenario = self.base.to_dict()
         _merge(base_scenario, _plain_tree(self.scenario), "scenario")
-        base_gains = _gains_dict(ControllerConfig())
+        base_gains = gains_tables(ControllerConfig())
         _merge(base_gains, _plain_tree(self.gains), "gains")
         from .params import ArmParams
 
@@ -700,7 +642,9 @@ class SweepSpec:
                 scenario.check_arm_limits(joint_limits)
             except QuadmanipError as exc:
                 raise SweepError(f"{where}: {exc}") from None
-            config = _config_from_gains(gains, self.certified_load_range_kg, where)
+            config = config_from_gains_tables(
+                gains, self.certified_load_range_kg, where, SweepError
+            )
             flights.append(Flight(index, values, scenario, config))
         bar.close()
         return flights
@@ -957,7 +901,7 @@ def spec_fingerprint(spec: SweepSpec, flights: Sequence[Flight]) -> str:
         "batched": spec.batched,
         "flights": [
             [f.index, _plain_tree(f.values), _plain_tree(f.scenario.to_dict()),
-             _gains_dict(f.config), _plain(f.config.certified_load_range_kg)]
+             gains_tables(f.config), _plain(f.config.certified_load_range_kg)]
             for f in flights
         ],
     }  # fmt: skip
@@ -1139,7 +1083,7 @@ def load_sweep(path: str | Path) -> SweepSpec:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        from .cli import _duplicate_key
+        from ._cli_base import _duplicate_key
 
         detail = str(exc)
         key = _duplicate_key(text) if detail.startswith("Cannot overwrite a value") else None

@@ -45,7 +45,7 @@ class SweepUsageError(QuadmanipError):
 
 def add_parser(sub) -> None:
     """Register ``sweep`` on the sub-parsers ``sub`` of the ``quadmanip`` command."""
-    from .cli import output_folder
+    from ._cli_base import output_folder
 
     p = sub.add_parser(
         "sweep",
@@ -198,7 +198,7 @@ class PartialTable:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from . import cli
+    from . import _cli_base
     from ._files import check_replaceable, remove_stale_staging
     from ._lifeline import check_workers
     from .outputs import check_output_dir
@@ -234,7 +234,7 @@ def _run(args: argparse.Namespace) -> int:
         partial = PartialTable(out, partial_name, key, fingerprint)
         partial.start()
     done = partial.by_flight()
-    state = cli._STATE
+    state = _cli_base._STATE
     try:
         table = _fly(spec, flights, args, progress, done, partial)
         files = _write(table, out, spec.name, key, partial_name)
@@ -268,12 +268,12 @@ def uncertified_note(flights, load_range_kg) -> str:
     import json
 
     from .control.certifier import DEFAULT_LOAD_RANGE_KG, certify_gains
+    from .gains_file import gains_tables
     from .model import QuadManipModel
-    from .sweep import _gains_dict
 
     sets: dict[str, list] = {}
     for f in flights:
-        sets.setdefault(json.dumps(_gains_dict(f.config), sort_keys=True), []).append(f)
+        sets.setdefault(json.dumps(gains_tables(f.config), sort_keys=True), []).append(f)
     model = QuadManipModel.from_params()
     load_range = tuple(load_range_kg or DEFAULT_LOAD_RANGE_KG)
     rejected, example = 0, ""
