@@ -54,7 +54,7 @@ from typing import Any
 from ._lifeline import child_lifeline, lifeline_code
 
 __all__ = [
-    "run_benchmark", "format_table", "write_json", "check_json_path", "machine",
+    "run_benchmark", "format_table", "markdown_table", "read_json", "write_json", "check_json_path", "machine",
     "machine_line",
 ]
 
@@ -500,6 +500,72 @@ def format_table(figures: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _sig(value: float | None, digits: int = 3) -> str:
+    """``value`` to ``digits`` significant figures, thousands grouped (``n/a`` when absent)."""
+    if value is None:
+        return "n/a"
+    if abs(value) >= 10 ** digits:
+        return f"{value:,.0f}"
+    return f"{float(f'{value:.{digits}g}'):,g}"
+
+
+def markdown_table(figures: dict[str, Any]) -> str:
+    """The README's speed table of ``figures`` (a :func:`run_benchmark` result or its JSON):
+    where it was measured, then one row per figure, in Markdown."""
+    f, m = figures, figures.get("machine", {})
+    kernels, other = f.get("kernels"), f.get("other_path")
+    step = f.get("step_us", {})
+    aba4 = f.get("aba4_us")
+
+    def yardsticks(us):
+        return "" if us is None or not aba4 else f" ({us / aba4:.2g} yardsticks)"
+
+    def by_n(key):
+        values = f.get(key, {})
+        return " / ".join(_sig(values[n]) for n in values), " / ".join(str(n) for n in values)
+
+    rows = [
+        ("four `pin.aba` on the vehicle, the machine's yardstick (`aba4_us`)",
+         f"{_sig(aba4)} µs"),
+        ("`import quadmanip` (`import_s`); `from quadmanip import simulate`",
+         f"{_sig(f.get('import_s'))} s; {_sig(f.get('import_simulate_s'))} s"),
+        ("a cached process from its start to the end of its first step (`startup_s`)",
+         f"{_sig(f.get('startup_s'))} s"),
+        (f"the paper scenario end to end (40 s, 1 kHz, RKMK4, recorded every step), {kernels} "
+         "kernels, a process's second run (`rtf_paper`)",
+         f"{_sig(f.get('rtf_paper'))}× real time, {_sig(step.get('total'))} µs a step"
+         f"{yardsticks(step.get('total'))}"),
+        ("the same, the process's first run, which loads the kernels (`rtf_paper_first_run`)",
+         f"{_sig(f.get('rtf_paper_first_run'))}× real time"),
+        (f"the same, {other} kernels (`rtf_paper_other_path`)",
+         f"{_sig(f.get('rtf_paper_other_path'))}× real time"),
+        ("one step by part: four `pin.aba`, two `pin.crba`, the rest (`step_us`)",
+         f"{_sig(step.get('aba4'))} / {_sig(step.get('crba2'))} / {_sig(step.get('rest'))} µs"),
+        ("the per-component loop on Pinocchio, and stepping MuJoCo, same stretch",
+         f"{_sig(f.get('rtf_pinocchio_loop_same_stretch'))}× and "
+         f"{_sig(f.get('rtf_mujoco_loop'))}× real time"),
+    ]
+    for key, label in (
+        ("batch_state_steps_per_s", "N vehicles on the engine, 1 ABA thread"),
+        ("batch_state_steps_per_s_2threads", "the same, 2 ABA threads"),
+        ("aba_floor_state_steps_per_s_1thread", "four `pin.abaInParallel` a step alone (the "
+                                                "floor), 1 thread"),
+        ("aba_floor_state_steps_per_s", "the floor, 2 threads"),
+    ):
+        values, ns = by_n(key)
+        if values:
+            rows.append((f"{label}, N = {ns}", f"{values} state-steps/s"))
+    rows.append(("peak memory, N = 1024 (logs every 10 steps) (`peak_memory_mb_n1024`)",
+                 f"{_sig(f.get('peak_memory_mb_n1024'))} MB"))
+    fraction = f.get("compare_fraction")
+    scaled = "" if fraction in (None, 1, 1.0) else f" ({_sig(100 * fraction, 2)} % flown, scaled)"
+    rows.append(("the README's comparison, every variant × every built-in scenario "
+                 "(`compare_wall_s`)", f"{_sig(f.get('compare_wall_s'))} s{scaled}"))
+    lines = [machine_line(m) + ":", "", "| what | measured |", "|---|---|"]
+    lines += [f"| {what} | {value} |" for what, value in rows]
+    return "\n".join(lines)
+
+
 def machine_line(info: dict[str, Any]) -> str:
     """One line: where the figures were measured (cores, load before and after, kernels)."""
 
@@ -512,6 +578,26 @@ def machine_line(info: dict[str, Any]) -> str:
         f"load average (1 / 5 / 15 min) {load('load_average_before')} before, "
         f"{load('load_average_after')} after; kernels {info.get('kernels')}"
     )
+
+
+def read_json(path: str | os.PathLike) -> dict[str, Any]:
+    """The figures saved by :func:`write_json` at ``path``; :class:`OutputError` (naming the
+    file) if it cannot be read or holds no benchmark figures."""
+    from .errors import OutputError
+
+    path = Path(path)
+    try:
+        figures = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise OutputError(f"--from {str(path)!r}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise OutputError(f"--from {str(path)!r}: not a JSON file of figures ({exc})") from None
+    if not isinstance(figures, dict) or "machine" not in figures or "rtf_paper" not in figures:
+        raise OutputError(
+            f"--from {str(path)!r}: not figures of `quadmanip bench --out` (no 'machine' and "
+            "'rtf_paper' keys)"
+        )
+    return figures
 
 
 def write_json(figures: dict[str, Any], path: str | os.PathLike) -> Path:

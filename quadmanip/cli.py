@@ -396,16 +396,34 @@ def _add_bench(sub) -> None:
     )
     p.add_argument("--out", type=Path, metavar="FILE.json", help="also write the figures")
     p.add_argument("--quick", action="store_true", help="short measurements (smoke test)")
+    p.add_argument("--markdown", action="store_true",
+                   help="print the README's speed table (Markdown) instead of the text table")
+    p.add_argument("--from", dest="from_json", type=Path, metavar="FILE.json",
+                   help="measure nothing: print the table of figures saved by --out")
     p.set_defaults(run=_run_bench)
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from .bench import check_json_path, format_table, run_benchmark, write_json
+    from .bench import (
+        check_json_path,
+        format_table,
+        markdown_table,
+        read_json,
+        run_benchmark,
+        write_json,
+    )
 
+    table = markdown_table if args.markdown else format_table
+    if args.from_json is not None:
+        for option, given in (("--out", args.out is not None), ("--quick", args.quick)):
+            if given:
+                raise _UsageError(f"{option} measures; --from only prints saved figures")
+        print(table(read_json(args.from_json)))
+        return 0
     if args.out is not None:
         check_json_path(args.out)  # before the benchmark, which takes minutes
     figures = run_benchmark(quick=args.quick, progress=sys.stderr)
-    print(format_table(figures))
+    print(table(figures))
     if args.out is not None:
         print(f"wrote {write_json(figures, args.out)}")
     return 0
