@@ -54,8 +54,8 @@ from typing import Any
 from ._lifeline import child_lifeline, lifeline_code
 
 __all__ = [
-    "run_benchmark", "format_table", "markdown_table", "read_json", "write_json", "check_json_path", "machine",
-    "machine_line",
+    "run_benchmark", "format_table", "markdown_table", "read_json", "write_json",
+    "check_json_path", "machine", "machine_line",
 ]
 
 
