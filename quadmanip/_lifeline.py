@@ -28,6 +28,7 @@ __all__ = [
     "Terminated",
     "request_stop",
     "raise_if_stop_requested",
+    "stop_aware_unraisablehook",
     "clear_stop",
 ]
 
@@ -44,15 +45,35 @@ _STOP: dict[str, int | None] = {"signum": None}
 
 def request_stop(signum: int, frame=None) -> None:
     """Signal handler: remember the stop, then raise :class:`Terminated`. If the exception
-    is swallowed (a signal handler can run inside a finaliser, whose exceptions Python only
-    prints), :func:`raise_if_stop_requested` raises it again at the next finished flight."""
+    is swallowed (a signal handler can run inside a finaliser or an at-fork hook, whose
+    exceptions Python only reports, see :func:`stop_aware_unraisablehook`),
+    :func:`raise_if_stop_requested` raises it again at the next finished flight (sweeps,
+    comparisons) or within 1000 steps (a run)."""
     _STOP["signum"] = signum
     raise Terminated(signum)
+
+
+def stop_aware_unraisablehook(previous):
+    """A ``sys.unraisablehook`` that stays silent on a :class:`Terminated` (or Ctrl-C) that
+    Python could not raise (it came while a finaliser or an at-fork hook ran): the stop is
+    remembered and raised again by :func:`raise_if_stop_requested`, so the user sees the one
+    line of a stop, not a traceback. Everything else goes to ``previous``."""
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            if not isinstance(unraisable.exc_value, Terminated):
+                _STOP["signum"] = _STOP["signum"] or int(signal.SIGINT)
+            return
+        previous(unraisable)
+
+    return hook
 
 
 def raise_if_stop_requested() -> None:
     """Raise :class:`Terminated` if a stop signal came and the command is still going."""
     signum = _STOP["signum"]
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
     if signum is not None:
         raise Terminated(signum)
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from . import _cli_base
 from ._cli_base import _Parser, _RunState, _UsageError, output_folder
-from ._lifeline import Terminated, clear_stop, request_stop
+from ._lifeline import Terminated, clear_stop, request_stop, stop_aware_unraisablehook
 from .compare import add_compare_command
 from .errors import QuadmanipError
 from .gains_file import (  # declared there, re-exported
@@ -494,6 +494,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     clear_stop()
     parser = build_parser()
     previous = _stop_signals_raise()
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = stop_aware_unraisablehook(previous_hook)
     try:
         args = parser.parse_args(argv)
         code = int(args.run(args))
@@ -518,4 +520,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        sys.unraisablehook = previous_hook
         clear_stop()

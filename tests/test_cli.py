@@ -677,3 +677,56 @@ def test_a_library_run_says_its_first_steps_load_the_kernels():
     assert any(re.match(r"short: +\d+%", s) for s in lines), lines
     again = [s for s in lines if s.startswith("again")]
     assert again and all("loading" not in s for s in again), again
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_that_lands_in_a_finaliser_still_stops_the_run_in_one_line(
+    tmp_path, capsys, monkeypatch, signum
+):
+    """A stop signal can land while a finaliser (or an at-fork hook) runs, where Python cannot
+    raise its exception and only reports it: the run still stops within 1000 steps, with the
+    one line of a stop and its exit code, no traceback, nothing written."""
+    from quadmanip._lifeline import request_stop
+    from quadmanip.engine import Session
+
+    class Finalised:
+        def __del__(self):  # the signal lands here: what the handler raises is swallowed
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            request_stop(signum)
+
+    step, calls = Session.step, [0]
+
+    def step_and_collect(self):
+        calls[0] += 1
+        if calls[0] == 300:
+            Finalised()  # collected at once: its finaliser runs inside this step
+        return step(self)
+
+    monkeypatch.setattr(Session, "step", step_and_collect)
+    out = tmp_path / "out"
+    code = main(["run", "paper", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 128 + signum, err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    said = "interrupted" if signum == signal.SIGINT else "stopped by SIGTERM"
+    assert err.strip().splitlines()[-1].startswith(said) and "nothing written" in err, err
+    assert 300 < calls[0] <= 1300  # stopped within 1000 steps of the signal, not at the end
+    assert not out.exists()
+
+
+def test_other_unraisable_exceptions_are_still_reported():
+    import sys
+
+    from quadmanip._lifeline import stop_aware_unraisablehook
+
+    seen = []
+    hook = stop_aware_unraisablehook(seen.append)
+
+    class Unraisable:
+        def __init__(self, exc):
+            self.exc_value = exc
+
+    hook(Unraisable(ValueError("a real error in a finaliser")))
+    assert len(seen) == 1 and isinstance(seen[0].exc_value, ValueError)
+    assert sys.unraisablehook is not hook  # installed by the command only, while it runs

@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
+from .._lifeline import raise_if_stop_requested
 from ..events import EventTimeline, World, scenario_events
 from ..kernels.plant_step import ROW_Q, ROW_V, WORK_ROWS
 from ..plant import IntegrationError, PlantInput
@@ -527,8 +528,10 @@ class Session:
         n_max = self.n_steps_max
         while self.step():
             k = self.k - 1
-            if progress_bar is not None and k % 1000 == 999:
-                progress_bar.update(k + 1 - progress_bar.n)
+            if k % 1000 == 999:
+                raise_if_stop_requested()  # a stop signal whose exception was swallowed
+                if progress_bar is not None:
+                    progress_bar.update(k + 1 - progress_bar.n)
         if progress_bar is not None:
             progress_bar.update(min(self.k, n_max) - progress_bar.n)
         wall = time.perf_counter() - wall_start

@@ -30,30 +30,40 @@ __all__ = [
     "measure_into",
 ]
 
+# Offsets in ``params`` (the kernels index with these names; numba reads them as constants).
+P_LAMBDA, P_RHO, P_INNER_LIMIT, P_OUTER_LIMIT, P_POSITION = 0, 3, 6, 9, 12
+P_THRUST_MAX, P_THRUST_MIN, P_GRAVITY, P_PIVOT_FORM, P_FEEDFORWARD = 30, 31, 32, 33, 34
 FLIGHT_PARAMS = 35
 """``params``: λ (0:3), ρ (3:6), M_i1 (6:9), M_i2 (9:12) [attitude gains]; per axis x, y, z the
 position coefficients ``(a1, a2, a3, ς, c_int, c_err)`` (12:30); thrust_max_N (30),
 thrust_min_N (31), gravity_m_s2 (32), Γarm form (33: 0 free flight, 1 pivot), Γ̂arm
 feed-forward (34: 1 on, 0 off)."""
 
-PARAM = {"position_coeffs": 12, "thrust_max_N": 30, "thrust_min_N": 31, "gravity_m_s2": 32}
+PARAM = {"position_coeffs": P_POSITION, "thrust_max_N": P_THRUST_MAX,
+         "thrust_min_N": P_THRUST_MIN, "gravity_m_s2": P_GRAVITY}
 """Where the position coefficients (three axes of six) and the scalars lie in ``params``."""
 
+# Offsets in ``inp`` (see IN).
+I_POSITION, I_VELOCITY, I_QUAT, I_RATE = 0, 3, 6, 10
+I_POSITION_DESIRED, I_YAW_DESIRED, I_INTEGRAL = 13, 16, 17
+I_FIRST_MOMENT, I_MASS, I_ARM_MASS, I_DT = 20, 23, 24, 25
+I_ACCEL_FF, I_TORQUE_FF, I_BIAS = 26, 29, 32
+
 IN = {
-    "position_world_m": slice(0, 3),
-    "velocity_world_m_s": slice(3, 6),
-    "quat_wxyz": slice(6, 10),
-    "rate_body_rad_s": slice(10, 13),
-    "position_desired_world_m": slice(13, 16),
-    "yaw_desired_rad": 16,
-    "position_integral_m_s": slice(17, 20),
-    "first_moment_hat_kg_m": slice(20, 23),
-    "mass_hat_kg": 23,
-    "arm_mass_hat_kg": 24,
-    "dt_s": 25,
-    "accel_ff_m_s2": slice(26, 29),
-    "torque_ff_body_Nm": slice(29, 32),
-    "torque_bias_hat_Nm": slice(32, 35),
+    "position_world_m": slice(I_POSITION, I_POSITION + 3),
+    "velocity_world_m_s": slice(I_VELOCITY, I_VELOCITY + 3),
+    "quat_wxyz": slice(I_QUAT, I_QUAT + 4),
+    "rate_body_rad_s": slice(I_RATE, I_RATE + 3),
+    "position_desired_world_m": slice(I_POSITION_DESIRED, I_POSITION_DESIRED + 3),
+    "yaw_desired_rad": I_YAW_DESIRED,
+    "position_integral_m_s": slice(I_INTEGRAL, I_INTEGRAL + 3),
+    "first_moment_hat_kg_m": slice(I_FIRST_MOMENT, I_FIRST_MOMENT + 3),
+    "mass_hat_kg": I_MASS,
+    "arm_mass_hat_kg": I_ARM_MASS,
+    "dt_s": I_DT,
+    "accel_ff_m_s2": slice(I_ACCEL_FF, I_ACCEL_FF + 3),
+    "torque_ff_body_Nm": slice(I_TORQUE_FF, I_TORQUE_FF + 3),
+    "torque_bias_hat_Nm": slice(I_BIAS, I_BIAS + 3),
 }
 """Where each input lives in ``inp`` (measurement, reference, controller state, Ŝ in the base
 frame, m̂T, m̂a, the step; then what a composed controller feeds forward, zeros for the
@@ -62,19 +72,24 @@ paper's: an acceleration [m/s²] (world) added to the position law's output, a t
 Γ̂arm in that order, base frame)."""
 FLIGHT_INPUTS = 35
 
+# Offsets in ``out`` (see OUT).
+O_THRUST, O_TORQUE, O_QUAT_DESIRED, O_ACCEL, O_GAMMA_ARM = 0, 1, 4, 8, 11
+O_INTEGRAL_NEXT, O_THRUST_DIRECTION, O_INNER_SATURATED, O_OUTER_SATURATED = 14, 17, 20, 23
+O_POSITION_SATURATED, O_THRUST_CLAMPED, O_COM_OFFSET = 26, 29, 30
+
 OUT = {
-    "thrust_N": 0,
-    "torque_body_Nm": slice(1, 4),
-    "quat_desired_wxyz": slice(4, 8),
-    "accel_m_s2": slice(8, 11),
-    "gamma_arm_hat_Nm": slice(11, 14),
-    "position_integral_next_m_s": slice(14, 17),
-    "thrust_direction_world": slice(17, 20),
-    "attitude_inner_saturated": slice(20, 23),
-    "attitude_outer_saturated": slice(23, 26),
-    "position_saturated": slice(26, 29),
-    "thrust_clamped": 29,
-    "com_offset_hat_m": slice(30, 33),
+    "thrust_N": O_THRUST,
+    "torque_body_Nm": slice(O_TORQUE, O_TORQUE + 3),
+    "quat_desired_wxyz": slice(O_QUAT_DESIRED, O_QUAT_DESIRED + 4),
+    "accel_m_s2": slice(O_ACCEL, O_ACCEL + 3),
+    "gamma_arm_hat_Nm": slice(O_GAMMA_ARM, O_GAMMA_ARM + 3),
+    "position_integral_next_m_s": slice(O_INTEGRAL_NEXT, O_INTEGRAL_NEXT + 3),
+    "thrust_direction_world": slice(O_THRUST_DIRECTION, O_THRUST_DIRECTION + 3),
+    "attitude_inner_saturated": slice(O_INNER_SATURATED, O_INNER_SATURATED + 3),
+    "attitude_outer_saturated": slice(O_OUTER_SATURATED, O_OUTER_SATURATED + 3),
+    "position_saturated": slice(O_POSITION_SATURATED, O_POSITION_SATURATED + 3),
+    "thrust_clamped": O_THRUST_CLAMPED,
+    "com_offset_hat_m": slice(O_COM_OFFSET, O_COM_OFFSET + 3),
 }
 """Where each output lives in ``out`` (flags as 0.0 / 1.0)."""
 FLIGHT_OUTPUTS = 33
@@ -115,18 +130,20 @@ def gamma_arm_hat(params, inp, thrust_N):
     ``−(u/m̂T) Ŝ × e3``, or the pivot form ``−g Ŝ × (Rᵀ e3)``, as ``params`` says; zero with
     the feed-forward off), plus the reaction torque and then the estimated bias of ``inp``."""
     p, x = params, inp
-    sx, sy, sz = x[20], x[21], x[22]
-    if p[34] == 0.0:
+    s = I_FIRST_MOMENT
+    sx, sy, sz = x[s], x[s + 1], x[s + 2]
+    if p[P_FEEDFORWARD] == 0.0:
         g0, g1, g2 = 0.0, 0.0, 0.0
-    elif p[33] == 0.0:  # free flight: -(u/mT) S × e3
-        k = -(thrust_N / x[23])
+    elif p[P_PIVOT_FORM] == 0.0:  # free flight: -(u/mT) S × e3
+        k = -(thrust_N / x[I_MASS])
         g0, g1, g2 = k * sy, k * -sx, k * 0.0
     else:  # pivot: -g S × (Rᵀ e3)
-        w, qx, qy, qz = x[6], x[7], x[8], x[9]
+        w, qx, qy, qz = x[I_QUAT], x[I_QUAT + 1], x[I_QUAT + 2], x[I_QUAT + 3]
         dx, dy, dz = 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)
-        g = -p[32]
+        g = -p[P_GRAVITY]
         g0, g1, g2 = g * (sy * dz - sz * dy), g * (sz * dx - sx * dz), g * (sx * dy - sy * dx)
-    return (g0 + x[29]) + x[32], (g1 + x[30]) + x[33], (g2 + x[31]) + x[34]
+    f, b = I_TORQUE_FF, I_BIAS
+    return (g0 + x[f]) + x[b], (g1 + x[f + 1]) + x[b + 1], (g2 + x[f + 2]) + x[b + 2]
 
 
 @kernel
@@ -138,22 +155,32 @@ def flight_control(params, inp, out):
     thrust is clamped; the recorded acceleration and Γ̂arm include the feed-forward.
     """
     p, x = params, inp
-    ex, ey, ez = x[0] - x[13], x[1] - x[14], x[2] - x[15]
-    vx, vy, vz = x[3], x[4], x[5]
-    r0, s0 = _position_axis(p[12:18], x[17], ex, vx)
-    r1, s1 = _position_axis(p[18:24], x[18], ey, vy)
-    r2, s2 = _position_axis(p[24:30], x[19], ez, vz)
-    r0, r1, r2 = r0 + x[26], r1 + x[27], r2 + x[28]
+    ex, ey, ez = _position_error(x)
+    v, i, c = I_VELOCITY, I_INTEGRAL, P_POSITION
+    r0, s0 = _position_axis(p[c:c + 6], x[i], ex, x[v])
+    r1, s1 = _position_axis(p[c + 6:c + 12], x[i + 1], ey, x[v + 1])
+    r2, s2 = _position_axis(p[c + 12:c + 18], x[i + 2], ez, x[v + 2])
+    a = I_ACCEL_FF
+    r0, r1, r2 = r0 + x[a], r1 + x[a + 1], r2 + x[a + 2]
     thrust, qd, b3, clamped = desired_attitude_and_thrust(
-        (r0, r1, r2), x[16], x[23], p[30], p[32], p[31]
+        (r0, r1, r2), x[I_YAW_DESIRED], x[I_MASS], p[P_THRUST_MAX], p[P_GRAVITY], p[P_THRUST_MIN]
     )
-    q = (x[6], x[7], x[8], x[9])
+    q = (x[I_QUAT], x[I_QUAT + 1], x[I_QUAT + 2], x[I_QUAT + 3])
+    rate = (x[I_RATE], x[I_RATE + 1], x[I_RATE + 2])
     g0, g1, g2 = gamma_arm_hat(p, x, thrust)
     torque, _, inner, outer = attitude_law(
-        q, qd, (x[10], x[11], x[12]), (g0, g1, g2), p[0:3], p[3:6], p[6:9], p[9:12]
+        q, qd, rate, (g0, g1, g2), p[P_LAMBDA:P_LAMBDA + 3], p[P_RHO:P_RHO + 3],
+        p[P_INNER_LIMIT:P_INNER_LIMIT + 3], p[P_OUTER_LIMIT:P_OUTER_LIMIT + 3]
     )
     write_flight_output(out, x, thrust, torque, qd, (r0, r1, r2), (g0, g1, g2), b3, clamped,
                         inner, outer, (s0, s1, s2))
+
+
+@kernel
+def _position_error(inp):
+    """``e = position − position_desired`` [m] (world, 3-tuple) of ``inp``."""
+    x, a, b = inp, I_POSITION, I_POSITION_DESIRED
+    return x[a] - x[b], x[a + 1] - x[b + 1], x[a + 2] - x[b + 2]
 
 
 @kernel
@@ -166,27 +193,29 @@ def write_flight_output(out, inp, thrust_N, torque_body_Nm, quat_desired_wxyz, a
     the next position integral ∫e [m·s] (held while the thrust is clamped, else
     ``∫e + dt e``) and the CoM offset estimate ``Ŝ / m̂a`` [m] (base frame)."""
     x = inp
-    out[0] = thrust_N
-    out[1], out[2], out[3] = torque_body_Nm[0], torque_body_Nm[1], torque_body_Nm[2]
-    qd = quat_desired_wxyz
-    out[4], out[5], out[6], out[7] = qd[0], qd[1], qd[2], qd[3]
-    out[8], out[9], out[10] = accel_m_s2[0], accel_m_s2[1], accel_m_s2[2]
-    out[11], out[12], out[13] = gamma_arm_hat_Nm[0], gamma_arm_hat_Nm[1], gamma_arm_hat_Nm[2]
-    if thrust_clamped:
-        out[14], out[15], out[16] = x[17], x[18], x[19]
-    else:
-        h = x[25]
-        ex, ey, ez = x[0] - x[13], x[1] - x[14], x[2] - x[15]
-        out[14], out[15], out[16] = x[17] + h * ex, x[18] + h * ey, x[19] + h * ez
-    b3 = thrust_direction_world
-    out[17], out[18], out[19] = b3[0], b3[1], b3[2]
+    out[O_THRUST] = thrust_N
+    ex, ey, ez = _position_error(x)
+    h, n = x[I_DT], I_INTEGRAL
+    ma = x[I_ARM_MASS]
     for i in range(3):
-        out[20 + i] = 1.0 if inner_saturated[i] else 0.0
-        out[23 + i] = 1.0 if outer_saturated[i] else 0.0
-        out[26 + i] = 1.0 if position_saturated[i] else 0.0
-    out[29] = 1.0 if thrust_clamped else 0.0
-    ma = x[24]
-    out[30], out[31], out[32] = x[20] / ma, x[21] / ma, x[22] / ma
+        out[O_TORQUE + i] = torque_body_Nm[i]
+        out[O_ACCEL + i] = accel_m_s2[i]
+        out[O_GAMMA_ARM + i] = gamma_arm_hat_Nm[i]
+        out[O_THRUST_DIRECTION + i] = thrust_direction_world[i]
+        out[O_INNER_SATURATED + i] = 1.0 if inner_saturated[i] else 0.0
+        out[O_OUTER_SATURATED + i] = 1.0 if outer_saturated[i] else 0.0
+        out[O_POSITION_SATURATED + i] = 1.0 if position_saturated[i] else 0.0
+        out[O_COM_OFFSET + i] = x[I_FIRST_MOMENT + i] / ma
+    for i in range(4):
+        out[O_QUAT_DESIRED + i] = quat_desired_wxyz[i]
+    if thrust_clamped:  # the integral is held
+        for i in range(3):
+            out[O_INTEGRAL_NEXT + i] = x[n + i]
+    else:
+        out[O_INTEGRAL_NEXT] = x[n] + h * ex
+        out[O_INTEGRAL_NEXT + 1] = x[n + 1] + h * ey
+        out[O_INTEGRAL_NEXT + 2] = x[n + 2] + h * ez
+    out[O_THRUST_CLAMPED] = 1.0 if thrust_clamped else 0.0
 
 
 @kernel

@@ -16,14 +16,15 @@ Quaternions are ``(w, x, y, z)``; ``inertia`` is J [kg·m²] about O, base frame
 
 from __future__ import annotations
 
+from . import flight as fl
 from . import kernel
 from .control import desired_attitude_and_thrust, saturate
-from .flight import gamma_arm_hat, write_flight_output
 from .quaternion import quat_error
 
 __all__ = ["geometric_position", "geometric_thrust", "geometric_attitude", "geometric_flight",
            "GEOMETRIC_PARAMS"]
 
+G_KX, G_KV, G_KR, G_KOMEGA, G_INERTIA, G_RBAR = 0, 1, 2, 3, 4, 13
 GEOMETRIC_PARAMS = 16
 """``geo`` of :func:`geometric_flight`: the gains (0:4, ``(kx, kv, kR, kΩ)``), J (4:13,
 row-major), r̄ [m/s²] per world axis (13:16)."""
@@ -107,16 +108,20 @@ def geometric_flight(params, geo, inp, out):
     :mod:`quadmanip.kernels.flight`. Γ̂arm is taken at the projected thrust u; the integral
     ∫e (unused by the law) advances while u is not clamped, as the composed controller's."""
     p, x = params, inp
-    ex, ey, ez = x[0] - x[13], x[1] - x[14], x[2] - x[15]
-    accel, sat = geometric_position(geo[0], geo[1], (geo[13], geo[14], geo[15]),
-                                    (ex, ey, ez), (x[3], x[4], x[5]))
-    r0, r1, r2 = accel[0] + x[26], accel[1] + x[27], accel[2] + x[28]
-    _, qd, b3, _ = desired_attitude_and_thrust((r0, r1, r2), x[16], x[23], p[30], p[32], p[31])
-    q = (x[6], x[7], x[8], x[9])
-    thrust, clamped = geometric_thrust((r0, r1, r2), x[23], q, p[32], p[31], p[30])
-    g0, g1, g2 = gamma_arm_hat(p, x, thrust)
-    torque, _, outer = geometric_attitude(q, qd, (x[10], x[11], x[12]), (g0, g1, g2), geo[4:13],
-                                          geo[2], geo[3], p[9:12])
+    v, a, r = fl.I_VELOCITY, fl.I_ACCEL_FF, G_RBAR
+    accel, sat = geometric_position(geo[G_KX], geo[G_KV], (geo[r], geo[r + 1], geo[r + 2]),
+                                    fl._position_error(x), (x[v], x[v + 1], x[v + 2]))
+    r0, r1, r2 = accel[0] + x[a], accel[1] + x[a + 1], accel[2] + x[a + 2]
+    mass, u_max, u_min, g = x[fl.I_MASS], p[fl.P_THRUST_MAX], p[fl.P_THRUST_MIN], p[fl.P_GRAVITY]
+    _, qd, b3, _ = desired_attitude_and_thrust((r0, r1, r2), x[fl.I_YAW_DESIRED], mass, u_max, g,
+                                               u_min)
+    i = fl.I_QUAT
+    q = (x[i], x[i + 1], x[i + 2], x[i + 3])
+    thrust, clamped = geometric_thrust((r0, r1, r2), mass, q, g, u_min, u_max)
+    g0, g1, g2 = fl.gamma_arm_hat(p, x, thrust)
+    w, j, m = fl.I_RATE, G_INERTIA, fl.P_OUTER_LIMIT
+    torque, _, outer = geometric_attitude(q, qd, (x[w], x[w + 1], x[w + 2]), (g0, g1, g2),
+                                          geo[j:j + 9], geo[G_KR], geo[G_KOMEGA], p[m:m + 3])
     no_inner = (False, False, False)  # this law has no inner saturation
-    write_flight_output(out, x, thrust, torque, qd, (r0, r1, r2), (g0, g1, g2), b3, clamped,
-                        no_inner, outer, sat)
+    fl.write_flight_output(out, x, thrust, torque, qd, (r0, r1, r2), (g0, g1, g2), b3, clamped,
+                           no_inner, outer, sat)
