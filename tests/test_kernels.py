@@ -12,7 +12,6 @@ import math
 import numpy as np
 import pytest
 
-from quadmanip import kernels
 from quadmanip import quaternion as quat
 from quadmanip.control.arm_servo import ArmServo, ArmServoGains, ArmServoState
 from quadmanip.control.attitude import AttitudeGains, attitude_torque_single
@@ -60,7 +59,6 @@ def test_quaternion_kernels(rng):
         assert_rel(kq.quat_multiply(t(p), t(q)), quat.multiply(p, q))
         rot = quat.rotation_matrix(q)
         assert_rel(kq.quat_rotate(t(q), t(vec)), rot @ vec)
-        assert_rel(kq.quat_rotate_inverse(t(q), t(vec)), rot.T @ vec)
         assert_rel(kq.quat_error(t(q), t(p)), quat.error_quaternion(q, p))
     # arrays are accepted as well as tuples
     assert_rel(kq.quat_multiply(p, q), quat.multiply(p, q))
@@ -105,7 +103,7 @@ def test_position_law_and_integral_reset_kernels(rng, form):
         AxisGains(0.8, 0.35, 0.3, 2.0), AxisGains(0.9, 0.4, 0.2, 2.5),
         AxisGains(2.1, 1.05, 1.0, 7.0), form=form,
     )
-    coeffs = kc.position_coefficients(gains)
+    coeffs = gains._arrays["coeffs"]
     rbar = (2.0, 2.5, 7.0)
     seen_sat, seen_exact, checked = set(), set(), 0
     for i in range(400):
@@ -346,35 +344,3 @@ def test_flight_control_kernel_equals_the_flight_controller(model, rng, form, ga
     assert all(s == {True, False} for s in flags.values()), flags
 
 
-@pytest.mark.parametrize("root", ["free_flyer", "pivot"])
-def test_measure_into_equals_measure(rng, root):
-    from quadmanip import QuadManipModel
-    from quadmanip.control.flight import measure
-    from quadmanip.kernels.flight import FLIGHT_INPUTS, IN, measure_into
-
-    model = QuadManipModel.from_params(root=root)
-    for _ in range(50):
-        position = rng.normal(size=3) if root == "free_flyer" else (0.0, 0.0, 0.0)
-        q = model.configuration(position, unit_quat(rng), rng.uniform(-1.5, 1.5, 3))
-        v = rng.normal(size=model.layout.nv)
-        if root == "free_flyer":
-            meas = measure(model, q, v)
-            quat_ref, rate_ref = meas.quat_wxyz, meas.rate_body_rad_s
-        else:  # (measure() itself needs a free flyer)
-            quat_ref = model.base_quat_wxyz(q)
-            rate_ref = v[model.layout.base_angular_velocity]
-        arr = np.empty(FLIGHT_INPUTS)
-        measure_into(q, v, 6 if root == "free_flyer" else 3, arr)
-        outputs = [arr]
-        if kernels.ACTIVE == "pure":  # plain Python takes lists too (numba: arrays, tuples)
-            inp = [0.0] * FLIGHT_INPUTS
-            measure_into(q.tolist(), v.tolist(), 6 if root == "free_flyer" else 3, inp)
-            outputs.append(np.array(inp))
-        for got in outputs:
-            assert_rel(got[IN["quat_wxyz"]], quat_ref)
-            assert_rel(got[IN["rate_body_rad_s"]], rate_ref)
-            if root == "free_flyer":
-                assert_rel(got[IN["position_world_m"]], meas.position_world_m)
-                assert_rel(got[IN["velocity_world_m_s"]], meas.velocity_world_m_s)
-            else:
-                assert not np.any(got[0:6])

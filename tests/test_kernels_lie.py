@@ -165,14 +165,16 @@ def test_integrate_config_equals_pin_integrate(rng, root):
     assert root == "pivot" or flips == 50
 
 
-def test_integrate_free_flyer_and_so3_kernels(rng):
+def test_free_flyer_composition_and_so3_kernels(rng):
+    """``config ⊕ θ`` of the free flyer (``_compose(config, exp6(θ), True)``, the root part of
+    ``integrate_config``) and of the pivot equal Pinocchio's."""
     for _ in range(100):
         quat = rng.normal(size=4)
         quat /= np.linalg.norm(quat)
         config = np.concatenate([rng.normal(size=3), quat])
         tw = random_twist(rng, float(rng.uniform(3e-3, 3.0)))
         m = pin.XYZQUATToSE3(config) * pin.exp6(tw)
-        got = np.array(lie.integrate_free_flyer(tuple(config), tuple(tw)))
+        got = np.array(lie._compose(tuple(config), lie.exp6(tuple(tw)), True))
         assert rel_err(got[:3], m.translation) < 1e-13
         assert rel_err(pin.Quaternion(got[3:]).matrix(), m.rotation) < 1e-13
         so3 = np.array(lie.integrate_so3(tuple(quat), tuple(tw[3:])))

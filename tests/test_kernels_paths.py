@@ -46,7 +46,7 @@ def outputs() -> dict:
         flight_control,
         flight_params,
     )
-    from quadmanip.kernels.plant_step import rkmk4_step_fast
+    from quadmanip.kernels.plant_step import FastRKMK4
 
     rng = np.random.default_rng(7)
 
@@ -63,7 +63,7 @@ def outputs() -> dict:
         return [float(x)]
 
     att = AttitudeGains()
-    coeffs = kc.position_coefficients(PositionGains())
+    coeffs = PositionGains()._arrays["coeffs"]
     b, k, d, smax = 5.87e-6, 1.57e-7, 0.141, 700.0**2
     out: dict[str, list[float]] = {"active": [1.0 if ACTIVE == "fast" else 0.0]}
     params = flight_params(att, PositionGains(), 11.5, 0.1, 9.81)
@@ -73,7 +73,7 @@ def outputs() -> dict:
 
     for _ in range(50):
         add("quat", (kq.quat_multiply(unit(), unit()), kq.quat_rotate(unit(), tup(3)),
-                     kq.quat_rotate_inverse(unit(), tup(3)), kq.quat_error(unit(), unit())))
+                     kq.quat_error(unit(), unit())))
         add("attitude", kc.attitude_law(unit(), unit(), tup(3, 3.0), tup(3, 0.3), att.lambda_,
                                         att.rho, att.inner_limit_Nm, att.outer_limit_Nm))
         add("position", kc.position_law(coeffs, tup(3), tup(3), tup(3)))
@@ -98,7 +98,6 @@ def outputs() -> dict:
         add("flight", list(res))
         twist = tup(6, float(np.exp(rng.uniform(-9, 1))))
         add("lie", (lie.exp6(twist), lie.dexp_inv_se3(twist, tup(6)),
-                    lie.integrate_free_flyer((*tup(3), *unit()), twist),
                     lie.integrate_so3(unit(), twist[3:]), lie.dexp_inv_so3(twist[3:], tup(3))))
     model = QuadManipModel.from_params()
     plant = Plant(model)
@@ -106,8 +105,10 @@ def outputs() -> dict:
     v = rng.normal(size=model.layout.nv)
     inp = PlantInput(rng.uniform(300, 500, 4), rng.normal(size=3) * 0.1, (),
                      rng.uniform(0.7, 1.0, 4))
+    stepper = FastRKMK4(plant)
     for _ in range(200):
-        q, v = rkmk4_step_fast(plant, q, v, inp, 1e-3, check=False)
+        q, v = stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, 1e-3,
+                            inp.rotor_thrust_factor)
     add("plant", (q.tolist(), v.tolist()))
     return out
 

@@ -1,4 +1,5 @@
-"""The kernel RKMK4 step (``rkmk4_step_fast``) equals ``Plant.step`` (rkmk4) to 1e-12.
+"""The kernel RKMK4 step (``FastRKMK4``, driven by ``rkmk4_step_fast`` below) equals
+``Plant.step`` (rkmk4) to 1e-12.
 
 ``Plant.step`` maps stage velocities with ``pin.Jlog6``, which loses up to ~1e-8 for stage
 rotation angles between ~1.2e-4 and 3e-3 rad (body rates of ~0.1-6 rad/s at 1 ms), while the
@@ -16,7 +17,22 @@ import pytest
 from quadmanip import ExternalForce, Plant, PlantInput, QuadManipModel
 from quadmanip.errors import IntegrationError, StateError
 from quadmanip.kernels import lie
-from quadmanip.kernels.plant_step import rkmk4_step_fast
+from quadmanip.kernels.plant_step import FastRKMK4
+from quadmanip.plant import MAX_STEP_S
+
+
+def rkmk4_step_fast(plant, q, v, inp, dt_s, check=True):
+    """``plant.step(q, v, inp, dt_s)`` of a ``rkmk4`` plant through the kernel driver
+    :class:`FastRKMK4` (steps with external forces, ground contact or another integrator go
+    to ``plant.step``); ``check=False`` skips the argument checks."""
+    if inp.external_forces or plant.integrator != "rkmk4" or plant.contact is not None:
+        return plant.step(q, v, inp, dt_s)
+    if check:
+        if not (0.0 < dt_s <= MAX_STEP_S):
+            raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
+        plant.check_arguments(q, v, inp)
+    return FastRKMK4(plant).step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s,
+                                 inp.rotor_thrust_factor)
 
 
 def rel_err(actual, expected) -> float:
@@ -171,8 +187,6 @@ def test_bad_input_is_refused_like_plant_step(model, rng):
 
 
 def test_fast_rkmk4_stepper_equals_the_plant_input_form(model, rng):
-    from quadmanip.kernels.plant_step import FastRKMK4
-
     plant = SlowPlant(model)
     stepper = FastRKMK4(plant)
     for _ in range(20):

@@ -5,7 +5,7 @@ The only copy of each of these laws, on floats and tuples (see :mod:`quadmanip.k
 :mod:`quadmanip.control.saturation` apply them to arrays, the engine step and the flight
 controller call them directly. Quaternions are ``(w, x, y, z)``; gains are passed as tuples, e.g.
 ``AttitudeGains().lambda_`` or ``PositionGains()._arrays["coeffs"]`` (per axis
-``(a1, a2, a3, ς, c_int, c_err)``, :func:`position_coefficients`).
+``(a1, a2, a3, ς, c_int, c_err)``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from . import kernel
 from .quaternion import quat_error
 
 __all__ = [
-    "position_coefficients",
     "saturate",
     "attitude_law",
     "position_law",
@@ -25,12 +24,6 @@ __all__ = [
     "gamma_arm_free_flight",
     "gamma_arm_pivot",
 ]
-
-
-def position_coefficients(gains) -> tuple:
-    """Per-axis ``(a1, a2, a3, ς, c_int, c_err)`` of a :class:`PositionGains` (its form
-    included: ``c_int``/``c_err`` are the coefficients of ∫e and e in z3)."""
-    return gains._arrays["coeffs"]
 
 
 @kernel
@@ -78,7 +71,8 @@ def _position_axis(c, integral, e, v):
 def position_law(coeffs, integral_m_s, error_m, velocity_m_s):
     """The bounded position law (both forms; :mod:`quadmanip.control.position`).
 
-    Args: ``coeffs`` per axis ``(a1, a2, a3, ς, c_int, c_err)`` (:func:`position_coefficients`);
+    Args: ``coeffs`` per axis ``(a1, a2, a3, ς, c_int, c_err)``
+    (``PositionGains()._arrays["coeffs"]``);
     ∫e [m·s], e = position − pd [m], velocity [m/s], world frame (3 each).
     Returns ``(accel_m_s2, saturated)``: r [m/s²] (world frame) and per axis whether one of its
     three saturations was active.

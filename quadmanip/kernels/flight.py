@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from . import ACTIVE, kernel
 from .control import _position_axis, attitude_law, desired_attitude_and_thrust
-from .quaternion import quat_rotate
 
 __all__ = [
     "FLIGHT_PARAMS",
@@ -26,7 +25,6 @@ __all__ = [
     "flight_params",
     "flight_control",
     "gamma_arm_hat",
-    "measure_into",
 ]
 
 FLIGHT_PARAMS = 35
@@ -174,20 +172,3 @@ def flight_control(params, inp, out):
     out[30], out[31], out[32] = sx / ma, sy / ma, sz / ma
 
 
-@kernel
-def measure_into(q, v, root_dim, inp):
-    """Perfect sensors (``quadmanip.control.flight.measure``) written into ``inp``: position
-    [m] and velocity [m/s] of O in the world (``R(q) v_lin``; zeros for the pivot), attitude
-    ``(w, x, y, z)`` from Pinocchio's ``(x, y, z, w)``, body rate [rad/s]."""
-    if root_dim == 6:
-        x, y, z, w = q[3], q[4], q[5], q[6]
-        inp[0], inp[1], inp[2] = q[0], q[1], q[2]
-        inp[3], inp[4], inp[5] = quat_rotate((w, x, y, z), (v[0], v[1], v[2]))
-        a = 3
-    else:
-        x, y, z, w = q[0], q[1], q[2], q[3]
-        for i in range(6):
-            inp[i] = 0.0
-        a = 0
-    inp[6], inp[7], inp[8], inp[9] = w, x, y, z
-    inp[10], inp[11], inp[12] = v[a], v[a + 1], v[a + 2]

@@ -4,8 +4,8 @@ A configuration of the free flyer is ``(px, py, pz, qx, qy, qz, qw)``: position 
 [m] and Pinocchio's ``(x, y, z, w)`` quaternion; a twist ``(ρ, ω)`` is (linear, angular) in the
 LOCAL (body) frame, as Pinocchio's ``v``. The functions match Pinocchio's:
 
-* :func:`exp6`: ``pin.exp6_quat``; :func:`integrate_free_flyer`: ``pin.integrate`` of the
-  free-flyer joint, ``M ⊕ θ = M exp6(θ)`` (quaternion hemisphere kept, first-order
+* :func:`exp6`: ``pin.exp6_quat``; ``_compose(config, exp6(θ), True)`` is ``pin.integrate`` of
+  the free-flyer joint, ``M ⊕ θ = M exp6(θ)`` (quaternion hemisphere kept, first-order
   renormalisation);
 * :func:`dexp_inv_se3`: ``pin.Jlog6(pin.exp6(θ)) @ ξ``, the inverse of the right Jacobian of
   ``exp6`` at θ (``dexp⁻¹``), for ``|ω| < π``;
@@ -25,7 +25,6 @@ from . import kernel
 __all__ = [
     "SERIES_ANGLE_RAD",
     "exp6",
-    "integrate_free_flyer",
     "dexp_inv_se3",
     "integrate_so3",
     "dexp_inv_so3",
@@ -120,12 +119,6 @@ def _compose(q, e, flip):
         rx, ry, rz, rw = -rx, -ry, -rz, -rw
     k = (3.0 - (rx * rx + ry * ry + rz * rz + rw * rw)) * 0.5
     return px, py, pz, rx * k, ry * k, rz * k, rw * k
-
-
-@kernel
-def integrate_free_flyer(config, twist):
-    """``pin.integrate`` of a free flyer: ``config ⊕ twist`` (7-tuple, Pinocchio order)."""
-    return _compose(config, exp6(twist), True)
 
 
 @kernel

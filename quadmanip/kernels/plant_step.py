@@ -1,7 +1,7 @@
 """RKMK4 plant step with kernels for everything but Pinocchio's ABA (``Plant.step``, ``rkmk4``).
 
 ``pin.aba`` has to be called from Python between the stages, so one RKMK4 step is a Python
-driver, :func:`rkmk4_step_fast`, that calls ABA four times and the kernels below for all the
+driver, :meth:`FastRKMK4.step`, that calls ABA four times and the kernels below for all the
 rest (held force, stage configurations on the Lie group, ``dexp⁻¹`` of the stage velocities,
 gyroscopic torque at each stage's rate, the final combination):
 
@@ -21,19 +21,16 @@ the pivot (``q = (quat_xyzw, arm)``, ``v = (w, arm rates)``). The Lie-group part
 ``dexp⁻¹`` for stage rotation angles between ~1.2e-4 and 3e-3 rad, so the two steps agree to
 about 1e-11 there and to round-off elsewhere.
 
-External forces stay on the slow path: :func:`rkmk4_step_fast` hands such steps, plants with
-a ground and plants with the ``semi_implicit_euler`` integrator to ``Plant.step`` (same
-answer, no speed-up); the ground's forces reach :class:`FastRKMK4` through its ``forces``
+External forces stay on the slow path: ``Plant.step`` takes its Python path for such steps
+(same answer, no speed-up); the ground's forces reach :class:`FastRKMK4` through its ``forces``
 argument, evaluated at each stage. The ``semi_implicit_euler`` step is :func:`rkmk4_begin`,
 one ABA and :func:`euler_final` (:class:`FastSemiImplicitEuler`, which ``Plant.step`` runs
 for that integrator, external forces and ground included, and the engine's batched step).
-:class:`FastRKMK4` is the driver without ``PlantInput`` (explicit arrays, no checks), for a
-closed loop that validates its inputs once.
+:class:`FastRKMK4` takes explicit arrays (no ``PlantInput``, no checks), for a closed loop
+that validates its inputs once.
 """
 
 from __future__ import annotations
-
-import weakref
 
 import numpy as np
 import pinocchio as pin
@@ -51,7 +48,6 @@ __all__ = [
     "rkmk4_stage",
     "rkmk4_final",
     "euler_final",
-    "rkmk4_step_fast",
     "FastRKMK4",
     "FastSemiImplicitEuler",
     "WORK_ROWS",
@@ -380,32 +376,3 @@ def _aba(aba, model, data, q, v, tau, forces):
     if fext is None:
         return aba(model, data, q, v, tau)
     return aba(model, data, q, v, tau, fext)
-
-
-_STEPPERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def rkmk4_step_fast(plant, q: np.ndarray, v: np.ndarray, inp, dt_s: float, check: bool = True):
-    """``plant.step(q, v, inp, dt_s)`` for a ``rkmk4`` plant, with kernels around ``pin.aba``.
-
-    Same inputs and outputs as :meth:`quadmanip.plant.Plant.step`: rotor speeds, arm torques,
-    rotor thrust factors and the gyroscopic torque are handled here; steps with external
-    forces, and plants with another integrator, are handed to ``plant.step``.
-    ``check=False`` skips the argument checks of ``Plant.step`` (hot loops that validated
-    their inputs once; the arrays must then be float64). Returns new arrays
-    ``(q_next, v_next)``. (:class:`FastRKMK4` is the same without ``PlantInput``.)
-    """
-    if inp.external_forces or plant.integrator != "rkmk4" or plant.contact is not None:
-        return plant.step(q, v, inp, dt_s)
-    if check:
-        from ..errors import IntegrationError
-        from ..plant import MAX_STEP_S
-
-        if not (0.0 < dt_s <= MAX_STEP_S):
-            raise IntegrationError(f"time step must be in (0, {MAX_STEP_S}] s; got {dt_s!r}")
-        plant.check_arguments(q, v, inp)
-    stepper = _STEPPERS.get(plant)
-    if stepper is None or stepper.rotors is not plant.rotors or stepper.aero is not plant.aero:
-        stepper = _STEPPERS[plant] = FastRKMK4(plant)
-    return stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s,
-                        inp.rotor_thrust_factor)

@@ -10,7 +10,7 @@ import math
 
 from . import kernel
 
-__all__ = ["quat_multiply", "quat_rotate", "quat_rotate_inverse", "quat_error",
+__all__ = ["quat_multiply", "quat_rotate", "quat_error",
            "quat_times_rotation"]
 
 
@@ -36,18 +36,6 @@ def quat_rotate(q, vec):
         (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y - w * z) * vy + 2 * (x * z + w * y) * vz,
         2 * (x * y + w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z - w * x) * vz,
         2 * (x * z - w * y) * vx + 2 * (y * z + w * x) * vy + (1 - 2 * (x * x + y * y)) * vz,
-    )
-
-
-@kernel
-def quat_rotate_inverse(q, vec):
-    """``R(q)ᵀ vec``: a world-frame 3-vector expressed in the body frame -> 3-tuple."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    vx, vy, vz = vec[0], vec[1], vec[2]
-    return (
-        (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y + w * z) * vy + 2 * (x * z - w * y) * vz,
-        2 * (x * y - w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z + w * x) * vz,
-        2 * (x * z + w * y) * vx + 2 * (y * z - w * x) * vy + (1 - 2 * (x * x + y * y)) * vz,
     )
 
 

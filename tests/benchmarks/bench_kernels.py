@@ -3,7 +3,7 @@
 Run: ``python tests/benchmarks/bench_kernels.py [--number N] [--no-startup]``. The path is
 chosen once per process (``QUADMANIP_KERNELS``), so the script runs itself twice, with
 ``QUADMANIP_KERNELS=pure`` and ``=fast``, and prints one table: each kernel, the kernel RKMK4
-plant step (``rkmk4_step_fast``) and today's ``Plant.step``. Then the start-up cost: a
+plant step (``FastRKMK4.step``) and today's ``Plant.step``. Then the start-up cost: a
 process that compiles every kernel into an empty cache, and a second one that loads them from
 that cache. Figures only, no assertions: CPU time of the process (``time.process_time``), min
 over 7 samples, so that other jobs on a shared machine inflate the figures less.
@@ -43,9 +43,8 @@ def _cases():
         FLIGHT_OUTPUTS,
         flight_control,
         flight_params,
-        measure_into,
     )
-    from quadmanip.kernels.plant_step import FastRKMK4, integrate_config, rkmk4_step_fast
+    from quadmanip.kernels.plant_step import FastRKMK4, integrate_config
 
     q4 = (0.99, 0.05, -0.08, 0.1)
     n = sum(x * x for x in q4) ** 0.5
@@ -53,7 +52,7 @@ def _cases():
     qd4 = (1.0, 0.0, 0.0, 0.0)
     v3, w3 = (0.1, -0.2, 0.05), (0.3, -0.2, 0.1)
     att = AttitudeGains()
-    coeffs = kc.position_coefficients(PositionGains())
+    coeffs = PositionGains()._arrays["coeffs"]
     b, k, d, smax = 5.87e-6, 1.57e-7, 0.141, 700.0**2
     wrench = (8.5, 0.05, -0.04, 0.01)
     inertia = (0.01, 0.001, 0.0, 0.0, 0.008, 0.0005, 0.0, 0.0, 0.002)
@@ -80,7 +79,8 @@ def _cases():
         finp, fout = np.array(finp), np.array(fout)
     q_out = np.empty(lay.nq)
 
-    loop_step = _closed_loop_sketch(model, plant, q, v, fparams, FastRKMK4(plant), measure_into,
+    stepper = FastRKMK4(plant)
+    loop_step = _closed_loop_sketch(model, plant, q, v, fparams, stepper, _measure_into,
                                     flight_control, ke.thrust_average_update, arm_servo,
                                     kr.mixer_allocate, ACTIVE)
     return [
@@ -104,16 +104,28 @@ def _cases():
             5.0, 10, False, 0.0, 7.0, 8.5, q4, 6.0, 10.0, 10.0, 0.68, 9.81)),
         ("flight_control (whole law)", lambda: flight_control(fparams, finp, fout)),
         ("exp6", lambda: lie.exp6(twist)),
-        ("integrate_free_flyer", lambda: lie.integrate_free_flyer(
-            (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), twist)),
         ("dexp_inv_se3 (Jlog6·ξ)", lambda: lie.dexp_inv_se3(twist, xi)),
         ("integrate_config (array)", lambda: integrate_config(q, theta, 6, q_out)),
         ("4 × pin.aba (reference)", lambda: [
             pin.aba(model.model, model.data, q, v, tau_zero) for _ in range(4)]),
-        ("rkmk4_step_fast", lambda: rkmk4_step_fast(plant, q, v, inp, 1e-3, check=False)),
+        ("FastRKMK4.step", lambda: stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm,
+                                                1e-3, inp.rotor_thrust_factor)),
         ("Plant.step (today)", lambda: plant.step(q, v, inp, 1e-3)),
         ("closed-loop step (sketch)", loop_step),
     ]
+
+
+def _measure_into(q, v, root_dim, inp):
+    """Perfect sensors of a free flyer written into the flight law's inputs: position [m] and
+    velocity [m/s] of O in the world (``R(q) v_lin``), attitude ``(w, x, y, z)`` from
+    Pinocchio's ``(x, y, z, w)``, body rate [rad/s]."""
+    from quadmanip.kernels.quaternion import quat_rotate
+
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    inp[0], inp[1], inp[2] = q[0], q[1], q[2]
+    inp[3], inp[4], inp[5] = quat_rotate((w, x, y, z), (v[0], v[1], v[2]))
+    inp[6], inp[7], inp[8], inp[9] = w, x, y, z
+    inp[10], inp[11], inp[12] = v[3], v[4], v[5]
 
 
 def _closed_loop_sketch(model, plant, q, v, fparams, stepper, measure_into, flight_control,
@@ -223,7 +235,7 @@ def main() -> None:
     plant_today = pure["us"]["Plant.step (today)"]
     for label, res in (("pure", pure), ("compiled", fast)):
         if res:
-            us = res["us"]["rkmk4_step_fast"]
+            us = res["us"]["FastRKMK4.step"]
             print(f"plant step {label}: {us:.1f} µs = {plant_today / us:.1f}× Plant.step "
                   f"({plant_today:.1f} µs); {1e3 / us:.0f}× real time at 1 ms")
     if args.no_startup or fast is None:
