@@ -10,9 +10,8 @@ true load.
   cache, never changed afterwards).
 * All three quantities are affine in the load mass (the load is a sphere of fixed radius at
   the tip, so its spatial inertia is proportional to its mass):
-  ``X(q, m) = X(q, 0) + m (X(q, 1 kg) − X(q, 0))``. The ``*_affine`` methods use that form,
-  which evaluates for many estimates (many vehicles) from two frozen models; a test checks
-  that both forms agree.
+  ``X(q, m) = X(q, 0) + m (X(q, 1 kg) − X(q, 0))``; the two frozen models at 0 and 1 kg
+  (``LoadDependentModel._affine``) give that form to the engine's batched step.
 
 Pinocchio's work buffers (``pin.Data``) are per thread, so the functions are reentrant.
 """
@@ -97,7 +96,6 @@ class LoadDependentModel:
 
     Attributes:
         mass_without_load_kg: m0 [kg], body and arm.
-        arm_mass_without_load_kg: Arm mass without load [kg].
         gravity_m_s2: g [m/s²].
         layout: The state layout.
     """
@@ -110,7 +108,6 @@ class LoadDependentModel:
         self._affine = (empty, unit)
         self.layout = model.layout
         self.mass_without_load_kg = empty.total_mass_kg
-        self.arm_mass_without_load_kg = empty.arm_mass_kg
         self.gravity_m_s2 = model.gravity_m_s2
         self._arm_root = model.layout.arm_joint_ids[0]
         self._q_neutral = pin.neutral(empty.model)
@@ -170,33 +167,3 @@ class LoadDependentModel:
         frozen = self.at(load_mass_kg)
         m = pin.crba(frozen.model, frozen.data, q)
         return np.triu(m) + np.triu(m, 1).T
-
-    # ------------------------------------------------------------ the affine form in m̂_l
-    def first_moment_affine(self, arm_angles_rad: np.ndarray, load_mass_kg) -> np.ndarray:
-        """:meth:`first_moment` as ``S(q, 0) + m (S(q, 1) − S(q, 0))``; ``load_mass_kg`` may
-        be an array (N,) of estimates for one pose (result (N, 3))."""
-        empty, unit = self._affine
-        s0 = self._first_moment(empty, arm_angles_rad)
-        s1 = self._first_moment(unit, arm_angles_rad)
-        return s0 + np.multiply.outer(np.asarray(load_mass_kg, dtype=float), s1 - s0)
-
-    def arm_gravity_torque_affine(self, q: np.ndarray, load_mass_kg) -> np.ndarray:
-        """:meth:`arm_gravity_torque` in the affine form (``load_mass_kg`` may be an array)."""
-        g = [pin.computeGeneralizedGravity(f.model, f.data, q)[self._arm_v] for f in self._affine]
-        return g[0] + np.multiply.outer(np.asarray(load_mass_kg, dtype=float), g[1] - g[0])
-
-    def mass_matrix_affine(self, q: np.ndarray, load_mass_kg: float) -> np.ndarray:
-        """Joint-space inertia matrix M(q) (nv, nv) with the given load, affine form."""
-        mats = []
-        for f in self._affine:
-            m = pin.crba(f.model, f.data, q)
-            mats.append(np.triu(m) + np.triu(m, 1).T)
-        return mats[0] + load_mass_kg * (mats[1] - mats[0])
-
-    def effective_arm_inertia_affine(self, q: np.ndarray, load_mass_kg: float) -> np.ndarray:
-        """:meth:`effective_arm_inertia` from the affine M (Schur complement of the base)."""
-        m = self.mass_matrix_affine(q, load_mass_kg)
-        a = self._arm_v
-        b = slice(0, a.start)
-        m_aa, m_ab, m_bb = m[a, a], m[a, b], m[b, b]
-        return m_aa - m_ab @ np.linalg.solve(m_bb, m_ab.T)
