@@ -22,7 +22,7 @@ from quadmanip import quaternion as quat
 from quadmanip.cli import main as cli_main
 from quadmanip.model import QuadManipModel
 from quadmanip.plant import Plant
-from quadmanip.results import SeriesLayout, SimulationResult, divergence_cause
+from quadmanip.results import SimulationResult
 from quadmanip.scenario import (
     TIME_TOLERANCE_S,
     ArmTarget,
@@ -254,8 +254,18 @@ def test_runs_built_to_diverge_stop_with_a_finite_diagnostic(case):
     assert 0.5 < diag.time_s < 2.5, f"{case}: stopped at {diag.time_s}"
     assert "tilt" in diag.cause and f"{diag.time_s:.6g}" in diag.cause
     assert np.all(np.isfinite(diag.last_good_q)) and np.all(np.isfinite(diag.last_good_v))
-    layout = SeriesLayout.from_state_layout(QuadManipModel.from_params().layout)
-    assert divergence_cause(sc, layout, res.final_t_s, diag.last_good_q, diag.last_good_v) is None
+    # The tilt of z_b from world z, from the recorded quaternions (R e3 · e3 = 1 − 2(x² + y²)):
+    # below the scenario's limit at every recorded sample, and the run stopped at the first
+    # step over it (one more step of the last tilt rate crosses the limit).
+    x, y = res.q[:, 3], res.q[:, 4]
+    tilt_deg = np.degrees(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
+    assert np.all(tilt_deg <= sc.max_tilt_deg), f"{case}: max tilt {tilt_deg.max()}"
+    step_deg = tilt_deg[-1] - tilt_deg[-2]
+    assert 0.0 < step_deg and tilt_deg[-1] + 1.5 * step_deg > sc.max_tilt_deg, (case, tilt_deg[-3:])
+    reported = float(diag.cause.split()[1])  # "tilt 90.04 deg > max_tilt_deg = 90 at ..."
+    assert sc.max_tilt_deg < reported < tilt_deg[-1] + 1.5 * step_deg
+    # the series end at the last good state, which is the final state
+    np.testing.assert_array_equal(res.q[-1], diag.last_good_q)
     np.testing.assert_array_equal(res.final_q, diag.last_good_q)
     assert res.final_t_s == pytest.approx(diag.time_s - sc.dt_s)
     # only the recorded samples up to the last good state, all finite
