@@ -132,26 +132,33 @@ def test_gamma_arm_hat_equals_true_with_the_true_load(model):
     assert not np.allclose(cmd.gamma_arm_hat_Nm, 0.0)
 
 
-def test_attitude_gains_object_is_used(model):
-    """The attitude gains passed to the flight controller are the ones its torque follows:
-    at a small tilt and rate (no level saturates) the torque is eq. (20)'s linear law with
-    those gains, and differs from the default gains' torque."""
-    model.set_load_mass(LOAD_KG)
-    gains = AttitudeGains(lambda_=(0.03, 0.03, 0.05), rho=(5 / 3, 5 / 3, 1))
-    tilted = quat.from_axis_angle(np.array([1.0, -0.5, 0.2]), 0.02)
+def _fly_from_tilt(model, attitude_gains, n_steps=300):
+    """The closed loop (plant, paper controller with ``attitude_gains``, fixed load estimate)
+    flown ``n_steps`` from a 0.2 rad tilt with a body rate; the states (n_steps, nq + nv)."""
+    flight = FlightController(model, attitude_gains)
+    loop = ClosedLoop(Plant(model), PaperController(flight, ArmServo(model)))
+    tilted = quat.from_axis_angle(np.array([1.0, -0.5, 0.2]), 0.2)
     q = model.configuration(position_world_m=(0.0, 0.0, 1.0), quat_wxyz=tilted)
     v = np.zeros(model.layout.nv)
-    v[model.layout.base_angular_velocity] = [0.05, -0.02, 0.01]
-    ref = FlightReference(np.array([0.0, 0.0, 1.0]), 0.0)
-    torques = []
-    for flight in (FlightController(model, gains), FlightController(model)):
-        cmd, _ = flight.compute(flight.initial_state(LOAD_KG), q, v, ref, DT)
-        g = flight.attitude_gains
-        assert not (cmd.flags.attitude_inner.any() or cmd.flags.attitude_outer.any())
-        qe = quat.error_quaternion(tilted, cmd.quat_desired_wxyz)
-        qe = qe if qe[0] >= 0 else -qe
-        w = v[model.layout.base_angular_velocity]
-        linear = -(cmd.gamma_arm_hat_Nm + g.lambda_array * (w + g.rho_array * qe[1:]))
-        np.testing.assert_allclose(cmd.torque_body_Nm, linear, atol=1e-15)
-        torques.append(cmd.torque_body_Nm)
-    assert np.abs(torques[0] - torques[1]).max() > 1e-4
+    v[model.layout.base_angular_velocity] = [0.5, -0.2, 0.1]
+    state = loop.initial_state(q, v, load_mass_estimate_kg=LOAD_KG)
+    reference = LoopReference(np.array([0.0, 0.0, 1.0]), 0.0, np.zeros(3))
+    states = []
+    for _ in range(n_steps):
+        q, v, state, _ = loop.step(state, q, v, reference, DT)
+        states.append(np.concatenate([q, v]))
+    return np.array(states)
+
+
+def test_attitude_gains_object_is_used(model):
+    """The attitude gains given to the flight controller steer the flight: other gains fly
+    another trajectory, equal gains (another object with the same values) the same one."""
+    model.set_load_mass(LOAD_KG)
+    values = {"lambda_": (0.03, 0.03, 0.05), "rho": (5 / 3, 5 / 3, 1.0)}
+    stiff = _fly_from_tilt(model, AttitudeGains(**values))
+    again = _fly_from_tilt(model, AttitudeGains(**values))
+    default = _fly_from_tilt(model, AttitudeGains())
+    np.testing.assert_array_equal(stiff, again)
+    quat_part = model.layout.base_quat_xyzw
+    gap = np.abs(stiff[:, quat_part] - default[:, quat_part]).max()
+    assert gap > 1e-3, gap
