@@ -19,7 +19,7 @@ from quadmanip.controllers import (
     geometric_attitude_law,
 )
 from quadmanip.errors import ParameterError, ScenarioError
-from quadmanip.interfaces import Controller, Measurement
+from quadmanip.interfaces import Measurement, Reference
 from quadmanip.load_dependent import LoadDependentModel
 from quadmanip.scenario import ArmTarget, load_scenario
 from quadmanip.simulation import ControllerConfig, build_closed_loop
@@ -55,11 +55,35 @@ def _meas(quat=(1.0, 0.0, 0.0, 0.0), rate=(0.0, 0.0, 0.0), arm=(0.0, 0.0, 0.0)) 
 def test_the_registry_holds_every_variant_and_each_builds_a_controller(model):
     assert set(VARIANT_NAMES) == EXPECTED
     scenario = load_scenario("paper")
+    weight_N = model.total_mass_kg * model.gravity_m_s2
+    at_set_point = Reference(np.array([0.0, 0.0, 1.0]))
+    level = Measurement(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
+                        np.zeros(3), np.zeros(3), np.zeros(3))
+    rolled = Measurement(np.array([0.0, 0.0, 1.0]), np.zeros(3),
+                         qm.quaternion.from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.1),
+                         np.zeros(3), np.zeros(3), np.zeros(3))
     for name, variant in VARIANTS.items():
         controller, estimator = variant.build(
             scenario, model, qm.VehicleParams(), ControllerConfig()
         )
-        assert isinstance(controller, Controller), name
+        # The Controller methods, called: at the set point, level, at rest, told the true load,
+        # it asks for the weight and no torque; rolled by +0.1 rad it torques back (−x), but
+        # for pivot_literal, whose pivot-form Γ̂arm outweighs that on a free flyer (the run
+        # built to diverge in tests/test_faults.py).
+        state = controller.initial_state(level, 0.11)
+        cmd, state = controller.compute(state, level, at_set_point, 1e-3)
+        assert cmd.thrust_N == pytest.approx(weight_N, rel=1e-9), name
+        assert cmd.torque_body_Nm.shape == (3,) and cmd.arm_torque_Nm.shape == (3,), name
+        np.testing.assert_allclose(cmd.torque_body_Nm, 0.0, atol=1e-12, err_msg=name)
+        assert len(cmd.log) == len(controller.log_signals), name
+        tilted, _ = controller.compute(controller.initial_state(rolled, 0.11), rolled,
+                                       at_set_point, 1e-3)
+        assert (tilted.torque_body_Nm[0] < -1e-4) == (name != "pivot_literal"), (
+            name, tilted.torque_body_Nm)
+        # a lighter estimate never asks for more thrust
+        lighter = controller.switch_load_estimate(state, 0.0, level, at_set_point)
+        assert controller.compute(lighter, level, at_set_point, 1e-3)[0].thrust_N <= (
+            cmd.thrust_N + 1e-9), name
         assert (estimator is None) == (name == "no_estimation"), name
         assert variant.summary and variant.certified
 

@@ -10,7 +10,7 @@ import pytest
 
 import quadmanip as qm
 from quadmanip.closed_loop import ClosedLoop
-from quadmanip.interfaces import Command, Controller, Measurement, Reference
+from quadmanip.interfaces import Command, Measurement, Reference
 
 MASS_KG = 0.79  # body + arm + the scenario's load: this controller is told the truth
 G = 9.81
@@ -60,9 +60,7 @@ def flown():
     scenario = qm.Scenario(name="outside_hover", duration_s=8.0, estimate_load=False)
     model = qm.QuadManipModel.from_params()
     model.set_load_mass(scenario.load_mass_true_kg)
-    controller = HoverPD()
-    assert isinstance(controller, Controller)
-    loop = ClosedLoop(qm.Plant(model), controller)
+    loop = ClosedLoop(qm.Plant(model), HoverPD())
     return scenario, qm.simulate(scenario, loop=loop)
 
 
@@ -71,8 +69,12 @@ def test_the_outside_controller_reaches_the_set_point(flown):
     assert result.diagnostic is None
     final = result.position_world_m()[-1]
     assert np.linalg.norm(final - np.array(scenario.pd_world_m)) < 0.02
-    # Its own log signal is recorded; what it does not declare stays NaN.
-    assert np.all(np.isfinite(result.accel_cmd_m_s2))
+    # Its own log signal is recorded: its PD law at each recorded state (the loop handed it
+    # the measurement of that state); what it does not declare stays NaN.
+    error = result.position_world_m() - np.array(scenario.pd_world_m)
+    law = -4.0 * error - 3.0 * result.velocity_world_m_s()
+    np.testing.assert_allclose(result.accel_cmd_m_s2, law, atol=1e-12)
+    assert np.abs(law).max() > 1.0  # it flew to the set point: the law was not idle
     assert np.all(np.isnan(result.gamma_arm_hat_Nm))
     # The commands it gave are what the recorder holds, and the rotors produced them.
     np.testing.assert_allclose(result.thrust_applied_N, result.thrust_cmd_N, rtol=1e-9)
