@@ -8,7 +8,6 @@ import pytest
 
 from quadmanip import quaternion as quat
 from quadmanip.control.attitude import (
-    AttitudeController,
     AttitudeGains,
     attitude_torque,
     attitude_torque_single,
@@ -51,8 +50,6 @@ def test_law_matches_eq20_and_backends_agree(rng):
         np.testing.assert_allclose(single.torque_body_Nm, out.torque_body_Nm[i], atol=1e-15)
         np.testing.assert_array_equal(single.inner_saturated, out.inner_saturated[i])
         np.testing.assert_array_equal(single.outer_saturated, out.outer_saturated[i])
-        ctrl = AttitudeController(GAINS).compute(q[i], qd[i], w[i], gh[i])
-        np.testing.assert_allclose(ctrl.torque_body_Nm, out.torque_body_Nm[i], atol=1e-15)
 
 
 def test_law_cancels_gamma_arm_in_the_linear_zone():

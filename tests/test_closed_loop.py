@@ -106,10 +106,13 @@ def test_switch_without_reset_would_jump(model):
     ref = FlightReference(np.array([0.0, 0.0, 1.0]), 0.0)
     state = flight.initial_state()
     state = type(state)(np.array([0.0, 0.0, -0.55]), 0.0)
-    before, _ = flight.compute(state, q, v, ref, DT)
-    switched = flight.switch_load_estimate(state, LOAD_KG, q, v, ref)
-    after, _ = flight.compute(switched, q, v, ref, DT)
-    naive, _ = flight.compute(type(state)(state.position_integral_m_s, LOAD_KG), q, v, ref, DT)
+    meas = flight.measure(q, v)
+    before, _ = flight.compute_from_measurement(state, meas, ref, DT)
+    switched = flight.switch_load_estimate_measured(state, LOAD_KG, meas, ref)
+    after, _ = flight.compute_from_measurement(switched, meas, ref, DT)
+    naive, _ = flight.compute_from_measurement(
+        type(state)(state.position_integral_m_s, LOAD_KG), meas, ref, DT
+    )
     assert after.thrust_N == pytest.approx(before.thrust_N, abs=1e-9)
     assert abs(naive.thrust_N - before.thrust_N) > 0.9
 
@@ -120,10 +123,9 @@ def test_gamma_arm_hat_equals_true_with_the_true_load(model):
     flight = FlightController(model)
     angles = np.array([0.4, 1.2, -0.3])
     q = model.configuration(position_world_m=(0.0, 0.0, 1.0), arm_angles_rad=angles)
-    cmd, _ = flight.compute(
+    cmd, _ = flight.compute_from_measurement(
         flight.initial_state(LOAD_KG),
-        q,
-        np.zeros(model.layout.nv),
+        flight.measure(q, np.zeros(model.layout.nv)),
         FlightReference(np.array([0.0, 0.0, 1.0])),
         DT,
     )

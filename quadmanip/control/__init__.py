@@ -3,7 +3,7 @@ the paper's controller on the Controller interface (:class:`PaperController`), a
 certifier (Theorem 3.2 and the position chains)."""
 
 from .arm_servo import ArmServo, ArmServoGains, ArmServoOutput, ArmServoState
-from .attitude import AttitudeController, AttitudeGains, AttitudeOutput, attitude_torque
+from .attitude import AttitudeGains, AttitudeOutput, attitude_torque
 from .certifier import CertificateRow, GainCertificate, certify_gains
 from .flight import (
     FlightCommand,
@@ -18,7 +18,6 @@ from .paper import PAPER_LOG_SIGNALS, PaperController, PaperControllerState
 from .position import (
     POSITION_FORMS,
     AxisGains,
-    PositionController,
     PositionGains,
     PositionOutput,
     ThrustAttitude,
@@ -33,7 +32,6 @@ __all__ = [
     "ArmServoGains",
     "ArmServoOutput",
     "ArmServoState",
-    "AttitudeController",
     "AttitudeGains",
     "AttitudeOutput",
     "attitude_torque",
@@ -52,7 +50,6 @@ __all__ = [
     "PaperControllerState",
     "POSITION_FORMS",
     "AxisGains",
-    "PositionController",
     "PositionGains",
     "PositionOutput",
     "ThrustAttitude",

@@ -20,7 +20,6 @@ from ..params import PAPER_TORQUE_BOUNDS_NM
 __all__ = [
     "AttitudeGains",
     "AttitudeOutput",
-    "AttitudeController",
     "attitude_torque",
     "attitude_torque_single",
 ]
@@ -157,26 +156,3 @@ def attitude_torque_single(
         gains.lambda_, gains.rho, gains.inner_limit_Nm, gains.outer_limit_Nm,
     )
     return AttitudeOutput(np.array(torque), np.array(qe), np.array(inner), np.array(outer))
-
-
-class AttitudeController:
-    """Eq. (20) with frozen gains; :meth:`compute` is pure (no state)."""
-
-    def __init__(self, gains: AttitudeGains | None = None) -> None:
-        self.gains = gains or AttitudeGains()
-
-    def compute(
-        self,
-        quat_wxyz: np.ndarray,
-        quat_desired_wxyz: np.ndarray,
-        rate_body_rad_s: np.ndarray,
-        gamma_arm_hat_Nm: np.ndarray,
-    ) -> AttitudeOutput:
-        """See :func:`attitude_torque` (one state: one call of the kernel)."""
-        if np.ndim(quat_wxyz) == 1 and np.ndim(quat_desired_wxyz) == 1:
-            return attitude_torque_single(
-                self.gains, quat_wxyz, quat_desired_wxyz, rate_body_rad_s, gamma_arm_hat_Nm
-            )
-        return attitude_torque(
-            self.gains, quat_wxyz, quat_desired_wxyz, rate_body_rad_s, gamma_arm_hat_Nm
-        )

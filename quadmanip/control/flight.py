@@ -3,8 +3,8 @@
 The controller evaluates Γ̂arm, the first moment Ŝ and m̂T at its load ESTIMATE (never the
 plant's truth), as pure functions of the arm angles and the estimate
 (:class:`~quadmanip.load_dependent.LoadDependentModel`; no model is changed). The estimate
-lives in :class:`FlightState`, so :meth:`FlightController.compute` is a pure function of its
-arguments. Sensors go through one replaceable function, :func:`measure`.
+lives in :class:`FlightState`, so :meth:`FlightController.compute_from_measurement` is a pure
+function of its arguments. Sensors go through one replaceable function, :func:`measure`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .. import _validate as val
-from .. import quaternion as quat
 from ..errors import ParameterError
 from ..interfaces import Measurement
 from ..load_dependent import LoadDependentModel
@@ -180,17 +179,6 @@ class FlightController:
         """The sensor model applied to the state ``(q, v)``."""
         return self.measure_fn(self.model, q, v)
 
-    def compute(
-        self,
-        state: FlightState,
-        q: np.ndarray,
-        v: np.ndarray,
-        reference: FlightReference,
-        dt_s: float,
-    ) -> tuple[FlightCommand, FlightState]:
-        """One control step from the state ``(q, v)``; returns the command and the next state."""
-        return self.compute_from_measurement(state, self.measure(q, v), reference, dt_s)
-
     def compute_from_measurement(
         self,
         state: FlightState,
@@ -198,7 +186,8 @@ class FlightController:
         reference: FlightReference,
         dt_s: float,
     ) -> tuple[FlightCommand, FlightState]:
-        """:meth:`compute` for an already taken measurement.
+        """One control step from the measurement ``meas``; returns the command and the next
+        state.
 
         One call of the kernel :func:`quadmanip.kernels.flight.flight_control` (position law,
         desired attitude and thrust, Γ̂arm, eq. 20, integral held while u is clamped), the
@@ -239,24 +228,6 @@ class FlightController:
         )
         return command, FlightState(out[14:17], load)
 
-    def switch_load_estimate(
-        self,
-        state: FlightState,
-        load_mass_kg: float,
-        q: np.ndarray,
-        v: np.ndarray,
-        reference: FlightReference,
-    ) -> FlightState:
-        """Change the load estimate bumplessly (README, difference 10).
-
-        The integrals are reset so that, at this ``(q, v)``, the new m̂T gives the same thrust
-        vector ``u b3`` as the old one: the target acceleration is ``f u_old/(m̂T_new |f|) −
-        g e3``. Without it u jumps by about ``g Δm`` (1.1 N for 0.110 kg).
-        """
-        return self.switch_load_estimate_measured(
-            state, load_mass_kg, self.measure(q, v), reference
-        )
-
     def switch_load_estimate_measured(
         self,
         state: FlightState,
@@ -264,17 +235,18 @@ class FlightController:
         meas: Measurement,
         reference: FlightReference,
     ) -> FlightState:
-        """:meth:`switch_load_estimate` at an already taken measurement (what the controller
-        reads, never the true state)."""
+        """Change the load estimate bumplessly (README, difference 10), at the measurement
+        ``meas`` (what the controller reads, never the true state).
+
+        The integrals are reset so that, at this measurement, the new m̂T gives the same thrust
+        vector ``u b3`` as the old one: the target acceleration is ``f u_old/(m̂T_new |f|) −
+        g e3``. Without it u jumps by about ``g Δm`` (1.1 N for 0.110 kg).
+        """
         load_mass_kg = val.non_negative("FlightController", "load_mass_kg", load_mass_kg, "kg")
         integral = np.array(bumpless_integral_of(
             self, state, meas, reference, load_mass_kg, (0.0, 0.0, 0.0)
         ))
         return replace(state, position_integral_m_s=integral, load_mass_estimate_kg=load_mass_kg)
-
-    def thrust_world_N(self, command: FlightCommand) -> np.ndarray:
-        """Commanded thrust vector ``u R(qd) e3`` [N], world frame (for diagnostics)."""
-        return command.thrust_N * quat.rotation_matrix(command.quat_desired_wxyz)[:, 2]
 
 
 def bumpless_integral_of(flight: FlightController, state: FlightState, meas: Measurement,

@@ -41,7 +41,6 @@ __all__ = [
     "AxisGains",
     "PositionGains",
     "PositionOutput",
-    "PositionController",
     "position_acceleration",
     "position_acceleration_single",
     "integral_for_acceleration",
@@ -221,21 +220,6 @@ def integral_for_acceleration(
     integral_rows(gains._arrays["coeffs"], _rows(r, shape, 3), rows, _rows(v, shape, 3),
                   integral, exact)
     return integral.reshape(shape + (3,)), (exact != 0.0).reshape(shape + (3,))
-
-
-class PositionController:
-    """The position law with frozen gains; :meth:`compute` is pure (the integral is passed)."""
-
-    def __init__(self, gains: PositionGains | None = None) -> None:
-        self.gains = gains or PositionGains()
-
-    def compute(
-        self, integral_m_s: np.ndarray, error_m: np.ndarray, velocity_m_s: np.ndarray
-    ) -> PositionOutput:
-        """See :func:`position_acceleration` (one state: one call of the kernel)."""
-        if np.ndim(error_m) == 1:
-            return position_acceleration_single(self.gains, integral_m_s, error_m, velocity_m_s)
-        return position_acceleration(self.gains, integral_m_s, error_m, velocity_m_s)
 
 
 @dataclass(frozen=True)

@@ -56,11 +56,12 @@ def main() -> None:
     fstate = flight.initial_state(0.11)
     fref = FlightReference(np.array([0.0, 0.0, 1.0]), 0.0)
     sstate = servo.initial_state(q)
-    cmd, _ = flight.compute(fstate, q, v, fref, DT)
+    cmd, _ = flight.compute_from_measurement(fstate, flight.measure(q, v), fref, DT)
     mix = loop.mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm]))
     inp = PlantInput(mix.speed_rad_s, np.zeros(3))
     parts = {
-        "flight controller": lambda: flight.compute(fstate, q, v, fref, DT),
+        "flight controller": lambda: flight.compute_from_measurement(
+            fstate, flight.measure(q, v), fref, DT),
         "arm servo": lambda: servo.compute(sstate, q, v, ref.arm_targets_rad, DT),
         "mixer": lambda: loop.mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm])),
         "plant step (rkmk4)": lambda: plant.step(q, v, inp, DT),
