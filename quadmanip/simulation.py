@@ -25,11 +25,9 @@ import numpy as np
 
 from . import quaternion as quat
 from .closed_loop import ClosedLoop
-from .control.arm_servo import ArmServo, ArmServoGains
+from .control.arm_servo import ArmServoGains
 from .control.attitude import AttitudeGains
 from .control.certifier import DEFAULT_LOAD_RANGE_KG
-from .control.flight import FlightController
-from .control.paper import PaperController
 from .control.position import PositionGains
 from .errors import ParameterError, ScenarioError
 from .estimation.thrust_average import ThrustAverageEstimator
@@ -169,21 +167,6 @@ def check_certified_loads(
             )
 
 
-def paper_controller(
-    model: QuadManipModel, scenario: Scenario, config: ControllerConfig, params: VehicleParams
-) -> PaperController:
-    """The paper's flight controller and arm servo for ``scenario`` with ``config``'s gains."""
-    flight = FlightController(
-        model,
-        config.attitude,
-        config.position,
-        thrust_max_N=params.rotors.max_thrust_N,
-        gamma_arm_form=scenario.gamma_arm_form,
-        gamma_arm_feedforward=config.gamma_arm_feedforward,
-    )
-    return PaperController(flight, ArmServo(model, config.arm_servo))
-
-
 def build_closed_loop(
     scenario: Scenario,
     params: VehicleParams | None = None,
@@ -194,7 +177,7 @@ def build_closed_loop(
     """The closed loop of ``scenario``: the plant (``scenario.plant``: free flyer or pivot
     bench) carries the scenario's true load; the controller and estimator are the scenario's
     variant (``scenario.controller``, :data:`quadmanip.controllers.VARIANTS`; default
-    ``paper``: :func:`paper_controller` and the window estimator), or a
+    ``paper``: the paper's controller and the window estimator), or a
     :class:`~quadmanip.interfaces.Controller` of yours with the window estimator. The
     controller starts from its initial estimate and never sees the truth."""
     params = params or VehicleParams()
@@ -212,7 +195,7 @@ def build_closed_loop(
     else:  # a plant of yours brings its own world
         plant = plant_factory(model, scenario.integrator)
     estimator, allocation = None, scenario.allocation
-    if controller is None:  # the scenario's variant (default "paper": paper_controller)
+    if controller is None:  # the scenario's variant (default "paper")
         from .controllers import VARIANTS
 
         variant = VARIANTS[scenario.controller]

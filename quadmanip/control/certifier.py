@@ -91,14 +91,6 @@ class GainCertificate:
         """Warning rows that do not hold."""
         return tuple(r for r in self.rows if not r.required and not r.holds)
 
-    def worst_margin(self, condition_prefix: str) -> CertificateRow:
-        """The row with the smallest margin among those whose condition starts with the
-        prefix."""
-        rows = [r for r in self.rows if r.condition.startswith(condition_prefix)]
-        if not rows:
-            raise ParameterError(f"no certificate row starts with {condition_prefix!r}")
-        return min(rows, key=lambda r: r.margin)
-
     def table(self) -> str:
         """A fixed-width text table in two parts: the required conditions (Theorem 3.2, the
         position chains, the thrust range: each must hold) and the advisory rows (what the

@@ -75,7 +75,7 @@ class TorqueObserver:
     def _rows(self):
         """J (row-major), L and d_max as the kernels of :mod:`quadmanip.kernels.observer`
         take them."""
-        rows = self.__dict__.get("_kernel_rows")
+        rows = getattr(self, "_kernel_rows", None)
         if rows is None:
             j = tuple(float(x) for x in self.inertia_body_kg_m2.ravel())
             rows = self._kernel_rows = (

@@ -72,7 +72,7 @@ P, NP = _layout([
     ("fault_aware", 0), ("rotor_bearing_rad", 4),
 ])
 """Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
-coefficients, the load estimator (kind: :data:`ESTIMATOR_NONE`, :data:`ESTIMATOR_WINDOW`
+coefficients, the load estimator (kind: 0.0 none, :data:`ESTIMATOR_WINDOW`
 with its window [s], :data:`ESTIMATOR_ONLINE` with its filter, forgetting, release and clip
 settings), g [m/s²], motor time constant [s] (0: none), step [s]; the torque observer (flag
 1: on; J [kg·m²] row-major, L [rad/s], d_max [N·m]; :mod:`quadmanip.kernels.observer`), the
@@ -82,8 +82,8 @@ flight law in place of eq. (20) and the position chains (flag 1: on; its gains, 
 routing, told the rotor thrust factors of ``x`` (flag 1: on; the rotors' bearings [rad] about
 z_b; :mod:`quadmanip.kernels.fault`; the load estimate then freezes at the first fault)."""
 
-ESTIMATOR_NONE, ESTIMATOR_WINDOW, ESTIMATOR_ONLINE = 0.0, 1.0, 2.0
-"""Values of the ``estimator_kind`` setting."""
+ESTIMATOR_WINDOW, ESTIMATOR_ONLINE = 1.0, 2.0
+"""Values of the ``estimator_kind`` setting (0.0: no estimator)."""
 
 X, NX = _layout([
     ("position_integral_m_s", 3), ("servo_reference_rad", 3), ("servo_reference_rate_rad_s", 3),

@@ -22,7 +22,7 @@ class Plane(mg.Geometry):
         super().__init__()
         self.width_m, self.height_m = float(width_m), float(height_m)
 
-    def lower(self, object_data):
+    def lower(self, _object_data):
         return {
             "uuid": self.uuid,
             "type": "PlaneGeometry",

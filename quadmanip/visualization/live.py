@@ -333,7 +333,7 @@ class LiveViewer:
     def __enter__(self) -> LiveViewer:
         return self.start()
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type, _exc, _tb) -> None:
         self.close(force=exc_type is not None)
 
     def close(self, force: bool = True) -> None:

@@ -204,7 +204,6 @@ class RecordingWindow:
         self.caption = caption
         self.tree = SceneNode()
         self.animation: bytes | None = None
-        self.command_count = 0
         self.camera_target_world_m: tuple[float, float, float] | None = None
         self.player_start_time_s: float | None = None
         self.player_note: str | None = None
@@ -217,7 +216,6 @@ class RecordingWindow:
         packed = umsgpack.packb(data)
         kind = data["type"]
         path = _split(data.get("path", ""))
-        self.command_count += 1
         if kind == "set_object":
             node = self.tree.find(path)
             node.object = packed
