@@ -168,7 +168,9 @@ def test_active_path_follows_the_environment():
     assert kernels.ACTIVE == expected
     assert (kernels.numba_version() is None) == (expected == "pure")
     # the plain-Python function behind a kernel is the code the compiled path compiles
-    assert kernels.python_function(control.saturate)(3.0, 1.0) == (1.0, True)
+    plain = getattr(control.saturate, "py_func", control.saturate)
+    assert plain(3.0, 1.0) == (1.0, True)
+    assert (plain is control.saturate) == (expected == "pure")
 
 
 def test_cache_folder_falls_back_when_the_package_folder_is_read_only(tmp_path, monkeypatch):

@@ -39,8 +39,7 @@ from typing import TypeVar
 
 from ..errors import QuadmanipError
 
-__all__ = ["ACTIVE", "MODES", "ENV_VAR", "KernelError", "kernel", "numba_version", "cache_dir",
-           "python_function"]
+__all__ = ["ACTIVE", "MODES", "ENV_VAR", "KernelError", "kernel", "numba_version"]
 
 ENV_VAR = "QUADMANIP_KERNELS"
 """Name of the environment variable that selects the path (read once, at import)."""
@@ -88,10 +87,10 @@ def _ensure_cache_dir() -> str | None:
     return None  # numba then runs without a disk cache (it warns)
 
 
-def _load() -> tuple[str, object | None, str | None]:
+def _load() -> tuple[str, object | None]:
     mode = _requested_mode()
     if mode == "pure":
-        return "pure", None, None
+        return "pure", None
     cache = _ensure_cache_dir()
     try:
         import numba
@@ -101,24 +100,19 @@ def _load() -> tuple[str, object | None, str | None]:
                 f"{ENV_VAR}=fast needs numba (pip install 'quadmanip[fast]'); "
                 f"importing it failed: {exc}"
             ) from exc
-        return "pure", None, None
+        return "pure", None
     if cache is not None and getattr(numba.config, "CACHE_DIR", "") != cache:
         numba.config.CACHE_DIR = cache  # numba was imported before us
-    return "fast", numba, cache
+    return "fast", numba
 
 
-ACTIVE, _numba, _cache = _load()
+ACTIVE, _numba = _load()
 """``"fast"`` (numba-compiled kernels) or ``"pure"`` (the same kernels as plain Python)."""
 
 
 def numba_version() -> str | None:
     """Version of the numba that compiles the kernels, ``None`` on the pure path."""
     return None if _numba is None else str(_numba.__version__)
-
-
-def cache_dir() -> str | None:
-    """Folder of the compiled-kernel cache when it is not numba's in-tree default."""
-    return _cache
 
 
 def kernel(func: F) -> F:
@@ -212,8 +206,3 @@ def _healing_cache_class(base):
 
     _healing_cache_class.cls = SelfHealingCache
     return SelfHealingCache
-
-
-def python_function(func: Callable) -> Callable:
-    """The plain-Python function behind a kernel (the kernel itself on the pure path)."""
-    return getattr(func, "py_func", func)
