@@ -72,7 +72,7 @@ def _cases():
     tau_zero = np.zeros(lay.nv)
     fparams = flight_params(att, PositionGains(), 11.5, 0.1, 9.81)
     finp = [0.1, -0.2, 1.0, 0.05, 0.0, -0.1, *q4, *w3, 0.0, 0.0, 1.0, 0.3, 0.01, 0.02, 0.0,
-            0.01, -0.02, -0.05, 0.79, 0.2, 1e-3]
+            0.01, -0.02, -0.05, 0.79, 0.2, 1e-3, *[0.0] * 9]  # no feed-forward (the paper's)
     assert len(finp) == FLIGHT_INPUTS
     fout = [0.0] * FLIGHT_OUTPUTS
     if ACTIVE != "pure":
