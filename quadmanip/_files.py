@@ -14,6 +14,10 @@ never paths (:func:`check_plain_name`), so nothing is written or deleted outside
 whatever a manifest or a journal left in the folder says. A process killed mid-swap leaves its
 staging folder, which the next command writing there rolls back and removes
 (:func:`remove_stale_staging`).
+
+Its length: every rule that keeps a folder whole (atomic writes, the manifest, all-or-
+nothing file sets, stale staging) is here, in one place, so that no command writes files
+another way.
 """
 
 from __future__ import annotations

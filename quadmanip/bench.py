@@ -38,6 +38,9 @@ Figures (keys of the JSON file):
 
 The machine may be shared: compare figures measured in the same run, not across runs.
 ``--quick`` shortens every measurement (for a smoke test).
+
+Its length: each measured figure has its measuring function here, beside the table that
+prints them, so that what a figure means is stated where it is measured.
 """
 
 from __future__ import annotations

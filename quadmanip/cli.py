@@ -8,6 +8,9 @@ files, 130 interrupted (Ctrl-C), 141 the reader of the output went away (``| hea
 Bad input is turned into a :class:`~quadmanip.errors.QuadmanipError` where it is read (the
 scenario and gains parsers name the key and what is accepted); any other exception is a bug
 and keeps its traceback.
+
+Its length: the parsers and the small run functions of the commands that have no module of
+their own (run, check-gains, scenarios, bench); each other command lives in its own module.
 """
 
 from __future__ import annotations

@@ -13,6 +13,9 @@
 (the runner, :func:`quadmanip.simulate`, records into a preallocated recorder instead).
 
 Time is ``t = k · dt_s`` with ``k`` the step index held by the state.
+
+Its length: the per-component loop is one object with its three parts and their checks of
+what a user's component returns; splitting it would split one contract.
 """
 
 from __future__ import annotations

@@ -24,6 +24,9 @@ the online estimator's m̂T − m0, the window's mean minus m0), else from the e
 controller uses: an estimate held on its clip is reported with its true error, not as right.
 The estimate settles when it stays within 5 % of the largest true load of the run from then
 on, counted from the last true load change (or from 0 s).
+
+Its length: one command, from its variants to its table and overlay figure, whose rows and
+figure read the same runs.
 """
 
 from __future__ import annotations

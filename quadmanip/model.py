@@ -14,6 +14,9 @@ gimbal-bench "pivot" plant) and gives:
 Configuration ``q`` (free flyer): base position in the world frame [m], base orientation as
 Pinocchio's ``(x, y, z, w)`` quaternion, arm angles [rad]. Velocity ``v``: base linear and
 angular velocity in the LOCAL base frame [m/s, rad/s], arm joint rates [rad/s].
+
+Its length: the model, its state layout and every Pinocchio quantity the controllers and
+plots read from it (S, ζc, Γarm, inertias), so that each has one definition.
 """
 
 from __future__ import annotations

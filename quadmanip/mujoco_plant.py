@@ -24,6 +24,9 @@ State conversions (the only place they happen, :meth:`MujocoPlant.to_mujoco` and
 :meth:`MujocoPlant.from_mujoco`): MuJoCo's free joint stores ``qpos = (position world,
 quaternion w x y z)`` and ``qvel = (linear velocity WORLD, angular velocity LOCAL)``;
 Pinocchio stores the quaternion ``x y z w`` and the linear velocity in the LOCAL frame.
+
+Its length: the twin is one unit (the MJCF built from the same URDF, the state conversions,
+the rotor wrench and the RK4 step) so that each convention it converts lives in one place.
 """
 
 from __future__ import annotations

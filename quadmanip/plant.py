@@ -18,6 +18,9 @@ acts at every stage from the stage's state: the ground (:mod:`quadmanip.contact`
 
 The plant never changes its inputs; the true load mass is changed with
 ``plant.model.set_load_mass`` and is independent of any controller's estimate.
+
+Its length: the plant step is one algorithm (checks, the two integrators, the contact and
+the blow-up report) over one state; its arithmetic is in :mod:`quadmanip.kernels`.
 """
 
 from __future__ import annotations

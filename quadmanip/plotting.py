@@ -15,6 +15,9 @@ none) still plots: what was recorded is drawn with markers, and events after the
 left out. Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, so no
 display and no pyplot state are needed; pass ``fig=plt.figure()`` to draw into an
 interactive figure instead.
+
+Its length: Fig. 3 and Fig. 4 share their event marks, legends and the stopped-run rules;
+the estimate forming over the window is rebuilt from the recorded signals here.
 """
 
 from __future__ import annotations

@@ -10,6 +10,9 @@ Files (:meth:`SimulationResult.save`): ``trajectory.npz`` (every array, exact, p
 metadata: scenario, layout, limits, versions, diagnostic) and ``trajectory.csv`` (one column
 per scalar component with a unit-bearing name, for other tools). Every file is written to a
 temporary name in the target folder and then renamed, so no half-written file is left.
+
+Its length: :class:`SimulationResult` is one class: its series, metrics, truncation and
+files (both formats) must agree on one layout.
 """
 
 from __future__ import annotations

@@ -11,6 +11,9 @@ loop built by :func:`build_closed_loop`) on the same runner: one clock, one timi
 references and events, one stop rule (:func:`stop_cause`). Both return a
 :class:`~quadmanip.results.SimulationResult`; plotting and animation read it and never run
 the simulation.
+
+Its length: the two entry points, their checked configuration and the builder of the per-
+component loop, which share the choice between the engine and the per-component loop.
 """
 
 from __future__ import annotations

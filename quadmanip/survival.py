@@ -1,7 +1,7 @@
 """The survival rule: the one place that says whether a run survived, and why not.
 
 A run survives when it reaches its end without being stopped (the stop rule,
-:func:`quadmanip.simulation.stop_cause`: a non-finite state, a tilt, a distance or a body rate
+:func:`quadmanip.stopping.stop_cause`: a non-finite state, a tilt, a distance or a body rate
 beyond the scenario's bounds) **and** it has recovered over its last
 :attr:`SurvivalThresholds.window_s` (5 s): over the samples of that window
 

@@ -4,7 +4,7 @@ estimator or events (a :class:`~quadmanip.closed_loop.ClosedLoop`).
 :class:`ComponentVehicle` takes one step per call of :meth:`~ComponentVehicle.step`, on the
 runner's clock (step ``k`` at ``t = k · dt_s``), with the runner's timing rule for events
 (:class:`quadmanip.events.EventTimeline`) and references (by cursor), its stop rule
-(:func:`quadmanip.simulation.stop_cause`) and the recorder of the recorded signals
+(:func:`quadmanip.stopping.stop_cause`) and the recorder of the recorded signals
 (:class:`quadmanip.recorder.Recorder`); the components do everything else, through their
 interfaces (:mod:`quadmanip.interfaces`).
 """

@@ -14,6 +14,9 @@ hold each law; it restates none of them. :func:`paper_switch` is the bumpless lo
 Every argument is a flat float row whose fields are named by the maps below (:data:`P`,
 :data:`X`, :data:`OUT`, :data:`REF`); :mod:`quadmanip.engine.build` packs them. The rows are
 float64 arrays on the compiled path and lists on the plain-Python path.
+
+Its length: the row layouts and the one compiled step that reads them must change together;
+every law it calls is in :mod:`quadmanip.kernels`.
 """
 
 from __future__ import annotations
@@ -538,7 +541,7 @@ def stop_screen(q, v, position_ref_world_m, cos_tilt_min, max_distance_m, max_bo
     below ``cos_tilt_min`` (with a margin), a distance [m] from the reference at or above
     ``max_distance_m`` (with a margin), or a base rate |ω| [rad/s] (body frame, ``v[3:6]``)
     at or above ``max_body_rate_rad_s`` (with a margin). The runner then applies its stop
-    rule exactly (:func:`quadmanip.simulation.stop_cause`)."""
+    rule exactly (:func:`quadmanip.stopping.stop_cause`)."""
     s = 0.0
     for i in range(len(q)):
         s += q[i] * 0.0

@@ -7,7 +7,10 @@ compiled calls of :mod:`quadmanip.engine.step` on data preallocated for N
 happens to that vehicle: an event (:class:`quadmanip.events.EventTimeline`, the one timing
 rule), a reference change, a load switch, an external force (that vehicle's step then runs
 :meth:`quadmanip.plant.Plant.step`), a flagged state (the stop rule,
-:func:`quadmanip.simulation.stop_cause`). ``simulate(scenario)`` is the case N = 1.
+:func:`quadmanip.stopping.stop_cause`). ``simulate(scenario)`` is the case N = 1.
+
+Its length: the preallocated data, the per-vehicle bookkeeping (events, references, noise,
+forced steps, the stop rule) and the session that steps them are one state machine.
 """
 
 from __future__ import annotations

@@ -20,6 +20,9 @@
   user presses Ctrl-C, then stops it.
 
 ``quadmanip run SCENARIO --out DIR --meshcat [--speed S] [--keep-open]`` uses all three.
+
+Its length: the viewer and the process management of its server (start, drain, stop by pid,
+pacing, frame dropping) must agree on one life cycle.
 """
 
 from __future__ import annotations

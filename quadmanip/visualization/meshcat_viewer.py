@@ -14,6 +14,9 @@ The geometry is the URDF's visual model, built by
 ``pin.buildGeomFromUrdfString(..., pin.GeometryType.VISUAL, package_dirs=urdf.package_dirs())``;
 the base visual is the hector quadrotor Collada mesh of example-robot-data, scaled by
 :data:`quadmanip.urdf.HECTOR_MESH_SCALE`. Meshcat is imported inside the functions.
+
+Its length: the offline pages (animation with its player bar, one-configuration scenes,
+resampling to the page's frame rate) share one scene construction and one camera rule.
 """
 
 from __future__ import annotations
