@@ -46,3 +46,32 @@ def test_validation():
         ThrustAverageEstimator((5.0, 4.0), 10.0, 0.68)
     with pytest.raises(ParameterError, match="switch_time_s"):
         ThrustAverageEstimator((6.0, 10.0), 9.0, 0.68)
+
+
+def _run(est, times, thrust_N, quat_wxyz=quat.IDENTITY_WXYZ):
+    state, estimates = est.initial_state(), []
+    for t in times:
+        state = est.update(state, t, thrust_N, _attitude(quat_wxyz))
+        estimates.append(est.estimate(state))
+    return estimates
+
+
+def test_released_at_the_switch_time_and_not_between_window_and_switch():
+    """The window [1, 2) s is averaged; nothing is released after it until the switch at 3 s,
+    and the estimate is released on the sample AT the switch time."""
+    m0, ml, g = 0.68, 0.11, 9.81
+    est = ThrustAverageEstimator((1.0, 2.0), 3.0, m0, g)
+    times = [k * 0.25 for k in range(17)]  # exact in binary: 0, 0.25, ..., 4
+    estimates = _run(est, times, (m0 + ml) * g)
+    for t, estimate in zip(times, estimates, strict=True):
+        if t < 3.0:
+            assert estimate is None, t
+        else:
+            assert estimate == pytest.approx(ml, rel=1e-12), t
+
+
+def test_an_empty_window_releases_nothing():
+    """Samples that all miss the window (coarser than it) leave no estimate to release."""
+    est = ThrustAverageEstimator((1.1, 1.2), 2.0, 0.68, 9.81)
+    assert _run(est, [k * 0.5 for k in range(9)], 0.79 * 9.81) == [None] * 9
+

@@ -61,6 +61,15 @@ def test_tracks_a_load_change_within_5_percent_in_under_2_s(masses):
     assert 2 <= state.handovers <= 40
 
 
+def test_vertical_thrust_component_whatever_the_tilt_axis():
+    """``(R e3)·e3 = 1 − 2 (x² + y²)``: tilted 20 deg about y or about x + y, the vertical
+    component of the thrust still carries exactly the weight."""
+    for axis in ((0.0, 1.0, 0.0), (1.0, 1.0, 0.0)):
+        tilt = qm.quaternion.from_axis_angle(np.array(axis), np.radians(20.0))
+        est, states = _hover(lambda t: 0.79 * G / np.cos(np.radians(20.0)), attitude=tilt)
+        assert est.estimate(states[-1]) == pytest.approx(0.11, abs=1e-6)
+
+
 def test_uses_the_vertical_thrust_component():
     """Tilted 20 deg, u (R e3)·e3 is what carries the weight: the estimate is still right."""
     times, released, _ = _fly_vertical((0.79, 0.79), tilt_rad=np.radians(20.0))
@@ -102,3 +111,79 @@ def test_closed_loop_follows_a_load_change_mid_flight(final_kg):
     t_settle = _settle_time(t, list(result.load_mass_estimate_kg), final_kg, 0.0055, 4.0)
     assert t_settle < 2.0, t_settle
     assert np.linalg.norm(result.position_error_m()[t >= 4.0], axis=1).max() < 0.3
+
+
+def _hover(u_of_t, dt=1e-3, duration=3.0, attitude=(1.0, 0.0, 0.0, 0.0), **settings):
+    """The estimator on a vehicle at rest (v_z = 0) with the attitude ``attitude`` (level by
+    default) under the thrust ``u_of_t(t)``; the states after each sample."""
+    est = OnlineLoadEstimator(M0, G, **settings)
+    state, states = est.initial_state(), []
+    zero, level = np.zeros(3), np.asarray(attitude, dtype=float)
+    for k in range(int(round(duration / dt))):
+        t = k * dt
+        state = est.update(state, t, u_of_t(t), Measurement(zero, zero, level, zero, zero, zero))
+        states.append(state)
+    return est, states
+
+
+def test_rls_accumulates_information_and_contracts_the_error():
+    """At rest (φ = g, y = mT g) each RLS step with forgetting β = 1 − dt/T adds φ² to the
+    forgotten information, ``1/P⁺ = β/P + φ²``, and shrinks the mass error by ``β P⁺/P``
+    (the weighted least-squares fit of the module docstring), at least by β since P falls."""
+    dt, m_true = 1e-3, 0.79
+    est, states = _hover(lambda t: m_true * G, dt=dt, duration=1.0)
+    beta = 1.0 - dt / est.forgetting_time_s
+    steps = [(a, b) for a, b in zip(states, states[1:], strict=False)
+             if np.isfinite(a.t_last_s) and a.t_last_s >= est.start_s]
+    assert len(steps) > 400
+    for a, b in steps:
+        assert 1.0 / b.covariance == pytest.approx(beta / a.covariance + G * G, rel=1e-12)
+        if abs(a.total_mass_kg - m_true) > 1e-9:
+            ratio = (b.total_mass_kg - m_true) / (a.total_mass_kg - m_true)
+            assert ratio == pytest.approx(beta * b.covariance / a.covariance, rel=1e-6)
+            assert 0.0 < ratio <= beta
+
+
+def test_first_sample_is_taken_at_start_s():
+    """Nothing changes before ``start_s``; the sample AT ``start_s`` is the first one (it
+    starts the filters at the signals)."""
+    _, states = _hover(lambda t: M0 * G, dt=0.25, duration=1.0)  # t = 0, 0.25, 0.5, 0.75
+    assert [s.t_last_s for s in states[:2]] == [-np.inf, -np.inf]
+    assert states[2].t_last_s == 0.5 and states[2].thrust_filtered_N == M0 * G
+
+
+def test_handovers_come_every_min_interval_while_the_estimate_moves():
+    """While the load estimate keeps changing by more than the threshold, an estimate is
+    released on the first sample at least ``min_interval_s`` after the last one: on sampled
+    times ``k dt``, exactly every ``min_interval_s / dt`` samples (round-off in ``k dt`` does
+    not delay a hand-over by one sample)."""
+    dt = 1e-3
+    _, states = _hover(lambda t: (M0 + 0.05 + 0.1 * t) * G, dt=dt, duration=3.0)
+    times = sorted({s.released_t_s for s in states if s.released_kg is not None})
+    assert times[0] == pytest.approx(2.0)
+    steps = np.round(np.diff(times) / dt).astype(int)
+    assert len(steps) >= 9 and np.all(steps == 100), steps
+
+
+def test_filters_are_first_order_low_passes_of_time_constant_tau():
+    """After a thrust step the filtered thrust rises like ``1 − e^(−t/τ)``: 63 % after τ, i.e.
+    τ/dt samples of the new thrust (within the discretisation error of dt = τ/10),
+    monotonically, without overshoot."""
+    tau, dt = 0.05, 0.005
+    u0, u1 = M0 * G, 1.2 * M0 * G
+    _, states = _hover(lambda t: u0 if t < 1.0 else u1, dt=dt, duration=1.0 + tau,
+                       filter_time_constant_s=tau)
+    rise = [(s.thrust_filtered_N - u0) / (u1 - u0) for s in states if s.t_last_s >= 1.0]
+    assert len(rise) == 10  # t = 1.0, 1.005, ..., 1.045
+    assert np.all(np.diff(rise) > 0) and 0.0 < rise[-1] < 1.0
+    assert rise[-1] == pytest.approx(1.0 - np.exp(-1.0), abs=0.03)
+
+
+def test_forgetting_everything_fits_each_sample_alone():
+    """A forgetting time not longer than the step (β = 0) keeps nothing of the past: the
+    estimate is the one-sample fit y/φ and the covariance stays finite."""
+    m_true = 0.79
+    _, states = _hover(lambda t: m_true * G, dt=0.01, duration=1.0, forgetting_time_s=0.01)
+    for s in states[60:]:
+        assert s.total_mass_kg == pytest.approx(m_true, rel=1e-12)
+        assert np.isfinite(s.covariance)
