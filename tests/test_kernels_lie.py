@@ -177,3 +177,44 @@ def test_integrate_free_flyer_and_so3_kernels(rng):
         assert rel_err(pin.Quaternion(got[3:]).matrix(), m.rotation) < 1e-13
         so3 = np.array(lie.integrate_so3(tuple(quat), tuple(tw[3:])))
         assert rel_err(pin.Quaternion(so3).matrix(), m.rotation) < 1e-13
+
+
+def _exact_coefficients(angle_rad: float) -> list[float]:
+    """The closed forms of exp6's ``(cos(t/2), sin(t/2)/(t/2), (1 − cos t)/t², (t − sin t)/t³)``
+    and Jlog's ``(d, α, β̇/θ)`` at 50 digits, for ``t² = float(angle²)``."""
+    with localcontext() as ctx:
+        ctx.prec = 50
+        t2 = Decimal(float(angle_rad) ** 2)
+        t = t2.sqrt()
+        st, ct = _sin_cos(t)
+        sh, ch = _sin_cos(t / 2)
+        d = t * st / (2 * (1 - ct))
+        coefficients = [ch, sh / (t / 2), (1 - ct) / t2, (t - st) / (t * t2), d, (1 - d) / t2,
+                        -2 / (t2 * t2) + (1 + st / t) / (t2 * 2 * (1 - ct))]
+        return [float(c) for c in coefficients]
+
+
+def test_series_coefficients_are_exact_to_round_off_up_to_the_switch_angle():
+    """Below ``SERIES_ANGLE_RAD`` the coefficients come from truncated Taylor series; up to the
+    switch angle they still equal the closed forms to a few ulp (the module's claim: exact to
+    round-off at every angle), so no kept term is wrong and none is missing."""
+    for angle in np.linspace(0.01, lie.SERIES_ANGLE_RAD * (1 - 1e-6), 200):
+        t2 = float(angle) ** 2
+        got = list(lie._exp_coefficients(t2)) + list(lie._jlog_coefficients(t2))
+        for value, exact in zip(got, _exact_coefficients(angle), strict=True):
+            assert abs(value - exact) <= 1e-15 * abs(exact), (angle, value, exact)
+
+
+def test_free_flyer_integration_keeps_the_hemisphere_above_pi(rng):
+    """For a rotation angle in (π, 2π) the quaternion of ``config ⊕ twist`` stays in the
+    hemisphere of the input quaternion (``q_in · q_out >= 0``), as ``pin.integrate`` does,
+    while representing the same rotation ``R(q_in) exp3(ω)``."""
+    for _ in range(50):
+        quat = rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        config = np.concatenate([rng.normal(size=3), quat])
+        tw = random_twist(rng, float(rng.uniform(3.3, 6.0)))
+        got = np.array(lie.integrate_free_flyer(tuple(config), tuple(tw)))
+        assert got[3:] @ quat >= 0.0
+        m = pin.XYZQUATToSE3(config) * pin.exp6(tw)
+        assert rel_err(pin.Quaternion(got[3:]).matrix(), m.rotation) < 1e-12
