@@ -218,3 +218,19 @@ def test_free_flyer_integration_keeps_the_hemisphere_above_pi(rng):
         assert got[3:] @ quat >= 0.0
         m = pin.XYZQUATToSE3(config) * pin.exp6(tw)
         assert rel_err(pin.Quaternion(got[3:]).matrix(), m.rotation) < 1e-12
+
+
+def test_integration_renormalises_a_drifted_quaternion_to_second_order(rng):
+    """A quaternion off the unit sphere (``|q|² = 1 + δ``, accumulated round-off) comes out of
+    ``config ⊕ twist`` with ``||q⁺|² − 1| <= δ²``: the first-order renormalisation
+    ``k = (3 − |r|²)/2`` removes the drift to first order, on every component."""
+    for delta in (1e-6, 1e-4, 1e-3, -1e-3):
+        for _ in range(20):
+            quat = rng.normal(size=4)
+            quat *= np.sqrt(1.0 + delta) / np.linalg.norm(quat)
+            config = np.concatenate([rng.normal(size=3), quat])
+            tw = random_twist(rng, float(rng.uniform(1e-3, 3.0)))
+            out = np.array(lie.integrate_free_flyer(tuple(config), tuple(tw)))[3:]
+            assert abs(out @ out - 1.0) <= delta**2 + 1e-15
+            so3 = np.array(lie.integrate_so3(tuple(quat), tuple(tw[3:])))
+            assert abs(so3 @ so3 - 1.0) <= delta**2 + 1e-15
