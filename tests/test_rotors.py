@@ -202,3 +202,21 @@ def test_positive_torque_command_turns_vehicle_positively(model, axis):
     assert w[axis] > 0.0 and rotvec[axis] > 0.0
     others = [i for i in range(3) if i != axis]
     assert np.max(np.abs(w[others])) < 0.05 * w[axis]
+
+
+@pytest.mark.parametrize("method", ["clip", "attitude_first"])
+def test_a_demand_realised_on_the_bounds_is_not_saturation(method, rng):
+    """Wrenches of squared speeds ON the range ends (0 or s_max², some rotors each) come back
+    from the allocation's inverse off by round-off only: no rotor is reported saturated and
+    the same speeds are returned; just beyond a bound (1e-9 s_max²) the rotor is."""
+    mixer = Mixer(ROTORS, method=method)
+    smax = mixer.speed_sq_max
+    for _ in range(50):
+        sq = rng.uniform(0.1, 0.9, 4) * smax
+        ends = rng.permutation(4)[: rng.integers(1, 5)]
+        sq[ends] = rng.choice([0.0, smax], ends.size)
+        out = mixer.allocate(mixer.wrench(sq))
+        assert not out.any_saturated, (sq / smax, out.saturated)
+        np.testing.assert_allclose(out.speed_sq_rad2_s2, sq, rtol=0, atol=1e-12 * smax)
+    beyond = mixer.allocate(mixer.wrench(np.full(4, smax * (1 + 1e-9))))
+    np.testing.assert_array_equal(beyond.saturated, [True] * 4)
