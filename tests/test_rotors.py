@@ -220,3 +220,48 @@ def test_a_demand_realised_on_the_bounds_is_not_saturation(method, rng):
         np.testing.assert_allclose(out.speed_sq_rad2_s2, sq, rtol=0, atol=1e-12 * smax)
     beyond = mixer.allocate(mixer.wrench(np.full(4, smax * (1 + 1e-9))))
     np.testing.assert_array_equal(beyond.saturated, [True] * 4)
+
+
+def test_attitude_first_scales_an_infeasible_roll_pitch_demand_along_its_direction():
+    """A roll/pitch demand beyond the rotors' differential authority ``d b s_max²`` is scaled
+    down as a whole: the realised (Γ1, Γ2) keeps the demanded direction, and the larger of
+    the two rotor-pair differences spans the whole range [0, s_max²]."""
+    mixer = Mixer(ROTORS, "attitude_first")
+    b, d, smax = ROTORS.thrust_coefficient_N_s2, ROTORS.arm_length_m, mixer.speed_sq_max
+    authority = d * b * smax
+    for g1, g2 in ((3.0, 1.5), (-1.0, 2.5), (4.0, -4.0), (0.5, -6.0)):
+        demand = np.array([4.0, g1 * authority, g2 * authority, 0.0])
+        out = mixer.allocate(demand)
+        realised = out.wrench[1:3]
+        cross = realised[0] * demand[2] - realised[1] * demand[1]
+        assert abs(cross) <= 1e-9 * np.linalg.norm(realised) * np.linalg.norm(demand[1:3])
+        assert realised @ demand[1:3] > 0.0
+        assert max(abs(realised[0]), abs(realised[1])) == pytest.approx(authority, rel=1e-12)
+
+
+def test_attitude_first_gives_up_only_the_thrust_it_must():
+    """Collective thrust is given up last, and only as far as needed: a high thrust with a
+    roll torque that pushes a rotor above s_max² keeps roll, pitch and yaw and comes down
+    just until the highest rotor is AT s_max²; a low one with a torque that needs a rotor
+    below 0 goes up just until the lowest is at 0."""
+    mixer = Mixer(ROTORS, "attitude_first")
+    smax = mixer.speed_sq_max
+    for u, sign in ((0.95 * ROTORS.max_thrust_N, 1.0), (0.03 * ROTORS.max_thrust_N, -1.0)):
+        demand = np.array([u, 0.05, -0.02, 0.01])
+        out = mixer.allocate(demand)
+        assert out.any_saturated
+        np.testing.assert_allclose(out.wrench[1:], demand[1:], rtol=1e-10, atol=1e-13)
+        sq = out.speed_sq_rad2_s2
+        if sign > 0:
+            assert out.wrench[0] < u and sq.max() == pytest.approx(smax, rel=1e-12)
+        else:
+            assert out.wrench[0] > u and sq.min() == pytest.approx(0.0, abs=1e-9 * smax)
+
+
+def test_a_tiny_positive_demand_is_not_saturation():
+    """A rotor asked for a squared speed inside the range but below the flag's tolerance
+    (1e-13 s_max² >= 0) is not reported saturated."""
+    mixer = Mixer(ROTORS, "clip")
+    sq = np.array([1e-13, 0.5, 0.5, 0.5]) * mixer.speed_sq_max
+    out = mixer.allocate(mixer.wrench(sq))
+    assert not out.any_saturated
