@@ -64,16 +64,23 @@ def test_bumpless_integral_keeps_the_thrust_vector(rng):
 def test_array_forms_apply_the_law_to_every_row(rng):
     """The array forms (several states at once) satisfy the laws' properties in each row:
     the integral that the reset returns gives back the target through the position law where
-    it says it is exact (and only there is the target within reach), and the desired attitude
-    turns e3 onto b3 = f/|f|."""
+    it says it is exact (and only there is the target within reach), each row's saturation
+    flags are those of the law at that state, and the desired attitude turns e3 onto
+    b3 = f/|f| with the thrust clamped to its range."""
     n = 200
     e, v = rng.normal(size=(n, 3)) * 0.1, rng.normal(size=(n, 3)) * 0.1
     target = rng.normal(size=(n, 3)) * np.where(np.arange(n) % 2, 0.3, 6.0)[:, None]
     integral, exact = integral_for_acceleration(GAINS, target, e, v)
     assert exact.any() and (~exact).any()
-    got = position_acceleration(GAINS, integral, e, v).accel_m_s2
+    law = position_acceleration(GAINS, integral, e, v)
+    got = law.accel_m_s2
     np.testing.assert_allclose(got[exact], target[exact], rtol=0, atol=1e-9)
     assert np.all(np.abs(got[~exact] - target[~exact]) > 1e-6)
+    coeffs = kc.position_coefficients(GAINS)
+    flags = [kc.position_law(coeffs, tuple(integral[k]), tuple(e[k]), tuple(v[k]))[1]
+             for k in range(n)]
+    np.testing.assert_array_equal(law.saturated, np.array(flags))
+    assert law.saturated.any() and (~law.saturated).any()
 
     accel = rng.normal(size=(n, 3)) * 3.0
     yaw, mass = rng.uniform(-3, 3, n), rng.uniform(0.5, 1.2, n)
