@@ -6,7 +6,8 @@ removed unary minus, a flipped or loosened comparison, ``not`` added, ``True`` �
 on the plain-Python kernel path (``QUADMANIP_KERNELS=pure``: no numba compile per mutant; the
 compiled path runs the same source). A mutant is *killed* when the subset fails (or times
 out), *survives* when it passes. The score is killed / total, per file and overall; survivors
-are listed as ``file:line  operator  original -> mutated``.
+are listed as ``file:line:column  operator  `original`  | source line`` (the operator's name
+says the replacement, e.g. ``ReplaceBinaryOperator_Add_Sub``: that ``+`` became ``-``).
 
 Install the tool (an optional extra, not part of ``dev``)::
 
@@ -25,10 +26,13 @@ cosmic-ray mutates that copy; the tests of the copy import the copy (``PYTHONPAT
 session file per target (``<workdir>/<name>.sqlite``) keeps the results,
 so an interrupted run resumes where it stopped (``--fresh`` starts over).
 
-Duration here (2 shared cores, one worker): a mutant costs about 2.5 s (interpreter start,
-Pinocchio import) plus its tests up to the first failure; a survivor costs its whole subset.
-Measured: control ≈ 200 mutants in ≈ 13 min, estimation ≈ 80 in ≈ 4 min, lie ≈ 330 in
-≈ 25 min, rotors ≈ 135 and plant_step ≈ 175 (see ``TARGETS`` for the test subset of each).
+Duration here (2 shared cores, busy with other test runs; one worker): each mutant's tests
+run in a child forked from a server that has already imported pytest, numpy and Pinocchio
+(``--serve``/``--client``, started and stopped by this script), so a mutant costs about 1.5-3 s
+when a test fails early and its whole subset (3-15 s) when it survives. Measured for the
+operator set below: control 199 mutants in 4.5 min, estimation 78 in 2.7 min, lie 330 in
+8.4 min, rotors 134 in 4.8 min, plant_step 175 in about 20 min; the whole campaign about
+40 min. ``--rerun-survivors`` after new tests takes a few minutes.
 """
 
 from __future__ import annotations
@@ -60,11 +64,9 @@ TARGETS: dict[str, tuple[str, list[str]]] = {
                  K + "test_desired_attitude_and_thrust_kernel", K + "test_gamma_arm_kernels"]),
     "estimation": ("quadmanip/kernels/estimation.py",
                    ["tests/test_estimation.py", K + "test_thrust_average_kernel",
-                    "tests/test_online_estimator.py::test_uses_the_vertical_thrust_component",
-                    "tests/test_online_estimator.py::test_tracks_a_load_change_within_5_percent"
-                    "_in_under_2_s",
-                    "tests/test_online_estimator.py::test_nothing_released_before_release_time"
-                    "_and_bad_settings_refused"]),
+                    "tests/test_online_estimator.py",
+                    "--deselect=tests/test_online_estimator.py::test_closed_loop_follows_a_load"
+                    "_change_mid_flight"]),
     "lie": ("quadmanip/kernels/lie.py",
             ["tests/test_kernels_lie.py", "tests/test_plant.py"]),
     "rotors": ("quadmanip/kernels/rotors.py",
@@ -208,8 +210,9 @@ def _copy_project(workdir: Path) -> None:
 
 def _config(workdir: Path, name: str, sock: str) -> Path:
     source, tests = TARGETS[name]
-    tests = [t for t in tests if (workdir / t.split("::")[0]).exists()]
-    command = " ".join([sys.executable, __file__, "--client", sock, "--", *PYTEST[:-1],
+    tests = [t for t in tests if t.startswith("-") or (workdir / t.split("::")[0]).exists()]
+    client = workdir / "tests" / "benchmarks" / Path(__file__).name  # the copy's: stable
+    command = " ".join([sys.executable, str(client), "--client", sock, "--", *PYTEST[:-1],
                         "'not slow'", *tests])
     path = workdir / f"{name}.toml"
     path.write_text(
@@ -290,8 +293,8 @@ def _describe(workdir: Path, item) -> str:
     text = (ROOT / mutation.module_path).read_text().splitlines()
     original = text[line - 1][col:end_col] if line == end_line else text[line - 1][col:] + "…"
     operator = mutation.operator_name.removeprefix("core/")
-    return f"{mutation.module_path}:{line}  {operator}  `{original.strip()}`" \
-           f"  (occurrence {mutation.occurrence})  | {text[line - 1].strip()}"
+    return f"{mutation.module_path}:{line}:{col + 1}  {operator}  `{original.strip()}`" \
+           f"  | {text[line - 1].strip()}"
 
 
 def report(names: list[str], workdir: Path) -> int:
