@@ -220,3 +220,17 @@ def test_closed_loop_with_the_kernel_plant_flies_like_plant():
         assert a.shape == b.shape and len(a) >= 3000
         assert rel_err(b, a) < 1e-10, field
     assert rel_err(new.q[-1], new.q[0]) > 1e-3  # it flew
+
+
+def test_a_step_of_exactly_max_step_s_is_accepted_like_plant_step(model, rng):
+    """The step range is ``(0, MAX_STEP_S]``, bound included: a step of exactly MAX_STEP_S
+    is taken, and equals ``Plant.step``'s; just above it is refused."""
+    from quadmanip.plant import MAX_STEP_S
+
+    plant = Plant(model)
+    q, v, inp = random_case(model, rng, 0.02)
+    q_fast, v_fast = rkmk4_step_fast(plant, q, v, inp, MAX_STEP_S)
+    q_ref, v_ref = plant.step(q, v, inp, MAX_STEP_S)
+    assert rel_err(q_fast, q_ref) < 1e-12 and rel_err(v_fast, v_ref) < 1e-12
+    with pytest.raises(IntegrationError, match="time step"):
+        rkmk4_step_fast(plant, q, v, inp, MAX_STEP_S * (1 + 1e-12))
