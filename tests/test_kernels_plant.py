@@ -234,3 +234,29 @@ def test_a_step_of_exactly_max_step_s_is_accepted_like_plant_step(model, rng):
     assert rel_err(q_fast, q_ref) < 1e-12 and rel_err(v_fast, v_ref) < 1e-12
     with pytest.raises(IntegrationError, match="time step"):
         rkmk4_step_fast(plant, q, v, inp, MAX_STEP_S * (1 + 1e-12))
+
+
+@pytest.mark.parametrize("integrator", ["rkmk4", "semi_implicit_euler"])
+def test_array_and_list_drivers_take_the_same_step(model, monkeypatch, integrator):
+    """The steppers have two drivers around the same kernels: on lists (plain-Python kernels)
+    and on arrays (compiled kernels). Whichever path is installed, both drivers take the same
+    step, with and without per-rotor thrust factors."""
+    from quadmanip.kernels import plant_step
+    from quadmanip.kernels.plant_step import FastRKMK4, FastSemiImplicitEuler
+
+    cls = FastRKMK4 if integrator == "rkmk4" else FastSemiImplicitEuler
+    plant = Plant(model, integrator=integrator)
+    results = {}
+    for pure in (True, False):
+        monkeypatch.setattr(plant_step, "_PURE", pure)
+        stepper, draws = cls(plant), np.random.default_rng(7)
+        results[pure] = []
+        for i in range(10):
+            q, v, inp = random_case(model, draws, float(draws.uniform(0, 5)))
+            factor = None if i % 2 else inp.rotor_thrust_factor
+            if i % 2 == 0 and factor is None:
+                factor = draws.uniform(0.5, 1.0, 4)
+            results[pure].append(stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm,
+                                              1e-3, factor))
+    for (q_list, v_list), (q_arr, v_arr) in zip(results[True], results[False], strict=True):
+        assert rel_err(q_arr, q_list) < 1e-14 and rel_err(v_arr, v_list) < 1e-14
