@@ -239,9 +239,13 @@ def test_a_step_of_exactly_max_step_s_is_accepted_like_plant_step(model, rng):
 @pytest.mark.parametrize("integrator", ["rkmk4", "semi_implicit_euler"])
 def test_array_and_list_drivers_take_the_same_step(model, monkeypatch, integrator):
     """The steppers have two drivers around the same kernels: on lists (plain-Python kernels)
-    and on arrays (compiled kernels). Whichever path is installed, both drivers take the same
-    step, with and without per-rotor thrust factors."""
+    and on arrays (compiled kernels). On the plain-Python path (where both can run) they take
+    the same step, with and without per-rotor thrust factors."""
+    from quadmanip import kernels
     from quadmanip.kernels import plant_step
+
+    if kernels.ACTIVE != "pure":
+        pytest.skip("the list driver needs the plain-Python kernels (QUADMANIP_KERNELS=pure)")
     from quadmanip.kernels.plant_step import FastRKMK4, FastSemiImplicitEuler
 
     cls = FastRKMK4 if integrator == "rkmk4" else FastSemiImplicitEuler
