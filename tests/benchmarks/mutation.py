@@ -72,7 +72,8 @@ TARGETS: dict[str, tuple[str, list[str]]] = {
     "rotors": ("quadmanip/kernels/rotors.py",
                ["tests/test_rotors.py", K + "test_mixer_kernel", K + "test_motor_lag_kernel"]),
     "plant_step": ("quadmanip/kernels/plant_step.py",
-                   ["tests/test_plant.py", "tests/test_kernels_plant.py"]),
+                   ["tests/test_plant.py", "tests/test_kernels_plant.py",
+                    "tests/test_kernels_lie.py::test_integrate_config_equals_pin_integrate"]),
 }
 
 OPERATORS = re.compile(
