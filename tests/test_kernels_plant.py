@@ -224,7 +224,7 @@ def test_closed_loop_with_the_kernel_plant_flies_like_plant():
 
 def test_a_step_of_exactly_max_step_s_is_accepted_like_plant_step(model, rng):
     """The step range is ``(0, MAX_STEP_S]``, bound included: a step of exactly MAX_STEP_S
-    is taken, and equals ``Plant.step``'s; just above it is refused."""
+    is taken, and equals ``Plant.step``'s; just above it, and a step of 0, are refused."""
     from quadmanip.plant import MAX_STEP_S
 
     plant = Plant(model)
@@ -232,15 +232,33 @@ def test_a_step_of_exactly_max_step_s_is_accepted_like_plant_step(model, rng):
     q_fast, v_fast = rkmk4_step_fast(plant, q, v, inp, MAX_STEP_S)
     q_ref, v_ref = plant.step(q, v, inp, MAX_STEP_S)
     assert rel_err(q_fast, q_ref) < 1e-12 and rel_err(v_fast, v_ref) < 1e-12
-    with pytest.raises(IntegrationError, match="time step"):
-        rkmk4_step_fast(plant, q, v, inp, MAX_STEP_S * (1 + 1e-12))
+    for bad in (MAX_STEP_S * (1 + 1e-12), 0.0):
+        with pytest.raises(IntegrationError, match="time step"):
+            rkmk4_step_fast(plant, q, v, inp, bad)
+
+
+def test_a_plant_whose_rotors_are_replaced_is_stepped_with_the_new_ones(model, rng):
+    """``rkmk4_step_fast`` keeps one stepper per plant; after the plant's rotor parameters are
+    replaced, the next step uses the new ones (it equals the Python path of a plant built
+    with them)."""
+    import dataclasses
+
+    plant = Plant(model)
+    q, v, inp = random_case(model, rng, 0.02)
+    rkmk4_step_fast(plant, q, v, inp, 1e-3)
+    rotors = dataclasses.replace(plant.rotors,
+                                 thrust_coefficient_N_s2=1.3 * plant.rotors.thrust_coefficient_N_s2)
+    plant.rotors = rotors
+    q_new, v_new = rkmk4_step_fast(plant, q, v, inp, 1e-3)
+    q_ref, v_ref = SlowPlant(model, rotors=rotors).step(q, v, inp, 1e-3)
+    assert rel_err(q_new, q_ref) < 1e-12 and rel_err(v_new, v_ref) < 1e-12
 
 
 @pytest.mark.parametrize("integrator", ["rkmk4", "semi_implicit_euler"])
 def test_array_and_list_drivers_take_the_same_step(model, monkeypatch, integrator):
     """The steppers have two drivers around the same kernels: on lists (plain-Python kernels)
     and on arrays (compiled kernels). On the plain-Python path (where both can run) they take
-    the same step, with and without per-rotor thrust factors."""
+    the same step, with and without per-rotor thrust factors and external forces."""
     from quadmanip import kernels
     from quadmanip.kernels import plant_step
 
@@ -250,6 +268,14 @@ def test_array_and_list_drivers_take_the_same_step(model, monkeypatch, integrato
 
     cls = FastRKMK4 if integrator == "rkmk4" else FastSemiImplicitEuler
     plant = Plant(model, integrator=integrator)
+    fext = pin.StdVec_Force()
+    for _ in range(model.model.njoints):
+        fext.append(pin.Force.Zero())
+    fext[1] = pin.Force(np.array([0.3, -0.1, 0.5]), np.array([0.01, 0.02, -0.01]))
+
+    def push(q, v):  # a constant push on the root body (LOCAL frame)
+        return fext
+
     results = {}
     for pure in (True, False):
         monkeypatch.setattr(plant_step, "_PURE", pure)
@@ -261,6 +287,6 @@ def test_array_and_list_drivers_take_the_same_step(model, monkeypatch, integrato
             if i % 2 == 0 and factor is None:
                 factor = draws.uniform(0.5, 1.0, 4)
             results[pure].append(stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm,
-                                              1e-3, factor))
+                                              1e-3, factor, push if i % 3 == 0 else None))
     for (q_list, v_list), (q_arr, v_arr) in zip(results[True], results[False], strict=True):
         assert rel_err(q_arr, q_list) < 1e-14 and rel_err(v_arr, v_list) < 1e-14

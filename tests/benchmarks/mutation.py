@@ -252,7 +252,7 @@ def _skip_other_operators(session: Path) -> None:
 def _forget_survivors(session: Path) -> int:
     con = sqlite3.connect(session)
     with con:
-        n = con.execute("DELETE FROM work_results WHERE test_outcome = 'survived'").rowcount
+        n = con.execute("DELETE FROM work_results WHERE upper(test_outcome) = 'SURVIVED'").rowcount
     con.close()
     return n
 
