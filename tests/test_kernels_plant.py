@@ -254,6 +254,29 @@ def test_a_plant_whose_rotors_are_replaced_is_stepped_with_the_new_ones(model, r
     assert rel_err(q_new, q_ref) < 1e-12 and rel_err(v_new, v_ref) < 1e-12
 
 
+def test_a_plant_whose_air_is_replaced_is_stepped_with_the_new_one(model, rng):
+    """Likewise for the aerodynamic parameters: after ``plant.aero`` is replaced (here: the
+    literature's drag, then twice that), the next step uses the new air."""
+    import dataclasses
+
+    from quadmanip.scenario import Aerodynamics, Ground
+
+    no_ground, air = Ground(enabled=False), Aerodynamics.literature()
+    thicker = dataclasses.replace(
+        air, rotor_drag_N_s2_per_m_rad=2.0 * air.rotor_drag_N_s2_per_m_rad,
+        yaw_drag_N_m_s_per_rad=2.0 * air.yaw_drag_N_m_s_per_rad)
+    plant = Plant(model, aero=air, ground=no_ground)
+    q, v, inp = random_case(model, rng, 0.02)
+    v[:3] += 3.0  # a wind on the rotors
+    rkmk4_step_fast(plant, q, v, inp, 1e-3)
+    plant.aero = thicker
+    q_new, v_new = rkmk4_step_fast(plant, q, v, inp, 1e-3)
+    q_ref, v_ref = SlowPlant(model, aero=thicker, ground=no_ground).step(q, v, inp, 1e-3)
+    assert rel_err(q_new, q_ref) < 1e-12 and rel_err(v_new, v_ref) < 1e-12
+    q_old, v_old = SlowPlant(model, aero=air, ground=no_ground).step(q, v, inp, 1e-3)
+    assert rel_err(v_old, v_ref) > 1e-9  # the two airs do differ
+
+
 @pytest.mark.parametrize("integrator", ["rkmk4", "semi_implicit_euler"])
 def test_array_and_list_drivers_take_the_same_step(model, monkeypatch, integrator):
     """The steppers have two drivers around the same kernels: on lists (plain-Python kernels)
