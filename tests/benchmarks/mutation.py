@@ -31,8 +31,8 @@ run in a child forked from a server that has already imported pytest, numpy and 
 (``--serve``/``--client``, started and stopped by this script), so a mutant costs about 1.5-3 s
 when a test fails early and its whole subset (3-15 s) when it survives. Measured for the
 operator set below: control 199 mutants in 4.5 min, estimation 78 in 2.7 min, lie 330 in
-8.4 min, rotors 134 in 4.8 min, plant_step 175 in about 20 min; the whole campaign about
-40 min. ``--rerun-survivors`` after new tests takes a few minutes.
+8.4 min, rotors 134 in 4.8 min, plant_step 175 in 8.1 min: the whole campaign about 30 min.
+``--rerun-survivors`` (106 survivors of the first run) took 7 min.
 """
 
 from __future__ import annotations
