@@ -37,7 +37,7 @@ def test_bumpless_integral_keeps_the_thrust_vector(rng):
     """After the load estimate changes from m̂_old to m̂_new, the new integral makes the
     controller command the thrust vector ``u b3`` it commanded with the old estimate and the
     old integral (README, difference 10), with and without a feed-forward acceleration."""
-    coeffs = kc.position_coefficients(GAINS)
+    coeffs = GAINS._arrays["coeffs"]  # what the position law reads
     checked = 0
     for i in range(300):
         integral = tuple(float(x) for x in rng.normal(size=3) * 0.05)
@@ -76,7 +76,7 @@ def test_array_forms_apply_the_law_to_every_row(rng):
     got = law.accel_m_s2
     np.testing.assert_allclose(got[exact], target[exact], rtol=0, atol=1e-9)
     assert np.all(np.abs(got[~exact] - target[~exact]) > 1e-6)
-    coeffs = kc.position_coefficients(GAINS)
+    coeffs = GAINS._arrays["coeffs"]  # what the position law reads
     flags = [kc.position_law(coeffs, tuple(integral[k]), tuple(e[k]), tuple(v[k]))[1]
              for k in range(n)]
     np.testing.assert_array_equal(law.saturated, np.array(flags))
@@ -137,7 +137,7 @@ def test_saturation_flags_are_false_on_the_level():
 def test_position_flag_says_one_of_the_three_saturations_is_active():
     """Per axis, ``saturated`` is True as soon as any one of z1, z2, z3 leaves its linear
     zone, each of them alone included."""
-    coeffs = kc.position_coefficients(GAINS)
+    coeffs = GAINS._arrays["coeffs"]  # what the position law reads
     zero = (0.0, 0.0, 0.0)
     big = (50.0, 50.0, 50.0)
     assert kc.position_law(coeffs, zero, zero, zero)[1] == (False, False, False)

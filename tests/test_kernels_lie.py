@@ -207,6 +207,16 @@ def test_series_coefficients_are_exact_to_round_off_up_to_the_switch_angle():
             assert abs(value - exact) <= 1e-15 * abs(exact), (angle, value, exact)
 
 
+def _integrate_free_flyer(config, twist):
+    """``config ⊕ twist`` of the free flyer alone, as the plant step integrates it
+    (``kernels.plant_step.integrate_config``, root of dimension 6, no arm joints)."""
+    from quadmanip.kernels.plant_step import integrate_config
+
+    out = np.zeros(7)
+    integrate_config(np.asarray(config, dtype=float), np.asarray(twist, dtype=float), 6, out)
+    return out
+
+
 def test_free_flyer_integration_keeps_the_hemisphere_above_pi(rng):
     """For a rotation angle in (π, 2π) the quaternion of ``config ⊕ twist`` stays in the
     hemisphere of the input quaternion (``q_in · q_out >= 0``), as ``pin.integrate`` does,
@@ -216,7 +226,7 @@ def test_free_flyer_integration_keeps_the_hemisphere_above_pi(rng):
         quat /= np.linalg.norm(quat)
         config = np.concatenate([rng.normal(size=3), quat])
         tw = random_twist(rng, float(rng.uniform(3.3, 6.0)))
-        got = np.array(lie.integrate_free_flyer(tuple(config), tuple(tw)))
+        got = _integrate_free_flyer(config, tw)
         assert got[3:] @ quat >= 0.0
         m = pin.XYZQUATToSE3(config) * pin.exp6(tw)
         assert rel_err(pin.Quaternion(got[3:]).matrix(), m.rotation) < 1e-12
@@ -232,7 +242,7 @@ def test_integration_renormalises_a_drifted_quaternion_to_second_order(rng):
             quat *= np.sqrt(1.0 + delta) / np.linalg.norm(quat)
             config = np.concatenate([rng.normal(size=3), quat])
             tw = random_twist(rng, float(rng.uniform(1e-3, 3.0)))
-            out = np.array(lie.integrate_free_flyer(tuple(config), tuple(tw)))[3:]
+            out = _integrate_free_flyer(config, tw)[3:]
             assert abs(out @ out - 1.0) <= delta**2 + 1e-15
             so3 = np.array(lie.integrate_so3(tuple(quat), tuple(tw[3:])))
             assert abs(so3 @ so3 - 1.0) <= delta**2 + 1e-15

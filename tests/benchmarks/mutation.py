@@ -209,9 +209,21 @@ def _copy_project(workdir: Path) -> None:
     shutil.copy2(ROOT / "pyproject.toml", workdir / "pyproject.toml")
 
 
+def _check_tests(workdir: Path, tests: list[str]) -> None:
+    """Refuse a test file or test name that does not exist (pytest would report it as an
+    error, and every mutant would then look killed)."""
+    names = [t for t in tests if not t.startswith("-")]
+    done = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q",
+                           "-p", "no:cacheprovider", *names], cwd=workdir,
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"mutation.py: a test of TARGETS does not exist or does not collect:\n"
+                         f"{done.stdout[-2000:]}{done.stderr[-2000:]}")
+
+
 def _config(workdir: Path, name: str, sock: str) -> Path:
     source, tests = TARGETS[name]
-    tests = [t for t in tests if t.startswith("-") or (workdir / t.split("::")[0]).exists()]
+    _check_tests(workdir, tests)
     client = workdir / "tests" / "benchmarks" / Path(__file__).name  # the copy's: stable
     command = " ".join([sys.executable, str(client), "--client", sock, "--", *PYTEST[:-1],
                         "'not slow'", *tests])
