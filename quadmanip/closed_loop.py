@@ -388,8 +388,8 @@ class ClosedLoop:
             state, q, v, reference, dt_s, external_forces, rotor_thrust_factor, measurement
         )
         meas = self.sensors.measure(q, v) if measurement is None else measurement
-        command, mid = self.commands(state, meas, reference, dt_s)
-        act, next_state = self.actuate(mid, command, dt_s, rotor_thrust_factor)
+        command, after_control = self.commands(state, meas, reference, dt_s)
+        act, next_state = self.actuate(after_control, command, dt_s, rotor_thrust_factor)
         q_next, v_next = self.world_step(
             q, v, command, act, dt_s, external_forces, rotor_thrust_factor
         )

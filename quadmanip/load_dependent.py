@@ -69,7 +69,7 @@ _CACHE_SIZE = 8
 """Frozen models kept per LoadDependentModel (one per load estimate value)."""
 
 
-class _Frozen:
+class _ModelAtLoad:
     """A frozen copy of the vehicle at one load, with per-thread Pinocchio data."""
 
     def __init__(self, model: QuadManipModel, load_mass_kg: float) -> None:
@@ -103,8 +103,8 @@ class LoadDependentModel:
     def __init__(self, model: QuadManipModel) -> None:
         self._source = model.copy()
         self._lock = threading.Lock()
-        self._cache: dict[float, _Frozen] = {}
-        empty, unit = self.at(0.0), _Frozen(self._source, 1.0)
+        self._cache: dict[float, _ModelAtLoad] = {}
+        empty, unit = self.at(0.0), _ModelAtLoad(self._source, 1.0)
         self._affine = (empty, unit)
         self.layout = model.layout
         self.mass_without_load_kg = empty.total_mass_kg
@@ -114,14 +114,14 @@ class LoadDependentModel:
         self._arm_q = model.layout.arm_q
         self._arm_v = model.layout.arm_v
 
-    def at(self, load_mass_kg: float) -> _Frozen:
+    def at(self, load_mass_kg: float) -> _ModelAtLoad:
         """The frozen vehicle model carrying ``load_mass_kg`` [kg] (cached)."""
         frozen = self._cache.get(load_mass_kg)
         if frozen is None:
             with self._lock:
                 frozen = self._cache.get(load_mass_kg)
                 if frozen is None:
-                    frozen = _Frozen(self._source, float(load_mass_kg))
+                    frozen = _ModelAtLoad(self._source, float(load_mass_kg))
                     if len(self._cache) >= _CACHE_SIZE:
                         self._cache.pop(next(iter(self._cache)))
                     self._cache[load_mass_kg] = frozen
@@ -136,7 +136,7 @@ class LoadDependentModel:
         return self.at(load_mass_kg).arm_mass_kg
 
     # ------------------------------------------------------- one vehicle: exact, one call each
-    def _first_moment(self, frozen: _Frozen, arm_angles_rad: np.ndarray) -> np.ndarray:
+    def _first_moment(self, frozen: _ModelAtLoad, arm_angles_rad: np.ndarray) -> np.ndarray:
         q = self._q_neutral.copy()
         q[self._arm_q] = arm_angles_rad
         data = frozen.data

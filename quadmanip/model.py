@@ -441,17 +441,17 @@ class QuadManipModel:
 
         Raises :class:`StateError` for non-finite values or a non-unit quaternion.
         """
-        lay = self.layout
-        q = np.zeros(lay.nq)
+        layout = self.layout
+        q = np.zeros(layout.nq)
         pos = val.array("base position", position_world_m, (3,), StateError, "[m]")
         arm = self._arm_angles(arm_angles_rad)
         quat_wxyz = val.array("base quaternion (w, x, y, z)", quat_wxyz, (4,), StateError)
-        if lay.root == "free_flyer":
-            q[lay.base_position] = pos
-        q[lay.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(
+        if layout.root == "free_flyer":
+            q[layout.base_position] = pos
+        q[layout.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(
             quat.check_unit(quat_wxyz, "base quaternion")
         )
-        q[lay.arm_q] = arm
+        q[layout.arm_q] = arm
         return q
 
     def base_quat_wxyz(self, q: np.ndarray) -> np.ndarray:
@@ -475,19 +475,20 @@ class QuadManipModel:
         anything else (lists, ints, wrong shapes, NaN) gets the detailed check, which converts
         array-likes and raises :class:`StateError` naming the value and what is accepted.
         """
-        lay = self.layout
+        layout = self.layout
         try:
-            if q.shape == (lay.nq,) and v.shape == (lay.nv,) and q.dtype is v.dtype is _F64:
-                quat_xyzw = q[lay.base_quat_xyzw]
+            if q.shape == (layout.nq,) and v.shape == (layout.nv,) and q.dtype is v.dtype is _F64:
+                quat_xyzw = q[layout.base_quat_xyzw]
                 if math.isfinite(float(q.dot(q) + v.dot(v))) and (
                     abs(float(quat_xyzw.dot(quat_xyzw)) - 1.0) <= _QUAT_NORM_SQ_TOL
                 ):
                     return q, v
         except (AttributeError, TypeError, ValueError, RuntimeWarning):
             pass  # RuntimeWarning: an overflow of the cheap test under "-W error"
-        shapes = f"q and v must be arrays of shapes ({lay.nq},) and ({lay.nv},) of real numbers"
-        q = val.array(f"{shapes}; q", q, (lay.nq,), StateError, check_finite=False)
-        v = val.array(f"{shapes}; v", v, (lay.nv,), StateError, check_finite=False)
+        shapes = (f"q and v must be arrays of shapes ({layout.nq},) and ({layout.nv},) of real "
+                  "numbers")
+        q = val.array(f"{shapes}; q", q, (layout.nq,), StateError, check_finite=False)
+        v = val.array(f"{shapes}; v", v, (layout.nv,), StateError, check_finite=False)
         for name, arr, sl in (("q", q, self._q_parts()), ("v", v, self._v_parts())):
             if not np.all(np.isfinite(arr)):
                 bad = [part for part, s in sl if not np.all(np.isfinite(arr[s]))]
@@ -499,19 +500,19 @@ class QuadManipModel:
         return q, v
 
     def _q_parts(self) -> list[tuple[str, slice]]:
-        lay = self.layout
+        layout = self.layout
         return [
-            ("base_position", lay.base_position),
-            ("base_quat_xyzw", lay.base_quat_xyzw),
-            ("arm_q", lay.arm_q),
+            ("base_position", layout.base_position),
+            ("base_quat_xyzw", layout.base_quat_xyzw),
+            ("arm_q", layout.arm_q),
         ]
 
     def _v_parts(self) -> list[tuple[str, slice]]:
-        lay = self.layout
+        layout = self.layout
         return [
-            ("base_linear_velocity", lay.base_linear_velocity),
-            ("base_angular_velocity", lay.base_angular_velocity),
-            ("arm_v", lay.arm_v),
+            ("base_linear_velocity", layout.base_linear_velocity),
+            ("base_angular_velocity", layout.base_angular_velocity),
+            ("arm_v", layout.arm_v),
         ]
 
     def state_parts(self, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:

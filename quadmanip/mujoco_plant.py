@@ -215,59 +215,59 @@ class MujocoPlant:
     # ------------------------------------------------------------------------ conversions
     def to_mujoco(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo ``(qpos, qvel)`` of a Pinocchio-layout state ``(q, v)``."""
-        lay = self.model.layout
+        layout = self.model.layout
         m = self.mj_model
         qpos, qvel = np.zeros(m.nq), np.zeros(m.nv)
-        quat_wxyz = quat.wxyz_from_pinocchio_xyzw(q[lay.base_quat_xyzw])
-        w_local = v[lay.base_angular_velocity]
+        quat_wxyz = quat.wxyz_from_pinocchio_xyzw(q[layout.base_quat_xyzw])
+        w_local = v[layout.base_angular_velocity]
         qa, va = self._root_qadr, self._root_vadr
-        if lay.root == "free_flyer":
-            qpos[qa : qa + 3] = q[lay.base_position]
+        if layout.root == "free_flyer":
+            qpos[qa : qa + 3] = q[layout.base_position]
             qpos[qa + 3 : qa + 7] = quat_wxyz
-            qvel[va : va + 3] = quat.rotation_matrix(quat_wxyz) @ v[lay.base_linear_velocity]
+            qvel[va : va + 3] = quat.rotation_matrix(quat_wxyz) @ v[layout.base_linear_velocity]
             qvel[va + 3 : va + 6] = w_local
         else:
             qpos[qa : qa + 4] = quat_wxyz
             qvel[va : va + 3] = w_local
-        qpos[self._arm_qadr] = q[lay.arm_q]
-        qvel[self._arm_vadr] = v[lay.arm_v]
+        qpos[self._arm_qadr] = q[layout.arm_q]
+        qvel[self._arm_vadr] = v[layout.arm_v]
         return qpos, qvel
 
     def from_mujoco(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio-layout ``(q, v)`` of a MuJoCo state ``(qpos, qvel)``."""
-        lay = self.model.layout
-        q, v = np.zeros(lay.nq), np.zeros(lay.nv)
+        layout = self.model.layout
+        q, v = np.zeros(layout.nq), np.zeros(layout.nv)
         qa, va = self._root_qadr, self._root_vadr
-        if lay.root == "free_flyer":
+        if layout.root == "free_flyer":
             quat_wxyz = np.asarray(qpos[qa + 3 : qa + 7], dtype=float)
-            q[lay.base_position] = qpos[qa : qa + 3]
+            q[layout.base_position] = qpos[qa : qa + 3]
             rot = quat.rotation_matrix(quat_wxyz)
-            v[lay.base_linear_velocity] = rot.T @ qvel[va : va + 3]
-            v[lay.base_angular_velocity] = qvel[va + 3 : va + 6]
+            v[layout.base_linear_velocity] = rot.T @ qvel[va : va + 3]
+            v[layout.base_angular_velocity] = qvel[va + 3 : va + 6]
         else:
             quat_wxyz = np.asarray(qpos[qa : qa + 4], dtype=float)
-            v[lay.base_angular_velocity] = qvel[va : va + 3]
-        q[lay.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(quat_wxyz)
-        q[lay.arm_q] = qpos[self._arm_qadr]
-        v[lay.arm_v] = qvel[self._arm_vadr]
+            v[layout.base_angular_velocity] = qvel[va : va + 3]
+        q[layout.base_quat_xyzw] = quat.pinocchio_xyzw_from_wxyz(quat_wxyz)
+        q[layout.arm_q] = qpos[self._arm_qadr]
+        v[layout.arm_v] = qvel[self._arm_vadr]
         return q, v
 
     def _acceleration_from_mujoco(self, v: np.ndarray) -> np.ndarray:
         """Pinocchio ``dv/dt`` from MuJoCo's ``qacc`` (``v`` is the Pinocchio velocity)."""
-        lay = self.model.layout
+        layout = self.model.layout
         d = self.mj_data
-        a = np.zeros(lay.nv)
+        a = np.zeros(layout.nv)
         va = self._root_vadr
-        if lay.root == "free_flyer":
+        if layout.root == "free_flyer":
             rot = d.xmat[self._base_body].reshape(3, 3)
-            w = v[lay.base_angular_velocity]
-            v_lin = v[lay.base_linear_velocity]
+            w = v[layout.base_angular_velocity]
+            v_lin = v[layout.base_linear_velocity]
             # d/dt (Rᵀ ṗ) = Rᵀ p̈ - w × (Rᵀ ṗ)
-            a[lay.base_linear_velocity] = rot.T @ d.qacc[va : va + 3] - np.cross(w, v_lin)
-            a[lay.base_angular_velocity] = d.qacc[va + 3 : va + 6]
+            a[layout.base_linear_velocity] = rot.T @ d.qacc[va : va + 3] - np.cross(w, v_lin)
+            a[layout.base_angular_velocity] = d.qacc[va + 3 : va + 6]
         else:
-            a[lay.base_angular_velocity] = d.qacc[va : va + 3]
-        a[lay.arm_v] = d.qacc[self._arm_vadr]
+            a[layout.base_angular_velocity] = d.qacc[va : va + 3]
+        a[layout.arm_v] = d.qacc[self._arm_vadr]
         return a
 
     # ----------------------------------------------------------------------------- inputs

@@ -85,8 +85,8 @@ class ComponentVehicle:
         factor = world.rotor_thrust_factor
         try:
             meas = world.sensors.measure(q, v)
-            command, mid = loop.commands(state, meas, reference, dt)
-            act, state_next = loop.actuate(mid, command, dt, factor)
+            command, after_control = loop.commands(state, meas, reference, dt)
+            act, state_next = loop.actuate(after_control, command, dt, factor)
             q_next, v_next = loop.world_step(q, v, command, act, dt, world.external_forces,
                                              factor)
         except InterfaceError:  # a component of yours broke its interface: not a divergence

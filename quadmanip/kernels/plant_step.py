@@ -11,7 +11,7 @@ gyroscopic torque at each stage's rate, the final combination):
 * :func:`rkmk4_begin`, :func:`rkmk4_stage`, :func:`rkmk4_final`: a step in three kernels
   (held force and first torque; ``θ = c k``, ``v_s = v + c a``, ``q_s = q ⊕ θ``,
   ``k_s = dexp⁻¹(θ) v_s`` and ``tau_s`` of stages 2-4; ``q⁺ = q ⊕ h/6 (k1 + 2 k2 + 2 k3 + k4)``,
-  ``v⁺ = v + h/6 (a1 + ...)``) sharing one work array of :data:`WORK_ROWS` rows, so that each
+  ``v⁺ = v + h/6 (acc1 + ...)``) sharing one work array of :data:`WORK_ROWS` rows, so that each
   compiled call takes few arguments.
 
 The root joint comes first in ``q`` and ``v`` (``Plant`` checks it): ``root_dim`` is 6 for a
@@ -197,18 +197,19 @@ def rkmk4_stage(work, a_prev, stage, c):
 
 
 @kernel
-def rkmk4_final(work, a4, h, q_out, v_out):
+def rkmk4_final(work, acc4, h, q_out, v_out):
     """End a step: ``θ = h/6 (k1 + 2 k2 + 2 k3 + k4)`` (k1 = v), ``q_out = q ⊕ θ``,
-    ``v_out = v + h/6 (a1 + 2 a2 + 2 a3 + a4)`` (``h`` [s]; a4: the last ABA output)."""
+    ``v_out = v + h/6 (acc1 + 2 acc2 + 2 acc3 + acc4)`` (``h`` [s]; the stages' joint
+    accelerations, ``acc4`` the last ABA output)."""
     sc = work[ROW_SCALARS]
     root_dim, nv = int(sc[1]), int(sc[2])
     v, theta = work[ROW_V], work[ROW_THETA]
     k2, k3, k4 = work[ROW_K], work[ROW_K + 1], work[ROW_K + 2]
-    a1, a2, a3 = work[ROW_A], work[ROW_A + 1], work[ROW_A + 2]
+    acc1, acc2, acc3 = work[ROW_A], work[ROW_A + 1], work[ROW_A + 2]
     w = h / 6.0
     for i in range(nv):
         theta[i] = w * (v[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        v_out[i] = v[i] + w * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
+        v_out[i] = v[i] + w * (acc1[i] + 2.0 * acc2[i] + 2.0 * acc3[i] + acc4[i])
     integrate_config(work[ROW_Q], theta[:nv], root_dim, q_out)
 
 
