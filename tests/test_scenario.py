@@ -7,6 +7,7 @@ import math
 import re
 import types
 import typing
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -668,3 +669,40 @@ def test_hostile_values_in_non_numeric_keys_are_refused_or_legal(key):
             assert "\n" not in str(exc)
             continue
         assert isinstance(sc, Scenario) and Scenario.from_dict(sc.to_dict()) == sc
+
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _readme_key_listing() -> str:
+    """The toml block of the README's subsection "Every key of a scenario file"."""
+    text = README.read_text(encoding="utf-8")
+    section = text.split("\n### Every key of a scenario file\n", 1)[1].split("\n## ", 1)[0]
+    found = re.search(r"^```toml\n(.*?)^```", section, re.M | re.S)
+    assert found, "no toml block under 'Every key of a scenario file'"
+    return found.group(1)
+
+
+def _field_key(key: str, accepted: list[str]) -> str:
+    """The field a key names (``*_deg`` for ``*_rad``, ``max_tilt_rad`` for ``max_tilt_deg``)."""
+    for given, wanted in (("_deg_s", "_rad_s"), ("_deg", "_rad"), ("_rad", "_deg")):
+        if key not in accepted and key.endswith(given):
+            return key[: -len(given)] + wanted
+    return key
+
+
+def test_the_readme_lists_every_key_of_a_scenario_file(tmp_path):
+    listing = _readme_key_listing()
+    data = tomllib.loads(listing)
+    top = [f.name for f in dataclasses.fields(Scenario)]
+    assert {_field_key(k, top) for k in data} == set(top) | {"base"}
+    tables = {**scenario_mod._TABLE_FIELDS, **scenario_mod._EVENT_FIELDS}
+    for table, cls in tables.items():
+        accepted = [f.name for f in dataclasses.fields(cls)]
+        items = data[table] if table in scenario_mod._EVENT_FIELDS else [data[table]]
+        assert len(items) == 1, table
+        assert {_field_key(k, accepted) for k in items[0]} == set(accepted), table
+    path = tmp_path / "every_key.toml"
+    path.write_text(listing, encoding="utf-8")
+    loaded = load_scenario(path)  # the listing is a valid scenario file
+    assert all(getattr(loaded, name) for name in scenario_mod._EVENT_FIELDS)

@@ -70,7 +70,7 @@ class Scenario(_Timeline, _TomlForm):
 
     The defaults are the paper's timing and estimator (§5) with no events; the complete
     paper scenario is ``load_scenario("paper")``. Field names and units are the TOML keys
-    documented in :mod:`quadmanip.scenario`. The time queries come from
+    listed in the README ("Every key of a scenario file"). The time queries come from
     :class:`~quadmanip.scenario.timeline._Timeline`, the TOML form from
     :class:`~quadmanip.scenario.toml_form._TomlForm`.
     """
