@@ -108,7 +108,7 @@ class PartialTable:
         """The partial table of an earlier run of the same sweep (its proved rows), or an
         empty one; refuses one that belongs to another sweep."""
         from ._files import owned_files
-        from .sweep import _parse_cell
+        from .sweep.table import _parse_cell
 
         table = cls(out, name, key, fingerprint)
         record = owned_files(out, key).get(name)
@@ -152,7 +152,7 @@ class PartialTable:
         self._prove()
 
     def _line(self, cells) -> bytes:
-        from .sweep import _csv_cell
+        from .sweep.table import _csv_cell
 
         buf = io.StringIO()
         csv.writer(buf, lineterminator="\n").writerow([_csv_cell(c) for c in cells])

@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 import quadmanip.compare as compare_mod
-import quadmanip.sweep as sweep_mod
+import quadmanip.sweep.flying as sweep_flying
+import quadmanip.sweep.run as sweep_run
 from quadmanip._files import MANIFEST, STAGING_PREFIX, read_manifest
 from quadmanip.cli import main
 from quadmanip.compare import run_variant, write_comparison
@@ -67,8 +68,8 @@ def no_flight(monkeypatch):
     def flew(*args, **kwargs):
         raise AssertionError("a flight flew before the command refused its input")
 
-    monkeypatch.setattr(sweep_mod, "simulate", flew)
-    monkeypatch.setattr(sweep_mod, "fly_chunk", flew)
+    monkeypatch.setattr(sweep_flying, "simulate", flew)
+    monkeypatch.setattr(sweep_run, "fly_chunk", flew)
     monkeypatch.setattr(compare_mod, "run_variant", flew)
 
 

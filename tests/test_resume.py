@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 import quadmanip
-import quadmanip.sweep as sweep_mod
+import quadmanip.sweep.run as sweep_run
 from quadmanip.cli import main
 from quadmanip.sweep import SweepSpec, sweep
 
@@ -87,13 +87,13 @@ def test_a_killed_sweep_resumes_to_the_uninterrupted_table(tmp_path, uninterrupt
     assert 2 <= kept < 6 and not (out / "six.csv").exists()
 
     flown = []
-    real = sweep_mod.fly_chunk
+    real = sweep_run.fly_chunk
 
     def counting(chunk, *args, **kwargs):
         flown.extend(f[0] for f in chunk)
         return real(chunk, *args, **kwargs)
 
-    monkeypatch.setattr(sweep_mod, "fly_chunk", counting)
+    monkeypatch.setattr(sweep_run, "fly_chunk", counting)
     assert main(["sweep", str(tmp_path / "six.toml"), "--out", str(out), "--no-progress",
                  "--resume"]) == 0  # fmt: skip
     # the rows proved in the manifest are kept (a row written in the instant before SIGKILL,
@@ -135,14 +135,14 @@ def test_sigterm_keeps_the_finished_flights_and_says_where(tmp_path, uninterrupt
 def test_a_flight_that_fails_late_keeps_the_earlier_ones(tmp_path, monkeypatch, capsys):
     (tmp_path / "six.toml").write_text(SPEC)
     out = tmp_path / "out"
-    real = sweep_mod.fly_chunk
+    real = sweep_run.fly_chunk
 
     def failing_fifth(chunk, *args, **kwargs):
         if chunk[0][0] == 4:
             raise RuntimeError("a bug in flight 4")
         return real(chunk, *args, **kwargs)
 
-    monkeypatch.setattr(sweep_mod, "fly_chunk", failing_fifth)
+    monkeypatch.setattr(sweep_run, "fly_chunk", failing_fifth)
     with pytest.raises(RuntimeError, match="a bug in flight 4"):  # a bug keeps its traceback
         main(["sweep", str(tmp_path / "six.toml"), "--out", str(out), "--no-progress"])
     assert _data_lines(out / "six.partial.csv") == 4
@@ -304,19 +304,19 @@ def test_a_library_sweep_interrupted_keeps_its_rows_and_resumes(monkeypatch):
         metrics_after_s=0.01,
     )  # fmt: skip
     full = sweep(spec)
-    real = sweep_mod.fly_chunk
+    real = sweep_run.fly_chunk
 
     def ctrl_c_at_third(chunk, *args, **kwargs):
         if chunk[0][0] == 2:
             raise KeyboardInterrupt
         return real(chunk, *args, **kwargs)
 
-    monkeypatch.setattr(sweep_mod, "fly_chunk", ctrl_c_at_third)
+    monkeypatch.setattr(sweep_run, "fly_chunk", ctrl_c_at_third)
     with pytest.raises(KeyboardInterrupt) as exc:
         sweep(spec)
     kept = exc.value.partial_table
     assert [r["flight"] for r in kept.rows] == [0, 1]
-    monkeypatch.setattr(sweep_mod, "fly_chunk", real)
+    monkeypatch.setattr(sweep_run, "fly_chunk", real)
     assert sweep(spec, done=kept.by_flight()) == full
 
 
@@ -349,7 +349,7 @@ def test_a_stop_signal_swallowed_by_a_finaliser_still_stops_the_sweep(monkeypatc
                   "disturbances": [], "load_mass_estimate_initial_kg": 0.11},
         grid={"yaw_rad": [0.0, 0.01, 0.02]}, metrics=["max_abs_yaw_deg"], metrics_after_s=0.01,
     )  # fmt: skip
-    real = sweep_mod.fly_chunk
+    real = sweep_run.fly_chunk
 
     def swallowed_stop_after_first(chunk, *args, **kwargs):
         rows = real(chunk, *args, **kwargs)
@@ -360,7 +360,7 @@ def test_a_stop_signal_swallowed_by_a_finaliser_still_stops_the_sweep(monkeypatc
                 pass  # what a finaliser does with it
         return rows
 
-    monkeypatch.setattr(sweep_mod, "fly_chunk", swallowed_stop_after_first)
+    monkeypatch.setattr(sweep_run, "fly_chunk", swallowed_stop_after_first)
     try:
         with pytest.raises(_lifeline.Terminated) as exc:
             sweep(spec)
