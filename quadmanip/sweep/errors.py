@@ -1,5 +1,6 @@
-"""The error of a malformed sweep: :class:`SweepError`, raised by every module of
-:mod:`quadmanip.sweep` (a :class:`~quadmanip.errors.QuadmanipError` and a ``ValueError``)."""
+"""The error of a malformed sweep, :class:`SweepError` (a
+:class:`~quadmanip.errors.QuadmanipError` and a ``ValueError``), shared by the modules of
+:mod:`quadmanip.sweep`."""
 
 from __future__ import annotations
 
