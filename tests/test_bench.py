@@ -125,3 +125,18 @@ def test_bench_from_refuses_what_is_not_saved_figures(tmp_path, capsys):
         assert main(["bench", "--from", str(saved), *extra]) == 2
         assert "only prints saved figures" in capsys.readouterr().err
     assert not (tmp_path / "new.json").exists()
+
+
+def test_the_readme_speed_table_is_the_saved_benchmark_run():
+    """The README's speed table is what `quadmanip bench --from notebooks/figures/bench.json
+    --markdown` prints: the figures shown are the figures measured, not typed."""
+    from quadmanip.bench import markdown_table, read_json
+
+    readme = (REPO / "README.md").read_text()
+    begin = "<!-- bench table: notebooks/figures/bench.json -->\n"
+    end = "\n<!-- end of bench table -->"
+    assert begin in readme and end in readme
+    shown = readme.split(begin, 1)[1].split(end, 1)[0]
+    figures = read_json(REPO / "notebooks" / "figures" / "bench.json")
+    assert shown == markdown_table(figures)
+    assert figures["quick"] is False  # a full run, not the smoke test
