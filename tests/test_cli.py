@@ -602,8 +602,20 @@ def test_the_plain_install_runs_and_the_dev_extra_tests():
         assert _distributions(module) & runtime, f"quadmanip imports {module}: not a dependency"
     test_files = list((REPO / "tests").rglob("*.py"))
     local = {p.stem for p in test_files}  # helper modules of the suite (e.g. tests/chromium.py)
-    for module in sorted(_imported_modules(test_files) - local):
+    benchmarks = REPO / "tests" / "benchmarks"
+    suite = [p for p in test_files if benchmarks not in p.parents]
+    for module in sorted(_imported_modules(suite) - local):
         assert _distributions(module) & dev, f"the tests import {module}: not in the dev extra"
+    # the scripts beside the benchmarks: the dev extra, or (the mutation campaign's tool,
+    # not installed by CI) a requirement of the `mutation` extra of the same name
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    mutation = {canonicalize_name(Requirement(r).name)
+                for r in project["optional-dependencies"]["mutation"]}
+    for module in sorted(_imported_modules([p for p in test_files if p not in suite]) - local):
+        assert _distributions(module) & dev or canonicalize_name(module) in mutation, (
+            f"a benchmark imports {module}: in no extra")
     ci = (REPO / ".ci" / "run").read_text()
     plain, run, full = (
         ci.index(s)
