@@ -186,6 +186,9 @@ def live_run(tmp_path_factory):
         text=True,
         env=env,
         start_new_session=True,  # SIGINT below goes to the command alone, as Ctrl-C would
+        # as in a terminal: SIGINT raises KeyboardInterrupt (a suite started in the background,
+        # e.g. `nohup ... &`, passes SIGINT on ignored, and Python keeps an ignored SIGINT)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     out, err = _Lines(proc.stdout), _Lines(proc.stderr)
     out.other = err  # failures show stderr too
