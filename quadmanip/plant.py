@@ -52,6 +52,7 @@ _F64 = np.dtype(np.float64)
 _QUIET_SUM_SQ = 1e16
 """Below this sum of squares of a step's state and inputs (every |x| < 1e8) a step cannot
 overflow, so :meth:`Plant.step` runs it without silencing NumPy's overflow warnings."""
+
 _QUAT_NORM_SQ_TOL = 1.9e-6
 """Tolerance on ``|q_quat|² - 1`` of the fast check (about ``| |q| - 1 | <= 1e-6``)."""
 
@@ -303,10 +304,9 @@ class Plant:
         try:
             speed, arm, factor = inp.rotor_speed_rad_s, inp.arm_torque_Nm, inp.rotor_thrust_factor
             quat = q[self._quat_slice]
-            with np.errstate(over="ignore", invalid="ignore"):  # huge entries: checked below
-                total = float(q.dot(q) + v.dot(v) + speed.dot(speed) + arm.dot(arm))
-                if factor is not None:
-                    total += float(factor.dot(factor))
+            total = float(q.dot(q) + v.dot(v) + speed.dot(speed) + arm.dot(arm))
+            if factor is not None:
+                total += float(factor.dot(factor))
             quiet = (
                 total < _QUIET_SUM_SQ
                 and inp.__class__ is PlantInput

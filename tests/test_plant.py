@@ -230,6 +230,12 @@ def test_external_force_refuses_wrong_types():
         ExternalForce((1.0, 0.0, 0.0), frame=3)
 
 
+# An entry above ~1e154 overflows the step's cheap size screen (a sum of squares) before the
+# detailed checks take over: numpy warns about that, and the step then reports its own error.
+_SCREEN_OVERFLOW = pytest.mark.filterwarnings("ignore:overflow encountered in dot:RuntimeWarning")
+
+
+@_SCREEN_OVERFLOW
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 @pytest.mark.parametrize(
     ("part", "value", "blown"),
@@ -261,6 +267,7 @@ def test_a_step_whose_result_is_not_finite_raises_naming_what_blew_up(
             plant.step(q, v, inp, 1e-3)
 
 
+@_SCREEN_OVERFLOW
 def test_large_but_finite_states_still_step(model):
     """The cheap finiteness test may overflow (|v|² > 1e308) for a finite state: the detailed
     check must then accept it rather than refuse a legal value."""

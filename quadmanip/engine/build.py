@@ -20,24 +20,22 @@ import numpy as np
 from ..model import QuadManipModel
 from ..plant import Plant
 from ..results import ControlLimits, SimulationResult
+from ..scenario import CONTROLLER_VARIANTS
 from ..series import SERIES, SeriesLayout
 from . import paper_step as ps
 
 __all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles"]
 
 
-ENGINE_CONTROLLERS = (
-    "paper", "no_feedforward", "no_estimation", "pivot_literal", "online_estimation",
-    "disturbance_observer", "stiff_observer", "yaw_last", "dynamic_coupling", "geometric",
-    "fault_aware",
-)
-"""The controller variants (:data:`quadmanip.controllers.VARIANTS`) the engine flies: the
-paper's controller, the variants that differ from it only in its settings or estimator, and
-the compositions of it with a torque observer and the arm's reaction wrench
-(:class:`~quadmanip.controllers.composed.ComposedController` with eq. 20; ``dynamic_coupling``:
-the reaction wrench alone, with the paper's window estimate), and Lee et al.'s geometric laws
-in its place (``geometric``, :mod:`quadmanip.kernels.geometric`); ``fault_aware``: stiff_observer
-with the fault-aware allocation and arm routing (:mod:`quadmanip.kernels.fault`)."""
+ENGINE_CONTROLLERS = CONTROLLER_VARIANTS
+"""The controller variants the engine flies: all of them (the scenario's list, the names of
+:data:`quadmanip.controllers.VARIANTS`): the paper's controller, the variants that differ from
+it only in its settings or estimator, the compositions of it with a torque observer and the
+arm's reaction wrench (:class:`~quadmanip.controllers.composed.ComposedController` with
+eq. 20; ``dynamic_coupling``: the reaction wrench alone, with the paper's window estimate),
+Lee et al.'s geometric laws in its place (``geometric``, :mod:`quadmanip.kernels.geometric`),
+and ``fault_aware``: stiff_observer with the fault-aware allocation and arm routing
+(:mod:`quadmanip.kernels.fault`)."""
 
 
 def engine_supports(scenario, config=None) -> str | None:

@@ -428,8 +428,9 @@ class Session:
         self._on_sample = on_sample
         self._sample_period_s = float(sample_period_s)
         self._run = _Runner(self.built) if self.built else None
-        first = vehicles[0]
-        self._first_row = self.built.index(first) if first in self.built else None
+        self._position = {id(veh): i for i, veh in enumerate(vehicles)}  # index in vehicles
+        self._row = {id(veh): n for n, veh in enumerate(self.built)}  # row in the engine data
+        self._first_row = self._row.get(id(vehicles[0]))
         self._ends = sorted({veh.n_steps for veh in self.built})
         self._parts_active = list(self.parts)
         self._next_sample_t = 0.0
@@ -445,9 +446,9 @@ class Session:
     @property
     def active(self) -> list[int]:
         """Indices into ``vehicles`` of the vehicles still flying."""
-        out = [] if self._run is None else [self.vehicles.index(self.built[n])
-                                            for n in self._run.active]
-        out += [self.vehicles.index(veh) for veh in self._parts_active]
+        position = self._position
+        out = [] if self._run is None else [position[id(self.built[n])] for n in self._run.active]
+        out += [position[id(veh)] for veh in self._parts_active]
         return sorted(out)
 
     @property
@@ -458,9 +459,9 @@ class Session:
     def state(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """``(q, v)`` of ``vehicles[index]`` now (copies; its last state once it stopped)."""
         veh = self.vehicles[index]
-        if veh in self.parts:
+        n = self._row.get(id(veh))
+        if n is None:  # a vehicle of Python components holds its own state
             return veh.q.copy(), veh.v.copy()
-        n = self.built.index(veh)
         d = self._run.data
         return d.q[n].copy(), d.v[n].copy()
 
@@ -480,16 +481,11 @@ class Session:
         sample_due = on_sample is not None and t + 1e-12 >= self._next_sample_t
         ends = self._ends
         if run is not None and ends and k >= ends[0]:
-            d = run.data
             while ends and k >= ends[0]:
                 ends.pop(0)
             for n in list(run.active):
                 if k >= built[n].n_steps:
-                    built[n].finish(d.q[n].copy(), d.v[n].copy())
-                    run.active.remove(n)
-                    if n in run.forced:
-                        run.forced.remove(n)
-                    run.groups_dirty = True
+                    self._end(n)
         if run is not None and run.active:
             first_row = self._first_row
             sample_row = first_row if sample_due and first_row in run.active else None
@@ -510,19 +506,26 @@ class Session:
                     self._next_sample_t += self._sample_period_s
         self.k = k + 1
         if self.k >= self.n_steps_max:  # every vehicle's last step is taken
-            return not self._finish_ended()
+            self._end_all()
+            return False
         return not self.done
 
-    def _finish_ended(self) -> bool:
-        """At the end of the longest horizon: the vehicles still flying reached their end."""
+    def _end(self, n: int) -> None:
+        """Built vehicle ``n`` ends here: its final state is its current one."""
         run = self._run
-        if run is not None:
-            d = run.data
-            for n in list(run.active):
-                self.built[n].finish(d.q[n].copy(), d.v[n].copy())
-                run.active.remove(n)
+        d = run.data
+        self.built[n].finish(d.q[n].copy(), d.v[n].copy())
+        run.active.remove(n)
+        if n in run.forced:
+            run.forced.remove(n)
+        run.groups_dirty = True
+
+    def _end_all(self) -> None:
+        """Every vehicle still flying ends here, at its current state."""
+        if self._run is not None:
+            for n in list(self._run.active):
+                self._end(n)
         self._parts_active.clear()
-        return True
 
     def run(self, progress_bar=None) -> float:
         """Step to the end of every vehicle's scenario (or its stop), then :meth:`close`;
@@ -547,14 +550,10 @@ class Session:
         if self.closed:
             return
         self.closed = True
-        run = self._run
-        if run is not None:
-            d = run.data
-            for n in run.active:
-                self.built[n].finish(d.q[n].copy(), d.v[n].copy())
-            run.active = []
+        self._end_all()
+        if self._run is not None:
             for n, veh in enumerate(self.built):
-                veh.take_log(d, n)
+                veh.take_log(self._run.data, n)
 
 
 def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,

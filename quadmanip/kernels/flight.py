@@ -170,8 +170,8 @@ def flight_control(params, inp, out):
         q, qd, rate, (g0, g1, g2), p[P_LAMBDA:P_LAMBDA + 3], p[P_RHO:P_RHO + 3],
         p[P_INNER_LIMIT:P_INNER_LIMIT + 3], p[P_OUTER_LIMIT:P_OUTER_LIMIT + 3]
     )
-    write_flight_output(out, x, thrust, torque, qd, (r0, r1, r2), (g0, g1, g2), b3, clamped,
-                        inner, outer, (s0, s1, s2))
+    write_flight_output(out, x, (ex, ey, ez), thrust, torque, qd, (r0, r1, r2), (g0, g1, g2),
+                        b3, clamped, inner, outer, (s0, s1, s2))
 
 
 @kernel
@@ -182,17 +182,18 @@ def _position_error(inp):
 
 
 @kernel
-def write_flight_output(out, inp, thrust_N, torque_body_Nm, quat_desired_wxyz, accel_m_s2,
-                        gamma_arm_hat_Nm, thrust_direction_world, thrust_clamped,
+def write_flight_output(out, inp, error_m, thrust_N, torque_body_Nm, quat_desired_wxyz,
+                        accel_m_s2, gamma_arm_hat_Nm, thrust_direction_world, thrust_clamped,
                         inner_saturated, outer_saturated, position_saturated):
     """Write one flight-law step into ``out`` (layout :data:`OUT`, flags as 0.0 / 1.0), the
     one packing of every flight law (:func:`flight_control`, the geometric law of
-    :mod:`quadmanip.kernels.geometric`). Also computed here from ``inp`` (layout :data:`IN`):
-    the next position integral ∫e [m·s] (held while the thrust is clamped, else
-    ``∫e + dt e``) and the CoM offset estimate ``Ŝ / m̂a`` [m] (base frame)."""
+    :mod:`quadmanip.kernels.geometric`). Also computed here, from ``inp`` (layout :data:`IN`)
+    and the law's position error ``error_m`` [m] (world): the next position integral ∫e
+    [m·s] (held while the thrust is clamped, else ``∫e + dt e``) and the CoM offset estimate
+    ``Ŝ / m̂a`` [m] (base frame)."""
     x = inp
     out[O_THRUST] = thrust_N
-    ex, ey, ez = _position_error(x)
+    ex, ey, ez = error_m[0], error_m[1], error_m[2]
     h, n = x[I_DT], I_INTEGRAL
     ma = x[I_ARM_MASS]
     for i in range(3):

@@ -109,8 +109,9 @@ def geometric_flight(params, geo, inp, out):
     ∫e (unused by the law) advances while u is not clamped, as the composed controller's."""
     p, x = params, inp
     v, a, r = fl.I_VELOCITY, fl.I_ACCEL_FF, G_RBAR
+    error = fl._position_error(x)
     accel, sat = geometric_position(geo[G_KX], geo[G_KV], (geo[r], geo[r + 1], geo[r + 2]),
-                                    fl._position_error(x), (x[v], x[v + 1], x[v + 2]))
+                                    error, (x[v], x[v + 1], x[v + 2]))
     r0, r1, r2 = accel[0] + x[a], accel[1] + x[a + 1], accel[2] + x[a + 2]
     mass, u_max, u_min, g = x[fl.I_MASS], p[fl.P_THRUST_MAX], p[fl.P_THRUST_MIN], p[fl.P_GRAVITY]
     _, qd, b3, _ = desired_attitude_and_thrust((r0, r1, r2), x[fl.I_YAW_DESIRED], mass, u_max, g,
@@ -123,5 +124,5 @@ def geometric_flight(params, geo, inp, out):
     torque, _, outer = geometric_attitude(q, qd, (x[w], x[w + 1], x[w + 2]), (g0, g1, g2),
                                           geo[j:j + 9], geo[G_KR], geo[G_KOMEGA], p[m:m + 3])
     no_inner = (False, False, False)  # this law has no inner saturation
-    fl.write_flight_output(out, x, thrust, torque, qd, (r0, r1, r2), (g0, g1, g2), b3, clamped,
-                           no_inner, outer, sat)
+    fl.write_flight_output(out, x, error, thrust, torque, qd, (r0, r1, r2), (g0, g1, g2), b3,
+                           clamped, no_inner, outer, sat)
