@@ -83,7 +83,7 @@ def test_the_camera_follows_the_base_at_the_documented_extent(model, renderer):
         q = _random_q(model, rng)
         renderer.render(q)
         row, col = renderer.project(q[:3])
-        assert abs(row - (h - 1) / 2) < 0.05 * h and abs(col - (w - 1) / 2) < 0.05 * w
+        assert abs(row - (h - 1) / 2) < 0.5 and abs(col - (w - 1) / 2) < 0.5  # the centre
         # a horizontal segment of 2 x extent across the line of sight spans about the
         # image's shorter side
         az = np.deg2rad(snap.CAMERA_AZIMUTH_DEG)

@@ -26,7 +26,9 @@ What is drawn (world frame, z up):
 The camera follows the vehicle: the view box is the cube of half side
 :data:`VIEW_HALF_EXTENT_M` centred on the base position, seen from azimuth
 :data:`CAMERA_AZIMUTH_DEG` and elevation :data:`CAMERA_ELEVATION_DEG` (front right, slightly
-above, like the Meshcat pages' following camera), so the vehicle is always in the picture.
+above, like the Meshcat pages' following camera): the base is drawn at the image centre and
+the image's shorter side spans about ``2 * VIEW_HALF_EXTENT_M`` at the base, so the vehicle
+is always in the picture.
 :meth:`SnapshotRenderer.project` gives the pixel where a world point is drawn.
 """
 
@@ -194,6 +196,12 @@ class SnapshotRenderer:
         ax.set_box_aspect((1.0, 1.0, 1.0), zoom=_ZOOM)
         self.axes = ax
         self._set_limits(self._centre_world_m)
+        # mplot3d draws the box centre a few pixels off the axes' centre: shift the axes so
+        # that the base (the box centre) is at the image centre.
+        self.canvas.draw()
+        row, col = self.project(self._centre_world_m)
+        d_row, d_col = row - (self.height_px - 1) / 2, col - (self.width_px - 1) / 2
+        ax.set_position((-d_col / self.width_px, d_row / self.height_px, 1.0, 1.0))
         self._grid = art3d.Line3DCollection(
             [], colors=[_rgb(_GRID_RGB)], linewidths=1.0, antialiaseds=False, zorder=1
         )
