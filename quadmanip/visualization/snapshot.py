@@ -274,8 +274,9 @@ class SnapshotRenderer:
     def _configuration(self, q: Any) -> np.ndarray:
         nq = self.model.layout.nq
         q = val.array(
-            f"q (configuration: base position [m], quaternion xyzw, {3} arm angles [rad]; "
-            f"nq = {nq})",
+            f"q (configuration, nq = {nq}: "
+            f"{'base position [m], ' if self.model.root == 'free_flyer' else ''}"
+            "base quaternion xyzw, 3 arm angles [rad])",
             q,
             (nq,),
             StateError,
