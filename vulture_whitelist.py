@@ -84,3 +84,8 @@ _.fullinertia  # MuJoCo spec body
 _.server_proc  # ViewerWindow's attribute (always None here, documented), for callers of meshcat
 _.send  # meshcat.Visualizer sends every command through it
 _.get_scene  # meshcat.Visualizer.static_html() calls it
+
+# quadmanip.learning: the training record's fields, read by the callers of train().
+_.mean_return  # IterationRecord.mean_return: mean of the iteration's 2 N returns
+_.max_return  # IterationRecord.max_return: best of them
+_.stopped_early  # TrainResult.stopped_early: whether the callback stopped training
