@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import re
 
+import gymnasium
 import numpy as np
 import pytest
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 
 from quadmanip.learning import (
     LinearPolicy,
@@ -96,6 +97,34 @@ class DoubleIntegratorVecEnv(VectorEnv):
             terminated[i] = truncated[i] = False
         self._autoreset = terminated | truncated
         return self._obs(), rewards, terminated, truncated, {}
+
+
+class DoubleIntegratorEnv(gymnasium.Env):
+    """One sub-environment of :class:`DoubleIntegratorVecEnv`, for Gymnasium's SyncVectorEnv."""
+
+    def __init__(self, dim: int = 1) -> None:
+        self.dim = dim
+        self.observation_space = spaces.Box(-np.inf, np.inf, (2 * dim,), np.float64)
+        self.action_space = spaces.Box(-U_MAX, U_MAX, (dim,), np.float64)
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.x = self._rng.uniform(-1.0, 1.0, self.dim)
+        self.v = self._rng.uniform(-1.0, 1.0, self.dim)
+        self.t = 0
+        return np.concatenate([self.x, self.v]), {}
+
+    def step(self, action):
+        u = np.clip(np.asarray(action, dtype=np.float64), -U_MAX, U_MAX)
+        reward = -float((Q_X * self.x**2 + Q_V * self.v**2 + R_U * u**2).sum())
+        self.x = self.x + DT * self.v
+        self.v = self.v + DT * u
+        self.t += 1
+        terminated = bool(np.any(np.abs(self.x) > 5.0))
+        truncated = self.t >= HORIZON and not terminated
+        return np.concatenate([self.x, self.v]), reward, terminated, truncated, {}
 
 
 class CountingVecEnv(VectorEnv):
@@ -323,6 +352,50 @@ def test_rollout_counts_only_the_first_episode(mode):
         rows = out.observations[out.observations[:, 1] == i]
         assert sorted(rows[:, 0]) == list(range(n))
         assert np.all(rows[:, 2] == 0)
+
+
+def test_the_native_env_steps_as_gymnasiums_next_step_sync_vector_env():
+    """The test environment itself: step for step what SyncVectorEnv makes of the single
+    environment in NEXT_STEP mode, across autoresets (after truncation and termination)."""
+    native = DoubleIntegratorVecEnv(3, dim=1)
+    sync = SyncVectorEnv([DoubleIntegratorEnv for _ in range(3)],
+                         autoreset_mode=AutoresetMode.NEXT_STEP)
+    rng = np.random.default_rng(4)
+    obs_n, _ = native.reset(seed=[5, 6, 7])
+    obs_s, _ = sync.reset(seed=[5, 6, 7])
+    np.testing.assert_array_equal(obs_n, obs_s)
+    terminations = truncations = 0
+    for _ in range(2 * HORIZON + 5):
+        u = rng.uniform(-3.0, 3.0, (3, 1))
+        u[0] = 2.0  # sub-environment 0 speeds off and terminates
+        out_n, out_s = native.step(u), sync.step(u)
+        for a, b in zip(out_n[:4], out_s[:4], strict=True):
+            np.testing.assert_array_equal(a, b)
+        terminations += int(out_n[2].sum())
+        truncations += int(out_n[3].sum())
+    assert terminations >= 2 and truncations >= 2  # both kinds of end, then the autoreset
+
+
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+def test_rollout_on_gymnasiums_sync_vector_env(mode):
+    """rollout_returns on Gymnasium's own SyncVectorEnv, in each autoreset mode, equals the
+    episodes flown one by one by hand."""
+    sync = SyncVectorEnv([DoubleIntegratorEnv for _ in range(4)], autoreset_mode=mode)
+    w = np.zeros((4, 1, 3))
+    w[:, 0, :] = [[-8.0, -5.0, 0.0], [0.0, 0.0, 2.0], [-1.0, 0.0, 0.0], [-3.0, -1.0, -0.5]]
+    seeds = [1, 2, 3, 4]
+    out = rollout_returns(sync, w, seeds, None)
+    for i in range(4):
+        env = DoubleIntegratorEnv()
+        obs, _ = env.reset(seed=seeds[i])
+        total, steps, done = 0.0, 0, False
+        while not done:
+            u = np.clip(w[i, :, :2] @ obs + w[i, :, 2], -U_MAX, U_MAX)
+            obs, r, term, trunc, _ = env.step(u)
+            total, steps, done = total + r, steps + 1, term or trunc
+        assert out.lengths[i] == steps
+        assert out.returns[i] == pytest.approx(total, rel=1e-12)
+    assert out.lengths[1] < HORIZON  # the constant push terminates early
 
 
 def test_rollout_max_steps_cuts_the_episodes():
