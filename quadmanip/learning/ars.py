@@ -280,6 +280,9 @@ class LinearPolicy:
         Action bounds the actions are clipped to, shape ``(n_act,)`` (may be infinite).
     bias:
         Whether the observation is extended by a constant 1 (a bias column in ``weights``).
+        Without it, nonzero weights act ``-M mean / std`` at ``obs = 0``, an offset the
+        weights cannot cancel independently of the gain; with it, they can (a residual
+        policy that must be zero at the nominal state wants ``bias=True``).
     var:
         Population variance of the observations the statistics came from, shape
         ``(n_obs,)``; kept to resume training exactly. ``None``: ``std**2``.
@@ -391,10 +394,7 @@ class LinearPolicy:
         stats:
             The running statistics whose mean, std, variance and count to take.
         """
-        if stats.count == 0:
-            mean, std, var = np.zeros(self.n_obs), np.ones(self.n_obs), np.ones(self.n_obs)
-        else:
-            mean, std, var = stats.mean.copy(), stats.std, stats.var
+        mean, std, var = stats.mean.copy(), stats.std, stats.var  # 0, 1, 0 before any
         return LinearPolicy(
             np.array(weights),
             mean,
@@ -666,7 +666,8 @@ class TrainResult:
     Attributes
     ----------
     policy:
-        The current policy: weights ``theta`` and the running observation statistics.
+        The current policy: weights ``theta`` and the running observation statistics,
+        the states of the last iteration included (what a next iteration would use).
     history:
         One :class:`IterationRecord` per iteration done.
     stopped_early:
@@ -726,8 +727,9 @@ def train(
         Policy to start from (its weights, and its observation statistics when they came
         from observations). ``None``: zero weights, no statistics yet.
     bias:
-        Whether the policy has a bias column. ``None``: that of ``initial_policy``, else
-        False.
+        Whether the policy has a bias column (see :class:`LinearPolicy`: without one, the
+        running mean puts an offset on the action the weights cannot cancel). ``None``:
+        that of ``initial_policy``, else False.
     max_steps:
         Cap on the vector steps of each rollout batch (see :func:`rollout_returns`);
         ``None``: none.
@@ -808,10 +810,7 @@ def train(
                 f"episode_seeds({iteration})", episode_seeds(iteration), n_directions
             )
         weights = np.concatenate([theta + noise * deltas, theta - noise * deltas])
-        if stats.count == 0:
-            mean, std = np.zeros(n_obs), np.ones(n_obs)
-        else:
-            mean, std = stats.mean.copy(), stats.std  # frozen for this iteration
+        mean, std = stats.mean.copy(), stats.std  # frozen for this iteration
         rollout = _rollout(
             vec_env, weights, seeds + seeds, mean, std, max_steps, np.ones(num_envs, dtype=bool)
         )
