@@ -150,3 +150,54 @@ def test_a_session_needs_vehicles_on_one_clock():
                               qm.VehicleParams())
     with pytest.raises(ValueError, match="one time step"):
         Session(vehicles)
+
+
+def _restart_scenarios():
+    """A noisy vehicle with a load drop and an arm move (events on its own clock), and a
+    plain one beside it."""
+    paper = qm.load_scenario("paper_noise")
+    noisy = paper.replace(
+        duration_s=0.6, record_every=1, estimate_load=False, disturbances=(),
+        load_mass_estimate_initial_kg=paper.load_mass_true_kg,
+        arm_targets=(qm.scenario.ArmTarget(0.1, (0.0, 0.5, 0.5)),),
+        load_mass_changes=(qm.scenario.LoadMassChange(0.3, 0.0),),
+    )
+    return noisy, _short(0.5, record_every=1)
+
+
+def test_a_vehicle_restarted_mid_session_flies_as_it_would_alone():
+    noisy, plain = _restart_scenarios()
+    params, config = qm.VehicleParams(), qm.ControllerConfig()
+    [alone] = build_vehicles([noisy], [config], params)
+    engine.fly([alone])
+    builder = engine.VehicleBuilder(params)
+    first = builder.build([noisy, plain], [config] * 2)
+    session = Session(first)
+    for _ in range(137):  # the first noisy vehicle is mid-flight, its noise block half used
+        assert session.step()
+    late = builder.build([noisy], [config])[0]
+    session.restart(0, late)  # takes row 0 at the session's step 137
+    assert session.vehicles[0] is late and session.row(0) == 0
+    while session.step():
+        pass
+    session.close()
+    assert session.k == 137 + noisy.n_steps
+    a, b = alone.result(0.0), late.result(0.0)
+    _assert_same(a, b)
+    assert np.ptp(a.load_mass_true_kg) > 0  # the load drop came, at its own time
+    assert b.t_s[0] == 0.0 and b.t_s[-1] == pytest.approx(noisy.duration_s - noisy.dt_s)
+    # the plain vehicle flew on undisturbed: as alone
+    [plain_alone] = build_vehicles([plain], [config], params)
+    engine.fly([plain_alone])
+    _assert_same(plain_alone.result(0.0), first[1].result(0.0))
+
+
+def test_restart_refuses_what_cannot_take_the_row():
+    noisy, plain = _restart_scenarios()
+    params, config = qm.VehicleParams(), qm.ControllerConfig()
+    session = Session(build_vehicles([plain], [config], params))
+    other = build_vehicles([plain], [config], params)[0]  # another builder's pool
+    with pytest.raises(ValueError, match="session's builder"):
+        session.restart(0, other)
+    with pytest.raises(ValueError, match="still flying"):
+        session.log_of(0)

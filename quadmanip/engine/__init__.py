@@ -15,10 +15,10 @@
 
 from __future__ import annotations
 
-from .build import build_vehicles, engine_supports
+from .build import VehicleBuilder, build_vehicles, engine_supports
 from .runner import Session, fly
 
-__all__ = ["Session", "build_vehicles", "engine_supports", "fly", "run"]
+__all__ = ["Session", "VehicleBuilder", "build_vehicles", "engine_supports", "fly", "run"]
 
 
 def run(scenarios, configs, params, *, n_threads: int = 1, progress_bar=None, on_sample=None,

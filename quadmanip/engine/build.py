@@ -24,7 +24,8 @@ from ..scenario import CONTROLLER_VARIANTS
 from ..series import SERIES, SeriesLayout
 from . import paper_step as ps
 
-__all__ = ["ENGINE_CONTROLLERS", "PlantPool", "engine_supports", "build_vehicles"]
+__all__ = ["ENGINE_CONTROLLERS", "PlantPool", "VehicleBuilder", "engine_supports",
+           "build_vehicles"]
 
 
 ENGINE_CONTROLLERS = CONTROLLER_VARIANTS
@@ -331,11 +332,25 @@ class _Templates:
         return entry
 
 
+class VehicleBuilder:
+    """Builds :class:`Vehicle` s of one vehicle design (``params``) that share one plant pool
+    and the models and controllers of equal settings: those of one session, and those that
+    later take a place in it (:meth:`~quadmanip.engine.runner.Session.restart`)."""
+
+    def __init__(self, params) -> None:
+        self.params = params
+        self.pool, self._templates = PlantPool(params), _Templates()
+
+    def build(self, scenarios, configs) -> list[Vehicle]:
+        """One :class:`Vehicle` per scenario, with its configuration (a
+        :class:`~quadmanip.simulation.ControllerConfig`)."""
+        return [
+            Vehicle(i, sc, cfg, self.params, self.pool, self._templates)
+            for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True))
+        ]
+
+
 def build_vehicles(scenarios, configs, params) -> list[Vehicle]:
     """One :class:`Vehicle` per scenario (with its configuration), sharing one plant pool and
-    the models and controllers of equal settings."""
-    pool, templates = PlantPool(params), _Templates()
-    return [
-        Vehicle(i, sc, cfg, params, pool, templates)
-        for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True))
-    ]
+    the models and controllers of equal settings (:class:`VehicleBuilder`)."""
+    return VehicleBuilder(params).build(scenarios, configs)

@@ -45,7 +45,8 @@ from ..kernels.quaternion import quat_rotate, quat_times_rotation
 from ..kernels.rotors import mixer_allocate, mixer_wrench, motor_lag_step
 
 __all__ = ["P", "X", "OUT", "REF", "TRUE", "NP", "NX", "NOUT", "NREF", "NTRUE", "paper_control",
-           "paper_switch", "sense", "controller_quantities", "arm_reaction", "reaction_feedforward",
+           "paper_switch", "agent_command", "agent_rotor_speeds", "sense",
+           "controller_quantities", "arm_reaction", "reaction_feedforward",
            "truth", "stop_screen"]
 
 
@@ -73,6 +74,7 @@ P, NP = _layout([
     ("observer_limit_Nm", 3), ("coupling_on", 0),
     ("geometric_on", 0), ("geometric", GEOMETRIC_PARAMS),
     ("fault_aware", 0), ("rotor_bearing_rad", 4),
+    ("action_level", 0),
 ])
 """Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
 coefficients, the load estimator (kind: 0.0 none, :data:`ESTIMATOR_WINDOW`
@@ -83,7 +85,15 @@ arm's reaction wrench fed forward (flag 1: on; :func:`arm_reaction`); Lee et al.
 flight law in place of eq. (20) and the position chains (flag 1: on; its gains, J and r̄:
 :data:`quadmanip.kernels.geometric.GEOMETRIC_PARAMS`); the fault-aware allocation and arm
 routing, told the rotor thrust factors of ``x`` (flag 1: on; the rotors' bearings [rad] about
-z_b; :mod:`quadmanip.kernels.fault`; the load estimate then freezes at the first fault)."""
+z_b; :mod:`quadmanip.kernels.fault`; the load estimate then freezes at the first fault);
+the level of an outside agent's command in ``x`` ``action`` (:data:`ACTION_NONE`: none,
+the built-in controller flies alone; :func:`agent_command`)."""
+
+ACTION_NONE, ACTION_RESIDUAL, ACTION_WRENCH, ACTION_ROTOR_SPEEDS = 0.0, 1.0, 2.0, 3.0
+"""Values of the ``action_level`` setting: what the seven floats of ``x`` ``action`` are
+(:func:`agent_command`): nothing; a residual added to the built-in controller's wrench
+``(u [N], Γ [N·m] body)`` and arm torques [N·m]; the wrench and arm torques themselves; the
+four rotor speed set points [rad/s] and the arm torques [N·m]."""
 
 ESTIMATOR_WINDOW, ESTIMATOR_ONLINE = 1.0, 2.0
 """Values of the ``estimator_kind`` setting (0.0: no estimator)."""
@@ -99,6 +109,7 @@ X, NX = _layout([
     ("mass_hat_kg", 0), ("arm_mass_hat_kg", 0), ("rotor_factor_on", 0), ("rotor_factor", 4),
     ("observer_z_Nms", 3),
     ("noise_on", 0), ("noise_attitude_on", 0), ("noise", 12),
+    ("action", 7),
 ])
 """Per-vehicle controller, estimator and actuator state: ∫e [m·s], servo reference [rad] and
 rate [rad/s], m̂l [kg], switched flag, window sum [kg] and count, estimate [kg], rotor speeds
@@ -107,7 +118,8 @@ unknown to the controller but a fault-aware one; flag 0: all healthy), the torqu
 momentum z [N·m·s]; the sensor noise of the step (flag 0: perfect sensors; attitude flag 0:
 the attitude is read exactly; the row of :data:`quadmanip.sensors.NOISE_ROW`, written by the
 runner each step: rotation vector [rad], rate [rad/s], position [m], velocity [m/s]), see
-:func:`sense`."""
+:func:`sense`; an outside agent's command, held until it writes another (read with the
+``action_level`` setting of :data:`P`: :func:`agent_command`)."""
 
 REF, NREF = _layout([("position_world_m", 3), ("yaw_rad", 0), ("arm_targets_rad", 3)])
 """The reference of the step: position [m] (world), yaw [rad], arm joint targets [rad]."""
@@ -155,6 +167,7 @@ P_OBS_L, P_OBS_LIM = P["observer_bandwidth_rad_s"], _start(P["observer_limit_Nm"
 P_COUPLING = P["coupling_on"]
 P_GEO_ON, P_GEO = P["geometric_on"], _start(P["geometric"])
 P_FAULT_AWARE, P_BEARING = P["fault_aware"], _start(P["rotor_bearing_rad"])
+P_ACTION_LEVEL = P["action_level"]
 X_INT = _start(X["position_integral_m_s"])
 X_REF, X_RATE = _start(X["servo_reference_rad"]), _start(X["servo_reference_rate_rad_s"])
 X_LOAD, X_SWITCHED = X["load_mass_hat_kg"], X["switched"]
@@ -165,6 +178,7 @@ X_MASS, X_ARM_MASS = X["mass_hat_kg"], X["arm_mass_hat_kg"]
 X_FACTOR_ON, X_FACTOR = X["rotor_factor_on"], _start(X["rotor_factor"])
 X_OBS_Z = _start(X["observer_z_Nms"])
 X_NOISE_ON, X_NOISE_ATT, X_NOISE = X["noise_on"], X["noise_attitude_on"], _start(X["noise"])
+X_ACTION = _start(X["action"])
 O = {name: _start(entry) for name, entry in OUT.items()}
 O_THRUST, O_TORQUE, O_ARM = O["thrust_cmd_N"], O["torque_cmd_Nm"], O["arm_torque_Nm"]
 O_U_APP, O_TQ_APP, O_SPEED = O["thrust_applied_N"], O["torque_applied_Nm"], O["rotor_speed_rad_s"]
@@ -398,6 +412,13 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
     wrench = (fo[F_THRUST], fo[F_TORQUE], fo[F_TORQUE + 1], fo[F_TORQUE + 2])
     if aware:
         wrench = fault_aware_wrench(wrench, factor, p[P_B], p[P_K], p[P_D])
+    # --- an outside agent's command (quadmanip.envs), on top of or in place of the laws'
+    level = p[P_ACTION_LEVEL]
+    if level != ACTION_NONE:
+        wrench, torque, sat = agent_command(
+            level, x[X_ACTION:X_ACTION + 7], wrench, torque,
+            (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_B], p[P_K], p[P_D],
+            p[P_SMAX2])
     # --- load estimator (the window average of u (R e3)·e3 / g, or the online RLS); a new
     # estimate asks the runner for the bumpless switch
     out[O_NEW] = 0.0
@@ -434,8 +455,12 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
             out[O_NEW], out[O_NEW_KG] = 1.0, value
     # --- mixer and motors
     b, k, d = p[P_B], p[P_K], p[P_D]
-    _, speed, produced, rotor_sat = mixer_allocate(wrench, b, k, d, p[P_SMAX2],
-                                                   p[P_ATT_FIRST] != 0.0)
+    if level == ACTION_ROTOR_SPEEDS:  # the agent's speed set points, past the mixer
+        speed, produced, rotor_sat = agent_rotor_speeds(x[X_ACTION:X_ACTION + 4], b, k, d,
+                                                        p[P_SMAX2])
+    else:
+        _, speed, produced, rotor_sat = mixer_allocate(wrench, b, k, d, p[P_SMAX2],
+                                                       p[P_ATT_FIRST] != 0.0)
     tau_m = p[P_TAU]
     if tau_m > 0.0:
         speed = motor_lag_step(
@@ -475,6 +500,48 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
         x[X_RATE + i] = rate_next[i]
     for i in range(4):
         x[X_SPEED + i] = speed[i]
+
+
+@kernel
+def agent_rotor_speeds(speed_cmd_rad_s, b, k, d, speed_sq_max):
+    """Rotor speed set points [rad/s] of an outside agent, clipped to ``[0, ω_max]``
+    (``speed_sq_max`` = ω_max² [rad²/s²]): the speeds (4-tuple), the wrench
+    ``(u [N], Γ [N·m])`` they produce at full health (:func:`mixer_wrench`), and which were
+    clipped."""
+    top = math.sqrt(speed_sq_max)
+    s0 = min(max(speed_cmd_rad_s[0], 0.0), top)
+    s1 = min(max(speed_cmd_rad_s[1], 0.0), top)
+    s2 = min(max(speed_cmd_rad_s[2], 0.0), top)
+    s3 = min(max(speed_cmd_rad_s[3], 0.0), top)
+    clipped = (s0 != speed_cmd_rad_s[0], s1 != speed_cmd_rad_s[1], s2 != speed_cmd_rad_s[2],
+               s3 != speed_cmd_rad_s[3])
+    return (s0, s1, s2, s3), mixer_wrench((s0 * s0, s1 * s1, s2 * s2, s3 * s3), b, k, d), clipped
+
+
+@kernel
+def agent_command(level, action, wrench, arm_torque_Nm, effort_limit_Nm, b, k, d, speed_sq_max):
+    """The wrench ``(u [N], Γ [N·m] body)`` sent to the mixer and the arm torques [N·m]
+    (clipped to ``±effort_limit_Nm``, with which were clipped) when an outside agent commands
+    at ``level`` (:data:`ACTION_RESIDUAL`: ``action`` (7 floats: u, Γ, arm torques) added to
+    the built-in laws' ``wrench`` and ``arm_torque_Nm``; :data:`ACTION_WRENCH`: ``action`` in
+    their place; :data:`ACTION_ROTOR_SPEEDS`: ``action[0:4]`` are rotor speed set points
+    [rad/s], the wrench is theirs (:func:`agent_rotor_speeds`), ``action[4:7]`` the arm
+    torques)."""
+    if level == ACTION_RESIDUAL:
+        w = (wrench[0] + action[0], wrench[1] + action[1], wrench[2] + action[2],
+             wrench[3] + action[3])
+        a0, a1, a2 = (arm_torque_Nm[0] + action[4], arm_torque_Nm[1] + action[5],
+                      arm_torque_Nm[2] + action[6])
+    elif level == ACTION_WRENCH:
+        w = (action[0] + 0.0, action[1] + 0.0, action[2] + 0.0, action[3] + 0.0)
+        a0, a1, a2 = action[4], action[5], action[6]
+    else:
+        w = agent_rotor_speeds(action[0:4], b, k, d, speed_sq_max)[1]
+        a0, a1, a2 = action[4], action[5], action[6]
+    lim = effort_limit_Nm
+    torque = (min(max(a0, -lim[0]), lim[0]), min(max(a1, -lim[1]), lim[1]),
+              min(max(a2, -lim[2]), lim[2]))
+    return w, torque, (abs(a0) > lim[0], abs(a1) > lim[1], abs(a2) > lim[2])
 
 
 @kernel

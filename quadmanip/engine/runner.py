@@ -15,6 +15,7 @@ forced steps, the stop rule) and the session that steps them are one state machi
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 
@@ -54,7 +55,9 @@ class EngineData:
     ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle); the sensor
     noise: ``noise_rows`` (one block of :data:`NOISE_BLOCK_STEPS` rows of
     :data:`quadmanip.sensors.NOISE_ROW` per noisy vehicle), ``noise_slot`` (its block, -1:
-    perfect sensors), ``noise_cursor`` (the row of the next step).
+    perfect sensors), ``noise_cursor`` (the row of the next step); ``k0`` (the session's step
+    at which each vehicle took its own first step: every vehicle keeps its own clock,
+    :func:`~.step.vehicle_time_s`).
     """
 
     def __init__(self, vehicles, nq: int, nv: int) -> None:
@@ -91,20 +94,52 @@ class EngineData:
         self.noise_rows = np.zeros((0, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
         self.noise_slot = np.full(n, -1, dtype=np.int64)
         self.noise_cursor = np.zeros(n, dtype=np.int64)
+        self.k0 = np.zeros(n, dtype=np.int64)
+
+    def load_row(self, n: int, veh) -> None:
+        """Row ``n`` set to vehicle ``veh`` before its first step (a vehicle that takes the
+        place of another: :meth:`Session.restart`); its log emptied."""
+        if veh.scenario.n_samples > self.log_t.shape[1]:
+            raise ValueError(
+                f"a vehicle that records {veh.scenario.n_samples} samples cannot take a row "
+                f"of this session, whose logs hold {self.log_t.shape[1]}; accepted: a "
+                f"scenario of at most that many samples (duration_s / dt_s / record_every)")
+        self.p[n], self.x[n], self.ref[n] = veh.p, veh.x, veh.ref
+        self.q[n], self.v[n] = veh.q, veh.v
+        self.true[n] = 0.0
+        self.out[n] = 0.0
+        self.m0[n] = 0.0
+        self.m1[n] = 0.0
+        self.nle[n] = 0.0
+        self.work[n] = 0.0
+        self.ref_next[n] = self.ref[n, 0:3]
+        self.cos_tilt_min[n] = veh.cos_tilt_min
+        self.max_distance_m[n] = veh.max_distance_m
+        self.max_body_rate_rad_s[n] = veh.max_body_rate_rad_s
+        self.every[n] = veh.every
+        self.aero[n] = veh.aero
+        self.flags[n] = 0
+        self.log_t[n] = np.nan
+        self.log_q[n] = np.nan
+        self.log_v[n] = np.nan
+        self.log_out[n] = np.nan
+        self.count[n] = 0
+        self.noise_slot[n] = -1
+        self.noise_cursor[n] = 0
 
 
 class _TrueLoad:
     """What the events change on the plant side of one vehicle: ``set_load_mass`` picks the
     pool's plant of that true load (the pool's models are never changed)."""
 
-    def __init__(self, runner, index: int, load_mass_kg: float) -> None:
-        self._runner, self._index = runner, index
+    def __init__(self, runner, row: int, load_mass_kg: float) -> None:
+        self._runner, self._row = runner, row
         self.set_load_mass(load_mass_kg)
 
     def set_load_mass(self, mass_kg: float) -> None:
-        sc = self._runner.vehicles[self._index].scenario
+        sc = self._runner.vehicles[self._row].scenario
         self.plant = self._runner.pool.get(mass_kg, sc.ground, sc.aero, sc.integrator)
-        self._runner.load_changed(self._index, self.plant)
+        self._runner.load_changed(self._row, self.plant)
 
     @property
     def model(self):
@@ -127,27 +162,53 @@ class _Runner:
             rotors.thrust_coefficient_N_s2, rotors.drag_coefficient_Nm_s2, rotors.arm_length_m,
             rotors.rotor_inertia_kgm2,
         ])
-        for veh in vehicles:
-            veh.world = World(_TrueLoad(self, veh.index, veh.scenario.load_mass_true_kg), None,
-                              veh.scenario.load_mass_true_kg)
-            veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps,
-                                         model=veh.model)
-            veh.factor_seen = None
-            veh.sensors_seen = None
         self.active = list(range(len(vehicles)))
         self.forced: list[int] = []
         self.near_ground: set[int] = set()  # vehicles whose next step may touch the ground
+        self.noise_slots: dict[int, int] = {}  # row -> its block of noise rows, once drawn
         for n, veh in enumerate(vehicles):
-            contact = self.plants[n].contact
-            if contact is not None and contact.may_touch(veh.q, veh.v, veh.dt):
-                self.near_ground.add(n)
-                self.forced.append(n)
+            self.setup(n, veh)
         self.start_state: dict[int, tuple] = {}
         self.forced_errors: dict[int, str] = {}
         self.next_python_step = 0
         self.leaving: list[int] = []  # forced vehicles that go back to the batched step
 
     # ------------------------------------------------------------------ bookkeeping
+    def setup(self, n: int, veh) -> None:
+        """Row ``n``'s world (its true load's plant), event timeline and contact, before the
+        vehicle's first step."""
+        veh.world = World(_TrueLoad(self, n, veh.scenario.load_mass_true_kg), None,
+                          veh.scenario.load_mass_true_kg)
+        veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps,
+                                     model=veh.model)
+        veh.factor_seen = None
+        veh.sensors_seen = None
+        contact = self.plants[n].contact
+        if contact is not None and contact.may_touch(veh.q, veh.v, veh.dt):
+            self.near_ground.add(n)
+            self.forced.append(n)
+
+    def restart(self, n: int, veh, k: int) -> None:
+        """Vehicle ``veh`` takes row ``n``, its first step at the session's step ``k``."""
+        if veh.pool is not self.pool:
+            raise ValueError("a vehicle that takes a row of a session must be built by the "
+                             "session's builder (Session.build)")
+        self.data.load_row(n, veh)
+        self.data.k0[n] = k
+        self.vehicles[n] = veh
+        self.c_models[n] = (veh.c_model0, veh.c_data0, veh.c_model1, veh.c_data1)
+        if n in self.forced:
+            self.forced.remove(n)
+        self.near_ground.discard(n)
+        self.start_state.pop(n, None)
+        self.forced_errors.pop(n, None)
+        if n in self.leaving:
+            self.leaving.remove(n)
+        self.setup(n, veh)
+        if n not in self.active:
+            bisect.insort(self.active, n)
+        self.groups_dirty = True
+
     def load_changed(self, n: int, plant) -> None:
         self.plants[n] = plant
         contact = plant.contact
@@ -200,10 +261,15 @@ class _Runner:
             (*self.vehicles[n].reaction_models, d.q[n], d.v[n], d.nle[n])
             for n in self.active if self.vehicles[n].reaction_models is not None
         ]
-        self.next_python_step = min(
-            (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
-        )
+        self.next_python_step = self._next_python_step()
         self.groups_dirty = False
+
+    def _next_python_step(self):
+        """The session's next step at which some vehicle needs Python (each vehicle's
+        :meth:`~.build.Vehicle.next_python_step` is on its own clock)."""
+        k0 = self.data.k0
+        return min((self.vehicles[n].next_python_step() + int(k0[n]) for n in self.active),
+                   default=math.inf)
 
     def aba(self, n_threads: int, groups=None) -> None:
         """ABA on the columns of ``groups`` (default: all): ``pin.abaInParallel`` per large
@@ -229,12 +295,14 @@ class _Runner:
                 nle[1] = rnea(r1, e1, q, rates, zero)[0:6]
 
     # ------------------------------------------------------------------ per-vehicle events
-    def python_work(self, k: int) -> None:
-        """Events, reference changes and external forces of the vehicles due at step ``k``."""
+    def python_work(self, k_session: int) -> None:
+        """Events, reference changes and external forces of the vehicles due at the session's
+        step ``k_session`` (each at its own step ``k``)."""
         d = self.data
         forced_before = list(self.forced)
         for n in self.active:
             veh = self.vehicles[n]
+            k = k_session - int(d.k0[n])
             if k >= veh.timeline.next_step:
                 world = veh.world
                 veh.timeline.apply(k, world)
@@ -261,9 +329,7 @@ class _Runner:
         if self.groups_dirty:
             self.regroup()
         else:
-            self.next_python_step = min(
-                (self.vehicles[n].next_python_step() for n in self.active), default=math.inf
-            )
+            self.next_python_step = self._next_python_step()
 
     def sensors_changed(self, n: int, k: int) -> None:
         """Vehicle ``n``'s sensors were set by an event at step ``k``: noisy sensors
@@ -278,10 +344,12 @@ class _Runner:
             veh.noise_refill_step = math.inf
             return
         if d.noise_slot[n] < 0:
-            slot = d.noise_rows.shape[0]
-            grown = np.zeros((slot + 1, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
-            grown[:slot] = d.noise_rows
-            d.noise_rows = grown
+            slot = self.noise_slots.get(n)
+            if slot is None:  # the row's first noisy vehicle: a block of its own
+                slot = self.noise_slots[n] = d.noise_rows.shape[0]
+                grown = np.zeros((slot + 1, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
+                grown[:slot] = d.noise_rows
+                d.noise_rows = grown
             d.noise_slot[n] = slot
         d.x[n, ps.X_NOISE_ON] = 1.0
         d.x[n, ps.X_NOISE_ATT] = 1.0 if sensors.attitude_noise else 0.0
@@ -294,7 +362,7 @@ class _Runner:
         d.noise_cursor[n] = 0
         veh.noise_refill_step = k + NOISE_BLOCK_STEPS
 
-    def forced_step(self, n: int, t: float, dt: float) -> None:
+    def forced_step(self, n: int, dt: float) -> None:
         """The plant step of vehicle ``n`` under external forces or near the ground
         (:meth:`Plant.step`), in place; the state it started from is kept for the stop rule.
         A vehicle whose next step may touch the ground is flagged for the stop rule (its
@@ -342,9 +410,10 @@ class _Runner:
         w = self.data.work[n]
         return w[ROW_Q, : self.nq].copy(), w[ROW_V, : self.nv].copy()
 
-    def flagged(self, k: int, t: float, dt: float) -> None:
-        """The stop rule on the vehicles the screen flagged after step ``k`` (their new state
-        is in ``data.q``, ``data.v``)."""
+    def flagged(self, k_session: int, dt: float) -> None:
+        """The stop rule on the vehicles the screen flagged after the session's step
+        ``k_session`` (their new state is in ``data.q``, ``data.v``; each at its own step
+        ``k``, time ``t`` [s])."""
         from ..stopping import stop_cause
 
         d = self.data
@@ -352,6 +421,8 @@ class _Runner:
             flag = d.flags[n]
             if flag == st.SCREEN_OK:
                 continue
+            k = k_session - int(d.k0[n])
+            t = k * dt
             if flag == st.SCREEN_GROUND:  # a batched vehicle whose next step may touch
                 self.near_ground.add(n)
                 if n not in self.forced:
@@ -407,6 +478,12 @@ class Session:
     :attr:`active` the indices (into ``vehicles``) of the vehicles still flying and
     :meth:`state` a vehicle's current ``(q, v)`` (copies; Pinocchio's layout: position in the
     world frame [m], quaternion xyzw, arm angles [rad]; base velocities in the base frame).
+
+    Every vehicle keeps its own clock: :meth:`restart` puts a new built vehicle in the place
+    of one (ended, stopped or still flying), and it takes its first step, at its time 0, at
+    the session's next step, while the others fly on (how a vector environment resets one
+    episode among many: :mod:`quadmanip.envs`). Its trajectory is that of the same vehicle
+    flown alone (``tests/test_engine_session.py``).
     """
 
     def __init__(self, vehicles, *, n_threads: int = 1, on_sample=None,
@@ -423,7 +500,7 @@ class Session:
         if len(dts) != 1:
             raise ValueError(f"the vehicles of one run need one time step; got {sorted(dts)}")
         self.dt_s = float(dts.pop())
-        self.n_steps_max = max(veh.n_steps for veh in vehicles)
+        self.n_steps_max = max(veh.n_steps for veh in vehicles)  # the session's last step + 1
         self._n_threads = n_threads
         self._on_sample = on_sample
         self._sample_period_s = float(sample_period_s)
@@ -431,7 +508,7 @@ class Session:
         self._position = {id(veh): i for i, veh in enumerate(vehicles)}  # index in vehicles
         self._row = {id(veh): n for n, veh in enumerate(self.built)}  # row in the engine data
         self._first_row = self._row.get(id(vehicles[0]))
-        self._ends = sorted({veh.n_steps for veh in self.built})
+        self._ends = sorted({veh.n_steps for veh in self.built})  # session steps of the ends
         self._parts_active = list(self.parts)
         self._next_sample_t = 0.0
         self.k = 0
@@ -479,17 +556,10 @@ class Session:
         t = k * dt
         on_sample = self._on_sample
         sample_due = on_sample is not None and t + 1e-12 >= self._next_sample_t
-        ends = self._ends
-        if run is not None and ends and k >= ends[0]:
-            while ends and k >= ends[0]:
-                ends.pop(0)
-            for n in list(run.active):
-                if k >= built[n].n_steps:
-                    self._end(n)
         if run is not None and run.active:
             first_row = self._first_row
             sample_row = first_row if sample_due and first_row in run.active else None
-            _engine_step(run, built, k, t, h, c, self._n_threads, on_sample, sample_row)
+            _engine_step(run, built, k, h, c, self._n_threads, on_sample, sample_row)
             if sample_row is not None:
                 self._next_sample_t += self._sample_period_s
         parts_active = self._parts_active
@@ -504,11 +574,73 @@ class Session:
                     parts_active.remove(veh)
                 elif sample is not None:
                     self._next_sample_t += self._sample_period_s
-        self.k = k + 1
+        self.k = k = k + 1
         if self.k >= self.n_steps_max:  # every vehicle's last step is taken
             self._end_all()
             return False
+        ends = self._ends
+        if run is not None and ends and k >= ends[0]:  # vehicles whose last step was this one
+            while ends and k >= ends[0]:
+                ends.pop(0)
+            k0 = run.data.k0
+            for n in list(run.active):
+                if k >= built[n].n_steps + k0[n]:
+                    self._end(n)
         return not self.done
+
+    @property
+    def data(self):
+        """The engine's data (:class:`EngineData`: one row per built vehicle, in the order of
+        ``vehicles``; a component that writes a row between steps, e.g. an environment's
+        action into ``x``, does it here). Only the built vehicles have rows."""
+        if self._run is None:
+            raise ValueError("this session has no built vehicle, hence no engine data")
+        return self._run.data
+
+    def row(self, index: int) -> int:
+        """The engine data's row of ``vehicles[index]`` (a built vehicle)."""
+        n = self._row.get(id(self.vehicles[index]))
+        if n is None:
+            raise ValueError(f"vehicles[{index}] is a vehicle of Python components; only "
+                             f"built vehicles have a row of the engine's data")
+        return n
+
+    def restart(self, index: int, vehicle) -> None:
+        """``vehicle`` (built with the same vehicle parameters and step as this session's:
+        :meth:`quadmanip.engine.build.VehicleBuilder.build`) takes the place of
+        ``vehicles[index]``, a built vehicle, and takes its own first step at the session's
+        next step :attr:`k`. The vehicle it replaces is dropped, flying or not (take its log
+        first, once it ended: :meth:`log_of`)."""
+        if self.closed:
+            raise RuntimeError("this session is closed; start a new one to fly again")
+        n = self.row(index)
+        if vehicle.dt != self.dt_s:
+            raise ValueError(f"a vehicle of step {vehicle.dt} s cannot join a session of step "
+                             f"{self.dt_s} s; accepted: the session's step")
+        run = self._run
+        old = self.built[n]
+        run.restart(n, vehicle, self.k)
+        del self._position[id(old)], self._row[id(old)]
+        self.vehicles[index] = vehicle
+        self.built[n] = vehicle
+        self._position[id(vehicle)] = index
+        self._row[id(vehicle)] = n
+        end = self.k + vehicle.n_steps
+        self.n_steps_max = max(self.n_steps_max, end)
+        if end not in self._ends:
+            bisect.insort(self._ends, end)
+
+    def log_of(self, index: int):
+        """The :class:`~quadmanip.results.SimulationResult` of ``vehicles[index]``, a built
+        vehicle that ended (its scenario's end) or stopped (the stop rule), as
+        :meth:`close` leaves it (wall time 0)."""
+        n = self.row(index)
+        if n in self._run.active:
+            raise ValueError(f"vehicles[{index}] is still flying; accepted: a vehicle that "
+                             f"ended or stopped (not in Session.active)")
+        veh = self.built[n]
+        veh.take_log(self._run.data, n)
+        return veh.result(0.0)
 
     def _end(self, n: int) -> None:
         """Built vehicle ``n`` ends here: its final state is its current one."""
@@ -566,18 +698,18 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
     return session.run(progress_bar)
 
 
-def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> None:
-    """Step ``k`` (time ``t`` [s], ``h`` the step, ``c`` half of it) of the built vehicles;
+def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row) -> None:
+    """The session's step ``k`` (``h`` [s] the step, ``c`` half of it) of the built vehicles;
     ``on_sample(t, q)`` of row ``sample_row`` (unless None) with the state the step starts
-    from."""
+    from, at that vehicle's time ``t`` [s]."""
     d = run.data
     if k >= run.next_python_step or run.groups_dirty:
         run.python_work(k)
     run.crba()
     cols = run.cols
-    if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.nle, d.true, t, d.out, run.idx,
-                          k, d.every, d.count, d.log_t, d.log_q, d.log_v, d.log_out,
-                          d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc,
+    if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.nle, d.true, k, d.k0, h,
+                          d.out, run.idx, d.every, d.count, d.log_t, d.log_q, d.log_v,
+                          d.log_out, d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc,
                           d.noise_slot, d.noise_cursor, d.noise_rows):
         for n in run.active:
             if d.out[n, ps.O_NEW] != 0.0:
@@ -585,7 +717,7 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
                                      d.ref[n], d.m0[n], d.m1[n], d.nle[n],
                                      d.out[n, ps.O_NEW_KG])
     if sample_row is not None:
-        on_sample(t, d.q[sample_row].copy())
+        on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
     n_flagged = 0
     if len(cols):
         run.aba(n_threads)  # the first stage of RKMK4; the one ABA of semi-implicit Euler
@@ -607,7 +739,7 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
     run.start_state.clear()  # this step's starts of the vehicles stepped by their plant
     if run.forced:
         for n in run.forced:
-            run.forced_step(n, t, h)
+            run.forced_step(n, h)
             n_flagged += int(d.flags[n] != st.SCREEN_OK)
         if run.leaving:
             for n in run.leaving:
@@ -616,6 +748,6 @@ def _engine_step(run, built, k, t, h, c, n_threads, on_sample, sample_row) -> No
             run.leaving.clear()
             run.groups_dirty = True
     if n_flagged:
-        run.flagged(k, t, h)
+        run.flagged(k, h)
     if run.groups_dirty and run.active:
         run.regroup()

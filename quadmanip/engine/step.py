@@ -21,8 +21,11 @@ Column buffers are (n, N) arrays in Fortran order (one column per vehicle), as
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..kernels import kernel
 from ..kernels.contact import near_ground
+from ..kernels.flight import FLIGHT_INPUTS
 from ..kernels.plant_step import (
     ROW_Q_STAGE,
     ROW_TAU,
@@ -33,18 +36,22 @@ from ..kernels.plant_step import (
     rkmk4_stage,
 )
 from .paper_step import (
+    I_POS,
+    NX,
     O_ARM,
     O_NEW,
     O_SPEED,
     X_FACTOR,
     X_NOISE,
     paper_control,
+    sense,
     stop_screen,
     truth,
 )
 
-__all__ = ["before_dynamics", "noise_all", "control_all", "begin_all", "stage_all", "final_all",
-           "euler_final_all", "record_all"]
+__all__ = ["before_dynamics", "vehicle_time_s", "noise_all", "control_all", "begin_all",
+           "stage_all", "final_all", "euler_final_all", "record_all", "STATE_OBSERVATION_SIZE",
+           "observe_all"]
 
 SCREEN_OK, SCREEN_CHECK, SCREEN_NON_FINITE, SCREEN_GROUND = 0, 1, 2, 3
 """Codes of :func:`final_all`'s flags: go on; apply the stop rule; the step overflowed; the
@@ -52,12 +59,15 @@ next step may reach the ground (its plant step then evaluates the contact)."""
 
 
 @kernel
-def control_all(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx):
+def control_all(p, x, q, v, ref, m0, m1, nle, true, k, k0, dt_s, out, idx):
     """:func:`~.paper_step.paper_control` and :func:`~.paper_step.truth` of the vehicles
-    ``idx``; returns how many of them ask for a load switch this step."""
+    ``idx`` at the session's step ``k`` (vehicle ``n``'s own step ``k - k0[n]``, time
+    ``(k - k0[n]) · dt_s`` [s]: :func:`vehicle_time_s`); returns how many of them ask for a
+    load switch this step."""
     n_new = 0
     for j in range(len(idx)):
         n = idx[j]
+        t_s = vehicle_time_s(k, k0[n], dt_s)
         paper_control(p[n], x[n], q[n], v[n], ref[n], m0[n], m1[n], nle[n], t_s, out[n])
         truth(m0[n], m1[n], true[n], out[n])
         if out[n, O_NEW] != 0.0:
@@ -83,16 +93,26 @@ def noise_all(x, noise_slot, noise_cursor, noise_rows, idx):
 
 
 @kernel
-def before_dynamics(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx, k, every, count, log_t,
-                    log_q, log_v, log_out, work, rotor_coeffs, aero, cols, qc, vc, tauc,
+def vehicle_time_s(k, k0, dt_s):
+    """The time [s] of a vehicle's own step at the session's step ``k``: its step ``k − k0``
+    (``k0``: the session's step at which the vehicle took its first) times ``dt_s`` [s]. Every
+    vehicle of a session keeps its own clock this way; it equals ``k · dt_s`` for a vehicle
+    that started with the session (``k0 = 0``)."""
+    return (k - k0) * dt_s
+
+
+@kernel
+def before_dynamics(p, x, q, v, ref, m0, m1, nle, true, k, k0, dt_s, out, idx, every, count,
+                    log_t, log_q, log_v, log_out, work, rotor_coeffs, aero, cols, qc, vc, tauc,
                     noise_slot, noise_cursor, noise_rows):
-    """Everything of step ``k`` before the first ABA, in one call: :func:`noise_all` and
-    :func:`control_all` of the vehicles ``idx``, :func:`record_all` of those that record this
-    step, :func:`begin_all` of the batched vehicles ``cols``. Returns :func:`control_all`'s
-    count of load switches."""
+    """Everything of the session's step ``k`` before the first ABA, in one call:
+    :func:`noise_all` and :func:`control_all` of the vehicles ``idx``, :func:`record_all` of
+    those that record this step, :func:`begin_all` of the batched vehicles ``cols``
+    (``k0[n]``: the session's step at which vehicle ``n`` took its first, ``dt_s`` [s]: the
+    step). Returns :func:`control_all`'s count of load switches."""
     noise_all(x, noise_slot, noise_cursor, noise_rows, idx)
-    n_new = control_all(p, x, q, v, ref, m0, m1, nle, true, t_s, out, idx)
-    record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out)
+    n_new = control_all(p, x, q, v, ref, m0, m1, nle, true, k, k0, dt_s, out, idx)
+    record_all(k, k0, dt_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out)
     begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qc, vc, tauc)
     return n_new
 
@@ -190,16 +210,17 @@ def screen_one(q, v, ref_position, cos_tilt_min, max_distance_m, max_body_rate_r
 
 
 @kernel
-def record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out):
-    """Copy step ``k`` (time ``t_s`` [s], the state it starts from, its outputs) of the
-    vehicles ``idx`` that record it (``k`` a multiple of their ``every``) into row
+def record_all(k, k0, dt_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out):
+    """Copy the session's step ``k`` (vehicle ``n``'s own step ``k − k0[n]`` at its time
+    [s], :func:`vehicle_time_s`; the state it starts from, its outputs) of the vehicles
+    ``idx`` that record it (their own step a multiple of their ``every``) into row
     ``count[n]`` of their logs."""
     for j in range(len(idx)):
         n = idx[j]
         c = count[n]
-        if k % every[n] != 0 or c >= log_t.shape[1]:  # (the logs hold every recorded step)
-            continue
-        log_t[n, c] = t_s
+        if (k - k0[n]) % every[n] != 0 or c >= log_t.shape[1]:  # (the logs hold every
+            continue  # recorded step)
+        log_t[n, c] = vehicle_time_s(k, k0[n], dt_s)
         for i in range(q.shape[1]):
             log_q[n, c, i] = q[n, i]
         for i in range(v.shape[1]):
@@ -207,3 +228,26 @@ def record_all(k, t_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_ou
         for i in range(out.shape[1]):
             log_out[n, c, i] = out[n, i]
         count[n] = c + 1
+
+
+STATE_OBSERVATION_SIZE = 19
+"""Floats per vehicle of :func:`observe_all`."""
+
+
+@kernel
+def observe_all(q, v, rows, out):
+    """The exact state of the vehicles ``rows`` as an agent reads it, into ``out[j]``
+    (:data:`STATE_OBSERVATION_SIZE` floats per vehicle): position [m] (world), velocity [m/s]
+    (world, ``R(q) v_lin``), attitude quaternion ``(w, x, y, z)``, body rate [rad/s], arm
+    angles [rad], arm rates [rad/s]: :func:`~.paper_step.sense` with perfect sensors, then
+    the arm's coordinates."""
+    perfect = np.zeros(NX)
+    inp = np.zeros(FLIGHT_INPUTS)
+    for j in range(len(rows)):
+        n = rows[j]
+        sense(q[n], v[n], perfect, inp)
+        for i in range(13):
+            out[j, i] = inp[I_POS + i]
+        for i in range(3):
+            out[j, 13 + i] = q[n, 7 + i]
+            out[j, 16 + i] = v[n, 6 + i]
