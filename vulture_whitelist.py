@@ -89,3 +89,9 @@ _.get_scene  # meshcat.Visualizer.static_html() calls it
 _.mean_return  # IterationRecord.mean_return: mean of the iteration's 2 N returns
 _.max_return  # IterationRecord.max_return: best of them
 _.stopped_early  # TrainResult.stopped_early: whether the callback stopped training
+
+# quadmanip.envs: Gymnasium's API, called by Gymnasium and by users.
+_.write_episode_html  # QuadManipEnv.write_episode_html: the last episode as animation.html
+_._np_random  # gymnasium.vector.VectorEnv's generator, read by its np_random property
+_._np_random_seed  # gymnasium.vector.VectorEnv's seed, read by its np_random_seed property
+_.close_extras  # gymnasium.vector.VectorEnv.close() calls it

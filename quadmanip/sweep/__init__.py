@@ -21,8 +21,10 @@ Random draws (one ``numpy`` generator seeded with ``seed``, so a sweep is reprod
     {distribution = "uniform", low = L, high = H}          # scalar or per component
     {distribution = "normal", mean = M, std = S}
     {distribution = "choice", values = [...]}
-    {distribution = "uniform_quaternion", min_tilt_deg = 0, max_tilt_deg = 180}
+    {distribution = "uniform_quaternion", min_tilt_deg = 0, max_tilt_deg = 180,
+     max_yaw_deg = 180}
         # uniform on S³ (uniform attitude), optionally restricted to a band of tilt of z_b
+        # and a yaw about z_b within ± max_yaw_deg
     {distribution = "uniform_ball", radius = R}            # 3-vector uniform in a ball
 
 TOML file (``quadmanip sweep FILE.toml --out DIR``)::

@@ -49,7 +49,7 @@ def _check_distribution(name: str, dist: Any) -> dict[str, Any]:
         "uniform": ("low", "high"),
         "normal": ("mean", "std"),
         "choice": ("values",),
-        "uniform_quaternion": ("min_tilt_deg", "max_tilt_deg"),
+        "uniform_quaternion": ("min_tilt_deg", "max_tilt_deg", "max_yaw_deg"),
         "uniform_ball": ("radius",),
     }
     if kind not in accepted:
@@ -84,7 +84,10 @@ def _check_distribution(name: str, dist: Any) -> dict[str, Any]:
             raise SweepError(
                 f"{where}: need 0 <= min_tilt_deg <= max_tilt_deg <= 180; got {lo}, {hi}"
             )
-        out.update(min_tilt_deg=lo, max_tilt_deg=hi)
+        yaw = float(_vector_or_scalar(dist.get("max_yaw_deg", 180.0), f"{where}.max_yaw_deg"))
+        if not 0.0 <= yaw <= 180.0:
+            raise SweepError(f"{where}: need 0 <= max_yaw_deg <= 180; got {yaw}")
+        out.update(min_tilt_deg=lo, max_tilt_deg=hi, max_yaw_deg=yaw)
     else:
         radius = float(_vector_or_scalar(dist.get("radius"), f"{where}.radius"))
         if radius < 0:
@@ -106,12 +109,17 @@ def _draw(dist: Mapping[str, Any], rng: np.random.Generator) -> Any:
         direction /= np.linalg.norm(direction)
         return _plain(direction * dist["radius"] * rng.uniform() ** (1.0 / 3.0))
     # uniform_quaternion: z_b uniform on the sphere (cos tilt uniform) within the tilt band,
-    # yaw about z_b uniform: uniform on SO(3) when the band is [0, 180] deg.
+    # yaw about z_b uniform (within ± max_yaw_deg): uniform on SO(3) when the band is
+    # [0, 180] deg and max_yaw_deg 180 (the same draws as a full turn [0, 2π)).
     c_hi = math.cos(math.radians(dist["min_tilt_deg"]))
     c_lo = math.cos(math.radians(dist["max_tilt_deg"]))
     cos_tilt = rng.uniform(c_lo, c_hi)
     azimuth = rng.uniform(0.0, 2.0 * math.pi)
-    yaw = rng.uniform(0.0, 2.0 * math.pi)
+    yaw_max = dist.get("max_yaw_deg", 180.0)
+    if yaw_max >= 180.0:
+        yaw = rng.uniform(0.0, 2.0 * math.pi)
+    else:
+        yaw = rng.uniform(-math.radians(yaw_max), math.radians(yaw_max))
     tilt = math.acos(min(1.0, max(-1.0, cos_tilt)))
     axis = np.array([-math.sin(azimuth), math.cos(azimuth), 0.0])  # tilts e3 towards azimuth
     q_tilt = quat.from_axis_angle(axis, tilt)
