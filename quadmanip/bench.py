@@ -27,6 +27,12 @@ Figures (keys of the JSON file):
   vehicles (:func:`quadmanip.simulate_batch`, random hovers, full closed loop, logs every 10
   steps) against the N = 1 run and against four ``pin.abaInParallel`` calls per step;
   ``peak_memory_mb_n1024`` of a fresh process flying 1024 vehicles;
+* ``env_steps_per_s_n1024``: the vector environment (:mod:`quadmanip.envs`,
+  ``quadmanip/Hover-v0``, zero residual, 10 ms control period: ten physics steps an
+  environment step) at N = 1024 (``env_steps_per_s`` at ``env_n``; 64 with ``--quick``), and
+  ``engine_env_steps_per_s`` the engine alone on the same episodes at the same period
+  (``env_overhead_ratio``: the environment's cost over the engine's); None without the
+  optional extra ``learning``;
 * ``rtf_mujoco_loop``: the same closed loop stepping MuJoCo (RK4, same step, same
   controllers) over the same stretch, and ``mujoco_to_pinocchio_wall_ratio``.
 
@@ -325,6 +331,50 @@ def _batch_figures(quick: bool) -> dict[str, Any]:
     return out
 
 
+def _env_figures(quick: bool) -> dict[str, Any]:
+    """Vector-environment steps per second (``quadmanip/Hover-v0``, zero residual, 10 ms
+    control period) at N = 1024 (64 when quick), and the engine alone on the same episodes
+    (a session of the same vehicles, stepped ten physics steps per environment step)."""
+    try:
+        from .envs import QuadManipVectorEnv
+    except ImportError as exc:  # Gymnasium is the optional extra `learning`
+        return {"env_steps_per_s_n1024": None, "env_note": f"not measured: {exc}"}
+    import numpy as np
+
+    from .engine import Session
+    from .engine import paper_step as ps
+
+    n, periods = (64, 5) if quick else (1024, 20)
+    envs = QuadManipVectorEnv(n, "Hover")
+    envs.reset(seed=0)
+    actions = np.zeros((n, 7))
+    envs.step(actions)  # kernels loaded before the timing
+    t0 = time.perf_counter()
+    for _ in range(periods):
+        envs.step(actions)
+    env_rate = n * periods / (time.perf_counter() - t0)
+    fleet = envs.fleet
+    vehicles = fleet.builder.build(fleet.scenarios, [fleet.config] * n)
+    for veh in vehicles:
+        veh.p[ps.P_ACTION_LEVEL] = fleet.level
+    session = Session(vehicles)
+    for _ in range(fleet.steps_per_period):
+        session.step()
+    t0 = time.perf_counter()
+    for _ in range(periods * fleet.steps_per_period):
+        session.step()
+    engine_rate = n * periods / (time.perf_counter() - t0)
+    session.close()
+    envs.close()
+    return {
+        "env_n": n,
+        "env_steps_per_s_n1024": None if quick else env_rate,
+        "env_steps_per_s": env_rate,
+        "engine_env_steps_per_s": engine_rate,
+        "env_overhead_ratio": engine_rate / env_rate,
+    }
+
+
 def _load_average() -> list[float] | None:
     try:
         return [round(x, 2) for x in os.getloadavg()]
@@ -427,6 +477,8 @@ def _measure(figures: dict[str, Any], quick: bool, announce: _Announcer) -> None
     )
     announce("batched closed loop")
     figures.update(_batch_figures(quick))
+    announce("vector environment")
+    figures.update(_env_figures(quick))
     announce("a comparison's wall time")
     figures.update(_compare_wall(quick))
     announce("MuJoCo closed loop")
@@ -560,6 +612,13 @@ def markdown_table(figures: dict[str, Any]) -> str:
             rows.append((f"{label}, N = {ns}", f"{values} state-steps/s"))
     rows.append(("peak memory, N = 1024 (logs every 10 steps) (`peak_memory_mb_n1024`)",
                  f"{_sig(f.get('peak_memory_mb_n1024'))} MB"))
+    if f.get("env_steps_per_s") is not None:
+        rows.append((f"the vector environment (`quadmanip/Hover-v0`, 10 ms control period), "
+                     f"N = {f.get('env_n')} (`env_steps_per_s_n1024`); the engine alone on "
+                     f"the same episodes",
+                     f"{_sig(f.get('env_steps_per_s'))} and "
+                     f"{_sig(f.get('engine_env_steps_per_s'))} environment steps/s "
+                     f"({_sig(f.get('env_overhead_ratio'), 2)}×)"))
     fraction = f.get("compare_fraction")
     scaled = "" if fraction in (None, 1, 1.0) else f" ({_sig(100 * fraction, 2)} % flown, scaled)"
     rows.append(("the README's comparison, every variant × every built-in scenario "
