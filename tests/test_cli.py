@@ -598,8 +598,15 @@ def test_the_plain_install_runs_and_the_dev_extra_tests():
     for tool in ("mujoco", "pytest", "hypothesis", "ruff", "nbclient"):
         assert tool not in runtime, f"{tool} is a test tool, not a dependency of quadmanip run"
     package_files = [p for p in (REPO / "quadmanip").rglob("*.py") if p.name != "mujoco_plant.py"]
-    for module in sorted(_imported_modules(package_files)):
+    # the Gymnasium environments and the learners: the optional `learning` extra
+    optional = [p for p in package_files if p.parent.name in ("envs", "learning")]
+    for module in sorted(_imported_modules([p for p in package_files if p not in optional])):
         assert _distributions(module) & runtime, f"quadmanip imports {module}: not a dependency"
+    learning = _requirement_closure(project["dependencies"]
+                                    + project["optional-dependencies"]["learning"])
+    for module in sorted(_imported_modules(optional)):
+        assert _distributions(module) & learning, f"quadmanip.envs imports {module}: in no extra"
+    assert learning <= dev, "the dev extra must bring the learning extra (its tests)"
     test_files = list((REPO / "tests").rglob("*.py"))
     local = {p.stem for p in test_files}  # helper modules of the suite (e.g. tests/chromium.py)
     benchmarks = REPO / "tests" / "benchmarks"

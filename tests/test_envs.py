@@ -334,3 +334,52 @@ def test_bad_actions_are_refused_naming_the_value():
     vec.reset(seed=0)
     with pytest.raises(EnvError, match=r"shape \(2, 7\)"):
         vec.step(np.zeros((3, 7)))
+
+
+def test_the_readme_states_the_saved_learning_study():
+    """The README's learning lines are the saved study's (``python -m quadmanip.envs.study
+    --out notebooks/figures``), and what they claim holds in it."""
+    import json
+    import re
+    from pathlib import Path
+
+    from quadmanip.envs.study import HELD_OUT_SEEDS, markdown_summary
+
+    root = Path(__file__).resolve().parents[1]
+    figures = json.loads((root / "notebooks/figures/learning.json").read_text())
+    readme = (root / "README.md").read_text()
+    block = re.search(r"<!-- learning: notebooks/figures/learning.json -->\n(.*?)\n"
+                      r"<!-- /learning -->", readme, re.S)
+    assert block is not None
+    assert block.group(1).strip() == markdown_summary(figures).strip()
+    rows = figures["comparison"]
+    assert rows["paper + learned residual"]["mean_reward"] > rows["paper"]["mean_reward"]
+    assert figures["wall_s"] < 600  # the issue's ten minutes of training
+    assert figures["held_out_seeds"] == [HELD_OUT_SEEDS[0], HELD_OUT_SEEDS[-1]]
+    assert (root / "notebooks/figures/learning.png").stat().st_size > 10_000
+
+
+def test_faults_and_gusts_of_a_scenario_file_fly_at_drawn_times():
+    fault = {"rotor_faults[0].time_s": {"distribution": "uniform", "low": 0.3, "high": 0.5}}
+    env = QuadManipEnv("Hover", scenario="paper_rotor_fault", randomize=fault, duration_s=1.0)
+    result, _ = _episode(env, lambda k: np.zeros(7))
+    (rotor_fault,) = env.scenario.rotor_faults
+    assert 0.3 <= rotor_fault.time_s <= 0.5
+    before = result.t_s < rotor_fault.time_s - 0.01
+    after = result.t_s > rotor_fault.time_s + 0.01
+    # the rotors produce the commanded thrust until the fault, less after it (factor 0.7)
+    np.testing.assert_allclose(result.thrust_applied_N[before], result.thrust_cmd_N[before],
+                               rtol=1e-9)
+    assert np.all(result.thrust_applied_N[after] < result.thrust_cmd_N[after] - 0.1)
+    gust = {"disturbances[1].start_s": {"distribution": "uniform", "low": 0.2, "high": 0.3}}
+    genv = QuadManipEnv("Hover", scenario="paper_gust", randomize=gust, duration_s=1.0)
+    calm = QuadManipEnv("Hover", scenario="paper_gust", duration_s=1.0)  # its gusts at 30+ s
+    g, _ = _episode(genv, lambda k: np.zeros(7))
+    c, _ = _episode(calm, lambda k: np.zeros(7))
+    (d,) = genv.scenario.disturbances  # the push at 30 s is past the episode: dropped
+    assert 0.2 <= d.start_s <= 0.3 and d.force_world_N == (0.0, 1.5, 0.0)
+    assert calm.scenario.disturbances == ()
+    np.testing.assert_array_equal(g.q[g.t_s < 0.2], c.q[c.t_s < 0.2])  # the same episode
+    n = min(g.n_samples, c.n_samples)  # (the gust may make the stop rule end it early)
+    push = g.q[:n, 1] - c.q[:n, 1]  # y [m]: the 1.5 N gust along world y pushes it along y
+    assert push[-1] > 0.05

@@ -25,7 +25,8 @@ from nbclient import NotebookClient
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK_DIR = ROOT / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
-EXPECTED = ("00_model_tour.ipynb", "01_paper_scenario.ipynb", "02_beyond_the_paper.ipynb")
+EXPECTED = ("00_model_tour.ipynb", "01_paper_scenario.ipynb", "02_beyond_the_paper.ipynb",
+            "03_learning.ipynb")
 KERNEL_NAME = "quadmanip-test"
 CELL_TIMEOUT_S = 180
 PROBE = "import os, sys\nprint(repr(sys.executable))\nprint(repr(os.getcwd()))"
@@ -237,3 +238,11 @@ def _check_content(name: str, nb, fast: bool = True) -> None:
         assert f"fast mode: {fast}" in text
         assert "stiff_observer survived: True" in text
         assert "observer cuts the peak error after the drop: True" in text
+    elif name == "03_learning.ipynb":
+        assert len(images) == 2
+        assert f"fast mode: {fast}" in text
+        assert "check_env passed: True" in text
+        assert "zero residual equals paper: True" in text
+        if not fast:  # the README's training run
+            assert "learned beats paper: True" in text
+            assert "120 iterations, 1920 episodes" in text

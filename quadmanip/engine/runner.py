@@ -192,7 +192,7 @@ class _Runner:
         """Vehicle ``veh`` takes row ``n``, its first step at the session's step ``k``."""
         if veh.pool is not self.pool:
             raise ValueError("a vehicle that takes a row of a session must be built by the "
-                             "session's builder (Session.build)")
+                             "session's builder (the VehicleBuilder that built its vehicles)")
         self.data.load_row(n, veh)
         self.data.k0[n] = k
         self.vehicles[n] = veh

@@ -36,9 +36,11 @@ ACTION_LEVELS = {
 }
 """What an action in ``[-1, 1]⁷`` commands (its map to physical units: :meth:`Fleet.scale`):
 
-* ``residual``: added to the built-in controller's command: collective thrust u ± 20 % of the
-  rotors' full thrust [N], body torque Γ ± 25 % of the attitude law's bound [N·m], arm
-  torques ± 25 % of the servos' effort limits [N·m];
+* ``residual``: added to the built-in controller's command: collective thrust u ± 10 % of the
+  rotors' full thrust [N] (1.15 N on the paper's vehicle), body torque Γ ± 5 % of the
+  attitude law's bound [N·m] (0.020, 0.020, 0.0077 N·m), arm torques ± 1 % of the servos'
+  effort limits [N·m] (0.02 N·m: the servos hold the light arm with a few hundredths of a
+  N·m, and a larger constant torque bends it by tenths of a radian);
 * ``wrench``: in its place: u ∈ [0, full thrust] [N], Γ within ± the attitude law's bound
   [N·m] (the mixer allocates them), arm torques within ± the effort limits [N·m];
 * ``rotor_speeds``: the four rotor speed set points ∈ [0, ω_max] [rad/s] (past the mixer;
@@ -104,7 +106,7 @@ class Fleet:
         gamma = np.asarray(config.attitude.outer_limit_Nm, dtype=float)
         if self.level == ps.ACTION_RESIDUAL:
             self.offset = np.zeros(7)
-            self.gain = np.concatenate([[0.2 * thrust_max], 0.25 * gamma, 0.25 * effort])
+            self.gain = np.concatenate([[0.1 * thrust_max], 0.05 * gamma, 0.01 * effort])
         elif self.level == ps.ACTION_WRENCH:
             self.offset = np.concatenate([[0.5 * thrust_max], np.zeros(6)])
             self.gain = np.concatenate([[0.5 * thrust_max], gamma, effort])

@@ -18,7 +18,8 @@ Every task starts near the set point ``(0, 0, 1)`` m (world), ends its episode a
 stop rule (:func:`quadmanip.stopping.stop_cause`: tilt, distance to the reference, body rate,
 crash, non-finite state: ``terminated``) or at its duration (``truncated``), and rewards, per
 control period, ``exp(-½ (‖e‖ / σ)²)`` ∈ (0, 1] of a position error ``e`` [m] (:meth:`reward`).
-An episode shorter than its base scenario drops the events that would come after its end.
+An episode shorter than its base scenario drops the events that would come after its end (a
+force still on at the end ends with it).
 """
 
 from __future__ import annotations
@@ -152,8 +153,10 @@ _PAPER_ARM_TARGETS = [
     {"time_s": 4.0, "angles_deg": [90.0, 90.0, 0.0]},
     {"time_s": 7.0, "angles_deg": [270.0, 90.0, 0.0]},
 ]
-_LIMITS = {"max_tilt_deg": 60.0, "max_distance_m": 1.0, "disturbances": [], "arm_targets": [],
+_LIMITS = {"max_tilt_deg": 60.0, "max_distance_m": 1.0, "arm_targets": [],
            "load_mass_changes": []}
+"""Every task's shape: its stop limits; the arm's moves and the load's changes are the task's
+own (the base scenario's pushes, gusts and rotor faults fly, those before the episode's end)."""
 
 TASKS: dict[str, Task] = {
     task.name: task
@@ -185,11 +188,13 @@ _EVENT_TIMES = {"arm_targets": "time_s", "load_mass_changes": "time_s", "waypoin
 
 def _drop_events_after(data: dict, duration_s: float) -> None:
     """Drop the scenario's events at or after ``duration_s`` [s] (an episode shorter than its
-    base scenario ends before them)."""
+    base scenario ends before them); a force that would last past the end ends with it."""
     for key, time_key in _EVENT_TIMES.items():
         entries = data.get(key)
         if entries:
             data[key] = [e for e in entries if float(e.get(time_key, 0.0)) < duration_s]
+    for force in data.get("disturbances") or ():
+        force["duration_s"] = min(float(force["duration_s"]), duration_s - float(force["start_s"]))
 
 
 def base_scenario(scenario) -> Scenario:
