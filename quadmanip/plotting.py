@@ -215,9 +215,9 @@ def running_load_estimate(
     and releases ``m̂l = mean − m0`` (clamped at 0 kg) at ``switch_time_s``. This replays it
     on the recorded series: ``thrust_cmd_N`` (u [N]), the base attitude (``(R e3)·e3 =
     1 − 2 (x² + y²)`` of the recorded quaternion), g = :data:`quadmanip.params.GRAVITY` and the
-    scenario's window, with the window membership of
-    :meth:`quadmanip.scenario.Disturbance.is_active` (times ``t_k = k dt`` compared with
-    :data:`~quadmanip.scenario.TIME_TOLERANCE_S`).
+    scenario's window, through the estimator's own update
+    (:func:`quadmanip.kernels.estimation.thrust_average_update`: its window test and its sum,
+    never its release).
 
     ``m0`` [kg]: ``mass_without_load_kg`` if given; otherwise the default vehicle's
     (:attr:`quadmanip.params.VehicleParams.mass_without_load_kg`, the vehicle of
@@ -230,18 +230,28 @@ def running_load_estimate(
     ``record_every > 1`` it averages the recorded samples only, and with sensor noise the
     estimator saw the measured attitude, not the recorded true one.
     """
+    from .kernels.estimation import thrust_average_update
+
     sc = result.scenario
     start, end = sc.estimator_window_start_s, sc.estimator_window_end_s
     t = result.t_s
-    inside = (t >= start - TIME_TOLERANCE_S) & (t < end - TIME_TOLERANCE_S)
-    if not sc.estimate_load:
-        inside[:] = False
-    quat_wxyz = result.quat_wxyz()[inside]
-    x, y = quat_wxyz[:, 1], quat_wxyz[:, 2]
+    near = np.flatnonzero((t >= start - 1e-6) & (t < end + 1e-6)) if sc.estimate_load else []
+    quats = result.quat_wxyz()
+    inside, total_kg, running_total_kg = [], [], []
+    mass_sum, count = 0.0, 0
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging run may hold 1e308
-        vertical = 1.0 - 2.0 * (x * x + y * y)  # (R e3)·e3
-        total_kg = result.thrust_cmd_N[inside] * vertical / GRAVITY
-        running_total_kg = np.cumsum(total_kg) / np.arange(1, total_kg.size + 1)
+        for i in near:  # the estimator's own update (its window test), never its release
+            sample = (float(t[i]), float(result.thrust_cmd_N[i]), quats[i], start, end,
+                      math.inf, 0.0, GRAVITY)
+            alone, counted, _, _ = thrust_average_update(0.0, 0, False, 0.0, *sample)
+            if counted:  # a sample of the window: u (R e3)·e3 / g [kg]
+                mass_sum, count, _, _ = thrust_average_update(mass_sum, count, False, 0.0,
+                                                              *sample)
+                inside.append(i)
+                total_kg.append(alone)
+                running_total_kg.append(mass_sum / count)
+    inside = np.asarray(inside, dtype=np.int64)
+    total_kg, running_total_kg = np.asarray(total_kg), np.asarray(running_total_kg)
     if mass_without_load_kg is not None:
         m0, source = float(mass_without_load_kg), "given"
     else:
