@@ -29,8 +29,9 @@ Figures (keys of the JSON file):
   ``peak_memory_mb_n1024`` of a fresh process flying 1024 vehicles;
 * ``env_steps_per_s_n1024``: the vector environment (:mod:`quadmanip.envs`,
   ``quadmanip/Hover-v0``, zero residual, 10 ms control period: ten physics steps an
-  environment step) at N = 1024 (``env_steps_per_s`` at ``env_n``; 64 with ``--quick``), and
-  ``engine_env_steps_per_s`` the engine alone on the same episodes at the same period
+  environment step) at N = 1024 with 2 ABA threads (``env_steps_per_s`` at ``env_n``; 64
+  with ``--quick``; ``env_steps_per_s_1thread`` with one), and ``engine_env_steps_per_s``
+  (``_1thread``) the engine alone on the same episodes at the same period
   (``env_overhead_ratio``: the environment's cost over the engine's); None without the
   optional extra ``learning``;
 * ``rtf_mujoco_loop``: the same closed loop stepping MuJoCo (RK4, same step, same
@@ -333,8 +334,9 @@ def _batch_figures(quick: bool) -> dict[str, Any]:
 
 def _env_figures(quick: bool) -> dict[str, Any]:
     """Vector-environment steps per second (``quadmanip/Hover-v0``, zero residual, 10 ms
-    control period) at N = 1024 (64 when quick), and the engine alone on the same episodes
-    (a session of the same vehicles, stepped ten physics steps per environment step)."""
+    control period) at N = 1024 (64 when quick) with 2 and 1 ABA threads, and the engine
+    alone on the same episodes (a session of the same vehicles, stepped ten physics steps per
+    environment step)."""
     try:
         from .envs import QuadManipVectorEnv
     except ImportError as exc:  # Gymnasium is the optional extra `learning`
@@ -345,34 +347,34 @@ def _env_figures(quick: bool) -> dict[str, Any]:
     from .engine import paper_step as ps
 
     n, periods = (64, 5) if quick else (1024, 20)
-    envs = QuadManipVectorEnv(n, "Hover")
-    envs.reset(seed=0)
-    actions = np.zeros((n, 7))
-    envs.step(actions)  # kernels loaded before the timing
-    t0 = time.perf_counter()
-    for _ in range(periods):
-        envs.step(actions)
-    env_rate = n * periods / (time.perf_counter() - t0)
-    fleet = envs.fleet
-    vehicles = fleet.builder.build(fleet.scenarios, [fleet.config] * n)
-    for veh in vehicles:
-        veh.p[ps.P_ACTION_LEVEL] = fleet.level
-    session = Session(vehicles)
-    for _ in range(fleet.steps_per_period):
-        session.step()
-    t0 = time.perf_counter()
-    for _ in range(periods * fleet.steps_per_period):
-        session.step()
-    engine_rate = n * periods / (time.perf_counter() - t0)
-    session.close()
-    envs.close()
-    return {
-        "env_n": n,
-        "env_steps_per_s_n1024": None if quick else env_rate,
-        "env_steps_per_s": env_rate,
-        "engine_env_steps_per_s": engine_rate,
-        "env_overhead_ratio": engine_rate / env_rate,
-    }
+    out: dict[str, Any] = {"env_n": n}
+    for threads, suffix in ((2, ""), (1, "_1thread")):
+        envs = QuadManipVectorEnv(n, "Hover", n_threads=threads)
+        envs.reset(seed=0)
+        actions = np.zeros((n, 7))
+        envs.step(actions)  # kernels loaded before the timing
+        t0 = time.perf_counter()
+        for _ in range(periods):
+            envs.step(actions)
+        env_rate = n * periods / (time.perf_counter() - t0)
+        fleet = envs.fleet
+        vehicles = fleet.builder.build(fleet.scenarios, [fleet.config] * n)
+        for veh in vehicles:
+            veh.p[ps.P_ACTION_LEVEL] = fleet.level
+        session = Session(vehicles, n_threads=threads)
+        for _ in range(fleet.steps_per_period):
+            session.step()
+        t0 = time.perf_counter()
+        for _ in range(periods * fleet.steps_per_period):
+            session.step()
+        engine_rate = n * periods / (time.perf_counter() - t0)
+        session.close()
+        envs.close()
+        out[f"env_steps_per_s{suffix}"] = env_rate
+        out[f"engine_env_steps_per_s{suffix}"] = engine_rate
+        out[f"env_overhead_ratio{suffix}"] = engine_rate / env_rate
+    out["env_steps_per_s_n1024"] = None if quick else out["env_steps_per_s"]
+    return out
 
 
 def _load_average() -> list[float] | None:
@@ -410,6 +412,7 @@ STAGES = (
     "closed-loop step parts and start-up",
     "the other kernel path",
     "batched closed loop",
+    "vector environment",
     "a comparison's wall time",
     "MuJoCo closed loop",
 )
@@ -419,7 +422,7 @@ STAGES = (
 def run_benchmark(quick: bool = False, progress=None) -> dict[str, Any]:
     """Measure every figure (see the module docstring); returns them as a dict. With
     ``progress`` (a text stream, e.g. ``sys.stderr``), each stage of :data:`STAGES` is
-    announced there as it starts (``bench 2/7: paper scenario ...``)."""
+    announced there as it starts (``bench 2/8: paper scenario ...``)."""
     figures: dict[str, Any] = {"quick": quick, "machine": machine()}
     try:
         _measure(figures, quick, _Announcer(progress))
@@ -546,6 +549,12 @@ def format_table(figures: dict[str, Any]) -> str:
             )
         )
     rows.append(("batch N = 1024: peak memory [MB]", figures.get("peak_memory_mb_n1024")))
+    n_env = figures.get("env_n")
+    for key, what in (("env_steps_per_s", "2 ABA threads"), ("env_steps_per_s_1thread",
+                                                            "1 ABA thread")):
+        rows.append((f"vector env N = {n_env}, {what} [env steps/s]", figures.get(key)))
+        rows.append((f"engine alone, same episodes, {what} [env steps/s]",
+                     figures.get("engine_" + key)))
     rows.append(("README comparison, all variants x scenarios [s]", figures.get("compare_wall_s")))
     width = max(len(r[0]) for r in rows)
     lines = [machine_line(figures.get("machine", {}))]
@@ -614,11 +623,12 @@ def markdown_table(figures: dict[str, Any]) -> str:
                  f"{_sig(f.get('peak_memory_mb_n1024'))} MB"))
     if f.get("env_steps_per_s") is not None:
         rows.append((f"the vector environment (`quadmanip/Hover-v0`, 10 ms control period), "
-                     f"N = {f.get('env_n')} (`env_steps_per_s_n1024`); the engine alone on "
-                     f"the same episodes",
-                     f"{_sig(f.get('env_steps_per_s'))} and "
-                     f"{_sig(f.get('engine_env_steps_per_s'))} environment steps/s "
-                     f"({_sig(f.get('env_overhead_ratio'), 2)}×)"))
+                     f"N = {f.get('env_n')}, 2 / 1 ABA threads (`env_steps_per_s_n1024`); the "
+                     f"engine alone on the same episodes",
+                     f"{_sig(f.get('env_steps_per_s'))} / "
+                     f"{_sig(f.get('env_steps_per_s_1thread'))} and "
+                     f"{_sig(f.get('engine_env_steps_per_s'))} / "
+                     f"{_sig(f.get('engine_env_steps_per_s_1thread'))} environment steps/s"))
     fraction = f.get("compare_fraction")
     scaled = "" if fraction in (None, 1, 1.0) else f" ({_sig(100 * fraction, 2)} % flown, scaled)"
     rows.append(("the README's comparison, every variant × every built-in scenario "
