@@ -115,8 +115,8 @@ def test_vehicles_leave_the_session_when_their_horizon_ends():
     while session.k < short.n_steps:
         assert session.active == [0, 1]
         assert session.step()
-    assert session.step()  # the short one ends at the start of its step n_steps
-    assert session.active == [0]
+    assert session.active == [0]  # the short one ended right after its last step
+    assert session.step()
     while session.step():
         pass
     assert session.k == long_.n_steps and session.done

@@ -304,6 +304,11 @@ def test_episode_html_is_the_animation_page(tmp_path):
 
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"task": "Hoover"}, "task must be one of"),
+    ({"task": None}, "task must be one of"),
+    ({"duration_s": float("nan")}, "duration_s must be a positive whole multiple"),
+    ({"control_period_s": -0.01}, "control_period_s must be a positive whole multiple"),
+    ({"randomize": ["load_mass_true_kg"]}, "randomize must be a mapping"),
+    ({"scenario": 5}, "scenario must be a built-in name"),
     ({"action_level": "torques"}, "action_level must be one of"),
     ({"control_period_s": 0.0105}, "control_period_s must be a positive whole multiple"),
     ({"duration_s": 0.105}, "duration_s must be a positive whole multiple"),
@@ -328,6 +333,9 @@ def test_bad_actions_are_refused_naming_the_value():
         env.step(np.zeros(6))
     with pytest.raises(EnvError, match="finite"):
         env.step(np.array([0, 0, np.nan, 0, 0, 0, 0]))
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(EnvError, match="num_envs must be a whole number >= 1"):
+            QuadManipVectorEnv(bad, "Hover")
     vec = QuadManipVectorEnv(2, "Hover", duration_s=0.05)
     with pytest.raises(EnvError, match="one seed per sub-environment"):
         vec.reset(seed=[1, 2, 3])

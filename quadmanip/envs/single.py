@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from .fleet import Fleet
-from .tasks import TASKS, EnvError, base_scenario
+from .tasks import TASKS, EnvError, Task, base_scenario
 
 __all__ = ["QuadManipEnv", "check_action", "make_fleet"]
 
@@ -21,10 +21,10 @@ def make_fleet(task, n: int, *, action_level: str, control_period_s: float, dura
     from ..params import VehicleParams
     from ..simulation import ControllerConfig
 
-    if isinstance(task, str):
-        if task not in TASKS:
-            raise EnvError(f"task must be one of {sorted(TASKS)}; got {task!r}")
+    if isinstance(task, str) and task in TASKS:
         task = TASKS[task]
+    elif not isinstance(task, Task):
+        raise EnvError(f"task must be one of {sorted(TASKS)} or a Task; got {task!r}")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise EnvError(f"num_envs must be a whole number >= 1; got {n!r}")
     base = base_scenario(scenario)
