@@ -164,7 +164,7 @@ def test_a_wrench_episode_is_simulate_with_a_controller_that_replays_its_command
         o = obs[0]
         u = weight - 3.0 * o[2] - 2.0 * o[5]
         torque = -0.3 * 2.0 * o[7:10] - 0.05 * o[10:13]
-        arm = -0.5 * o[13:16] - 0.05 * o[16:19]
+        arm = -0.02 * o[13:16] - 0.001 * o[16:19]
         phys = np.concatenate([[u], torque, arm])
         return (phys - fleet.offset) / fleet.gain
 
@@ -391,3 +391,60 @@ def test_faults_and_gusts_of_a_scenario_file_fly_at_drawn_times():
     n = min(g.n_samples, c.n_samples)  # (the gust may make the stop rule end it early)
     push = g.q[:n, 1] - c.q[:n, 1]  # y [m]: the 1.5 N gust along world y pushes it along y
     assert push[-1] > 0.05
+
+
+_ACTION_LEVEL_RUNS = """
+import sys
+import numpy as np
+from quadmanip import kernels
+from quadmanip.envs import QuadManipEnv
+assert kernels.ACTIVE == sys.argv[2], kernels.ACTIVE
+out = {}
+for level in ("residual", "wrench", "rotor_speeds"):
+    env = QuadManipEnv("ArmSwing", action_level=level, duration_s=1.2)
+    env.reset(seed=3)
+    k = 0
+    while True:
+        a = 0.2 * np.sin(0.3 * k + np.arange(7))
+        if level == "wrench":
+            a[0] += 2.0 * 0.79 * 9.81 / (4 * 5.87e-6 * 700.0**2) - 1.0  # about hover thrust
+        if level == "rotor_speeds":
+            a[0:4] = 0.5 * a[0:4] + 2.0 * 574.0 / 700.0 - 1.0  # about hover speed
+        a[4:7] *= 0.01
+        _, _, term, trunc, _ = env.step(a)
+        k += 1
+        if term or trunc:
+            break
+    r = env.episode_result()
+    out[level + "/q"], out[level + "/v"] = r.q, r.v
+    out[level + "/speed"] = r.rotor_speed_rad_s
+np.savez(sys.argv[1], **out)
+"""
+
+
+@pytest.mark.slow
+def test_each_action_level_flies_the_same_on_both_kernel_paths(tmp_path):
+    """An agent's command goes through the same kernels compiled and in plain Python: the
+    three levels' episodes agree to 1e-10 (relative to max(1, |value|))."""
+    import os
+    import subprocess
+    import sys
+
+    from quadmanip import kernels
+
+    paths = {}
+    for path in ("fast", "pure"):
+        out = tmp_path / f"{path}.npz"
+        env = {**os.environ, "QUADMANIP_KERNELS": path}
+        done = subprocess.run([sys.executable, "-c", _ACTION_LEVEL_RUNS, str(out), path],
+                              env=env, capture_output=True, text=True, timeout=1800)
+        assert done.returncode == 0, done.stderr[-3000:]
+        paths[path] = dict(np.load(out))
+    assert kernels.ACTIVE in paths
+    fast, pure = paths["fast"], paths["pure"]
+    assert set(fast) == set(pure) and len(fast) == 9
+    for key in fast:
+        assert fast[key].shape == pure[key].shape and fast[key].shape[0] >= 50, key
+        scale = np.maximum(1.0, np.abs(fast[key]))
+        assert np.all(np.abs(fast[key] - pure[key]) <= 1e-10 * scale), key
+    assert np.ptp(fast["rotor_speeds/speed"]) > 10.0  # the agent's speeds did change
