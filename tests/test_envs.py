@@ -307,6 +307,7 @@ def test_episode_html_is_the_animation_page(tmp_path):
     ({"task": None}, "task must be one of"),
     ({"duration_s": float("nan")}, "duration_s must be a positive whole multiple"),
     ({"control_period_s": -0.01}, "control_period_s must be a positive whole multiple"),
+    ({"control_period_s": True}, "control_period_s must be a number"),
     ({"randomize": ["load_mass_true_kg"]}, "randomize must be a mapping"),
     ({"scenario": 5}, "scenario must be a built-in name"),
     ({"action_level": "torques"}, "action_level must be one of"),
@@ -339,6 +340,9 @@ def test_bad_actions_are_refused_naming_the_value():
     vec = QuadManipVectorEnv(2, "Hover", duration_s=0.05)
     with pytest.raises(EnvError, match="one seed per sub-environment"):
         vec.reset(seed=[1, 2, 3])
+    for bad in ("ab", [1, -2], [1.5, 2], -1, [True, 2]):
+        with pytest.raises(EnvError, match="seed"):
+            vec.reset(seed=bad)
     vec.reset(seed=0)
     with pytest.raises(EnvError, match=r"shape \(2, 7\)"):
         vec.step(np.zeros((3, 7)))

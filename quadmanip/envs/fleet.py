@@ -60,6 +60,9 @@ the end effector's position less the target [m] (world)."""
 
 OBSERVATION_SIZE = sum(size for _, size in OBSERVATION)
 
+RECORDED_PERIODS = 100_000
+"""Most samples a recorded episode keeps (1000 s at the default 10 ms period; about 80 MB)."""
+
 
 class Fleet:
     """N episodes of ``task``; see the module docstring.
@@ -74,7 +77,8 @@ class Fleet:
         draws: The checked draws (:meth:`Task.check_draws`).
         params, config: The vehicle and the built-in controller's gains.
         record: Whether the engine records each row every control period (the single
-            environment's episode, :meth:`episode_result`); off, a row records one sample.
+            environment's episode, :meth:`episode_result`; every few periods for an episode
+            of more than :data:`RECORDED_PERIODS`); off, a row records one sample.
         n_threads: Threads of ``pin.abaInParallel``.
     """
 
@@ -93,7 +97,9 @@ class Fleet:
         self.steps_per_period = period
         self.duration_s = episode * period * dt
         self.base, self.draws = base, draws
-        self.record_every = period if record else episode * period
+        # every control period, at most RECORDED_PERIODS samples an episode (else every few)
+        every = period * max(1, math.ceil(episode / RECORDED_PERIODS))
+        self.record_every = every if record else episode * period
         self.params, self.config = params, config
         self.n_threads = int(n_threads)
         self.builder = VehicleBuilder(params)
@@ -239,6 +245,8 @@ class Fleet:
 def _whole(value, unit: float, what: str, accepted: str) -> int:
     """``value / unit`` as a whole number ≥ 1, else :class:`EnvError`."""
     try:
+        if isinstance(value, bool):
+            raise TypeError
         ratio = float(value) / unit
     except (TypeError, ValueError):
         raise EnvError(f"{what} must be a number [s]; got {value!r}") from None

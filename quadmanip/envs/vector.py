@@ -66,13 +66,24 @@ class QuadManipVectorEnv(VectorEnv):
               options: dict[str, Any] | None = None):
         if options:
             raise EnvError(f"reset takes no options; got {options!r}")
-        if seed is None or isinstance(seed, (int, np.integer)):
+        if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-        else:
+            if seed is not None and seed < 0:
+                raise EnvError(f"reset(seed=...): a seed must be a whole number >= 0 or None; "
+                               f"got {seed!r}")
+        elif isinstance(seed, (list, tuple, np.ndarray)):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise EnvError(f"reset(seed=...) takes one seed per sub-environment "
                                f"({self.num_envs}); got {len(seeds)}")
+        else:
+            raise EnvError(f"reset(seed=...) takes a whole number >= 0, one per "
+                           f"sub-environment in a list, or None; got {seed!r}")
+        for s in seeds:
+            if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))
+                                  or s < 0):
+                raise EnvError(f"reset(seed=...): a seed must be a whole number >= 0 or None; "
+                               f"got {s!r}")
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
