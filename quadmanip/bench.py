@@ -344,7 +344,6 @@ def _env_figures(quick: bool) -> dict[str, Any]:
     import numpy as np
 
     from .engine import Session
-    from .engine import paper_step as ps
 
     n, periods = (64, 5) if quick else (1024, 20)
     out: dict[str, Any] = {"env_n": n}
@@ -358,10 +357,7 @@ def _env_figures(quick: bool) -> dict[str, Any]:
             envs.step(actions)
         env_rate = n * periods / (time.perf_counter() - t0)
         fleet = envs.fleet
-        vehicles = fleet.builder.build(fleet.scenarios, [fleet.config] * n)
-        for veh in vehicles:
-            veh.p[ps.P_ACTION_LEVEL] = fleet.level
-        session = Session(vehicles, n_threads=threads)
+        session = Session(fleet.build(fleet.scenarios), n_threads=threads)
         for _ in range(fleet.steps_per_period):
             session.step()
         t0 = time.perf_counter()

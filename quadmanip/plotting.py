@@ -241,12 +241,12 @@ def running_load_estimate(
     mass_sum, count = 0.0, 0
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging run may hold 1e308
         for i in near:  # the estimator's own update (its window test), never its release
-            sample = (float(t[i]), float(result.thrust_cmd_N[i]), quats[i], start, end,
-                      math.inf, 0.0, GRAVITY)
-            alone, counted, _, _ = thrust_average_update(0.0, 0, False, 0.0, *sample)
-            if counted:  # a sample of the window: u (R e3)·e3 / g [kg]
-                mass_sum, count, _, _ = thrust_average_update(mass_sum, count, False, 0.0,
-                                                              *sample)
+            alone, counted, _, _ = thrust_average_update(
+                0.0, 0, False, 0.0, float(t[i]), float(result.thrust_cmd_N[i]), quats[i],
+                start, end, math.inf, 0.0, GRAVITY)
+            if counted:  # a sample of the window: u (R e3)·e3 / g [kg], added to the sum as
+                mass_sum += alone  # the estimator adds it
+                count += 1
                 inside.append(i)
                 total_kg.append(alone)
                 running_total_kg.append(mass_sum / count)

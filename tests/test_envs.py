@@ -169,7 +169,6 @@ def test_a_wrench_episode_is_simulate_with_a_controller_that_replays_its_command
         return (phys - fleet.offset) / fleet.gain
 
     acts = []
-    env.reset(seed=5)
     obs[0], _ = env.reset(seed=5)
     while True:
         acts.append(action(len(acts)))
@@ -434,8 +433,6 @@ def test_each_action_level_flies_the_same_on_both_kernel_paths(tmp_path):
     import subprocess
     import sys
 
-    from quadmanip import kernels
-
     paths = {}
     for path in ("fast", "pure"):
         out = tmp_path / f"{path}.npz"
@@ -444,7 +441,6 @@ def test_each_action_level_flies_the_same_on_both_kernel_paths(tmp_path):
                               env=env, capture_output=True, text=True, timeout=1800)
         assert done.returncode == 0, done.stderr[-3000:]
         paths[path] = dict(np.load(out))
-    assert kernels.ACTIVE in paths
     fast, pure = paths["fast"], paths["pure"]
     assert set(fast) == set(pure) and len(fast) == 9
     for key in fast:

@@ -455,9 +455,10 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
             out[O_NEW], out[O_NEW_KG] = 1.0, value
     # --- mixer and motors
     b, k, d = p[P_B], p[P_K], p[P_D]
-    if level == ACTION_ROTOR_SPEEDS:  # the agent's speed set points, past the mixer
-        speed, produced, rotor_sat = agent_rotor_speeds(x[X_ACTION:X_ACTION + 4], b, k, d,
-                                                        p[P_SMAX2])
+    if level == ACTION_ROTOR_SPEEDS:  # the agent's speed set points, past the mixer; the
+        # wrench they produce at full health is agent_command's
+        speed, rotor_sat = agent_rotor_speeds(x[X_ACTION:X_ACTION + 4], p[P_SMAX2])
+        produced = wrench
     else:
         _, speed, produced, rotor_sat = mixer_allocate(wrench, b, k, d, p[P_SMAX2],
                                                        p[P_ATT_FIRST] != 0.0)
@@ -503,11 +504,9 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
 
 
 @kernel
-def agent_rotor_speeds(speed_cmd_rad_s, b, k, d, speed_sq_max):
+def agent_rotor_speeds(speed_cmd_rad_s, speed_sq_max):
     """Rotor speed set points [rad/s] of an outside agent, clipped to ``[0, ω_max]``
-    (``speed_sq_max`` = ω_max² [rad²/s²]): the speeds (4-tuple), the wrench
-    ``(u [N], Γ [N·m])`` they produce at full health (:func:`mixer_wrench`), and which were
-    clipped."""
+    (``speed_sq_max`` = ω_max² [rad²/s²]): the speeds (4-tuple) and which were clipped."""
     top = math.sqrt(speed_sq_max)
     s0 = min(max(speed_cmd_rad_s[0], 0.0), top)
     s1 = min(max(speed_cmd_rad_s[1], 0.0), top)
@@ -515,7 +514,7 @@ def agent_rotor_speeds(speed_cmd_rad_s, b, k, d, speed_sq_max):
     s3 = min(max(speed_cmd_rad_s[3], 0.0), top)
     clipped = (s0 != speed_cmd_rad_s[0], s1 != speed_cmd_rad_s[1], s2 != speed_cmd_rad_s[2],
                s3 != speed_cmd_rad_s[3])
-    return (s0, s1, s2, s3), mixer_wrench((s0 * s0, s1 * s1, s2 * s2, s3 * s3), b, k, d), clipped
+    return (s0, s1, s2, s3), clipped
 
 
 @kernel
@@ -525,8 +524,8 @@ def agent_command(level, action, wrench, arm_torque_Nm, effort_limit_Nm, b, k, d
     at ``level`` (:data:`ACTION_RESIDUAL`: ``action`` (7 floats: u, Γ, arm torques) added to
     the built-in laws' ``wrench`` and ``arm_torque_Nm``; :data:`ACTION_WRENCH`: ``action`` in
     their place; :data:`ACTION_ROTOR_SPEEDS`: ``action[0:4]`` are rotor speed set points
-    [rad/s], the wrench is theirs (:func:`agent_rotor_speeds`), ``action[4:7]`` the arm
-    torques)."""
+    [rad/s] (:func:`agent_rotor_speeds`), the wrench is the one they produce at full health
+    (:func:`mixer_wrench`), ``action[4:7]`` the arm torques)."""
     if level == ACTION_RESIDUAL:
         w = (wrench[0] + action[0], wrench[1] + action[1], wrench[2] + action[2],
              wrench[3] + action[3])
@@ -536,7 +535,8 @@ def agent_command(level, action, wrench, arm_torque_Nm, effort_limit_Nm, b, k, d
         w = (action[0] + 0.0, action[1] + 0.0, action[2] + 0.0, action[3] + 0.0)
         a0, a1, a2 = action[4], action[5], action[6]
     else:
-        w = agent_rotor_speeds(action[0:4], b, k, d, speed_sq_max)[1]
+        s = agent_rotor_speeds(action[0:4], speed_sq_max)[0]
+        w = mixer_wrench((s[0] * s[0], s[1] * s[1], s[2] * s[2], s[3] * s[3]), b, k, d)
         a0, a1, a2 = action[4], action[5], action[6]
     lim = effort_limit_Nm
     torque = (min(max(a0, -lim[0]), lim[0]), min(max(a1, -lim[1]), lim[1]),

@@ -62,23 +62,23 @@ class EngineData:
 
     def __init__(self, vehicles, nq: int, nv: int) -> None:
         n = len(vehicles)
-        self.p = np.array([veh.p for veh in vehicles], dtype=float)
-        self.x = np.array([veh.x for veh in vehicles], dtype=float)
-        self.ref = np.array([veh.ref for veh in vehicles], dtype=float)
+        self.p = np.zeros((n, ps.NP))
+        self.x = np.zeros((n, ps.NX))
+        self.ref = np.zeros((n, ps.NREF))
         self.true = np.zeros((n, ps.NTRUE))
         self.out = np.zeros((n, ps.NOUT))
-        self.q = np.array([veh.q for veh in vehicles], dtype=float)
-        self.v = np.array([veh.v for veh in vehicles], dtype=float)
+        self.q = np.zeros((n, nq))
+        self.v = np.zeros((n, nv))
         self.m0 = np.zeros((n, nv, nv))
         self.m1 = np.zeros((n, nv, nv))
         self.nle = np.zeros((n, 2, 6))
         self.work = np.zeros((n, WORK_ROWS, nq))
-        self.ref_next = self.ref[:, 0:3].copy()
-        self.cos_tilt_min = np.array([veh.cos_tilt_min for veh in vehicles])
-        self.max_distance_m = np.array([veh.max_distance_m for veh in vehicles])
-        self.max_body_rate_rad_s = np.array([veh.max_body_rate_rad_s for veh in vehicles])
-        self.every = np.array([veh.every for veh in vehicles], dtype=np.int64)
-        self.aero = np.array([veh.aero for veh in vehicles], dtype=float)
+        self.ref_next = np.zeros((n, 3))
+        self.cos_tilt_min = np.zeros(n)
+        self.max_distance_m = np.zeros(n)
+        self.max_body_rate_rad_s = np.zeros(n)
+        self.every = np.zeros(n, dtype=np.int64)
+        self.aero = np.zeros((n, len(vehicles[0].aero)))
         self.ground_ceiling_m = np.full(n, -np.inf)  # set with each vehicle's plant
         self.flags = np.zeros(n, dtype=np.int64)
         self.qc = np.zeros((nq, n), order="F")
@@ -95,6 +95,20 @@ class EngineData:
         self.noise_slot = np.full(n, -1, dtype=np.int64)
         self.noise_cursor = np.zeros(n, dtype=np.int64)
         self.k0 = np.zeros(n, dtype=np.int64)
+        for row, veh in enumerate(vehicles):
+            self._set_row(row, veh)
+
+    def _set_row(self, n: int, veh) -> None:
+        """Row ``n``'s settings and start from vehicle ``veh``: its packed rows, state,
+        reference, stop limits, recording period and air."""
+        self.p[n], self.x[n], self.ref[n] = veh.p, veh.x, veh.ref
+        self.q[n], self.v[n] = veh.q, veh.v
+        self.ref_next[n] = self.ref[n, 0:3]
+        self.cos_tilt_min[n] = veh.cos_tilt_min
+        self.max_distance_m[n] = veh.max_distance_m
+        self.max_body_rate_rad_s[n] = veh.max_body_rate_rad_s
+        self.every[n] = veh.every
+        self.aero[n] = veh.aero
 
     def load_row(self, n: int, veh) -> None:
         """Row ``n`` set to vehicle ``veh`` before its first step (a vehicle that takes the
@@ -104,20 +118,13 @@ class EngineData:
                 f"a vehicle that records {veh.scenario.n_samples} samples cannot take a row "
                 f"of this session, whose logs hold {self.log_t.shape[1]}; accepted: a "
                 f"scenario of at most that many samples (duration_s / dt_s / record_every)")
-        self.p[n], self.x[n], self.ref[n] = veh.p, veh.x, veh.ref
-        self.q[n], self.v[n] = veh.q, veh.v
+        self._set_row(n, veh)
         self.true[n] = 0.0
         self.out[n] = 0.0
         self.m0[n] = 0.0
         self.m1[n] = 0.0
         self.nle[n] = 0.0
         self.work[n] = 0.0
-        self.ref_next[n] = self.ref[n, 0:3]
-        self.cos_tilt_min[n] = veh.cos_tilt_min
-        self.max_distance_m[n] = veh.max_distance_m
-        self.max_body_rate_rad_s[n] = veh.max_body_rate_rad_s
-        self.every[n] = veh.every
-        self.aero[n] = veh.aero
         self.flags[n] = 0
         self.log_t[n] = np.nan
         self.log_q[n] = np.nan

@@ -25,7 +25,7 @@ from ..engine import paper_step as ps
 from ..engine.step import STATE_OBSERVATION_SIZE, observe_all
 from ..model import QuadManipModel
 from ..urdf import END_EFFECTOR_FRAME
-from .tasks import EnvError, Task
+from .tasks import BASE_SIGMA_M, EnvError, Task
 
 __all__ = ["ACTION_LEVELS", "OBSERVATION", "Fleet"]
 
@@ -95,6 +95,7 @@ class Fleet:
         episode = _whole(duration_s, period * dt, "duration_s",
                          f"the control period {period * dt:g} s")
         self.steps_per_period = period
+        self.periods_per_episode = episode
         self.duration_s = episode * period * dt
         self.base, self.draws = base, draws
         # every control period, at most RECORDED_PERIODS samples an episode (else every few)
@@ -104,10 +105,8 @@ class Fleet:
         self.n_threads = int(n_threads)
         self.builder = VehicleBuilder(params)
         self.model = QuadManipModel.from_params(params)  # kinematics of the observations
-        self.ee_frame = self.model.frame_id(END_EFFECTOR_FRAME)
-        rotors = params.rotors
-        omega_max = rotors.max_speed_rad_s
-        thrust_max = 4.0 * rotors.thrust_coefficient_N_s2 * omega_max**2
+        omega_max = params.rotors.max_speed_rad_s
+        thrust_max = params.rotors.max_thrust_N
         effort = np.asarray(params.arm.joint_effort_limit_Nm, dtype=float)
         gamma = np.asarray(config.attitude.outer_limit_Nm, dtype=float)
         if self.level == ps.ACTION_RESIDUAL:
@@ -124,21 +123,30 @@ class Fleet:
         self.scenarios: list = [None] * self.n
         self.targets = np.zeros((self.n, 3))  # end-effector targets [m] (world; Reach)
         self.periods = np.zeros(self.n, dtype=np.int64)  # periods flown in each episode
+        self._rows = np.arange(self.n, dtype=np.int64)
         self._state = np.zeros((self.n, STATE_OBSERVATION_SIZE))
+        self._renderer = None
 
     # ------------------------------------------------------------------ episodes
     def scale(self, actions: np.ndarray) -> np.ndarray:
         """Actions in ``[-1, 1]⁷`` (clipped to it) → physical commands (:data:`ACTION_LEVELS`)."""
         return self.offset + self.gain * np.clip(actions, -1.0, 1.0)
 
+    def build(self, scenarios) -> list:
+        """Engine vehicles of ``scenarios`` that read this fleet's actions (its builder, its
+        gains, its action level)."""
+        try:
+            vehicles = self.builder.build(scenarios, [self.config] * len(scenarios))
+        except ValueError as exc:
+            raise EnvError(f"the episode's scenario cannot fly: {exc}") from None
+        for veh in vehicles:
+            veh.p[ps.P_ACTION_LEVEL] = self.level
+        return vehicles
+
     def _vehicle(self, rng: np.random.Generator, row: int):
         scenario, angles = self.task.episode(self.base, self.draws, rng, self.duration_s,
                                              self.record_every)
-        try:
-            veh = self.builder.build([scenario], [self.config])[0]
-        except ValueError as exc:
-            raise EnvError(f"the episode's scenario cannot fly: {exc}") from None
-        veh.p[ps.P_ACTION_LEVEL] = self.level
+        [veh] = self.build([scenario])
         self.scenarios[row] = scenario
         if angles is not None:  # the end effector at the set point, level, at those angles
             q = self.model.configuration(scenario.pd_world_m, (1.0, 0.0, 0.0, 0.0), angles)
@@ -164,14 +172,19 @@ class Fleet:
         if self.session is not None:
             self.session.close()
             self.session = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     # ------------------------------------------------------------------ stepping
-    def step(self, actions: np.ndarray, rows=None):
-        """Hold ``actions`` ((N, 7) in ``[-1, 1]``) over one control period of the rows
-        ``rows`` (default: all) that still fly; returns ``(observation, reward, terminated,
-        truncated)`` of every row. ``terminated``: the row's vehicle was stopped by its
-        scenario's stop rule in this period; ``truncated``: its episode reached its
-        duration."""
+    def step(self, actions: np.ndarray, restart_rows=(), rngs=()):
+        """Hold ``actions`` ((N, 7) in ``[-1, 1]``) over one control period of the rows that
+        still fly, then start new episodes in ``restart_rows`` (rows whose episode ended
+        before this period, one generator each in ``rngs``: :meth:`restart`); returns
+        ``(observation, reward, terminated, truncated)`` of every row (a restarted row: its
+        new episode's first observation, reward 0). ``terminated``: the row's vehicle was
+        stopped by its scenario's stop rule in this period; ``truncated``: its episode
+        reached its duration."""
         session = self.session
         d = session.data
         active_before = set(session.active)
@@ -190,6 +203,8 @@ class Fleet:
                 terminated[row] = True
             else:
                 truncated[row] = True
+        if len(restart_rows):
+            self.restart(restart_rows, rngs)
         obs = self.observe(terminated)
         reward = np.zeros(self.n)
         reward[live] = self.reward(obs)[live]
@@ -207,9 +222,8 @@ class Fleet:
             for row in np.flatnonzero(stopped):
                 veh = session.vehicles[row]
                 q[row], v[row] = veh.final_q, veh.final_v
-        rows = np.arange(self.n, dtype=np.int64)
         state = self._state
-        observe_all(q, v, rows, state)
+        observe_all(q, v, self._rows, state)
         obs = np.empty((self.n, self.obs_size))
         obs[:, 0:3] = state[:, 0:3] - d.ref_next
         obs[:, 3:13] = state[:, 3:13]
@@ -218,23 +232,33 @@ class Fleet:
         obs[:, 16:19] = state[:, 16:19]
         obs[:, 19] = d.x[:, ps.X_LOAD]
         if self.task.reach:
-            ee = np.array([self._ee_world(q[row]) for row in range(self.n)])
+            ee = np.array([self.model.frame_position_world(q[row], END_EFFECTOR_FRAME)
+                           for row in range(self.n)])
             obs[:, 20:23] = ee - self.targets
         return obs
-
-    def _ee_world(self, q_row: np.ndarray) -> np.ndarray:
-        import pinocchio as pin
-
-        model = self.model
-        pin.forwardKinematics(model.model, model.data, q_row)
-        return pin.updateFramePlacement(model.model, model.data, self.ee_frame).translation
 
     def reward(self, obs: np.ndarray) -> np.ndarray:
         """The task's reward of each row (:meth:`Task.reward` of the position error; for
         ``Reach``, the mean of the base's and the end effector's)."""
         if self.task.reach:
-            return 0.5 * (self.task.reward(obs[:, 0:3], 0.5) + self.task.reward(obs[:, 20:23]))
+            return 0.5 * (self.task.reward(obs[:, 0:3], BASE_SIGMA_M)
+                          + self.task.reward(obs[:, 20:23]))
         return self.task.reward(obs[:, 0:3])
+
+    def render_frame(self, row: int = 0, t_s: float | None = None) -> np.ndarray:
+        """An image of row ``row``'s vehicle (``rgb_array``: its last good state once the
+        stop rule stopped it), with its reference and, for ``Reach``, its target
+        (:class:`~quadmanip.visualization.snapshot.SnapshotRenderer`)."""
+        if self._renderer is None:
+            from ..visualization.snapshot import SnapshotRenderer
+
+            self._renderer = SnapshotRenderer(self.model)
+        d = self.session.data
+        veh = self.session.vehicles[row]
+        q = veh.final_q if veh.diagnostic is not None else d.q[row]
+        target = self.targets[row] if self.task.reach else None
+        return self._renderer.render(q, reference_world_m=d.ref_next[row],
+                                     target_world_m=target, t_s=t_s)
 
     def episode_result(self, row: int = 0):
         """The :class:`~quadmanip.results.SimulationResult` of row ``row``'s episode once it

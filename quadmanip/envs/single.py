@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -101,7 +100,6 @@ class QuadManipEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
         self._done = True
         self._result = None
-        self._renderer = None
         self._obs = None
 
     @property
@@ -165,21 +163,7 @@ class QuadManipEnv(gym.Env):
             return None
         if self._obs is None:
             raise EnvError("call reset() before render()")
-        if self._renderer is None:
-            from ..visualization.snapshot import SnapshotRenderer
-
-            self._renderer = SnapshotRenderer(self.fleet.model)
-        d = self.fleet.session.data
-        session = self.fleet.session
-        veh = session.vehicles[0]
-        q = veh.final_q if veh.diagnostic is not None else d.q[0]
-        t = self._info()["time_s"]
-        return self._renderer.render(q, reference_world_m=d.ref_next[0],
-                                     target_world_m=self.target_world_m,
-                                     t_s=t if math.isfinite(t) else None)
+        return self.fleet.render_frame(0, t_s=self._info()["time_s"])
 
     def close(self):
         self.fleet.close()
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None

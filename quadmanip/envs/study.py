@@ -43,12 +43,13 @@ BUDGET = {"task": "LoadDrop", "duration_s": 6.0, "iterations": 120, "n_direction
 
 @dataclass
 class StudyResult:
-    """A training run: the :class:`~quadmanip.learning.TrainResult`, its wall time [s] and
-    budget (:data:`BUDGET`'s keys)."""
+    """A training run: the :class:`~quadmanip.learning.TrainResult`, its wall time [s],
+    budget (:data:`BUDGET`'s keys) and the control periods of one of its episodes."""
 
     train: Any
     wall_s: float
     budget: dict
+    periods_per_episode: int
 
 
 def _venv(task: str, n: int, duration_s: float, controller: str = "paper"):
@@ -76,7 +77,7 @@ def train_residual(budget: dict | None = None, callback=None) -> StudyResult:
                        noise=b["noise"], seed=b["seed"], bias=True, callback=callback)
     finally:
         venv.close()
-    return StudyResult(result, time.perf_counter() - start, b)
+    return StudyResult(result, time.perf_counter() - start, b, venv.fleet.periods_per_episode)
 
 
 def fly_policy(policy, task: str, seeds, duration_s: float, controller: str = "paper"):
@@ -87,6 +88,7 @@ def fly_policy(policy, task: str, seeds, duration_s: float, controller: str = "p
     its reference while it flew, and whether the stop rule ended it."""
     seeds = list(seeds)
     venv = _venv(task, len(seeds), duration_s, controller)
+    full = venv.fleet.periods_per_episode
     try:
         obs, _ = venv.reset(seed=seeds)
         n = len(seeds)
@@ -105,7 +107,6 @@ def fly_policy(policy, task: str, seeds, duration_s: float, controller: str = "p
             done |= term | trunc
     finally:
         venv.close()
-    full = round(duration_s / 0.01)  # the environments' control period: 10 ms
     return {"returns": returns, "mean_reward": returns / full,
             "rms_error_m": np.sqrt(sq_error / periods), "stopped": stopped}
 
@@ -139,7 +140,7 @@ def learning_figure(study: StudyResult, comparison: dict, path=None):
     from .._files import atomic_write
 
     history = study.train.history
-    periods = study.budget["duration_s"] / 0.01
+    periods = study.periods_per_episode
     fig = Figure(figsize=(11, 4), constrained_layout=True)
     ax1, ax2 = fig.subplots(1, 2, width_ratios=[1.2, 1])
     episodes = [r.episodes for r in history]

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,7 +38,12 @@ from ..sweep.distributions import _check_distribution, _draw
 from ..sweep.errors import SweepError
 from ..sweep.paths import _parse_path, _plain, _set_path
 
-__all__ = ["Task", "TASKS", "EnvError"]
+__all__ = ["Task", "TASKS", "EnvError", "BASE_SIGMA_M"]
+
+
+BASE_SIGMA_M = 0.5
+"""The reward's length scale [m] of the base's position error (every task's;
+:meth:`Task.reward`)."""
 
 
 class EnvError(ValueError):
@@ -79,7 +85,7 @@ class Task:
     shape: Mapping[str, Any] = field(default_factory=dict)
     draws: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     reach: bool = False
-    sigma_m: float = 0.5
+    sigma_m: float = BASE_SIGMA_M
     reach_angles_rad: tuple[tuple[float, float], ...] = ((-math.pi, math.pi), (0.3, 1.6),
                                                           (-1.2, 1.2))
 
@@ -122,7 +128,6 @@ class Task:
                                quat_wxyz=[1.0, 0.0, 0.0, 0.0],
                                linear_velocity_world_m_s=[0.0, 0.0, 0.0],
                                angular_velocity_body_rad_s=[0.0, 0.0, 0.0])
-        data.pop("initial_arm_angles_deg", None)
         data["noise"] = dict(data["noise"], seed=int(rng.integers(2**31)))
         for path, dist in draws.items():
             try:
@@ -198,10 +203,11 @@ def _drop_events_after(data: dict, duration_s: float) -> None:
 
 
 def base_scenario(scenario) -> Scenario:
-    """A base scenario from a built-in name, a TOML path or a :class:`Scenario`."""
+    """A base scenario from a built-in name, a TOML path or a :class:`Scenario`
+    (:func:`~quadmanip.scenario.load_scenario`)."""
     if isinstance(scenario, Scenario):
         return scenario
-    if isinstance(scenario, str):
+    if isinstance(scenario, (str, os.PathLike)):
         try:
             return load_scenario(scenario)
         except (ValueError, OSError) as exc:

@@ -60,7 +60,6 @@ class QuadManipVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator] | None = None
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._renderer = None
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None):
@@ -68,9 +67,6 @@ class QuadManipVectorEnv(VectorEnv):
             raise EnvError(f"reset takes no options; got {options!r}")
         if seed is None or isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
-            if seed is not None and seed < 0:
-                raise EnvError(f"reset(seed=...): a seed must be a whole number >= 0 or None; "
-                               f"got {seed!r}")
         elif isinstance(seed, (list, tuple, np.ndarray)):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
@@ -96,20 +92,17 @@ class QuadManipVectorEnv(VectorEnv):
             raise EnvError("call reset() before step()")
         actions = check_action(actions, (self.num_envs, 7))
         fleet = self.fleet
-        obs, reward, terminated, truncated = fleet.step(actions)
+        # NEXT_STEP: the rows whose episode ended at the last step start their next one
+        # after this period's physics (reward 0, neither terminated nor truncated)
+        reset_rows = np.flatnonzero(self._autoreset)
+        obs, reward, terminated, truncated = fleet.step(
+            actions, reset_rows, [self._rngs[row] for row in reset_rows])
         infos: dict[str, Any] = {}
         if terminated.any():
             causes = np.full(self.num_envs, None, dtype=object)
             for row in np.flatnonzero(terminated):
                 causes[row] = fleet.session.vehicles[row].diagnostic.cause
             infos["stop_cause"], infos["_stop_cause"] = causes, terminated.copy()
-        reset_rows = np.flatnonzero(self._autoreset)
-        if len(reset_rows):  # NEXT_STEP: their new episodes start at the session's next step
-            fleet.restart(reset_rows, [self._rngs[row] for row in reset_rows])
-            obs[reset_rows] = fleet.observe()[reset_rows]
-            reward[reset_rows] = 0.0
-            terminated[reset_rows] = False
-            truncated[reset_rows] = False
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, infos
 
@@ -120,18 +113,7 @@ class QuadManipVectorEnv(VectorEnv):
             return None
         if self._rngs is None:
             raise EnvError("call reset() before render()")
-        if self._renderer is None:
-            from ..visualization.snapshot import SnapshotRenderer
-
-            self._renderer = SnapshotRenderer(self.fleet.model)
-        d = self.fleet.session.data
-        veh = self.fleet.session.vehicles[0]
-        q = veh.final_q if veh.diagnostic is not None else d.q[0]
-        target = self.fleet.targets[0] if self.fleet.task.reach else None
-        return self._renderer.render(q, reference_world_m=d.ref_next[0], target_world_m=target)
+        return self.fleet.render_frame(0)
 
     def close_extras(self, **kwargs):
         self.fleet.close()
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
