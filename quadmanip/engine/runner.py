@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from .._lifeline import raise_if_stop_requested
 from ..events import EventTimeline, World, scenario_events
-from ..kernels.plant_step import ROW_Q, ROW_V, WORK_ROWS
+from ..kernels.plant_step import ROW_Q, ROW_V
 from ..plant import IntegrationError, PlantInput
 from ..results import DivergenceDiagnostic
 from ..sensors import NOISE_ROW_SIZE, NoisySensors
@@ -57,46 +57,45 @@ class EngineData:
     :data:`quadmanip.sensors.NOISE_ROW` per noisy vehicle), ``noise_slot`` (its block, -1:
     perfect sensors), ``noise_cursor`` (the row of the next step); ``k0`` (the session's step
     at which each vehicle took its own first step: every vehicle keeps its own clock,
-    :func:`~.step.vehicle_time_s`).
+    :func:`~.step.vehicle_time_s`); ``rotor_coeffs`` (b, k, d, Jr of the rotors); ``idx``,
+    ``cols`` (the active rows and the batched ones in ABA column order, filled to the counts
+    of :meth:`set_batches`). All but ``noise_rows`` are views of the arena ``F``, ``I``
+    (:mod:`.step`), which the step's compiled calls take.
     """
 
     def __init__(self, vehicles, nq: int, nv: int) -> None:
         n = len(vehicles)
-        self.p = np.zeros((n, ps.NP))
-        self.x = np.zeros((n, ps.NX))
-        self.ref = np.zeros((n, ps.NREF))
-        self.true = np.zeros((n, ps.NTRUE))
-        self.out = np.zeros((n, ps.NOUT))
-        self.q = np.zeros((n, nq))
-        self.v = np.zeros((n, nv))
-        self.m0 = np.zeros((n, nv, nv))
-        self.m1 = np.zeros((n, nv, nv))
-        self.nle = np.zeros((n, 2, 6))
-        self.work = np.zeros((n, WORK_ROWS, nq))
-        self.ref_next = np.zeros((n, 3))
-        self.cos_tilt_min = np.zeros(n)
-        self.max_distance_m = np.zeros(n)
-        self.max_body_rate_rad_s = np.zeros(n)
-        self.every = np.zeros(n, dtype=np.int64)
-        self.aero = np.zeros((n, len(vehicles[0].aero)))
-        self.ground_ceiling_m = np.full(n, -np.inf)  # set with each vehicle's plant
-        self.flags = np.zeros(n, dtype=np.int64)
-        self.qc = np.zeros((nq, n), order="F")
-        self.vc = np.zeros((nv, n), order="F")
-        self.tauc = np.zeros((nv, n), order="F")
-        self.ac = np.zeros((nv, n), order="F")
         n_samples = max(veh.scenario.n_samples for veh in vehicles)
-        self.log_t = np.full((n, n_samples), np.nan)
-        self.log_q = np.full((n, n_samples, nq), np.nan)
-        self.log_v = np.full((n, n_samples, nv), np.nan)
-        self.log_out = np.full((n, n_samples, ps.NOUT), np.nan)
-        self.count = np.zeros(n, dtype=np.int64)
+        shapes = st.float_shapes(n, nq, nv, n_samples, len(vehicles[0].aero))
+        ends = np.cumsum([0] + [math.prod(shape) for shape in shapes])
+        self.F = np.zeros(int(ends[-1]))
+        """The float arena (:data:`~.step.FLOAT_BLOCKS`, :func:`~.step.float_arrays`)."""
+        self.I = np.zeros(st.H_SIZE + len(st.INT_BLOCKS) * n, dtype=np.int64)
+        """The int arena: its header (:data:`~.step.H_SIZE` ints), then the int blocks."""
+        self.I[[st.H_N, st.H_NQ, st.H_NV, st.H_SAMPLES, st.H_AERO]] = (
+            n, nq, nv, n_samples, len(vehicles[0].aero))
+        self.I[st.H_F:st.H_SIZE] = ends
+        for name, view in zip(st.FLOAT_BLOCKS, st.float_arrays(self.F, self.I), strict=True):
+            setattr(self, name, view)
+        self.I[st.H_ACTIVE] = self.I[st.H_BATCHED] = n  # whole blocks, for the views below
+        for name, view in zip(st.INT_BLOCKS, st.int_arrays(self.I), strict=True):
+            setattr(self, name, view)
+        self.set_batches(0, 0, 0)
+        # the ABA columns as abaInParallel reads and writes them: (n, N) in Fortran order
+        self.qc, self.vc = self.qc_rows.T, self.vc_rows.T
+        self.tauc, self.ac = self.tauc_rows.T, self.ac_rows.T
+        self.ground_ceiling_m[:] = -np.inf  # set with each vehicle's plant
+        for log in (self.log_t, self.log_q, self.log_v, self.log_out):
+            log[:] = np.nan
         self.noise_rows = np.zeros((0, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
-        self.noise_slot = np.full(n, -1, dtype=np.int64)
-        self.noise_cursor = np.zeros(n, dtype=np.int64)
-        self.k0 = np.zeros(n, dtype=np.int64)
+        self.noise_slot[:] = -1
         for row, veh in enumerate(vehicles):
             self._set_row(row, veh)
+
+    def set_batches(self, n_active: int, n_batched: int, n_rkmk4: int) -> None:
+        """The arena's counts of active vehicles (the first ``n_active`` of ``idx``), batched
+        ones (of ``cols``) and of those the RKMK4 ones (the first ``n_rkmk4`` of ``cols``)."""
+        self.I[[st.H_ACTIVE, st.H_BATCHED, st.H_RKMK4]] = (n_active, n_batched, n_rkmk4)
 
     def _set_row(self, n: int, veh) -> None:
         """Row ``n``'s settings and start from vehicle ``veh``: its packed rows, state,
@@ -164,11 +163,13 @@ class _Runner:
         self.c_models = [(veh.c_model0, veh.c_data0, veh.c_model1, veh.c_data1)
                          for veh in vehicles]
         self.groups_dirty = True
+        self.aba_all = self.aba_rkmk4 = ([], [])  # ABA calls (regroup)
+        self.n_rkmk4 = self.n_euler = 0  # batched vehicles of each integrator (regroup)
         rotors = self.pool.params.rotors
-        self.rotor_coeffs = np.array([
+        self.data.rotor_coeffs[:] = (
             rotors.thrust_coefficient_N_s2, rotors.drag_coefficient_Nm_s2, rotors.arm_length_m,
             rotors.rotor_inertia_kgm2,
-        ])
+        )
         self.active = list(range(len(vehicles)))
         self.forced: list[int] = []
         self.near_ground: set[int] = set()  # vehicles whose next step may touch the ground
@@ -229,7 +230,6 @@ class _Runner:
         world, integrator): the RKMK4 columns ``cols_rkmk4``, then the semi-implicit Euler
         columns ``cols_euler`` (ABA output ``ac_euler``)."""
         d = self.data
-        self.idx = np.array(self.active, dtype=np.int64)
         batched = [n for n in self.active if n not in self.forced]
         by_plant: dict[int, list[int]] = {}
         for n in batched:
@@ -245,22 +245,30 @@ class _Runner:
                 j0 = len(cols)
                 cols.extend(members)
                 groups.append((plant, j0, len(cols)))
-        self.cols = np.array(cols, dtype=np.int64)
         n_rk = sum(j1 - j0 for plant, j0, j1 in groups if plant.integrator == "rkmk4")
-        self.cols_rkmk4, self.cols_euler = self.cols[:n_rk].copy(), self.cols[n_rk:].copy()
-        self.ac_euler = d.ac[:, n_rk:]
-        self.aba_groups, self.aba_groups_rkmk4 = [], []  # all; those of the RKMK4 stages 2-4
+        d.idx[:len(self.active)] = self.active
+        d.cols[:len(cols)] = cols
+        d.set_batches(len(self.active), len(cols), n_rk)
+        self.n_rkmk4, self.n_euler = n_rk, len(cols) - n_rk
+        # ABA calls: (model, data, q, v, tau, a) of pin.aba per vehicle, (pool, Q, V, TAU, A)
+        # of pin.abaInParallel per large group; all of them, and those of the RKMK4 stages 2-4
+        single, parallel, single_rk, parallel_rk = [], [], [], []
         for plant, j0, j1 in groups:
-            model, data = plant.model.model, plant.model.data
+            rk = plant.integrator == "rkmk4"
             if j1 - j0 >= PARALLEL_MIN_GROUP:
-                views = (d.qc[:, j0:j1], d.vc[:, j0:j1], d.tauc[:, j0:j1], d.ac[:, j0:j1])
-                entries = [(True, self.pool.model_pool(plant), views)]
-            else:
-                entries = [(False, (model, data), (d.qc[:, j], d.vc[:, j], d.tauc[:, j],
-                                                   d.ac[:, j])) for j in range(j0, j1)]
-            self.aba_groups += entries
-            if plant.integrator == "rkmk4":
-                self.aba_groups_rkmk4 += entries
+                call = (self.pool.model_pool(plant), d.qc[:, j0:j1], d.vc[:, j0:j1],
+                        d.tauc[:, j0:j1], d.ac[:, j0:j1])
+                parallel.append(call)
+                if rk:
+                    parallel_rk.append(call)
+                continue
+            model, data = plant.model.model, plant.model.data
+            for j in range(j0, j1):
+                call = (model, data, d.qc[:, j], d.vc[:, j], d.tauc[:, j], d.ac[:, j])
+                single.append(call)
+                if rk:
+                    single_rk.append(call)
+        self.aba_all, self.aba_rkmk4 = (single, parallel), (single_rk, parallel_rk)
         self.crba_rows = [
             (*self.c_models[n], d.q[n], d.m0[n], d.m1[n]) for n in self.active
         ]
@@ -278,28 +286,14 @@ class _Runner:
         return min((self.vehicles[n].next_python_step() + int(k0[n]) for n in self.active),
                    default=math.inf)
 
-    def aba(self, n_threads: int, groups=None) -> None:
-        """ABA on the columns of ``groups`` (default: all): ``pin.abaInParallel`` per large
-        true-load group, ``pin.aba`` per vehicle otherwise."""
-        aba, parallel_aba = pin.aba, pin.abaInParallel
-        for parallel, handle, (qc, vc, tauc, ac) in self.aba_groups if groups is None else groups:
-            if parallel:
-                parallel_aba(n_threads, handle, qc, vc, tauc, ac)
-            else:
-                ac[:] = aba(handle[0], handle[1], qc, vc, tauc)
-
-    def crba(self) -> None:
-        """The controllers' joint-space inertia at loads 0 and 1 kg, per active vehicle."""
-        crba = pin.crba
-        for c0, e0, c1, e1, q, m0, m1 in self.crba_rows:
-            m0[:] = crba(c0, e0, q)
-            m1[:] = crba(c1, e1, q)
-        if self.rnea_rows:  # the arm's velocity terms of its reaction wrench
-            rnea = pin.rnea
-            for r0, e0, r1, e1, rates, zero, q, v, nle in self.rnea_rows:
-                rates[6:9] = v[6:9]
-                nle[0] = rnea(r0, e0, q, rates, zero)[0:6]
-                nle[1] = rnea(r1, e1, q, rates, zero)[0:6]
+    def reaction_terms(self) -> None:
+        """The arm's velocity terms of its reaction wrench (RNEA at the arm rates, no
+        gravity, loads 0 and 1 kg), per vehicle that needs them."""
+        rnea = pin.rnea
+        for r0, e0, r1, e1, rates, zero, q, v, nle in self.rnea_rows:
+            rates[6:9] = v[6:9]
+            nle[0] = rnea(r0, e0, q, rates, zero)[0:6]
+            nle[1] = rnea(r1, e1, q, rates, zero)[0:6]
 
     # ------------------------------------------------------------------ per-vehicle events
     def python_work(self, k_session: int) -> None:
@@ -582,18 +576,40 @@ class Session:
                 elif sample is not None:
                     self._next_sample_t += self._sample_period_s
         self.k = k = k + 1
-        if self.k >= self.n_steps_max:  # every vehicle's last step is taken
+        return self._after_step(k)
+
+    def _after_step(self, k: int) -> bool:
+        """End the vehicles whose last step was the session's step ``k - 1``; whether any
+        still flies."""
+        if k >= self.n_steps_max:  # every vehicle's last step is taken
             self._end_all()
             return False
-        ends = self._ends
+        ends, run = self._ends, self._run
         if run is not None and ends and k >= ends[0]:  # vehicles whose last step was this one
             while ends and k >= ends[0]:
                 ends.pop(0)
-            k0 = run.data.k0
+            k0, built = run.data.k0, self.built
             for n in list(run.active):
                 if k >= built[n].n_steps + k0[n]:
                     self._end(n)
         return not self.done
+
+    def _run_built(self, progress_bar) -> None:
+        """:meth:`run`'s loop when every vehicle is built and nothing samples the flight:
+        :meth:`step`'s work without its per-step checks (the same steps, to the bit)."""
+        run, built, n_threads = self._run, self.built, self._n_threads
+        h = self.dt_s
+        c = 0.5 * h
+        k, ends = self.k, self._ends
+        going = bool(run.active) and k < self.n_steps_max
+        while going:
+            _engine_step(run, built, k, h, c, n_threads, None, None)
+            self.k = k = k + 1
+            going = self._after_step(k) if not ends or k >= ends[0] else bool(run.active)
+            if k % 1000 == 0:
+                raise_if_stop_requested()  # a stop signal whose exception was swallowed
+                if progress_bar is not None:
+                    progress_bar.update(k - progress_bar.n)
 
     @property
     def data(self):
@@ -671,6 +687,10 @@ class Session:
         returns the wall time [s] of the steps. ``progress_bar`` (tqdm) advances by steps."""
         wall_start = time.perf_counter()
         n_max = self.n_steps_max
+        if self.closed:
+            raise RuntimeError("this session is closed; start a new one to fly again")
+        if not self.parts and self._on_sample is None:
+            self._run_built(progress_bar)
         while self.step():
             k = self.k - 1
             if k % 1000 == 999:
@@ -705,19 +725,31 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
     return session.run(progress_bar)
 
 
-def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row) -> None:
+def _aba(calls, n_threads, aba=pin.aba, parallel_aba=pin.abaInParallel) -> None:
+    """The ABA calls ``(single, parallel)`` of :meth:`_Runner.regroup`: ``pin.aba`` per vehicle
+    of a small group, ``pin.abaInParallel`` per large one, into the arena's columns."""
+    single, parallel = calls
+    for model, data, q, v, tau, a in single:
+        a[:] = aba(model, data, q, v, tau)
+    for pool, q, v, tau, a in parallel:
+        parallel_aba(n_threads, pool, q, v, tau, a)
+
+
+def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
+                 crba=pin.crba) -> None:
     """The session's step ``k`` (``h`` [s] the step, ``c`` half of it) of the built vehicles;
     ``on_sample(t, q)`` of row ``sample_row`` (unless None) with the state the step starts
     from, at that vehicle's time ``t`` [s]."""
     d = run.data
     if k >= run.next_python_step or run.groups_dirty:
         run.python_work(k)
-    run.crba()
-    cols = run.cols
-    if st.before_dynamics(d.p, d.x, d.q, d.v, d.ref, d.m0, d.m1, d.nle, d.true, k, d.k0, h,
-                          d.out, run.idx, d.every, d.count, d.log_t, d.log_q, d.log_v,
-                          d.log_out, d.work, run.rotor_coeffs, d.aero, cols, d.qc, d.vc, d.tauc,
-                          d.noise_slot, d.noise_cursor, d.noise_rows):
+    for c0, e0, c1, e1, q, m0, m1 in run.crba_rows:  # the controllers' inertia at 0 and 1 kg
+        m0[:] = crba(c0, e0, q)
+        m1[:] = crba(c1, e1, q)
+    if run.rnea_rows:
+        run.reaction_terms()
+    F, I = d.F, d.I
+    if st.before_dynamics(F, I, d.noise_rows, k, h):
         for n in run.active:
             if d.out[n, ps.O_NEW] != 0.0:
                 built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
@@ -726,23 +758,19 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row) -> None:
     if sample_row is not None:
         on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
     n_flagged = 0
-    if len(cols):
-        run.aba(n_threads)  # the first stage of RKMK4; the one ABA of semi-implicit Euler
-        if len(run.cols_euler):
-            n_flagged = st.euler_final_all(d.work, run.ac_euler, h, run.cols_euler, d.q, d.v,
-                                           d.ref_next, d.cos_tilt_min, d.max_distance_m,
-                                           d.max_body_rate_rad_s, d.ground_ceiling_m, d.flags)
-        cols, groups = run.cols_rkmk4, run.aba_groups_rkmk4
-    if len(cols):
-        st.stage_all(d.work, d.ac, 1, c, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads, groups)
-        st.stage_all(d.work, d.ac, 2, c, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads, groups)
-        st.stage_all(d.work, d.ac, 3, h, cols, d.qc, d.vc, d.tauc)
-        run.aba(n_threads, groups)
-        n_flagged += st.final_all(d.work, d.ac, h, cols, d.q, d.v, d.ref_next,
-                                  d.cos_tilt_min, d.max_distance_m, d.max_body_rate_rad_s,
-                                  d.ground_ceiling_m, d.flags)
+    if run.n_rkmk4 or run.n_euler:
+        _aba(run.aba_all, n_threads)  # the first stage of RKMK4; the one ABA of Euler
+        if run.n_euler:
+            n_flagged = st.euler_end(F, I, h)
+    if run.n_rkmk4:
+        calls = run.aba_rkmk4
+        st.stage_step(F, I, 1, c)
+        _aba(calls, n_threads)
+        st.stage_step(F, I, 2, c)
+        _aba(calls, n_threads)
+        st.stage_step(F, I, 3, h)
+        _aba(calls, n_threads)
+        n_flagged += st.rkmk4_end(F, I, h)
     run.start_state.clear()  # this step's starts of the vehicles stepped by their plant
     if run.forced:
         for n in run.forced:

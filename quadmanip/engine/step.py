@@ -16,7 +16,14 @@ per-vehicle kernels that hold the laws (:mod:`.paper_step`) and the RKMK4 stages
 4. :func:`final_all`: the new state of the RKMK4 vehicles and the stop screen;
 
 Column buffers are (n, N) arrays in Fortran order (one column per vehicle), as
-``abaInParallel`` reads and writes them.
+``abaInParallel`` reads and writes them; the kernels see them as (N, n) rows (the same memory).
+
+The arena: every array of the step lives in two flat arrays, ``F`` (float64) and ``I`` (int64;
+its header says the sizes, the float blocks' offsets and how many vehicles are active and
+batched), and :func:`float_arrays` / :func:`int_arrays` make the named views of them. The
+runner's calls therefore take a handful of arguments whatever they read (a compiled call
+costs about 0.12 µs per array argument to unpack: 30 arguments cost as much as an ABA), and
+:class:`~quadmanip.engine.runner.EngineData` holds the same views under the same names.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from ..kernels.plant_step import (
     ROW_Q_STAGE,
     ROW_TAU,
     ROW_V_STAGE,
+    WORK_ROWS,
     euler_final,
     rkmk4_begin,
     rkmk4_final,
@@ -37,6 +45,10 @@ from ..kernels.plant_step import (
 )
 from .paper_step import (
     I_POS,
+    NOUT,
+    NP,
+    NREF,
+    NTRUE,
     NX,
     O_ARM,
     O_NEW,
@@ -51,7 +63,80 @@ from .paper_step import (
 
 __all__ = ["before_dynamics", "vehicle_time_s", "noise_all", "control_all", "begin_all",
            "stage_all", "final_all", "euler_final_all", "record_all", "STATE_OBSERVATION_SIZE",
-           "observe_all"]
+           "observe_all", "FLOAT_BLOCKS", "INT_BLOCKS", "float_shapes", "float_arrays",
+           "int_arrays", "stage_step", "rkmk4_end", "euler_end", "H_SIZE"]
+
+FLOAT_BLOCKS = ("p", "x", "ref", "true", "out", "q", "v", "m0", "m1", "nle", "work",
+                "ref_next", "cos_tilt_min", "max_distance_m", "max_body_rate_rad_s", "aero",
+                "ground_ceiling_m", "qc_rows", "vc_rows", "tauc_rows", "ac_rows", "log_t",
+                "log_q", "log_v", "log_out", "rotor_coeffs")
+"""Names of the float blocks of the arena ``F``, in the order of :func:`float_shapes` and
+:func:`float_arrays` (``*_rows``: the ABA columns as rows, one per batched vehicle)."""
+(B_P, B_X, B_REF, B_TRUE, B_OUT, B_Q, B_V, B_M0, B_M1, B_NLE, B_WORK, B_REF_NEXT, B_COS_TILT,
+ B_MAX_DISTANCE, B_MAX_RATE, B_AERO, B_GROUND, B_QC, B_VC, B_TAUC, B_AC, B_LOG_T, B_LOG_Q,
+ B_LOG_V, B_LOG_OUT, B_ROTOR) = range(len(FLOAT_BLOCKS))
+INT_BLOCKS = ("every", "count", "flags", "noise_slot", "noise_cursor", "k0", "idx", "cols")
+"""Names of the int blocks of the arena ``I`` (N each), in the order of :func:`int_arrays`
+(``idx``: the rows of the active vehicles; ``cols``: the batched vehicles in the order of the
+ABA columns, RKMK4 first; both filled to the header's counts)."""
+H_N, H_NQ, H_NV, H_SAMPLES, H_AERO, H_ACTIVE, H_BATCHED, H_RKMK4 = range(8)
+"""The header of ``I``: vehicles, nq, nv, log samples, aerodynamic coefficients per vehicle,
+active vehicles, batched vehicles (``cols``), of which RKMK4 (the first ones)."""
+H_F = 8
+"""``I[H_F + b]`` to ``I[H_F + b + 1]``: float block ``b``'s span in ``F``."""
+H_SIZE = H_F + len(FLOAT_BLOCKS) + 1
+"""Length of the header; the int blocks follow it."""
+
+
+@kernel
+def float_shapes(n, nq, nv, n_samples, n_aero):
+    """The shapes of the float blocks (:data:`FLOAT_BLOCKS`) for ``n`` vehicles."""
+    return ((n, NP), (n, NX), (n, NREF), (n, NTRUE), (n, NOUT), (n, nq), (n, nv),
+            (n, nv, nv), (n, nv, nv), (n, 2, 6), (n, WORK_ROWS, nq), (n, 3), (n,), (n,),
+            (n,), (n, n_aero), (n,), (n, nq), (n, nv), (n, nv), (n, nv), (n, n_samples),
+            (n, n_samples, nq), (n, n_samples, nv), (n, n_samples, NOUT), (4,))
+
+
+@kernel
+def shapes_of(I):
+    """:func:`float_shapes` of the arena whose header is ``I``'s."""
+    return float_shapes(I[H_N], I[H_NQ], I[H_NV], I[H_SAMPLES], I[H_AERO])
+
+
+@kernel
+def block(F, I, b):
+    """Float block ``b`` of the arena, flat (``reshape(shapes_of(I)[b])``: its array)."""
+    return F[I[H_F + b]:I[H_F + b + 1]]
+
+
+@kernel
+def float_arrays(F, I):
+    """The float blocks of the arena (:data:`FLOAT_BLOCKS`) as views of ``F``."""
+    s = float_shapes(I[H_N], I[H_NQ], I[H_NV], I[H_SAMPLES], I[H_AERO])
+    o = I[H_F:H_SIZE]
+    return (F[o[0]:o[1]].reshape(s[0]), F[o[1]:o[2]].reshape(s[1]),
+            F[o[2]:o[3]].reshape(s[2]), F[o[3]:o[4]].reshape(s[3]),
+            F[o[4]:o[5]].reshape(s[4]), F[o[5]:o[6]].reshape(s[5]),
+            F[o[6]:o[7]].reshape(s[6]), F[o[7]:o[8]].reshape(s[7]),
+            F[o[8]:o[9]].reshape(s[8]), F[o[9]:o[10]].reshape(s[9]),
+            F[o[10]:o[11]].reshape(s[10]), F[o[11]:o[12]].reshape(s[11]),
+            F[o[12]:o[13]], F[o[13]:o[14]], F[o[14]:o[15]], F[o[15]:o[16]].reshape(s[15]),
+            F[o[16]:o[17]], F[o[17]:o[18]].reshape(s[17]), F[o[18]:o[19]].reshape(s[18]),
+            F[o[19]:o[20]].reshape(s[19]), F[o[20]:o[21]].reshape(s[20]),
+            F[o[21]:o[22]].reshape(s[21]), F[o[22]:o[23]].reshape(s[22]),
+            F[o[23]:o[24]].reshape(s[23]), F[o[24]:o[25]].reshape(s[24]), F[o[25]:o[26]])
+
+
+@kernel
+def int_arrays(I):
+    """The int blocks of the arena (:data:`INT_BLOCKS`) as views of ``I``; ``idx`` and
+    ``cols`` cut to the header's counts."""
+    n, b = I[H_N], H_SIZE
+    return (I[b:b + n], I[b + n:b + 2 * n], I[b + 2 * n:b + 3 * n], I[b + 3 * n:b + 4 * n],
+            I[b + 4 * n:b + 5 * n], I[b + 5 * n:b + 6 * n],
+            I[b + 6 * n:b + 6 * n + I[H_ACTIVE]], I[b + 7 * n:b + 7 * n + I[H_BATCHED]])
+
+
 
 SCREEN_OK, SCREEN_CHECK, SCREEN_NON_FINITE, SCREEN_GROUND = 0, 1, 2, 3
 """Codes of :func:`final_all`'s flags: go on; apply the stop rule; the step overflowed; the
@@ -102,26 +187,75 @@ def vehicle_time_s(k, k0, dt_s):
 
 
 @kernel
-def before_dynamics(p, x, q, v, ref, m0, m1, nle, true, k, k0, dt_s, out, idx, every, count,
-                    log_t, log_q, log_v, log_out, work, rotor_coeffs, aero, cols, qc, vc, tauc,
-                    noise_slot, noise_cursor, noise_rows):
-    """Everything of the session's step ``k`` before the first ABA, in one call:
-    :func:`noise_all` and :func:`control_all` of the vehicles ``idx``, :func:`record_all` of
-    those that record this step, :func:`begin_all` of the batched vehicles ``cols``
-    (``k0[n]``: the session's step at which vehicle ``n`` took its first, ``dt_s`` [s]: the
-    step). Returns :func:`control_all`'s count of load switches."""
+def before_dynamics(F, I, noise_rows, k, dt_s):
+    """Everything of the session's step ``k`` before the first ABA, in one call on the arena
+    (``F``, ``I``: :func:`float_arrays`, :func:`int_arrays`): :func:`noise_all` and
+    :func:`control_all` of the active vehicles, :func:`record_all` of those that record this
+    step, :func:`begin_all` of the batched vehicles (``k0[n]``: the session's step at which
+    vehicle ``n`` took its first, ``dt_s`` [s]: the step; ``noise_rows``: the noisy vehicles'
+    blocks of noise). Returns :func:`control_all`'s count of load switches."""
+    (p, x, ref, true, out, q, v, m0, m1, nle, work, _ref_next, _cos, _dist, _rate, aero,
+     _ground, qcr, vcr, taucr, _acr, log_t, log_q, log_v, log_out, rotor_coeffs
+     ) = float_arrays(F, I)
+    every, count, _flags, noise_slot, noise_cursor, k0, idx, cols = int_arrays(I)
     noise_all(x, noise_slot, noise_cursor, noise_rows, idx)
     n_new = control_all(p, x, q, v, ref, m0, m1, nle, true, k, k0, dt_s, out, idx)
     record_all(k, k0, dt_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out)
-    begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qc, vc, tauc)
+    begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qcr, vcr, taucr)
     return n_new
 
 
 @kernel
-def begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qc, vc, tauc):
+def stage_step(F, I, stage, c):
+    """RKMK4 stage ``stage + 1`` of the batched RKMK4 vehicles on the arena, from the ABA
+    columns: :func:`stage_all` (``c`` [s]: h/2, h/2, h)."""
+    s = shapes_of(I)
+    n, b = I[H_N], H_SIZE
+    cols = I[b + 7 * n:b + 7 * n + I[H_RKMK4]]
+    stage_all(block(F, I, B_WORK).reshape(s[B_WORK]), block(F, I, B_AC).reshape(s[B_AC]),
+              stage, c, cols, block(F, I, B_QC).reshape(s[B_QC]),
+              block(F, I, B_VC).reshape(s[B_VC]), block(F, I, B_TAUC).reshape(s[B_TAUC]))
+
+
+@kernel
+def rkmk4_end(F, I, h):
+    """:func:`final_all` of the batched RKMK4 vehicles on the arena (``h`` [s]: the step),
+    into the state arrays; returns how many are flagged."""
+    return _end(F, I, h, False)
+
+
+@kernel
+def euler_end(F, I, h):
+    """:func:`euler_final_all` of the batched semi-implicit Euler vehicles on the arena (their
+    ABA columns follow the RKMK4 ones), into the state arrays; returns how many are
+    flagged."""
+    return _end(F, I, h, True)
+
+
+@kernel
+def _end(F, I, h, euler):
+    s = shapes_of(I)
+    n, b, n_rk = I[H_N], H_SIZE, I[H_RKMK4]
+    flags = I[b + 2 * n:b + 3 * n]
+    cols = I[b + 7 * n:b + 7 * n + I[H_BATCHED]]
+    work, acr = block(F, I, B_WORK).reshape(s[B_WORK]), block(F, I, B_AC).reshape(s[B_AC])
+    q, v = block(F, I, B_Q).reshape(s[B_Q]), block(F, I, B_V).reshape(s[B_V])
+    ref_next = block(F, I, B_REF_NEXT).reshape(s[B_REF_NEXT])
+    cos_tilt_min, max_distance_m = block(F, I, B_COS_TILT), block(F, I, B_MAX_DISTANCE)
+    max_body_rate_rad_s, ground_ceiling_m = block(F, I, B_MAX_RATE), block(F, I, B_GROUND)
+    if euler:
+        return euler_final_all(work, acr[n_rk:], h, cols[n_rk:], q, v, ref_next,
+                               cos_tilt_min, max_distance_m, max_body_rate_rad_s,
+                               ground_ceiling_m, flags)
+    return final_all(work, acr, h, cols[:n_rk], q, v, ref_next, cos_tilt_min, max_distance_m,
+                     max_body_rate_rad_s, ground_ceiling_m, flags)
+
+
+@kernel
+def begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qcr, vcr, taucr):
     """Start the RKMK4 step of the vehicles ``cols`` (held force from the output rows' rotor
     speeds and arm torques, the rotor factors of ``x``, the aerodynamic coefficients of
-    ``aero``); write the first stage's columns."""
+    ``aero``); write the first stage's columns (rows ``j`` of ``qcr``, ``vcr``, ``taucr``)."""
     nq, nv = q.shape[1], v.shape[1]
     for j in range(len(cols)):
         n = cols[j]
@@ -129,31 +263,33 @@ def begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qc, vc, tauc):
         rkmk4_begin(w, q[n], v[n], o[O_SPEED:O_SPEED + 4], xn[X_FACTOR:X_FACTOR + 4],
                     o[O_ARM:O_ARM + 3], rotor_coeffs, aero[n], 6)
         for i in range(nq):
-            qc[i, j] = q[n, i]
+            qcr[j, i] = q[n, i]
         for i in range(nv):
-            vc[i, j] = v[n, i]
-            tauc[i, j] = w[ROW_TAU, i]
+            vcr[j, i] = v[n, i]
+            taucr[j, i] = w[ROW_TAU, i]
 
 
 @kernel
-def stage_all(work, ac, stage, c, cols, qc, vc, tauc):
-    """RKMK4 stage ``stage + 1`` of the vehicles ``cols`` from the ABA columns ``ac``; write
-    the next stage's columns (``c`` [s]: h/2, h/2, h)."""
-    nq, nv = qc.shape[0], vc.shape[0]
+def stage_all(work, acr, stage, c, cols, qcr, vcr, taucr):
+    """RKMK4 stage ``stage + 1`` of the vehicles ``cols`` from the ABA columns (rows ``j`` of
+    ``acr``); write the next stage's columns (rows of ``qcr``, ``vcr``, ``taucr``; ``c`` [s]:
+    h/2, h/2, h)."""
+    nq, nv = qcr.shape[1], vcr.shape[1]
     for j in range(len(cols)):
         w = work[cols[j]]
-        rkmk4_stage(w, ac[:, j], stage, c)
+        rkmk4_stage(w, acr[j], stage, c)
         for i in range(nq):
-            qc[i, j] = w[ROW_Q_STAGE + stage - 1, i]
+            qcr[j, i] = w[ROW_Q_STAGE + stage - 1, i]
         for i in range(nv):
-            vc[i, j] = w[ROW_V_STAGE + stage - 1, i]
-            tauc[i, j] = w[ROW_TAU + stage, i]
+            vcr[j, i] = w[ROW_V_STAGE + stage - 1, i]
+            taucr[j, i] = w[ROW_TAU + stage, i]
 
 
 @kernel
-def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
+def final_all(work, acr, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
               max_body_rate_rad_s, ground_ceiling_m, flags):
-    """End the RKMK4 step of the vehicles ``cols`` into ``q_next``, ``v_next`` (may be the
+    """End the RKMK4 step of the vehicles ``cols`` (ABA columns: rows ``j`` of ``acr``) into
+    ``q_next``, ``v_next`` (may be the
     state arrays themselves: the step started from its copy in ``work``) and screen the
     new states (:func:`~.paper_step.stop_screen` against the next step's reference position,
     then :func:`near_ground`); returns how many vehicles need the runner's attention
@@ -161,22 +297,22 @@ def final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_dis
     n_flagged = 0
     for j in range(len(cols)):
         n = cols[j]
-        rkmk4_final(work[n], ac[:, j], h, q_next[n], v_next[n])
+        rkmk4_final(work[n], acr[j], h, q_next[n], v_next[n])
         n_flagged += flag_one(n, h, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
                               max_body_rate_rad_s, ground_ceiling_m, flags)
     return n_flagged
 
 
 @kernel
-def euler_final_all(work, ac, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
-                    max_body_rate_rad_s, ground_ceiling_m, flags):
+def euler_final_all(work, acr, h, cols, q_next, v_next, ref_next, cos_tilt_min,
+                    max_distance_m, max_body_rate_rad_s, ground_ceiling_m, flags):
     """:func:`final_all` for the vehicles ``cols`` that fly the semi-implicit Euler
     integrator: their step is :func:`~quadmanip.kernels.plant_step.euler_final` of the one
-    ABA column ``ac[:, j]`` of the step's start (``h`` [s])."""
+    ABA column (row ``j`` of ``acr``) of the step's start (``h`` [s])."""
     n_flagged = 0
     for j in range(len(cols)):
         n = cols[j]
-        euler_final(work[n], ac[:, j], h, q_next[n], v_next[n])
+        euler_final(work[n], acr[j], h, q_next[n], v_next[n])
         n_flagged += flag_one(n, h, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
                               max_body_rate_rad_s, ground_ceiling_m, flags)
     return n_flagged
