@@ -19,8 +19,10 @@ Figures (keys of the JSON file):
 * ``startup_s``: a process with loaded (cached) kernels from its start to the end of its first
   simulated step, minus the start of an interpreter that does nothing [s];
 * ``compare_wall_s``: the wall time [s] of the controller comparison of the README (every
-  variant on every built-in scenario, 40 s each), measured on ``compare_fraction`` of the
-  scenarios and scaled up (``compare_measured_wall_s`` is what was measured);
+  variant on every built-in scenario, 40 s each) in one process, measured on
+  ``compare_fraction`` of the scenarios and scaled up (``compare_measured_wall_s`` is what was
+  measured); ``compare_wall_2_workers_s`` the same with two worker processes (the default of
+  ``quadmanip compare``);
 * ``batch_state_steps_per_s`` (1 ABA thread), ``batch_state_steps_per_s_2threads``,
   ``batch_to_single_ratio``, ``aba_floor_state_steps_per_s`` (2 threads) and
   ``aba_floor_state_steps_per_s_1thread`` (by N = 1, 16, 256, 1024): the engine flying N
@@ -207,24 +209,26 @@ def _startup_seconds(repeats: int) -> float:
 
 def _compare_wall(quick: bool) -> dict[str, Any]:
     """Wall time of the README's comparison (every variant on every built-in scenario),
-    measured on a fraction of the scenarios and scaled up."""
+    measured on a fraction of the scenarios and scaled up: in one process (``workers=1``) and
+    with the command's default of two worker processes."""
     from .compare import compare
     from .scenario import builtin_scenarios
 
     names = builtin_scenarios()
     measured = names[:1] if quick else names[:2]
     scenarios = [_short_paper(2.0)] if quick else measured
-    t0 = time.perf_counter()
-    compare(scenarios)
-    wall = time.perf_counter() - t0
     fraction = len(measured) / len(names)
     scale = 20.0 if quick else 1.0  # quick: 2 s flights for the 40 s ones
-    return {
-        "compare_measured_wall_s": wall,
-        "compare_fraction": fraction,
-        "compare_scenarios_measured": list(measured),
-        "compare_wall_s": wall * scale / fraction,
-    }
+    figures: dict[str, Any] = {"compare_fraction": fraction,
+                               "compare_scenarios_measured": list(measured)}
+    for workers, key in ((1, "compare_wall_s"), (2, "compare_wall_2_workers_s")):
+        t0 = time.perf_counter()
+        compare(scenarios, workers=workers)
+        wall = time.perf_counter() - t0
+        if workers == 1:
+            figures["compare_measured_wall_s"] = wall
+        figures[key] = wall * scale / fraction
+    return figures
 
 
 def _step_parts_us(total_us: float) -> dict[str, float]:
@@ -552,6 +556,7 @@ def format_table(figures: dict[str, Any]) -> str:
         rows.append((f"engine alone, same episodes, {what} [env steps/s]",
                      figures.get("engine_" + key)))
     rows.append(("README comparison, all variants x scenarios [s]", figures.get("compare_wall_s")))
+    rows.append(("  the same, 2 worker processes [s]", figures.get("compare_wall_2_workers_s")))
     width = max(len(r[0]) for r in rows)
     lines = [machine_line(figures.get("machine", {}))]
     for name, value in rows:
@@ -627,8 +632,10 @@ def markdown_table(figures: dict[str, Any]) -> str:
                      f"{_sig(f.get('engine_env_steps_per_s_1thread'))} environment steps/s"))
     fraction = f.get("compare_fraction")
     scaled = "" if fraction in (None, 1, 1.0) else f" ({_sig(100 * fraction, 2)} % flown, scaled)"
-    rows.append(("the README's comparison, every variant × every built-in scenario "
-                 "(`compare_wall_s`)", f"{_sig(f.get('compare_wall_s'))} s{scaled}"))
+    rows.append(("the README's comparison, every variant × every built-in scenario, 1 / 2 "
+                 "worker processes (`compare_wall_s`, `compare_wall_2_workers_s`)",
+                 f"{_sig(f.get('compare_wall_s'))} / "
+                 f"{_sig(f.get('compare_wall_2_workers_s'))} s{scaled}"))
     lines = [machine_line(m) + ":", "", "| what | measured |", "|---|---|"]
     lines += [f"| {what} | {value} |" for what, value in rows]
     return "\n".join(lines)

@@ -62,6 +62,7 @@ def _figures() -> dict:
         "aba_floor_state_steps_per_s_1thread": by_n(30000),
         "aba_floor_state_steps_per_s": by_n(40000), "batch_to_single_ratio": by_n(1),
         "peak_memory_mb_n1024": 290.5, "compare_wall_s": 175.5, "compare_fraction": 0.25,
+        "compare_wall_2_workers_s": 95.5,
     }
 
 
@@ -97,7 +98,7 @@ def test_bench_from_prints_the_readme_table_of_saved_figures_without_measuring(t
         "10,000 / 10,001 / 10,002 / 10,003 state-steps/s")
     assert row("the floor, 2 threads") == "40,000 / 40,001 / 40,002 / 40,003 state-steps/s"
     assert row("peak memory") == "290 MB"
-    assert row("the README's comparison") == "176 s (25 % flown, scaled)"
+    assert row("the README's comparison") == "176 / 95.5 s (25 % flown, scaled)"
     # the text table of the same file: the same figures, aligned
     assert main(["bench", "--from", str(saved)]) == 0
     text = capsys.readouterr().out

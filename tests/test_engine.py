@@ -23,7 +23,7 @@ from quadmanip.engine import paper_step as ps
 from quadmanip.engine.runner import PARALLEL_MIN_GROUP
 from quadmanip.load_dependent import LoadDependentModel
 from quadmanip.model import QuadManipModel
-from quadmanip.scenario import ArmTarget, Disturbance, MeasurementNoise
+from quadmanip.scenario import ArmTarget, Disturbance, MeasurementNoise, RotorFault
 from quadmanip.series import SERIES
 
 
@@ -50,7 +50,7 @@ def test_controller_quantities_equal_pinocchio_algorithms():
         m0 = pin.crba(empty.model, empty.data, q).copy()
         m1 = pin.crba(unit.model, unit.data, q).copy()
         s, g, m = np.zeros(3), np.zeros(3), np.zeros(9)
-        ps.controller_quantities(m0, m1, load, q[3:7], model.gravity_m_s2, s, g, m)
+        ps.controller_quantities(m0, m1, load, q[3:7], model.gravity_m_s2, False, s, g, m)
         worst = np.maximum(worst, [
             np.max(np.abs(s - vehicle.first_moment(q[7:10], load))),
             np.max(np.abs(g - vehicle.arm_gravity_torque(q, load))),
@@ -60,6 +60,85 @@ def test_controller_quantities_equal_pinocchio_algorithms():
     # The test can fail: the load really changes the quantities.
     change = vehicle.first_moment(q[7:10], 0.5) - vehicle.first_moment(q[7:10], 0.0)
     assert np.linalg.norm(change) > 1e-3
+
+
+def test_controller_quantities_of_the_pivot_bench_equal_its_own_model():
+    """On the pivot bench the engine reads the free flyer's CRBA with the base at O; S, the
+    arm's gravity torque and M_eff (the Schur complement of the angular block alone) equal the
+    pivot model's own centerOfMass, computeGeneralizedGravity and computeMinverse at 50
+    random attitudes, arm angles and loads."""
+    free_model = QuadManipModel.from_params()
+    free = LoadDependentModel(free_model)
+    bench_model = QuadManipModel.from_params(root="pivot")
+    bench = LoadDependentModel(bench_model)
+    empty, unit = free._affine
+    rng = np.random.default_rng(8)
+    worst, apart = np.zeros(3), 0.0
+    for _ in range(50):
+        q = _random_state(rng, free_model)
+        q[0:3] = 0.0  # the bench's base is at O
+        q_bench = q[3:10].copy()  # (quaternion x, y, z, w, arm)
+        load = float(rng.uniform(0.0, 0.5))
+        m0 = pin.crba(empty.model, empty.data, q).copy()
+        m1 = pin.crba(unit.model, unit.data, q).copy()
+        s, g, m = np.zeros(3), np.zeros(3), np.zeros(9)
+        ps.controller_quantities(m0, m1, load, q[3:7], 9.81, True, s, g, m)
+        worst = np.maximum(worst, [
+            np.max(np.abs(s - bench.first_moment(q[7:10], load))),
+            np.max(np.abs(g - bench.arm_gravity_torque(q_bench, load))),
+            np.max(np.abs(m.reshape(3, 3) - bench.effective_arm_inertia(q_bench, load))),
+        ])
+        # the free flyer's M_eff is another matrix: the test can fail
+        ps.controller_quantities(m0, m1, load, q[3:7], 9.81, False, s, g, m)
+        apart = max(apart, np.max(np.abs(m.reshape(3, 3)
+                                         - bench.effective_arm_inertia(q_bench, load))))
+    assert worst[0] < 1e-15 and worst[1] < 1e-13 and worst[2] < 1e-13, worst
+    assert apart > 1e-4, apart
+
+
+def test_the_pivot_variants_the_engine_refuses_are_those_with_the_arm_reaction():
+    """engine.PIVOT_REACTION_VARIANTS lists exactly the variants whose controller feeds the
+    arm's reaction wrench forward; they fly the bench on the per-component loop."""
+    from quadmanip.controllers import VARIANTS
+    from quadmanip.controllers.fault_tolerant import FaultAwareController
+
+    sc = qm.load_scenario("paper").replace(plant="pivot", pd_world_m=(0.0, 0.0, 0.0))
+    model = QuadManipModel.from_params(root="pivot")
+    with_reaction = []
+    for name, variant in VARIANTS.items():
+        controller, _ = variant.build(sc, model, qm.VehicleParams(), qm.ControllerConfig())
+        if isinstance(controller, FaultAwareController):
+            controller = controller.inner
+        if getattr(controller, "coupling", None) is not None:
+            with_reaction.append(name)
+        refused = engine.engine_supports(sc.replace(controller=name)) is not None
+        assert refused == (name in engine.PIVOT_REACTION_VARIANTS), name
+    assert sorted(with_reaction) == sorted(engine.PIVOT_REACTION_VARIANTS)
+
+
+@pytest.mark.parametrize("variant", ["paper", "geometric", "disturbance_observer"])
+def test_engine_flies_the_pivot_bench_as_the_per_component_loop(variant):
+    """The pivot bench (spherical root at O) on the engine, its arm moved, a push on the load
+    and a rotor at 80 %: every recorded series equals the per-component loop's (the pivot
+    model's own ABA, sensors and controller quantities) to 1e-9, and the base never moves."""
+    sc = qm.load_scenario("paper").replace(
+        plant="pivot", pd_world_m=(0.0, 0.0, 0.0), controller=variant, duration_s=4.0,
+        estimate_load=False, record_every=2,
+        arm_targets=(ArmTarget(0.5, (0.8, 0.9, 0.6)), ArmTarget(2.0, (-1.0, 1.3, 0.0))),
+        disturbances=(Disturbance(frame="load", force_world_N=(0.3, 0.0, 0.0), start_s=1.0,
+                                  duration_s=0.2),))
+    sc = sc.replace(rotor_faults=(RotorFault(time_s=3.0, rotor=1, thrust_factor=0.8),))
+    assert engine.engine_supports(sc) is None
+    fused = qm.simulate(sc)
+    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    assert fused.diagnostic is None and split.diagnostic is None
+    assert fused.q.shape[1] == 7  # the bench's own layout (quaternion, arm)
+    worst = _series_diff(fused, split, np.inf)
+    assert max(worst.values()) <= 1e-9, worst
+    tilt = fused.tilt_deg()
+    assert tilt.max() > 0.1  # the arm moves and the push are felt
+    free = qm.simulate(sc.replace(plant="free_flyer"))
+    assert np.max(np.abs(free.q[:, 3:10] - fused.q)) > 1e-4  # another plant
 
 
 def test_arm_reaction_from_the_inertia_matrix_equals_pinocchio_rnea():

@@ -39,15 +39,24 @@ and ``fault_aware``: stiff_observer with the fault-aware allocation and arm rout
 (:mod:`quadmanip.kernels.fault`)."""
 
 
+PIVOT_REACTION_VARIANTS = ("dynamic_coupling", "stiff_observer", "yaw_last", "fault_aware")
+"""The variants that feed the arm's reaction wrench forward (eq. 20's coupling term,
+:class:`~quadmanip.controllers.dynamic_coupling.ArmReaction`): on the pivot bench they fly on
+the per-component loop, where the reaction is taken from the pivot model's own RNEA (no
+force, the torque about the pivot); the engine computes it on the free-flyer rows."""
+
+
 def engine_supports(scenario, config=None) -> str | None:
     """``None`` if the engine flies ``scenario`` with ``config`` (a
     :class:`~quadmanip.simulation.ControllerConfig`; default: the paper's gains), else why not
-    (one line): a controller outside :data:`ENGINE_CONTROLLERS`, or the pivot bench. Sensor
-    noise (``scenario.noise``) and both integrators (``scenario.integrator``) fly on it."""
+    (one line): a controller outside :data:`ENGINE_CONTROLLERS`, or the pivot bench with one
+    of :data:`PIVOT_REACTION_VARIANTS`. Sensor noise (``scenario.noise``), both integrators
+    (``scenario.integrator``) and both plants (``scenario.plant``) fly on it."""
     if scenario.controller not in ENGINE_CONTROLLERS:
         return f"controller {scenario.controller!r} runs on the per-component loop"
-    if scenario.plant != "free_flyer":
-        return f"plant {scenario.plant!r} runs on the per-component loop"
+    if scenario.plant == "pivot" and scenario.controller in PIVOT_REACTION_VARIANTS:
+        return (f"controller {scenario.controller!r} on the pivot bench runs on the "
+                "per-component loop (its arm reaction feed-forward)")
     return None
 
 
@@ -59,15 +68,16 @@ class PlantPool:
         self.params = params
         self._plants: dict[tuple, Plant] = {}
 
-    def get(self, load_mass_kg: float, ground=None, aero=None, integrator="rkmk4") -> Plant:
+    def get(self, load_mass_kg: float, ground=None, aero=None, integrator="rkmk4",
+            root="free_flyer") -> Plant:
         """The plant carrying ``load_mass_kg`` [kg] over ``ground`` in the air ``aero``
         (:class:`~quadmanip.scenario.Ground`, :class:`~quadmanip.scenario.Aerodynamics`)
-        with ``integrator`` (:data:`quadmanip.plant.INTEGRATORS`; its model is never
-        changed)."""
-        key = (float(load_mass_kg), ground, aero, integrator)
+        with ``integrator`` (:data:`quadmanip.plant.INTEGRATORS`) on the root joint ``root``
+        (:data:`quadmanip.model.ROOT_TYPES`); its model is never changed."""
+        key = (float(load_mass_kg), ground, aero, integrator, root)
         plant = self._plants.get(key)
         if plant is None:
-            model = QuadManipModel.from_params(self.params)
+            model = QuadManipModel.from_params(self.params, root=root)
             model.set_load_mass(key[0])  # once, at creation: the pool's models never change
             plant = self._plants[key] = Plant(model, integrator=integrator, ground=ground,
                                               aero=aero)
@@ -113,7 +123,9 @@ class Vehicle:
         self.n_steps = scenario.n_steps
         self.every = scenario.record_every
         self.vehicle = flight.vehicle  # the controller's LoadDependentModel (masses by load)
-        empty, unit = self.vehicle._affine  # the controller's model at loads 0 and 1 kg
+        # the controller's model at loads 0 and 1 kg, on the free flyer (the pivot bench's
+        # M is its angular and arm block: paper_step.controller_quantities)
+        empty, unit = (template.crba_vehicle or self.vehicle)._affine
         self.c_model0, self.c_data0 = empty.model, empty.data
         self.c_model1, self.c_data1 = unit.model, unit.data
         rotors = params.rotors
@@ -198,7 +210,17 @@ class Vehicle:
         self._i_ref = 0
         self.next_ref = self._ref_steps[1]
         self.ref = self._ref_rows[0].copy()
-        self.q, self.v = q, v
+        self.q, self.v = q, v  # the plant's state (its own layout)
+        # the engine's rows hold the free-flyer state; the pivot bench's base is at O, still
+        # the engine's rows hold the free-flyer state (q: position, quaternion (x, y, z, w),
+        # arm; v: linear, angular, arm rates); the pivot bench's base is at O and still, its
+        # own state (quaternion, arm) follows from ``state_offset`` in both rows
+        pivot = model.layout.root != "free_flyer"
+        self.state_offset = 3 if pivot else 0
+        self.root_dim = model.layout.arm_v.start  # the root joint's dimension in v: 6 or 3
+        self.q_row = np.concatenate([np.zeros(self.state_offset), q])
+        self.v_row = np.concatenate([np.zeros(self.state_offset), v])
+        p[ps.P_PIVOT] = 1.0 if pivot else 0.0
         x[ps.X_FACTOR:ps.X_FACTOR + 4] = 1.0
         if observer is not None:  # its state at the first measurement (perfect sensors)
             x[ps.X_OBS_Z:ps.X_OBS_Z + 3] = observer.initial_state(
@@ -256,8 +278,8 @@ class Vehicle:
         c = int(data.count[n])
         self.count = c
         self.log_t = data.log_t[n, :c].copy()
-        self.log_q = data.log_q[n, :c].copy()
-        self.log_v = data.log_v[n, :c].copy()
+        self.log_q = data.log_q[n, :c, self.state_offset:].copy()
+        self.log_v = data.log_v[n, :c, self.state_offset:].copy()
         self.log_out = data.log_out[n, :c].copy()
 
     # ------------------------------------------------------------------ after the run
@@ -297,6 +319,9 @@ class _Template:
         from ..estimation.online import OnlineLoadEstimator
 
         self.model, self.controller, self.variant = model, controller, variant
+        self.crba_vehicle = None
+        """The free-flyer vehicle model whose CRBA at loads 0 and 1 kg the controller reads on
+        the pivot bench (``None``: the controller's own, on a free flyer)."""
         self.fault_aware = controller if isinstance(controller, FaultAwareController) else None
         if isinstance(estimator, FrozenAfterFault):
             estimator = estimator.estimator
@@ -320,15 +345,20 @@ class _Templates:
 
         try:
             key = (id(params), hash(config), config, scenario.controller,
-                   scenario.gamma_arm_form)
+                   scenario.gamma_arm_form, scenario.plant)
         except TypeError:  # a configuration that cannot be hashed: its own template
-            key = (id(params), id(config), scenario.controller, scenario.gamma_arm_form)
+            key = (id(params), id(config), scenario.controller, scenario.gamma_arm_form,
+                   scenario.plant)
         entry = self._built.get(key)
         if entry is None:
-            model = QuadManipModel.from_params(params)
+            model = QuadManipModel.from_params(params, root=scenario.plant)
             variant = VARIANTS[scenario.controller]
             controller, estimator = variant.build(scenario, model, params, config)
             entry = self._built[key] = _Template(model, controller, estimator, variant)
+            if scenario.plant != "free_flyer":
+                from ..load_dependent import LoadDependentModel
+
+                entry.crba_vehicle = LoadDependentModel(QuadManipModel.from_params(params))
         return entry
 
 

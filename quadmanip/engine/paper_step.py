@@ -74,7 +74,7 @@ P, NP = _layout([
     ("observer_limit_Nm", 3), ("coupling_on", 0),
     ("geometric_on", 0), ("geometric", GEOMETRIC_PARAMS),
     ("fault_aware", 0), ("rotor_bearing_rad", 4),
-    ("action_level", 0),
+    ("action_level", 0), ("pivot", 0),
 ])
 """Per-vehicle settings (constant over a run): flight-law parameters, servo gains, rotor
 coefficients, the load estimator (kind: 0.0 none, :data:`ESTIMATOR_WINDOW`
@@ -87,7 +87,9 @@ flight law in place of eq. (20) and the position chains (flag 1: on; its gains, 
 routing, told the rotor thrust factors of ``x`` (flag 1: on; the rotors' bearings [rad] about
 z_b; :mod:`quadmanip.kernels.fault`; the load estimate then freezes at the first fault);
 the level of an outside agent's command in ``x`` ``action`` (:data:`ACTION_NONE`: none,
-the built-in controller flies alone; :func:`agent_command`)."""
+the built-in controller flies alone; :func:`agent_command`); the plant (flag 1: the pivot
+bench, whose base turns on a spherical joint at O: its rows hold the free-flyer state with
+the base at O and still, see :mod:`quadmanip.engine.runner`)."""
 
 ACTION_NONE, ACTION_RESIDUAL, ACTION_WRENCH, ACTION_ROTOR_SPEEDS = 0.0, 1.0, 2.0, 3.0
 """Values of the ``action_level`` setting: what the seven floats of ``x`` ``action`` are
@@ -167,7 +169,7 @@ P_OBS_L, P_OBS_LIM = P["observer_bandwidth_rad_s"], _start(P["observer_limit_Nm"
 P_COUPLING = P["coupling_on"]
 P_GEO_ON, P_GEO = P["geometric_on"], _start(P["geometric"])
 P_FAULT_AWARE, P_BEARING = P["fault_aware"], _start(P["rotor_bearing_rad"])
-P_ACTION_LEVEL = P["action_level"]
+P_ACTION_LEVEL, P_PIVOT = P["action_level"], P["pivot"]
 X_INT = _start(X["position_integral_m_s"])
 X_REF, X_RATE = _start(X["servo_reference_rad"]), _start(X["servo_reference_rate_rad_s"])
 X_LOAD, X_SWITCHED = X["load_mass_hat_kg"], X["switched"]
@@ -230,7 +232,8 @@ else:
 
 
 @kernel
-def controller_quantities(m0, m1, load_mass_kg, quat_xyzw, gravity_m_s2, out_s, out_g, out_m):
+def controller_quantities(m0, m1, load_mass_kg, quat_xyzw, gravity_m_s2, pivot, out_s, out_g,
+                          out_m):
     """The controller's Pinocchio quantities at the load estimate ``load_mass_kg`` [kg], from
     the joint-space inertia matrix, which is affine in the load: ``M = M0 + m (M1 − M0)`` with
     ``m0``, ``m1`` Pinocchio's CRBA (upper triangles, free flyer, nv = 9) at loads 0 and 1 kg.
@@ -238,7 +241,10 @@ def controller_quantities(m0, m1, load_mass_kg, quat_xyzw, gravity_m_s2, out_s, 
     Writes ``out_s`` the first moment S [kg·m] of arm + load about O, base frame (from the
     base block ``M[lin, ang] = −[S]×``), ``out_g`` the arm joint torques [N·m] that hold the
     arm against gravity (``−M[arm, lin] Rᵀ g``), ``out_m`` the effective arm inertia
-    ``((M⁻¹)_aa)⁻¹`` [kg·m²] (row-major 3×3; the Schur complement of the base block).
+    ``((M⁻¹)_aa)⁻¹`` [kg·m²] (row-major 3×3; the Schur complement of the base block). On the
+    pivot bench (``pivot`` true: the base only turns, about O) the base block is the angular
+    one alone: the pivot model's M is the free flyer's without its linear rows and columns
+    (the same kinetic energy with the linear velocity held at zero).
     """
     m = load_mass_kg
     a = _zeros(81)  # M at the load, full (row-major 9×9)
@@ -255,25 +261,26 @@ def controller_quantities(m0, m1, load_mass_kg, quat_xyzw, gravity_m_s2, out_s, 
     for i in range(3):
         r = 9 * (6 + i)
         out_g[i] = -(a[r] * gb0 + a[r + 1] * gb1 + a[r + 2] * gb2)
-    # Cholesky of the base block B (6×6), then M_eff = M_aa − M_ab B⁻¹ M_ba.
+    # Cholesky of the base block B (rows b0..5), then M_eff = M_aa − M_ab B⁻¹ M_ba.
+    b0 = 3 if pivot else 0
     low = _zeros(36)
-    for i in range(6):
+    for i in range(6 - b0):
         for j in range(i + 1):
-            s = a[9 * i + j]
+            s = a[9 * (b0 + i) + b0 + j]
             for k in range(j):
                 s -= low[6 * i + k] * low[6 * j + k]
             low[6 * i + j] = math.sqrt(s) if i == j else s / low[6 * j + j]
     y_cols = _zeros(18)  # L⁻¹ M_ba, column by column
     for c in range(3):
-        for i in range(6):
-            s = a[9 * i + 6 + c]
+        for i in range(6 - b0):
+            s = a[9 * (b0 + i) + 6 + c]
             for k in range(i):
                 s -= low[6 * i + k] * y_cols[6 * c + k]
             y_cols[6 * c + i] = s / low[6 * i + i]
     for r in range(3):
         for c in range(3):
             s = 0.0
-            for k in range(6):
+            for k in range(6 - b0):
                 s += y_cols[6 * r + k] * y_cols[6 * c + k]
             out_m[3 * r + c] = a[9 * (6 + r) + 6 + c] - s
 
@@ -364,7 +371,8 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
     g_arm = _zeros(3)
     m_eff = _zeros(9)
     load = x[X_LOAD]
-    controller_quantities(m0, m1, load, (qx, qy, qz, qw), p[P_G], s_hat, g_arm, m_eff)
+    controller_quantities(m0, m1, load, (qx, qy, qz, qw), p[P_G], p[P_PIVOT] != 0.0, s_hat,
+                          g_arm, m_eff)
     inp[I_S], inp[I_S + 1], inp[I_S + 2] = s_hat[0], s_hat[1], s_hat[2]
     inp[I_MASS], inp[I_ARM_MASS], inp[I_DT] = x[X_MASS], x[X_ARM_MASS], p[P_DT]
     # --- a fault-aware controller knows the rotor thrust factors (the oracle fault flag)

@@ -101,7 +101,8 @@ class EngineData:
         """Row ``n``'s settings and start from vehicle ``veh``: its packed rows, state,
         reference, stop limits, recording period and air."""
         self.p[n], self.x[n], self.ref[n] = veh.p, veh.x, veh.ref
-        self.q[n], self.v[n] = veh.q, veh.v
+        self.q[n], self.v[n] = veh.q_row, veh.v_row
+        self.state_offset[n], self.root_dim[n] = veh.state_offset, veh.root_dim
         self.ref_next[n] = self.ref[n, 0:3]
         self.cos_tilt_min[n] = veh.cos_tilt_min
         self.max_distance_m[n] = veh.max_distance_m
@@ -144,7 +145,8 @@ class _TrueLoad:
 
     def set_load_mass(self, mass_kg: float) -> None:
         sc = self._runner.vehicles[self._row].scenario
-        self.plant = self._runner.pool.get(mass_kg, sc.ground, sc.aero, sc.integrator)
+        self.plant = self._runner.pool.get(mass_kg, sc.ground, sc.aero, sc.integrator,
+                                           sc.plant)
         self._runner.load_changed(self._row, self.plant)
 
     @property
@@ -156,8 +158,8 @@ class _Runner:
     def __init__(self, vehicles) -> None:
         self.vehicles = vehicles
         self.pool = vehicles[0].pool
-        model = vehicles[0].model
-        self.nq, self.nv = model.layout.nq, model.layout.nv
+        c_model = vehicles[0].c_model0  # the rows' sizes: the free flyer's (the controller's)
+        self.nq, self.nv = c_model.nq, c_model.nv
         self.data = EngineData(vehicles, self.nq, self.nv)
         self.plants = [None] * len(vehicles)
         self.c_models = [(veh.c_model0, veh.c_data0, veh.c_model1, veh.c_data1)
@@ -255,7 +257,8 @@ class _Runner:
         single, parallel, single_rk, parallel_rk = [], [], [], []
         for plant, j0, j1 in groups:
             rk = plant.integrator == "rkmk4"
-            if j1 - j0 >= PARALLEL_MIN_GROUP:
+            nq, nv = plant.model.layout.nq, plant.model.layout.nv  # the plant's own state
+            if j1 - j0 >= PARALLEL_MIN_GROUP and (nq, nv) == (self.nq, self.nv):
                 call = (self.pool.model_pool(plant), d.qc[:, j0:j1], d.vc[:, j0:j1],
                         d.tauc[:, j0:j1], d.ac[:, j0:j1])
                 parallel.append(call)
@@ -264,7 +267,7 @@ class _Runner:
                 continue
             model, data = plant.model.model, plant.model.data
             for j in range(j0, j1):
-                call = (model, data, d.qc[:, j], d.vc[:, j], d.tauc[:, j], d.ac[:, j])
+                call = (model, data, d.qc[:nq, j], d.vc[:nv, j], d.tauc[:nv, j], d.ac[:nv, j])
                 single.append(call)
                 if rk:
                     single_rk.append(call)
@@ -371,7 +374,7 @@ class _Runner:
         d, veh = self.data, self.vehicles[n]
         world = veh.world
         o = d.out[n]
-        q, v = d.q[n].copy(), d.v[n].copy()
+        q, v = self.plant_state(n)
         self.start_state[n] = (q, v)
         inp = PlantInput(o[ps.O_SPEED:ps.O_SPEED + 4].copy(), o[ps.O_ARM:ps.O_ARM + 3].copy(),
                          world.external_forces, world.rotor_thrust_factor)
@@ -382,7 +385,8 @@ class _Runner:
             d.flags[n] = st.SCREEN_NON_FINITE
             self.forced_errors[n] = f"IntegrationError: {exc}"
             return
-        d.q[n], d.v[n] = q_next, v_next
+        s = veh.state_offset
+        d.q[n, s:], d.v[n, s:] = q_next, v_next
         d.flags[n] = st.screen_one(d.q[n], d.v[n], d.ref_next[n], d.cos_tilt_min[n],
                                    d.max_distance_m[n], d.max_body_rate_rad_s[n])
         contact = world.plant.plant.contact
@@ -404,12 +408,18 @@ class _Runner:
                 f"speeds {speed.tolist()} rad/s, arm torques {arm.tolist()} N·m)")
 
     def start(self, n: int):
-        """The state vehicle ``n`` started this step from (copies)."""
+        """The state vehicle ``n`` started this step from (copies, the plant's layout)."""
         if n in self.start_state:
             q, v = self.start_state[n]
             return q.copy(), v.copy()
-        w = self.data.work[n]
-        return w[ROW_Q, : self.nq].copy(), w[ROW_V, : self.nv].copy()
+        w, s = self.data.work[n], self.vehicles[n].state_offset
+        return w[ROW_Q, : self.nq - s].copy(), w[ROW_V, : self.nv - s].copy()
+
+    def plant_state(self, n: int):
+        """Vehicle ``n``'s state now in its plant's layout (copies; the rows hold the
+        free-flyer state: :attr:`~.build.Vehicle.state_offset`)."""
+        d, s = self.data, self.vehicles[n].state_offset
+        return d.q[n, s:].copy(), d.v[n, s:].copy()
 
     def flagged(self, k_session: int, dt: float) -> None:
         """The stop rule on the vehicles the screen flagged after the session's step
@@ -444,13 +454,13 @@ class _Runner:
                                          o[ps.O_ARM:ps.O_ARM + 3].copy(), (),
                                          veh.world.rotor_thrust_factor)
                         cause = "IntegrationError: " + veh.world.plant.plant._blow_up_message(
-                            q, v, inp, dt, d.q[n], d.v[n])
+                            q, v, inp, dt, *self.plant_state(n))
                     except IntegrationError as exc:
                         cause = f"IntegrationError: {exc}"
                 self.stop(n, DivergenceDiagnostic(t, cause, q, v), t, q, v)
                 continue
-            cause = stop_cause(veh.scenario, veh.series_layout, (k + 1) * dt, d.q[n], d.v[n],
-                               d.ref_next[n], self.plants[n].contact)
+            cause = stop_cause(veh.scenario, veh.series_layout, (k + 1) * dt,
+                               *self.plant_state(n), d.ref_next[n], self.plants[n].contact)
             if cause is not None:
                 self.stop(n, DivergenceDiagnostic((k + 1) * dt, cause, q, v), t, q, v)
 
@@ -540,8 +550,7 @@ class Session:
         n = self._row.get(id(veh))
         if n is None:  # a vehicle of Python components holds its own state
             return veh.q.copy(), veh.v.copy()
-        d = self._run.data
-        return d.q[n].copy(), d.v[n].copy()
+        return self._run.plant_state(n)
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> bool:
@@ -668,8 +677,7 @@ class Session:
     def _end(self, n: int) -> None:
         """Built vehicle ``n`` ends here: its final state is its current one."""
         run = self._run
-        d = run.data
-        self.built[n].finish(d.q[n].copy(), d.v[n].copy())
+        self.built[n].finish(*run.plant_state(n))
         run.active.remove(n)
         if n in run.forced:
             run.forced.remove(n)

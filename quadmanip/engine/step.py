@@ -75,10 +75,14 @@ FLOAT_BLOCKS = ("p", "x", "ref", "true", "out", "q", "v", "m0", "m1", "nle", "wo
 (B_P, B_X, B_REF, B_TRUE, B_OUT, B_Q, B_V, B_M0, B_M1, B_NLE, B_WORK, B_REF_NEXT, B_COS_TILT,
  B_MAX_DISTANCE, B_MAX_RATE, B_AERO, B_GROUND, B_QC, B_VC, B_TAUC, B_AC, B_LOG_T, B_LOG_Q,
  B_LOG_V, B_LOG_OUT, B_ROTOR) = range(len(FLOAT_BLOCKS))
-INT_BLOCKS = ("every", "count", "flags", "noise_slot", "noise_cursor", "k0", "idx", "cols")
+INT_BLOCKS = ("every", "count", "flags", "noise_slot", "noise_cursor", "k0", "idx", "cols",
+              "state_offset", "root_dim")
 """Names of the int blocks of the arena ``I`` (N each), in the order of :func:`int_arrays`
 (``idx``: the rows of the active vehicles; ``cols``: the batched vehicles in the order of the
-ABA columns, RKMK4 first; both filled to the header's counts)."""
+ABA columns, RKMK4 first; both filled to the header's counts; ``state_offset``: where the
+plant's own ``q`` and ``v`` start in a vehicle's rows, 0 on a free flyer, 3 on the pivot
+bench, whose rows hold the free-flyer state with the base at O and still; ``root_dim``: the
+plant's root joint's dimension in ``v``, 6 or 3)."""
 H_N, H_NQ, H_NV, H_SAMPLES, H_AERO, H_ACTIVE, H_BATCHED, H_RKMK4 = range(8)
 """The header of ``I``: vehicles, nq, nv, log samples, aerodynamic coefficients per vehicle,
 active vehicles, batched vehicles (``cols``), of which RKMK4 (the first ones)."""
@@ -134,7 +138,8 @@ def int_arrays(I):
     n, b = I[H_N], H_SIZE
     return (I[b:b + n], I[b + n:b + 2 * n], I[b + 2 * n:b + 3 * n], I[b + 3 * n:b + 4 * n],
             I[b + 4 * n:b + 5 * n], I[b + 5 * n:b + 6 * n],
-            I[b + 6 * n:b + 6 * n + I[H_ACTIVE]], I[b + 7 * n:b + 7 * n + I[H_BATCHED]])
+            I[b + 6 * n:b + 6 * n + I[H_ACTIVE]], I[b + 7 * n:b + 7 * n + I[H_BATCHED]],
+            I[b + 8 * n:b + 9 * n], I[b + 9 * n:b + 10 * n])
 
 
 
@@ -197,11 +202,12 @@ def before_dynamics(F, I, noise_rows, k, dt_s):
     (p, x, ref, true, out, q, v, m0, m1, nle, work, _ref_next, _cos, _dist, _rate, aero,
      _ground, qcr, vcr, taucr, _acr, log_t, log_q, log_v, log_out, rotor_coeffs
      ) = float_arrays(F, I)
-    every, count, _flags, noise_slot, noise_cursor, k0, idx, cols = int_arrays(I)
+    (every, count, _flags, noise_slot, noise_cursor, k0, idx, cols, offset, root_dim
+     ) = int_arrays(I)
     noise_all(x, noise_slot, noise_cursor, noise_rows, idx)
     n_new = control_all(p, x, q, v, ref, m0, m1, nle, true, k, k0, dt_s, out, idx)
     record_all(k, k0, dt_s, idx, every, count, q, v, out, log_t, log_q, log_v, log_out)
-    begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qcr, vcr, taucr)
+    begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qcr, vcr, taucr, offset, root_dim)
     return n_new
 
 
@@ -236,7 +242,7 @@ def euler_end(F, I, h):
 def _end(F, I, h, euler):
     s = shapes_of(I)
     n, b, n_rk = I[H_N], H_SIZE, I[H_RKMK4]
-    flags = I[b + 2 * n:b + 3 * n]
+    flags, offset = I[b + 2 * n:b + 3 * n], I[b + 8 * n:b + 9 * n]
     cols = I[b + 7 * n:b + 7 * n + I[H_BATCHED]]
     work, acr = block(F, I, B_WORK).reshape(s[B_WORK]), block(F, I, B_AC).reshape(s[B_AC])
     q, v = block(F, I, B_Q).reshape(s[B_Q]), block(F, I, B_V).reshape(s[B_V])
@@ -246,26 +252,28 @@ def _end(F, I, h, euler):
     if euler:
         return euler_final_all(work, acr[n_rk:], h, cols[n_rk:], q, v, ref_next,
                                cos_tilt_min, max_distance_m, max_body_rate_rad_s,
-                               ground_ceiling_m, flags)
+                               ground_ceiling_m, flags, offset)
     return final_all(work, acr, h, cols[:n_rk], q, v, ref_next, cos_tilt_min, max_distance_m,
-                     max_body_rate_rad_s, ground_ceiling_m, flags)
+                     max_body_rate_rad_s, ground_ceiling_m, flags, offset)
 
 
 @kernel
-def begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qcr, vcr, taucr):
+def begin_all(x, q, v, out, work, rotor_coeffs, aero, cols, qcr, vcr, taucr, offset, root_dim):
     """Start the RKMK4 step of the vehicles ``cols`` (held force from the output rows' rotor
     speeds and arm torques, the rotor factors of ``x``, the aerodynamic coefficients of
-    ``aero``); write the first stage's columns (rows ``j`` of ``qcr``, ``vcr``, ``taucr``)."""
+    ``aero``) on their plant's state (from ``offset[n]`` in the rows, root joint of dimension
+    ``root_dim[n]``); write the first stage's columns (rows ``j`` of ``qcr``, ``vcr``,
+    ``taucr``, from their start: the plant's sizes)."""
     nq, nv = q.shape[1], v.shape[1]
     for j in range(len(cols)):
         n = cols[j]
-        o, xn, w = out[n], x[n], work[n]
-        rkmk4_begin(w, q[n], v[n], o[O_SPEED:O_SPEED + 4], xn[X_FACTOR:X_FACTOR + 4],
-                    o[O_ARM:O_ARM + 3], rotor_coeffs, aero[n], 6)
-        for i in range(nq):
-            qcr[j, i] = q[n, i]
-        for i in range(nv):
-            vcr[j, i] = v[n, i]
+        o, xn, w, s = out[n], x[n], work[n], offset[n]
+        rkmk4_begin(w, q[n, s:], v[n, s:], o[O_SPEED:O_SPEED + 4], xn[X_FACTOR:X_FACTOR + 4],
+                    o[O_ARM:O_ARM + 3], rotor_coeffs, aero[n], root_dim[n])
+        for i in range(nq - s):
+            qcr[j, i] = q[n, s + i]
+        for i in range(nv - s):
+            vcr[j, i] = v[n, s + i]
             taucr[j, i] = w[ROW_TAU, i]
 
 
@@ -287,9 +295,9 @@ def stage_all(work, acr, stage, c, cols, qcr, vcr, taucr):
 
 @kernel
 def final_all(work, acr, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
-              max_body_rate_rad_s, ground_ceiling_m, flags):
+              max_body_rate_rad_s, ground_ceiling_m, flags, offset):
     """End the RKMK4 step of the vehicles ``cols`` (ABA columns: rows ``j`` of ``acr``) into
-    ``q_next``, ``v_next`` (may be the
+    ``q_next``, ``v_next`` from ``offset[n]`` (may be the
     state arrays themselves: the step started from its copy in ``work``) and screen the
     new states (:func:`~.paper_step.stop_screen` against the next step's reference position,
     then :func:`near_ground`); returns how many vehicles need the runner's attention
@@ -297,7 +305,7 @@ def final_all(work, acr, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_di
     n_flagged = 0
     for j in range(len(cols)):
         n = cols[j]
-        rkmk4_final(work[n], acr[j], h, q_next[n], v_next[n])
+        rkmk4_final(work[n], acr[j], h, q_next[n, offset[n]:], v_next[n, offset[n]:])
         n_flagged += flag_one(n, h, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
                               max_body_rate_rad_s, ground_ceiling_m, flags)
     return n_flagged
@@ -305,14 +313,14 @@ def final_all(work, acr, h, cols, q_next, v_next, ref_next, cos_tilt_min, max_di
 
 @kernel
 def euler_final_all(work, acr, h, cols, q_next, v_next, ref_next, cos_tilt_min,
-                    max_distance_m, max_body_rate_rad_s, ground_ceiling_m, flags):
+                    max_distance_m, max_body_rate_rad_s, ground_ceiling_m, flags, offset):
     """:func:`final_all` for the vehicles ``cols`` that fly the semi-implicit Euler
     integrator: their step is :func:`~quadmanip.kernels.plant_step.euler_final` of the one
     ABA column (row ``j`` of ``acr``) of the step's start (``h`` [s])."""
     n_flagged = 0
     for j in range(len(cols)):
         n = cols[j]
-        euler_final(work[n], acr[j], h, q_next[n], v_next[n])
+        euler_final(work[n], acr[j], h, q_next[n, offset[n]:], v_next[n, offset[n]:])
         n_flagged += flag_one(n, h, q_next, v_next, ref_next, cos_tilt_min, max_distance_m,
                               max_body_rate_rad_s, ground_ceiling_m, flags)
     return n_flagged
