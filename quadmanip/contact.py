@@ -3,9 +3,12 @@
 :func:`contact_points` lists where the vehicle can touch the ground (one place): the landing
 gear's feet, the rotor hubs, the corners of the frame, and the arm (its yaw servo, elbow, end
 effector and load), each a sphere of some radius on a frame of the URDF.
-:class:`GroundContact` evaluates, from Pinocchio's frame placements and velocities, the force
-each point feels from a :class:`~quadmanip.scenario.Ground` (its law is in that class's
-docstring) and hands them to ABA as external forces in the joints' LOCAL frames.
+:class:`GroundContact` evaluates, from Pinocchio's joint placements and LOCAL twists, the
+force each point feels from a :class:`~quadmanip.scenario.Ground` (its law is in that class's
+docstring) and hands them to ABA as external forces in the joints' LOCAL frames; the
+arithmetic is the kernel :func:`quadmanip.kernels.contact.ground_contact` (the one copy of the
+law, behind :meth:`GroundContact.state`, :meth:`~GroundContact.forces` and
+:meth:`~GroundContact.crash`).
 
 Two things make it cheap where nothing touches: :meth:`GroundContact.may_touch` bounds the
 lowest point of the vehicle by the base height minus :attr:`GroundContact.reach_m` (the
@@ -24,7 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .kernels.contact import near_ground
+from .kernels import ACTIVE
+from .kernels.contact import (
+    POINT_COLUMNS,
+    POINT_OUT_COLUMNS,
+    ground_contact,
+    near_ground,
+)
 from .urdf import BASE_LINK, END_EFFECTOR_FRAME, FOOT_LINKS, LOAD_LINK, ROTOR_LINKS
 
 __all__ = ["CONTACT_KINDS", "ContactPoint", "ContactState", "GroundContact", "contact_points"]
@@ -35,6 +44,7 @@ most at ``crash_speed_m_s``); a rotor hub or the frame touching it is a crash.""
 SCREEN_MARGIN_M = 0.002
 """Margin [m] of :meth:`GroundContact.may_touch` beyond the distance the base can travel in
 one step at its current speed (covers accelerations up to 4000 m/s² at 1 ms)."""
+_PURE = ACTIVE == "pure"
 
 
 @dataclass(frozen=True)
@@ -124,35 +134,49 @@ class GroundContact:
         pmodel = model.model
         self._data = pmodel.createData()
         self.points = contact_points(model.params)
-        self._joint, self._local = [], []
+        joint, centre = [], []  # per point: its joint, its centre in that joint's frame [m]
         root = model.layout.root_joint_id
         reach = 0.0
         for point in self.points:
             frame = pmodel.frames[model.frame_id(point.frame)]
             local = frame.placement.act(np.asarray(point.offset_m, dtype=float))
-            self._joint.append(int(frame.parentJoint))
-            self._local.append(local)
+            joint.append(int(frame.parentJoint))
+            centre.append(local)
             bound, j = float(np.linalg.norm(local)), int(frame.parentJoint)
             while j != root and j > 0:  # up the arm's chain to the base
                 bound += float(np.linalg.norm(pmodel.jointPlacements[j].translation))
                 j = int(pmodel.parents[j])
             reach = max(reach, bound + point.radius_m)
         self.reach_m = reach
-        self._radius = np.array([p.radius_m for p in self.points])
-        self._groups = []  # (joint, point indices, their centres in the joint's frame (3, n))
-        for j in sorted(set(self._joint)):
-            idx = np.array([i for i, jj in enumerate(self._joint) if jj == j])
-            self._groups.append((j, idx, np.array([self._local[i] for i in idx]).T.copy()))
         self._kind = [p.kind for p in self.points]
-        if ground.height_m is None:
-            q0 = pin.neutral(pmodel)
-            pin.forwardKinematics(pmodel, self._data, q0)
-            self.height_m = min(
-                float(self._data.oMi[j].act(loc)[2]) - r
-                for j, loc, r in zip(self._joint, self._local, self._radius, strict=True)
-            )
+        # what the kernel reads (quadmanip.kernels.contact.ground_contact): the joints' rows,
+        # the points (centre [m], radius [m], joint row) and the law, set up once
+        self._joints = tuple(sorted(set(joint)))
+        rows = len(self._joints)
+        table = [[*centre[i], p.radius_m, float(self._joints.index(joint[i]))]
+                 for i, p in enumerate(self.points)]
+        law = [0.0, ground.stiffness_N_per_m, ground.damping_N_s_per_m,
+               ground.friction_coefficient, ground.friction_velocity_m_s,
+               ground.max_friction_damping_N_s_per_m]
+        n = len(self.points)
+        if _PURE:  # plain Python reads and writes lists faster than arrays
+            self._points = [[float(x) for x in row] for row in table]
+            self._law = [float(x) for x in law]
+            self._point_out = [[0.0] * POINT_OUT_COLUMNS for _ in range(n)]
+            self._wrench = [[0.0] * 6 for _ in range(rows)]
+        else:
+            self._points = np.array(table, dtype=float).reshape(n, POINT_COLUMNS)
+            self._law = np.array(law, dtype=float)
+            self._point_out = np.zeros((n, POINT_OUT_COLUMNS))
+            self._wrench = np.zeros((rows, 6))
+            self._placements = np.zeros((rows, 4, 4))
+            self._twists = np.zeros((rows, 6))
+        if ground.height_m is None:  # the lowest point of the level vehicle at the origin
+            self._evaluate(pin.neutral(pmodel), np.zeros(pmodel.nv), True)
+            self.height_m = min(float(row[7]) for row in self._point_out)
         else:
             self.height_m = float(ground.height_m)
+        self._law[0] = self.height_m
         self.ceiling_m = self.height_m + self.reach_m + SCREEN_MARGIN_M
         """Base height [m] above which (less one step's travel) nothing can touch."""
         self._fext = pin.StdVec_Force()
@@ -165,72 +189,61 @@ class GroundContact:
         travels at its speed, stays above the ground by :data:`SCREEN_MARGIN_M`)."""
         return bool(near_ground(q, v, self.ceiling_m, dt_s))
 
+    def _evaluate(self, q: np.ndarray, v: np.ndarray, full: bool) -> tuple[int, int]:
+        """:func:`~quadmanip.kernels.contact.ground_contact` at ``(q, v)`` into
+        ``self._point_out`` and ``self._wrench`` (``full``: every point's row; otherwise the
+        rows of the points that touch); returns how many points touch and the bit mask of
+        the joint rows with a point pressing."""
+        pmodel, data = self.model.model, self._data
+        pin.forwardKinematics(pmodel, data, q, v)
+        o_m_i, twist = data.oMi, data.v  # world placements, LOCAL twists of the joints
+        if _PURE:
+            placements = [o_m_i[j].homogeneous.tolist() for j in self._joints]
+            twists = [twist[j].vector.tolist() for j in self._joints]
+        else:
+            placements, twists = self._placements, self._twists
+            for g, j in enumerate(self._joints):
+                placements[g] = o_m_i[j].homogeneous
+                twists[g] = twist[j].vector
+        return ground_contact(placements, twists, self._points, self._law, full,
+                              self._point_out, self._wrench)
+
     def state(self, q: np.ndarray, v: np.ndarray) -> ContactState:
         """Every point's penetration, normal speed and ground force at ``(q, v)``."""
-        pmodel, data, g = self.model.model, self._data, self.ground
-        pin.forwardKinematics(pmodel, data, q, v)
-        n = len(self.points)
-        centre, vel = np.empty((3, n)), np.empty((3, n))
-        for j, idx, local in self._groups:  # the points of one joint at once
-            o_m_i = data.oMi[j]
-            rot = o_m_i.rotation
-            twist = data.v[j]  # LOCAL spatial velocity of the joint
-            wx, wy, wz = twist.angular
-            skew = np.array(((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0)))
-            centre[:, idx] = rot @ local + o_m_i.translation[:, None]
-            vel_local = twist.linear[:, None] + skew @ local
-            omega = rot @ twist.angular
-            # the velocity of the sphere's lowest point: + ω × (0, 0, -r)
-            r = self._radius[idx]
-            vel[:, idx] = rot @ vel_local + np.array((-omega[1] * r, omega[0] * r, 0.0 * r))
-        low = centre.copy()
-        low[2] -= self._radius
-        depth = self.height_m - low[2]
-        speed = -vel[2]
-        force = np.zeros((n, 3))
-        touching = np.flatnonzero(depth > 0.0)
-        if touching.size:
-            fn = g.stiffness_N_per_m * depth[touching] + g.damping_N_s_per_m * speed[touching]
-            pressing = fn > 0.0
-            i, fn = touching[pressing], fn[pressing]
-            slip = np.hypot(vel[0, i], vel[1, i])
-            coeff = np.minimum(g.friction_coefficient * fn
-                               / np.maximum(slip, g.friction_velocity_m_s),
-                               g.max_friction_damping_N_s_per_m)
-            force[i, 0] = -coeff * vel[0, i]
-            force[i, 1] = -coeff * vel[1, i]
-            force[i, 2] = fn
-        return ContactState(depth, speed, force, low.T.copy())
+        self._evaluate(q, v, True)
+        out = np.array(self._point_out, dtype=float)
+        return ContactState(out[:, 0].copy(), out[:, 1].copy(), out[:, 2:5].copy(),
+                            out[:, 5:8].copy())
 
     def forces(self, q: np.ndarray, v: np.ndarray, base=None):
         """The ground's forces at ``(q, v)`` as ABA's external forces (LOCAL joint frames),
         added to ``base`` (a ``pin.StdVec_Force``, changed in place) if given; ``None`` when
         no point presses on the ground and ``base`` is ``None``."""
-        st = self.state(q, v)
-        f = st.force_world_N
-        pressing = np.flatnonzero(f[:, 2] > 0.0)
-        if pressing.size == 0:
+        _, pressing = self._evaluate(q, v, False)
+        if pressing == 0:
             return base
-        fext = base
-        if fext is None:
+        wrench = self._wrench
+        if base is None:
             fext = self._fext
-            for j in range(len(fext)):
-                fext[j] = pin.Force.Zero()
-        torque = np.cross(st.contact_world_m[pressing], f[pressing])  # about the world origin
-        data = self._data
-        for j in {self._joint[i] for i in pressing}:
-            mine = [k for k, i in enumerate(pressing) if self._joint[i] == j]
-            wrench_world = pin.Force(f[pressing[mine]].sum(axis=0), torque[mine].sum(axis=0))
-            fext[j] = fext[j] + data.oMi[j].actInv(wrench_world)
-        return fext
+            for g, j in enumerate(self._joints):
+                fext[j] = _force(wrench[g]) if pressing >> g & 1 else pin.Force.Zero()
+            return fext
+        for g, j in enumerate(self._joints):
+            if pressing >> g & 1:
+                base[j] = base[j] + _force(wrench[g])
+        return base
 
     def crash(self, q: np.ndarray, v: np.ndarray) -> str | None:
         """Why ``(q, v)`` is a crash, or ``None``: a rotor hub or a frame corner touches the
         ground, or a point touches it faster than ``crash_speed_m_s``."""
-        st = self.state(q, v)
-        limit = self.ground.crash_speed_m_s
-        for i in np.flatnonzero(st.penetration_m > 0.0):
-            point, speed = self.points[i], float(st.normal_speed_m_s[i])
+        touching, _ = self._evaluate(q, v, False)
+        if touching == 0:
+            return None
+        limit, out = self.ground.crash_speed_m_s, self._point_out
+        rows = ([i for i, row in enumerate(out) if row[0] > 0.0] if _PURE
+                else np.flatnonzero(out[:, 0] > 0.0))
+        for i in rows:
+            point, speed = self.points[i], float(out[i][1])
             if self._kind[i] in ("rotor", "frame"):
                 return (f"crash: {point.name} touched the ground at {max(speed, 0.0):.3g} m/s "
                         "(a rotor or the frame must never touch it)")
@@ -238,3 +251,8 @@ class GroundContact:
                 return (f"crash: {point.name} hit the ground at {speed:.3g} m/s > "
                         f"crash_speed_m_s = {limit:g}")
         return None
+
+
+def _force(wrench) -> pin.Force:
+    """A ``pin.Force`` of a 6-vector (force [N], moment [N·m]; an array row or a list)."""
+    return pin.Force(wrench if wrench.__class__ is np.ndarray else np.array(wrench))
