@@ -33,6 +33,8 @@ import pinocchio as pin
 
 from . import _validate as val
 from .errors import IntegrationError, ModelError, ParameterError, QuadmanipError, StateError
+from .kernels import ACTIVE
+from .kernels.contact import external_wrench
 from .model import QuadManipModel
 from .params import RotorParams
 from .plant_inputs import INTEGRATORS, MAX_STEP_S, ExternalForce, PlantInput
@@ -52,6 +54,10 @@ _F64 = np.dtype(np.float64)
 _QUIET_SUM_SQ = 1e16
 """Below this sum of squares of a step's state and inputs (every |x| < 1e8) a step cannot
 overflow, so :meth:`Plant.step` runs it without silencing NumPy's overflow warnings."""
+
+_POINT_CACHE_SIZE = 64
+"""Most points of external forces :meth:`Plant._point` keeps (then it starts afresh)."""
+_PURE = ACTIVE == "pure"
 
 _QUAT_NORM_SQ_TOL = 1.9e-6
 """Tolerance on ``|q_quat|² - 1`` of the fast check (about ``| |q| - 1 | <= 1e-6``)."""
@@ -152,7 +158,9 @@ class Plant:
         self._fext = pin.StdVec_Force()
         for _ in range(model.model.njoints):
             self._fext.append(pin.Force.Zero())
-        self._frame_cache: dict[str, tuple[int, pin.SE3]] = {}
+        self._point_cache: dict[tuple, tuple] = {}  # Plant._point
+        nj = model.model.njoints
+        self._ext_wrench = [[0.0] * 6 for _ in range(nj)] if _PURE else np.zeros((nj, 6))
         self._fast_rkmk4 = None
         self._fast_euler = None
         lay = model.layout
@@ -203,30 +211,45 @@ class Plant:
             self.rotor_gyroscopic,
         )
 
-    def _frame(self, name: str) -> tuple[int, pin.SE3]:
-        if name not in self._frame_cache:
-            fid = self.model.frame_id(name)
-            frame = self.model.model.frames[fid]
-            self._frame_cache[name] = (frame.parentJoint, frame.placement)
-        return self._frame_cache[name]
+    def _point(self, frame: str, point_local_m: tuple[float, float, float]):
+        """(joint, the point in the joint's frame [m]) of a point given in ``frame``."""
+        key = (frame, point_local_m)
+        hit = self._point_cache.get(key)
+        if hit is None:
+            fid = self.model.frame_id(frame)
+            f = self.model.model.frames[fid]
+            point = f.placement.act(np.asarray(point_local_m, dtype=float))
+            if len(self._point_cache) >= _POINT_CACHE_SIZE:
+                self._point_cache.clear()
+            hit = self._point_cache[key] = (int(f.parentJoint),
+                                            point.tolist() if _PURE else point)
+        return hit
 
     def _external_forces(self, q: np.ndarray, forces: tuple[ExternalForce, ...]):
-        """Per-joint forces in each joint's LOCAL frame, or ``None`` if there are none."""
+        """Per-joint forces in each joint's LOCAL frame, or ``None`` if there are none
+        (:func:`quadmanip.kernels.contact.external_wrench` of each)."""
         if not forces:
             return None
         model, data = self.model.model, self.model.data
         pin.forwardKinematics(model, data, q)
-        for j in range(model.njoints):
-            self._fext[j] = pin.Force.Zero()
+        o_m_i, wrench, fext = data.oMi, self._ext_wrench, self._fext
+        joints = []
         for ext in forces:
-            joint, placement = self._frame(ext.frame)
-            o_m_i = data.oMi[joint]
-            point_joint = placement.act(np.asarray(ext.point_local_m))
-            rot_t = o_m_i.rotation.T
-            f_local = rot_t @ np.asarray(ext.force_world_N)
-            tau_local = np.cross(point_joint, f_local) + rot_t @ np.asarray(ext.torque_world_Nm)
-            self._fext[joint] = self._fext[joint] + pin.Force(f_local, tau_local)
-        return self._fext
+            joint, point_joint = self._point(ext.frame, ext.point_local_m)
+            row = wrench[joint]
+            if joint not in joints:
+                joints.append(joint)
+                for m in range(6):
+                    row[m] = 0.0
+            placement = o_m_i[joint].homogeneous
+            external_wrench(placement.tolist() if _PURE else placement, point_joint,
+                            ext.force_world_N, ext.torque_world_Nm, row)
+        for j in range(model.njoints):
+            fext[j] = pin.Force.Zero()
+        for j in joints:
+            row = wrench[j]
+            fext[j] = pin.Force(np.array(row) if _PURE else row)
+        return fext
 
     # -------------------------------------------------------------------------- dynamics
     def _held_force(self, inp: PlantInput) -> tuple[np.ndarray, float]:

@@ -5,6 +5,9 @@
 * :func:`force_at_point_local`: a force given in the world frame, acting at a point given in
   a joint's frame, as a spatial force in that joint's LOCAL frame about its origin (what
   ABA's external forces are);
+* :func:`external_wrench`: an :class:`~quadmanip.plant_inputs.ExternalForce` (force and
+  torque in the world frame at a point) added to a joint's LOCAL wrench
+  (``Plant._external_forces``);
 * :func:`ground_contact`: the law of :class:`~quadmanip.scenario.Ground` (its docstring) at
   every contact point of :class:`quadmanip.contact.GroundContact`, and the ground's wrench on
   each joint in that joint's LOCAL frame.
@@ -22,7 +25,7 @@ import math
 
 from . import kernel
 
-__all__ = ["near_ground", "force_at_point_local", "ground_contact",
+__all__ = ["near_ground", "force_at_point_local", "external_wrench", "ground_contact",
            "POINT_COLUMNS", "POINT_OUT_COLUMNS", "LAW_SIZE"]
 
 POINT_COLUMNS = 5
@@ -61,6 +64,23 @@ def force_at_point_local(placement, point_joint_m, force_world_N):
     f2 = h0[2] * fw0 + h1[2] * fw1 + h2[2] * fw2
     p0, p1, p2 = point_joint_m[0], point_joint_m[1], point_joint_m[2]
     return (f0, f1, f2, p1 * f2 - p2 * f1, p2 * f0 - p0 * f2, p0 * f1 - p1 * f0)
+
+
+@kernel
+def external_wrench(placement, point_joint_m, force_world_N, torque_world_Nm, wrench_out):
+    """Add to ``wrench_out`` (6: force [N], then moment [N·m] about the joint's origin, the
+    joint's LOCAL frame) a force ``force_world_N`` [N] at ``point_joint_m`` [m] (the joint's
+    frame, :func:`force_at_point_local`) and a pure torque ``torque_world_Nm`` [N·m] (world
+    frame, ``Rᵀ τ``)."""
+    w = force_at_point_local(placement, point_joint_m, force_world_N)
+    h0, h1, h2 = placement[0], placement[1], placement[2]
+    t0, t1, t2 = torque_world_Nm[0], torque_world_Nm[1], torque_world_Nm[2]
+    wrench_out[0] += w[0]
+    wrench_out[1] += w[1]
+    wrench_out[2] += w[2]
+    wrench_out[3] += w[3] + (h0[0] * t0 + h1[0] * t1 + h2[0] * t2)
+    wrench_out[4] += w[4] + (h0[1] * t0 + h1[1] * t1 + h2[1] * t2)
+    wrench_out[5] += w[5] + (h0[2] * t0 + h1[2] * t1 + h2[2] * t2)
 
 
 @kernel
