@@ -110,6 +110,26 @@ def outputs() -> dict:
         q, v = stepper.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, 1e-3,
                             inp.rotor_thrust_factor)
     add("plant", (q.tolist(), v.tolist()))
+    from quadmanip.plant import ExternalForce
+    from quadmanip.scenario import Ground
+
+    grounded = Plant(model, ground=Ground())
+    contact = grounded.contact
+    q = model.configuration((0.0, 0.0, -0.003), unit(), (0.3, 0.8, -0.5))
+    q[3:7] = (0.02, -0.03, 0.0, 1.0) / np.linalg.norm((0.02, -0.03, 0.0, 1.0))
+    push = (ExternalForce(tup(3), "load", tup(3, 0.1), tup(3)),
+            ExternalForce(tup(3), "base_link", tup(3, 0.1)))
+    for _ in range(20):
+        v = rng.normal(size=model.layout.nv) * 0.3
+        st = contact.state(q, v)
+        fext = contact.forces(q, v, grounded._external_forces(q, push))
+        add("contact", (st.penetration_m.tolist(), st.normal_speed_m_s.tolist(),
+                        st.force_world_N.ravel().tolist(), st.contact_world_m.ravel().tolist(),
+                        [fext[j].vector.tolist() for j in range(len(fext))]))
+    inp = PlantInput(np.full(4, 400.0), rng.normal(size=3) * 0.1, push)
+    for _ in range(50):  # on the ground and pushed: Plant.step's Python RKMK4
+        q, v = grounded.step(q, v, inp, 1e-3)
+    add("ground", (q.tolist(), v.tolist()))
     return out
 
 
