@@ -66,6 +66,9 @@ _.doc  # SeriesSpec.doc: meaning, frame and unit of a recorded series
 _.clip_time_s  # ResampledSeries.clip_time_s: the animation clip's times
 _.partial_runs  # compare(): the finished runs on the exception, README
 _.partial_table  # sweep(): the finished rows on the exception, README
+_.penetration_m  # ContactState (GroundContact.state): read by users and the tests
+_.normal_speed_m_s  # ContactState
+_.contact_world_m  # ContactState
 
 # Attributes of objects of other libraries that the package sets (they read them).
 _.writeable  # numpy: ndarray.flags.writeable = False (read-only gain arrays)
