@@ -211,7 +211,7 @@ class GroundContact:
     def state(self, q: np.ndarray, v: np.ndarray) -> ContactState:
         """Every point's penetration, normal speed and ground force at ``(q, v)``."""
         self._evaluate(q, v, True)
-        out = np.array(self._point_out, dtype=float)
+        out = np.asarray(self._point_out, dtype=float)  # copied below: the buffer is reused
         return ContactState(out[:, 0].copy(), out[:, 1].copy(), out[:, 2:5].copy(),
                             out[:, 5:8].copy())
 
