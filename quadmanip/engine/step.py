@@ -199,9 +199,20 @@ def before_dynamics(F, I, noise_rows, k, dt_s):
     step, :func:`begin_all` of the batched vehicles (``k0[n]``: the session's step at which
     vehicle ``n`` took its first, ``dt_s`` [s]: the step; ``noise_rows``: the noisy vehicles'
     blocks of noise). Returns :func:`control_all`'s count of load switches."""
-    (p, x, ref, true, out, q, v, m0, m1, nle, work, _ref_next, _cos, _dist, _rate, aero,
-     _ground, qcr, vcr, taucr, _acr, log_t, log_q, log_v, log_out, rotor_coeffs
-     ) = float_arrays(F, I)
+    s = shapes_of(I)
+    p, x = block(F, I, B_P).reshape(s[B_P]), block(F, I, B_X).reshape(s[B_X])
+    ref, true = block(F, I, B_REF).reshape(s[B_REF]), block(F, I, B_TRUE).reshape(s[B_TRUE])
+    out, q = block(F, I, B_OUT).reshape(s[B_OUT]), block(F, I, B_Q).reshape(s[B_Q])
+    v, m0 = block(F, I, B_V).reshape(s[B_V]), block(F, I, B_M0).reshape(s[B_M0])
+    m1, nle = block(F, I, B_M1).reshape(s[B_M1]), block(F, I, B_NLE).reshape(s[B_NLE])
+    work, aero = block(F, I, B_WORK).reshape(s[B_WORK]), block(F, I, B_AERO).reshape(s[B_AERO])
+    qcr, vcr = block(F, I, B_QC).reshape(s[B_QC]), block(F, I, B_VC).reshape(s[B_VC])
+    taucr = block(F, I, B_TAUC).reshape(s[B_TAUC])
+    log_t, log_q = block(F, I, B_LOG_T).reshape(s[B_LOG_T]), block(F, I, B_LOG_Q).reshape(
+        s[B_LOG_Q])
+    log_v, log_out = block(F, I, B_LOG_V).reshape(s[B_LOG_V]), block(F, I, B_LOG_OUT).reshape(
+        s[B_LOG_OUT])
+    rotor_coeffs = block(F, I, B_ROTOR)
     (every, count, _flags, noise_slot, noise_cursor, k0, idx, cols, offset, root_dim
      ) = int_arrays(I)
     noise_all(x, noise_slot, noise_cursor, noise_rows, idx)
