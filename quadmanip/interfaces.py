@@ -17,6 +17,11 @@
   the controller (bumplessly), as often as it changes.
 * :class:`Event`: a push, a gust, a rotor fault, a load change or sensor noise; the runner
   plays each event's actions at their step (:mod:`quadmanip.events`).
+* :class:`BatchController`: a controller of N vehicles at once, over arrays with a leading
+  vehicle axis (:class:`BatchMeasurement`, :class:`BatchReference` in, :class:`BatchCommand`
+  out, written in place), with its own recorded :class:`Signal` s; the engine flies it on its
+  compiled plant step (:mod:`quadmanip.engine.outside`). :class:`PerVehicle` adapts N
+  :class:`Controller` s to it.
 
 Every evolving quantity is passed in and returned (frozen states); components hold only
 frozen settings and never mutate another component's model.
@@ -45,6 +50,15 @@ __all__ = [
     "check_command",
     "check_measurement",
     "check_estimate",
+    "Signal",
+    "BatchMeasurement",
+    "BatchReference",
+    "BatchCommand",
+    "BatchController",
+    "PerVehicle",
+    "check_batch_controller",
+    "check_batch_command",
+    "MEASUREMENT_COLUMNS",
 ]
 
 
@@ -314,3 +328,351 @@ def check_estimate(value: Any, estimator: Any) -> float:
             f"or a load mass in [{lo:g}, {hi:g}] kg"
         )
     return x
+
+
+# ------------------------------------------------------------------ controllers of N vehicles
+@dataclass(frozen=True)
+class Signal:
+    """One recorded signal of a :class:`BatchController` (one value of ``shape`` per vehicle
+    and recorded step).
+
+    Attributes:
+        name: A Python identifier, e.g. ``tilt_error_rad``. A name of
+            :data:`quadmanip.series.SERIES` is that series (it must then have its shape;
+            the series the loop records itself, :data:`quadmanip.series.LOOP_SERIES`, are
+            refused); any other name is read from the result with
+            :meth:`quadmanip.results.SimulationResult.signal`.
+        shape: Trailing shape of one value (``()``: a scalar per vehicle and sample).
+        unit: Its unit, e.g. ``"rad"``, ``"N·m"`` (``""``: none).
+        description: Meaning and frame.
+    """
+
+    name: str
+    shape: tuple[int, ...] = ()
+    unit: str = ""
+    description: str = ""
+
+
+MEASUREMENT_COLUMNS = (
+    ("position_world_m", 0, 3), ("velocity_world_m_s", 3, 6), ("quat_wxyz", 6, 10),
+    ("rate_body_rad_s", 10, 13), ("arm_angles_rad", 13, 16), ("arm_rates_rad_s", 16, 19),
+)
+"""Where the fields of :class:`BatchMeasurement` lie in a row of
+:func:`quadmanip.engine.step.observe_all` (19 floats a vehicle): ``(field, start, stop)``."""
+
+
+@dataclass(frozen=True)
+class BatchMeasurement:
+    """What a :class:`BatchController` reads, one row per vehicle (the fields of
+    :class:`Measurement` with a leading vehicle axis N).
+
+    Attributes:
+        position_world_m: (N, 3) base position O [m], world frame.
+        velocity_world_m_s: (N, 3) velocity of O [m/s], world frame.
+        quat_wxyz: (N, 4) base attitude (w, x, y, z), body to world.
+        rate_body_rad_s: (N, 3) body angular velocity [rad/s], base frame.
+        arm_angles_rad: (N, 3) arm joint angles [rad].
+        arm_rates_rad_s: (N, 3) arm joint rates [rad/s].
+    """
+
+    position_world_m: np.ndarray
+    velocity_world_m_s: np.ndarray
+    quat_wxyz: np.ndarray
+    rate_body_rad_s: np.ndarray
+    arm_angles_rad: np.ndarray
+    arm_rates_rad_s: np.ndarray
+
+    @classmethod
+    def of_rows(cls, rows: np.ndarray) -> BatchMeasurement:
+        """Views of ``rows`` ((N, 19): :data:`MEASUREMENT_COLUMNS`), no copies."""
+        return cls(*(rows[:, a:b] for _, a, b in MEASUREMENT_COLUMNS))
+
+    def row(self, j: int) -> Measurement:
+        """Vehicle ``j``'s :class:`Measurement` (views of the rows, no copies)."""
+        return Measurement(self.position_world_m[j], self.velocity_world_m_s[j],
+                           self.quat_wxyz[j], self.rate_body_rad_s[j], self.arm_angles_rad[j],
+                           self.arm_rates_rad_s[j])
+
+
+@dataclass(frozen=True)
+class BatchReference:
+    """The references of one step, one row per vehicle (the fields of :class:`Reference`).
+
+    Attributes:
+        position_world_m: (N, 3) desired position of O [m], world frame.
+        yaw_rad: (N,) desired yaw ψd [rad] (ZYX).
+        arm_targets_rad: (N, 3) arm joint targets [rad].
+        velocity_world_m_s: (N, 3) desired velocity of O [m/s], world frame.
+        accel_world_m_s2: (N, 3) desired acceleration of O [m/s²], world frame.
+        yaw_rate_rad_s: (N,) desired yaw rate [rad/s].
+    """
+
+    position_world_m: np.ndarray
+    yaw_rad: np.ndarray
+    arm_targets_rad: np.ndarray
+    velocity_world_m_s: np.ndarray
+    accel_world_m_s2: np.ndarray
+    yaw_rate_rad_s: np.ndarray
+
+    @classmethod
+    def zeros(cls, n: int) -> BatchReference:
+        """References of ``n`` vehicles, all zero (rows to fill in place)."""
+        return cls(np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)),
+                   np.zeros((n, 3)), np.zeros(n))
+
+    def row(self, j: int) -> Reference:
+        """Vehicle ``j``'s :class:`Reference` (array fields: views of the rows)."""
+        return Reference(self.position_world_m[j], float(self.yaw_rad[j]),
+                         self.arm_targets_rad[j], self.velocity_world_m_s[j],
+                         self.accel_world_m_s2[j], float(self.yaw_rate_rad_s[j]))
+
+
+@dataclass
+class BatchCommand:
+    """What a :class:`BatchController` asks of the actuators in one step, one row per
+    vehicle; preallocated by the loop and written in place by
+    :meth:`BatchController.compute`.
+
+    Attributes:
+        thrust_N: (N,) collective thrust u [N] along z_b.
+        torque_body_Nm: (N, 3) torque Γ on the base [N·m], base frame, about O.
+        arm_torque_Nm: (N, 3) arm joint torques [N·m].
+        signals: One (N, *shape) array per declared :class:`Signal`, by name (the value of
+            this step, recorded at the recorded steps).
+    """
+
+    thrust_N: np.ndarray
+    torque_body_Nm: np.ndarray
+    arm_torque_Nm: np.ndarray
+    signals: dict[str, np.ndarray]
+
+    @classmethod
+    def allocate(cls, n: int, signals: Sequence[Signal] = ()) -> BatchCommand:
+        """Rows of ``n`` vehicles (commands zero, signals NaN)."""
+        return cls(np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)),
+                   {s.name: np.full((n, *s.shape), np.nan) for s in signals})
+
+
+@runtime_checkable
+class BatchController(Protocol):
+    """A controller of N vehicles at once: every argument has a leading vehicle axis N, and
+    the outputs are written into preallocated arrays (the engine flies it on its compiled
+    plant step: :mod:`quadmanip.engine.outside`).
+
+    Attributes:
+        signals: Its recorded signals (:class:`Signal`), filled by :meth:`compute` in
+            ``out.signals``.
+        state_size: Floats of state per vehicle (its state is an (N, state_size) array the
+            loop holds and passes in; 0: none, or held by the controller itself).
+        mass_without_load_kg: The mass [kg] the rotors start hovering for (the motor lag's
+            initial speeds), or ``None``: the vehicle's mass without load.
+        torque_limit_body_Nm: The body torque bound (3,) [N·m] the plots show, or ``None``:
+            the paper's outer attitude bound.
+    """
+
+    signals: tuple[Signal, ...]
+    state_size: int
+    mass_without_load_kg: float | None
+    torque_limit_body_Nm: tuple[float, float, float] | None
+
+    def initial_state(
+        self, measurement: BatchMeasurement, load_mass_estimate_kg: np.ndarray,
+        state_out: np.ndarray,
+    ) -> None:
+        """Write the state at t = 0 into ``state_out`` (N, state_size), assuming the loads
+        ``load_mass_estimate_kg`` (N,) [kg]."""
+        ...
+
+    def compute(
+        self, state: np.ndarray, measurement: BatchMeasurement, reference: BatchReference,
+        dt_s: float, out: BatchCommand,
+    ) -> None:
+        """Write this step's commands (and signals) into ``out`` and advance ``state``
+        (N, state_size) in place to the next step's (``dt_s`` [s] later)."""
+        ...
+
+
+_BATCH_ATTRIBUTES = ("signals", "state_size", "mass_without_load_kg", "torque_limit_body_Nm")
+
+
+def check_batch_controller(controller: Any) -> tuple[Signal, ...]:
+    """The controller's signals, checked with the rest of its :class:`BatchController`
+    interface (its methods and attributes; each signal a :class:`Signal` with an identifier
+    for a name, not a series the loop records, a tuple of positive sizes, the shape of the
+    series it names if it names one, a string unit; no name twice); else an InterfaceError
+    naming the controller, the value and what is accepted."""
+    from .errors import InterfaceError
+    from .series import _SERIES_BY_NAME, LOOP_SERIES
+
+    who = _who(controller)
+    missing = [m for m in ("initial_state", "compute")
+               if not callable(getattr(controller, m, None))]
+    missing += [f"{a} (attribute)" for a in _BATCH_ATTRIBUTES if not hasattr(controller, a)]
+    if missing:
+        raise InterfaceError(
+            f"batch controller {who} does not implement quadmanip.interfaces.BatchController: "
+            f"missing {', '.join(missing)} (needs initial_state, compute, "
+            f"{', '.join(_BATCH_ATTRIBUTES)})")
+    size = controller.state_size
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 0:
+        raise InterfaceError(f"{who}.state_size must be an integer >= 0 (floats of state per "
+                             f"vehicle); got {size!r}")
+    for attr in ("mass_without_load_kg",):
+        value = getattr(controller, attr)
+        if value is not None and not (isinstance(value, (int, float)) and not isinstance(
+                value, bool) and math.isfinite(value) and value > 0):
+            raise InterfaceError(f"{who}.{attr} must be None or a mass > 0 [kg]; got {value!r}")
+    bound = controller.torque_limit_body_Nm
+    if bound is not None:
+        arr = np.asarray(bound, dtype=float) if isinstance(bound, (tuple, list, np.ndarray)) \
+            else None
+        if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise InterfaceError(f"{who}.torque_limit_body_Nm must be None or 3 bounds > 0 "
+                                 f"[N·m]; got {bound!r}")
+    signals = controller.signals
+    if isinstance(signals, (str, bytes)) or not isinstance(signals, Sequence):
+        raise InterfaceError(f"{who}.signals must be a tuple of quadmanip.interfaces.Signal; "
+                             f"got {signals!r}")
+    seen: set[str] = set()
+    for s in signals:
+        if not isinstance(s, Signal):
+            raise InterfaceError(f"{who}.signals holds {s!r}; accepted: "
+                                 f"quadmanip.interfaces.Signal(name, shape, unit, description)")
+        if not isinstance(s.name, str) or not s.name.isidentifier() or s.name in (
+                "t_s", "q", "v") or s.name in LOOP_SERIES:
+            raise InterfaceError(
+                f"{who}.signals: signal name {s.name!r} is not accepted: expected a Python "
+                f"identifier other than t_s, q, v and the series the loop records itself "
+                f"({', '.join(LOOP_SERIES)})")
+        if s.name in seen:
+            raise InterfaceError(f"{who}.signals names {s.name!r} twice")
+        seen.add(s.name)
+        shape = s.shape
+        if not (isinstance(shape, tuple) and all(
+                isinstance(d, (int, np.integer)) and not isinstance(d, bool) and d >= 1
+                for d in shape)):
+            raise InterfaceError(f"{who}.signals: signal {s.name!r} has shape {shape!r}; "
+                                 f"accepted: a tuple of sizes >= 1 (() for a scalar)")
+        spec = _SERIES_BY_NAME.get(s.name)
+        if spec is not None and tuple(shape) != spec.shape:
+            raise InterfaceError(f"{who}.signals: signal {s.name!r} is the recorded series of "
+                                 f"that name, of shape {spec.shape}; got shape {shape}")
+        if not isinstance(s.unit, str) or not isinstance(s.description, str):
+            raise InterfaceError(f"{who}.signals: signal {s.name!r} needs a string unit and "
+                                 f"description; got {s.unit!r}, {s.description!r}")
+    return tuple(signals)
+
+
+def check_batch_command(out: BatchCommand, controller: Any, n: int,
+                        signals: Sequence[Signal], rows: np.ndarray | None = None) -> None:
+    """What ``controller.compute`` wrote into ``out`` for ``n`` vehicles, checked: arrays of
+    the shapes (N,), (N, 3), (N, 3) and (N, *shape) per signal, and (in ``rows``, the vehicles
+    still flying; ``None``: all) a finite command; else an InterfaceError naming the
+    controller, the field, the value and what is accepted."""
+    from .errors import InterfaceError
+
+    where = f"{_who(controller)}.compute"
+    for name, shape in (("thrust_N", (n,)), ("torque_body_Nm", (n, 3)),
+                        ("arm_torque_Nm", (n, 3))):
+        value = getattr(out, name)
+        if not (isinstance(value, np.ndarray) and value.shape == shape
+                and value.dtype.kind == "f"):
+            raise InterfaceError(
+                f"{where}: BatchCommand.{name} must be a float array of shape {shape}; got "
+                f"{type(value).__name__} of shape {getattr(value, 'shape', None)}")
+        checked = value if rows is None else value[rows]
+        if not np.all(np.isfinite(checked)):
+            bad = np.flatnonzero(~np.isfinite(checked.reshape(len(checked), -1)).all(axis=1))
+            raise InterfaceError(
+                f"{where}: BatchCommand.{name} must be finite [N, N·m]; vehicle rows "
+                f"{bad.tolist()[:8]} hold {checked[bad[:3]].tolist()}")
+    held = out.signals
+    if not isinstance(held, dict) or set(held) != {s.name for s in signals}:
+        raise InterfaceError(f"{where}: BatchCommand.signals must hold the declared signals "
+                             f"{[s.name for s in signals]}; got "
+                             f"{list(held) if isinstance(held, dict) else held!r}")
+    for s in signals:
+        value = out.signals[s.name]
+        if not (isinstance(value, np.ndarray) and value.shape == (n, *s.shape)):
+            raise InterfaceError(
+                f"{where}: BatchCommand.signals[{s.name!r}] must be an array of shape "
+                f"{(n, *s.shape)}; got {type(value).__name__} of shape "
+                f"{getattr(value, 'shape', None)}")
+
+
+class PerVehicle:
+    """N single-vehicle :class:`Controller` s (one per vehicle, unchanged) as one
+    :class:`BatchController`: it holds their Python states, hands each its
+    :class:`Measurement` and :class:`Reference` (views of the rows) and writes each
+    :class:`Command` into the rows. Its signals are the controllers' ``log_signals`` (names of
+    :data:`quadmanip.series.SERIES`, with their shapes and units).
+
+    The controllers must agree on ``log_signals`` and on the optional attributes the loop
+    reads (``mass_without_load_kg``, ``torque_limit_body_Nm``); commands of your own
+    controllers are checked as the per-component loop checks them
+    (:func:`check_command`). It hands no load estimate during the flight
+    (``switch_load_estimate`` is never called: the engine flies such loops without an
+    estimator).
+    """
+
+    state_size = 0
+
+    def __init__(self, controllers: Sequence[Any]) -> None:
+        from .errors import InterfaceError
+        from .series import _SERIES_BY_NAME, series_unit
+
+        controllers = list(controllers)
+        if not controllers:
+            raise InterfaceError("PerVehicle needs at least one controller; got none")
+        for c in controllers:
+            check_component(c, "controller")
+        names = check_log_signals(controllers[0])
+        self.mass_without_load_kg = getattr(controllers[0], "mass_without_load_kg", None)
+        limit = getattr(controllers[0], "torque_limit_body_Nm", None)
+        self.torque_limit_body_Nm = None if limit is None else tuple(float(x) for x in limit)
+        for c in controllers[1:]:
+            other = getattr(c, "torque_limit_body_Nm", None)
+            if (check_log_signals(c) != names
+                    or getattr(c, "mass_without_load_kg", None) != self.mass_without_load_kg
+                    or (None if other is None else tuple(float(x) for x in other))
+                    != self.torque_limit_body_Nm):
+                raise InterfaceError(
+                    f"the controllers of one PerVehicle must agree on log_signals, "
+                    f"mass_without_load_kg and torque_limit_body_Nm; {_who(c)} differs from "
+                    f"{_who(controllers[0])} (group them in separate PerVehicle)")
+        self.controllers = controllers
+        self.log_signals = names
+        self.signals = tuple(
+            Signal(name, _SERIES_BY_NAME[name].shape, series_unit(_SERIES_BY_NAME[name]),
+                   _SERIES_BY_NAME[name].doc) for name in names)
+        self.states: list[Any] = [None] * len(controllers)
+        self._checked = [not is_builtin(c) for c in controllers]
+
+    def initial_state(self, measurement: BatchMeasurement, load_mass_estimate_kg: np.ndarray,
+                      state_out: np.ndarray) -> None:
+        """Each controller's initial state (held here; ``state_out`` has no columns)."""
+        for j, c in enumerate(self.controllers):
+            self.states[j] = c.initial_state(measurement.row(j),
+                                             float(load_mass_estimate_kg[j]))
+
+    def compute(self, state: np.ndarray, measurement: BatchMeasurement,
+                reference: BatchReference, dt_s: float, out: BatchCommand) -> None:
+        """Each controller's command into its row of ``out``; its state advanced."""
+        from .errors import InterfaceError
+
+        states, n_log = self.states, len(self.log_signals)
+        logs = [out.signals[name] for name in self.log_signals]
+        thrust, torque, arm = out.thrust_N, out.torque_body_Nm, out.arm_torque_Nm
+        for j, c in enumerate(self.controllers):
+            result = c.compute(states[j], measurement.row(j), reference.row(j), dt_s)
+            if self._checked[j]:
+                if not (isinstance(result, tuple) and len(result) == 2):
+                    raise InterfaceError(f"{type(c).__qualname__}.compute must return "
+                                         f"(Command, state); got {result!r}")
+                check_command(result[0], c, n_log)
+            command, states[j] = result
+            thrust[j] = command.thrust_N
+            torque[j] = command.torque_body_Nm
+            arm[j] = command.arm_torque_Nm
+            for log, value in zip(logs, command.log, strict=True):
+                log[j] = value

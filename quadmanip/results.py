@@ -31,6 +31,7 @@ import numpy as np
 from . import quaternion as quat
 from ._files import atomic_write
 from .errors import OutputError, StateError
+from .interfaces import Signal
 from .params import PAPER_THRUST_BOUND_N, PAPER_TORQUE_BOUNDS_NM
 from .scenario import TIME_TOLERANCE_S, Scenario
 from .scenario_bounds import MAX_RECORDED_SAMPLES, RECORDED_BYTES_PER_SAMPLE
@@ -206,6 +207,11 @@ class SimulationResult:
         diagnostic: ``None``, or why the run was stopped early.
         versions: Software versions (:func:`collect_versions`).
         seed: Seed of the measurement noise (``None`` when there is none).
+        signals: The recorded signals of a batch controller outside :data:`SERIES`, by name:
+            (N, *shape) arrays (read them with :meth:`signal`; their declarations, with units
+            and meanings, in ``signal_declarations``).
+        signal_declarations: The :class:`~quadmanip.interfaces.Signal` of each entry of
+            ``signals`` (name, shape, unit, description).
     """
 
     scenario: Scenario
@@ -244,6 +250,8 @@ class SimulationResult:
     diagnostic: DivergenceDiagnostic | None = None
     versions: dict[str, str] = field(default_factory=dict)
     seed: int | None = None
+    signals: dict[str, np.ndarray] = field(default_factory=dict)
+    signal_declarations: dict[str, Signal] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.scenario, Scenario):
@@ -275,6 +283,17 @@ class SimulationResult:
         self.final_t_s = float(self.final_t_s)
         self.wall_time_s = float(self.wall_time_s)
         self.versions = dict(self.versions)
+        self.signals = {name: np.asarray(arr, dtype=float) for name, arr in self.signals.items()}
+        self.signal_declarations = dict(self.signal_declarations)
+        if set(self.signals) != set(self.signal_declarations):
+            raise StateError(
+                f"SimulationResult.signals {sorted(self.signals)} and signal_declarations "
+                f"{sorted(self.signal_declarations)} must name the same signals")
+        for name, arr in self.signals.items():
+            shape = (n, *self.signal_declarations[name].shape)
+            if arr.shape != shape:
+                raise StateError(f"SimulationResult.signals[{name!r}] must have shape {shape} "
+                                 f"(N = len(t_s)); got {arr.shape}")
 
     # ------------------------------------------------------------------------- building
     @classmethod
@@ -315,7 +334,27 @@ class SimulationResult:
         kwargs = {f.name: getattr(self, f.name) for f in fields(self)}
         for name in _ARRAY_NAMES:
             kwargs[name] = getattr(self, name)[:n_samples].copy()
+        kwargs["signals"] = {k: a[:n_samples].copy() for k, a in self.signals.items()}
         return SimulationResult(**kwargs)
+
+    def signal(self, name: str) -> np.ndarray:
+        """The recorded signal ``name``: ``t_s``, ``q``, ``v``, a series of :data:`SERIES`
+        or a batch controller's own signal (``signals``; its unit:
+        :meth:`signal_declaration`)."""
+        if name in _ARRAY_NAMES:
+            return getattr(self, name)
+        if name in self.signals:
+            return self.signals[name]
+        raise StateError(f"this result records no signal {name!r}; accepted: "
+                         f"{', '.join((*_ARRAY_NAMES, *self.signals))}")
+
+    def signal_declaration(self, name: str) -> Signal:
+        """The declaration (name, shape, unit, description) of a batch controller's own
+        signal ``name``."""
+        if name not in self.signal_declarations:
+            raise StateError(f"no controller signal {name!r} in this result; accepted: "
+                             f"{', '.join(self.signal_declarations) or 'none'}")
+        return self.signal_declarations[name]
 
     def record(
         self,
@@ -356,7 +395,10 @@ class SimulationResult:
             or self.seed != other.seed
             or not _same_float(self.final_t_s, other.final_t_s)
             or not _same_float(self.wall_time_s, other.wall_time_s)
+            or self.signal_declarations != other.signal_declarations
         ):
+            return False
+        if not all(_same_array(a, other.signals[k]) for k, a in self.signals.items()):
             return False
         names = _ARRAY_NAMES + ("final_q", "final_v")
         return all(_same_array(getattr(self, n), getattr(other, n)) for n in names)
@@ -557,6 +599,7 @@ class SimulationResult:
             "save_every": int(save_every),
             "recorded_samples": self.n_samples,
             "run_files": list(run_files),
+            "signals": [asdict(d) for d in self.signal_declarations.values()],
         }
 
     def csv_columns(self) -> list[str]:
@@ -614,6 +657,8 @@ class SimulationResult:
         arrays = {name: getattr(self, name)[::every] for name in _ARRAY_NAMES}
         arrays["final_q"] = self.final_q
         arrays["final_v"] = self.final_v
+        for name, arr in self.signals.items():
+            arrays[f"signal.{name}"] = arr[::every]
         if self.diagnostic is not None:
             arrays["diagnostic_last_good_q"] = self.diagnostic.last_good_q
             arrays["diagnostic_last_good_v"] = self.diagnostic.last_good_v
@@ -700,6 +745,10 @@ class SimulationResult:
             diagnostic=diag,
             versions=meta["versions"],
             seed=meta["seed"],
+            signals={d["name"]: arrays[f"signal.{d['name']}"] for d in meta.get("signals", [])},
+            signal_declarations={
+                d["name"]: Signal(d["name"], tuple(d["shape"]), d["unit"], d["description"])
+                for d in meta.get("signals", [])},
         )
 
 

@@ -14,7 +14,7 @@ from typing import Any
 
 from .errors import StateError
 
-__all__ = ["SeriesSpec", "SERIES", "SeriesLayout"]
+__all__ = ["SeriesSpec", "SERIES", "LOOP_SERIES", "SeriesLayout", "series_unit"]
 
 
 @dataclass(frozen=True)
@@ -99,6 +99,25 @@ _STATE_AND_COMMAND_NAMES = (
     "load_mass_true_kg",
 )
 """The series every run records whatever its controller (the others are the controller's)."""
+LOOP_SERIES = (
+    "thrust_cmd_N", "torque_cmd_Nm", "arm_torque_Nm", "thrust_applied_N", "torque_applied_Nm",
+    "rotor_speed_rad_s", "rotor_saturated", "load_mass_estimate_kg",
+    "load_mass_estimate_unclipped_kg", "load_mass_true_kg", "gamma_arm_true_Nm",
+    "first_moment_true_kg_m", "com_offset_true_m",
+)
+"""The series the loop itself records for any controller (its command, the rotors, the load
+estimate and the truth); the others are the built-in controller's, which a controller of
+yours may declare (:attr:`quadmanip.interfaces.Controller.log_signals`,
+:attr:`quadmanip.interfaces.BatchController.signals`), else they stay NaN / False."""
+
+
+def series_unit(spec: SeriesSpec) -> str:
+    """The unit of a series, as its description states it (the last ``[...]``; ``""`` for a
+    flag, a quaternion or a count)."""
+    doc = spec.doc
+    start = doc.rfind("[")
+    end = doc.find("]", start + 1)
+    return doc[start + 1:end] if start >= 0 and end > start else ""
 
 
 @dataclass(frozen=True)
