@@ -87,6 +87,10 @@ class PlantPool:
 class Vehicle:
     """One vehicle's rows, pools, reference cursor and log (what :func:`fly` steps)."""
 
+    group = None
+    """The :class:`~.outside.ControllerGroup` of a vehicle flown by a Python controller
+    (:class:`~.outside.OutsideVehicle`); ``None``: the built-in controller flies it."""
+
     def __init__(self, index, scenario, config, params, pool, templates) -> None:
         from ..controllers.variants import online_estimator, window_estimator
         from ..run_setup import check_certified_loads, initial_configuration
@@ -339,13 +343,13 @@ class VehicleBuilder:
 
     def __init__(self, params) -> None:
         self.params = params
-        self.pool, self._templates = PlantPool(params), _Templates()
+        self.pool, self.templates = PlantPool(params), _Templates()
 
     def build(self, scenarios, configs) -> list[Vehicle]:
         """One :class:`Vehicle` per scenario, with its configuration (a
         :class:`~quadmanip.simulation.ControllerConfig`)."""
         return [
-            Vehicle(i, sc, cfg, self.params, self.pool, self._templates)
+            Vehicle(i, sc, cfg, self.params, self.pool, self.templates)
             for i, (sc, cfg) in enumerate(zip(scenarios, configs, strict=True))
         ]
 

@@ -180,6 +180,9 @@ class _Runner:
         self.forced_errors: dict[int, str] = {}
         self.next_python_step = 0
         self.leaving: list[int] = []  # forced vehicles that go back to the batched step
+        from .outside import OutsideControl
+
+        self.outside = OutsideControl.of(self)  # the vehicles of Python controllers, or None
 
     # ------------------------------------------------------------------ bookkeeping
     def setup(self, n: int, veh) -> None:
@@ -201,6 +204,11 @@ class _Runner:
         if veh.pool is not self.pool:
             raise ValueError("a vehicle that takes a row of a session must be built by the "
                              "session's builder (the VehicleBuilder that built its vehicles)")
+        if self.outside is not None or veh.group is not None:
+            if veh.group is not None:
+                raise ValueError("a vehicle of a Python controller cannot take a row of a "
+                                 "running session; accepted: a built-in vehicle")
+            self.outside.refuse_restart(n)
         self.data.load_row(n, veh)
         self.data.k0[n] = k
         self.vehicles[n] = veh
@@ -231,21 +239,22 @@ class _Runner:
         columns ``cols_euler`` (ABA output ``ac_euler``)."""
         d = self.data
         batched = [n for n in self.active if n not in self.forced]
-        by_plant: dict[int, list[int]] = {}
-        for n in batched:
-            by_plant.setdefault(id(self.plants[n]), []).append(n)
+        by_plant: dict[tuple, list[int]] = {}
+        for n in batched:  # vehicles of Python controllers apart: pin.aba each (engine.outside)
+            key = (id(self.plants[n]), self.vehicles[n].group is None)
+            by_plant.setdefault(key, []).append(n)
         cols, groups = [], []
         # the RKMK4 vehicles' columns first, then those of the semi-implicit Euler integrator
         # (their step ends after the first ABA)
         for euler in (False, True):
-            for members in by_plant.values():
+            for (_, parallel_ok), members in by_plant.items():
                 plant = self.plants[members[0]]
                 if (plant.integrator == "semi_implicit_euler") != euler:
                     continue
                 j0 = len(cols)
                 cols.extend(members)
-                groups.append((plant, j0, len(cols)))
-        n_rk = sum(j1 - j0 for plant, j0, j1 in groups if plant.integrator == "rkmk4")
+                groups.append((plant, j0, len(cols), parallel_ok))
+        n_rk = sum(j1 - j0 for plant, j0, j1, _ in groups if plant.integrator == "rkmk4")
         d.idx[:len(self.active)] = self.active
         d.cols[:len(cols)] = cols
         d.set_batches(len(self.active), len(cols), n_rk)
@@ -253,9 +262,9 @@ class _Runner:
         # ABA calls: (model, data, q, v, tau, a) of pin.aba per vehicle, (pool, Q, V, TAU, A)
         # of pin.abaInParallel per large group; all of them, and those of the RKMK4 stages 2-4
         single, parallel, single_rk, parallel_rk = [], [], [], []
-        for plant, j0, j1 in groups:
+        for plant, j0, j1, parallel_ok in groups:
             rk = plant.integrator == "rkmk4"
-            if j1 - j0 >= PARALLEL_MIN_GROUP:
+            if parallel_ok and j1 - j0 >= PARALLEL_MIN_GROUP:
                 call = (self.pool.model_pool(plant), d.qc[:, j0:j1], d.vc[:, j0:j1],
                         d.tauc[:, j0:j1], d.ac[:, j0:j1])
                 parallel.append(call)
@@ -748,6 +757,8 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
         m1[:] = crba(c1, e1, q)
     if run.rnea_rows:
         run.reaction_terms()
+    if run.outside is not None:  # Python controllers' commands into their action rows
+        run.outside.before_control(k, h)
     F, I = d.F, d.I
     if st.before_dynamics(F, I, d.noise_rows, k, h):
         for n in run.active:

@@ -1,0 +1,272 @@
+"""Python controllers on the engine's compiled plant step: N vehicles, one call per group.
+
+A :class:`~quadmanip.interfaces.BatchController` (or N single-vehicle controllers through
+:class:`~quadmanip.interfaces.PerVehicle`) flies its vehicles in the engine's batched step:
+each is an :class:`OutsideVehicle`, a built vehicle whose row commands through the engine's
+outside-command hook, the ``action`` of :data:`~.paper_step.X` at the
+:data:`~.paper_step.ACTION_WRENCH` level (:func:`~.paper_step.agent_command`: thrust u [N],
+body torque Γ [N·m], arm torques [N·m] in place of the built-in laws'), so the compiled mixer,
+motor lag, rotor faults and plant step act on the controller's command. Per step, before the
+engine's compiled control call, :class:`OutsideControl` (the runner's component) does, for
+each :class:`ControllerGroup` (one controller and its rows):
+
+1. the measurements of its rows in one compiled call (:func:`~.step.observe_all`: perfect
+   sensors, the exact state) into preallocated rows that the group's
+   :class:`~quadmanip.interfaces.BatchMeasurement` views;
+2. the references of its rows (the engine's set points; their derivatives are zero);
+3. one call of the controller's ``compute`` over all its rows, whose output is checked
+   (shapes; a finite command for the vehicles still flying:
+   :func:`~quadmanip.interfaces.check_batch_command`);
+4. the action rows written, and the declared signals copied into the group's preallocated
+   logs at the recorded steps (the engine's ``every`` and ``count``).
+
+What such a vehicle takes: perfect sensors, no load estimator (its estimate stays at the
+scenario's ``load_mass_estimate_initial_kg``; ``switch_load_estimate`` is never called), the
+engine's plant for the scenario (free flyer, its integrator, ground and air), the scenario's
+events (pushes, gusts, rotor faults, load changes). The built-in laws still run in the row
+(their state is never read) with their estimator off, and their outputs cannot reach the
+command: the ``wrench`` level replaces the wrench and the arm torques (the arm's effort
+limits of the row are set to infinity, so the arm torques pass unclipped, as the per-component
+loop passes them); the result keeps only the series the loop records itself
+(:data:`quadmanip.series.LOOP_SERIES`) and the controller's own signals, the others NaN /
+False as :class:`quadmanip.recorder.Recorder` leaves them.
+
+ABA: these vehicles' plant steps run ``pin.aba`` one vehicle at a time, never
+``pin.abaInParallel`` (whose round-off differs by about 1e-12), so a vehicle flown among N
+equals the same vehicle flown alone to the bit. A row of a group cannot be restarted
+(:meth:`~.runner.Session.restart` refuses it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..interfaces import (
+    BatchCommand,
+    BatchMeasurement,
+    BatchReference,
+    check_batch_command,
+    check_batch_controller,
+)
+from ..results import ControlLimits
+from ..series import _SERIES_BY_NAME, LOOP_SERIES, SERIES
+from . import paper_step as ps
+from .build import Vehicle
+from .step import STATE_OBSERVATION_SIZE, observe_all
+
+__all__ = ["ControllerGroup", "OutsideVehicle", "OutsideControl", "build_outside_vehicles"]
+
+
+class ControllerGroup:
+    """One :class:`~quadmanip.interfaces.BatchController` and the ``n`` vehicles it flies:
+    its state (n, state_size), its measurement, reference and command rows, its signal logs
+    (n, samples, *shape), preallocated; ``rows``: the vehicles' rows of the engine's data."""
+
+    def __init__(self, controller, n: int) -> None:
+        self.signals = check_batch_controller(controller)
+        self.controller = controller
+        self.n = int(n)
+        self.state = np.zeros((self.n, int(controller.state_size)))
+        self.obs = np.zeros((self.n, STATE_OBSERVATION_SIZE))
+        self.measurement = BatchMeasurement.of_rows(self.obs)
+        self.ref_rows = np.zeros((self.n, ps.NREF))
+        zeros = BatchReference.zeros(self.n)
+        self.reference = BatchReference(
+            self.ref_rows[:, 0:3], self.ref_rows[:, 3], self.ref_rows[:, 4:7],
+            zeros.velocity_world_m_s, zeros.accel_world_m_s2, zeros.yaw_rate_rad_s)
+        self.command = BatchCommand.allocate(self.n, self.signals)
+        self.action = np.zeros((self.n, 7))
+        self.rows = np.full(self.n, -1, dtype=np.int64)
+        self.vehicles: list = [None] * self.n
+        self.logs: dict[str, np.ndarray] = {}
+        self.active_pos = np.arange(self.n)
+        self.all_active = True
+
+    def start(self, data) -> None:
+        """Bind to the engine's ``data`` (every vehicle of the group has its row): the signal
+        logs, the recording periods and the controller's initial state."""
+        if np.any(self.rows < 0):
+            raise ValueError("every vehicle of a controller group must fly in the session; "
+                             f"{int(np.sum(self.rows < 0))} of {self.n} are not in it")
+        n_samples = data.log_t.shape[1]
+        self.logs = {s.name: np.full((self.n, n_samples, *s.shape), np.nan)
+                     for s in self.signals}
+        self.every = data.every[self.rows].copy()
+        self.every_common = int(self.every[0]) if np.all(self.every == self.every[0]) else 0
+        observe_all(data.q, data.v, self.rows, self.obs)
+        estimate = np.array([veh.scenario.load_mass_estimate_initial_kg
+                             for veh in self.vehicles], dtype=float)
+        self.controller.initial_state(self.measurement, estimate, self.state)
+
+    def set_active(self, active: set) -> None:
+        """The group's vehicles still flying (``active``: rows of the engine's data)."""
+        pos = [j for j, n in enumerate(self.rows) if int(n) in active]
+        self.active_pos = np.array(pos, dtype=np.int64)
+        self.active_rows = self.rows[self.active_pos]
+        self.all_active = len(pos) == self.n
+        self._obs_active = np.zeros((len(pos), STATE_OBSERVATION_SIZE))
+
+    def step(self, data, k: int, dt_s: float) -> None:
+        """The session's step ``k`` (``dt_s`` [s]): measure, compute, check, write the action
+        rows and record the signals (see the module docstring)."""
+        rows = self.rows
+        if self.all_active:
+            observe_all(data.q, data.v, rows, self.obs)
+        else:  # the vehicles that stopped or ended keep their last measurement
+            observe_all(data.q, data.v, self.active_rows, self._obs_active)
+            self.obs[self.active_pos] = self._obs_active
+        np.take(data.ref, rows, axis=0, out=self.ref_rows)
+        cmd = self.command
+        self.controller.compute(self.state, self.measurement, self.reference, dt_s, cmd)
+        check_batch_command(cmd, self.controller, self.n, self.signals,
+                            None if self.all_active else self.active_pos)
+        act = self.action
+        act[:, 0] = cmd.thrust_N
+        act[:, 1:4] = cmd.torque_body_Nm
+        act[:, 4:7] = cmd.arm_torque_Nm
+        data.x[rows, ps.X_ACTION:ps.X_ACTION + 7] = act
+        if self.logs:
+            self._record(data, k)
+
+    def _record(self, data, k: int) -> None:
+        """The signals of the vehicles that record the session's step ``k`` (as the
+        engine's ``record_all``: their step a multiple of their ``every``; the groups'
+        vehicles start with the session), into row ``count`` of their logs."""
+        if self.every_common:
+            if k % self.every_common:
+                return
+            due = self.active_pos
+        else:
+            pos = self.active_pos
+            due = pos[k % self.every[pos] == 0]
+        if not len(due):
+            return
+        counts = data.count[self.rows[due]]
+        keep = counts < data.log_t.shape[1]
+        due, counts = due[keep], counts[keep]
+        signals = self.command.signals
+        for name, log in self.logs.items():
+            log[due, counts] = signals[name][due]
+
+
+class OutsideVehicle(Vehicle):
+    """A built vehicle flown by a Python controller (its :class:`ControllerGroup`, row
+    ``position`` of it); see the module docstring. ``allocation``: the mixer's method,
+    ``config``: a :class:`~quadmanip.simulation.ControllerConfig` whose motor lag the rotors
+    have (its gains are not flown)."""
+
+    def __init__(self, index, scenario, config, params, pool, templates, group, position,
+                 allocation) -> None:
+        flown = scenario.replace(controller="paper", estimate_load=False)
+        super().__init__(index, flown, config, params, pool, templates)
+        self.scenario = scenario
+        self.group, self.position = group, position
+        group.vehicles[position] = self
+        p, x = self.p, self.x
+        p[ps.P_ACTION_LEVEL] = ps.ACTION_WRENCH
+        p[ps.P_EST_KIND] = 0.0
+        p[ps.P_EFFORT:ps.P_EFFORT + 3] = math.inf  # the arm torques pass unclipped
+        p[ps.P_ATT_FIRST] = 1.0 if allocation == "attitude_first" else 0.0
+        controller = group.controller
+        mass = controller.mass_without_load_kg
+        if mass is None:  # as the per-component loop: the true model without its load
+            true = pool.get(scenario.load_mass_true_kg, scenario.ground, scenario.aero,
+                            scenario.integrator).model
+            mass = true.total_mass_kg - true.load_mass_kg
+        rotors = params.rotors
+        hover = math.sqrt(mass * self.model.gravity_m_s2 / (4.0 * rotors.thrust_coefficient_N_s2))
+        x[ps.X_SPEED:ps.X_SPEED + 4] = min(hover, rotors.max_speed_rad_s)
+        limit = controller.torque_limit_body_Nm
+        self.limits = ControlLimits(
+            tuple(limit) if limit is not None else ControlLimits().torque_bound_Nm,
+            rotors.max_thrust_N)
+
+    def take_log(self, data, n: int) -> None:
+        super().take_log(data, n)
+        self.signal_logs = {name: log[self.position, :self.count].copy()
+                            for name, log in self.group.logs.items()}
+
+    def result(self, wall_time_s: float):
+        """The vehicle's result: the series the loop records, the controller's signals (a
+        series of :data:`~quadmanip.series.SERIES` by its name, the others in
+        ``result.signals``); the built-in controller's series NaN / False."""
+        result = super().result(wall_time_s)
+        m, c = result.n_samples, self.count
+        for spec in SERIES:
+            if spec.name not in LOOP_SERIES:
+                getattr(result, spec.name)[...] = False if spec.dtype is bool else np.nan
+        own, declared = {}, {}
+        for s in self.group.signals:
+            values = np.full((m, *s.shape), np.nan)
+            values[:c] = self.signal_logs[s.name][:m]
+            spec = _SERIES_BY_NAME.get(s.name)
+            if spec is not None:
+                getattr(result, s.name)[:c] = (values[:c] != 0.0 if spec.dtype is bool
+                                               else values[:c])
+            else:
+                own[s.name], declared[s.name] = values, s
+        result.signals, result.signal_declarations = own, declared
+        return result
+
+
+def build_outside_vehicles(builder, scenarios, controller, configs, allocations):
+    """One :class:`OutsideVehicle` per scenario, all flown by ``controller`` (a
+    :class:`~quadmanip.interfaces.BatchController`, row ``i`` for ``scenarios[i]``), built
+    by ``builder`` (:class:`~.build.VehicleBuilder`: the session's pool); ``configs``: one
+    :class:`~quadmanip.simulation.ControllerConfig` per scenario (its motor lag),
+    ``allocations``: one mixer method per scenario."""
+    group = ControllerGroup(controller, len(scenarios))
+    return [
+        OutsideVehicle(i, sc, cfg, builder.params, builder.pool, builder.templates, group, i,
+                       allocation)
+        for i, (sc, cfg, allocation) in enumerate(zip(scenarios, configs, allocations,
+                                                      strict=True))
+    ]
+
+
+class OutsideControl:
+    """The runner's component for the vehicles of Python controllers: their groups'
+    :meth:`ControllerGroup.step` once per step, before the engine's compiled control call
+    (:func:`of`: ``None`` when the session has no such vehicle)."""
+
+    def __init__(self, run) -> None:
+        self.run = run
+        self.groups: list[ControllerGroup] = []
+        for n, veh in enumerate(run.vehicles):
+            group = veh.group
+            if group is None:
+                continue
+            if all(g is not group for g in self.groups):
+                self.groups.append(group)
+            group.rows[veh.position] = n
+        for group in self.groups:
+            group.start(run.data)
+        self._n_active = len(run.active)
+
+    @classmethod
+    def of(cls, run):
+        """The component of ``run`` (a :class:`~.runner._Runner`), or ``None``."""
+        if all(veh.group is None for veh in run.vehicles):
+            return None
+        return cls(run)
+
+    def before_control(self, k: int, dt_s: float) -> None:
+        """The groups' step ``k`` (``dt_s`` [s]): their action rows and signal logs."""
+        run = self.run
+        if len(run.active) != self._n_active:
+            active = set(run.active)
+            self._n_active = len(active)
+            for group in self.groups:
+                group.set_active(active)
+        data = run.data
+        for group in self.groups:
+            if group.all_active or len(group.active_pos):
+                group.step(data, k, dt_s)
+
+    def refuse_restart(self, n: int) -> None:
+        """A row of a group cannot take another vehicle (its controller holds its state)."""
+        if any(int(n) in group.rows for group in self.groups):
+            raise ValueError(f"row {n} is flown by a Python controller's group; accepted: a "
+                             f"row of a built-in vehicle")
