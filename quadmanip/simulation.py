@@ -183,6 +183,60 @@ def build_closed_loop(
     )
 
 
+def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParams) -> bool:
+    """Whether the engine flies ``loop`` (a loop of your own controller) on its compiled
+    plant step (:mod:`quadmanip.engine.outside`): its plant is Pinocchio's plant of
+    ``params`` in the scenario's world (:class:`~quadmanip.plant.Plant`, free flyer, the
+    scenario's integrator, ground and air), its sensors perfect
+    (:class:`~quadmanip.sensors.PerfectSensors`, and the scenario adds no noise), it has no
+    load estimator, and its controller declares none of the series the loop records itself.
+    Other loops (your own plant, e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`, sensors
+    or estimator) fly as Python components, and so do quadmanip's own controllers in a loop
+    (the engine flies their compiled laws from the scenario instead)."""
+    from .interfaces import is_builtin
+    from .sensors import PerfectSensors
+    from .series import LOOP_SERIES
+
+    plant, model = loop.plant, loop.plant.model
+    if (is_builtin(loop.controller) or type(plant) is not Plant
+            or type(loop.sensors) is not PerfectSensors or loop.estimator is not None
+            or scenario.plant != "free_flyer"
+            or scenario.noise.enabled or set(loop.log_signals) & set(LOOP_SERIES)):
+        return False
+    try:
+        same = model.params == params and plant.rotors == params.rotors
+    except (TypeError, ValueError):  # parameters that do not compare
+        same = False
+    if not same or model.root != "free_flyer" or plant.integrator != scenario.integrator:
+        return False
+    aero = scenario.aero if scenario.aero is not None and scenario.aero.enabled else None
+    ground = scenario.ground if scenario.ground is not None and scenario.ground.enabled else None
+    contact_ground = None if plant.contact is None else plant.contact.ground
+    return plant.rotor_gyroscopic is True and plant.aero == aero and contact_ground == ground
+
+
+def _outside_config(config: ControllerConfig, motor_lag_s: float | None) -> ControllerConfig:
+    """The configuration of a vehicle of your own controller on the engine: no certified
+    load range (the built-in gains are not flown), the motor lag of its loop."""
+    from dataclasses import replace
+
+    return replace(config, certified_load_range_kg=None, motor_time_constant_s=motor_lag_s)
+
+
+def _per_vehicle_groups(indices, loops):
+    """The loops ``indices`` of ``loops`` in groups whose controllers one
+    :class:`~quadmanip.interfaces.PerVehicle` can hold (the same declared signals, hover
+    mass and torque bound): ``{key: [index, ...]}``."""
+    groups: dict = {}
+    for i in indices:
+        c = loops[i].controller
+        limit = getattr(c, "torque_limit_body_Nm", None)
+        key = (loops[i].log_signals, getattr(c, "mass_without_load_kg", None),
+               None if limit is None else tuple(float(x) for x in limit))
+        groups.setdefault(key, []).append(i)
+    return groups
+
+
 def tqdm_class():
     """tqdm's bar class: the notebook widget when ipywidgets is there, plain text otherwise
     (``tqdm.auto`` without ipywidgets would warn in a notebook)."""
@@ -333,7 +387,15 @@ def simulate(
                 UserWarning,
                 stacklevel=2,
             )
-        vehicle = ComponentVehicle(scenario, loop, events)
+        if not events and plant_factory is None and engine_takes_loop(loop, scenario, params):
+            from .engine.outside import build_outside_vehicles
+            from .interfaces import PerVehicle
+
+            [vehicle] = build_outside_vehicles(
+                engine.VehicleBuilder(params), [scenario], PerVehicle([loop.controller]),
+                [_outside_config(config, loop.motor_time_constant_s)], [loop.allocation])
+        else:
+            vehicle = ComponentVehicle(scenario, loop, events)
     bar = _FirstStepsBar(scenario.name, scenario.n_steps) if progress else None
     timed = None if on_sample is None else _TimedCallback(on_sample)
     try:
@@ -354,6 +416,7 @@ def simulate_batch(
     params: VehicleParams | None = None,
     *,
     loops=None,
+    controller=None,
     n_threads: int = 1,
     progress: bool = False,
 ) -> list[SimulationResult]:
@@ -367,7 +430,14 @@ def simulate_batch(
         params: The vehicle (default: the paper's vehicle).
         loops: ``None``, or one entry per scenario: a :class:`ClosedLoop` of your own
             components for that scenario (as ``simulate(scenario, loop=...)``), or ``None``
-            for the scenario's own controller.
+            for the scenario's own controller. The loops the engine takes
+            (:func:`engine_takes_loop`) fly on its compiled plant step, their controllers
+            grouped in :class:`~quadmanip.interfaces.PerVehicle` s (one compute call per
+            group and step); the others as Python components.
+        controller: A :class:`~quadmanip.interfaces.BatchController` that flies every
+            scenario (row ``i``: ``scenarios[i]``; one time step for all; no ``loops``), on
+            the engine's compiled plant step with perfect sensors and no load estimator,
+            the scenario's allocation and the configuration's motor lag.
         n_threads: Threads of ``pin.abaInParallel`` (1 to 64).
         progress: Show a progress bar over the time steps.
 
@@ -400,6 +470,17 @@ def simulate_batch(
         raise ParameterError(
             f"loops must be None or one ClosedLoop (or None) per scenario ({n}); got {loops!r}"
         )
+    if controller is not None:
+        from .interfaces import check_batch_controller
+
+        check_batch_controller(controller)
+        if any(lp is not None for lp in loops):
+            raise ParameterError("simulate_batch takes a controller or loops, not both; got "
+                                 "both")
+        if len({sc.dt_s for sc in scenarios}) != 1:
+            raise ParameterError(
+                f"a controller of all the scenarios flies them on one clock: they need one "
+                f"dt_s; got {sorted({sc.dt_s for sc in scenarios})}")
     from .scenario_bounds import BOUNDS
 
     threads = BOUNDS["simulate_batch.n_threads"]
@@ -428,14 +509,15 @@ def simulate_batch(
     try:
         done = 0
         for members in groups.values():
+            builder = engine.VehicleBuilder(params)
+            by_index = _outside_vehicles(builder, members, scenarios, configs, loops,
+                                         controller, params)
             flown = [
-                i for i in members
-                if loops[i] is None and engine.engine_supports(scenarios[i], configs[i]) is None
+                i for i in members if i not in by_index and loops[i] is None
+                and engine.engine_supports(scenarios[i], configs[i]) is None
             ]
-            vehicles = engine.build_vehicles(
-                [scenarios[i] for i in flown], [configs[i] for i in flown], params
-            )
-            by_index = dict(zip(flown, vehicles, strict=True))
+            vehicles = builder.build([scenarios[i] for i in flown], [configs[i] for i in flown])
+            by_index.update(zip(flown, vehicles, strict=True))
             for i in members:
                 if i not in by_index:  # Python components: the per-component loop
                     loop = loops[i] or build_closed_loop(scenarios[i], params, configs[i])
@@ -451,3 +533,30 @@ def simulate_batch(
         if bar is not None:
             bar.close()
     return results
+
+
+def _outside_vehicles(builder, members, scenarios, configs, loops, controller, params):
+    """The engine's vehicles of Python controllers among ``members`` (indices of
+    ``scenarios``): all of them for a batch ``controller``, else those of the loops the
+    engine takes, one :class:`~quadmanip.interfaces.PerVehicle` per group of alike
+    controllers; ``{index: vehicle}``."""
+    from .engine.outside import build_outside_vehicles
+    from .interfaces import PerVehicle
+
+    if controller is not None:
+        vehicles = build_outside_vehicles(
+            builder, [scenarios[i] for i in members], controller,
+            [_outside_config(configs[i], configs[i].motor_time_constant_s) for i in members],
+            [scenarios[i].allocation for i in members])
+        return dict(zip(members, vehicles, strict=True))
+    taken = [i for i in members
+             if loops[i] is not None and engine_takes_loop(loops[i], scenarios[i], params)]
+    out = {}
+    for indices in _per_vehicle_groups(taken, loops).values():
+        vehicles = build_outside_vehicles(
+            builder, [scenarios[i] for i in indices],
+            PerVehicle([loops[i].controller for i in indices]),
+            [_outside_config(configs[i], loops[i].motor_time_constant_s) for i in indices],
+            [loops[i].allocation for i in indices])
+        out.update(zip(indices, vehicles, strict=True))
+    return out
