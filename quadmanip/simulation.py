@@ -185,9 +185,10 @@ def build_closed_loop(
 
 def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParams) -> bool:
     """Whether the engine flies ``loop`` (a loop of your own controller) on its compiled
-    plant step (:mod:`quadmanip.engine.outside`): its plant is Pinocchio's plant of
-    ``params`` in the scenario's world (:class:`~quadmanip.plant.Plant`, free flyer, the
-    scenario's integrator, ground and air), its sensors perfect
+    plant step (:mod:`quadmanip.engine.outside`, in the world of the loop's plant: its
+    integrator, ground and air): its plant is Pinocchio's plant of ``params``
+    (:class:`~quadmanip.plant.Plant`, free flyer, with rotor gyroscopic terms), its sensors
+    perfect
     (:class:`~quadmanip.sensors.PerfectSensors`, and the scenario adds no noise), it has no
     load estimator, and its controller declares none of the series the loop records itself.
     Other loops (your own plant, e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`, sensors
@@ -207,12 +208,16 @@ def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParam
         same = model.params == params and plant.rotors == params.rotors
     except (TypeError, ValueError):  # parameters that do not compare
         same = False
-    if not same or model.root != "free_flyer" or plant.integrator != scenario.integrator:
-        return False
-    aero = scenario.aero if scenario.aero is not None and scenario.aero.enabled else None
-    ground = scenario.ground if scenario.ground is not None and scenario.ground.enabled else None
-    contact_ground = None if plant.contact is None else plant.contact.ground
-    return plant.rotor_gyroscopic is True and plant.aero == aero and contact_ground == ground
+    return same and model.root == "free_flyer" and plant.rotor_gyroscopic is True
+
+
+def _plant_world(plant) -> dict:
+    """The world of a loop's Pinocchio plant, as scenario fields (integrator, ground, air)."""
+    from .scenario.tables import Aerodynamics, Ground
+
+    return {"integrator": plant.integrator,
+            "ground": Ground(enabled=False) if plant.contact is None else plant.contact.ground,
+            "aero": plant.aero if plant.aero is not None else Aerodynamics()}
 
 
 def _outside_config(config: ControllerConfig, motor_lag_s: float | None) -> ControllerConfig:
@@ -393,7 +398,8 @@ def simulate(
 
             [vehicle] = build_outside_vehicles(
                 engine.VehicleBuilder(params), [scenario], PerVehicle([loop.controller]),
-                [_outside_config(config, loop.motor_time_constant_s)], [loop.allocation])
+                [_outside_config(config, loop.motor_time_constant_s)], [loop.allocation],
+                [_plant_world(loop.plant)])
         else:
             vehicle = ComponentVehicle(scenario, loop, events)
     bar = _FirstStepsBar(scenario.name, scenario.n_steps) if progress else None
@@ -495,7 +501,7 @@ def simulate_batch(
         raise ParameterError(f"params must be a VehicleParams; got {params!r}")
     model = QuadManipModel.from_params(params)
     for sc, cfg, lp in zip(scenarios, configs, loops, strict=True):  # checked before any flies
-        if lp is None:
+        if lp is None and controller is None:  # the built-in gains fly it
             check_certified_loads(sc, cfg.certified_load_range_kg)
             sc.check_arm_limits(model.arm_joint_limits_rad)
     from .engine.components import ComponentVehicle
@@ -557,6 +563,7 @@ def _outside_vehicles(builder, members, scenarios, configs, loops, controller, p
             builder, [scenarios[i] for i in indices],
             PerVehicle([loops[i].controller for i in indices]),
             [_outside_config(configs[i], loops[i].motor_time_constant_s) for i in indices],
-            [loops[i].allocation for i in indices])
+            [loops[i].allocation for i in indices],
+            [_plant_world(loops[i].plant) for i in indices])
         out.update(zip(indices, vehicles, strict=True))
     return out

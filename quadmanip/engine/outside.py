@@ -22,14 +22,15 @@ each :class:`ControllerGroup` (one controller and its rows):
 
 What such a vehicle takes: perfect sensors, no load estimator (its estimate stays at the
 scenario's ``load_mass_estimate_initial_kg``; ``switch_load_estimate`` is never called), the
-engine's plant for the scenario (free flyer, its integrator, ground and air), the scenario's
-events (pushes, gusts, rotor faults, load changes). The built-in laws still run in the row
-(their state is never read) with their estimator off, and their outputs cannot reach the
-command: the ``wrench`` level replaces the wrench and the arm torques (the arm's effort
-limits of the row are set to infinity, so the arm torques pass unclipped, as the per-component
-loop passes them); the result keeps only the series the loop records itself
-(:data:`quadmanip.series.LOOP_SERIES`) and the controller's own signals, the others NaN /
-False as :class:`quadmanip.recorder.Recorder` leaves them.
+engine's plant (free flyer) in the world of the loop's plant (its integrator, ground and air:
+a ``Plant(model)`` has no ground, whatever the scenario says, as on the per-component loop) or,
+for a batch controller, of the scenario; the scenario's events (pushes, gusts, rotor faults,
+load changes). The built-in laws still run in the row (their state is never read) with their
+estimator off, and their outputs cannot reach the command: the ``wrench`` level replaces the
+wrench and the arm torques (the arm's effort limits of the row are set to infinity, so the
+arm torques pass unclipped, as the per-component loop passes them); the result keeps only the
+series the loop records itself (:data:`quadmanip.series.LOOP_SERIES`) and the controller's own
+signals, the others NaN / False as :class:`quadmanip.recorder.Recorder` leaves them.
 
 ABA: these vehicles' plant steps run ``pin.aba`` one vehicle at a time, never
 ``pin.abaInParallel`` (whose round-off differs by about 1e-12), so a vehicle flown among N
@@ -155,13 +156,14 @@ class OutsideVehicle(Vehicle):
     """A built vehicle flown by a Python controller (its :class:`ControllerGroup`, row
     ``position`` of it); see the module docstring. ``allocation``: the mixer's method,
     ``config``: a :class:`~quadmanip.simulation.ControllerConfig` whose motor lag the rotors
-    have (its gains are not flown)."""
+    have (its gains are not flown); ``world``: ``{"integrator", "ground", "aero"}`` of the
+    plant (a loop's own plant), or ``None``: the scenario's. The result names ``scenario``."""
 
     def __init__(self, index, scenario, config, params, pool, templates, group, position,
-                 allocation) -> None:
-        flown = scenario.replace(controller="paper", estimate_load=False)
+                 allocation, world=None) -> None:
+        flown = scenario.replace(controller="paper", estimate_load=False, **(world or {}))
         super().__init__(index, flown, config, params, pool, templates)
-        self.scenario = scenario
+        self.result_scenario = scenario
         self.group, self.position = group, position
         group.vehicles[position] = self
         p, x = self.p, self.x
@@ -172,8 +174,8 @@ class OutsideVehicle(Vehicle):
         controller = group.controller
         mass = controller.mass_without_load_kg
         if mass is None:  # as the per-component loop: the true model without its load
-            true = pool.get(scenario.load_mass_true_kg, scenario.ground, scenario.aero,
-                            scenario.integrator).model
+            true = pool.get(flown.load_mass_true_kg, flown.ground, flown.aero,
+                            flown.integrator).model
             mass = true.total_mass_kg - true.load_mass_kg
         rotors = params.rotors
         hover = math.sqrt(mass * self.model.gravity_m_s2 / (4.0 * rotors.thrust_coefficient_N_s2))
@@ -193,6 +195,7 @@ class OutsideVehicle(Vehicle):
         series of :data:`~quadmanip.series.SERIES` by its name, the others in
         ``result.signals``); the built-in controller's series NaN / False."""
         result = super().result(wall_time_s)
+        result.scenario = self.result_scenario
         m, c = result.n_samples, self.count
         for spec in SERIES:
             if spec.name not in LOOP_SERIES:
@@ -211,18 +214,20 @@ class OutsideVehicle(Vehicle):
         return result
 
 
-def build_outside_vehicles(builder, scenarios, controller, configs, allocations):
+def build_outside_vehicles(builder, scenarios, controller, configs, allocations, worlds=None):
     """One :class:`OutsideVehicle` per scenario, all flown by ``controller`` (a
     :class:`~quadmanip.interfaces.BatchController`, row ``i`` for ``scenarios[i]``), built
     by ``builder`` (:class:`~.build.VehicleBuilder`: the session's pool); ``configs``: one
     :class:`~quadmanip.simulation.ControllerConfig` per scenario (its motor lag),
-    ``allocations``: one mixer method per scenario."""
+    ``allocations``: one mixer method per scenario; ``worlds``: one plant world per scenario
+    (:class:`OutsideVehicle`), or ``None``: the scenarios' own."""
     group = ControllerGroup(controller, len(scenarios))
+    worlds = [None] * len(scenarios) if worlds is None else worlds
     return [
         OutsideVehicle(i, sc, cfg, builder.params, builder.pool, builder.templates, group, i,
-                       allocation)
-        for i, (sc, cfg, allocation) in enumerate(zip(scenarios, configs, allocations,
-                                                      strict=True))
+                       allocation, world)
+        for i, (sc, cfg, allocation, world) in enumerate(zip(scenarios, configs, allocations,
+                                                             worlds, strict=True))
     ]
 
 
