@@ -219,9 +219,9 @@ def test_the_batch_hovers_and_its_thrust_is_what_its_rotors_give(native_batch):
     """Physics: the PD computes its thrust for 0.79 kg (the vehicle with 0.11 kg), so it
     hovers where ``u = 0.79 (g − 4 e_z)`` carries the true mass: ``e_z = g/4 (1 − m/0.79)``
     above the set point (0 for 0.11 kg, 9.3 cm for 0.08 kg, −9.3 cm for 0.14 kg), within
-    1 cm after 3 s and 2 mm at 4 s (the arm's slow mode settles last); and the recorded thrust equals b Σ ω² of the recorded rotor speeds
-    (the vehicles with healthy rotors: a PD without integral does not hold the set point
-    with a weakened rotor)."""
+    1 cm after 3 s and 2 mm at 4 s (the arm's slow mode settles last); and the recorded
+    thrust equals b Σ ω² of the recorded rotor speeds (the vehicles with healthy rotors: a
+    PD without integral does not hold the set point with a weakened rotor)."""
     scenarios, native, _ = native_batch
     b = qm.VehicleParams().rotors.thrust_coefficient_N_s2
     for i, (sc, r) in enumerate(zip(scenarios, native, strict=True)):
