@@ -58,6 +58,7 @@ __all__ = [
     "PerVehicle",
     "check_batch_controller",
     "check_batch_command",
+    "check_batch_finite",
     "MEASUREMENT_COLUMNS",
 ]
 
@@ -563,30 +564,35 @@ def check_batch_controller(controller: Any) -> tuple[Signal, ...]:
     return tuple(signals)
 
 
+_COMMAND_FIELDS = (("thrust_N", "[N]"), ("torque_body_Nm", "[N·m]"), ("arm_torque_Nm", "[N·m]"))
+
+
 def check_batch_command(out: BatchCommand, controller: Any, n: int,
-                        signals: Sequence[Signal], rows: np.ndarray | None = None) -> None:
-    """What ``controller.compute`` wrote into ``out`` for ``n`` vehicles, checked: arrays of
-    the shapes (N,), (N, 3), (N, 3) and (N, *shape) per signal, and (in ``rows``, the vehicles
-    still flying; ``None``: all) a finite command; else an InterfaceError naming the
-    controller, the field, the value and what is accepted."""
+                        signals: Sequence[Signal]) -> None:
+    """What ``controller.compute`` wrote into ``out`` for ``n`` vehicles, checked: float
+    arrays of the shapes (N,), (N, 3), (N, 3) and an array of (N, *shape) per signal; else an
+    InterfaceError naming the controller, the field, the value and what is accepted (the
+    command's finiteness: :func:`check_batch_finite`)."""
     from .errors import InterfaceError
 
-    where = f"{_who(controller)}.compute"
-    for name, shape in (("thrust_N", (n,)), ("torque_body_Nm", (n, 3)),
-                        ("arm_torque_Nm", (n, 3))):
+    shapes = ((n,), (n, 3), (n, 3))
+    for (name, _), shape in zip(_COMMAND_FIELDS, shapes, strict=True):
         value = getattr(out, name)
-        if not (isinstance(value, np.ndarray) and value.shape == shape
+        if not (value.__class__ is np.ndarray and value.shape == shape
                 and value.dtype.kind == "f"):
             raise InterfaceError(
-                f"{where}: BatchCommand.{name} must be a float array of shape {shape}; got "
-                f"{type(value).__name__} of shape {getattr(value, 'shape', None)}")
-        checked = value if rows is None else value[rows]
-        if not np.all(np.isfinite(checked)):
-            bad = np.flatnonzero(~np.isfinite(checked.reshape(len(checked), -1)).all(axis=1))
-            raise InterfaceError(
-                f"{where}: BatchCommand.{name} must be finite [N, N·m]; vehicle rows "
-                f"{bad.tolist()[:8]} hold {checked[bad[:3]].tolist()}")
+                f"{_who(controller)}.compute: BatchCommand.{name} must be a float array of "
+                f"shape {shape}; got {type(value).__name__} of shape "
+                f"{getattr(value, 'shape', None)}")
     held = out.signals
+    if held.__class__ is dict and len(held) == len(signals):
+        for s in signals:
+            value = held.get(s.name)
+            if value.__class__ is not np.ndarray or value.shape != (n, *s.shape):
+                break
+        else:
+            return  # the usual case, checked in a few attribute reads
+    where = f"{_who(controller)}.compute"
     if not isinstance(held, dict) or set(held) != {s.name for s in signals}:
         raise InterfaceError(f"{where}: BatchCommand.signals must hold the declared signals "
                              f"{[s.name for s in signals]}; got "
@@ -598,6 +604,21 @@ def check_batch_command(out: BatchCommand, controller: Any, n: int,
                 f"{where}: BatchCommand.signals[{s.name!r}] must be an array of shape "
                 f"{(n, *s.shape)}; got {type(value).__name__} of shape "
                 f"{getattr(value, 'shape', None)}")
+
+
+def check_batch_finite(out: BatchCommand, controller: Any, rows: np.ndarray) -> None:
+    """The command of the vehicles ``rows`` (of ``out``) is finite; else an InterfaceError
+    naming the controller, the field, the rows and their values."""
+    from .errors import InterfaceError
+
+    for name, unit in _COMMAND_FIELDS:
+        value = getattr(out, name)[rows]
+        finite = np.isfinite(value.reshape(len(value), -1)).all(axis=1)
+        if not finite.all():
+            bad = np.asarray(rows)[~finite]
+            raise InterfaceError(
+                f"{_who(controller)}.compute: BatchCommand.{name} must be finite {unit}; "
+                f"vehicle rows {bad.tolist()[:8]} hold {value[~finite][:3].tolist()}")
 
 
 class PerVehicle:
@@ -613,6 +634,10 @@ class PerVehicle:
     (:func:`check_command`). It hands no load estimate during the flight
     (``switch_load_estimate`` is never called: the engine flies such loops without an
     estimator).
+
+    Each controller's :class:`Measurement` and :class:`Reference` arrays are views of the
+    batch's rows, which the loop overwrites every step (the same objects, step after step):
+    a controller that keeps a value for a later step keeps a copy.
     """
 
     state_size = 0
@@ -647,6 +672,7 @@ class PerVehicle:
                    _SERIES_BY_NAME[name].doc) for name in names)
         self.states: list[Any] = [None] * len(controllers)
         self._checked = [not is_builtin(c) for c in controllers]
+        self._rows: tuple | None = None  # (batch measurement, reference, their rows)
 
     def initial_state(self, measurement: BatchMeasurement, load_mass_estimate_kg: np.ndarray,
                       state_out: np.ndarray) -> None:
@@ -663,13 +689,32 @@ class PerVehicle:
         states, n_log = self.states, len(self.log_signals)
         logs = [out.signals[name] for name in self.log_signals]
         thrust, torque, arm = out.thrust_N, out.torque_body_Nm, out.arm_torque_Nm
+        rows = self._rows
+        if rows is None or rows[0] is not measurement or rows[1] is not reference:
+            rows = self._rows = (measurement, reference,
+                                 [measurement.row(j) for j in range(len(states))],
+                                 [reference.row(j) for j in range(len(states))])
+        meas_rows, ref_rows = rows[2], rows[3]
+        yaw, yaw_rate = reference.yaw_rad, reference.yaw_rate_rad_s
         for j, c in enumerate(self.controllers):
-            result = c.compute(states[j], measurement.row(j), reference.row(j), dt_s)
+            ref = ref_rows[j]
+            if ref.yaw_rad != yaw[j] or ref.yaw_rate_rad_s != yaw_rate[j]:  # floats: anew
+                ref = ref_rows[j] = reference.row(j)
+            result = c.compute(states[j], meas_rows[j], ref, dt_s)
             if self._checked[j]:
                 if not (isinstance(result, tuple) and len(result) == 2):
                     raise InterfaceError(f"{type(c).__qualname__}.compute must return "
                                          f"(Command, state); got {result!r}")
-                check_command(result[0], c, n_log)
+                command = result[0]
+                t, a = getattr(command, "torque_body_Nm", None), getattr(command,
+                                                                         "arm_torque_Nm", None)
+                if not (command.__class__ is Command and t.__class__ is np.ndarray
+                        and t.shape == (3,) and a.__class__ is np.ndarray and a.shape == (3,)
+                        and t.dtype.kind in "fi" and a.dtype.kind in "fi"
+                        and len(command.log) == n_log
+                        and command.thrust_N.__class__ in (float, np.float64)
+                        and math.isfinite(command.thrust_N)):
+                    check_command(command, c, n_log)  # the full check and its message
             command, states[j] = result
             thrust[j] = command.thrust_N
             torque[j] = command.torque_body_Nm

@@ -30,7 +30,10 @@ estimator off, and their outputs cannot reach the command: the ``wrench`` level 
 wrench and the arm torques (the arm's effort limits of the row are set to infinity, so the
 arm torques pass unclipped, as the per-component loop passes them); the result keeps only the
 series the loop records itself (:data:`quadmanip.series.LOOP_SERIES`) and the controller's own
-signals, the others NaN / False as :class:`quadmanip.recorder.Recorder` leaves them.
+signals, the others NaN / False as :class:`quadmanip.recorder.Recorder` leaves them. The
+runner computes no CRBA for these rows (the built-in laws read the start's, once): the truth
+diagnostics (true S, ζc, Γarm) are computed after the run from the recorded states, as the
+per-component loop computes them (:func:`quadmanip.recorder.fill_truth_diagnostics`).
 
 ABA: these vehicles' plant steps run ``pin.aba`` one vehicle at a time, never
 ``pin.abaInParallel`` (whose round-off differs by about 1e-12), so a vehicle flown among N
@@ -43,6 +46,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 
 from ..interfaces import (
     BatchCommand,
@@ -50,12 +54,17 @@ from ..interfaces import (
     BatchReference,
     check_batch_command,
     check_batch_controller,
+    check_batch_finite,
 )
+from ..kernels import kernel
+from ..recorder import fill_truth_diagnostics
 from ..results import ControlLimits
 from ..series import _SERIES_BY_NAME, LOOP_SERIES, SERIES
 from . import paper_step as ps
 from .build import Vehicle
 from .step import STATE_OBSERVATION_SIZE, observe_all
+
+X_ACTION = ps.X_ACTION  # a module constant for the compiled kernels
 
 __all__ = ["ControllerGroup", "OutsideVehicle", "OutsideControl", "build_outside_vehicles"]
 
@@ -78,7 +87,6 @@ class ControllerGroup:
             self.ref_rows[:, 0:3], self.ref_rows[:, 3], self.ref_rows[:, 4:7],
             zeros.velocity_world_m_s, zeros.accel_world_m_s2, zeros.yaw_rate_rad_s)
         self.command = BatchCommand.allocate(self.n, self.signals)
-        self.action = np.zeros((self.n, 7))
         self.rows = np.full(self.n, -1, dtype=np.int64)
         self.vehicles: list = [None] * self.n
         self.logs: dict[str, np.ndarray] = {}
@@ -121,13 +129,10 @@ class ControllerGroup:
         np.take(data.ref, rows, axis=0, out=self.ref_rows)
         cmd = self.command
         self.controller.compute(self.state, self.measurement, self.reference, dt_s, cmd)
-        check_batch_command(cmd, self.controller, self.n, self.signals,
-                            None if self.all_active else self.active_pos)
-        act = self.action
-        act[:, 0] = cmd.thrust_N
-        act[:, 1:4] = cmd.torque_body_Nm
-        act[:, 4:7] = cmd.arm_torque_Nm
-        data.x[rows, ps.X_ACTION:ps.X_ACTION + 7] = act
+        check_batch_command(cmd, self.controller, self.n, self.signals)
+        if write_actions(data.x, rows, self.active_pos, cmd.thrust_N, cmd.torque_body_Nm,
+                         cmd.arm_torque_Nm) >= 0:  # a vehicle still flying: not finite
+            check_batch_finite(cmd, self.controller, self.active_pos)
         if self.logs:
             self._record(data, k)
 
@@ -144,12 +149,46 @@ class ControllerGroup:
             due = pos[k % self.every[pos] == 0]
         if not len(due):
             return
-        counts = data.count[self.rows[due]]
-        keep = counts < data.log_t.shape[1]
-        due, counts = due[keep], counts[keep]
         signals = self.command.signals
         for name, log in self.logs.items():
-            log[due, counts] = signals[name][due]
+            record_rows(log, self.rows, due, data.count, np.ascontiguousarray(signals[name]))
+
+
+@kernel
+def write_actions(x, rows, positions, thrust_N, torque_body_Nm, arm_torque_Nm):
+    """The commands of a group's vehicles (row ``j`` for the engine's row ``rows[j]``) into
+    the ``action`` of their rows ``x`` (:data:`~.paper_step.X`: thrust u [N], body torque Γ
+    [N·m], arm torques [N·m]); returns the first of ``positions`` (the vehicles still
+    flying) whose command is not finite, or -1."""
+    for j in range(len(rows)):
+        r = rows[j]
+        x[r, X_ACTION] = thrust_N[j]
+        for i in range(3):
+            x[r, X_ACTION + 1 + i] = torque_body_Nm[j, i]
+            x[r, X_ACTION + 4 + i] = arm_torque_Nm[j, i]
+    for p in range(len(positions)):
+        j = positions[p]
+        s = thrust_N[j] * 0.0
+        for i in range(3):
+            s += torque_body_Nm[j, i] * 0.0 + arm_torque_Nm[j, i] * 0.0
+        if s != 0.0:  # NaN or inf
+            return j
+    return -1
+
+
+@kernel
+def record_rows(log, rows, positions, count, values):
+    """Copy ``values[j]`` (a signal of a group's vehicles) into row ``count[rows[j]]`` of
+    ``log[j]`` for the vehicles ``positions`` of the group that record this step (as the
+    engine's ``record_all``, which then advances ``count``; a full log keeps its rows)."""
+    flat = log.reshape(log.shape[0], log.shape[1], -1)
+    vals = values.reshape(values.shape[0], -1)
+    for p in range(len(positions)):
+        j = positions[p]
+        c = count[rows[j]]
+        if c < flat.shape[1]:
+            for i in range(vals.shape[1]):
+                flat[j, c, i] = vals[j, i]
 
 
 class OutsideVehicle(Vehicle):
@@ -211,6 +250,7 @@ class OutsideVehicle(Vehicle):
             else:
                 own[s.name], declared[s.name] = values, s
         result.signals, result.signal_declarations = own, declared
+        fill_truth_diagnostics(result, self.model)
         return result
 
 
@@ -246,8 +286,13 @@ class OutsideControl:
             if all(g is not group for g in self.groups):
                 self.groups.append(group)
             group.rows[veh.position] = n
+        data = run.data
         for group in self.groups:
-            group.start(run.data)
+            for n in group.rows:  # the built-in laws' inertia, once (never read for a command)
+                c0, e0, c1, e1 = run.c_models[n]
+                data.m0[n] = pin.crba(c0, e0, data.q[n])
+                data.m1[n] = pin.crba(c1, e1, data.q[n])
+            group.start(data)
         self._n_active = len(run.active)
 
     @classmethod

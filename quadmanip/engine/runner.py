@@ -278,8 +278,9 @@ class _Runner:
                 if rk:
                     single_rk.append(call)
         self.aba_all, self.aba_rkmk4 = (single, parallel), (single_rk, parallel_rk)
-        self.crba_rows = [
+        self.crba_rows = [  # not for Python controllers' vehicles (engine.outside)
             (*self.c_models[n], d.q[n], d.m0[n], d.m1[n]) for n in self.active
+            if self.vehicles[n].group is None
         ]
         self.rnea_rows = [
             (*self.vehicles[n].reaction_models, d.q[n], d.v[n], d.nle[n])
