@@ -49,6 +49,7 @@ __all__ = [
     "CERTIFIED_LOAD_RANGE_KG",
     "ControllerConfig",
     "build_closed_loop",
+    "engine_takes_loop",
     "check_certified_loads",
     "simulate",
     "simulate_batch",

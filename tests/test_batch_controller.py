@@ -236,6 +236,23 @@ def test_the_batch_hovers_and_its_thrust_is_what_its_rotors_give(native_batch):
                                    b * np.sum(r.rotor_speed_rad_s**2, axis=1), rtol=1e-12)
 
 
+def test_the_built_in_estimator_and_load_switch_stay_off_for_a_batch_controller():
+    """A scenario that asks for the window estimate (estimate_load = true, switched at
+    10 s): flown by a batch controller, the engine's built-in estimator never runs, so no
+    switch reaches the row, and the recorded estimate stays the initial one; the command is
+    the controller's (its thrust is the law's at the recorded states)."""
+    scenario = qm.Scenario(name="estimating", duration_s=10.5, record_every=50,
+                           load_mass_estimate_initial_kg=0.02)
+    [r] = qm.simulate_batch([scenario], controller=VectorPD())
+    assert r.diagnostic is None
+    assert np.all(r.load_mass_estimate_kg == 0.02)
+    assert np.all(np.isnan(r.load_mass_estimate_unclipped_kg))
+    e = r.position_world_m() - np.array(scenario.pd_world_m)
+    f = MASS_KG * (-4.0 * e - 3.0 * r.velocity_world_m_s() + np.array([0.0, 0.0, G]))
+    z_body = qm.quaternion.rotation_matrix(r.quat_wxyz())[:, :, 2]
+    np.testing.assert_allclose(r.thrust_cmd_N, np.sum(f * z_body, axis=1), rtol=1e-12)
+
+
 # ------------------------------------------------------------------ refused declarations
 class _Declaring(VectorPD):
     def __init__(self, signals):
