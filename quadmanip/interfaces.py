@@ -713,7 +713,8 @@ class PerVehicle:
                         and t.dtype.kind in "fi" and a.dtype.kind in "fi"
                         and len(command.log) == n_log
                         and command.thrust_N.__class__ in (float, np.float64)
-                        and math.isfinite(command.thrust_N)):
+                        and math.isfinite(command.thrust_N + t[0] + t[1] + t[2] + a[0] + a[1]
+                                          + a[2])):
                     check_command(command, c, n_log)  # the full check and its message
             command, states[j] = result
             thrust[j] = command.thrust_N
