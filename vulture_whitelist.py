@@ -98,3 +98,8 @@ _.write_episode_html  # QuadManipEnv.write_episode_html: the last episode as ani
 _._np_random  # gymnasium.vector.VectorEnv's generator, read by its np_random property
 _._np_random_seed  # gymnasium.vector.VectorEnv's seed, read by its np_random_seed property
 _.close_extras  # gymnasium.vector.VectorEnv.close() calls it
+
+# quadmanip.interfaces: protocol parameters the loop passes by position, and the result's
+# signal declarations read by users and tests/test_batch_controller.py.
+_.state_out  # BatchController.initial_state's output rows
+_.signal_declaration  # SimulationResult.signal_declaration(name)
