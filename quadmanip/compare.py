@@ -301,8 +301,9 @@ def compare(
     check_pairs(pairs)
     from .simulation import tqdm_class
 
+    # every finished flight is shown (mininterval 0: a flight takes longer than a redraw)
     bar = tqdm_class()(total=len(pairs), desc="compare", unit="flight", disable=not progress,
-                       leave=False)  # fmt: skip
+                       leave=False, mininterval=0.0)  # fmt: skip
     runs: dict[int, ComparisonRun] = dict(done or {})
     bar.update(len(runs))
     todo = [(i, p) for i, p in enumerate(pairs) if i not in runs]
@@ -310,7 +311,7 @@ def compare(
     def finished(i: int, run: ComparisonRun) -> None:
         runs[i] = run
         bar.update(1)
-        bar.set_postfix_str(f"{run.row['scenario']} / {run.row['variant']}", refresh=False)
+        bar.set_postfix_str(f"{run.row['scenario']} / {run.row['variant']}")
         if on_run is not None:
             on_run(i, run)
         raise_if_stop_requested()  # a stop whose exception a finaliser swallowed
