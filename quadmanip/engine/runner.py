@@ -744,21 +744,14 @@ def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
     return session.run(progress_bar)
 
 
-def _aba(calls, n_threads, aba=pin.aba, parallel_aba=pin.abaInParallel) -> None:
-    """The ABA calls ``(single, parallel)`` of :meth:`_Runner.regroup`: ``pin.aba`` per vehicle
-    of a small group, ``pin.abaInParallel`` per large one, into the arena's columns."""
-    single, parallel = calls
-    for model, data, q, v, tau, a in single:
-        a[:] = aba(model, data, q, v, tau)
-    for pool, q, v, tau, a in parallel:
-        parallel_aba(n_threads, pool, q, v, tau, a)
-
-
 def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
-                 crba=pin.crba) -> None:
+                 crba=pin.crba, aba=pin.aba, parallel_aba=pin.abaInParallel) -> None:
     """The session's step ``k`` (``h`` [s] the step, ``c`` half of it) of the built vehicles;
     ``on_sample(t, q)`` of row ``sample_row`` (unless None) with the state the step starts
-    from, at that vehicle's time ``t`` [s]."""
+    from, at that vehicle's time ``t`` [s]. The ABA calls ``(single, parallel)`` of
+    :meth:`_Runner.regroup` (``pin.aba`` per vehicle of a small group, ``pin.abaInParallel``
+    per large one, into the arena's columns) are made here, not through a helper: a Python
+    call per stage costs about 0.7 µs, a tenth of the four ABA at N = 1."""
     d = run.data
     if k >= run.next_python_step or run.groups_dirty:
         run.python_work(k)
@@ -779,18 +772,22 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
     if sample_row is not None:
         on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
     n_flagged = 0
-    if run.n_rkmk4 or run.n_euler:
-        _aba(run.aba_all, n_threads)  # the first stage of RKMK4; the one ABA of Euler
+    if run.n_rkmk4 or run.n_euler:  # the first stage of RKMK4; the one ABA of Euler
+        single, parallel = run.aba_all
+        for model, data, q, v, tau, a in single:
+            a[:] = aba(model, data, q, v, tau)
+        for pool, q, v, tau, a in parallel:
+            parallel_aba(n_threads, pool, q, v, tau, a)
         if run.n_euler:
             n_flagged = st.euler_end(F, I, h)
     if run.n_rkmk4:
-        calls = run.aba_rkmk4
-        st.stage_step(F, I, 1, c)
-        _aba(calls, n_threads)
-        st.stage_step(F, I, 2, c)
-        _aba(calls, n_threads)
-        st.stage_step(F, I, 3, h)
-        _aba(calls, n_threads)
+        single, parallel = run.aba_rkmk4
+        for stage, coefficient in ((1, c), (2, c), (3, h)):  # the stages 2-4 of RKMK4
+            st.stage_step(F, I, stage, coefficient)
+            for model, data, q, v, tau, a in single:
+                a[:] = aba(model, data, q, v, tau)
+            for pool, q, v, tau, a in parallel:
+                parallel_aba(n_threads, pool, q, v, tau, a)
         n_flagged += st.rkmk4_end(F, I, h)
     run.start_state.clear()  # this step's starts of the vehicles stepped by their plant
     if run.forced:
