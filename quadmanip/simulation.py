@@ -501,11 +501,10 @@ def simulate_batch(
     params = params or VehicleParams()
     if not isinstance(params, VehicleParams):
         raise ParameterError(f"params must be a VehicleParams; got {params!r}")
-    model = QuadManipModel.from_params(params)
     for sc, cfg, lp in zip(scenarios, configs, loops, strict=True):  # checked before any flies
         if lp is None and controller is None:  # the built-in gains fly it
             check_certified_loads(sc, cfg.certified_load_range_kg)
-            sc.check_arm_limits(model.arm_joint_limits_rad)
+            sc.check_arm_limits(params.arm.joint_limits_rad)  # the URDF's limits (urdf.py)
     from .engine.components import ComponentVehicle
 
     groups: dict[float, list[int]] = {}

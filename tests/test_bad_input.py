@@ -33,6 +33,7 @@ from quadmanip import (
     ScenarioError,
     StateError,
     VehicleParams,
+    simulate_batch,
 )
 from quadmanip.closed_loop import LoopReference
 from quadmanip.control.certifier import certify_gains
@@ -327,6 +328,12 @@ def test_arm_targets_outside_the_vehicles_joint_limits():
         build_closed_loop(paper, narrow)
     with pytest.raises(ScenarioError, match="outside the joint limits"):
         simulate(paper, narrow)
+    # a batch is checked whole before any vehicle flies (the second one is refused)
+    still = paper.replace(name="still", arm_targets=(), duration_s=2.0, estimate_load=False,
+                          disturbances=())
+    with pytest.raises(ScenarioError, match=r"arm_targets\[1\].angles_rad\[0\].*\[-1, 1\] rad"):
+        simulate_batch([still, paper], params=narrow)
+    assert simulate_batch([still], params=narrow)[0].all_finite()
 
 
 # ---------------------------------------------------------------- certified load range
