@@ -4,8 +4,7 @@
 :func:`simulate` flies the scenario's built-in controller on the engine's compiled step when
 the engine supports it (:func:`quadmanip.engine.engine_supports`; sensor noise, both
 integrators and the pivot bench included), and otherwise (your own controller, plant, sensors
-or events through ``loop``, ``plant_factory``, ``events``; the variants with the arm's
-reaction feed-forward on the pivot bench) as a vehicle of
+or events through ``loop``, ``plant_factory``, ``events``) as a vehicle of
 Python components (:class:`quadmanip.engine.components.ComponentVehicle`, the per-component
 loop built by :func:`build_closed_loop`) on the same runner: one clock, one timing rule for
 references and events, one stop rule (:func:`stop_cause`). Both return a
@@ -451,8 +450,7 @@ def simulate_batch(
     The scenarios fly together, one run per time step ``dt_s``: those the engine compiles
     (:func:`quadmanip.engine.engine_supports`: every registered controller variant, sensor
     noise, both integrators and both plants) in its batched step, the others (components of
-    your own; on the pivot bench, the variants with the arm's reaction feed-forward) as
-    Python components on the same clock. Every scenario is checked (e.g. a
+    your own) as Python components on the same clock. Every scenario is checked (e.g. a
     load outside the certified range) before any flies.
     """
     from . import engine

@@ -121,10 +121,11 @@ def test_scenarios_the_engine_does_not_batch_fly_alone_and_bad_ones_are_refused_
     noisy = paper.replace(noise=MeasurementNoise(attitude_std_rad=0.01))
     bench = paper.replace(plant="pivot", pd_world_m=(0.0, 0.0, 0.0))
     assert batch_supports(bench) is None and batch_supports(paper) is None  # both on the engine
-    assert "per-component" in batch_supports(bench.replace(controller="dynamic_coupling"))
+    coupled = bench.replace(name="coupled", controller="dynamic_coupling")
+    assert batch_supports(coupled) is None  # the arm's reaction on the bench too
     assert batch_supports(noisy) is None  # noise flies in the batch
     coarse = paper.replace(dt_s=0.002)
-    flights = [paper, noisy, bench, coarse]
+    flights = [paper, noisy, bench, coarse, coupled]
     batch = simulate_batch(flights)
     for scenario, result in zip(flights, batch, strict=True):
         alone = qm.simulate(scenario)

@@ -96,9 +96,10 @@ def test_controller_quantities_of_the_pivot_bench_equal_its_own_model():
     assert apart > 1e-4, apart
 
 
-def test_the_pivot_variants_the_engine_refuses_are_those_with_the_arm_reaction():
-    """engine.PIVOT_REACTION_VARIANTS lists exactly the variants whose controller feeds the
-    arm's reaction wrench forward; they fly the bench on the per-component loop."""
+def test_the_engine_flies_every_variant_on_the_pivot_bench():
+    """No variant is left to the per-component loop on the pivot bench: those that feed the
+    arm's reaction wrench forward (their controller has an ArmReaction) read it from the free
+    flyer's rows (the test below compares them with the pivot model's own RNEA)."""
     from quadmanip.controllers import VARIANTS
     from quadmanip.controllers.fault_tolerant import FaultAwareController
 
@@ -111,12 +112,16 @@ def test_the_pivot_variants_the_engine_refuses_are_those_with_the_arm_reaction()
             controller = controller.inner
         if getattr(controller, "coupling", None) is not None:
             with_reaction.append(name)
-        refused = engine.engine_supports(sc.replace(controller=name)) is not None
-        assert refused == (name in engine.PIVOT_REACTION_VARIANTS), name
-    assert sorted(with_reaction) == sorted(engine.PIVOT_REACTION_VARIANTS)
+        assert engine.engine_supports(sc.replace(controller=name)) is None, name
+    assert sorted(with_reaction) == sorted(PIVOT_REACTION_VARIANTS)
 
 
-@pytest.mark.parametrize("variant", ["paper", "geometric", "disturbance_observer"])
+PIVOT_REACTION_VARIANTS = ("dynamic_coupling", "stiff_observer", "yaw_last", "fault_aware")
+"""The variants with the arm's reaction feed-forward (eq. 20's coupling term)."""
+
+
+@pytest.mark.parametrize(
+    "variant", ["paper", "geometric", "disturbance_observer", *PIVOT_REACTION_VARIANTS])
 def test_engine_flies_the_pivot_bench_as_the_per_component_loop(variant):
     """The pivot bench (spherical root at O) on the engine, its arm moved, a push on the load
     and a rotor at 80 %: every recorded series equals the per-component loop's (the pivot

@@ -15,10 +15,10 @@
 
 from __future__ import annotations
 
-from .build import PIVOT_REACTION_VARIANTS, VehicleBuilder, build_vehicles, engine_supports
+from .build import VehicleBuilder, build_vehicles, engine_supports
 from .runner import Session, fly
 
-__all__ = ["PIVOT_REACTION_VARIANTS", "Session", "VehicleBuilder", "build_vehicles",
+__all__ = ["Session", "VehicleBuilder", "build_vehicles",
            "engine_supports", "fly", "run"]
 
 

@@ -39,24 +39,14 @@ and ``fault_aware``: stiff_observer with the fault-aware allocation and arm rout
 (:mod:`quadmanip.kernels.fault`)."""
 
 
-PIVOT_REACTION_VARIANTS = ("dynamic_coupling", "stiff_observer", "yaw_last", "fault_aware")
-"""The variants that feed the arm's reaction wrench forward (eq. 20's coupling term,
-:class:`~quadmanip.controllers.dynamic_coupling.ArmReaction`): on the pivot bench they fly on
-the per-component loop, where the reaction is taken from the pivot model's own RNEA (no
-force, the torque about the pivot); the engine computes it on the free-flyer rows."""
-
-
 def engine_supports(scenario, config=None) -> str | None:
     """``None`` if the engine flies ``scenario`` with ``config`` (a
     :class:`~quadmanip.simulation.ControllerConfig`; default: the paper's gains), else why not
-    (one line): a controller outside :data:`ENGINE_CONTROLLERS`, or the pivot bench with one
-    of :data:`PIVOT_REACTION_VARIANTS`. Sensor noise (``scenario.noise``), both integrators
-    (``scenario.integrator``) and both plants (``scenario.plant``) fly on it."""
+    (one line): a controller outside :data:`ENGINE_CONTROLLERS`. Sensor noise
+    (``scenario.noise``), both integrators (``scenario.integrator``) and both plants
+    (``scenario.plant``, the pivot bench included, with every variant) fly on it."""
     if scenario.controller not in ENGINE_CONTROLLERS:
         return f"controller {scenario.controller!r} runs on the per-component loop"
-    if scenario.plant == "pivot" and scenario.controller in PIVOT_REACTION_VARIANTS:
-        return (f"controller {scenario.controller!r} on the pivot bench runs on the "
-                "per-component loop (its arm reaction feed-forward)")
     return None
 
 
@@ -173,9 +163,11 @@ class Vehicle:
         coupling = getattr(controller, "coupling", None)
         self.reaction_models = None  # RNEA models of the arm's reaction (load 0, 1 kg)
         if coupling is not None:
+            # on the pivot bench, the free flyer's (its rows hold the free-flyer state with
+            # the base at O and still: the angular rows are the pivot's torque about O)
+            coupling = template.reaction_vehicle or coupling
             (r0, r1), (e0, e1) = coupling._models, coupling._buffers.data
-            self.reaction_models = (r0, e0, r1, e1, np.zeros(model.layout.nv),
-                                    np.zeros(model.layout.nv))
+            self.reaction_models = (r0, e0, r1, e1, np.zeros(r0.nv), np.zeros(r0.nv))
             p[ps.P_COUPLING] = 1.0
         from ..controllers.geometric import GeometricController
 
@@ -326,6 +318,10 @@ class _Template:
         self.crba_vehicle = None
         """The free-flyer vehicle model whose CRBA at loads 0 and 1 kg the controller reads on
         the pivot bench (``None``: the controller's own, on a free flyer)."""
+        self.reaction_vehicle = None
+        """The free flyer's :class:`~quadmanip.controllers.dynamic_coupling.ArmReaction`
+        (RNEA at loads 0 and 1 kg) whose velocity terms a controller with the arm's reaction
+        feed-forward reads on the pivot bench (``None``: the controller's own)."""
         self.fault_aware = controller if isinstance(controller, FaultAwareController) else None
         if isinstance(estimator, FrozenAfterFault):
             estimator = estimator.estimator
@@ -360,9 +356,12 @@ class _Templates:
             controller, estimator = variant.build(scenario, model, params, config)
             entry = self._built[key] = _Template(model, controller, estimator, variant)
             if scenario.plant != "free_flyer":
+                from ..controllers.dynamic_coupling import ArmReaction
                 from ..load_dependent import LoadDependentModel
 
-                entry.crba_vehicle = LoadDependentModel(QuadManipModel.from_params(params))
+                free_flyer = QuadManipModel.from_params(params)
+                entry.crba_vehicle = LoadDependentModel(free_flyer)
+                entry.reaction_vehicle = ArmReaction(free_flyer)
         return entry
 
 

@@ -308,12 +308,18 @@ def arm_reaction(m0, m1, load_mass_kg, nle, arm_accel_rad_s2, out):
 
 
 @kernel
-def reaction_feedforward(m0, m1, load_mass_kg, nle, arm_accel_rad_s2, quat_wxyz, mass_hat_kg):
+def reaction_feedforward(m0, m1, load_mass_kg, nle, arm_accel_rad_s2, quat_wxyz, mass_hat_kg,
+                         pivot):
     """The composed controller's feed-forward of the arm's reaction (:func:`arm_reaction`):
     ``(R F / m̂T, −τ)``, an acceleration [m/s²] (world) of the thrust vector and a torque [N·m]
-    (base frame) in the Γ̂arm slot (3-tuples)."""
+    (base frame) in the Γ̂arm slot (3-tuples). On the pivot bench (``pivot`` true) the pivot
+    holds the base in place: no force is fed forward (as
+    :class:`~quadmanip.controllers.dynamic_coupling.ArmReaction` on a pivot model), and the
+    torque about O is the free flyer's angular rows (the base at O and still)."""
     w = _zeros(6)
     arm_reaction(m0, m1, load_mass_kg, nle, arm_accel_rad_s2, w)
+    if pivot:
+        w[0], w[1], w[2] = 0.0, 0.0, 0.0
     f = quat_rotate(quat_wxyz, (w[0], w[1], w[2]))
     return (f[0] / mass_hat_kg, f[1] / mass_hat_kg, f[2] / mass_hat_kg), (-w[3], -w[4], -w[5])
 
@@ -391,7 +397,8 @@ def paper_control(p, x, q, v, ref, m0, m1, nle, t_s, out):
         (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], p[P_DT])
     if p[P_COUPLING] != 0.0:
         accel_ff, torque_ff = reaction_feedforward(m0, m1, load, nle, planned,
-                                                   (qw, qx, qy, qz), x[X_MASS])
+                                                   (qw, qx, qy, qz), x[X_MASS],
+                                                   p[P_PIVOT] != 0.0)
         for i in range(3):
             inp[I_ACCEL_FF + i] = accel_ff[i]
             inp[I_TORQUE_FF + i] = torque_ff[i]
@@ -579,7 +586,7 @@ def paper_switch(p, x, q, v, ref, m0, m1, nle, load_mass_kg, mass_hat_kg, arm_ma
             (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), zero,
             (p[P_EFFORT], p[P_EFFORT + 1], p[P_EFFORT + 2]), p[P_WN], p[P_WB], p[P_ZETA], 0.0)[2]
         accel_ff, _ = reaction_feedforward(m0, m1, x[X_LOAD], nle, planned, (qw, qx, qy, qz),
-                                           x[X_MASS])
+                                           x[X_MASS], p[P_PIVOT] != 0.0)
     if p[P_GEO_ON] != 0.0:
         integral = (0.0, 0.0, 0.0)
     else:
