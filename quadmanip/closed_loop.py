@@ -39,6 +39,7 @@ from .interfaces import (
     check_estimate,
     check_log_signals,
     check_measurement,
+    controller_options,
     is_builtin,
 )
 from .plant import ExternalForce, PlantInput, check_time_step
@@ -185,7 +186,7 @@ class ClosedLoop:
         self._true_model.check_state(q, v)
         meas = self.sensors.measure(q, v) if measurement is None else measurement
         rotors = self.plant.rotors
-        mass = getattr(self.controller, "mass_without_load_kg", None)
+        mass = controller_options(self.controller).mass_without_load_kg  # once a run
         if mass is None:
             mass = self._true_model.total_mass_kg - self._true_model.load_mass_kg
         hover = math.sqrt(

@@ -41,6 +41,8 @@ __all__ = [
     "Reference",
     "Command",
     "Controller",
+    "ControllerOptions",
+    "controller_options",
     "PlantInterface",
     "Sensors",
     "LoadEstimator",
@@ -132,6 +134,10 @@ class Controller(Protocol):
 
     ``log_signals`` names the recorded series (of :data:`quadmanip.results.SERIES`) that
     :attr:`Command.log` fills; the recorder leaves the others at NaN / False.
+
+    Two attributes are optional, with the defaults of :class:`ControllerOptions`:
+    ``mass_without_load_kg`` and ``torque_limit_body_Nm``. The loops read them once, through
+    :func:`controller_options` (which checks them), never per step.
     """
 
     log_signals: Sequence[str]
@@ -151,6 +157,53 @@ class Controller(Protocol):
     ) -> Any:
         """The state with a new load estimate [kg] (bumpless: the command stays continuous)."""
         ...
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """The optional attributes of a :class:`Controller` (:func:`controller_options`).
+
+    Attributes:
+        mass_without_load_kg: The mass [kg] the controller flies without load: the rotors
+            start at the speeds that hover it (motor lag), and the scenario's load estimator
+            subtracts it. ``None``: the vehicle's own mass without load.
+        torque_limit_body_Nm: The bound (3,) [N·m] of its body torque, base frame (the plots'
+            limit lines), or ``None``: the paper's outer attitude bound.
+    """
+
+    mass_without_load_kg: float | None = None
+    torque_limit_body_Nm: tuple[float, float, float] | None = None
+
+
+def controller_options(controller: Any) -> ControllerOptions:
+    """The optional attributes of ``controller`` (absent: ``None``), checked: a positive
+    finite mass [kg], three positive finite torques [N·m]; else an
+    :class:`~quadmanip.errors.InterfaceError` naming the value and what is accepted."""
+    from .errors import InterfaceError
+
+    mass = getattr(controller, "mass_without_load_kg", None)
+    limit = getattr(controller, "torque_limit_body_Nm", None)
+    if mass is not None:
+        try:
+            mass = float(mass)
+        except (TypeError, ValueError):
+            mass = math.nan
+        if not (math.isfinite(mass) and mass > 0.0):
+            raise InterfaceError(
+                f"{_who(controller)}.mass_without_load_kg = "
+                f"{controller.mass_without_load_kg!r} is not accepted: expected "
+                f"a positive finite mass [kg], or None (the vehicle's own)")
+    if limit is not None:
+        try:
+            bound = tuple(float(x) for x in limit)
+        except (TypeError, ValueError):
+            bound = ()
+        if len(bound) != 3 or not all(math.isfinite(x) and x > 0.0 for x in bound):
+            raise InterfaceError(
+                f"{_who(controller)}.torque_limit_body_Nm = {limit!r} is not accepted: "
+                f"expected three positive finite torques [N·m], or None (the paper's bound)")
+        limit = bound
+    return ControllerOptions(mass, limit)
 
 
 @runtime_checkable
@@ -652,15 +705,11 @@ class PerVehicle:
         for c in controllers:
             check_component(c, "controller")
         names = check_log_signals(controllers[0])
-        self.mass_without_load_kg = getattr(controllers[0], "mass_without_load_kg", None)
-        limit = getattr(controllers[0], "torque_limit_body_Nm", None)
-        self.torque_limit_body_Nm = None if limit is None else tuple(float(x) for x in limit)
+        options = controller_options(controllers[0])
+        self.mass_without_load_kg = options.mass_without_load_kg
+        self.torque_limit_body_Nm = options.torque_limit_body_Nm
         for c in controllers[1:]:
-            other = getattr(c, "torque_limit_body_Nm", None)
-            if (check_log_signals(c) != names
-                    or getattr(c, "mass_without_load_kg", None) != self.mass_without_load_kg
-                    or (None if other is None else tuple(float(x) for x in other))
-                    != self.torque_limit_body_Nm):
+            if check_log_signals(c) != names or controller_options(c) != options:
                 raise InterfaceError(
                     f"the controllers of one PerVehicle must agree on log_signals, "
                     f"mass_without_load_kg and torque_limit_body_Nm; {_who(c)} differs from "

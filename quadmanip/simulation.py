@@ -31,6 +31,7 @@ from .control.attitude import AttitudeGains
 from .control.position import PositionGains
 from .errors import ParameterError, ScenarioError
 from .estimation.thrust_average import ThrustAverageEstimator
+from .interfaces import controller_options
 from .model import QuadManipModel
 from .params import VehicleParams
 from .plant import Plant
@@ -165,7 +166,7 @@ def build_closed_loop(
         controller, estimator = variant.build(scenario, model, params, config)
         allocation = variant.allocation or allocation
     elif scenario.estimate_load:
-        m0 = getattr(controller, "mass_without_load_kg", None)
+        m0 = controller_options(controller).mass_without_load_kg
         if m0 is None:
             m0 = model.total_mass_kg - model.load_mass_kg
         estimator = ThrustAverageEstimator(
@@ -234,10 +235,7 @@ def _per_vehicle_groups(indices, loops):
     mass and torque bound): ``{key: [index, ...]}``."""
     groups: dict = {}
     for i in indices:
-        c = loops[i].controller
-        limit = getattr(c, "torque_limit_body_Nm", None)
-        key = (loops[i].log_signals, getattr(c, "mass_without_load_kg", None),
-               None if limit is None else tuple(float(x) for x in limit))
+        key = (loops[i].log_signals, controller_options(loops[i].controller))
         groups.setdefault(key, []).append(i)
     return groups
 

@@ -10,6 +10,7 @@ import pytest
 
 import quadmanip as qm
 from quadmanip.closed_loop import ClosedLoop
+from quadmanip.errors import InterfaceError
 from quadmanip.interfaces import Command, Measurement, Reference
 
 MASS_KG = 0.79  # body + arm + the scenario's load: this controller is told the truth
@@ -161,3 +162,42 @@ def test_a_loop_without_estimator_on_an_estimating_scenario_is_not_silent():
     with pytest.warns(UserWarning, match=r"no load estimator.*build_closed_loop\(scenario, "):
         result = qm.simulate(scenario, loop=loop)
     assert np.all(result.load_mass_estimate_kg == 0.0)
+
+
+def test_the_optional_controller_attributes_are_read_once_and_checked():
+    """mass_without_load_kg and torque_limit_body_Nm are optional (ControllerOptions): absent,
+    the loop takes the vehicle's mass and the paper's bound; present, they are checked, and a
+    bad value is refused naming it before anything flies; the motor lag starts the rotors at
+    the speeds that hover the declared mass."""
+    from quadmanip.interfaces import ControllerOptions, controller_options
+    from quadmanip.run_setup import initial_configuration
+
+    assert controller_options(HoverPD()) == ControllerOptions(None, None)
+
+    class Declared(HoverPD):
+        mass_without_load_kg = 0.7
+        torque_limit_body_Nm = (0.4, 0.4, 0.1)
+
+    assert controller_options(Declared()) == ControllerOptions(0.7, (0.4, 0.4, 0.1))
+    for name, bad, match in (("mass_without_load_kg", -1.0, "positive finite mass"),
+                             ("mass_without_load_kg", "heavy", "positive finite mass"),
+                             ("torque_limit_body_Nm", (0.4, 0.4), "three positive finite"),
+                             ("torque_limit_body_Nm", (0.4, math.inf, 0.1),
+                              "three positive finite")):
+        wrong = type("Wrong", (HoverPD,), {name: bad})()
+        with pytest.raises(InterfaceError, match=rf"{name} = .* {match}"):
+            controller_options(wrong)
+        scenario = qm.Scenario(name="wrong", duration_s=0.05, estimate_load=False)
+        model = qm.QuadManipModel.from_params()
+        with pytest.raises(InterfaceError, match=name):
+            qm.simulate(scenario, loop=ClosedLoop(qm.Plant(model), wrong))
+    # the declared mass sets the rotors' initial speeds (motor lag on)
+    scenario = qm.Scenario(name="lag", duration_s=0.01, estimate_load=False)
+    model = qm.QuadManipModel.from_params()
+    rotors = qm.Plant(model).rotors
+    for controller, mass in ((Declared(), 0.7), (HoverPD(), model.total_mass_kg
+                                                 - model.load_mass_kg)):
+        loop = ClosedLoop(qm.Plant(model), controller, motor_lag=0.02)
+        state = loop.initial_state(*initial_configuration(model, scenario), 0.0)
+        hover = math.sqrt(mass * model.gravity_m_s2 / (4.0 * rotors.thrust_coefficient_N_s2))
+        assert np.allclose(state.rotor_speed_rad_s, min(hover, rotors.max_speed_rad_s))

@@ -55,6 +55,10 @@ class PaperController:
     """
 
     log_signals = PAPER_LOG_SIGNALS
+    observer = None
+    """The torque observer of a composition (``ComposedController``); none here."""
+    coupling = None
+    """The arm's reaction feed-forward of a composition (``ArmReaction``); none here."""
 
     def __init__(self, flight: FlightController, arm_servo: ArmServo) -> None:
         self.flight = flight

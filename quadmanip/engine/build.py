@@ -153,14 +153,14 @@ class Vehicle:
         p[ps.P_G] = model.gravity_m_s2
         p[ps.P_TAU] = 0.0 if tau is None else tau
         p[ps.P_DT] = self.dt
-        observer = getattr(controller, "observer", None)
+        observer = controller.observer
         if observer is not None:
             j, bandwidth, limit = observer._rows()
             p[ps.P_OBS_ON] = 1.0
             p[ps.P_OBS_J:ps.P_OBS_J + 9] = j
             p[ps.P_OBS_L] = bandwidth
             p[ps.P_OBS_LIM:ps.P_OBS_LIM + 3] = limit
-        coupling = getattr(controller, "coupling", None)
+        coupling = controller.coupling
         self.reaction_models = None  # RNEA models of the arm's reaction (load 0, 1 kg)
         if coupling is not None:
             # on the pivot bench, the free flyer's (its rows hold the free-flyer state with

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import InterfaceError, QuadmanipError
 from ..events import EventTimeline, World, scenario_events
+from ..interfaces import controller_options
 from ..recorder import Recorder, fill_truth_diagnostics
 from ..results import ControlLimits, DivergenceDiagnostic, SeriesLayout, SimulationResult
 
@@ -46,7 +47,7 @@ class ComponentVehicle:
         from ..plant import Plant
 
         self.contact = plant.contact if isinstance(plant, Plant) else None
-        limit = getattr(loop.controller, "torque_limit_body_Nm", None)
+        limit = controller_options(loop.controller).torque_limit_body_Nm
         limits = ControlLimits(
             limit if limit is not None else ControlLimits().torque_bound_Nm,
             plant.rotors.max_thrust_N,
