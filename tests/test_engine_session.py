@@ -201,3 +201,36 @@ def test_restart_refuses_what_cannot_take_the_row():
         session.restart(0, other)
     with pytest.raises(ValueError, match="still flying"):
         session.log_of(0)
+
+
+def test_the_engine_data_are_numpy_views_of_its_arenas_with_numpys_dtypes():
+    """Every block of the engine's data is a view of its arena (writes reach the compiled
+    step) whose dtype is numpy's own float64 / int64 object: code that tests dtypes by
+    identity (Plant.step's fast path, which a vehicle near the ground or under a push takes
+    each step) sees them, where the compiled kernels' boxed views carry dtype objects of their
+    own; and a vehicle on the ground steps through that fast path, never the checked one."""
+    from quadmanip.engine import step as st
+    from quadmanip.plant import Plant
+
+    session = Session(build_vehicles([_short(0.01)], [qm.ControllerConfig()],
+                                     qm.VehicleParams()))
+    d = session.data
+    for names, arena, dtype in ((st.FLOAT_BLOCKS, d.F, np.float64),
+                                (st.INT_BLOCKS, d.I, np.int64)):
+        for name in names:
+            view = getattr(d, name)
+            assert view.dtype is np.dtype(dtype), name
+            assert np.shares_memory(view, arena), name
+    takeoff = qm.load_scenario("takeoff_land").replace(duration_s=0.3, estimate_load=False,
+                                                       waypoints=(), arm_targets=(),
+                                                       disturbances=())
+    steps, checked = [], []
+    step, check = Plant.step, Plant.check_arguments
+    try:
+        Plant.step = lambda self, *args: steps.append(1) or step(self, *args)
+        Plant.check_arguments = lambda self, *args: checked.append(1) or check(self, *args)
+        qm.simulate(takeoff)
+    finally:
+        Plant.step, Plant.check_arguments = step, check
+    assert len(steps) > 250  # it stood on the ground: the contact step, every step
+    assert not checked

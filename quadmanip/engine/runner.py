@@ -75,11 +75,14 @@ class EngineData:
         self.I[[st.H_N, st.H_NQ, st.H_NV, st.H_SAMPLES, st.H_AERO]] = (
             n, nq, nv, n_samples, len(vehicles[0].aero))
         self.I[st.H_F:st.H_SIZE] = ends
+        # the compiled kernels box their views with dtype objects of their own: numpy's view
+        # of each gives back numpy's float64 / int64 dtype (which `dtype is` tests compare,
+        # e.g. Plant.step's fast path), on the same memory
         for name, view in zip(st.FLOAT_BLOCKS, st.float_arrays(self.F, self.I), strict=True):
-            setattr(self, name, view)
+            setattr(self, name, view.view(np.float64))
         self.I[st.H_ACTIVE] = self.I[st.H_BATCHED] = n  # whole blocks, for the views below
         for name, view in zip(st.INT_BLOCKS, st.int_arrays(self.I), strict=True):
-            setattr(self, name, view)
+            setattr(self, name, view.view(np.int64))
         self.set_batches(0, 0, 0)
         # the ABA columns as abaInParallel reads and writes them: (n, N) in Fortran order
         self.qc, self.vc = self.qc_rows.T, self.vc_rows.T
