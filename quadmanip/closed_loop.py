@@ -189,15 +189,13 @@ class ClosedLoop:
         mass = controller_options(self.controller).mass_without_load_kg  # once a run
         if mass is None:
             mass = self._true_model.total_mass_kg - self._true_model.load_mass_kg
-        hover = math.sqrt(
-            mass * self._true_model.gravity_m_s2 / (4.0 * rotors.thrust_coefficient_N_s2)
-        )
+        hover = rotors.hover_speed_rad_s(mass, self._true_model.gravity_m_s2)
         estimator_state = self.estimator.initial_state() if self.estimator is not None else None
         return LoopState(
             0,
             self.controller.initial_state(meas, load_mass_estimate_kg),
             estimator_state,
-            np.full(4, min(hover, rotors.max_speed_rad_s)),
+            np.full(4, hover),
             float(load_mass_estimate_kg),
         )
 

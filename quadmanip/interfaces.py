@@ -184,10 +184,9 @@ def controller_options(controller: Any) -> ControllerOptions:
     mass = getattr(controller, "mass_without_load_kg", None)
     limit = getattr(controller, "torque_limit_body_Nm", None)
     if mass is not None:
-        try:
-            mass = float(mass)
-        except (TypeError, ValueError):
-            mass = math.nan
+        number = isinstance(mass, (int, float, np.integer, np.floating)) and not isinstance(
+            mass, bool)
+        mass = float(mass) if number else math.nan
         if not (math.isfinite(mass) and mass > 0.0):
             raise InterfaceError(
                 f"{_who(controller)}.mass_without_load_kg = "
@@ -195,7 +194,7 @@ def controller_options(controller: Any) -> ControllerOptions:
                 f"a positive finite mass [kg], or None (the vehicle's own)")
     if limit is not None:
         try:
-            bound = tuple(float(x) for x in limit)
+            bound = () if isinstance(limit, (str, bytes)) else tuple(float(x) for x in limit)
         except (TypeError, ValueError):
             bound = ()
         if len(bound) != 3 or not all(math.isfinite(x) and x > 0.0 for x in bound):
@@ -571,18 +570,7 @@ def check_batch_controller(controller: Any) -> tuple[Signal, ...]:
     if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 0:
         raise InterfaceError(f"{who}.state_size must be an integer >= 0 (floats of state per "
                              f"vehicle); got {size!r}")
-    for attr in ("mass_without_load_kg",):
-        value = getattr(controller, attr)
-        if value is not None and not (isinstance(value, (int, float)) and not isinstance(
-                value, bool) and math.isfinite(value) and value > 0):
-            raise InterfaceError(f"{who}.{attr} must be None or a mass > 0 [kg]; got {value!r}")
-    bound = controller.torque_limit_body_Nm
-    if bound is not None:
-        arr = np.asarray(bound, dtype=float) if isinstance(bound, (tuple, list, np.ndarray)) \
-            else None
-        if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-            raise InterfaceError(f"{who}.torque_limit_body_Nm must be None or 3 bounds > 0 "
-                                 f"[N·m]; got {bound!r}")
+    controller_options(controller)  # its hover mass and torque bound
     signals = controller.signals
     if isinstance(signals, (str, bytes)) or not isinstance(signals, Sequence):
         raise InterfaceError(f"{who}.signals must be a tuple of quadmanip.interfaces.Signal; "

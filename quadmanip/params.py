@@ -8,6 +8,7 @@ the thrust. Every length is in [m], mass in [kg], inertia in [kg·m²] about the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 from . import _validate as v
@@ -205,6 +206,13 @@ class RotorParams:
     def max_thrust_N(self) -> float:
         """Largest collective thrust 4 b s_max² [N]."""
         return 4.0 * self.thrust_coefficient_N_s2 * self.max_speed_rad_s**2
+
+    def hover_speed_rad_s(self, mass_kg: float, gravity_m_s2: float) -> float:
+        """The rotor speed [rad/s] at which four rotors carry ``mass_kg`` against
+        ``gravity_m_s2`` [m/s²], ``√(m g / 4b)``, at most ``max_speed_rad_s`` (the motor lag's
+        initial speeds)."""
+        hover = math.sqrt(mass_kg * gravity_m_s2 / (4.0 * self.thrust_coefficient_N_s2))
+        return min(hover, self.max_speed_rad_s)
 
 
 @dataclass(frozen=True)

@@ -390,16 +390,10 @@ def simulate(
                 UserWarning,
                 stacklevel=2,
             )
-        if not events and plant_factory is None and engine_takes_loop(loop, scenario, params):
-            from .engine.outside import build_outside_vehicles
-            from .interfaces import PerVehicle
-
-            [vehicle] = build_outside_vehicles(
-                engine.VehicleBuilder(params), [scenario], PerVehicle([loop.controller]),
-                [_outside_config(config, loop.motor_time_constant_s)], [loop.allocation],
-                [_plant_world(loop.plant)])
-        else:
-            vehicle = ComponentVehicle(scenario, loop, events)
+        # a loop the engine takes: on its plant step, as in simulate_batch
+        taken = {} if events or plant_factory is not None else _outside_vehicles(
+            engine.VehicleBuilder(params), [0], [scenario], [config], [loop], None, params)
+        vehicle = taken[0] if taken else ComponentVehicle(scenario, loop, events)
     bar = _FirstStepsBar(scenario.name, scenario.n_steps) if progress else None
     timed = None if on_sample is None else _TimedCallback(on_sample)
     try:

@@ -184,11 +184,8 @@ class Vehicle:
         x[ps.X_LOAD] = load_hat
         x[ps.X_MASS] = self.vehicle.total_mass_kg(load_hat)
         x[ps.X_ARM_MASS] = self.vehicle.arm_mass_kg(load_hat)
-        hover = math.sqrt(
-            controller.mass_without_load_kg * model.gravity_m_s2
-            / (4.0 * rotors.thrust_coefficient_N_s2)
-        )
-        x[ps.X["rotor_speed_rad_s"]] = min(hover, rotors.max_speed_rad_s)
+        x[ps.X["rotor_speed_rad_s"]] = rotors.hover_speed_rad_s(controller.mass_without_load_kg,
+                                                                model.gravity_m_s2)
         if estimator is not None and not hasattr(estimator, "window_s"):
             start = estimator.initial_state()  # the online estimator's
             x[ps.X_OL:ps.X_OL + 7] = (

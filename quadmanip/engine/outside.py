@@ -217,8 +217,7 @@ class OutsideVehicle(Vehicle):
                             flown.integrator).model
             mass = true.total_mass_kg - true.load_mass_kg
         rotors = params.rotors
-        hover = math.sqrt(mass * self.model.gravity_m_s2 / (4.0 * rotors.thrust_coefficient_N_s2))
-        x[ps.X_SPEED:ps.X_SPEED + 4] = min(hover, rotors.max_speed_rad_s)
+        x[ps.X_SPEED:ps.X_SPEED + 4] = rotors.hover_speed_rad_s(mass, self.model.gravity_m_s2)
         limit = controller.torque_limit_body_Nm
         self.limits = ControlLimits(
             tuple(limit) if limit is not None else ControlLimits().torque_bound_Nm,

@@ -227,8 +227,7 @@ def stage_step(F, I, stage, c):
     """RKMK4 stage ``stage + 1`` of the batched RKMK4 vehicles on the arena, from the ABA
     columns: :func:`stage_all` (``c`` [s]: h/2, h/2, h)."""
     s = shapes_of(I)
-    n, b = I[H_N], H_SIZE
-    cols = I[b + 7 * n:b + 7 * n + I[H_RKMK4]]
+    cols = int_arrays(I)[7][:I[H_RKMK4]]  # the batched columns, the RKMK4 ones first
     stage_all(block(F, I, B_WORK).reshape(s[B_WORK]), block(F, I, B_AC).reshape(s[B_AC]),
               stage, c, cols, block(F, I, B_QC).reshape(s[B_QC]),
               block(F, I, B_VC).reshape(s[B_VC]), block(F, I, B_TAUC).reshape(s[B_TAUC]))
@@ -252,9 +251,9 @@ def euler_end(F, I, h):
 @kernel
 def _end(F, I, h, euler):
     s = shapes_of(I)
-    n, b, n_rk = I[H_N], H_SIZE, I[H_RKMK4]
-    flags, offset = I[b + 2 * n:b + 3 * n], I[b + 8 * n:b + 9 * n]
-    cols = I[b + 7 * n:b + 7 * n + I[H_BATCHED]]
+    n_rk = I[H_RKMK4]
+    (_every, _count, flags, _slot, _cursor, _k0, _idx, cols, offset, _root_dim
+     ) = int_arrays(I)
     work, acr = block(F, I, B_WORK).reshape(s[B_WORK]), block(F, I, B_AC).reshape(s[B_AC])
     q, v = block(F, I, B_Q).reshape(s[B_Q]), block(F, I, B_V).reshape(s[B_V])
     ref_next = block(F, I, B_REF_NEXT).reshape(s[B_REF_NEXT])
