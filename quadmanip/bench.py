@@ -11,6 +11,10 @@ Figures (keys of the JSON file):
   second run (``rtf_paper_first_run``: its first, which also loads the kernels), on the active
   kernel path (``kernels``: ``fast`` compiled by numba, or ``pure``), and
   ``rtf_paper_other_path`` the same run on the other path (a subprocess), side by side;
+  ``native`` whether the compiled step calls Pinocchio's ABA and CRBA without Python
+  (:func:`quadmanip.engine.native.status`) and ``rtf_paper_python_calls`` the same run, the
+  process's second, with ``pin.aba`` / ``pin.crba`` called from Python instead
+  (``QUADMANIP_NATIVE=0``, a subprocess; the same numbers, ``tests/test_native.py``);
 * ``step_us``: one closed-loop step [µs] of that run (``total``), beside what Pinocchio alone
   costs in it: ``aba4`` (the plant's four ``pin.aba``) and ``crba2`` (the controller's two
   ``pin.crba``), and ``rest`` (the compiled laws, stages and recording, with the loop);
@@ -114,6 +118,24 @@ def _import_seconds(repeats: int, code: str = "import quadmanip") -> float:
     bare = statistics.median(once("pass") for _ in range(repeats))
     full = statistics.median(once(code) for _ in range(repeats))
     return max(0.0, full - bare)
+
+
+def _python_calls_rtf(duration_s: float) -> float | None:
+    """Real-time factor of the paper run, a process's second, with Pinocchio called from
+    Python (a subprocess with ``QUADMANIP_NATIVE=0``); None when it fails."""
+    code = lifeline_code(os.getpid()) + (
+        "import time, quadmanip as qm\n"
+        "from quadmanip.bench import _short_paper\n"
+        f"sc = _short_paper({duration_s!r})\n"
+        "qm.simulate(sc)\n"
+        "t = time.perf_counter(); qm.simulate(sc); print(time.perf_counter() - t)\n"
+    )
+    env = dict(os.environ, QUADMANIP_NATIVE="0")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          preexec_fn=child_lifeline)  # fmt: skip
+    if done.returncode != 0:
+        return None
+    return duration_s / float(done.stdout.strip().splitlines()[-1])
 
 
 def _other_path_rtf(duration_s: float, path: str) -> tuple[float | None, str]:
@@ -474,6 +496,11 @@ def _measure(figures: dict[str, Any], quick: bool, announce: _Announcer) -> None
     from . import kernels
 
     figures["kernels"] = kernels.ACTIVE
+    from .engine import native
+
+    figures["native"] = native.status()
+    if native.enabled():  # the same run, side by side: pin.aba / pin.crba from Python
+        figures["rtf_paper_python_calls"] = _python_calls_rtf(paper.duration_s)
     announce("the other kernel path")
     figures["rtf_paper_other_path"], figures["other_path"] = _other_path_rtf(
         paper.duration_s, "pure" if kernels.ACTIVE == "fast" else "fast"
@@ -521,6 +548,8 @@ def format_table(figures: dict[str, Any]) -> str:
             f"paper scenario, real-time factor ({figures.get('other_path')})",
             figures.get("rtf_paper_other_path"),
         ),
+        ("paper scenario, real-time factor, Pinocchio called from Python",
+         figures.get("rtf_paper_python_calls")),
     ]
     for name, value in figures.get("step_us", {}).items():
         rows.append((f"closed-loop step: {name} [µs]", value))
@@ -604,7 +633,12 @@ def markdown_table(figures: dict[str, Any]) -> str:
          f"{_sig(f.get('rtf_paper_first_run'))}× real time"),
         (f"the same, {other} kernels (`rtf_paper_other_path`)",
          f"{_sig(f.get('rtf_paper_other_path'))}× real time"),
-        ("one step by part: four `pin.aba`, two `pin.crba`, the rest (`step_us`)",
+        ("Pinocchio's ABA and CRBA called from the compiled step (`native`)",
+         str(f.get("native"))),
+        ("the same, `pin.aba` / `pin.crba` called from Python (`QUADMANIP_NATIVE=0`, "
+         "`rtf_paper_python_calls`)", f"{_sig(f.get('rtf_paper_python_calls'))}× real time"),
+        ("`pin.aba` four times and `pin.crba` twice called from Python, and the step's rest "
+         "beside them (`step_us`)",
          f"{_sig(step.get('aba4'))} / {_sig(step.get('crba2'))} / {_sig(step.get('rest'))} µs"),
         ("the per-component loop on Pinocchio, and stepping MuJoCo, same stretch",
          f"{_sig(f.get('rtf_pinocchio_loop_same_stretch'))}× and "
@@ -612,7 +646,8 @@ def markdown_table(figures: dict[str, Any]) -> str:
     ]
     for key, label in (
         ("batch_state_steps_per_s", "N vehicles on the engine, 1 ABA thread"),
-        ("batch_state_steps_per_s_2threads", "the same, 2 ABA threads"),
+        ("batch_state_steps_per_s_2threads", "the same, 2 threads (of ABA; with the native "
+                                             "library, from N = 128 two shards)"),
         ("aba_floor_state_steps_per_s_1thread", "four `pin.abaInParallel` a step alone (the "
                                                 "floor), 1 thread"),
         ("aba_floor_state_steps_per_s", "the floor, 2 threads"),

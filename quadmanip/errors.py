@@ -14,6 +14,7 @@ __all__ = [
     "OutputError",
     "IntegrationError",
     "InterfaceError",
+    "Cancelled",
 ]
 
 
@@ -51,3 +52,8 @@ class InterfaceError(QuadmanipError, TypeError):
     its interface or returned a value of the wrong kind, shape or range: the message names
     the component, the method, the value and what is accepted. A run never turns it into a
     divergence diagnostic."""
+
+
+class Cancelled(QuadmanipError):
+    """A run was stopped from outside before its end: a shard of a batch flown in threads
+    whose sibling failed or was interrupted (its results are not returned)."""

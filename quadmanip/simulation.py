@@ -436,7 +436,11 @@ def simulate_batch(
             scenario (row ``i``: ``scenarios[i]``; one time step for all; no ``loops``), on
             the engine's compiled plant step with perfect sensors and no load estimator,
             the scenario's allocation and the configuration's motor lag.
-        n_threads: Threads of ``pin.abaInParallel`` (1 to 64).
+        n_threads: Threads (1 to 64): of ABA in one session or, with the native library
+            (:mod:`quadmanip.engine.native`) and at least
+            :data:`~quadmanip.engine.shards.SHARD_MIN` built-in vehicles a thread, of shards
+            of the batch, each a session of its own (:mod:`quadmanip.engine.shards`); the
+            results are the same either way.
         progress: Show a progress bar over the time steps.
 
     The scenarios fly together, one run per time step ``dt_s``: those the engine compiles
@@ -496,6 +500,7 @@ def simulate_batch(
             check_certified_loads(sc, cfg.certified_load_range_kg)
             sc.check_arm_limits(params.arm.joint_limits_rad)  # the URDF's limits (urdf.py)
     from .engine.components import ComponentVehicle
+    from .engine.shards import fly_shards, shard_count
 
     groups: dict[float, list[int]] = {}
     for i, sc in enumerate(scenarios):
@@ -506,6 +511,22 @@ def simulate_batch(
     try:
         done = 0
         for members in groups.values():
+            if bar is not None:
+                bar.n = done
+            built_in = controller is None and all(
+                loops[i] is None and engine.engine_supports(scenarios[i], configs[i]) is None
+                for i in members)
+            n_shards = shard_count(len(members), n_threads) if built_in else 1
+            if n_shards > 1:  # threads of their own (engine.shards)
+                def build(shard):
+                    return engine.VehicleBuilder(params).build(
+                        [scenarios[i] for i in shard], [configs[i] for i in shard])
+
+                ordered, wall = fly_shards(members, n_shards, build, progress_bar=bar)
+                done += max(scenarios[i].n_steps for i in members)
+                for i, vehicle in zip(members, ordered, strict=True):
+                    results[i] = vehicle.result(wall / len(members))
+                continue
             builder = engine.VehicleBuilder(params)
             by_index = _outside_vehicles(builder, members, scenarios, configs, loops,
                                          controller, params)
@@ -520,8 +541,6 @@ def simulate_batch(
                     loop = loops[i] or build_closed_loop(scenarios[i], params, configs[i])
                     by_index[i] = ComponentVehicle(scenarios[i], loop)
             ordered = [by_index[i] for i in members]
-            if bar is not None:
-                bar.n = done
             wall = engine.fly(ordered, n_threads=n_threads, progress_bar=bar)
             done += max(scenarios[i].n_steps for i in members)
             for i, vehicle in zip(members, ordered, strict=True):

@@ -62,7 +62,8 @@ def _figures() -> dict:
         "aba_floor_state_steps_per_s_1thread": by_n(30000),
         "aba_floor_state_steps_per_s": by_n(40000), "batch_to_single_ratio": by_n(1),
         "peak_memory_mb_n1024": 290.5, "compare_wall_s": 175.5, "compare_fraction": 0.25,
-        "compare_wall_2_workers_s": 95.5,
+        "compare_wall_2_workers_s": 95.5, "native": "on (the library)",
+        "rtf_paper_python_calls": 31.5,
     }
 
 
@@ -93,7 +94,9 @@ def test_bench_from_prints_the_readme_table_of_saved_figures_without_measuring(t
     assert row("the paper scenario") == "61.5× real time, 16.2 µs a step (2.6 yardsticks)"
     assert row("the same, the process's first run") == "21.5× real time"
     assert row("the same, pure kernels") == "2.25× real time"
-    assert row("one step by part") == "6.5 / 1.75 / 8 µs"
+    assert row("`pin.aba` four times") == "6.5 / 1.75 / 8 µs"
+    assert row("Pinocchio's ABA and CRBA called from the compiled step") == "on (the library)"
+    assert row("the same, `pin.aba` / `pin.crba` called from Python") == "31.5× real time"
     assert row("N vehicles on the engine, 1 ABA thread, N = 1 / 16 / 256 / 1024") == (
         "10,000 / 10,001 / 10,002 / 10,003 state-steps/s")
     assert row("the floor, 2 threads") == "40,000 / 40,001 / 40,002 / 40,003 state-steps/s"

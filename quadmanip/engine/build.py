@@ -266,14 +266,16 @@ class Vehicle:
     def finish(self, q, v) -> None:
         self.final_q, self.final_v = q, v
 
-    def take_log(self, data, n: int) -> None:
-        """Keep this vehicle's rows of the engine's logs."""
+    def take_log(self, data, n: int, copy: bool = True) -> None:
+        """Keep this vehicle's rows of the engine's logs: copies, or views of ``data`` when
+        ``copy`` is False (a closed session: no vehicle takes the row again)."""
         c = int(data.count[n])
         self.count = c
-        self.log_t = data.log_t[n, :c].copy()
-        self.log_q = data.log_q[n, :c, self.state_offset:].copy()
-        self.log_v = data.log_v[n, :c, self.state_offset:].copy()
-        self.log_out = data.log_out[n, :c].copy()
+        keep = np.copy if copy else np.asarray
+        self.log_t = keep(data.log_t[n, :c])
+        self.log_q = keep(data.log_q[n, :c, self.state_offset:])
+        self.log_v = keep(data.log_v[n, :c, self.state_offset:])
+        self.log_out = keep(data.log_out[n, :c])
 
     # ------------------------------------------------------------------ after the run
     def result(self, wall_time_s: float) -> SimulationResult:

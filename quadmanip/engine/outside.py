@@ -223,8 +223,8 @@ class OutsideVehicle(Vehicle):
             tuple(limit) if limit is not None else ControlLimits().torque_bound_Nm,
             rotors.max_thrust_N)
 
-    def take_log(self, data, n: int) -> None:
-        super().take_log(data, n)
+    def take_log(self, data, n: int, copy: bool = True) -> None:
+        super().take_log(data, n, copy)
         self.signal_logs = {name: log[self.position, :self.count].copy()
                             for name, log in self.group.logs.items()}
 

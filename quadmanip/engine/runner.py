@@ -23,11 +23,13 @@ import numpy as np
 import pinocchio as pin
 
 from .._lifeline import raise_if_stop_requested
+from ..errors import Cancelled
 from ..events import EventTimeline, World, scenario_events
 from ..kernels.plant_step import ROW_Q, ROW_V
 from ..plant import IntegrationError, PlantInput
 from ..results import DivergenceDiagnostic
 from ..sensors import NOISE_ROW_SIZE, NoisySensors
+from . import native
 from . import paper_step as ps
 from . import step as st
 
@@ -52,7 +54,8 @@ class EngineData:
     (RKMK4 rows);
     ``ref_next`` (reference position [m] of the next step, for the stop screen); ``flags``;
     ``qc``, ``vc``, ``tauc``, ``ac`` (ABA columns, Fortran order); the logs ``log_t``,
-    ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle); the sensor
+    ``log_q``, ``log_v``, ``log_out`` and ``count`` (rows written per vehicle; the rows from
+    ``count`` on are not written yet, and hold anything); the sensor
     noise: ``noise_rows`` (one block of :data:`NOISE_BLOCK_STEPS` rows of
     :data:`quadmanip.sensors.NOISE_ROW` per noisy vehicle), ``noise_slot`` (its block, -1:
     perfect sensors), ``noise_cursor`` (the row of the next step); ``k0`` (the session's step
@@ -88,8 +91,6 @@ class EngineData:
         self.qc, self.vc = self.qc_rows.T, self.vc_rows.T
         self.tauc, self.ac = self.tauc_rows.T, self.ac_rows.T
         self.ground_ceiling_m[:] = -np.inf  # set with each vehicle's plant
-        for log in (self.log_t, self.log_q, self.log_v, self.log_out):
-            log[:] = np.nan
         self.noise_rows = np.zeros((0, NOISE_BLOCK_STEPS, NOISE_ROW_SIZE))
         self.noise_slot[:] = -1
         for row, veh in enumerate(vehicles):
@@ -129,11 +130,7 @@ class EngineData:
         self.nle[n] = 0.0
         self.work[n] = 0.0
         self.flags[n] = 0
-        self.log_t[n] = np.nan
-        self.log_q[n] = np.nan
-        self.log_v[n] = np.nan
-        self.log_out[n] = np.nan
-        self.count[n] = 0
+        self.count[n] = 0  # the log rows from count on are not read
         self.noise_slot[n] = -1
         self.noise_cursor[n] = 0
 
@@ -185,6 +182,13 @@ class _Runner:
         self.forced_errors: dict[int, str] = {}
         self.next_python_step = 0
         self.leaving: list[int] = []  # forced vehicles that go back to the batched step
+        # Pinocchio's ABA / CRBA from the compiled step (engine.native), when the library is
+        # loaded and rebuilds every model of the step (regroup); H: its handles table
+        self.native = False
+        self.slot = 0  # the first native data slot of its steps (Session's native_slot)
+        self.H = np.zeros((4, len(vehicles)), dtype=np.int64)
+        self.n_crba = 0
+        self._handles: dict[int, tuple] = {}  # id(pin model) -> (model, handle)
         from .outside import OutsideControl
 
         self.outside = OutsideControl.of(self)  # the vehicles of Python controllers, or None
@@ -293,8 +297,40 @@ class _Runner:
             (*self.vehicles[n].reaction_models, d.q[n], d.v[n], d.nle[n])
             for n in self.active if self.vehicles[n].reaction_models is not None
         ]
+        self.native = native.enabled() and self._native_handles(cols)
         self.next_python_step = self._next_python_step()
         self.groups_dirty = False
+
+    def _handle(self, model) -> int | None:
+        """The native library's handle of the ``pin.Model`` ``model`` (None: not rebuilt)."""
+        held = self._handles.get(id(model))
+        if held is None:
+            held = self._handles[id(model)] = (model, native.model_handle(model))
+        return held[1]
+
+    def _native_handles(self, cols) -> bool:
+        """Fill the handles table ``H`` (:mod:`.native_step`) for the batched columns ``cols``
+        and the controllers' CRBA of the active built-in vehicles; False when a model cannot
+        be rebuilt by the native library (the step then calls ``pin.aba`` / ``pin.crba``)."""
+        from . import native_step
+        from .native_step import H_COLUMN, H_CRBA, H_MODEL0, H_MODEL1
+
+        self.ns = native_step
+        H = self.H
+        for j, n in enumerate(cols):
+            handle = self._handle(self.plants[n].model.model)
+            if handle is None:
+                return False
+            H[H_COLUMN, j] = handle
+        rows = [n for n in self.active if self.vehicles[n].group is None]
+        for i, n in enumerate(rows):
+            c0, _, c1, _ = self.c_models[n]
+            h0, h1 = self._handle(c0), self._handle(c1)
+            if h0 is None or h1 is None or c0.nv != self.nv or c1.nv != self.nv:
+                return False
+            H[H_CRBA, i], H[H_MODEL0, n], H[H_MODEL1, n] = n, h0, h1
+        self.n_crba = len(rows)
+        return True
 
     def _next_python_step(self):
         """The session's next step at which some vehicle needs Python (each vehicle's
@@ -497,7 +533,9 @@ class Session:
     compiled step over all of them) and :class:`~quadmanip.engine.components.ComponentVehicle`
     (Python components, one call each per step). ``on_sample(t_s, q)`` follows
     ``vehicles[0]``, every ``sample_period_s`` of simulated time; ``n_threads``: threads of
-    ``pin.abaInParallel``.
+    ABA (and CRBA with the native library, :mod:`quadmanip.engine.native`);
+    ``native_slot``: the first of that library's Pinocchio data its steps use (``n_threads``
+    from it; sessions that fly at the same time in threads need slots of their own).
 
     Between steps, :attr:`k` is the index of the next step (its start time :attr:`t_s` [s]),
     :attr:`active` the indices (into ``vehicles``) of the vehicles still flying and
@@ -512,7 +550,7 @@ class Session:
     """
 
     def __init__(self, vehicles, *, n_threads: int = 1, on_sample=None,
-                 sample_period_s: float = 1.0 / 30.0) -> None:
+                 sample_period_s: float = 1.0 / 30.0, native_slot: int = 0) -> None:
         from .components import ComponentVehicle
 
         vehicles = list(vehicles)
@@ -530,6 +568,13 @@ class Session:
         self._on_sample = on_sample
         self._sample_period_s = float(sample_period_s)
         self._run = _Runner(self.built) if self.built else None
+        if self._run is not None:
+            self._run.slot = int(native_slot)
+        if n_threads > 1 or native_slot > 0:
+            native.reserve_threads(native_slot + n_threads)
+        self.cancel = None
+        """A ``threading.Event`` (or None): when set, :meth:`run` raises
+        :class:`quadmanip.errors.Cancelled` at its next check (every 1000 steps)."""
         self._position = {id(veh): i for i, veh in enumerate(vehicles)}  # index in vehicles
         self._row = {id(veh): n for n, veh in enumerate(self.built)}  # row in the engine data
         self._first_row = self._row.get(id(vehicles[0]))
@@ -625,12 +670,24 @@ class Session:
         c = 0.5 * h
         k, ends = self.k, self._ends
         going = bool(run.active) and k < self.n_steps_max
+        status = np.zeros(2, dtype=np.int64)
         while going:
-            _engine_step(run, built, k, h, c, n_threads, None, None)
-            self.k = k = k + 1
+            if (run.native and k < run.next_python_step and not run.groups_dirty
+                    and not run.forced and not run.rnea_rows and run.outside is None):
+                # the steps up to the next that needs Python, in one compiled call
+                k_stop = int(min(run.next_python_step, ends[0] if ends else self.n_steps_max,
+                                 (k // 1000 + 1) * 1000))
+                k = _native_steps(run, built, k, k_stop, h, c, n_threads, status)
+            else:
+                _engine_step(run, built, k, h, c, n_threads, None, None)
+                k += 1
+            self.k = k
             going = self._after_step(k) if not ends or k >= ends[0] else bool(run.active)
             if k % 1000 == 0:
                 raise_if_stop_requested()  # a stop signal whose exception was swallowed
+                if self.cancel is not None and self.cancel.is_set():
+                    raise Cancelled("the run was cancelled (another shard of its batch failed "
+                                    "or was interrupted)")
                 if progress_bar is not None:
                     progress_bar.update(k - progress_bar.n)
 
@@ -734,7 +791,7 @@ class Session:
         self._end_all()
         if self._run is not None:
             for n, veh in enumerate(self.built):
-                veh.take_log(self._run.data, n)
+                veh.take_log(self._run.data, n, copy=False)
 
 
 def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,
@@ -758,6 +815,9 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
     d = run.data
     if k >= run.next_python_step or run.groups_dirty:
         run.python_work(k)
+    if run.native:
+        _native_step(run, built, k, h, c, n_threads, on_sample, sample_row)
+        return
     for c0, e0, c1, e1, q, m0, m1 in run.crba_rows:  # the controllers' inertia at 0 and 1 kg
         m0[:] = crba(c0, e0, q)
         m1[:] = crba(c1, e1, q)
@@ -792,6 +852,56 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
             for pool, q, v, tau, a in parallel:
                 parallel_aba(n_threads, pool, q, v, tau, a)
         n_flagged += st.rkmk4_end(F, I, h)
+    _after_dynamics(run, k, h, n_flagged)
+
+
+def _native_step(run, built, k, h, c, n_threads, on_sample, sample_row) -> None:
+    """:func:`_engine_step` with Pinocchio's ABA and CRBA called from the compiled step
+    (:mod:`.native_step`): two compiled calls, the same numbers."""
+    ns, d, slot = run.ns, run.data, run.slot
+    if run.rnea_rows:
+        run.reaction_terms()
+    if run.outside is not None:  # Python controllers' commands into their action rows
+        run.outside.before_control(k, h)
+    F, I, H = d.F, d.I, run.H
+    if ns.native_before(F, I, H, run.n_crba, d.noise_rows, k, h, n_threads, slot):
+        for n in run.active:
+            if d.out[n, ps.O_NEW] != 0.0:
+                built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
+                                     d.ref[n], d.m0[n], d.m1[n], d.nle[n],
+                                     d.out[n, ps.O_NEW_KG])
+    if sample_row is not None:
+        on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
+    n_flagged = ns.native_dynamics(F, I, H, h, c, n_threads, slot)
+    _after_dynamics(run, k, h, n_flagged)
+
+
+def _native_steps(run, built, k, k_stop, h, c, n_threads, status) -> int:
+    """The session's steps ``k`` to ``k_stop - 1`` of :func:`_native_step` in one compiled call
+    (:func:`~.native_step.native_steps`), with Python only at a step that needs it (a load
+    switch, a flagged vehicle); returns the index of the next step."""
+    ns, d = run.ns, run.data
+    F, I, H = d.F, d.I, run.H
+    k = ns.native_steps(F, I, H, run.n_crba, d.noise_rows, k, k_stop, h, c, n_threads,
+                        run.slot, status)
+    if status[0] == ns.RUN_SWITCH:  # step k: the switch, then the rest of the step
+        for n in run.active:
+            if d.out[n, ps.O_NEW] != 0.0:
+                built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
+                                     d.ref[n], d.m0[n], d.m1[n], d.nle[n],
+                                     d.out[n, ps.O_NEW_KG])
+        _after_dynamics(run, k, h, ns.native_dynamics(F, I, H, h, c, n_threads, run.slot))
+        return k + 1
+    if status[0] == ns.RUN_FLAGGED:  # step k - 1 flagged vehicles
+        _after_dynamics(run, k - 1, h, int(status[1]))
+    return k
+
+
+def _after_dynamics(run, k, h, n_flagged) -> None:
+    """The end of the session's step ``k`` after the batched dynamics: the forced
+    vehicles' plant steps, the stop rule of the flagged ones (``n_flagged`` of the batched
+    ones), a regroup when the groups changed."""
+    d = run.data
     run.start_state.clear()  # this step's starts of the vehicles stepped by their plant
     if run.forced:
         for n in run.forced:

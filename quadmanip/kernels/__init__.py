@@ -115,15 +115,19 @@ def numba_version() -> str | None:
     return None if _numba is None else str(_numba.__version__)
 
 
-def kernel(func: F) -> F:
+def kernel(func: F | None = None, *, nogil: bool = False):
     """Compile ``func`` with ``numba.njit(cache=True)`` on the fast path; identity otherwise.
 
     The function must be plain Python on floats, tuples and float64 arrays (nopython mode):
-    no objects, no dataclasses, no numpy calls on small arrays.
+    no objects, no dataclasses, no numpy calls on small arrays. ``@kernel(nogil=True)``: the
+    compiled call releases Python's lock while it runs (for a kernel that other threads may
+    run at the same time on data of their own).
     """
+    if func is None:
+        return lambda f: kernel(f, nogil=nogil)
     if _numba is None:
         return func
-    dispatcher = _numba.njit(cache=True)(func)
+    dispatcher = _numba.njit(cache=True, nogil=nogil)(func)
     _heal_cache_of(dispatcher)
     _tie_cache_to_package(dispatcher)
     return dispatcher
