@@ -364,46 +364,38 @@ class Plant:
         return q_next, v_next
 
     def _integrate(self, q: np.ndarray, v: np.ndarray, inp: PlantInput, dt_s: float):
-        """One step of the chosen integrator on checked arguments.
-
-        RKMK4 steps without external forces run in the kernel driver
-        :class:`quadmanip.kernels.plant_step.FastRKMK4` (the same scheme with an exact
-        ``dexp⁻¹``, compiled when numba is there; Pinocchio's ABA still gives the dynamics),
-        semi-implicit Euler steps in
-        :class:`~quadmanip.kernels.plant_step.FastSemiImplicitEuler`; RKMK4 steps under
-        external forces run here."""
+        """One step of the chosen integrator on checked arguments, in the kernel drivers the
+        engine's batched step shares: RKMK4 in :class:`quadmanip.kernels.plant_step.FastRKMK4`
+        (an exact ``dexp⁻¹``; Pinocchio's ABA gives the dynamics), semi-implicit Euler in
+        :class:`~quadmanip.kernels.plant_step.FastSemiImplicitEuler`, with the external forces
+        and the ground at each stage's state (:meth:`_stage_forces`)."""
         touch = self.contact is not None and self.contact.may_touch(q, v, dt_s)
-        if self.integrator == "rkmk4" and not inp.external_forces:
+        if self.integrator == "semi_implicit_euler":
+            fast = self._fast_euler
+            if fast is None or fast.rotors is not self.rotors:
+                from .kernels.plant_step import FastSemiImplicitEuler
+
+                fast = self._fast_euler = FastSemiImplicitEuler(self)
+        else:
             fast = self._fast_rkmk4
             if fast is None or fast.rotors is not self.rotors:
                 from .kernels.plant_step import FastRKMK4
 
                 fast = self._fast_rkmk4 = FastRKMK4(self)
-            return fast.step(
-                q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s, inp.rotor_thrust_factor,
-                self.contact.forces if touch else None,
-            )
-        if self.integrator == "semi_implicit_euler":
-            return self._semi_implicit_euler(q, v, inp, dt_s, touch)
-        tau, momentum = self._held_force(inp)
-        return self._rkmk4(q, v, inp, dt_s, tau, momentum, touch)
-
-    def _semi_implicit_euler(self, q, v, inp: PlantInput, dt_s: float, touch: bool):
-        """``v⁺ = v + dt a(q, v)``, ``q⁺ = q ⊕ dt v⁺`` in the kernels the engine's batched
-        step shares (:class:`quadmanip.kernels.plant_step.FastSemiImplicitEuler`), with the
-        external forces and the ground (``touch``) at the step's start."""
-        fast = self._fast_euler
-        if fast is None or fast.rotors is not self.rotors:
-            from .kernels.plant_step import FastSemiImplicitEuler
-
-            fast = self._fast_euler = FastSemiImplicitEuler(self)
-        forces = None
-        if inp.external_forces or touch:
-            def forces(q_s, v_s):
-                fext = self._external_forces(q_s, inp.external_forces)
-                return self.contact.forces(q_s, v_s, fext) if touch else fext
         return fast.step(q, v, inp.rotor_speed_rad_s, inp.arm_torque_Nm, dt_s,
-                         inp.rotor_thrust_factor, forces)
+                         inp.rotor_thrust_factor, self._stage_forces(inp, touch))
+
+    def _stage_forces(self, inp: PlantInput, touch: bool):
+        """``forces(q_s, v_s)``: ABA's external forces at a stage's state (the input's
+        forces, then the ground's added when ``touch``), or None when none can act."""
+        if not inp.external_forces:
+            return self.contact.forces if touch else None
+
+        def forces(q_s, v_s):
+            fext = self._external_forces(q_s, inp.external_forces)
+            return self.contact.forces(q_s, v_s, fext) if touch else fext
+
+        return forces
 
     def _blow_up_message(self, q, v, inp: PlantInput, dt_s: float, q_next, v_next) -> str:
         """Which parts of the state became non-finite, and the largest inputs of the step."""
@@ -422,48 +414,6 @@ class Plant:
             + (f", max external force {max(forces):.3g} N" if forces else "")
             + ". Expected a state and inputs of physical size."
         )
-
-    def _dexp_inv(self, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """Solve ``J(θ) θ̇ = ξ`` with J the right Jacobian of ``integrate(q, ·)`` at θ.
-
-        J is block diagonal: the root's block is Jexp6 (free flyer, SE(3)) or Jexp3 (pivot,
-        SO(3)); the revolute joints' block is the identity. Jlog(exp(θ)) = Jexp(θ)⁻¹, from the
-        closed forms of :mod:`quadmanip.kernels.lie` (exact at every angle; that module says
-        why not ``pin.Jlog6``).
-        """
-        from .kernels.lie import dexp_inv_se3, dexp_inv_so3
-
-        out = xi.copy()
-        if self._root_dim == 6:
-            out[:6] = dexp_inv_se3(theta[:6], xi[:6])
-        else:
-            out[:3] = dexp_inv_so3(theta[:3], xi[:3])
-        return out
-
-    def _rkmk4(self, q, v, inp, h, tau, momentum, touch=True):
-        model = self.model.model
-
-        def acc(q_s, v_s, tau_s, momentum_s, inp_s):
-            return self._accel(q_s, v_s, tau_s, momentum_s, inp_s, touch)
-
-        k1 = v
-        a1 = acc(q, v, tau, momentum, inp)
-        th2 = 0.5 * h * k1
-        v2 = v + 0.5 * h * a1
-        k2 = self._dexp_inv(th2, v2)
-        a2 = acc(pin.integrate(model, q, th2), v2, tau, momentum, inp)
-        th3 = 0.5 * h * k2
-        v3 = v + 0.5 * h * a2
-        k3 = self._dexp_inv(th3, v3)
-        a3 = acc(pin.integrate(model, q, th3), v3, tau, momentum, inp)
-        th4 = h * k3
-        v4 = v + h * a3
-        k4 = self._dexp_inv(th4, v4)
-        a4 = acc(pin.integrate(model, q, th4), v4, tau, momentum, inp)
-        theta = (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        q_next = pin.integrate(model, q, theta)
-        v_next = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        return q_next, v_next
 
     # ---------------------------------------------------------------------- diagnostics
     def energy(self, q: np.ndarray, v: np.ndarray) -> float:

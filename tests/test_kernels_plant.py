@@ -40,16 +40,58 @@ def rel_err(actual, expected) -> float:
 
 
 class SlowPlant(Plant):
-    """``Plant`` whose RKMK4 steps all take its Python path (``pin.integrate``, ``pin.aba``,
-    numpy stage arithmetic, the plant's dexp⁻¹), the path of steps with external forces:
-    the reference the kernel driver is compared with (``Plant.step`` itself runs the kernel
-    driver for steps without external forces)."""
+    """``Plant`` whose RKMK4 steps take an independent RKMK4 written here in numpy
+    (``pin.integrate``, ``pin.aba`` with the held force, the gyroscopic torque, the air, the
+    external forces and the ground through ``Plant._accel`` at each stage, its own dexp⁻¹):
+    the reference the kernel driver (which ``Plant.step`` runs, with or without external
+    forces) is compared with."""
 
     def _integrate(self, q, v, inp, dt_s):
         if self.integrator != "rkmk4":
             return super()._integrate(q, v, inp, dt_s)
         tau, momentum = self._held_force(inp)
         return self._rkmk4(q, v, inp, dt_s, tau, momentum)
+
+    def _dexp_inv(self, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """Solve ``J(θ) θ̇ = ξ`` with J the right Jacobian of ``integrate(q, ·)`` at θ.
+
+        J is block diagonal: the root's block is Jexp6 (free flyer, SE(3)) or Jexp3 (pivot,
+        SO(3)); the revolute joints' block is the identity. Jlog(exp(θ)) = Jexp(θ)⁻¹, from the
+        closed forms of :mod:`quadmanip.kernels.lie` (exact at every angle; that module says
+        why not ``pin.Jlog6``).
+        """
+        out = xi.copy()
+        if self._root_dim == 6:
+            out[:6] = lie.dexp_inv_se3(theta[:6], xi[:6])
+        else:
+            out[:3] = lie.dexp_inv_so3(theta[:3], xi[:3])
+        return out
+
+    def _rkmk4(self, q, v, inp, h, tau, momentum, touch=True):
+        model = self.model.model
+
+        def acc(q_s, v_s, tau_s, momentum_s, inp_s):
+            return self._accel(q_s, v_s, tau_s, momentum_s, inp_s, touch)
+
+        k1 = v
+        a1 = acc(q, v, tau, momentum, inp)
+        th2 = 0.5 * h * k1
+        v2 = v + 0.5 * h * a1
+        k2 = self._dexp_inv(th2, v2)
+        a2 = acc(pin.integrate(model, q, th2), v2, tau, momentum, inp)
+        th3 = 0.5 * h * k2
+        v3 = v + 0.5 * h * a2
+        k3 = self._dexp_inv(th3, v3)
+        a3 = acc(pin.integrate(model, q, th3), v3, tau, momentum, inp)
+        th4 = h * k3
+        v4 = v + h * a3
+        k4 = self._dexp_inv(th4, v4)
+        a4 = acc(pin.integrate(model, q, th4), v4, tau, momentum, inp)
+        theta = (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        q_next = pin.integrate(model, q, theta)
+        v_next = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        return q_next, v_next
+
 
 
 class PinJlogPlant(SlowPlant):
@@ -158,14 +200,20 @@ def test_a_trajectory_stays_with_plant_step(model, rng):
     assert rel_err(qb, q) > 1e-2  # it really moved
 
 
-def test_external_forces_and_other_integrators_take_the_slow_path(model, rng):
-    plant = Plant(model)
-    q, v, inp = random_case(model, rng, 0.02)
-    push = PlantInput(inp.rotor_speed_rad_s, inp.arm_torque_Nm,
-                      (ExternalForce((0.5, 0.0, 0.0), "end_effector"),), None)
-    for a, b in zip(rkmk4_step_fast(plant, q, v, push, 1e-3), plant.step(q, v, push, 1e-3),
-                    strict=True):
-        assert np.array_equal(a, b)
+def test_steps_under_external_forces_equal_the_independent_rkmk4(model, rng):
+    """``Plant.step`` under a push and a pure torque (the kernel driver, the forces evaluated
+    at each stage's state) equals the numpy RKMK4 of ``SlowPlant``; the force really acts."""
+    plant, slow = Plant(model), SlowPlant(model)
+    for i in range(40):
+        q, v, inp = random_case(model, rng, float(rng.uniform(0.0, 5.0)))
+        force = ExternalForce(tuple(rng.normal(size=3) * 3.0), "end_effector" if i % 2 else
+                              "load", torque_world_Nm=tuple(rng.normal(size=3) * 0.1))
+        push = PlantInput(inp.rotor_speed_rad_s, inp.arm_torque_Nm, (force,),
+                          inp.rotor_thrust_factor)
+        q_new, v_new = plant.step(q, v, push, 1e-3)
+        q_ref, v_ref = slow.step(q, v, push, 1e-3)
+        assert rel_err(q_new, q_ref) < 1e-12 and rel_err(v_new, v_ref) < 1e-12, i
+        assert rel_err(v_new, plant.step(q, v, inp, 1e-3)[1]) > 1e-6  # the push acts
     euler = Plant(model, integrator="semi_implicit_euler")
     for a, b in zip(rkmk4_step_fast(euler, q, v, inp, 1e-3), euler.step(q, v, inp, 1e-3),
                     strict=True):
