@@ -78,14 +78,16 @@ class World:
         self.external_forces: tuple[ExternalForce, ...] = ()
 
     def add_force(self, key: int, force: ExternalForce) -> None:
-        """Start applying ``force`` (identified by ``key``)."""
+        """Start applying ``force`` (identified by ``key``). The forces act in the order they
+        started (the plant sums those on one joint in that order): the same run gives the
+        same numbers to the last bit, whatever the keys are (e.g. ``id`` of an event)."""
         self._forces[key] = force
-        self.external_forces = tuple(self._forces[k] for k in sorted(self._forces))
+        self.external_forces = tuple(self._forces.values())
 
     def remove_force(self, key: int) -> None:
         """Stop applying the force ``key``."""
         self._forces.pop(key, None)
-        self.external_forces = tuple(self._forces[k] for k in sorted(self._forces))
+        self.external_forces = tuple(self._forces.values())
 
     def set_rotor_factor(self, rotor: int, thrust_factor: float) -> None:
         """Rotor ``rotor`` (1..4) delivers ``thrust_factor`` of its nominal thrust."""

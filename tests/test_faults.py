@@ -350,3 +350,33 @@ def test_cli_on_a_diverging_scenario_exits_1_and_writes_consistent_files(tmp_pat
     assert loaded.scenario == sc
     tilt = quat.rotation_matrix(quat.wxyz_from_pinocchio_xyzw(loaded.final_q[3:7]))
     assert tilt[2, 2] > np.cos(np.radians(sc.max_tilt_deg))
+
+
+def test_simultaneous_pushes_give_the_same_run_to_the_last_bit_every_time():
+    """Several pushes on one joint at once are summed in the order they started, not in the
+    order of their events' memory addresses: two flights of equal scenarios (distinct event
+    objects) in one process are the same flight, bit for bit."""
+    import numpy as np
+
+    import quadmanip as qm
+    from quadmanip.events import World
+    from quadmanip.scenario import Disturbance
+
+    world = World(None, None, 0.0)
+    for key, name in ((30, "a"), (10, "b"), (20, "c")):
+        world.add_force(key, name)
+    world.remove_force(10)
+    world.add_force(5, "d")
+    assert world.external_forces == ("a", "c", "d")
+
+    def flight():
+        pushes = tuple(Disturbance(force_world_N=(0.3 * (i + 1), -0.2 * i, 0.1), start_s=0.3,
+                                   duration_s=0.3, frame="load") for i in range(3))
+        paper = qm.load_scenario("paper")
+        return qm.simulate(paper.replace(duration_s=1.0, arm_targets=(), estimate_load=False,
+                                         disturbances=pushes))
+
+    runs = [flight() for _ in range(4)]
+    for run in runs[1:]:
+        assert np.array_equal(run.q, runs[0].q) and np.array_equal(run.v, runs[0].v)
+    assert np.ptp(runs[0].q[:, 0]) > 1e-4  # the pushes moved it

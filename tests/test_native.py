@@ -82,7 +82,8 @@ def test_aba_and_crba_are_pinocchios_to_the_last_bit(name, model):
     for threads in (1, 2):
         native.reserve_threads(threads)
         lib.qm_aba_columns(n, handles.ctypes.data, q.ctypes.data, model.nq, v.ctypes.data,
-                           tau.ctypes.data, a.ctypes.data, model.nv, threads, 8, 0)
+                           tau.ctypes.data, a.ctypes.data, model.nv, threads, 8, 0, None,
+                           None, 0)
         m1 = np.zeros_like(m)
         lib.qm_crba_rows(n, rows.ctypes.data, handles.ctypes.data, handles.ctypes.data,
                          q.ctypes.data, model.nq, m.ctypes.data, m1.ctypes.data, model.nv ** 2,
@@ -158,6 +159,17 @@ def _mixed(n: int):
         base.replace(load_mass_changes=(LoadMassChange(time_s=1.1, mass_kg=0.0),)),
         base.replace(initial=base.initial.__class__(position_world_m=(0.0, 0.0, 1.0),
                                                     quat_wxyz=(0.6, 0.8, 0.0, 0.0))),
+        # pushes on the compiled step: Euler, the pivot bench, the load, with a point off the
+        # frame's origin, and more forces at once than it takes (PUSH_MAX: the plant's step)
+        base.replace(integrator="semi_implicit_euler", disturbances=(Disturbance(
+            force_world_N=(0.0, 1.0, 0.5), start_s=0.9, duration_s=0.2, frame="base_link",
+            point_local_m=(0.1, 0.0, 0.02)),)),
+        base.replace(plant="pivot", pd_world_m=(0.0, 0.0, 0.0), disturbances=(Disturbance(
+            force_world_N=(0.8, 0.0, 0.0), start_s=0.9, duration_s=0.1, frame="load"),)),
+        base.replace(disturbances=tuple(
+            Disturbance(force_world_N=(0.2 * i, -0.1, 0.0), start_s=0.9 + 0.02 * i,
+                        duration_s=0.2, frame=("load", "base_link")[i % 2])
+            for i in range(native.PUSH_MAX + 1))),
     ]
     return [kinds[i % len(kinds)].replace(load_mass_true_kg=0.02 + 0.1 * (i % 7) / 7)
             if i >= len(kinds) else kinds[i] for i in range(n)]
@@ -265,3 +277,28 @@ def test_a_failing_shard_cancels_the_others_and_leaves_no_thread(monkeypatch):
     assert len(seen) == 1, seen  # shard 0 was cancelled, not flown to its end
     assert took < 20.0, took  # 64 vehicles x 60 s: about 40 s on one thread
     assert not [t for t in threading.enumerate() if t.name.startswith("quadmanip-shard")]
+
+
+@needs_library
+def test_a_push_flies_in_the_compiled_step_not_in_the_plants():
+    """During a push the vehicle stays in the compiled step (no Plant.step), and its flight
+    is the Plant.step one to the last bit (tests above); more forces at once than the step
+    takes go to Plant.step."""
+    from quadmanip.engine import VehicleBuilder
+    from quadmanip.engine.runner import Session
+
+    base = _mixed(1)[0]
+    push = base.replace(disturbances=(Disturbance(force_world_N=(1.0, 0.5, 0.0), start_s=0.5,
+                                                  duration_s=0.2, frame="end_effector"),))
+    many = base.replace(disturbances=tuple(
+        Disturbance(force_world_N=(0.1, 0.0, 0.0), start_s=0.5, duration_s=0.2)
+        for _ in range(native.PUSH_MAX + 1)))
+    for scenario, compiled in ((push, True), (many, False)):
+        vehicles = VehicleBuilder(qm.VehicleParams()).build([scenario], [qm.ControllerConfig()])
+        session = Session(vehicles)
+        seen = []
+        while session.step():
+            if 0.5 < session.t_s < 0.7:
+                seen.append((int(session._run.XN[0]), 0 in session._run.forced))
+        expected = (1, False) if compiled else (0, True)  # (forces in X, in Plant.step)
+        assert seen and all(x == expected for x in seen), (compiled, seen[:3])

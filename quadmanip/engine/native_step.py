@@ -19,9 +19,14 @@ release Python's lock (``nogil``) while they compute.
 
 from __future__ import annotations
 
-from numba import types
+try:
+    from numba import types
+except ImportError as exc:  # imported only on the compiled path (engine.native.enabled)
+    raise ImportError("quadmanip.engine.native_step needs numba (pip install "
+                      "'quadmanip[fast]')") from exc
 
 from ..kernels import kernel
+from ..kernels.contact import external_wrench
 from .step import (
     B_AC,
     B_M0,
@@ -38,6 +43,7 @@ from .step import (
     H_RKMK4,
     before_dynamics,
     euler_end,
+    int_arrays,
     rkmk4_end,
     stage_step,
 )
@@ -54,7 +60,9 @@ PARALLEL_MIN = 32
 _i64, _ptr = types.int64, types.intp
 _aba_columns = types.ExternalFunction(
     "qm_aba_columns",
-    types.void(_i64, _ptr, _ptr, _i64, _ptr, _ptr, _ptr, _i64, _i64, _i64, _i64))
+    types.void(_i64, _ptr, _ptr, _i64, _ptr, _ptr, _ptr, _i64, _i64, _i64, _i64, _ptr, _ptr,
+               _i64))
+_placements = types.ExternalFunction("qm_placements", types.void(_i64, _i64, _ptr, _ptr))
 _crba_rows = types.ExternalFunction(
     "qm_crba_rows",
     types.void(_i64, _ptr, _ptr, _ptr, _ptr, _i64, _ptr, _ptr, _i64, _i64, _i64, _i64))
@@ -82,30 +90,64 @@ def native_before(F, I, H, n_crba, noise_rows, k, dt_s, n_threads, slot):
 
 
 @kernel
-def _aba(F, I, H, count, n_threads, slot):
-    """ABA of the first ``count`` batched columns (models ``H[H_COLUMN]``)."""
+def _push_wrenches(F, I, H, X, XN, P, W, PF, count, slot):
+    """Each of the first ``count`` batched columns under external forces (its vehicle's
+    ``XN`` > 0): its joints' placements at the column's ``q`` (``P``, Pinocchio's forward
+    kinematics), then the forces' wrenches on their joints' LOCAL frames (``W``,
+    :func:`~quadmanip.kernels.contact.external_wrench` of each, in order, as
+    :meth:`quadmanip.plant.Plant._external_forces` sums them); ``PF`` flags the columns.
+    Returns how many columns are flagged."""
+    cols = int_arrays(I)[7]
+    nq = I[H_NQ]
+    q0 = _address(F, I, B_QC)
+    pushed = 0
+    for j in range(count):
+        n = cols[j]
+        if XN[n] == 0:
+            PF[j] = 0
+            continue
+        PF[j] = 1
+        pushed += 1
+        _placements(H[H_COLUMN, j], slot, q0 + 8 * nq * j, P[j].ctypes.data)
+        w = W[j]
+        w[:, :] = 0.0
+        for i in range(XN[n]):
+            row = X[n, i]
+            joint = int(row[0])
+            external_wrench(P[j, joint], row[1:4], row[4:7], row[7:10], w[joint])
+    return pushed
+
+
+@kernel
+def _aba(F, I, H, count, n_threads, slot, X, XN, P, W, PF):
+    """ABA of the first ``count`` batched columns (models ``H[H_COLUMN]``), those of vehicles
+    under external forces with them (:func:`_push_wrenches`)."""
     n, nq, nv = I[H_N], I[H_NQ], I[H_NV]
+    _push_wrenches(F, I, H, X, XN, P, W, PF, count, slot)
     _aba_columns(count, H.ctypes.data + 8 * n * H_COLUMN, _address(F, I, B_QC), nq,
                  _address(F, I, B_VC), _address(F, I, B_TAUC), _address(F, I, B_AC), nv,
-                 n_threads, PARALLEL_MIN, slot)
+                 n_threads, PARALLEL_MIN, slot, PF.ctypes.data, W.ctypes.data,
+                 W.shape[1] * 6)
 
 
 @kernel(nogil=True)
-def native_dynamics(F, I, H, h, c, n_threads, slot):
+def native_dynamics(F, I, H, h, c, n_threads, slot, X, XN, P, W, PF):
     """The rest of the step (``h`` [s] the step, ``c`` half of it) after
     :func:`native_before`: the first ABA of every batched vehicle (the only one of the
     semi-implicit Euler ones, whose step then ends), the RKMK4 stages 2-4 with their ABA and
-    the end of the RKMK4 step; returns how many vehicles are flagged."""
+    the end of the RKMK4 step; returns how many vehicles are flagged. ``X``, ``XN``: each
+    vehicle's external forces (:data:`~quadmanip.engine.native.PUSH_COLUMNS` each) and their
+    count; ``P``, ``W``, ``PF``: work rows per column (placements, wrenches, flags)."""
     n_batched, n_rk = I[H_BATCHED], I[H_RKMK4]
     flagged = 0
     if n_batched:
-        _aba(F, I, H, n_batched, n_threads, slot)
+        _aba(F, I, H, n_batched, n_threads, slot, X, XN, P, W, PF)
         if n_batched > n_rk:
             flagged = euler_end(F, I, h)
     if n_rk:
         for stage in range(1, 4):
             stage_step(F, I, stage, h if stage == 3 else c)
-            _aba(F, I, H, n_rk, n_threads, slot)
+            _aba(F, I, H, n_rk, n_threads, slot, X, XN, P, W, PF)
         flagged += rkmk4_end(F, I, h)
     return flagged
 
@@ -117,7 +159,8 @@ vehicles."""
 
 
 @kernel(nogil=True)
-def native_steps(F, I, H, n_crba, noise_rows, k, k_stop, h, c, n_threads, slot, status):
+def native_steps(F, I, H, n_crba, noise_rows, k, k_stop, h, c, n_threads, slot, status, X, XN,
+                 P, W, PF):
     """The session's steps ``k`` to ``k_stop - 1`` (:func:`native_before` and
     :func:`native_dynamics` each), in one call: until a step needs Python (``status``, see
     :data:`RUN_DONE`); returns the index of the next step."""
@@ -125,7 +168,7 @@ def native_steps(F, I, H, n_crba, noise_rows, k, k_stop, h, c, n_threads, slot, 
         if native_before(F, I, H, n_crba, noise_rows, k, h, n_threads, slot):
             status[0] = RUN_SWITCH
             return k
-        flagged = native_dynamics(F, I, H, h, c, n_threads, slot)
+        flagged = native_dynamics(F, I, H, h, c, n_threads, slot, X, XN, P, W, PF)
         k += 1
         if flagged:
             status[0], status[1] = RUN_FLAGGED, flagged

@@ -32,6 +32,7 @@ from ..sensors import NOISE_ROW_SIZE, NoisySensors
 from . import native
 from . import paper_step as ps
 from . import step as st
+from .native import JOINTS_MAX, PUSH_COLUMNS, PUSH_MAX
 
 __all__ = ["EngineData", "Session", "fly"]
 
@@ -189,6 +190,14 @@ class _Runner:
         self.H = np.zeros((4, len(vehicles)), dtype=np.int64)
         self.n_crba = 0
         self._handles: dict[int, tuple] = {}  # id(pin model) -> (model, handle)
+        # external forces of the compiled step (native_step): per vehicle its forces and their
+        # count; per ABA column the work rows (placements, wrenches, flags)
+        n = len(vehicles)
+        self.X = np.zeros((n, PUSH_MAX, PUSH_COLUMNS))
+        self.XN = np.zeros(n, dtype=np.int64)
+        self.P = np.zeros((n, JOINTS_MAX, 4, 4))
+        self.W = np.zeros((n, JOINTS_MAX, 6))
+        self.PF = np.zeros(n, dtype=np.int64)
         from .outside import OutsideControl
 
         self.outside = OutsideControl.of(self)  # the vehicles of Python controllers, or None
@@ -224,6 +233,7 @@ class _Runner:
         self.c_models[n] = (veh.c_model0, veh.c_data0, veh.c_model1, veh.c_data1)
         if n in self.forced:
             self.forced.remove(n)
+        self.XN[n] = 0
         self.near_ground.discard(n)
         self.start_state.pop(n, None)
         self.forced_errors.pop(n, None)
@@ -300,6 +310,12 @@ class _Runner:
         self.native = native.enabled() and self._native_handles(cols)
         self.next_python_step = self._next_python_step()
         self.groups_dirty = False
+        if not self.native and self.XN.any():  # the forces go to the plant's own step
+            for n in np.flatnonzero(self.XN):
+                if n not in self.forced:
+                    self.forced.append(int(n))
+            self.XN[:] = 0
+            self.regroup()
 
     def _handle(self, model) -> int | None:
         """The native library's handle of the ``pin.Model`` ``model`` (None: not rebuilt)."""
@@ -319,7 +335,7 @@ class _Runner:
         H = self.H
         for j, n in enumerate(cols):
             handle = self._handle(self.plants[n].model.model)
-            if handle is None:
+            if handle is None or self.plants[n].model.model.njoints > JOINTS_MAX:
                 return False
             H[H_COLUMN, j] = handle
         rows = [n for n in self.active if self.vehicles[n].group is None]
@@ -367,11 +383,16 @@ class _Runner:
                     d.x[n, ps.X_FACTOR:ps.X_FACTOR + 4] = factor
                 if world.sensors is not veh.sensors_seen:
                     self.sensors_changed(n, k)
-                if world.external_forces and n not in self.forced:
+                if world.external_forces and self._compiled_forces(n, world):
+                    if n in self.forced and n not in self.near_ground:
+                        self.forced.remove(n)
+                elif world.external_forces and n not in self.forced:
                     self.forced.append(n)
                 elif (not world.external_forces and n in self.forced
                       and n not in self.near_ground):
                     self.forced.remove(n)
+                if not world.external_forces:
+                    self.XN[n] = 0
             if k >= veh.noise_refill_step:
                 self.draw_noise(n, k)
             if k >= veh.next_ref:
@@ -384,6 +405,23 @@ class _Runner:
             self.regroup()
         else:
             self.next_python_step = self._next_python_step()
+
+    def _compiled_forces(self, n: int, world) -> bool:
+        """Write vehicle ``n``'s external forces into its rows of ``X`` for the compiled step
+        (:mod:`.native_step`); False (and none written) when that step cannot take them: no
+        native library, too many forces, a model it does not rebuild."""
+        forces = world.external_forces
+        plant = world.plant.plant
+        self.XN[n] = 0
+        if (not native.enabled() or len(forces) > PUSH_MAX
+                or plant.model.model.njoints > JOINTS_MAX
+                or self._handle(plant.model.model) is None):
+            return False
+        for i, ext in enumerate(forces):
+            joint, point = plant._point(ext.frame, ext.point_local_m)
+            self.X[n, i] = (joint, *point, *ext.force_world_N, *ext.torque_world_Nm)
+        self.XN[n] = len(forces)
+        return True
 
     def sensors_changed(self, n: int, k: int) -> None:
         """Vehicle ``n``'s sensors were set by an event at step ``k``: noisy sensors
@@ -501,7 +539,8 @@ class _Runner:
                         self._check_command(n)
                         o = d.out[n]
                         inp = PlantInput(o[ps.O_SPEED:ps.O_SPEED + 4].copy(),
-                                         o[ps.O_ARM:ps.O_ARM + 3].copy(), (),
+                                         o[ps.O_ARM:ps.O_ARM + 3].copy(),
+                                         veh.world.external_forces,
                                          veh.world.rotor_thrust_factor)
                         cause = "IntegrationError: " + veh.world.plant.plant._blow_up_message(
                             q, v, inp, dt, *self.plant_state(n))
@@ -872,7 +911,8 @@ def _native_step(run, built, k, h, c, n_threads, on_sample, sample_row) -> None:
                                      d.out[n, ps.O_NEW_KG])
     if sample_row is not None:
         on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
-    n_flagged = ns.native_dynamics(F, I, H, h, c, n_threads, slot)
+    n_flagged = ns.native_dynamics(F, I, H, h, c, n_threads, slot, run.X, run.XN, run.P,
+                                   run.W, run.PF)
     _after_dynamics(run, k, h, n_flagged)
 
 
@@ -883,14 +923,15 @@ def _native_steps(run, built, k, k_stop, h, c, n_threads, status) -> int:
     ns, d = run.ns, run.data
     F, I, H = d.F, d.I, run.H
     k = ns.native_steps(F, I, H, run.n_crba, d.noise_rows, k, k_stop, h, c, n_threads,
-                        run.slot, status)
+                        run.slot, status, run.X, run.XN, run.P, run.W, run.PF)
     if status[0] == ns.RUN_SWITCH:  # step k: the switch, then the rest of the step
         for n in run.active:
             if d.out[n, ps.O_NEW] != 0.0:
                 built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
                                      d.ref[n], d.m0[n], d.m1[n], d.nle[n],
                                      d.out[n, ps.O_NEW_KG])
-        _after_dynamics(run, k, h, ns.native_dynamics(F, I, H, h, c, n_threads, run.slot))
+        _after_dynamics(run, k, h, ns.native_dynamics(F, I, H, h, c, n_threads, run.slot,
+                                                      run.X, run.XN, run.P, run.W, run.PF))
         return k + 1
     if status[0] == ns.RUN_FLAGGED:  # step k - 1 flagged vehicles
         _after_dynamics(run, k - 1, h, int(status[1]))

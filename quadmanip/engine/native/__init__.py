@@ -9,8 +9,9 @@ which call them with no Python in between, over all the vehicles of a step (and 
 ``n_threads`` threads for a large batch).
 
 The numbers are Pinocchio's: each model is rebuilt in the library from the ``pin.Model`` of the
-run, joint by joint (:func:`model_handle`), and checked there against ``pin.aba`` and
-``pin.crba`` on a state of its own to the last bit before it is used; the library is used only
+run, joint by joint (:func:`model_handle`), and checked there against ``pin.aba`` (with and
+without external forces), ``pin.crba`` and ``pin.forwardKinematics`` on a state of its own to
+the last bit before it is used; the library is used only
 when it was compiled against the Pinocchio release that ``import pinocchio`` gives.
 
 It is used when all of these hold (:func:`status` says which does not):
@@ -37,10 +38,19 @@ import pinocchio as pin
 from ...errors import QuadmanipError
 
 __all__ = ["ENV_VAR", "NativeError", "status", "enabled", "model_handle", "reserve_threads",
-           "JOINT_TYPES"]
+           "JOINT_TYPES", "PUSH_COLUMNS", "PUSH_MAX", "JOINTS_MAX"]
 
 ENV_VAR = "QUADMANIP_NATIVE"
 """``0``: never use the library; ``1``: require it; unset or ``auto``: use it when it loads."""
+
+PUSH_COLUMNS = 10
+"""An external force of ``X``: the joint it acts on, the point in that joint's frame [m], the
+force [N] and the pure torque [N·m] in the world frame (:class:`quadmanip.ExternalForce`)."""
+PUSH_MAX = 4
+"""External forces at once on one vehicle the compiled step takes (more: the vehicle's steps
+run :meth:`quadmanip.plant.Plant.step`)."""
+JOINTS_MAX = 8
+"""Joints (the universe included) of a model the compiled pushed step takes."""
 
 JOINT_TYPES = {"JointModelFreeFlyer": 0, "JointModelSpherical": 1, "JointModelRX": 2,
                "JointModelRY": 3, "JointModelRZ": 4, "JointModelRevoluteUnaligned": 5}
@@ -85,8 +95,10 @@ def _load() -> tuple[bool, str]:
     else:
         import ctypes
 
-        import llvmlite.binding as llvm
-
+        try:
+            import llvmlite.binding as llvm  # numba's compiler, installed with it
+        except ImportError as exc:
+            raise NativeError(f"the compiled kernels need llvmlite (numba's): {exc}") from exc
         lib = ctypes.PyDLL(str(path))  # its calls from Python keep Python's lock
         lib.qm_pinocchio_version.restype = ctypes.c_int64
         built = int(lib.qm_pinocchio_version())
@@ -113,7 +125,12 @@ def _bind(lib) -> None:
     lib.qm_reserve_threads.restype = None
     lib.qm_reserve_threads.argtypes = [i64]
     lib.qm_aba_columns.restype = None
-    lib.qm_aba_columns.argtypes = [i64, ptr, ptr, i64, ptr, ptr, ptr, i64, i64, i64, i64]
+    lib.qm_aba_columns.argtypes = [i64, ptr, ptr, i64, ptr, ptr, ptr, i64, i64, i64, i64, ptr,
+                                   ptr, i64]
+    lib.qm_placements.restype = None
+    lib.qm_placements.argtypes = [i64, i64, ptr, ptr]
+    lib.qm_njoints.restype = i64
+    lib.qm_njoints.argtypes = [i64]
     lib.qm_crba_rows.restype = None
     lib.qm_crba_rows.argtypes = [i64, ptr, ptr, ptr, ptr, i64, ptr, ptr, i64, i64, i64, i64]
 
@@ -189,22 +206,37 @@ def model_handle(model: pin.Model) -> int | None:
 
 
 def _same_as_pinocchio(lib, handle: int, model: pin.Model) -> bool:
-    """The library's ABA and CRBA of ``handle`` equal ``pin.aba`` and ``pin.crba`` of
-    ``model`` bit for bit on a state with every coordinate moving."""
+    """The library's ABA (without and with external forces), CRBA and joint placements of
+    ``handle`` equal ``pin.aba``, ``pin.crba`` and ``pin.forwardKinematics`` of ``model`` bit
+    for bit on a state with every coordinate moving."""
     rng = np.random.default_rng(20141)
-    q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
-    v, tau = rng.normal(size=model.nv), rng.normal(size=model.nv)
+    nq, nv, nj = model.nq, model.nv, model.njoints
+    q = pin.randomConfiguration(model, -np.ones(nq), np.ones(nq))
+    v, tau = rng.normal(size=nv), rng.normal(size=nv)
+    rows = rng.normal(size=(nj, 6))
+    fext = pin.StdVec_Force()
+    for row in rows:
+        fext.append(pin.Force(row))
     data = model.createData()
     a_ref, m_ref = pin.aba(model, data, q, v, tau), pin.crba(model, data, q)
-    handles, rows = np.array([handle], dtype=np.int64), np.zeros(1, dtype=np.int64)
-    a, m0, m1 = np.zeros(model.nv), np.zeros((model.nv, model.nv)), np.zeros((model.nv,) * 2)
-    lib.qm_aba_columns(1, handles.ctypes.data, q.ctypes.data, model.nq, v.ctypes.data,
-                       tau.ctypes.data, a.ctypes.data, model.nv, 1, 1, 0)
-    lib.qm_crba_rows(1, rows.ctypes.data, handles.ctypes.data, handles.ctypes.data,
-                     q.ctypes.data, model.nq, m0.ctypes.data, m1.ctypes.data, model.nv ** 2, 1, 1,
-                     0)
-    return bool(np.array_equal(a, a_ref) and np.array_equal(m0, m_ref)
-                and np.array_equal(m1, m_ref))
+    af_ref = pin.aba(model, data, q, v, tau, fext).copy()
+    pin.forwardKinematics(model, data, q)
+    p_ref = np.array([data.oMi[j].homogeneous for j in range(nj)])
+    handles, index = np.array([handle], dtype=np.int64), np.zeros(1, dtype=np.int64)
+    pushed = np.ones(1, dtype=np.int64)
+    a, af, p = np.zeros(nv), np.zeros(nv), np.zeros((nj, 4, 4))
+    m0, m1 = np.zeros((nv, nv)), np.zeros((nv, nv))
+    lib.qm_aba_columns(1, handles.ctypes.data, q.ctypes.data, nq, v.ctypes.data,
+                       tau.ctypes.data, a.ctypes.data, nv, 1, 1, 0, None, None, 0)
+    lib.qm_aba_columns(1, handles.ctypes.data, q.ctypes.data, nq, v.ctypes.data,
+                       tau.ctypes.data, af.ctypes.data, nv, 1, 1, 0, pushed.ctypes.data,
+                       rows.ctypes.data, 6 * nj)
+    lib.qm_crba_rows(1, index.ctypes.data, handles.ctypes.data, handles.ctypes.data,
+                     q.ctypes.data, nq, m0.ctypes.data, m1.ctypes.data, nv ** 2, 1, 1, 0)
+    lib.qm_placements(handle, 0, q.ctypes.data, p.ctypes.data)
+    return bool(np.array_equal(a, a_ref) and np.array_equal(af, af_ref)
+                and np.array_equal(m0, m_ref) and np.array_equal(m1, m_ref)
+                and np.array_equal(p, p_ref) and int(lib.qm_njoints(handle)) == nj)
 
 
 def reserve_threads(n_threads: int) -> None:

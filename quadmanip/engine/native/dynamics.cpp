@@ -23,6 +23,7 @@
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 
 namespace qm {
 
@@ -74,6 +75,20 @@ inline void aba_one(Entry& e, Data& data, const double* q, const double* v, cons
                     double* a) {
   Eigen::Map<const Eigen::VectorXd> Q(q, e.model.nq), V(v, e.model.nv), T(tau, e.model.nv);
   pinocchio::aba(e.model, data, Q, V, T, pinocchio::Convention::LOCAL);
+  Eigen::Map<Eigen::VectorXd>(a, e.model.nv) = data.ddq;
+}
+
+// ABA with external forces: njoints rows of 6 (force [N], then moment [N m], each joint's
+// LOCAL frame, as pin.aba's fext).
+inline void aba_fext_one(Entry& e, Data& data, const double* q, const double* v,
+                         const double* tau, const double* fext_rows, double* a) {
+  Eigen::Map<const Eigen::VectorXd> Q(q, e.model.nq), V(v, e.model.nv), T(tau, e.model.nv);
+  PINOCCHIO_ALIGNED_STD_VECTOR(pinocchio::Force) fext(e.model.njoints, pinocchio::Force::Zero());
+  for (int j = 0; j < e.model.njoints; ++j) {
+    const double* r = fext_rows + 6 * j;
+    fext[j] = pinocchio::Force(Eigen::Vector3d(r[0], r[1], r[2]), Eigen::Vector3d(r[3], r[4], r[5]));
+  }
+  pinocchio::aba(e.model, data, Q, V, T, fext, pinocchio::Convention::LOCAL);
   Eigen::Map<Eigen::VectorXd>(a, e.model.nv) = data.ddq;
 }
 
@@ -189,24 +204,50 @@ void qm_reserve_threads(std::int64_t n_threads) {
 // ABA of `count` columns: column j of model handles[j], q at q + j q_stride, v, tau and the
 // acceleration out at v + j v_stride, ... (doubles), in up to n_threads threads when count >=
 // min_parallel, with the models' data slot, slot + 1, ... (see `chunks`).
+//
+// With `pushed_` not 0 (an int64 per column), a column j with pushed[j] != 0 takes the external
+// forces at fext + j fext_stride (doubles: its model's njoints rows of 6, see `aba_fext_one`).
 void qm_aba_columns(std::int64_t count, std::intptr_t handles_, std::intptr_t q_,
                     std::int64_t q_stride, std::intptr_t v_, std::intptr_t tau_, std::intptr_t a_,
                     std::int64_t v_stride, std::int64_t n_threads, std::int64_t min_parallel,
-                    std::int64_t slot) {
+                    std::int64_t slot, std::intptr_t pushed_, std::intptr_t fext_,
+                    std::int64_t fext_stride) {
   const std::int64_t* handles = qm::at<const std::int64_t>(handles_);
   const double* q = qm::at<const double>(q_);
   const double* v = qm::at<const double>(v_);
   const double* tau = qm::at<const double>(tau_);
   double* a = qm::at<double>(a_);
+  const std::int64_t* pushed = qm::at<const std::int64_t>(pushed_);
+  const double* fext = qm::at<const double>(fext_);
   qm::chunks(count, n_threads, min_parallel, slot,
              [=](std::int64_t t, std::int64_t b, std::int64_t e) {
     for (std::int64_t j = b; j < e; ++j) {
       qm::Entry& entry = *qm::registry[handles[j]];
-      qm::aba_one(entry, *entry.data[t], q + j * q_stride, v + j * v_stride,
-                  tau + j * v_stride, a + j * v_stride);
+      if (pushed != nullptr && pushed[j] != 0)
+        qm::aba_fext_one(entry, *entry.data[t], q + j * q_stride, v + j * v_stride,
+                         tau + j * v_stride, fext + j * fext_stride, a + j * v_stride);
+      else
+        qm::aba_one(entry, *entry.data[t], q + j * q_stride, v + j * v_stride,
+                    tau + j * v_stride, a + j * v_stride);
     }
   });
 }
+
+// The world placements of the joints of model `handle` at q (forward kinematics, data slot
+// `slot`): njoints 4 x 4 homogeneous matrices, row by row, at out.
+void qm_placements(std::int64_t handle, std::int64_t slot, std::intptr_t q_, std::intptr_t out_) {
+  qm::Entry& e = *qm::registry[handle];
+  qm::Data& data = *e.data[slot];
+  Eigen::Map<const Eigen::VectorXd> Q(qm::at<const double>(q_), e.model.nq);
+  pinocchio::forwardKinematics(e.model, data, Q);
+  double* out = qm::at<double>(out_);
+  for (int j = 0; j < e.model.njoints; ++j)
+    Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(out + 16 * j) =
+        data.oMi[j].toHomogeneousMatrix();
+}
+
+// The model's number of joints (the universe included).
+std::int64_t qm_njoints(std::int64_t handle) { return qm::registry[handle]->model.njoints; }
 
 // CRBA of the vehicles rows[0..count): vehicle n's q at q + n q_stride, its inertia matrices
 // with models h0[n] and h1[n] out at m0 + n m_stride and m1 + n m_stride (row-major nv x nv);
