@@ -6,7 +6,10 @@
 * :mod:`.build`: scenario + vehicle + gains → packed per-vehicle rows and plant pools by true
   load (:func:`engine_supports` says what it flies);
 * :mod:`.runner`: the step loop (:func:`fly`), which also steps vehicles of Python components
-  (:mod:`.components`: your controller, plant, sensors, estimator, events) on the same clock.
+  (:mod:`.components`: your controller, plant, sensors, estimator, events) on the same clock;
+* :mod:`.native` and :mod:`.native_step`: Pinocchio's ABA, CRBA and forward kinematics called
+  from the compiled step (a C++ library built at install), and the run between the steps that
+  need Python in one compiled call; :mod:`.shards`: a large batch in threads, a session each.
 
 :func:`run` is the entry point for built-in vehicles: one result per scenario.
 :func:`quadmanip.simulate` and :func:`quadmanip.simulate_batch` fly everything through

@@ -5,9 +5,12 @@ compiled calls of :mod:`quadmanip.engine.step` on data preallocated for N
 (:class:`EngineData`): per step, whatever N, a fixed number of calls plus two CRBA per vehicle
 (the controller's inertia at loads 0 and 1 kg). Python runs per vehicle only where something
 happens to that vehicle: an event (:class:`quadmanip.events.EventTimeline`, the one timing
-rule), a reference change, a load switch, an external force (that vehicle's step then runs
-:meth:`quadmanip.plant.Plant.step`), a flagged state (the stop rule,
-:func:`quadmanip.stopping.stop_cause`). ``simulate(scenario)`` is the case N = 1.
+rule), a reference change, a load switch, the ground within reach (that vehicle's step then
+runs :meth:`quadmanip.plant.Plant.step`; so does one under external forces without the native
+library), a flagged state (the stop rule, :func:`quadmanip.stopping.stop_cause`). With the
+native library (:mod:`.native`) the ABA and CRBA are called from the compiled step, external
+forces are applied there, and the steps between two that need Python are one compiled call
+(:mod:`.native_step`). ``simulate(scenario)`` is the case N = 1.
 
 Its length: the preallocated data, the per-vehicle bookkeeping (events, references, noise,
 forced steps, the stop rule) and the session that steps them are one state machine.
@@ -316,6 +319,16 @@ class _Runner:
                     self.forced.append(int(n))
             self.XN[:] = 0
             self.regroup()
+
+    def switch_loads(self, built) -> None:
+        """The bumpless switch of every active vehicle whose estimator asked for it this
+        step (``built``: the session's built vehicles, by row)."""
+        d = self.data
+        for n in self.active:
+            if d.out[n, ps.O_NEW] != 0.0:
+                built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
+                                     d.ref[n], d.m0[n], d.m1[n], d.nle[n],
+                                     d.out[n, ps.O_NEW_KG])
 
     def _handle(self, model) -> int | None:
         """The native library's handle of the ``pin.Model`` ``model`` (None: not rebuilt)."""
@@ -866,11 +879,7 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
         run.outside.before_control(k, h)
     F, I = d.F, d.I
     if st.before_dynamics(F, I, d.noise_rows, k, h):
-        for n in run.active:
-            if d.out[n, ps.O_NEW] != 0.0:
-                built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
-                                     d.ref[n], d.m0[n], d.m1[n], d.nle[n],
-                                     d.out[n, ps.O_NEW_KG])
+        run.switch_loads(built)
     if sample_row is not None:
         on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
     n_flagged = 0
@@ -904,11 +913,7 @@ def _native_step(run, built, k, h, c, n_threads, on_sample, sample_row) -> None:
         run.outside.before_control(k, h)
     F, I, H = d.F, d.I, run.H
     if ns.native_before(F, I, H, run.n_crba, d.noise_rows, k, h, n_threads, slot):
-        for n in run.active:
-            if d.out[n, ps.O_NEW] != 0.0:
-                built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
-                                     d.ref[n], d.m0[n], d.m1[n], d.nle[n],
-                                     d.out[n, ps.O_NEW_KG])
+        run.switch_loads(built)
     if sample_row is not None:
         on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
     n_flagged = ns.native_dynamics(F, I, H, h, c, n_threads, slot, run.X, run.XN, run.P,
@@ -925,11 +930,7 @@ def _native_steps(run, built, k, k_stop, h, c, n_threads, status) -> int:
     k = ns.native_steps(F, I, H, run.n_crba, d.noise_rows, k, k_stop, h, c, n_threads,
                         run.slot, status, run.X, run.XN, run.P, run.W, run.PF)
     if status[0] == ns.RUN_SWITCH:  # step k: the switch, then the rest of the step
-        for n in run.active:
-            if d.out[n, ps.O_NEW] != 0.0:
-                built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
-                                     d.ref[n], d.m0[n], d.m1[n], d.nle[n],
-                                     d.out[n, ps.O_NEW_KG])
+        run.switch_loads(built)
         _after_dynamics(run, k, h, ns.native_dynamics(F, I, H, h, c, n_threads, run.slot,
                                                       run.X, run.XN, run.P, run.W, run.PF))
         return k + 1
