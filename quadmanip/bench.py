@@ -120,39 +120,35 @@ def _import_seconds(repeats: int, code: str = "import quadmanip") -> float:
     return max(0.0, full - bare)
 
 
-def _python_calls_rtf(duration_s: float) -> float | None:
-    """Real-time factor of the paper run, a process's second, with Pinocchio called from
-    Python (a subprocess with ``QUADMANIP_NATIVE=0``); None when it fails."""
+def _subprocess_rtf(duration_s: float, env: dict, warm: bool) -> tuple[float | None, str]:
+    """Real-time factor of the paper run of ``duration_s`` [s] in a subprocess with the
+    environment variables ``env`` added: its first run, or its second (``warm``); (None, the
+    last line of its stderr) when it fails."""
     code = lifeline_code(os.getpid()) + (
         "import time, quadmanip as qm\n"
         "from quadmanip.bench import _short_paper\n"
         f"sc = _short_paper({duration_s!r})\n"
-        "qm.simulate(sc)\n"
-        "t = time.perf_counter(); qm.simulate(sc); print(time.perf_counter() - t)\n"
+        + ("qm.simulate(sc)\n" if warm else "")
+        + "t = time.perf_counter(); qm.simulate(sc); print(time.perf_counter() - t)\n"
     )
-    env = dict(os.environ, QUADMANIP_NATIVE="0")
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                          preexec_fn=child_lifeline)  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, **env),
+                          capture_output=True, text=True, preexec_fn=child_lifeline)
     if done.returncode != 0:
-        return None
-    return duration_s / float(done.stdout.strip().splitlines()[-1])
+        return None, str(done.stderr.strip().splitlines()[-1:])
+    return duration_s / float(done.stdout.strip().splitlines()[-1]), ""
+
+
+def _python_calls_rtf(duration_s: float) -> float | None:
+    """Real-time factor of the paper run, a process's second, with Pinocchio called from
+    Python (a subprocess with ``QUADMANIP_NATIVE=0``); None when it fails."""
+    return _subprocess_rtf(duration_s, {"QUADMANIP_NATIVE": "0"}, warm=True)[0]
 
 
 def _other_path_rtf(duration_s: float, path: str) -> tuple[float | None, str]:
     """Real-time factor of the same paper run on the other kernel path (a subprocess with
     ``QUADMANIP_KERNELS=path``); ``None`` when that path cannot run (numba missing)."""
-    code = lifeline_code(os.getpid()) + (
-        "import time, quadmanip as qm\n"
-        "from quadmanip.bench import _short_paper\n"
-        f"sc = _short_paper({duration_s!r})\n"
-        "t = time.perf_counter(); qm.simulate(sc); print(time.perf_counter() - t)\n"
-    )
-    env = dict(os.environ, QUADMANIP_KERNELS=path)
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                          preexec_fn=child_lifeline)  # fmt: skip
-    if done.returncode != 0:
-        return None, f"{path} (not available: {done.stderr.strip().splitlines()[-1:]})"
-    return duration_s / float(done.stdout.strip().splitlines()[-1]), path
+    rtf, error = _subprocess_rtf(duration_s, {"QUADMANIP_KERNELS": path}, warm=False)
+    return (rtf, path) if rtf is not None else (None, f"{path} (not available: {error})")
 
 
 def _short_paper(duration_s: float):

@@ -499,7 +499,6 @@ def simulate_batch(
         if lp is None and controller is None:  # the built-in gains fly it
             check_certified_loads(sc, cfg.certified_load_range_kg)
             sc.check_arm_limits(params.arm.joint_limits_rad)  # the URDF's limits (urdf.py)
-    from .engine.components import ComponentVehicle
     from .engine.shards import fly_shards, shard_count
 
     groups: dict[float, list[int]] = {}
@@ -523,25 +522,9 @@ def simulate_batch(
                         [scenarios[i] for i in shard], [configs[i] for i in shard])
 
                 ordered, wall = fly_shards(members, n_shards, build, progress_bar=bar)
-                done += max(scenarios[i].n_steps for i in members)
-                for i, vehicle in zip(members, ordered, strict=True):
-                    results[i] = vehicle.result(wall / len(members))
-                continue
-            builder = engine.VehicleBuilder(params)
-            by_index = _outside_vehicles(builder, members, scenarios, configs, loops,
-                                         controller, params)
-            flown = [
-                i for i in members if i not in by_index and loops[i] is None
-                and engine.engine_supports(scenarios[i], configs[i]) is None
-            ]
-            vehicles = builder.build([scenarios[i] for i in flown], [configs[i] for i in flown])
-            by_index.update(zip(flown, vehicles, strict=True))
-            for i in members:
-                if i not in by_index:  # Python components: the per-component loop
-                    loop = loops[i] or build_closed_loop(scenarios[i], params, configs[i])
-                    by_index[i] = ComponentVehicle(scenarios[i], loop)
-            ordered = [by_index[i] for i in members]
-            wall = engine.fly(ordered, n_threads=n_threads, progress_bar=bar)
+            else:
+                ordered = _vehicles(members, scenarios, configs, loops, controller, params)
+                wall = engine.fly(ordered, n_threads=n_threads, progress_bar=bar)
             done += max(scenarios[i].n_steps for i in members)
             for i, vehicle in zip(members, ordered, strict=True):
                 results[i] = vehicle.result(wall / len(members))
@@ -549,6 +532,29 @@ def simulate_batch(
         if bar is not None:
             bar.close()
     return results
+
+
+def _vehicles(members, scenarios, configs, loops, controller, params) -> list:
+    """The vehicles of ``members`` (indices of ``scenarios``), in their order, for one run of
+    the engine: those of Python controllers it takes (:func:`_outside_vehicles`), the built-in
+    ones it compiles, and Python components (the per-component loop) for the others."""
+    from . import engine
+    from .engine.components import ComponentVehicle
+
+    builder = engine.VehicleBuilder(params)
+    by_index = _outside_vehicles(builder, members, scenarios, configs, loops, controller,
+                                 params)
+    flown = [
+        i for i in members if i not in by_index and loops[i] is None
+        and engine.engine_supports(scenarios[i], configs[i]) is None
+    ]
+    vehicles = builder.build([scenarios[i] for i in flown], [configs[i] for i in flown])
+    by_index.update(zip(flown, vehicles, strict=True))
+    for i in members:
+        if i not in by_index:  # Python components: the per-component loop
+            loop = loops[i] or build_closed_loop(scenarios[i], params, configs[i])
+            by_index[i] = ComponentVehicle(scenarios[i], loop)
+    return [by_index[i] for i in members]
 
 
 def _outside_vehicles(builder, members, scenarios, configs, loops, controller, params):

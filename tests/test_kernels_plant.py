@@ -214,10 +214,13 @@ def test_steps_under_external_forces_equal_the_independent_rkmk4(model, rng):
         q_ref, v_ref = slow.step(q, v, push, 1e-3)
         assert rel_err(q_new, q_ref) < 1e-12 and rel_err(v_new, v_ref) < 1e-12, i
         assert rel_err(v_new, plant.step(q, v, inp, 1e-3)[1]) > 1e-6  # the push acts
+    # semi-implicit Euler under the same push: v+ = v + h a(q, v), q+ = q (+) h v+, with the
+    # acceleration of Plant.acceleration (pin.aba with the forces) and pin.integrate
     euler = Plant(model, integrator="semi_implicit_euler")
-    for a, b in zip(rkmk4_step_fast(euler, q, v, inp, 1e-3), euler.step(q, v, inp, 1e-3),
-                    strict=True):
-        assert np.array_equal(a, b)
+    q_new, v_new = euler.step(q, v, push, 1e-3)
+    v_ref = v + 1e-3 * euler.acceleration(q, v, push)
+    q_ref = pin.integrate(model.model, q, 1e-3 * v_ref)
+    assert rel_err(v_new, v_ref) < 1e-12 and rel_err(q_new, q_ref) < 1e-12
 
 
 def test_bad_input_is_refused_like_plant_step(model, rng):

@@ -36,12 +36,12 @@ from .step import (
     B_TAUC,
     B_VC,
     H_BATCHED,
-    H_F,
     H_N,
     H_NQ,
     H_NV,
     H_RKMK4,
     before_dynamics,
+    block,
     euler_end,
     int_arrays,
     rkmk4_end,
@@ -68,12 +68,6 @@ _crba_rows = types.ExternalFunction(
     types.void(_i64, _ptr, _ptr, _ptr, _ptr, _i64, _ptr, _ptr, _i64, _i64, _i64, _i64))
 
 
-@kernel
-def _address(F, I, b):
-    """The address of float block ``b`` of the arena."""
-    return F.ctypes.data + 8 * I[H_F + b]
-
-
 @kernel(nogil=True)
 def native_before(F, I, H, n_crba, noise_rows, k, dt_s, n_threads, slot):
     """The CRBA of the controllers of the vehicles ``H[H_CRBA, :n_crba]`` (models
@@ -84,8 +78,8 @@ def native_before(F, I, H, n_crba, noise_rows, k, dt_s, n_threads, slot):
         n, nq, nv = I[H_N], I[H_NQ], I[H_NV]
         h = H.ctypes.data
         _crba_rows(n_crba, h + 8 * n * H_CRBA, h + 8 * n * H_MODEL0, h + 8 * n * H_MODEL1,
-                   _address(F, I, B_Q), nq, _address(F, I, B_M0), _address(F, I, B_M1), nv * nv,
-                   n_threads, PARALLEL_MIN, slot)
+                   block(F, I, B_Q).ctypes.data, nq, block(F, I, B_M0).ctypes.data,
+                   block(F, I, B_M1).ctypes.data, nv * nv, n_threads, PARALLEL_MIN, slot)
     return before_dynamics(F, I, noise_rows, k, dt_s)
 
 
@@ -95,19 +89,16 @@ def _push_wrenches(F, I, H, X, XN, P, W, PF, count, slot):
     ``XN`` > 0): its joints' placements at the column's ``q`` (``P``, Pinocchio's forward
     kinematics), then the forces' wrenches on their joints' LOCAL frames (``W``,
     :func:`~quadmanip.kernels.contact.external_wrench` of each, in order, as
-    :meth:`quadmanip.plant.Plant._external_forces` sums them); ``PF`` flags the columns.
-    Returns how many columns are flagged."""
+    :meth:`quadmanip.plant.Plant._external_forces` sums them); ``PF`` flags the columns."""
     cols = int_arrays(I)[7]
     nq = I[H_NQ]
-    q0 = _address(F, I, B_QC)
-    pushed = 0
+    q0 = block(F, I, B_QC).ctypes.data
     for j in range(count):
         n = cols[j]
         if XN[n] == 0:
             PF[j] = 0
             continue
         PF[j] = 1
-        pushed += 1
         _placements(H[H_COLUMN, j], slot, q0 + 8 * nq * j, P[j].ctypes.data)
         w = W[j]
         w[:, :] = 0.0
@@ -115,7 +106,6 @@ def _push_wrenches(F, I, H, X, XN, P, W, PF, count, slot):
             row = X[n, i]
             joint = int(row[0])
             external_wrench(P[j, joint], row[1:4], row[4:7], row[7:10], w[joint])
-    return pushed
 
 
 @kernel
@@ -124,10 +114,10 @@ def _aba(F, I, H, count, n_threads, slot, X, XN, P, W, PF):
     under external forces with them (:func:`_push_wrenches`)."""
     n, nq, nv = I[H_N], I[H_NQ], I[H_NV]
     _push_wrenches(F, I, H, X, XN, P, W, PF, count, slot)
-    _aba_columns(count, H.ctypes.data + 8 * n * H_COLUMN, _address(F, I, B_QC), nq,
-                 _address(F, I, B_VC), _address(F, I, B_TAUC), _address(F, I, B_AC), nv,
-                 n_threads, PARALLEL_MIN, slot, PF.ctypes.data, W.ctypes.data,
-                 W.shape[1] * 6)
+    _aba_columns(count, H.ctypes.data + 8 * n * H_COLUMN, block(F, I, B_QC).ctypes.data, nq,
+                 block(F, I, B_VC).ctypes.data, block(F, I, B_TAUC).ctypes.data,
+                 block(F, I, B_AC).ctypes.data, nv, n_threads, PARALLEL_MIN, slot,
+                 PF.ctypes.data, W.ctypes.data, W.shape[1] * 6)
 
 
 @kernel(nogil=True)

@@ -348,7 +348,7 @@ class _Runner:
         H = self.H
         for j, n in enumerate(cols):
             handle = self._handle(self.plants[n].model.model)
-            if handle is None or self.plants[n].model.model.njoints > JOINTS_MAX:
+            if handle is None:
                 return False
             H[H_COLUMN, j] = handle
         rows = [n for n in self.active if self.vehicles[n].group is None]
@@ -396,16 +396,13 @@ class _Runner:
                     d.x[n, ps.X_FACTOR:ps.X_FACTOR + 4] = factor
                 if world.sensors is not veh.sensors_seen:
                     self.sensors_changed(n, k)
-                if world.external_forces and self._compiled_forces(n, world):
-                    if n in self.forced and n not in self.near_ground:
-                        self.forced.remove(n)
-                elif world.external_forces and n not in self.forced:
+                # external forces: in the compiled step when it takes them, else the plant's
+                compiled = self._compiled_forces(n, world)  # writes X, XN (0: none)
+                plant_step = bool(world.external_forces) and not compiled
+                if plant_step and n not in self.forced:
                     self.forced.append(n)
-                elif (not world.external_forces and n in self.forced
-                      and n not in self.near_ground):
+                elif not plant_step and n in self.forced and n not in self.near_ground:
                     self.forced.remove(n)
-                if not world.external_forces:
-                    self.XN[n] = 0
             if k >= veh.noise_refill_step:
                 self.draw_noise(n, k)
             if k >= veh.next_ref:
@@ -421,12 +418,12 @@ class _Runner:
 
     def _compiled_forces(self, n: int, world) -> bool:
         """Write vehicle ``n``'s external forces into its rows of ``X`` for the compiled step
-        (:mod:`.native_step`); False (and none written) when that step cannot take them: no
-        native library, too many forces, a model it does not rebuild."""
+        (:mod:`.native_step`); False (and none written) when there are none or that step
+        cannot take them: no native library, too many forces, a model it does not rebuild."""
         forces = world.external_forces
         plant = world.plant.plant
         self.XN[n] = 0
-        if (not native.enabled() or len(forces) > PUSH_MAX
+        if (not forces or not native.enabled() or len(forces) > PUSH_MAX
                 or plant.model.model.njoints > JOINTS_MAX
                 or self._handle(plant.model.model) is None):
             return False
@@ -867,16 +864,18 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
     d = run.data
     if k >= run.next_python_step or run.groups_dirty:
         run.python_work(k)
-    if run.native:
-        _native_step(run, built, k, h, c, n_threads, on_sample, sample_row)
-        return
-    for c0, e0, c1, e1, q, m0, m1 in run.crba_rows:  # the controllers' inertia at 0 and 1 kg
-        m0[:] = crba(c0, e0, q)
-        m1[:] = crba(c1, e1, q)
     if run.rnea_rows:
         run.reaction_terms()
     if run.outside is not None:  # Python controllers' commands into their action rows
         run.outside.before_control(k, h)
+    if run.native:
+        switch = run.ns.native_before(d.F, d.I, run.H, run.n_crba, d.noise_rows, k, h,
+                                      n_threads, run.slot)
+        _native_rest(run, built, k, h, c, n_threads, switch, on_sample, sample_row)
+        return
+    for c0, e0, c1, e1, q, m0, m1 in run.crba_rows:  # the controllers' inertia at 0 and 1 kg
+        m0[:] = crba(c0, e0, q)
+        m1[:] = crba(c1, e1, q)
     F, I = d.F, d.I
     if st.before_dynamics(F, I, d.noise_rows, k, h):
         run.switch_loads(built)
@@ -903,36 +902,30 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
     _after_dynamics(run, k, h, n_flagged)
 
 
-def _native_step(run, built, k, h, c, n_threads, on_sample, sample_row) -> None:
-    """:func:`_engine_step` with Pinocchio's ABA and CRBA called from the compiled step
-    (:mod:`.native_step`): two compiled calls, the same numbers."""
-    ns, d, slot = run.ns, run.data, run.slot
-    if run.rnea_rows:
-        run.reaction_terms()
-    if run.outside is not None:  # Python controllers' commands into their action rows
-        run.outside.before_control(k, h)
-    F, I, H = d.F, d.I, run.H
-    if ns.native_before(F, I, H, run.n_crba, d.noise_rows, k, h, n_threads, slot):
+def _native_rest(run, built, k, h, c, n_threads, switch, on_sample=None,
+                 sample_row=None) -> None:
+    """The session's step ``k`` after :func:`~.native_step.native_before` (its count of load
+    switches ``switch``): the switches, the sample, then the compiled dynamics
+    (:func:`~.native_step.native_dynamics`) and :func:`_after_dynamics`."""
+    d = run.data
+    if switch:
         run.switch_loads(built)
     if sample_row is not None:
         on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
-    n_flagged = ns.native_dynamics(F, I, H, h, c, n_threads, slot, run.X, run.XN, run.P,
-                                   run.W, run.PF)
-    _after_dynamics(run, k, h, n_flagged)
+    _after_dynamics(run, k, h, run.ns.native_dynamics(d.F, d.I, run.H, h, c, n_threads,
+                                                      run.slot, run.X, run.XN, run.P, run.W,
+                                                      run.PF))
 
 
 def _native_steps(run, built, k, k_stop, h, c, n_threads, status) -> int:
-    """The session's steps ``k`` to ``k_stop - 1`` of :func:`_native_step` in one compiled call
+    """The session's steps ``k`` to ``k_stop - 1`` in one compiled call
     (:func:`~.native_step.native_steps`), with Python only at a step that needs it (a load
     switch, a flagged vehicle); returns the index of the next step."""
     ns, d = run.ns, run.data
-    F, I, H = d.F, d.I, run.H
-    k = ns.native_steps(F, I, H, run.n_crba, d.noise_rows, k, k_stop, h, c, n_threads,
+    k = ns.native_steps(d.F, d.I, run.H, run.n_crba, d.noise_rows, k, k_stop, h, c, n_threads,
                         run.slot, status, run.X, run.XN, run.P, run.W, run.PF)
-    if status[0] == ns.RUN_SWITCH:  # step k: the switch, then the rest of the step
-        run.switch_loads(built)
-        _after_dynamics(run, k, h, ns.native_dynamics(F, I, H, h, c, n_threads, run.slot,
-                                                      run.X, run.XN, run.P, run.W, run.PF))
+    if status[0] == ns.RUN_SWITCH:  # step k stopped before its dynamics: the rest of it
+        _native_rest(run, built, k, h, c, n_threads, True)
         return k + 1
     if status[0] == ns.RUN_FLAGGED:  # step k - 1 flagged vehicles
         _after_dynamics(run, k - 1, h, int(status[1]))
