@@ -39,6 +39,7 @@ from .interfaces import (
     check_estimate,
     check_log_signals,
     check_measurement,
+    check_plant_step,
     controller_options,
     is_builtin,
 )
@@ -300,21 +301,14 @@ class ClosedLoop:
         )
 
     def _checked_plant_step(self, q, v, command, actuation, dt_s, forces, factor):
-        """A plant of yours steps; what it returns is checked: ``(q_next, v_next)`` arrays of
-        the model's sizes (non-finite values are left to the divergence check)."""
-        from ._validate import array
-
+        """A plant of yours steps; what it returns is checked
+        (:func:`~quadmanip.interfaces.check_plant_step`)."""
         out = self.plant.step(
             q, v, PlantInput(actuation.rotor_speed_rad_s, command.arm_torque_Nm, forces, factor),
             dt_s,
         )  # fmt: skip
-        who = f"{type(self.plant).__qualname__}.step"
-        if not (isinstance(out, tuple) and len(out) == 2):
-            raise InterfaceError(f"{who} must return (q_next, v_next); got {out!r}"[:300])
         layout = self._true_model.layout
-        q_next = array(f"{who}: q_next", out[0], (layout.nq,), InterfaceError, check_finite=False)
-        v_next = array(f"{who}: v_next", out[1], (layout.nv,), InterfaceError, check_finite=False)
-        return q_next, v_next
+        return check_plant_step(out, self.plant, layout.nq, layout.nv)
 
     # --------------------------------------------------------------------------- one step
     def check_step_arguments(

@@ -51,6 +51,7 @@ __all__ = [
     "check_log_signals",
     "check_command",
     "check_measurement",
+    "check_plant_step",
     "check_estimate",
     "Signal",
     "BatchMeasurement",
@@ -61,6 +62,7 @@ __all__ = [
     "check_batch_controller",
     "check_batch_command",
     "check_batch_finite",
+    "check_batch_estimating",
     "MEASUREMENT_COLUMNS",
 ]
 
@@ -293,6 +295,22 @@ def check_component(obj: Any, kind: str) -> Any:
             f"{', '.join(missing)} (needs {', '.join(_REQUIRED[kind])})"
         )
     return obj
+
+
+def check_plant_step(out: Any, plant: Any, nq: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """What a plant of yours returned from ``step``, checked: ``(q_next, v_next)`` arrays of
+    ``nq`` and ``nv`` floats (the model's state sizes), else an
+    :class:`~quadmanip.errors.InterfaceError` naming the plant and the value; non-finite
+    values pass (the stop rule reports them as a divergence)."""
+    from ._validate import array
+    from .errors import InterfaceError
+
+    who = f"{type(plant).__qualname__}.step"
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise InterfaceError(f"{who} must return (q_next, v_next); got {out!r}"[:300])
+    q_next = array(f"{who}: q_next", out[0], (nq,), InterfaceError, check_finite=False)
+    v_next = array(f"{who}: v_next", out[1], (nv,), InterfaceError, check_finite=False)
+    return q_next, v_next
 
 
 def check_log_signals(controller: Any) -> tuple[str, ...]:
@@ -544,6 +562,16 @@ class BatchController(Protocol):
         (N, state_size) in place to the next step's (``dt_s`` [s] later)."""
         ...
 
+    # A controller flown with a load estimator also has (checked when the run is built,
+    # :func:`check_batch_estimating`):
+    #
+    # def switch_load_estimate(self, state, positions, load_mass_estimate_kg, measurement,
+    #                          reference) -> None:
+    #     """Take the new load estimates [kg] (one per entry of ``positions``, the rows of
+    #     the batch that have one) from the next step on, updating ``state`` in place;
+    #     ``measurement`` and ``reference`` are this step's (the estimator ran after this
+    #     step's ``compute``)."""
+
 
 _BATCH_ATTRIBUTES = ("signals", "state_size", "mass_without_load_kg", "torque_limit_body_Nm")
 
@@ -606,6 +634,19 @@ def check_batch_controller(controller: Any) -> tuple[Signal, ...]:
 
 
 _COMMAND_FIELDS = (("thrust_N", "[N]"), ("torque_body_Nm", "[N·m]"), ("arm_torque_Nm", "[N·m]"))
+
+
+def check_batch_estimating(controller: Any) -> None:
+    """That ``controller`` (a :class:`BatchController` flown with a load estimator) takes
+    load estimates: a callable ``switch_load_estimate(state, positions,
+    load_mass_estimate_kg, measurement, reference)``; else an InterfaceError naming it."""
+    from .errors import InterfaceError
+
+    if not callable(getattr(controller, "switch_load_estimate", None)):
+        raise InterfaceError(
+            f"batch controller {_who(controller)} flies with a load estimator but has no "
+            "switch_load_estimate(state, positions, load_mass_estimate_kg, measurement, "
+            "reference) to take its estimates (quadmanip.interfaces.BatchController)")
 
 
 def check_batch_command(out: BatchCommand, controller: Any, n: int,
@@ -672,9 +713,9 @@ class PerVehicle:
     The controllers must agree on ``log_signals`` and on the optional attributes the loop
     reads (``mass_without_load_kg``, ``torque_limit_body_Nm``); commands of your own
     controllers are checked as the per-component loop checks them
-    (:func:`check_command`). It hands no load estimate during the flight
-    (``switch_load_estimate`` is never called: the engine flies such loops without an
-    estimator).
+    (:func:`check_command`). A load estimator's new estimate reaches a controller through its
+    ``switch_load_estimate``, after the step's ``compute``, with that step's measurement and
+    reference (:meth:`switch_load_estimate`), as on a loop of its own.
 
     Each controller's :class:`Measurement` and :class:`Reference` arrays are views of the
     batch's rows, which the loop overwrites every step (the same objects, step after step):
@@ -717,6 +758,17 @@ class PerVehicle:
         for j, c in enumerate(self.controllers):
             self.states[j] = c.initial_state(measurement.row(j),
                                              float(load_mass_estimate_kg[j]))
+
+    def switch_load_estimate(self, state: np.ndarray, positions, load_mass_estimate_kg,
+                             measurement: BatchMeasurement,
+                             reference: BatchReference) -> None:
+        """Hand the estimates ``load_mass_estimate_kg`` [kg] to the controllers at
+        ``positions`` (rows of the batch): each one's ``switch_load_estimate`` with its row's
+        measurement and reference of this step."""
+        for j, mass_kg in zip(positions, load_mass_estimate_kg, strict=True):
+            j = int(j)
+            self.states[j] = self.controllers[j].switch_load_estimate(
+                self.states[j], float(mass_kg), measurement.row(j), reference.row(j))
 
     def compute(self, state: np.ndarray, measurement: BatchMeasurement,
                 reference: BatchReference, dt_s: float, out: BatchCommand) -> None:

@@ -31,7 +31,7 @@ from .control.attitude import AttitudeGains
 from .control.position import PositionGains
 from .errors import ParameterError, ScenarioError
 from .estimation.thrust_average import ThrustAverageEstimator
-from .interfaces import controller_options
+from .interfaces import check_component, controller_options
 from .model import QuadManipModel
 from .params import VehicleParams
 from .plant import Plant
@@ -131,6 +131,21 @@ def _pinocchio_plant(model: QuadManipModel, integrator: str, scenario: Scenario 
 
 
 
+def _true_plant(scenario: Scenario, params: VehicleParams,
+                plant_factory: PlantFactory | None = None):
+    """``(model, plant)``: the vehicle of ``params`` on the scenario's root joint
+    (``scenario.plant``) carrying its true load, and the plant that steps it:
+    ``plant_factory(model, scenario.integrator)`` (a plant of yours, which brings its own
+    world; checked against :class:`~quadmanip.interfaces.PlantInterface`), or Pinocchio's in
+    the scenario's world (ground, air) by default."""
+    model = QuadManipModel.from_params(params, root=scenario.plant)
+    scenario.check_arm_limits(model.arm_joint_limits_rad)
+    model.set_load_mass(scenario.load_mass_true_kg)
+    if plant_factory is None:
+        return model, _pinocchio_plant(model, scenario.integrator, scenario)
+    return model, check_component(plant_factory(model, scenario.integrator), "plant")
+
+
 def build_closed_loop(
     scenario: Scenario,
     params: VehicleParams | None = None,
@@ -151,13 +166,7 @@ def build_closed_loop(
     if not isinstance(config, ControllerConfig):
         raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
     check_certified_loads(scenario, config.certified_load_range_kg)
-    model = QuadManipModel.from_params(params, root=scenario.plant)
-    scenario.check_arm_limits(model.arm_joint_limits_rad)
-    model.set_load_mass(scenario.load_mass_true_kg)
-    if plant_factory is None:
-        plant = _pinocchio_plant(model, scenario.integrator, scenario)
-    else:  # a plant of yours brings its own world
-        plant = plant_factory(model, scenario.integrator)
+    model, plant = _true_plant(scenario, params, plant_factory)
     estimator, allocation = None, scenario.allocation
     if controller is None:  # the scenario's variant (default "paper")
         from .controllers import VARIANTS
@@ -185,22 +194,24 @@ def build_closed_loop(
 
 
 def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParams) -> bool:
-    """Whether the engine flies ``loop`` (a loop of your own controller) on its compiled
-    plant step (:mod:`quadmanip.engine.outside`, in the world of the loop's plant: its
-    integrator, ground and air): its plant is Pinocchio's plant of ``params``
-    (:class:`~quadmanip.plant.Plant`, free flyer, with rotor gyroscopic terms), its sensors
-    perfect
+    """Whether the engine flies ``loop`` (a loop of your own controller,
+    :mod:`quadmanip.engine.outside`): its plant is Pinocchio's plant of ``params``
+    (:class:`~quadmanip.plant.Plant`, free flyer, with rotor gyroscopic terms: the compiled
+    plant step, in the world of the loop's plant, its integrator, ground and air) or a plant
+    of yours of the same vehicle (e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`: its own
+    step, :attr:`~quadmanip.engine.build.Vehicle.own_plant`), its sensors perfect
     (:class:`~quadmanip.sensors.PerfectSensors`, and the scenario adds no noise), it has no
     load estimator, and its controller declares none of the series the loop records itself.
-    Other loops (your own plant, e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`, sensors
-    or estimator) fly as Python components, and so do quadmanip's own controllers in a loop
-    (the engine flies their compiled laws from the scenario instead)."""
+    Other loops (your own sensors or estimator) fly as Python components, and so do
+    quadmanip's own controllers in a loop (the engine flies their compiled laws from the
+    scenario instead)."""
     from .interfaces import is_builtin
     from .sensors import PerfectSensors
     from .series import LOOP_SERIES
 
     plant, model = loop.plant, loop.plant.model
-    if (is_builtin(loop.controller) or type(plant) is not Plant
+    own = not isinstance(plant, Plant)
+    if (is_builtin(loop.controller) or (type(plant) is not Plant and not own)
             or type(loop.sensors) is not PerfectSensors or loop.estimator is not None
             or scenario.plant != "free_flyer"
             or scenario.noise.enabled or set(loop.log_signals) & set(LOOP_SERIES)):
@@ -209,13 +220,16 @@ def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParam
         same = model.params == params and plant.rotors == params.rotors
     except (TypeError, ValueError):  # parameters that do not compare
         same = False
-    return same and model.root == "free_flyer" and plant.rotor_gyroscopic is True
+    return same and model.root == "free_flyer" and (own or plant.rotor_gyroscopic is True)
 
 
-def _plant_world(plant) -> dict:
-    """The world of a loop's Pinocchio plant, as scenario fields (integrator, ground, air)."""
+def _plant_world(plant) -> dict | None:
+    """The world of a loop's Pinocchio plant, as scenario fields (integrator, ground, air);
+    ``None`` for a plant of yours (it brings its own)."""
     from .scenario.tables import Aerodynamics, Ground
 
+    if not isinstance(plant, Plant):
+        return None
     return {"integrator": plant.integrator,
             "ground": Ground(enabled=False) if plant.contact is None else plant.contact.ground,
             "aero": plant.aero if plant.aero is not None else Aerodynamics()}
@@ -373,10 +387,10 @@ def simulate(
     if not isinstance(config, ControllerConfig):
         raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
     events = tuple(events)
-    if loop is None and plant_factory is None and not events and (
-        engine.engine_supports(scenario, config) is None
-    ):
+    if loop is None and not events and engine.engine_supports(scenario, config) is None:
         [vehicle] = engine.build_vehicles([scenario], [config], params)
+        if plant_factory is not None:  # a plant of yours takes the engine's plant steps
+            vehicle.own_plant = _true_plant(scenario, params, plant_factory)[1]
     else:
         if loop is None:
             loop = build_closed_loop(scenario, params, config, plant_factory)
@@ -391,7 +405,7 @@ def simulate(
                 stacklevel=2,
             )
         # a loop the engine takes: on its plant step, as in simulate_batch
-        taken = {} if events or plant_factory is not None else _outside_vehicles(
+        taken = {} if events else _outside_vehicles(
             engine.VehicleBuilder(params), [0], [scenario], [config], [loop], None, params)
         vehicle = taken[0] if taken else ComponentVehicle(scenario, loop, events)
     bar = _FirstStepsBar(scenario.name, scenario.n_steps) if progress else None
@@ -581,5 +595,8 @@ def _outside_vehicles(builder, members, scenarios, configs, loops, controller, p
             [_outside_config(configs[i], loops[i].motor_time_constant_s) for i in indices],
             [loops[i].allocation for i in indices],
             [_plant_world(loops[i].plant) for i in indices])
+        for i, vehicle in zip(indices, vehicles, strict=True):
+            if not isinstance(loops[i].plant, Plant):  # a plant of yours steps it
+                vehicle.own_plant = loops[i].plant
         out.update(zip(indices, vehicles, strict=True))
     return out

@@ -91,6 +91,13 @@ class Vehicle:
     """The :class:`~.outside.ControllerGroup` of a vehicle flown by a Python controller
     (:class:`~.outside.OutsideVehicle`); ``None``: the built-in controller flies it."""
 
+    own_plant = None
+    """A plant of yours (:class:`~quadmanip.interfaces.PlantInterface`, e.g.
+    :class:`~quadmanip.mujoco_plant.MujocoPlant`) that takes this vehicle's plant steps, one
+    Python call a step, with its own world (ground, air, integrator); the events' load changes
+    go to its ``set_load_mass``. ``None``: the engine's Pinocchio plant of the true load
+    (:class:`PlantPool`)."""
+
     def __init__(self, index, scenario, config, params, pool, templates) -> None:
         from ..controllers.variants import online_estimator, window_estimator
         from ..run_setup import check_certified_loads, initial_configuration

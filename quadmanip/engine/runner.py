@@ -26,10 +26,11 @@ import numpy as np
 import pinocchio as pin
 
 from .._lifeline import raise_if_stop_requested
-from ..errors import Cancelled
+from ..errors import Cancelled, InterfaceError, QuadmanipError
 from ..events import EventTimeline, World, scenario_events
+from ..interfaces import check_plant_step
 from ..kernels.plant_step import ROW_Q, ROW_V
-from ..plant import IntegrationError, PlantInput
+from ..plant import IntegrationError, Plant, PlantInput
 from ..results import DivergenceDiagnostic
 from ..sensors import NOISE_ROW_SIZE, NoisySensors
 from . import native
@@ -158,6 +159,30 @@ class _TrueLoad:
         return self.plant.model
 
 
+class _OwnPlant:
+    """A plant of yours as one vehicle's world plant (:attr:`~.build.Vehicle.own_plant`):
+    ``set_load_mass`` sets the true load on it."""
+
+    def __init__(self, runner, row: int, plant, load_mass_kg: float) -> None:
+        self._runner, self._row, self.plant = runner, row, plant
+        self.set_load_mass(load_mass_kg)
+
+    def set_load_mass(self, mass_kg: float) -> None:
+        if self.plant.model.load_mass_kg != mass_kg:
+            self.plant.set_load_mass(mass_kg)
+        self._runner.load_changed(self._row, self.plant)
+
+    @property
+    def model(self):
+        return self.plant.model
+
+
+def _contact(plant):
+    """The ground contact of a vehicle's plant (:class:`~quadmanip.contact.GroundContact`), or
+    ``None``: no ground, or a plant of yours (it brings its own world)."""
+    return plant.contact if isinstance(plant, Plant) else None
+
+
 class _Runner:
     def __init__(self, vehicles) -> None:
         self.vehicles = vehicles
@@ -179,6 +204,7 @@ class _Runner:
         self.active = list(range(len(vehicles)))
         self.forced: list[int] = []
         self.near_ground: set[int] = set()  # vehicles whose next step may touch the ground
+        self.own: set[int] = set()  # vehicles stepped by a plant of yours (always forced)
         self.noise_slots: dict[int, int] = {}  # row -> its block of noise rows, once drawn
         for n, veh in enumerate(vehicles):
             self.setup(n, veh)
@@ -209,13 +235,19 @@ class _Runner:
     def setup(self, n: int, veh) -> None:
         """Row ``n``'s world (its true load's plant), event timeline and contact, before the
         vehicle's first step."""
-        veh.world = World(_TrueLoad(self, n, veh.scenario.load_mass_true_kg), None,
-                          veh.scenario.load_mass_true_kg)
+        load = veh.scenario.load_mass_true_kg
+        if veh.own_plant is None:
+            veh.world = World(_TrueLoad(self, n, load), None, load)
+        else:  # a plant of yours: every step is its own (forced)
+            veh.world = World(_OwnPlant(self, n, veh.own_plant, load), None, load)
+            self.own.add(n)
+            if n not in self.forced:
+                self.forced.append(n)
         veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps,
                                      model=veh.model)
         veh.factor_seen = None
         veh.sensors_seen = None
-        contact = self.plants[n].contact
+        contact = _contact(self.plants[n])
         if contact is not None and contact.may_touch(veh.q, veh.v, veh.dt):
             self.near_ground.add(n)
             self.forced.append(n)
@@ -238,6 +270,7 @@ class _Runner:
             self.forced.remove(n)
         self.XN[n] = 0
         self.near_ground.discard(n)
+        self.own.discard(n)
         self.start_state.pop(n, None)
         self.forced_errors.pop(n, None)
         if n in self.leaving:
@@ -249,7 +282,7 @@ class _Runner:
 
     def load_changed(self, n: int, plant) -> None:
         self.plants[n] = plant
-        contact = plant.contact
+        contact = _contact(plant)
         self.data.ground_ceiling_m[n] = -np.inf if contact is None else contact.ceiling_m
         model = plant.model
         self.data.true[n] = (model.load_mass_kg, model.arm_mass_kg, model.total_mass_kg)
@@ -401,7 +434,8 @@ class _Runner:
                 plant_step = bool(world.external_forces) and not compiled
                 if plant_step and n not in self.forced:
                     self.forced.append(n)
-                elif not plant_step and n in self.forced and n not in self.near_ground:
+                elif (not plant_step and n in self.forced and n not in self.near_ground
+                      and n not in self.own):
                     self.forced.remove(n)
             if k >= veh.noise_refill_step:
                 self.draw_noise(n, k)
@@ -423,7 +457,7 @@ class _Runner:
         forces = world.external_forces
         plant = world.plant.plant
         self.XN[n] = 0
-        if (not forces or not native.enabled() or len(forces) > PUSH_MAX
+        if (not forces or n in self.own or not native.enabled() or len(forces) > PUSH_MAX
                 or plant.model.model.njoints > JOINTS_MAX
                 or self._handle(plant.model.model) is None):
             return False
@@ -476,18 +510,27 @@ class _Runner:
         self.start_state[n] = (q, v)
         inp = PlantInput(o[ps.O_SPEED:ps.O_SPEED + 4].copy(), o[ps.O_ARM:ps.O_ARM + 3].copy(),
                          world.external_forces, world.rotor_thrust_factor)
+        plant = world.plant.plant
         try:
             self._check_command(n)
-            q_next, v_next = world.plant.plant.step(q, v, inp, dt)
-        except IntegrationError as exc:
+            if n in self.own:  # a plant of yours: what it returns is checked
+                q_next, v_next = check_plant_step(plant.step(q, v, inp, dt), plant, len(q),
+                                                  len(v))
+            else:
+                q_next, v_next = plant.step(q, v, inp, dt)
+        except InterfaceError:  # a plant of yours broke its interface: not a divergence
+            raise
+        except QuadmanipError as exc:  # e.g. IntegrationError: stop with a diagnostic
             d.flags[n] = st.SCREEN_NON_FINITE
-            self.forced_errors[n] = f"IntegrationError: {exc}"
+            self.forced_errors[n] = f"{type(exc).__name__}: {exc}"
             return
         s = veh.state_offset
         d.q[n, s:], d.v[n, s:] = q_next, v_next
         d.flags[n] = st.screen_one(d.q[n], d.v[n], d.ref_next[n], d.cos_tilt_min[n],
                                    d.max_distance_m[n], d.max_body_rate_rad_s[n])
-        contact = world.plant.plant.contact
+        if d.flags[n] == st.SCREEN_NON_FINITE and n in self.own:
+            self.forced_errors[n] = f"non-finite state from {type(plant).__qualname__}.step"
+        contact = _contact(plant)
         if contact is not None and contact.may_touch(q_next, v_next, dt):
             self.near_ground.add(n)
             if d.flags[n] == st.SCREEN_OK:
@@ -559,7 +602,7 @@ class _Runner:
                 self.stop(n, DivergenceDiagnostic(t, cause, q, v), t, q, v)
                 continue
             cause = stop_cause(veh.scenario, veh.series_layout, (k + 1) * dt,
-                               *self.plant_state(n), d.ref_next[n], self.plants[n].contact)
+                               *self.plant_state(n), d.ref_next[n], _contact(self.plants[n]))
             if cause is not None:
                 self.stop(n, DivergenceDiagnostic((k + 1) * dt, cause, q, v), t, q, v)
 
@@ -569,6 +612,7 @@ class _Runner:
         if n in self.forced:
             self.forced.remove(n)
         self.near_ground.discard(n)
+        self.own.discard(n)
         self.groups_dirty = True
 
 
