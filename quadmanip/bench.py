@@ -40,8 +40,10 @@ Figures (keys of the JSON file):
   (``_1thread``) the engine alone on the same episodes at the same period
   (``env_overhead_ratio``: the environment's cost over the engine's); None without the
   optional extra ``learning``;
-* ``rtf_mujoco_loop``: the same closed loop stepping MuJoCo (RK4, same step, same
-  controllers) over the same stretch, and ``mujoco_to_pinocchio_wall_ratio``.
+* ``rtf_mujoco_loop``: the engine stepping MuJoCo as a plant of yours (RK4, same step, same
+  compiled controllers, its step called from Python) over a stretch of the paper's scenario,
+  ``rtf_pinocchio_loop_same_stretch`` the same with Pinocchio's plant as that plant (the
+  same path), and ``mujoco_to_pinocchio_wall_ratio``.
 
 * ``machine``: where the figures were measured: ``cpu_count`` (logical CPUs),
   ``cpus_usable`` (those this process may run on), ``load_average_before`` and
@@ -516,11 +518,11 @@ def _measure(figures: dict[str, Any], quick: bool, announce: _Announcer) -> None
         figures["rtf_mujoco_loop"] = None
         figures["mujoco_note"] = f"not measured: {exc}"
         return
-    from .simulation import build_closed_loop
+    from .plant import Plant
 
     stretch = _short_paper(2.0 if quick else 12.0)
-    t0 = time.perf_counter()
-    simulate(stretch, loop=build_closed_loop(stretch))  # the same per-component loop as MuJoCo's
+    t0 = time.perf_counter()  # both plants in the same world: no ground, no air
+    simulate(stretch, plant_factory=lambda model, integrator: Plant(model, integrator=integrator))
     pin_wall = time.perf_counter() - t0
     t0 = time.perf_counter()
     simulate(stretch, plant_factory=lambda model, integrator: MujocoPlant(model))
@@ -636,7 +638,8 @@ def markdown_table(figures: dict[str, Any]) -> str:
         ("`pin.aba` four times and `pin.crba` twice called from Python, and the step's rest "
          "beside them (`step_us`)",
          f"{_sig(step.get('aba4'))} / {_sig(step.get('crba2'))} / {_sig(step.get('rest'))} µs"),
-        ("the per-component loop on Pinocchio, and stepping MuJoCo, same stretch",
+        ("the plant step called from Python (a plant of yours): Pinocchio's, and MuJoCo's, "
+         "same stretch",
          f"{_sig(f.get('rtf_pinocchio_loop_same_stretch'))}× and "
          f"{_sig(f.get('rtf_mujoco_loop'))}× real time"),
     ]

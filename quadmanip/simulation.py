@@ -200,9 +200,13 @@ def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParam
     plant step, in the world of the loop's plant, its integrator, ground and air) or a plant
     of yours of the same vehicle (e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`: its own
     step, :attr:`~quadmanip.engine.build.Vehicle.own_plant`), its sensors perfect
-    (:class:`~quadmanip.sensors.PerfectSensors`, and the scenario adds no noise), it has no
-    load estimator, and its controller declares none of the series the loop records itself.
-    Other loops (your own sensors or estimator) fly as Python components, and so do
+    (:class:`~quadmanip.sensors.PerfectSensors`, and the scenario adds no noise), its load
+    estimator none or the window estimator :func:`build_closed_loop` gives it
+    (:class:`~quadmanip.estimation.thrust_average.ThrustAverageEstimator` at the model's g:
+    the compiled estimator, its estimates handed to the controller's
+    ``switch_load_estimate``), and its controller declares none of the series the loop
+    records itself. Other loops (your own sensors or estimator) fly as Python components,
+    and so do
     quadmanip's own controllers in a loop (the engine flies their compiled laws from the
     scenario instead)."""
     from .interfaces import is_builtin
@@ -212,7 +216,7 @@ def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParam
     plant, model = loop.plant, loop.plant.model
     own = not isinstance(plant, Plant)
     if (is_builtin(loop.controller) or (type(plant) is not Plant and not own)
-            or type(loop.sensors) is not PerfectSensors or loop.estimator is not None
+            or type(loop.sensors) is not PerfectSensors or not _window_or_none(loop)
             or scenario.plant != "free_flyer"
             or scenario.noise.enabled or set(loop.log_signals) & set(LOOP_SERIES)):
         return False
@@ -221,6 +225,14 @@ def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParam
     except (TypeError, ValueError):  # parameters that do not compare
         same = False
     return same and model.root == "free_flyer" and (own or plant.rotor_gyroscopic is True)
+
+
+def _window_or_none(loop: ClosedLoop) -> bool:
+    """Whether the loop's load estimator is none or the window estimator at its model's g
+    (what the engine's compiled estimator flies for a Python controller)."""
+    est = loop.estimator
+    return est is None or (type(est) is ThrustAverageEstimator
+                           and est.gravity_m_s2 == loop.plant.model.gravity_m_s2)
 
 
 def _plant_world(plant) -> dict | None:
@@ -387,8 +399,10 @@ def simulate(
     if not isinstance(config, ControllerConfig):
         raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
     events = tuple(events)
-    if loop is None and not events and engine.engine_supports(scenario, config) is None:
+    events = tuple(check_component(e, "event") for e in events)
+    if loop is None and engine.engine_supports(scenario, config) is None:
         [vehicle] = engine.build_vehicles([scenario], [config], params)
+        vehicle.events = events
         if plant_factory is not None:  # a plant of yours takes the engine's plant steps
             vehicle.own_plant = _true_plant(scenario, params, plant_factory)[1]
     else:
@@ -405,9 +419,13 @@ def simulate(
                 stacklevel=2,
             )
         # a loop the engine takes: on its plant step, as in simulate_batch
-        taken = {} if events else _outside_vehicles(
+        taken = _outside_vehicles(
             engine.VehicleBuilder(params), [0], [scenario], [config], [loop], None, params)
-        vehicle = taken[0] if taken else ComponentVehicle(scenario, loop, events)
+        if taken:
+            vehicle = taken[0]
+            vehicle.events = events
+        else:
+            vehicle = ComponentVehicle(scenario, loop, events)
     bar = _FirstStepsBar(scenario.name, scenario.n_steps) if progress else None
     timed = None if on_sample is None else _TimedCallback(on_sample)
     try:
@@ -594,7 +612,8 @@ def _outside_vehicles(builder, members, scenarios, configs, loops, controller, p
             PerVehicle([loops[i].controller for i in indices]),
             [_outside_config(configs[i], loops[i].motor_time_constant_s) for i in indices],
             [loops[i].allocation for i in indices],
-            [_plant_world(loops[i].plant) for i in indices])
+            [_plant_world(loops[i].plant) for i in indices],
+            [loops[i].estimator for i in indices])
         for i, vehicle in zip(indices, vehicles, strict=True):
             if not isinstance(loops[i].plant, Plant):  # a plant of yours steps it
                 vehicle.own_plant = loops[i].plant

@@ -308,8 +308,12 @@ def test_non_finite_state_is_caught_and_never_recorded():
     sc = _arm_move_at_half_second(duration_s=1.0)
     res = simulate(sc, plant_factory=lambda m, i: _PlantThatBreaks(m, i, 0.3005))
     assert res.diagnostic is not None and "non-finite" in res.diagnostic.cause
-    assert res.diagnostic.time_s == pytest.approx(0.301)
-    assert res.all_finite() and res.n_samples == 301
+    # the step from t = 0.300 s gave NaN: as a step of Pinocchio's plant that raised, it
+    # is not recorded and the run ends at its start, the last good state
+    assert "_PlantThatBreaks.step" in res.diagnostic.cause
+    assert res.diagnostic.time_s == pytest.approx(0.300)
+    assert res.all_finite() and res.n_samples == 300
+    assert np.array_equal(res.diagnostic.last_good_q, res.final_q)
 
 
 # ------------------------------------------------------------------------ CLI on a failure

@@ -238,6 +238,50 @@ def test_a_user_event_that_breaks_its_interface_is_named(event, needle):
         qm.simulate(SHORT, events=(event,))
 
 
+class HalfRotorTwo:
+    """An event of one's own: rotor 2 at half thrust from step 100, through the World API."""
+
+    def actions(self, dt_s, n_steps):
+        return [(100, lambda world: world.set_rotor_factor(2, 0.5))]
+
+
+def test_events_of_your_own_fly_on_the_engine_as_the_scenarios_own():
+    """simulate(events=...) plays them on the engine's timeline (the built-in laws flown
+    compiled): a push and a fault given as events give the run of the scenario that lists
+    them, to the bit; an event class of one's own acts through the World API."""
+    from quadmanip.scenario.dated_events import Disturbance
+
+    sc = qm.load_scenario("paper").replace(duration_s=2.0, estimate_load=False,
+                                           arm_targets=(), disturbances=())
+    push = dict(force_world_N=(1.5, 0.0, 0.5), start_s=1.2, duration_s=0.1, frame="base_link")
+    listed = qm.simulate(sc.replace(disturbances=(Disturbance(**push),)))
+    given = qm.simulate(sc, events=(Push(push["force_world_N"], push["start_s"],
+                                         push["duration_s"], frame="base_link"),))
+    assert np.array_equal(listed.q, given.q) and np.array_equal(listed.v, given.v)
+    assert np.abs(listed.q - qm.simulate(sc).q).max() > 1e-4  # the push moved it
+    ours = qm.simulate(sc, events=(HalfRotorTwo(),))
+    fault = qm.simulate(sc, events=(RotorFault(2, 0.5, 100 * sc.dt_s),))
+    assert np.array_equal(ours.q, fault.q)
+    assert ours.thrust_applied_N[101] < ours.thrust_cmd_N[101] - 0.5  # rotor 2 lost half
+
+
+class LoudSensors:
+    def measure(self, q, v):
+        raise AssertionError("never read: the engine refuses it before")
+
+
+def test_an_event_that_sets_sensors_of_your_own_is_refused_with_what_to_do():
+    class SetSensors:
+        def actions(self, dt_s, n_steps):
+            def act(world):
+                world.sensors = LoudSensors()
+            return [(3, act)]
+
+    with pytest.raises(InterfaceError, match=r"LoudSensors at t = 0.003 s: the engine's "
+                                             r"vehicles read perfect sensors.*sensors=\.\.\."):
+        qm.simulate(SHORT, events=(SetSensors(),))
+
+
 def test_events_must_be_a_tuple():
     with pytest.raises(QuadmanipError, match="events must be a tuple"):
         qm.simulate(SHORT, events=Push((0.0, 0.0, 1.0), 0.0, 0.01))

@@ -153,6 +153,63 @@ def test_build_closed_loop_gives_an_outside_controller_the_scenarios_load_estima
     assert result.load_mass_estimate_kg[-1] == pytest.approx(0.110, rel=0.01)
 
 
+def test_an_estimating_loop_flies_on_the_engine_as_on_its_loop_of_components():
+    """build_closed_loop's window estimator with a controller of one's own flies on the
+    engine (its compiled estimator on the controller's thrust, each estimate handed to the
+    controller's switch_load_estimate): the per-component loop's run to the bit, alone and as
+    rows of a batch of 6 (different starts) beside the paper's vehicle."""
+    from quadmanip import engine
+    from quadmanip.engine.components import ComponentVehicle
+    from quadmanip.simulation import build_closed_loop, engine_takes_loop
+
+    base = _estimating_scenario().replace(duration_s=11.0)
+    scenarios = [base.replace(initial=qm.scenario.InitialState(
+        position_world_m=(0.0, 0.0, 0.02 * i))) for i in range(6)]
+    loops = [build_closed_loop(sc, controller=_HoverWithEstimate()) for sc in scenarios]
+    assert engine_takes_loop(loops[0], scenarios[0], qm.VehicleParams())
+    batch = qm.simulate_batch(scenarios + ["paper"], loops=loops + [None])
+    for sc, result in zip(scenarios, batch, strict=False):
+        parts = ComponentVehicle(sc, build_closed_loop(sc, controller=_HoverWithEstimate()))
+        engine.fly([parts])
+        reference = parts.result(0.0)
+        for name in ("q", "v", "thrust_cmd_N", "rotor_speed_rad_s", "load_mass_estimate_kg",
+                     "load_mass_estimate_unclipped_kg"):
+            assert np.array_equal(getattr(result, name), getattr(reference, name),
+                                  equal_nan=True), name
+        alone = qm.simulate(sc, loop=build_closed_loop(sc, controller=_HoverWithEstimate()))
+        assert np.array_equal(alone.q, result.q)
+        # the estimate reached the controller at the switch (10 s): 0.110 kg within 1 %
+        assert result.load_mass_estimate_kg[-1] == pytest.approx(0.110, rel=0.01)
+        assert np.all(result.load_mass_estimate_kg[result.t_s < 10.0 - 1e-9] == 0.0)
+    assert np.array_equal(batch[-1].q, qm.simulate("paper").q)
+
+
+def test_a_batch_controller_without_switch_load_estimate_cannot_fly_an_estimator():
+    from quadmanip.engine.outside import build_outside_vehicles
+    from quadmanip.estimation.thrust_average import ThrustAverageEstimator
+    from quadmanip.interfaces import PerVehicle
+
+    class NoSwitch:  # a batch controller that takes no load estimate
+        signals, state_size = (), 0
+        mass_without_load_kg = torque_limit_body_Nm = None
+
+        def initial_state(self, measurement, load_mass_estimate_kg, state_out):
+            pass
+
+        def compute(self, state, measurement, reference, dt_s, out):
+            out.thrust_N[:] = 7.7
+
+    sc = _estimating_scenario()
+    window = ThrustAverageEstimator((6.0, 10.0), 10.0, 0.68, 9.81)
+    builder = qm.engine.VehicleBuilder(qm.VehicleParams())
+    with pytest.raises(InterfaceError, match=r"NoSwitch flies with a load estimator but has "
+                                             r"no switch_load_estimate"):
+        build_outside_vehicles(builder, [sc], NoSwitch(), [qm.ControllerConfig()], ["clip"],
+                               None, [window])
+    assert build_outside_vehicles(builder, [sc], PerVehicle([_HoverWithEstimate()]),
+                                  [qm.ControllerConfig()], ["clip"], None, [window])
+
+
 def test_a_loop_without_estimator_on_an_estimating_scenario_is_not_silent():
     """ClosedLoop(plant, controller) has no estimator: on a scenario that asks for one, the
     run says the estimate will stay at its initial value, and how to get the estimator."""

@@ -91,6 +91,10 @@ class Vehicle:
     """The :class:`~.outside.ControllerGroup` of a vehicle flown by a Python controller
     (:class:`~.outside.OutsideVehicle`); ``None``: the built-in controller flies it."""
 
+    events = ()
+    """More events of yours (objects with an ``actions`` method, :mod:`quadmanip.events`),
+    played after the scenario's own, on the same timing rule."""
+
     own_plant = None
     """A plant of yours (:class:`~quadmanip.interfaces.PlantInterface`, e.g.
     :class:`~quadmanip.mujoco_plant.MujocoPlant`) that takes this vehicle's plant steps, one

@@ -20,13 +20,16 @@ each :class:`ControllerGroup` (one controller and its rows):
 4. the action rows written, and the declared signals copied into the group's preallocated
    logs at the recorded steps (the engine's ``every`` and ``count``).
 
-What such a vehicle takes: perfect sensors, no load estimator (its estimate stays at the
-scenario's ``load_mass_estimate_initial_kg``; ``switch_load_estimate`` is never called), the
+What such a vehicle takes: perfect sensors; no load estimator (its estimate stays at the
+scenario's ``load_mass_estimate_initial_kg``) or the loop's window estimator (the compiled one
+of the built-in laws on the controller's thrust; each new estimate goes to the controller's
+``switch_load_estimate`` after that step's ``compute``, :meth:`ControllerGroup.switch`); the
 engine's plant (free flyer) in the world of the loop's plant (its integrator, ground and air:
-a ``Plant(model)`` has no ground, whatever the scenario says, as on the per-component loop) or,
-for a batch controller, of the scenario; the scenario's events (pushes, gusts, rotor faults,
-load changes). The built-in laws still run in the row (their state is never read) with their
-estimator off, and their outputs cannot reach the command: the ``wrench`` level replaces the
+a ``Plant(model)`` has no ground, whatever the scenario says, as on the per-component loop), a
+plant of yours (:attr:`~.build.Vehicle.own_plant`) or, for a batch controller, the scenario's;
+the scenario's events (pushes, gusts, rotor faults, load changes). The built-in laws still run
+in the row (their state is never read), and their outputs cannot reach the command: the
+``wrench`` level replaces the
 wrench and the arm torques (the arm's effort limits of the row are set to infinity, so the
 arm torques pass unclipped, as the per-component loop passes them); the result keeps only the
 series the loop records itself (:data:`quadmanip.series.LOOP_SERIES`) and the controller's own
@@ -54,6 +57,7 @@ from ..interfaces import (
     BatchReference,
     check_batch_command,
     check_batch_controller,
+    check_batch_estimating,
     check_batch_finite,
 )
 from ..kernels import kernel
@@ -116,6 +120,13 @@ class ControllerGroup:
         self.active_rows = self.rows[self.active_pos]
         self.all_active = len(pos) == self.n
         self._obs_active = np.zeros((len(pos), STATE_OBSERVATION_SIZE))
+
+    def switch(self, positions, load_mass_estimate_kg) -> None:
+        """Hand the load estimates [kg] of this step to the controller for its vehicles at
+        ``positions`` (after this step's ``compute``, with its measurement and reference)."""
+        self.controller.switch_load_estimate(self.state, np.asarray(positions, dtype=np.int64),
+                                             np.asarray(load_mass_estimate_kg, dtype=float),
+                                             self.measurement, self.reference)
 
     def step(self, data, k: int, dt_s: float) -> None:
         """The session's step ``k`` (``dt_s`` [s]): measure, compute, check, write the action
@@ -196,10 +207,14 @@ class OutsideVehicle(Vehicle):
     ``position`` of it); see the module docstring. ``allocation``: the mixer's method,
     ``config``: a :class:`~quadmanip.simulation.ControllerConfig` whose motor lag the rotors
     have (its gains are not flown); ``world``: ``{"integrator", "ground", "aero"}`` of the
-    plant (a loop's own plant), or ``None``: the scenario's. The result names ``scenario``."""
+    plant (a loop's own plant), or ``None``: the scenario's; ``estimator``: the loop's window
+    load estimator (:class:`~quadmanip.estimation.thrust_average.ThrustAverageEstimator`, its
+    window, switch time and mass without load flown by the compiled estimator on the
+    controller's thrust; its estimate handed to the controller through
+    :meth:`ControllerGroup.switch`), or ``None``. The result names ``scenario``."""
 
     def __init__(self, index, scenario, config, params, pool, templates, group, position,
-                 allocation, world=None) -> None:
+                 allocation, world=None, estimator=None) -> None:
         flown = scenario.replace(controller="paper", estimate_load=False, **(world or {}))
         super().__init__(index, flown, config, params, pool, templates)
         self.result_scenario = scenario
@@ -208,6 +223,12 @@ class OutsideVehicle(Vehicle):
         p, x = self.p, self.x
         p[ps.P_ACTION_LEVEL] = ps.ACTION_WRENCH
         p[ps.P_EST_KIND] = 0.0
+        if estimator is not None:
+            check_batch_estimating(group.controller)
+            p[ps.P_EST_KIND] = ps.ESTIMATOR_WINDOW
+            p[ps.P_EST_START], p[ps.P_EST_END] = estimator.window_s
+            p[ps.P_EST_SWITCH] = estimator.switch_time_s
+            p[ps.P_EST_M0] = estimator.mass_without_load_kg  # g: the model's (P_G)
         p[ps.P_EFFORT:ps.P_EFFORT + 3] = math.inf  # the arm torques pass unclipped
         p[ps.P_ATT_FIRST] = 1.0 if allocation == "attitude_first" else 0.0
         controller = group.controller
@@ -253,20 +274,23 @@ class OutsideVehicle(Vehicle):
         return result
 
 
-def build_outside_vehicles(builder, scenarios, controller, configs, allocations, worlds=None):
+def build_outside_vehicles(builder, scenarios, controller, configs, allocations, worlds=None,
+                           estimators=None):
     """One :class:`OutsideVehicle` per scenario, all flown by ``controller`` (a
     :class:`~quadmanip.interfaces.BatchController`, row ``i`` for ``scenarios[i]``), built
     by ``builder`` (:class:`~.build.VehicleBuilder`: the session's pool); ``configs``: one
     :class:`~quadmanip.simulation.ControllerConfig` per scenario (its motor lag),
     ``allocations``: one mixer method per scenario; ``worlds``: one plant world per scenario
-    (:class:`OutsideVehicle`), or ``None``: the scenarios' own."""
+    (:class:`OutsideVehicle`), or ``None``: the scenarios' own; ``estimators``: one window
+    load estimator (or ``None``) per scenario, or ``None``: none."""
     group = ControllerGroup(controller, len(scenarios))
     worlds = [None] * len(scenarios) if worlds is None else worlds
+    estimators = [None] * len(scenarios) if estimators is None else estimators
     return [
         OutsideVehicle(i, sc, cfg, builder.params, builder.pool, builder.templates, group, i,
-                       allocation, world)
-        for i, (sc, cfg, allocation, world) in enumerate(zip(scenarios, configs, allocations,
-                                                             worlds, strict=True))
+                       allocation, world, estimator)
+        for i, (sc, cfg, allocation, world, estimator) in enumerate(
+            zip(scenarios, configs, allocations, worlds, estimators, strict=True))
     ]
 
 

@@ -32,7 +32,7 @@ from ..interfaces import check_plant_step
 from ..kernels.plant_step import ROW_Q, ROW_V
 from ..plant import IntegrationError, Plant, PlantInput
 from ..results import DivergenceDiagnostic
-from ..sensors import NOISE_ROW_SIZE, NoisySensors
+from ..sensors import NOISE_ROW_SIZE, NoisySensors, PerfectSensors
 from . import native
 from . import paper_step as ps
 from . import step as st
@@ -243,8 +243,8 @@ class _Runner:
             self.own.add(n)
             if n not in self.forced:
                 self.forced.append(n)
-        veh.timeline = EventTimeline(scenario_events(veh.scenario), veh.dt, veh.n_steps,
-                                     model=veh.model)
+        veh.timeline = EventTimeline((*scenario_events(veh.scenario), *veh.events), veh.dt,
+                                     veh.n_steps, model=veh.model)
         veh.factor_seen = None
         veh.sensors_seen = None
         contact = _contact(self.plants[n])
@@ -358,10 +358,15 @@ class _Runner:
         step (``built``: the session's built vehicles, by row)."""
         d = self.data
         for n in self.active:
-            if d.out[n, ps.O_NEW] != 0.0:
-                built[n].switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n],
-                                     d.ref[n], d.m0[n], d.m1[n], d.nle[n],
-                                     d.out[n, ps.O_NEW_KG])
+            if d.out[n, ps.O_NEW] == 0.0:
+                continue
+            veh, estimate = built[n], d.out[n, ps.O_NEW_KG]
+            if veh.group is None:
+                veh.switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n], d.ref[n],
+                                d.m0[n], d.m1[n], d.nle[n], estimate)
+            else:  # a Python controller takes it (engine.outside); the row keeps it
+                veh.group.switch([veh.position], [estimate])
+                d.x[n, ps.X_LOAD], d.x[n, ps.X_SWITCHED] = estimate, 1.0
 
     def _handle(self, model) -> int | None:
         """The native library's handle of the ``pin.Model`` ``model`` (None: not rebuilt)."""
@@ -470,10 +475,20 @@ class _Runner:
     def sensors_changed(self, n: int, k: int) -> None:
         """Vehicle ``n``'s sensors were set by an event at step ``k``: noisy sensors
         (:class:`~quadmanip.sensors.NoisySensors`) get a block of noise rows, drawn from
-        their generator from this step on; other sensors mean perfect sensing."""
+        their generator from this step on; ``None`` or
+        :class:`~quadmanip.sensors.PerfectSensors` mean perfect sensing. Sensors of yours
+        are refused (:class:`~quadmanip.errors.InterfaceError`): they fly in a loop of
+        their own (``ClosedLoop(..., sensors=...)``)."""
         d, veh = self.data, self.vehicles[n]
         sensors = veh.world.sensors
         veh.sensors_seen = sensors
+        if sensors is not None and type(sensors) not in (NoisySensors, PerfectSensors):
+            raise InterfaceError(
+                f"an event set the sensors of {veh.scenario.name!r} to "
+                f"{type(sensors).__module__}.{type(sensors).__qualname__} at t = "
+                f"{k * veh.dt:.6g} s: the engine's vehicles read perfect sensors or "
+                "quadmanip.sensors.NoisySensors; sensors of your own fly in a loop "
+                "(simulate(scenario, loop=ClosedLoop(plant, controller, sensors=...)))")
         if not isinstance(sensors, NoisySensors):
             d.x[n, ps.X_NOISE_ON] = 0.0
             d.noise_slot[n] = -1
