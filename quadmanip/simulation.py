@@ -1,15 +1,16 @@
 """Play a :class:`~quadmanip.scenario.Scenario`: ``simulate`` (one vehicle) and
 ``simulate_batch`` (many), both on the engine's runner (:mod:`quadmanip.engine`).
 
-:func:`simulate` flies the scenario's built-in controller on the engine's compiled step when
-the engine supports it (:func:`quadmanip.engine.engine_supports`; sensor noise, both
-integrators and the pivot bench included), and otherwise (your own controller, plant, sensors
-or events through ``loop``, ``plant_factory``, ``events``) as a vehicle of
-Python components (:class:`quadmanip.engine.components.ComponentVehicle`, the per-component
-loop built by :func:`build_closed_loop`) on the same runner: one clock, one timing rule for
-references and events, one stop rule (:func:`stop_cause`). Both return a
-:class:`~quadmanip.results.SimulationResult`; plotting and animation read it and never run
-the simulation.
+:func:`simulate` flies the scenario's built-in controller on the engine's compiled step
+(every variant, sensor noise, both integrators and the pivot bench included), with your
+events (``events``) and your plant (``plant_factory``) if given; a loop of your own
+(``loop``) flies on it too when :func:`engine_takes_loop` (your controller, sensors and
+plant, the window estimator), and otherwise (an estimator of your own, quadmanip's
+controller objects in a loop) as a vehicle of Python
+components (:class:`quadmanip.engine.components.ComponentVehicle`, the per-component loop)
+on the same runner: one clock, one timing rule for references and events, one stop rule
+(:func:`stop_cause`). Both return a :class:`~quadmanip.results.SimulationResult`; plotting
+and animation read it and never run the simulation.
 
 Its length: the two entry points, their checked configuration and the builder of the per-
 component loop, which share the choice between the engine and the per-component loop.
@@ -43,6 +44,7 @@ from .run_setup import (  # declared there, re-exported
     reference_schedule,
 )
 from .scenario import Scenario, load_scenario
+from .sensors import PerfectSensors
 from .stopping import stop_cause  # declared there, re-exported
 
 __all__ = [
@@ -196,35 +198,34 @@ def build_closed_loop(
 def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParams) -> bool:
     """Whether the engine flies ``loop`` (a loop of your own controller,
     :mod:`quadmanip.engine.outside`): its plant is Pinocchio's plant of ``params``
-    (:class:`~quadmanip.plant.Plant`, free flyer, with rotor gyroscopic terms: the compiled
+    (:class:`~quadmanip.plant.Plant` on the scenario's root joint, free flyer or pivot bench,
+    with rotor gyroscopic terms: the compiled
     plant step, in the world of the loop's plant, its integrator, ground and air) or a plant
     of yours of the same vehicle (e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`: its own
-    step, :attr:`~quadmanip.engine.build.Vehicle.own_plant`), its sensors perfect
-    (:class:`~quadmanip.sensors.PerfectSensors`, and the scenario adds no noise), its load
-    estimator none or the window estimator :func:`build_closed_loop` gives it
+    step, :attr:`~quadmanip.engine.build.Vehicle.own_plant`); its sensors any (perfect and
+    the scenario's noise compiled, others read from Python each step:
+    :attr:`~quadmanip.engine.build.Vehicle.own_sensors`); its load estimator none or the
+    window estimator :func:`build_closed_loop` gives it
     (:class:`~quadmanip.estimation.thrust_average.ThrustAverageEstimator` at the model's g:
     the compiled estimator, its estimates handed to the controller's
-    ``switch_load_estimate``), and its controller declares none of the series the loop
-    records itself. Other loops (your own sensors or estimator) fly as Python components,
-    and so do
-    quadmanip's own controllers in a loop (the engine flies their compiled laws from the
-    scenario instead)."""
+    ``switch_load_estimate``); and its controller declares none of the series the loop
+    records itself. Other loops (an estimator of your own) fly as Python components, and so
+    do quadmanip's own controllers in a loop (the per-component loop of
+    their objects: the reference the engine's compiled laws are tested against)."""
     from .interfaces import is_builtin
-    from .sensors import PerfectSensors
     from .series import LOOP_SERIES
 
     plant, model = loop.plant, loop.plant.model
     own = not isinstance(plant, Plant)
     if (is_builtin(loop.controller) or (type(plant) is not Plant and not own)
-            or type(loop.sensors) is not PerfectSensors or not _window_or_none(loop)
-            or scenario.plant != "free_flyer"
-            or scenario.noise.enabled or set(loop.log_signals) & set(LOOP_SERIES)):
+            or not _window_or_none(loop) or model.root != scenario.plant
+            or set(loop.log_signals) & set(LOOP_SERIES)):
         return False
     try:
         same = model.params == params and plant.rotors == params.rotors
     except (TypeError, ValueError):  # parameters that do not compare
         same = False
-    return same and model.root == "free_flyer" and (own or plant.rotor_gyroscopic is True)
+    return same and (own or plant.rotor_gyroscopic is True)
 
 
 def _window_or_none(loop: ClosedLoop) -> bool:
@@ -290,18 +291,11 @@ def warm_up(
     e.g. one streamed live to Meshcat."""
     from . import engine
 
-    if engine.engine_supports(scenario, config or ControllerConfig()) is None:
-        [vehicle] = engine.build_vehicles(
-            [scenario], [config or ControllerConfig()], params or VehicleParams()
-        )
-        vehicle.n_steps = 1  # one step of the engine that will fly the run
-        engine.fly([vehicle])
-        _STEPPED[0] = True
-        return
-    loop = build_closed_loop(scenario, params, config)
-    q, v = initial_configuration(loop.plant.model, scenario)
-    _, refs = reference_schedule(scenario, 1)
-    loop.step(loop.initial_state(q, v), q, v, refs[0], scenario.dt_s)
+    [vehicle] = engine.build_vehicles(
+        [scenario], [config or ControllerConfig()], params or VehicleParams()
+    )
+    vehicle.n_steps = 1  # one step of the engine that will fly the run
+    engine.fly([vehicle])
     _STEPPED[0] = True
 
 
@@ -394,21 +388,22 @@ def simulate(
 
     if loop is not None and not isinstance(loop, ClosedLoop):
         raise ParameterError(f"loop must be a ClosedLoop; got {loop!r}")
+    if loop is not None and plant_factory is not None:
+        raise ParameterError("simulate takes a loop (with its plant) or a plant_factory, not "
+                             "both; got both: put your plant in the loop")
     params = params or VehicleParams()
     config = config or ControllerConfig()
     if not isinstance(config, ControllerConfig):
         raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
     events = tuple(events)
     events = tuple(check_component(e, "event") for e in events)
-    if loop is None and engine.engine_supports(scenario, config) is None:
+    if loop is None:
         [vehicle] = engine.build_vehicles([scenario], [config], params)
         vehicle.events = events
         if plant_factory is not None:  # a plant of yours takes the engine's plant steps
             vehicle.own_plant = _true_plant(scenario, params, plant_factory)[1]
     else:
-        if loop is None:
-            loop = build_closed_loop(scenario, params, config, plant_factory)
-        elif scenario.estimate_load and loop.estimator is None:
+        if scenario.estimate_load and loop.estimator is None:
             warnings.warn(
                 f"scenario {scenario.name!r} has estimate_load = true, but the loop given has "
                 "no load estimator: the controller keeps load_mass_estimate_initial_kg = "
@@ -475,10 +470,10 @@ def simulate_batch(
             results are the same either way.
         progress: Show a progress bar over the time steps.
 
-    The scenarios fly together, one run per time step ``dt_s``: those the engine compiles
-    (:func:`quadmanip.engine.engine_supports`: every registered controller variant, sensor
-    noise, both integrators and both plants) in its batched step, the others (components of
-    your own) as Python components on the same clock. Every scenario is checked (e.g. a
+    The scenarios fly together, one run per time step ``dt_s``, in the engine's batched step
+    (every controller variant, sensor noise, both integrators and both plants; the loops it
+    takes beside them), the others (:func:`engine_takes_loop`) as Python components on the
+    same clock. Every scenario is checked (e.g. a
     load outside the certified range) before any flies.
     """
     from . import engine
@@ -544,9 +539,7 @@ def simulate_batch(
         for members in groups.values():
             if bar is not None:
                 bar.n = done
-            built_in = controller is None and all(
-                loops[i] is None and engine.engine_supports(scenarios[i], configs[i]) is None
-                for i in members)
+            built_in = controller is None and all(loops[i] is None for i in members)
             n_shards = shard_count(len(members), n_threads) if built_in else 1
             if n_shards > 1:  # threads of their own (engine.shards)
                 def build(shard):
@@ -576,16 +569,12 @@ def _vehicles(members, scenarios, configs, loops, controller, params) -> list:
     builder = engine.VehicleBuilder(params)
     by_index = _outside_vehicles(builder, members, scenarios, configs, loops, controller,
                                  params)
-    flown = [
-        i for i in members if i not in by_index and loops[i] is None
-        and engine.engine_supports(scenarios[i], configs[i]) is None
-    ]
+    flown = [i for i in members if i not in by_index and loops[i] is None]
     vehicles = builder.build([scenarios[i] for i in flown], [configs[i] for i in flown])
     by_index.update(zip(flown, vehicles, strict=True))
     for i in members:
         if i not in by_index:  # Python components: the per-component loop
-            loop = loops[i] or build_closed_loop(scenarios[i], params, configs[i])
-            by_index[i] = ComponentVehicle(scenarios[i], loop)
+            by_index[i] = ComponentVehicle(scenarios[i], loops[i])
     return [by_index[i] for i in members]
 
 
@@ -617,5 +606,7 @@ def _outside_vehicles(builder, members, scenarios, configs, loops, controller, p
         for i, vehicle in zip(indices, vehicles, strict=True):
             if not isinstance(loops[i].plant, Plant):  # a plant of yours steps it
                 vehicle.own_plant = loops[i].plant
+            if type(loops[i].sensors) is not PerfectSensors:  # read from Python each step
+                vehicle.own_sensors = loops[i].sensors
         out.update(zip(indices, vehicles, strict=True))
     return out

@@ -134,14 +134,14 @@ def test_loops_the_engine_does_not_take_fly_as_python_components():
     params = qm.VehicleParams()
     model = qm.QuadManipModel.from_params()
     assert not engine_takes_loop(ClosedLoop(_OwnPlant(model), HoverPD()), scenario, params)
-    from quadmanip.sensors import PerfectSensors
+    from quadmanip.estimation.thrust_average import ThrustAverageEstimator
 
-    class OwnSensors(PerfectSensors):
-        """Sensors of yours (perfect ones, under another name)."""
+    class OwnEstimator(ThrustAverageEstimator):
+        """An estimator of yours (the window one, under another name)."""
 
     assert not engine_takes_loop(
-        ClosedLoop(qm.Plant(model), HoverPD(), sensors=OwnSensors(model.layout)), scenario,
-        params)
+        ClosedLoop(qm.Plant(model), HoverPD(),
+                   OwnEstimator((0.01, 0.02), 0.03, 0.68)), scenario, params)
     other = qm.Plant(model, rotor_gyroscopic=False)
     assert not engine_takes_loop(ClosedLoop(other, HoverPD()), scenario, params)
     # quadmanip's own controllers in a loop keep their per-component flight

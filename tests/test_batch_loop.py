@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import quadmanip as qm
-from quadmanip.batch import batch_supports, simulate_batch
+from quadmanip.batch import simulate_batch
 from quadmanip.results import SERIES
 from quadmanip.scenario import (
     ArmTarget,
@@ -120,10 +120,7 @@ def test_scenarios_the_engine_does_not_batch_fly_alone_and_bad_ones_are_refused_
                                               arm_targets=(), disturbances=())
     noisy = paper.replace(noise=MeasurementNoise(attitude_std_rad=0.01))
     bench = paper.replace(plant="pivot", pd_world_m=(0.0, 0.0, 0.0))
-    assert batch_supports(bench) is None and batch_supports(paper) is None  # both on the engine
     coupled = bench.replace(name="coupled", controller="dynamic_coupling")
-    assert batch_supports(coupled) is None  # the arm's reaction on the bench too
-    assert batch_supports(noisy) is None  # noise flies in the batch
     coarse = paper.replace(dt_s=0.002)
     flights = [paper, noisy, bench, coarse, coupled]
     batch = simulate_batch(flights)

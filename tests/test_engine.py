@@ -112,7 +112,6 @@ def test_the_engine_flies_every_variant_on_the_pivot_bench():
             controller = controller.inner
         if getattr(controller, "coupling", None) is not None:
             with_reaction.append(name)
-        assert engine.engine_supports(sc.replace(controller=name)) is None, name
     assert sorted(with_reaction) == sorted(PIVOT_REACTION_VARIANTS)
 
 
@@ -133,7 +132,6 @@ def test_engine_flies_the_pivot_bench_as_the_per_component_loop(variant):
         disturbances=(Disturbance(frame="load", force_world_N=(0.3, 0.0, 0.0), start_s=1.0,
                                   duration_s=0.2),))
     sc = sc.replace(rotor_faults=(RotorFault(time_s=3.0, rotor=1, thrust_factor=0.8),))
-    assert engine.engine_supports(sc) is None
     fused = qm.simulate(sc)
     split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
     assert fused.diagnostic is None and split.diagnostic is None
@@ -197,7 +195,6 @@ def _series_diff(a, b, upto_s):
 @pytest.mark.parametrize("name", qm.builtin_scenarios())
 def test_engine_flies_the_scenario_as_the_per_component_loop(name):
     sc = qm.load_scenario(name).replace(record_every=5)
-    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
     fused = qm.simulate(sc)
     split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
     assert fused.n_samples == split.n_samples
@@ -263,7 +260,6 @@ def test_engine_flies_the_setting_variants_as_the_per_component_loop(variant):
     sc = qm.load_scenario("paper").replace(
         controller=variant, duration_s=12.0, record_every=5,
         arm_targets=(ArmTarget(10.5, (0.3, 0.9, 0.6)),), disturbances=())
-    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
     fused = qm.simulate(sc)
     loop = qm.build_closed_loop(sc)
     if variant == "no_estimation":  # a loop without estimator on estimate_load = true is said
@@ -283,7 +279,6 @@ def test_engine_flies_motor_lag_and_prioritised_allocation_as_the_per_component_
         duration_s=12.0, record_every=5, allocation="attitude_first",
         arm_targets=(ArmTarget(10.5, (0.3, 0.9, 0.6)),), disturbances=())
     config = qm.ControllerConfig(motor_time_constant_s=0.03)
-    assert engine.engine_supports(sc, config) is None
     fused = qm.simulate(sc, config=config)
     split = qm.simulate(sc, loop=qm.build_closed_loop(sc, config=config))
     worst = _series_diff(fused, split, np.inf)
@@ -307,7 +302,6 @@ def test_engine_flies_the_composed_variants_as_the_per_component_loop(variant, s
     0.5 s before a tumble)."""
     sc = qm.load_scenario(scenario).replace(controller=variant, duration_s=31.0,
                                             record_every=5)
-    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
     fused = qm.simulate(sc)
     split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
     assert fused.n_samples == split.n_samples
@@ -379,7 +373,6 @@ def test_engine_flies_sensor_noise_as_the_per_component_loop(variant):
     loop with its NoisySensors to 1e-12, and the noise acts."""
     noise = MeasurementNoise(0.005, 0.02, 0.01, 0.02, seed=1)
     sc = _short("paper_noise", controller=variant, noise=noise)
-    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
     fused = qm.simulate(sc)
     split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
     assert fused.diagnostic is None and split.diagnostic is None
@@ -403,7 +396,6 @@ def test_engine_flies_the_semi_implicit_euler_integrator_as_the_per_component_lo
     arm move, a push): the engine (one ABA a step) equals the per-component loop's
     ``Plant.step`` to 1e-12, and the integrator is not RKMK4."""
     sc = _short("paper", integrator="semi_implicit_euler")
-    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
     fused = qm.simulate(sc)
     split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
     assert fused.diagnostic is None and split.diagnostic is None
@@ -437,7 +429,6 @@ def test_engine_flies_the_later_variants_as_the_per_component_loop(variant, scen
     one of its speed."""
     sc = qm.load_scenario(scenario).replace(controller=variant, record_every=5,
                                             duration_s=LATER_SPAN_S)
-    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
     fused = qm.simulate(sc)
     split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
     assert fused.n_samples == split.n_samples

@@ -282,6 +282,12 @@ def test_an_event_that_sets_sensors_of_your_own_is_refused_with_what_to_do():
         qm.simulate(SHORT, events=(SetSensors(),))
 
 
+def test_a_loop_and_a_plant_factory_together_are_refused():
+    loop = qm.build_closed_loop(SHORT)
+    with pytest.raises(QuadmanipError, match="a loop .with its plant. or a plant_factory"):
+        qm.simulate(SHORT, loop=loop, plant_factory=lambda model, integrator: loop.plant)
+
+
 def test_events_must_be_a_tuple():
     with pytest.raises(QuadmanipError, match="events must be a tuple"):
         qm.simulate(SHORT, events=Push((0.0, 0.0, 1.0), 0.0, 0.01))

@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 import quadmanip as qm
-from quadmanip import engine
 from quadmanip.cli import main
 from quadmanip.errors import ParameterError
 from quadmanip.results import DivergenceDiagnostic, SeriesLayout, SimulationResult
@@ -255,7 +254,6 @@ def _rotor_loss() -> qm.Scenario:
 @pytest.mark.parametrize("make", [_yaw_kick, _rotor_loss])
 def test_the_rate_bound_stops_both_paths_at_the_same_step(make):
     sc = make()
-    assert engine.engine_supports(sc, qm.ControllerConfig()) is None
     fused = qm.simulate(sc)
     split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
     for res in (fused, split):

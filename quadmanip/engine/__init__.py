@@ -4,7 +4,7 @@
   geometric laws, fault-aware allocation), estimator, mixer and motors in one compiled call
   per vehicle and step, composed from the law kernels of :mod:`quadmanip.kernels`;
 * :mod:`.build`: scenario + vehicle + gains → packed per-vehicle rows and plant pools by true
-  load (:func:`engine_supports` says what it flies);
+  load (every scenario: each controller variant, noise, both integrators, both plants);
 * :mod:`.runner`: the step loop (:func:`fly`), which also steps vehicles of Python components
   (:mod:`.components`: your controller, plant, sensors, estimator, events) on the same clock;
 * :mod:`.native` and :mod:`.native_step`: Pinocchio's ABA, CRBA and forward kinematics called
@@ -18,11 +18,10 @@
 
 from __future__ import annotations
 
-from .build import VehicleBuilder, build_vehicles, engine_supports
+from .build import VehicleBuilder, build_vehicles
 from .runner import Session, fly
 
-__all__ = ["Session", "VehicleBuilder", "build_vehicles",
-           "engine_supports", "fly", "run"]
+__all__ = ["Session", "VehicleBuilder", "build_vehicles", "fly", "run"]
 
 
 def run(scenarios, configs, params, *, n_threads: int = 1, progress_bar=None, on_sample=None,

@@ -1,10 +1,10 @@
 """Build the engine's vehicles: scenario + vehicle parameters + gains → packed rows and pools.
 
-:func:`engine_supports` says whether the engine flies a scenario (every registered controller
-variant, :data:`ENGINE_CONTROLLERS`; perfect or noisy sensors (the noise of
+:func:`build_vehicles` flies every scenario (every controller variant of
+:data:`quadmanip.scenario.CONTROLLER_VARIANTS`; perfect or noisy sensors (the noise of
 :class:`quadmanip.sensors.NoisySensors`, the same draws per seed), RKMK4 or semi-implicit
-Euler, free flyer; motor lag, both allocations, pushes, gusts, rotor faults and load changes
-included). :func:`build_vehicles` packs each vehicle's settings into a
+Euler, free flyer or pivot bench; motor lag, both allocations, pushes, gusts, rotor faults and
+load changes included): it packs each vehicle's settings into a
 :data:`~quadmanip.engine.paper_step.P` row and its state into an
 :data:`~quadmanip.engine.paper_step.X` row, from the same objects the per-component loop uses
 (the variant's builder in :data:`quadmanip.controllers.VARIANTS`), so both fly the same
@@ -20,34 +20,10 @@ import numpy as np
 from ..model import QuadManipModel
 from ..plant import Plant
 from ..results import ControlLimits, SimulationResult
-from ..scenario import CONTROLLER_VARIANTS
 from ..series import SERIES, SeriesLayout
 from . import paper_step as ps
 
-__all__ = ["ENGINE_CONTROLLERS", "PlantPool", "VehicleBuilder", "engine_supports",
-           "build_vehicles"]
-
-
-ENGINE_CONTROLLERS = CONTROLLER_VARIANTS
-"""The controller variants the engine flies: all of them (the scenario's list, the names of
-:data:`quadmanip.controllers.VARIANTS`): the paper's controller, the variants that differ from
-it only in its settings or estimator, the compositions of it with a torque observer and the
-arm's reaction wrench (:class:`~quadmanip.controllers.composed.ComposedController` with
-eq. 20; ``dynamic_coupling``: the reaction wrench alone, with the paper's window estimate),
-Lee et al.'s geometric laws in its place (``geometric``, :mod:`quadmanip.kernels.geometric`),
-and ``fault_aware``: stiff_observer with the fault-aware allocation and arm routing
-(:mod:`quadmanip.kernels.fault`)."""
-
-
-def engine_supports(scenario, config=None) -> str | None:
-    """``None`` if the engine flies ``scenario`` with ``config`` (a
-    :class:`~quadmanip.simulation.ControllerConfig`; default: the paper's gains), else why not
-    (one line): a controller outside :data:`ENGINE_CONTROLLERS`. Sensor noise
-    (``scenario.noise``), both integrators (``scenario.integrator``) and both plants
-    (``scenario.plant``, the pivot bench included, with every variant) fly on it."""
-    if scenario.controller not in ENGINE_CONTROLLERS:
-        return f"controller {scenario.controller!r} runs on the per-component loop"
-    return None
+__all__ = ["PlantPool", "VehicleBuilder", "build_vehicles"]
 
 
 class PlantPool:
@@ -94,6 +70,11 @@ class Vehicle:
     events = ()
     """More events of yours (objects with an ``actions`` method, :mod:`quadmanip.events`),
     played after the scenario's own, on the same timing rule."""
+
+    own_sensors = None
+    """Sensors of a loop of yours read from Python each step (``measure(q, v)``), for a
+    vehicle of a Python controller (:class:`~.outside.OutsideVehicle`); ``None``: the
+    engine's (perfect, or the scenario's noise)."""
 
     own_plant = None
     """A plant of yours (:class:`~quadmanip.interfaces.PlantInterface`, e.g.

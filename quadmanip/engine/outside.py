@@ -10,9 +10,10 @@ motor lag, rotor faults and plant step act on the controller's command. Per step
 engine's compiled control call, :class:`OutsideControl` (the runner's component) does, for
 each :class:`ControllerGroup` (one controller and its rows):
 
-1. the measurements of its rows in one compiled call (:func:`~.step.observe_all`: perfect
-   sensors, the exact state) into preallocated rows that the group's
-   :class:`~quadmanip.interfaces.BatchMeasurement` views;
+1. the measurements of its rows in one compiled call (:func:`~.step.observe_sensed`: the
+   exact state, or with the step's noise where the scenario's noise is on) into preallocated
+   rows that the group's :class:`~quadmanip.interfaces.BatchMeasurement` views, then those
+   of the rows with sensors read from Python (a loop's own: :meth:`ControllerGroup.set_sensors`);
 2. the references of its rows (the engine's set points; their derivatives are zero);
 3. one call of the controller's ``compute`` over all its rows, whose output is checked
    (shapes; a finite command for the vehicles still flying:
@@ -20,7 +21,7 @@ each :class:`ControllerGroup` (one controller and its rows):
 4. the action rows written, and the declared signals copied into the group's preallocated
    logs at the recorded steps (the engine's ``every`` and ``count``).
 
-What such a vehicle takes: perfect sensors; no load estimator (its estimate stays at the
+What such a vehicle takes: any sensors; no load estimator (its estimate stays at the
 scenario's ``load_mass_estimate_initial_kg``) or the loop's window estimator (the compiled one
 of the built-in laws on the controller's thrust; each new estimate goes to the controller's
 ``switch_load_estimate`` after that step's ``compute``, :meth:`ControllerGroup.switch`); the
@@ -59,6 +60,8 @@ from ..interfaces import (
     check_batch_controller,
     check_batch_estimating,
     check_batch_finite,
+    check_measurement,
+    is_builtin,
 )
 from ..kernels import kernel
 from ..recorder import fill_truth_diagnostics
@@ -66,7 +69,7 @@ from ..results import ControlLimits
 from ..series import _SERIES_BY_NAME, LOOP_SERIES, SERIES
 from . import paper_step as ps
 from .build import Vehicle
-from .step import STATE_OBSERVATION_SIZE, observe_all
+from .step import STATE_OBSERVATION_SIZE, observe_all, observe_sensed
 
 X_ACTION = ps.X_ACTION  # a module constant for the compiled kernels
 
@@ -96,6 +99,29 @@ class ControllerGroup:
         self.logs: dict[str, np.ndarray] = {}
         self.active_pos = np.arange(self.n)
         self.all_active = True
+        self.sensors: list = [None] * self.n
+        """Per vehicle, sensors read from Python (``measure(q, v)``: yours, or a
+        :class:`~quadmanip.sensors.NoisySensors` a loop holds), or ``None``: the engine's
+        (perfect, or the noise an event turned on, :func:`~.step.observe_sensed`)."""
+        self._own_sensors: list[int] = []  # the positions with sensors read from Python
+
+    def set_sensors(self, position: int, sensors) -> None:
+        """Vehicle ``position`` reads through ``sensors`` (``None``: the engine's)."""
+        self.sensors[position] = sensors
+        self._own_sensors = [j for j, s in enumerate(self.sensors) if s is not None]
+
+    def _measure_own(self, data, positions) -> None:
+        """The measurements of the vehicles at ``positions`` with sensors read from Python
+        into their observation rows (what sensors of yours return is checked)."""
+        for j in positions:
+            sensors, n = self.sensors[j], int(self.rows[j])
+            meas = sensors.measure(data.q[n].copy(), data.v[n].copy())
+            if not is_builtin(sensors):
+                check_measurement(meas, sensors, 3)
+            row = self.obs[j]
+            row[0:3], row[3:6] = meas.position_world_m, meas.velocity_world_m_s
+            row[6:10], row[10:13] = meas.quat_wxyz, meas.rate_body_rad_s
+            row[13:16], row[16:19] = meas.arm_angles_rad, meas.arm_rates_rad_s
 
     def start(self, data) -> None:
         """Bind to the engine's ``data`` (every vehicle of the group has its row): the signal
@@ -109,6 +135,7 @@ class ControllerGroup:
         self.every = data.every[self.rows].copy()
         self.every_common = int(self.every[0]) if np.all(self.every == self.every[0]) else 0
         observe_all(data.q, data.v, self.rows, self.obs)
+        self._measure_own(data, self._own_sensors)
         estimate = np.array([veh.scenario.load_mass_estimate_initial_kg
                              for veh in self.vehicles], dtype=float)
         self.controller.initial_state(self.measurement, estimate, self.state)
@@ -132,11 +159,19 @@ class ControllerGroup:
         """The session's step ``k`` (``dt_s`` [s]): measure, compute, check, write the action
         rows and record the signals (see the module docstring)."""
         rows = self.rows
+        x, slot, cursor, noise = data.x, data.noise_slot, data.noise_cursor, data.noise_rows
         if self.all_active:
-            observe_all(data.q, data.v, rows, self.obs)
+            observe_sensed(data.q, data.v, x, slot, cursor, noise, rows, self.obs)
         else:  # the vehicles that stopped or ended keep their last measurement
-            observe_all(data.q, data.v, self.active_rows, self._obs_active)
+            observe_sensed(data.q, data.v, x, slot, cursor, noise, self.active_rows,
+                           self._obs_active)
             self.obs[self.active_pos] = self._obs_active
+        if self._own_sensors:
+            own = self._own_sensors
+            if not self.all_active:
+                active = set(self.active_pos.tolist())
+                own = [j for j in own if j in active]
+            self._measure_own(data, own)
         np.take(data.ref, rows, axis=0, out=self.ref_rows)
         cmd = self.command
         self.controller.compute(self.state, self.measurement, self.reference, dt_s, cmd)

@@ -247,6 +247,9 @@ class _Runner:
                                      veh.n_steps, model=veh.model)
         veh.factor_seen = None
         veh.sensors_seen = None
+        if veh.own_sensors is not None:  # a Python controller's loop reads its own sensors
+            veh.world.sensors = veh.sensors_seen = veh.own_sensors
+            veh.group.set_sensors(veh.position, veh.own_sensors)
         contact = _contact(self.plants[n])
         if contact is not None and contact.may_touch(veh.q, veh.v, veh.dt):
             self.near_ground.add(n)
@@ -476,20 +479,24 @@ class _Runner:
         """Vehicle ``n``'s sensors were set by an event at step ``k``: noisy sensors
         (:class:`~quadmanip.sensors.NoisySensors`) get a block of noise rows, drawn from
         their generator from this step on; ``None`` or
-        :class:`~quadmanip.sensors.PerfectSensors` mean perfect sensing. Sensors of yours
-        are refused (:class:`~quadmanip.errors.InterfaceError`): they fly in a loop of
-        their own (``ClosedLoop(..., sensors=...)``)."""
+        :class:`~quadmanip.sensors.PerfectSensors` mean perfect sensing; sensors of yours are
+        read from Python for a Python controller (:meth:`.outside.ControllerGroup.set_sensors`)
+        and refused for the built-in one (:class:`~quadmanip.errors.InterfaceError`: they fly
+        in a loop, ``ClosedLoop(..., sensors=...)``)."""
         d, veh = self.data, self.vehicles[n]
         sensors = veh.world.sensors
         veh.sensors_seen = sensors
-        if sensors is not None and type(sensors) not in (NoisySensors, PerfectSensors):
+        engine_read = sensors is None or type(sensors) in (NoisySensors, PerfectSensors)
+        if veh.group is not None:
+            veh.group.set_sensors(veh.position, None if engine_read else sensors)
+        elif not engine_read:
             raise InterfaceError(
                 f"an event set the sensors of {veh.scenario.name!r} to "
                 f"{type(sensors).__module__}.{type(sensors).__qualname__} at t = "
                 f"{k * veh.dt:.6g} s: the engine's vehicles read perfect sensors or "
                 "quadmanip.sensors.NoisySensors; sensors of your own fly in a loop "
                 "(simulate(scenario, loop=ClosedLoop(plant, controller, sensors=...)))")
-        if not isinstance(sensors, NoisySensors):
+        if type(sensors) is not NoisySensors:
             d.x[n, ps.X_NOISE_ON] = 0.0
             d.noise_slot[n] = -1
             veh.noise_refill_step = math.inf

@@ -55,6 +55,8 @@ from .paper_step import (
     O_SPEED,
     X_FACTOR,
     X_NOISE,
+    X_NOISE_ATT,
+    X_NOISE_ON,
     paper_control,
     sense,
     stop_screen,
@@ -63,8 +65,8 @@ from .paper_step import (
 
 __all__ = ["before_dynamics", "vehicle_time_s", "noise_all", "control_all", "begin_all",
            "stage_all", "final_all", "euler_final_all", "record_all", "STATE_OBSERVATION_SIZE",
-           "observe_all", "FLOAT_BLOCKS", "INT_BLOCKS", "float_shapes", "float_arrays",
-           "int_arrays", "stage_step", "rkmk4_end", "euler_end", "H_SIZE"]
+           "observe_all", "observe_sensed", "FLOAT_BLOCKS", "INT_BLOCKS", "float_shapes",
+           "float_arrays", "int_arrays", "stage_step", "rkmk4_end", "euler_end", "H_SIZE"]
 
 FLOAT_BLOCKS = ("p", "x", "ref", "true", "out", "q", "v", "m0", "m1", "nle", "work",
                 "ref_next", "cos_tilt_min", "max_distance_m", "max_body_rate_rad_s", "aero",
@@ -389,6 +391,19 @@ STATE_OBSERVATION_SIZE = 19
 
 
 @kernel
+def _observation(q, v, sensed, inp, out):
+    """One vehicle's observation row ``out`` (:func:`observe_all`) through
+    :func:`~.paper_step.sense` with the sensor row ``sensed`` (:data:`~.paper_step.X`: its
+    noise fields), ``inp`` a work row."""
+    sense(q, v, sensed, inp)
+    for i in range(13):
+        out[i] = inp[I_POS + i]
+    for i in range(3):
+        out[13 + i] = q[7 + i]
+        out[16 + i] = v[6 + i]
+
+
+@kernel
 def observe_all(q, v, rows, out):
     """The exact state of the vehicles ``rows`` as an agent reads it, into ``out[j]``
     (:data:`STATE_OBSERVATION_SIZE` floats per vehicle): position [m] (world), velocity [m/s]
@@ -399,9 +414,25 @@ def observe_all(q, v, rows, out):
     inp = np.zeros(FLIGHT_INPUTS)
     for j in range(len(rows)):
         n = rows[j]
-        sense(q[n], v[n], perfect, inp)
-        for i in range(13):
-            out[j, i] = inp[I_POS + i]
-        for i in range(3):
-            out[j, 13 + i] = q[n, 7 + i]
-            out[j, 16 + i] = v[n, 6 + i]
+        _observation(q[n], v[n], perfect, inp, out[j])
+
+
+@kernel
+def observe_sensed(q, v, x, noise_slot, noise_cursor, noise_rows, rows, out):
+    """As :func:`observe_all`, through each vehicle's sensors: one with noisy sensors
+    (``noise_slot[n]`` >= 0) reads the state with the noise its step's compiled call loads
+    (:func:`noise_all`: row ``noise_cursor[n]`` of its block, read here, not advanced), the
+    measurement of :class:`quadmanip.sensors.NoisySensors`; the others the exact state."""
+    sensed = np.zeros(NX)
+    inp = np.zeros(FLIGHT_INPUTS)
+    for j in range(len(rows)):
+        n = rows[j]
+        s = noise_slot[n]
+        sensed[X_NOISE_ON] = 0.0
+        if s >= 0:
+            sensed[X_NOISE_ON] = x[n, X_NOISE_ON]
+            sensed[X_NOISE_ATT] = x[n, X_NOISE_ATT]
+            c = noise_cursor[n]
+            for i in range(12):
+                sensed[X_NOISE + i] = noise_rows[s, c, i]
+        _observation(q[n], v[n], sensed, inp, out[j])

@@ -15,7 +15,6 @@ import argparse
 import numpy as np
 
 import quadmanip as qm
-from quadmanip import engine
 
 
 def _cases():
@@ -34,7 +33,6 @@ def main() -> None:
     print(f"quadmanip kernels: {qm.kernels.ACTIVE}")
     print(f"{'scenario':30s} {'per-component loop':>22s} {'engine':>18s}  max |Δq| (rel.)")
     for name, sc in _cases().items():
-        assert engine.engine_supports(sc, qm.ControllerConfig()) is None, name
         runs = {"loop": [], "engine": []}
         last = {}
         for i in range(args.repeat + 1):

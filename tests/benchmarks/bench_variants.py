@@ -19,7 +19,7 @@ import sys
 import time
 
 import quadmanip as qm
-from quadmanip import engine, kernels
+from quadmanip import kernels
 
 DEFAULT = ("dynamic_coupling", "geometric", "fault_aware")
 
@@ -38,7 +38,6 @@ def main(variants) -> None:
     print(f"{'variant':<20} {'per-component RTF':>18} {'engine RTF':>11} {'speed-up':>9}")
     for name in variants:
         sc = qm.load_scenario("paper").replace(controller=name)
-        assert engine.engine_supports(sc, qm.ControllerConfig()) is None, name
         warm = sc.replace(duration_s=2.0, arm_targets=(), disturbances=(), estimate_load=False)
         _rtf(warm, True)
         _rtf(warm, False)
