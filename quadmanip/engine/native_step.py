@@ -40,10 +40,11 @@ from .step import (
     H_NQ,
     H_NV,
     H_RKMK4,
+    I_COLS,
     before_dynamics,
-    block,
+    block_address,
     euler_end,
-    int_arrays,
+    int_block,
     rkmk4_end,
     stage_step,
 )
@@ -78,8 +79,8 @@ def native_before(F, I, H, n_crba, noise_rows, k, dt_s, n_threads, slot):
         n, nq, nv = I[H_N], I[H_NQ], I[H_NV]
         h = H.ctypes.data
         _crba_rows(n_crba, h + 8 * n * H_CRBA, h + 8 * n * H_MODEL0, h + 8 * n * H_MODEL1,
-                   block(F, I, B_Q).ctypes.data, nq, block(F, I, B_M0).ctypes.data,
-                   block(F, I, B_M1).ctypes.data, nv * nv, n_threads, PARALLEL_MIN, slot)
+                   block_address(F, I, B_Q), nq, block_address(F, I, B_M0),
+                   block_address(F, I, B_M1), nv * nv, n_threads, PARALLEL_MIN, slot)
     return before_dynamics(F, I, noise_rows, k, dt_s)
 
 
@@ -90,9 +91,9 @@ def _push_wrenches(F, I, H, X, XN, P, W, PF, count, slot):
     kinematics), then the forces' wrenches on their joints' LOCAL frames (``W``,
     :func:`~quadmanip.kernels.contact.external_wrench` of each, in order, as
     :meth:`quadmanip.plant.Plant._external_forces` sums them); ``PF`` flags the columns."""
-    cols = int_arrays(I)[7]
+    cols = int_block(I, I_COLS, I[H_BATCHED])
     nq = I[H_NQ]
-    q0 = block(F, I, B_QC).ctypes.data
+    q0 = block_address(F, I, B_QC)
     for j in range(count):
         n = cols[j]
         if XN[n] == 0:
@@ -114,9 +115,9 @@ def _aba(F, I, H, count, n_threads, slot, X, XN, P, W, PF):
     under external forces with them (:func:`_push_wrenches`)."""
     n, nq, nv = I[H_N], I[H_NQ], I[H_NV]
     _push_wrenches(F, I, H, X, XN, P, W, PF, count, slot)
-    _aba_columns(count, H.ctypes.data + 8 * n * H_COLUMN, block(F, I, B_QC).ctypes.data, nq,
-                 block(F, I, B_VC).ctypes.data, block(F, I, B_TAUC).ctypes.data,
-                 block(F, I, B_AC).ctypes.data, nv, n_threads, PARALLEL_MIN, slot,
+    _aba_columns(count, H.ctypes.data + 8 * n * H_COLUMN, block_address(F, I, B_QC), nq,
+                 block_address(F, I, B_VC), block_address(F, I, B_TAUC),
+                 block_address(F, I, B_AC), nv, n_threads, PARALLEL_MIN, slot,
                  PF.ctypes.data, W.ctypes.data, W.shape[1] * 6)
 
 

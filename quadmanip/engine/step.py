@@ -85,6 +85,9 @@ ABA columns, RKMK4 first; both filled to the header's counts; ``state_offset``: 
 plant's own ``q`` and ``v`` start in a vehicle's rows, 0 on a free flyer, 3 on the pivot
 bench, whose rows hold the free-flyer state with the base at O and still; ``root_dim``: the
 plant's root joint's dimension in ``v``, 6 or 3)."""
+I_FLAGS, I_COLS, I_OFFSET = (INT_BLOCKS.index(name) for name in ("flags", "cols",
+                                                                   "state_offset"))
+"""Indices of three int blocks (:func:`int_block`)."""
 H_N, H_NQ, H_NV, H_SAMPLES, H_AERO, H_ACTIVE, H_BATCHED, H_RKMK4 = range(8)
 """The header of ``I``: vehicles, nq, nv, log samples, aerodynamic coefficients per vehicle,
 active vehicles, batched vehicles (``cols``), of which RKMK4 (the first ones)."""
@@ -113,6 +116,21 @@ def shapes_of(I):
 def block(F, I, b):
     """Float block ``b`` of the arena, flat (``reshape(shapes_of(I)[b])``: its array)."""
     return F[I[H_F + b]:I[H_F + b + 1]]
+
+
+@kernel
+def block_address(F, I, b):
+    """The address of float block ``b``'s first float (what :func:`block` views, without
+    making the view: a view costs about 25 ns in compiled code)."""
+    return F.ctypes.data + 8 * I[H_F + b]
+
+
+@kernel
+def int_block(I, i, count):
+    """The first ``count`` ints of int block ``i`` (:data:`INT_BLOCKS`), one view (what
+    :func:`int_arrays` gives with the nine others)."""
+    b = H_SIZE + i * I[H_N]
+    return I[b:b + count]
 
 
 @kernel
@@ -229,7 +247,7 @@ def stage_step(F, I, stage, c):
     """RKMK4 stage ``stage + 1`` of the batched RKMK4 vehicles on the arena, from the ABA
     columns: :func:`stage_all` (``c`` [s]: h/2, h/2, h)."""
     s = shapes_of(I)
-    cols = int_arrays(I)[7][:I[H_RKMK4]]  # the batched columns, the RKMK4 ones first
+    cols = int_block(I, I_COLS, I[H_RKMK4])  # the batched columns, the RKMK4 ones first
     stage_all(block(F, I, B_WORK).reshape(s[B_WORK]), block(F, I, B_AC).reshape(s[B_AC]),
               stage, c, cols, block(F, I, B_QC).reshape(s[B_QC]),
               block(F, I, B_VC).reshape(s[B_VC]), block(F, I, B_TAUC).reshape(s[B_TAUC]))
@@ -253,9 +271,9 @@ def euler_end(F, I, h):
 @kernel
 def _end(F, I, h, euler):
     s = shapes_of(I)
-    n_rk = I[H_RKMK4]
-    (_every, _count, flags, _slot, _cursor, _k0, _idx, cols, offset, _root_dim
-     ) = int_arrays(I)
+    n, n_rk = I[H_N], I[H_RKMK4]
+    flags, offset = int_block(I, I_FLAGS, n), int_block(I, I_OFFSET, n)
+    cols = int_block(I, I_COLS, I[H_BATCHED])
     work, acr = block(F, I, B_WORK).reshape(s[B_WORK]), block(F, I, B_AC).reshape(s[B_AC])
     q, v = block(F, I, B_Q).reshape(s[B_Q]), block(F, I, B_V).reshape(s[B_V])
     ref_next = block(F, I, B_REF_NEXT).reshape(s[B_REF_NEXT])
