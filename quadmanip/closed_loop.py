@@ -36,11 +36,11 @@ from .interfaces import (
     Reference,
     check_command,
     check_component,
-    check_estimate,
     check_log_signals,
     check_measurement,
     check_plant_step,
     controller_options,
+    estimator_sample,
     is_builtin,
 )
 from .plant import ExternalForce, PlantInput, check_time_step
@@ -229,16 +229,14 @@ class ClosedLoop:
         est_state = state.estimator
         estimate_kg, switched = state.load_mass_estimate_kg, state.load_switched
         if self.estimator is not None:
-            est_state = self.estimator.update(
-                est_state, state.step_index * dt_s, command.thrust_N, meas
-            )
-            estimate = self.estimator.estimate(est_state)
-            if estimate is not None and (not switched or estimate != estimate_kg):
-                estimate = check_estimate(estimate, self.estimator)
+            est_state, estimate = estimator_sample(
+                self.estimator, est_state, state.step_index * dt_s, command.thrust_N, meas,
+                switched, estimate_kg)
+            if estimate is not None:
                 ctrl_state = self.controller.switch_load_estimate(
                     ctrl_state, estimate, meas, reference
                 )
-                estimate_kg, switched = float(estimate), True
+                estimate_kg, switched = estimate, True
         return command, LoopState(
             state.step_index, ctrl_state, est_state, state.rotor_speed_rad_s, estimate_kg, switched
         )

@@ -53,6 +53,7 @@ __all__ = [
     "check_measurement",
     "check_plant_step",
     "check_estimate",
+    "estimator_sample",
     "Signal",
     "BatchMeasurement",
     "BatchReference",
@@ -379,6 +380,22 @@ def check_measurement(measurement: Any, sensors: Any, n_arm: int = 3) -> Measure
                         ("arm_angles_rad", (n_arm,)), ("arm_rates_rad_s", (n_arm,))):  # fmt: skip
         array(f"{where}: Measurement.{name}", getattr(measurement, name), shape, InterfaceError)
     return measurement
+
+
+def estimator_sample(estimator: Any, state: Any, t_s: float, thrust_N: float,
+                     measurement: Measurement, switched: bool, estimate_kg: float):
+    """One sample of a load estimator and the rule of its hand-over to the controller:
+    ``(state, new)``, its state after the sample at ``t_s`` [s] of the commanded collective
+    thrust ``thrust_N`` [N], and the estimate [kg] to hand over now (checked,
+    :func:`check_estimate`), or ``None``: none yet, or the one the controller has
+    (``estimate_kg`` once ``switched``). The per-component loop
+    (:meth:`quadmanip.closed_loop.ClosedLoop.commands`) and the engine's Python controllers
+    (:class:`quadmanip.engine.outside.ControllerGroup`) both follow it."""
+    state = estimator.update(state, t_s, thrust_N, measurement)
+    estimate = estimator.estimate(state)
+    if estimate is None or (switched and estimate == estimate_kg):
+        return state, None
+    return state, float(check_estimate(estimate, estimator))
 
 
 ESTIMATE_RANGE_KG = (0.0, 100.0)

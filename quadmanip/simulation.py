@@ -4,9 +4,9 @@
 :func:`simulate` flies the scenario's built-in controller on the engine's compiled step
 (every variant, sensor noise, both integrators and the pivot bench included), with your
 events (``events``) and your plant (``plant_factory``) if given; a loop of your own
-(``loop``) flies on it too when :func:`engine_takes_loop` (your controller, sensors and
-plant, the window estimator), and otherwise (an estimator of your own, quadmanip's
-controller objects in a loop) as a vehicle of Python
+(``loop``) flies on it too when :func:`engine_takes_loop` (your controller, sensors,
+estimator and plant), and otherwise (quadmanip's controller objects in a loop: the reference
+the compiled laws are tested against) as a vehicle of Python
 components (:class:`quadmanip.engine.components.ComponentVehicle`, the per-component loop)
 on the same runner: one clock, one timing rule for references and events, one stop rule
 (:func:`stop_cause`). Both return a :class:`~quadmanip.results.SimulationResult`; plotting
@@ -204,13 +204,14 @@ def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParam
     of yours of the same vehicle (e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`: its own
     step, :attr:`~quadmanip.engine.build.Vehicle.own_plant`); its sensors any (perfect and
     the scenario's noise compiled, others read from Python each step:
-    :attr:`~quadmanip.engine.build.Vehicle.own_sensors`); its load estimator none or the
-    window estimator :func:`build_closed_loop` gives it
-    (:class:`~quadmanip.estimation.thrust_average.ThrustAverageEstimator` at the model's g:
-    the compiled estimator, its estimates handed to the controller's
-    ``switch_load_estimate``); and its controller declares none of the series the loop
-    records itself. Other loops (an estimator of your own) fly as Python components, and so
-    do quadmanip's own controllers in a loop (the per-component loop of
+    :attr:`~quadmanip.engine.build.Vehicle.own_sensors`); its load estimator any (the window
+    estimator :func:`build_closed_loop` gives it,
+    :class:`~quadmanip.estimation.thrust_average.ThrustAverageEstimator` at the model's g,
+    compiled; others run from Python each step,
+    :attr:`~quadmanip.engine.build.Vehicle.own_estimator`), its estimates handed to the
+    controller's ``switch_load_estimate``; and its controller declares none of the series
+    the loop records itself. Other loops fly as Python components, and so do quadmanip's own
+    controllers in a loop (the per-component loop of
     their objects: the reference the engine's compiled laws are tested against)."""
     from .interfaces import is_builtin
     from .series import LOOP_SERIES
@@ -218,7 +219,7 @@ def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParam
     plant, model = loop.plant, loop.plant.model
     own = not isinstance(plant, Plant)
     if (is_builtin(loop.controller) or (type(plant) is not Plant and not own)
-            or not _window_or_none(loop) or model.root != scenario.plant
+            or model.root != scenario.plant
             or set(loop.log_signals) & set(LOOP_SERIES)):
         return False
     try:
@@ -602,11 +603,13 @@ def _outside_vehicles(builder, members, scenarios, configs, loops, controller, p
             [_outside_config(configs[i], loops[i].motor_time_constant_s) for i in indices],
             [loops[i].allocation for i in indices],
             [_plant_world(loops[i].plant) for i in indices],
-            [loops[i].estimator for i in indices])
+            [loops[i].estimator if _window_or_none(loops[i]) else None for i in indices])
         for i, vehicle in zip(indices, vehicles, strict=True):
             if not isinstance(loops[i].plant, Plant):  # a plant of yours steps it
                 vehicle.own_plant = loops[i].plant
             if type(loops[i].sensors) is not PerfectSensors:  # read from Python each step
                 vehicle.own_sensors = loops[i].sensors
+            if not _window_or_none(loops[i]):  # an estimator of yours, run from Python
+                vehicle.own_estimator = loops[i].estimator
         out.update(zip(indices, vehicles, strict=True))
     return out

@@ -134,14 +134,10 @@ def test_loops_the_engine_does_not_take_fly_as_python_components():
     params = qm.VehicleParams()
     model = qm.QuadManipModel.from_params()
     assert not engine_takes_loop(ClosedLoop(_OwnPlant(model), HoverPD()), scenario, params)
-    from quadmanip.estimation.thrust_average import ThrustAverageEstimator
+    class Declares(HoverPD):
+        log_signals = ("rotor_speed_rad_s",)  # a series the loop records itself
 
-    class OwnEstimator(ThrustAverageEstimator):
-        """An estimator of yours (the window one, under another name)."""
-
-    assert not engine_takes_loop(
-        ClosedLoop(qm.Plant(model), HoverPD(),
-                   OwnEstimator((0.01, 0.02), 0.03, 0.68)), scenario, params)
+    assert not engine_takes_loop(ClosedLoop(qm.Plant(model), Declares()), scenario, params)
     other = qm.Plant(model, rotor_gyroscopic=False)
     assert not engine_takes_loop(ClosedLoop(other, HoverPD()), scenario, params)
     # quadmanip's own controllers in a loop keep their per-component flight

@@ -127,3 +127,61 @@ def test_your_controller_on_the_pivot_bench_flies_on_the_engine_as_its_loop_of_c
     for name in ("q", "v", "thrust_cmd_N", "arm_torque_Nm"):
         assert np.array_equal(getattr(ours, name), getattr(reference, name)), name
     assert np.abs(ours.q[:, 4:] - ours.q[0, 4:]).max() > 0.1  # the arm moved
+
+
+class WindowOfYours:
+    """A load estimator of one's own: the window estimator's law under another type, with its
+    unclipped estimate (run from Python on the engine)."""
+
+    def __init__(self, window) -> None:
+        self.window = window
+
+    def initial_state(self):
+        return self.window.initial_state()
+
+    def update(self, state, t_s, thrust_N, measurement):
+        return self.window.update(state, t_s, thrust_N, measurement)
+
+    def estimate(self, state):
+        return self.window.estimate(state)
+
+    def unclipped_estimate(self, state):
+        return self.window.unclipped_estimate(state)
+
+
+def _estimating_loop(kind: str, sc):
+    from test_outside_controller import _HoverWithEstimate
+
+    from quadmanip.estimation.online import OnlineLoadEstimator
+    from quadmanip.simulation import build_closed_loop
+
+    loop = build_closed_loop(sc, controller=_HoverWithEstimate())
+    estimator = (WindowOfYours(loop.estimator) if kind == "yours"
+                 else OnlineLoadEstimator(_HoverWithEstimate.mass_without_load_kg, 9.81))
+    return ClosedLoop(loop.plant, loop.controller, estimator)
+
+
+@pytest.mark.parametrize("kind", ["yours", "online"])
+def test_an_estimator_of_yours_runs_on_the_engine_as_on_its_loop_of_components(kind):
+    """A load estimator of one's own (and the online one, not compiled for a controller of
+    one's own) runs from Python after each compute on the engine: the per-component loop's
+    flight, estimates and unclipped estimates to the bit, alone and as rows of a batch."""
+    sc = qm.Scenario(name="estimating", duration_s=11.0)  # window [6, 10) s, switch at 10 s
+    loop = _estimating_loop(kind, sc)
+    assert engine_takes_loop(loop, sc, qm.VehicleParams())
+    batch = qm.simulate_batch([sc, sc.replace(initial=qm.scenario.InitialState(
+        position_world_m=(0.0, 0.0, 0.05)))], loops=[loop, _estimating_loop(kind, sc)])
+    parts = ComponentVehicle(sc, _estimating_loop(kind, sc))
+    engine.fly([parts])
+    reference = parts.result(0.0)
+    for name in ("q", "thrust_cmd_N", "load_mass_estimate_kg",
+                 "load_mass_estimate_unclipped_kg"):
+        assert np.array_equal(getattr(batch[0], name), getattr(reference, name),
+                              equal_nan=True), name
+    estimate = batch[0].load_mass_estimate_kg
+    assert estimate[0] == 0.0 and abs(estimate[-1] - 0.110) < 0.02  # it reached the truth
+    if kind == "yours":  # the window's: handed at 10 s, its unclipped value recorded since
+        t = batch[0].t_s
+        assert np.all(estimate[t < 10.0 - 1e-9] == 0.0)
+        assert np.isfinite(batch[0].load_mass_estimate_unclipped_kg[t > 10.0 + 1e-9]).all()
+    assert not np.array_equal(batch[1].q, batch[0].q)

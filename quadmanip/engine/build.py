@@ -76,6 +76,11 @@ class Vehicle:
     vehicle of a Python controller (:class:`~.outside.OutsideVehicle`); ``None``: the
     engine's (perfect, or the scenario's noise)."""
 
+    own_estimator = None
+    """A load estimator of a loop of yours run from Python each step, for a vehicle of a
+    Python controller (:meth:`~.outside.ControllerGroup.set_estimator`); ``None``: none, or
+    the compiled window estimator."""
+
     own_plant = None
     """A plant of yours (:class:`~quadmanip.interfaces.PlantInterface`, e.g.
     :class:`~quadmanip.mujoco_plant.MujocoPlant`) that takes this vehicle's plant steps, one

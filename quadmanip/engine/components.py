@@ -1,5 +1,7 @@
-"""A vehicle of Python components in the engine's runner: your controller, plant, sensors,
-estimator or events (a :class:`~quadmanip.closed_loop.ClosedLoop`).
+"""A vehicle of Python components in the engine's runner (a
+:class:`~quadmanip.closed_loop.ClosedLoop`): the loops the engine does not take
+(:func:`quadmanip.simulation.engine_takes_loop`), chiefly quadmanip's own controller objects
+in a loop, the per-component reference the compiled laws are tested against.
 
 :class:`ComponentVehicle` takes one step per call of :meth:`~ComponentVehicle.step`, on the
 runner's clock (step ``k`` at ``t = k · dt_s``), with the runner's timing rule for events

@@ -22,9 +22,10 @@ each :class:`ControllerGroup` (one controller and its rows):
    logs at the recorded steps (the engine's ``every`` and ``count``).
 
 What such a vehicle takes: any sensors; no load estimator (its estimate stays at the
-scenario's ``load_mass_estimate_initial_kg``) or the loop's window estimator (the compiled one
-of the built-in laws on the controller's thrust; each new estimate goes to the controller's
-``switch_load_estimate`` after that step's ``compute``, :meth:`ControllerGroup.switch`); the
+scenario's ``load_mass_estimate_initial_kg``), the loop's window estimator (the compiled one
+of the built-in laws on the controller's thrust) or an estimator of yours (run from Python:
+:meth:`ControllerGroup.set_estimator`), each new estimate going to the controller's
+``switch_load_estimate`` after that step's ``compute`` (:meth:`ControllerGroup.switch`); the
 engine's plant (free flyer) in the world of the loop's plant (its integrator, ground and air:
 a ``Plant(model)`` has no ground, whatever the scenario says, as on the per-component loop), a
 plant of yours (:attr:`~.build.Vehicle.own_plant`) or, for a batch controller, the scenario's;
@@ -61,6 +62,7 @@ from ..interfaces import (
     check_batch_estimating,
     check_batch_finite,
     check_measurement,
+    estimator_sample,
     is_builtin,
 )
 from ..kernels import kernel
@@ -104,6 +106,21 @@ class ControllerGroup:
         :class:`~quadmanip.sensors.NoisySensors` a loop holds), or ``None``: the engine's
         (perfect, or the noise an event turned on, :func:`~.step.observe_sensed`)."""
         self._own_sensors: list[int] = []  # the positions with sensors read from Python
+        self.estimators: list = [None] * self.n
+        """Per vehicle, a load estimator of yours run from Python after each ``compute``
+        (:meth:`set_estimator`), or ``None`` (none, or the compiled window estimator)."""
+        self._own_estimators: list[int] = []
+        self._est = {}  # position -> [state, switched, estimate [kg], unclipped reader]
+        self._handed: list[tuple[int, float]] = []  # this step's hand-overs (position, kg)
+        self._unclipped: dict[int, float] = {}  # this step's unclipped estimates [kg]
+
+    def set_estimator(self, position: int, estimator) -> None:
+        """Vehicle ``position`` runs ``estimator`` (a load estimator of yours) from Python:
+        after each step's ``compute``, a sample of the controller's thrust and measurement,
+        its new estimates handed to the controller (:func:`~quadmanip.interfaces.
+        estimator_sample`, the per-component loop's rule)."""
+        self.estimators[position] = estimator
+        self._own_estimators = [j for j, e in enumerate(self.estimators) if e is not None]
 
     def set_sensors(self, position: int, sensors) -> None:
         """Vehicle ``position`` reads through ``sensors`` (``None``: the engine's)."""
@@ -136,6 +153,11 @@ class ControllerGroup:
         self.every_common = int(self.every[0]) if np.all(self.every == self.every[0]) else 0
         observe_all(data.q, data.v, self.rows, self.obs)
         self._measure_own(data, self._own_sensors)
+        for j in self._own_estimators:  # as the per-component loop, once a run
+            estimator = self.estimators[j]
+            self._est[j] = [estimator.initial_state(), False,
+                            float(self.vehicles[j].scenario.load_mass_estimate_initial_kg),
+                            getattr(estimator, "unclipped_estimate", None)]
         estimate = np.array([veh.scenario.load_mass_estimate_initial_kg
                              for veh in self.vehicles], dtype=float)
         self.controller.initial_state(self.measurement, estimate, self.state)
@@ -179,8 +201,50 @@ class ControllerGroup:
         if write_actions(data.x, rows, self.active_pos, cmd.thrust_N, cmd.torque_body_Nm,
                          cmd.arm_torque_Nm) >= 0:  # a vehicle still flying: not finite
             check_batch_finite(cmd, self.controller, self.active_pos)
+        if self._own_estimators:
+            self._sample_estimators(data, k, dt_s)
         if self.logs:
             self._record(data, k)
+
+    def _sample_estimators(self, data, k: int, dt_s: float) -> None:
+        """This step's sample of each estimator of yours (vehicles still flying), at the
+        vehicle's time; each new estimate handed to the controller now (its state after this
+        step's ``compute``), to the row after the step's compiled call (:meth:`after_control`:
+        the step records the estimate it was computed with)."""
+        active = set(self.active_pos.tolist()) if not self.all_active else None
+        for j in self._own_estimators:
+            if active is not None and j not in active:
+                continue
+            est = self._est[j]
+            read = est[3]
+            unclipped = None if read is None else read(est[0])
+            self._unclipped[j] = math.nan if unclipped is None else float(unclipped)
+            n = int(self.rows[j])
+            t_s = (k - int(data.k0[n])) * dt_s  # the vehicle's own time (step.vehicle_time_s)
+            meas = self.measurement.row(j)
+            est[0], new = estimator_sample(self.estimators[j], est[0], t_s,
+                                           float(self.command.thrust_N[j]), meas, est[1],
+                                           est[2])
+            if new is not None:
+                self.switch([j], [new])
+                est[1], est[2] = True, new
+                self._handed.append((j, new))
+
+    def after_control(self, data, k: int) -> None:
+        """After the step's compiled call: the hand-overs of the estimators of yours into
+        their rows (the estimate the next step records) and this step's unclipped estimates
+        into the step's outputs and, where the step was recorded, its log row."""
+        x, out, log_out = data.x, data.out, data.log_out
+        for j, new in self._handed:
+            n = int(self.rows[j])
+            x[n, ps.X_LOAD], x[n, ps.X_SWITCHED] = new, 1.0
+        self._handed.clear()
+        for j, value in self._unclipped.items():
+            n = int(self.rows[j])
+            out[n, ps.O_LOAD_UNCLIPPED] = value
+            if (k - int(data.k0[n])) % int(data.every[n]) == 0 and data.count[n] > 0:
+                log_out[n, data.count[n] - 1, ps.O_LOAD_UNCLIPPED] = value
+        self._unclipped.clear()
 
     def _record(self, data, k: int) -> None:
         """The signals of the vehicles that record the session's step ``k`` (as the
@@ -352,6 +416,8 @@ class OutsideControl:
                 data.m1[n] = pin.crba(c1, e1, data.q[n])
             group.start(data)
         self._n_active = len(run.active)
+        self.estimating = [g for g in self.groups if g._own_estimators]
+        """The groups with estimators of yours (:meth:`after_control` runs for them)."""
 
     @classmethod
     def of(cls, run):
@@ -372,6 +438,13 @@ class OutsideControl:
         for group in self.groups:
             if group.all_active or len(group.active_pos):
                 group.step(data, k, dt_s)
+
+    def after_control(self, k: int) -> None:
+        """After the step's compiled call: the groups' estimators of yours
+        (:meth:`ControllerGroup.after_control`)."""
+        data = self.run.data
+        for group in self.estimating:
+            group.after_control(data, k)
 
     def refuse_restart(self, n: int) -> None:
         """A row of a group cannot take another vehicle (its controller holds its state)."""

@@ -250,6 +250,8 @@ class _Runner:
         if veh.own_sensors is not None:  # a Python controller's loop reads its own sensors
             veh.world.sensors = veh.sensors_seen = veh.own_sensors
             veh.group.set_sensors(veh.position, veh.own_sensors)
+        if veh.own_estimator is not None:  # and runs its own load estimator
+            veh.group.set_estimator(veh.position, veh.own_estimator)
         contact = _contact(self.plants[n])
         if contact is not None and contact.may_touch(veh.q, veh.v, veh.dt):
             self.near_ground.add(n)
@@ -937,6 +939,8 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
     if run.native:
         switch = run.ns.native_before(d.F, d.I, run.H, run.n_crba, d.noise_rows, k, h,
                                       n_threads, run.slot)
+        if run.outside is not None and run.outside.estimating:
+            run.outside.after_control(k)
         _native_rest(run, built, k, h, c, n_threads, switch, on_sample, sample_row)
         return
     for c0, e0, c1, e1, q, m0, m1 in run.crba_rows:  # the controllers' inertia at 0 and 1 kg
@@ -945,6 +949,8 @@ def _engine_step(run, built, k, h, c, n_threads, on_sample, sample_row,
     F, I = d.F, d.I
     if st.before_dynamics(F, I, d.noise_rows, k, h):
         run.switch_loads(built)
+    if run.outside is not None and run.outside.estimating:
+        run.outside.after_control(k)
     if sample_row is not None:
         on_sample((k - int(d.k0[sample_row])) * h, d.q[sample_row].copy())
     n_flagged = 0
