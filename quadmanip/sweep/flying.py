@@ -94,18 +94,17 @@ def fly_chunk(
 ) -> list[dict[str, Any]]:
     """Fly some flights; one row (dict) per flight.
 
-    ``batched``: fly together, with :func:`quadmanip.batch.simulate_batch`, the flights it
-    models (same time step; no sensor noise, no motor lag), the others one by one with
+    ``batched``: fly them together, with :func:`quadmanip.batch.simulate_batch` (one batch per
+    time step; the engine flies every scenario), else one by one with
     :func:`quadmanip.simulate`. This is the task a sweep sends to an executor (a module-level
     function, so that process pools and Dask workers can import it).
     """
     results: dict[int, SimulationResult] = {}
     if batched:
-        from ..batch import batch_supports, simulate_batch
+        from ..batch import simulate_batch
 
-        together = [f for f in flights if batch_supports(f[2], f[3]) is None]
         by_dt: dict[float, list] = {}
-        for f in together:
+        for f in flights:
             by_dt.setdefault(f[2].dt_s, []).append(f)
         for group in by_dt.values():
             batch = simulate_batch([f[2] for f in group], [f[3] for f in group])
