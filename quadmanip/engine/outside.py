@@ -54,6 +54,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..interfaces import (
+    MEASUREMENT_COLUMNS,
     BatchCommand,
     BatchMeasurement,
     BatchReference,
@@ -71,7 +72,7 @@ from ..results import ControlLimits
 from ..series import _SERIES_BY_NAME, LOOP_SERIES, SERIES
 from . import paper_step as ps
 from .build import Vehicle
-from .step import STATE_OBSERVATION_SIZE, observe_all, observe_sensed
+from .step import STATE_OBSERVATION_SIZE, observe_all, observe_sensed, vehicle_time_s
 
 X_ACTION = ps.X_ACTION  # a module constant for the compiled kernels
 
@@ -110,6 +111,8 @@ class ControllerGroup:
         """Per vehicle, a load estimator of yours run from Python after each ``compute``
         (:meth:`set_estimator`), or ``None`` (none, or the compiled window estimator)."""
         self._own_estimators: list[int] = []
+        self._sensors_active: list[int] = []  # of those, the vehicles still flying
+        self._estimators_active: list[int] = []
         self._est = {}  # position -> [state, switched, estimate [kg], unclipped reader]
         self._handed: list[tuple[int, float]] = []  # this step's hand-overs (position, kg)
         self._unclipped: dict[int, float] = {}  # this step's unclipped estimates [kg]
@@ -121,11 +124,20 @@ class ControllerGroup:
         estimator_sample`, the per-component loop's rule)."""
         self.estimators[position] = estimator
         self._own_estimators = [j for j, e in enumerate(self.estimators) if e is not None]
+        self._own_active()
 
     def set_sensors(self, position: int, sensors) -> None:
         """Vehicle ``position`` reads through ``sensors`` (``None``: the engine's)."""
         self.sensors[position] = sensors
         self._own_sensors = [j for j, s in enumerate(self.sensors) if s is not None]
+        self._own_active()
+
+    def _own_active(self) -> None:
+        """The positions still flying with sensors / an estimator read from Python (set when
+        either list or the vehicles still flying change, not per step)."""
+        active = set(self.active_pos.tolist())
+        self._sensors_active = [j for j in self._own_sensors if j in active]
+        self._estimators_active = [j for j in self._own_estimators if j in active]
 
     def _measure_own(self, data, positions) -> None:
         """The measurements of the vehicles at ``positions`` with sensors read from Python
@@ -136,9 +148,8 @@ class ControllerGroup:
             if not is_builtin(sensors):
                 check_measurement(meas, sensors, 3)
             row = self.obs[j]
-            row[0:3], row[3:6] = meas.position_world_m, meas.velocity_world_m_s
-            row[6:10], row[10:13] = meas.quat_wxyz, meas.rate_body_rad_s
-            row[13:16], row[16:19] = meas.arm_angles_rad, meas.arm_rates_rad_s
+            for name, a, b in MEASUREMENT_COLUMNS:
+                row[a:b] = getattr(meas, name)
 
     def start(self, data) -> None:
         """Bind to the engine's ``data`` (every vehicle of the group has its row): the signal
@@ -169,13 +180,18 @@ class ControllerGroup:
         self.active_rows = self.rows[self.active_pos]
         self.all_active = len(pos) == self.n
         self._obs_active = np.zeros((len(pos), STATE_OBSERVATION_SIZE))
+        self._own_active()
 
-    def switch(self, positions, load_mass_estimate_kg) -> None:
+    def switch(self, data, positions, load_mass_estimate_kg) -> None:
         """Hand the load estimates [kg] of this step to the controller for its vehicles at
-        ``positions`` (after this step's ``compute``, with its measurement and reference)."""
+        ``positions`` (after this step's ``compute``, with its measurement and reference) and
+        to their rows of ``data`` (the estimate the next step records)."""
         self.controller.switch_load_estimate(self.state, np.asarray(positions, dtype=np.int64),
                                              np.asarray(load_mass_estimate_kg, dtype=float),
                                              self.measurement, self.reference)
+        for j, mass_kg in zip(positions, load_mass_estimate_kg, strict=True):
+            n = int(self.rows[j])
+            data.x[n, ps.X_LOAD], data.x[n, ps.X_SWITCHED] = mass_kg, 1.0
 
     def step(self, data, k: int, dt_s: float) -> None:
         """The session's step ``k`` (``dt_s`` [s]): measure, compute, check, write the action
@@ -188,12 +204,8 @@ class ControllerGroup:
             observe_sensed(data.q, data.v, x, slot, cursor, noise, self.active_rows,
                            self._obs_active)
             self.obs[self.active_pos] = self._obs_active
-        if self._own_sensors:
-            own = self._own_sensors
-            if not self.all_active:
-                active = set(self.active_pos.tolist())
-                own = [j for j in own if j in active]
-            self._measure_own(data, own)
+        if self._sensors_active:
+            self._measure_own(data, self._sensors_active)
         np.take(data.ref, rows, axis=0, out=self.ref_rows)
         cmd = self.command
         self.controller.compute(self.state, self.measurement, self.reference, dt_s, cmd)
@@ -201,32 +213,27 @@ class ControllerGroup:
         if write_actions(data.x, rows, self.active_pos, cmd.thrust_N, cmd.torque_body_Nm,
                          cmd.arm_torque_Nm) >= 0:  # a vehicle still flying: not finite
             check_batch_finite(cmd, self.controller, self.active_pos)
-        if self._own_estimators:
+        if self._estimators_active:
             self._sample_estimators(data, k, dt_s)
         if self.logs:
             self._record(data, k)
 
     def _sample_estimators(self, data, k: int, dt_s: float) -> None:
         """This step's sample of each estimator of yours (vehicles still flying), at the
-        vehicle's time; each new estimate handed to the controller now (its state after this
-        step's ``compute``), to the row after the step's compiled call (:meth:`after_control`:
-        the step records the estimate it was computed with)."""
-        active = set(self.active_pos.tolist()) if not self.all_active else None
-        for j in self._own_estimators:
-            if active is not None and j not in active:
-                continue
+        vehicle's time; each new estimate is handed over after the step's compiled call
+        (:meth:`after_control`: the step records the estimate it was computed with)."""
+        for j in self._estimators_active:
             est = self._est[j]
             read = est[3]
             unclipped = None if read is None else read(est[0])
             self._unclipped[j] = math.nan if unclipped is None else float(unclipped)
             n = int(self.rows[j])
-            t_s = (k - int(data.k0[n])) * dt_s  # the vehicle's own time (step.vehicle_time_s)
+            t_s = vehicle_time_s(k, int(data.k0[n]), dt_s)
             meas = self.measurement.row(j)
             est[0], new = estimator_sample(self.estimators[j], est[0], t_s,
                                            float(self.command.thrust_N[j]), meas, est[1],
                                            est[2])
             if new is not None:
-                self.switch([j], [new])
                 est[1], est[2] = True, new
                 self._handed.append((j, new))
 
@@ -234,11 +241,10 @@ class ControllerGroup:
         """After the step's compiled call: the hand-overs of the estimators of yours into
         their rows (the estimate the next step records) and this step's unclipped estimates
         into the step's outputs and, where the step was recorded, its log row."""
-        x, out, log_out = data.x, data.out, data.log_out
-        for j, new in self._handed:
-            n = int(self.rows[j])
-            x[n, ps.X_LOAD], x[n, ps.X_SWITCHED] = new, 1.0
-        self._handed.clear()
+        out, log_out = data.out, data.log_out
+        if self._handed:
+            self.switch(data, [j for j, _ in self._handed], [kg for _, kg in self._handed])
+            self._handed.clear()
         for j, value in self._unclipped.items():
             n = int(self.rows[j])
             out[n, ps.O_LOAD_UNCLIPPED] = value

@@ -369,9 +369,8 @@ class _Runner:
             if veh.group is None:
                 veh.switch_load(ps.paper_switch, d.p[n], d.x[n], d.q[n], d.v[n], d.ref[n],
                                 d.m0[n], d.m1[n], d.nle[n], estimate)
-            else:  # a Python controller takes it (engine.outside); the row keeps it
-                veh.group.switch([veh.position], [estimate])
-                d.x[n, ps.X_LOAD], d.x[n, ps.X_SWITCHED] = estimate, 1.0
+            else:  # a Python controller takes it (engine.outside), and its row
+                veh.group.switch(d, [veh.position], [estimate])
 
     def _handle(self, model) -> int | None:
         """The native library's handle of the ``pin.Model`` ``model`` (None: not rebuilt)."""
