@@ -16,8 +16,8 @@ Layout of the package (one concept per module):
   estimator, event) and the data passed between them;
 * :mod:`quadmanip.sensors`, :mod:`quadmanip.events`: sensors; pushes, gusts, rotor faults, load
   changes and noise as event objects;
-* :mod:`quadmanip.closed_loop`: controller → allocation/motors → world step, each replaceable;
-* :mod:`quadmanip.recorder`: the preallocated recorder of a run;
+* :mod:`quadmanip.closed_loop`: a loop of your parts (controller, estimator, sensors, mixer,
+  motors, plant), flown on the engine;
 * :mod:`quadmanip.scenario`: scenarios as data (TOML), built-in ``paper`` and fault cases;
 * :mod:`quadmanip.simulation`: the runner, returning a :class:`SimulationResult`;
 * :mod:`quadmanip.results`, :mod:`quadmanip.targets`, :mod:`quadmanip.outputs`: results, metrics,
@@ -40,7 +40,7 @@ from .errors import (
 )
 
 if TYPE_CHECKING:  # what the names are, for type checkers and editors
-    from .closed_loop import ClosedLoop, LoopReference, StepLog
+    from .closed_loop import ClosedLoop
     from .control import AttitudeGains, PaperController, PositionGains
     from .control.arm_servo import ArmServo, ArmServoGains
     from .control.flight import FlightController
@@ -56,7 +56,7 @@ if TYPE_CHECKING:  # what the names are, for type checkers and editors
     from .urdf import build_urdf, default_urdf_path, urdf_string, write_urdf
 
 _LAZY = {
-    "ClosedLoop": "closed_loop", "LoopReference": "closed_loop", "StepLog": "closed_loop",
+    "ClosedLoop": "closed_loop",
     "AttitudeGains": "control", "PaperController": "control", "PositionGains": "control",
     "ArmServo": "control.arm_servo", "ArmServoGains": "control.arm_servo",
     "FlightController": "control.flight",
@@ -121,8 +121,6 @@ __all__ = [
     "urdf_string",
     "write_urdf",
     "ClosedLoop",
-    "LoopReference",
-    "StepLog",
     "AttitudeGains",
     "PositionGains",
     "ArmServo",

@@ -136,7 +136,7 @@ class Controller(Protocol):
     """A controller of the whole vehicle (flight and arm).
 
     ``log_signals`` names the recorded series (of :data:`quadmanip.results.SERIES`) that
-    :attr:`Command.log` fills; the recorder leaves the others at NaN / False.
+    :attr:`Command.log` fills; the others stay NaN / False.
 
     Two attributes are optional, with the defaults of :class:`ControllerOptions`:
     ``mass_without_load_kg`` and ``torque_limit_body_Nm``. The loops read them once, through
@@ -315,19 +315,25 @@ def check_plant_step(out: Any, plant: Any, nq: int, nv: int) -> tuple[np.ndarray
 
 
 def check_log_signals(controller: Any) -> tuple[str, ...]:
-    """The controller's ``log_signals`` as a tuple of names of recorded series, else an
-    InterfaceError naming the bad entry and the accepted names."""
+    """The controller's ``log_signals`` as a tuple of names of recorded series (not those the
+    loop records itself, :data:`quadmanip.series.LOOP_SERIES`), else an InterfaceError naming
+    the bad entry and the accepted names."""
     from .errors import InterfaceError
-    from .series import SERIES
+    from .series import LOOP_SERIES, SERIES
 
     signals = getattr(controller, "log_signals", ())
-    known = [s.name for s in SERIES]
+    known = [s.name for s in SERIES if s.name not in LOOP_SERIES]
     if isinstance(signals, (str, bytes)) or not isinstance(signals, Sequence):
         raise InterfaceError(
             f"{_who(controller)}.log_signals must be a sequence of series names; got "
             f"{signals!r}"
         )
     for name in signals:
+        if name in LOOP_SERIES:
+            raise InterfaceError(
+                f"{_who(controller)}.log_signals names {name!r}, a series the loop records "
+                f"itself (its command, the rotors, the load estimate and the truth); accepted: "
+                f"{', '.join(known)}")
         if name not in known:
             raise InterfaceError(
                 f"{_who(controller)}.log_signals names {name!r}, not a recorded series; "
@@ -388,9 +394,9 @@ def estimator_sample(estimator: Any, state: Any, t_s: float, thrust_N: float,
     ``(state, new)``, its state after the sample at ``t_s`` [s] of the commanded collective
     thrust ``thrust_N`` [N], and the estimate [kg] to hand over now (checked,
     :func:`check_estimate`), or ``None``: none yet, or the one the controller has
-    (``estimate_kg`` once ``switched``). The per-component loop
-    (:meth:`quadmanip.closed_loop.ClosedLoop.commands`) and the engine's Python controllers
-    (:class:`quadmanip.engine.outside.ControllerGroup`) both follow it."""
+    (``estimate_kg`` once ``switched``). The engine's Python controllers
+    (:class:`quadmanip.engine.outside.ControllerGroup`) follow it; the compiled window
+    estimator is its compiled form (tested equal, ``tests/test_outside_controller.py``)."""
     state = estimator.update(state, t_s, thrust_N, measurement)
     estimate = estimator.estimate(state)
     if estimate is None or (switched and estimate == estimate_kg):
@@ -729,10 +735,9 @@ class PerVehicle:
 
     The controllers must agree on ``log_signals`` and on the optional attributes the loop
     reads (``mass_without_load_kg``, ``torque_limit_body_Nm``); commands of your own
-    controllers are checked as the per-component loop checks them
-    (:func:`check_command`). A load estimator's new estimate reaches a controller through its
-    ``switch_load_estimate``, after the step's ``compute``, with that step's measurement and
-    reference (:meth:`switch_load_estimate`), as on a loop of its own.
+    controllers are checked (:func:`check_command`). A load estimator's new estimate reaches
+    a controller through its ``switch_load_estimate``, after the step's ``compute``, with
+    that step's measurement and reference (:meth:`switch_load_estimate`).
 
     Each controller's :class:`Measurement` and :class:`Reference` arrays are views of the
     batch's rows, which the loop overwrites every step (the same objects, step after step):

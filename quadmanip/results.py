@@ -356,28 +356,6 @@ class SimulationResult:
                              f"{', '.join(self.signal_declarations) or 'none'}")
         return self.signal_declarations[name]
 
-    def record(
-        self,
-        k: int,
-        t_s: float,
-        q: np.ndarray,
-        v: np.ndarray,
-        log: Any,
-        load_mass_true_kg: float,
-    ) -> None:
-        """Fill sample ``k``: the state ``(q, v)`` at ``t_s`` and the step record ``log``.
-
-        ``log`` is any object with one attribute per :data:`SERIES` name except
-        ``load_mass_true_kg`` (e.g. :class:`quadmanip.closed_loop.StepLog`).
-        """
-        self.t_s[k] = t_s
-        self.q[k] = q
-        self.v[k] = v
-        for s in SERIES:
-            if s.name != "load_mass_true_kg":
-                getattr(self, s.name)[k] = getattr(log, s.name)
-        self.load_mass_true_kg[k] = load_mass_true_kg
-
     @property
     def n_samples(self) -> int:
         """Number of recorded samples N."""

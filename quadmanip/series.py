@@ -2,7 +2,7 @@
 
 :data:`SERIES` lists every recorded series besides ``t_s``, ``q`` and ``v`` (name with its
 unit, components, dtype, meaning and frame); :class:`SeriesLayout` says where the parts of
-``q`` and ``v`` lie. The recorder (:mod:`quadmanip.recorder`), the result
+``q`` and ``v`` lie. The engine's log (:mod:`quadmanip.engine`), the result
 (:class:`quadmanip.results.SimulationResult`), its files and the controllers' declared
 ``log_signals`` all read these declarations.
 """

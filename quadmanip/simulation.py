@@ -1,19 +1,20 @@
 """Play a :class:`~quadmanip.scenario.Scenario`: ``simulate`` (one vehicle) and
-``simulate_batch`` (many), both on the engine's runner (:mod:`quadmanip.engine`).
+``simulate_batch`` (many), both on the engine's runner (:mod:`quadmanip.engine`), the one
+runner: one clock, one timing rule for references and events, one recorder, one stop rule
+(:func:`stop_cause`).
 
 :func:`simulate` flies the scenario's built-in controller on the engine's compiled step
 (every variant, sensor noise, both integrators and the pivot bench included), with your
-events (``events``) and your plant (``plant_factory``) if given; a loop of your own
-(``loop``) flies on it too when :func:`engine_takes_loop` (your controller, sensors,
-estimator and plant), and otherwise (quadmanip's controller objects in a loop: the reference
-the compiled laws are tested against) as a vehicle of Python
-components (:class:`quadmanip.engine.components.ComponentVehicle`, the per-component loop)
-on the same runner: one clock, one timing rule for references and events, one stop rule
-(:func:`stop_cause`). Both return a :class:`~quadmanip.results.SimulationResult`; plotting
-and animation read it and never run the simulation.
+events (``events``) and your plant (``plant_factory``) if given. A loop you build
+(``loop``, a :class:`~quadmanip.closed_loop.ClosedLoop`: any controller, quadmanip's own
+objects among them, sensors, estimator and plant) flies on the same engine, its controller
+called from Python each step (:func:`loop_flight` says how its plant steps).
+:func:`open_session` opens that run for stepping by hand. Each returns a
+:class:`~quadmanip.results.SimulationResult`; plotting and animation read it and never run
+the simulation.
 
-Its length: the two entry points, their checked configuration and the builder of the per-
-component loop, which share the choice between the engine and the per-component loop.
+Its length: the entry points and their checked configuration, which share the building of
+the engine's vehicles from scenarios and loops.
 """
 
 from __future__ import annotations
@@ -51,7 +52,9 @@ __all__ = [
     "CERTIFIED_LOAD_RANGE_KG",
     "ControllerConfig",
     "build_closed_loop",
-    "engine_takes_loop",
+    "loop_flight",
+    "loop_vehicles",
+    "open_session",
     "check_certified_loads",
     "simulate",
     "simulate_batch",
@@ -195,38 +198,39 @@ def build_closed_loop(
     )
 
 
-def engine_takes_loop(loop: ClosedLoop, scenario: Scenario, params: VehicleParams) -> bool:
-    """Whether the engine flies ``loop`` (a loop of your own controller,
-    :mod:`quadmanip.engine.outside`): its plant is Pinocchio's plant of ``params``
-    (:class:`~quadmanip.plant.Plant` on the scenario's root joint, free flyer or pivot bench,
-    with rotor gyroscopic terms: the compiled
-    plant step, in the world of the loop's plant, its integrator, ground and air) or a plant
-    of yours of the same vehicle (e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`: its own
-    step, :attr:`~quadmanip.engine.build.Vehicle.own_plant`); its sensors any (perfect and
-    the scenario's noise compiled, others read from Python each step:
-    :attr:`~quadmanip.engine.build.Vehicle.own_sensors`); its load estimator any (the window
-    estimator :func:`build_closed_loop` gives it,
-    :class:`~quadmanip.estimation.thrust_average.ThrustAverageEstimator` at the model's g,
-    compiled; others run from Python each step,
-    :attr:`~quadmanip.engine.build.Vehicle.own_estimator`), its estimates handed to the
-    controller's ``switch_load_estimate``; and its controller declares none of the series
-    the loop records itself. Other loops fly as Python components, and so do quadmanip's own
-    controllers in a loop (the per-component loop of
-    their objects: the reference the engine's compiled laws are tested against)."""
-    from .interfaces import is_builtin
-    from .series import LOOP_SERIES
+def loop_flight(loop: ClosedLoop, scenario: Scenario) -> tuple[VehicleParams, Scenario, object]:
+    """How the engine flies ``loop`` (a loop you built) in ``scenario``:
+    ``(params, scenario, own_plant)``.
 
-    plant, model = loop.plant, loop.plant.model
-    own = not isinstance(plant, Plant)
-    if (is_builtin(loop.controller) or (type(plant) is not Plant and not own)
-            or model.root != scenario.plant
-            or set(loop.log_signals) & set(LOOP_SERIES)):
-        return False
-    try:
-        same = model.params == params and plant.rotors == params.rotors
-    except (TypeError, ValueError):  # parameters that do not compare
-        same = False
-    return same and (own or plant.rotor_gyroscopic is True)
+    * ``params``: the vehicle of the loop's plant (its model's
+      :class:`~quadmanip.params.VehicleParams` with the plant's rotors; a model read from a
+      URDF file has none, and then the default vehicle's parameters with the plant's rotors
+      carry its mixer, while its own plant steps it);
+    * ``scenario``: ``scenario`` on the root joint of the loop's plant (free flyer or pivot
+      bench: the loop's plant is the vehicle);
+    * ``own_plant``: ``None`` when the engine's compiled plant step is the loop's plant
+      (:class:`~quadmanip.plant.Plant` itself, with rotor gyroscopic terms, of a model with
+      parameters: flown in its world, integrator, ground and air); else the loop's plant,
+      which takes each plant step from Python (:attr:`~quadmanip.engine.build.Vehicle.own_plant`:
+      a plant of yours, e.g. :class:`~quadmanip.mujoco_plant.MujocoPlant`, a subclass of
+      :class:`~quadmanip.plant.Plant`, or one without gyroscopic terms).
+    """
+    from dataclasses import replace
+
+    from .closed_loop import check_loop_plant
+
+    plant = check_loop_plant(loop.plant)
+    model = plant.model
+    params = model.params
+    compiled = (type(plant) is Plant and plant.rotor_gyroscopic is True
+                and isinstance(params, VehicleParams))
+    if not isinstance(params, VehicleParams):
+        params = VehicleParams()
+    if plant.rotors != params.rotors:
+        params = replace(params, rotors=plant.rotors)
+    if model.root != scenario.plant:
+        scenario = scenario.replace(plant=model.root)
+    return params, scenario, None if compiled else plant
 
 
 def _window_or_none(loop: ClosedLoop) -> bool:
@@ -360,8 +364,11 @@ def simulate(
         params: The vehicle (default: the paper's vehicle, quadmanip.params).
         config: Controller gains (default: the paper's gains).
         loop: A closed loop you built (any controller, plant, estimator, sensors); the
-            scenario then gives the timing, initial state, references and events, and its
-            true load is set on the loop's plant. Default: :func:`build_closed_loop`.
+            scenario then gives the timing, initial state, references, events and the true
+            load (set on a plant that steps from Python; Pinocchio's plant is flown by the
+            engine's plant models of that load). The loop's plant is the vehicle (its
+            parameters and root joint, not ``params``: :func:`loop_flight`). Default: the scenario's
+            built-in controller on the engine's compiled laws.
         events: More events (objects of :mod:`quadmanip.events`, or your own with an
             ``actions`` method), played after the scenario's own.
         plant_factory: ``(model, integrator) -> plant``; default: Pinocchio's ABA plant.
@@ -379,20 +386,70 @@ def simulate(
     if (isinstance(sample_period_s, bool) or not isinstance(sample_period_s, (int, float))
             or not (math.isfinite(sample_period_s) and sample_period_s > 0)):  # fmt: skip
         raise ParameterError(f"sample_period_s must be finite and > 0 s; got {sample_period_s!r}")
-    for name, callback in (("on_sample", on_sample), ("plant_factory", plant_factory)):
+    if on_sample is not None and not callable(on_sample):
+        raise ParameterError(f"on_sample must be callable or None; got {on_sample!r}")
+    from . import engine
+
+    vehicle = _one_vehicle(scenario, params, config, loop, events, plant_factory)
+    bar = _FirstStepsBar(scenario.name, scenario.n_steps) if progress else None
+    timed = None if on_sample is None else _TimedCallback(on_sample)
+    try:
+        wall = engine.fly([vehicle], progress_bar=bar, on_sample=timed,
+                          sample_period_s=sample_period_s)
+    finally:
+        if bar is not None:
+            bar.close()
+    _STEPPED[0] = True
+    if timed is not None:  # a viewer's pacing is not the simulation's time
+        wall = max(wall - timed.seconds, 0.0)
+    return vehicle.result(wall)
+
+
+def open_session(
+    scenario: Scenario | str = "paper",
+    params: VehicleParams | None = None,
+    config: ControllerConfig | None = None,
+    *,
+    loop: ClosedLoop | None = None,
+    events: tuple = (),
+    plant_factory: PlantFactory | None = None,
+):
+    """The run :func:`simulate` would fly, opened for stepping by hand: a
+    :class:`quadmanip.engine.Session` of one vehicle (index 0), the same engine and the same
+    trajectory to the bit. Arguments as :func:`simulate`.
+
+    ``session.step()`` takes one step (False once the run is over), ``session.state(0)`` is
+    the current ``(q, v)`` (position world frame [m], quaternion xyzw, arm angles [rad];
+    base velocities in the base frame [m/s, rad/s], arm rates [rad/s]) and ``session.t_s``
+    the next step's time [s]; ``session.close()`` ends the run, and then
+    ``session.log_of(0)`` is its :class:`~quadmanip.results.SimulationResult`.
+    """
+    from . import engine
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    vehicle = _one_vehicle(scenario, params, config, loop, events, plant_factory)
+    return engine.Session([vehicle])
+
+
+def _one_vehicle(scenario, params, config, loop, events, plant_factory):
+    """The engine's vehicle of one run (:func:`simulate`, :func:`open_session`), its
+    arguments checked."""
+    from . import engine
+
+    for name, callback in (("plant_factory", plant_factory),):
         if callback is not None and not callable(callback):
             raise ParameterError(f"{name} must be callable or None; got {callback!r}")
     if isinstance(events, (str, bytes)) or not isinstance(events, (tuple, list)):
         raise ParameterError(f"events must be a tuple of events; got {events!r}")
-    from . import engine
-    from .engine.components import ComponentVehicle
-
     if loop is not None and not isinstance(loop, ClosedLoop):
         raise ParameterError(f"loop must be a ClosedLoop; got {loop!r}")
     if loop is not None and plant_factory is not None:
         raise ParameterError("simulate takes a loop (with its plant) or a plant_factory, not "
                              "both; got both: put your plant in the loop")
     params = params or VehicleParams()
+    if not isinstance(params, VehicleParams):
+        raise ParameterError(f"params must be a VehicleParams; got {params!r}")
     config = config or ControllerConfig()
     if not isinstance(config, ControllerConfig):
         raise ParameterError(f"config must be a ControllerConfig; got {config!r}")
@@ -412,28 +469,14 @@ def simulate(
                 "loop with quadmanip.simulation.build_closed_loop(scenario, controller=...) "
                 "(the scenario's plant and estimator), or set estimate_load = false",
                 UserWarning,
-                stacklevel=2,
+                stacklevel=4,  # the caller of simulate / open_session
             )
-        # a loop the engine takes: on its plant step, as in simulate_batch
-        taken = _outside_vehicles(
-            engine.VehicleBuilder(params), [0], [scenario], [config], [loop], None, params)
-        if taken:
-            vehicle = taken[0]
-            vehicle.events = events
-        else:
-            vehicle = ComponentVehicle(scenario, loop, events)
-    bar = _FirstStepsBar(scenario.name, scenario.n_steps) if progress else None
-    timed = None if on_sample is None else _TimedCallback(on_sample)
-    try:
-        wall = engine.fly([vehicle], progress_bar=bar, on_sample=timed,
-                          sample_period_s=sample_period_s)
-    finally:
-        if bar is not None:
-            bar.close()
-    _STEPPED[0] = True
-    if timed is not None:  # a viewer's pacing is not the simulation's time
-        wall = max(wall - timed.seconds, 0.0)
-    return vehicle.result(wall)
+        # your loop on the engine: the vehicle of its plant, as in simulate_batch
+        loop_params, flown, _ = loop_flight(loop, scenario)
+        [vehicle] = _loop_vehicles(engine.VehicleBuilder(loop_params), [0], [flown], [config],
+                                   [loop], events).values()
+        vehicle.events = events
+    return vehicle
 
 
 def simulate_batch(
@@ -456,10 +499,9 @@ def simulate_batch(
         params: The vehicle (default: the paper's vehicle).
         loops: ``None``, or one entry per scenario: a :class:`ClosedLoop` of your own
             components for that scenario (as ``simulate(scenario, loop=...)``), or ``None``
-            for the scenario's own controller. The loops the engine takes
-            (:func:`engine_takes_loop`) fly on its compiled plant step, their controllers
-            grouped in :class:`~quadmanip.interfaces.PerVehicle` s (one compute call per
-            group and step); the others as Python components.
+            for the scenario's own controller. Each loop flies the vehicle of its plant
+            (:func:`loop_flight`), its controller grouped with alike ones in a
+            :class:`~quadmanip.interfaces.PerVehicle` (one compute call per group and step).
         controller: A :class:`~quadmanip.interfaces.BatchController` that flies every
             scenario (row ``i``: ``scenarios[i]``; one time step for all; no ``loops``), on
             the engine's compiled plant step with perfect sensors and no load estimator,
@@ -471,11 +513,10 @@ def simulate_batch(
             results are the same either way.
         progress: Show a progress bar over the time steps.
 
-    The scenarios fly together, one run per time step ``dt_s``, in the engine's batched step
-    (every controller variant, sensor noise, both integrators and both plants; the loops it
-    takes beside them), the others (:func:`engine_takes_loop`) as Python components on the
-    same clock. Every scenario is checked (e.g. a
-    load outside the certified range) before any flies.
+    The scenarios fly together, one run per time step ``dt_s`` and vehicle design, in the
+    engine's batched step (every controller variant, sensor noise, both integrators and both
+    plants; the loops beside them). Every scenario is checked (e.g. a load outside the
+    certified range) before any flies.
     """
     from . import engine
 
@@ -529,27 +570,31 @@ def simulate_batch(
             sc.check_arm_limits(params.arm.joint_limits_rad)  # the URDF's limits (urdf.py)
     from .engine.shards import fly_shards, shard_count
 
-    groups: dict[float, list[int]] = {}
+    designs = [params] * n  # the vehicle each flies: a loop's is its plant's (loop_flight)
+    for i, lp in enumerate(loops):
+        if lp is not None:
+            designs[i], scenarios[i], _ = loop_flight(lp, scenarios[i])
+    groups: dict[tuple, list[int]] = {}  # one run of the engine per time step and design
     for i, sc in enumerate(scenarios):
-        groups.setdefault(sc.dt_s, []).append(i)
+        groups.setdefault((sc.dt_s, designs[i]), []).append(i)
     results: list[SimulationResult | None] = [None] * n
     steps = sum(max(scenarios[i].n_steps for i in g) for g in groups.values())
     bar = _progress_bar(steps, f"{n} flights") if progress else None
     try:
         done = 0
-        for members in groups.values():
+        for (_, design), members in groups.items():
             if bar is not None:
                 bar.n = done
             built_in = controller is None and all(loops[i] is None for i in members)
             n_shards = shard_count(len(members), n_threads) if built_in else 1
             if n_shards > 1:  # threads of their own (engine.shards)
-                def build(shard):
-                    return engine.VehicleBuilder(params).build(
+                def build(shard, design=design):
+                    return engine.VehicleBuilder(design).build(
                         [scenarios[i] for i in shard], [configs[i] for i in shard])
 
                 ordered, wall = fly_shards(members, n_shards, build, progress_bar=bar)
             else:
-                ordered = _vehicles(members, scenarios, configs, loops, controller, params)
+                ordered = _vehicles(members, scenarios, configs, loops, controller, design)
                 wall = engine.fly(ordered, n_threads=n_threads, progress_bar=bar)
             done += max(scenarios[i].n_steps for i in members)
             for i, vehicle in zip(members, ordered, strict=True):
@@ -561,55 +606,92 @@ def simulate_batch(
 
 
 def _vehicles(members, scenarios, configs, loops, controller, params) -> list:
-    """The vehicles of ``members`` (indices of ``scenarios``), in their order, for one run of
-    the engine: those of Python controllers it takes (:func:`_outside_vehicles`), the built-in
-    ones it compiles, and Python components (the per-component loop) for the others."""
+    """The vehicles of ``members`` (indices of ``scenarios``, all of one vehicle design
+    ``params`` and one time step), in their order, for one run of the engine: those of a
+    batch ``controller`` or of loops of yours (:func:`_loop_vehicles`) and the built-in ones
+    it compiles."""
     from . import engine
-    from .engine.components import ComponentVehicle
 
     builder = engine.VehicleBuilder(params)
-    by_index = _outside_vehicles(builder, members, scenarios, configs, loops, controller,
-                                 params)
-    flown = [i for i in members if i not in by_index and loops[i] is None]
+    if controller is not None:
+        return _batch_controller_vehicles(builder, members, scenarios, configs, controller)
+    by_index = _loop_vehicles(builder, [i for i in members if loops[i] is not None],
+                              scenarios, configs, loops)
+    flown = [i for i in members if loops[i] is None]
     vehicles = builder.build([scenarios[i] for i in flown], [configs[i] for i in flown])
     by_index.update(zip(flown, vehicles, strict=True))
-    for i in members:
-        if i not in by_index:  # Python components: the per-component loop
-            by_index[i] = ComponentVehicle(scenarios[i], loops[i])
     return [by_index[i] for i in members]
 
 
-def _outside_vehicles(builder, members, scenarios, configs, loops, controller, params):
-    """The engine's vehicles of Python controllers among ``members`` (indices of
-    ``scenarios``): all of them for a batch ``controller``, else those of the loops the
-    engine takes, one :class:`~quadmanip.interfaces.PerVehicle` per group of alike
-    controllers; ``{index: vehicle}``."""
+def _batch_controller_vehicles(builder, members, scenarios, configs, controller) -> list:
+    """The engine's vehicles of ``members`` (indices of ``scenarios``) flown by a batch
+    ``controller``, in their order."""
+    from .engine.outside import build_outside_vehicles
+
+    return build_outside_vehicles(
+        builder, [scenarios[i] for i in members], controller,
+        [_outside_config(configs[i], configs[i].motor_time_constant_s) for i in members],
+        [scenarios[i].allocation for i in members])
+
+
+def loop_vehicles(builder, scenarios, loops, configs=None) -> list:
+    """The engine's vehicles of your ``loops`` (one :class:`ClosedLoop` per scenario of
+    ``scenarios``; ``configs``: one :class:`ControllerConfig` per scenario, whose motor lag
+    is not read, or ``None``), built by ``builder`` (a
+    :class:`quadmanip.engine.VehicleBuilder` of the loops' vehicle, :func:`loop_flight`), to
+    fly in a :class:`quadmanip.engine.Session` of your own beside its built-in vehicles."""
+    scenarios = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
+    loops = list(loops)
+    if len(loops) != len(scenarios) or not all(isinstance(lp, ClosedLoop) for lp in loops):
+        raise ParameterError(f"loops must be one ClosedLoop per scenario ({len(scenarios)}); "
+                             f"got {loops!r}")
+    configs = [ControllerConfig()] * len(scenarios) if configs is None else list(configs)
+    flown = []
+    for i, (sc, lp) in enumerate(zip(scenarios, loops, strict=True)):
+        design, sc, _ = loop_flight(lp, sc)
+        if design != builder.params:
+            raise ParameterError(f"loops[{i}] flies another vehicle than the builder's "
+                                 f"(its plant's VehicleParams); build it with "
+                                 f"VehicleBuilder(loop_flight(loop, scenario)[0])")
+        flown.append(sc)
+    by_index = _loop_vehicles(builder, range(len(flown)), flown, configs, loops)
+    return [by_index[i] for i in range(len(flown))]
+
+
+def _compiled_estimator(loop: ClosedLoop, events) -> bool:
+    """Whether the engine's compiled window estimator runs ``loop``'s load estimator: it is
+    the window estimator at its model's g (or none), and the controller reads the engine's
+    sensing (perfect, or the scenario's noise), which that estimator samples; with sensors of
+    yours, or events of yours that may set some, the estimator runs from Python on the
+    controller's own measurement (:attr:`~quadmanip.engine.build.Vehicle.own_estimator`)."""
+    return _window_or_none(loop) and type(loop.sensors) is PerfectSensors and not events
+
+
+def _loop_vehicles(builder, indices, scenarios, configs, loops, events=()) -> dict:
+    """The engine's vehicles of the loops ``indices`` (of ``loops``, flying ``scenarios``:
+    each already on its loop's root joint, :func:`loop_flight`), built by ``builder`` (the
+    design of their plants), one :class:`~quadmanip.interfaces.PerVehicle` per group of
+    alike controllers; ``events``: events of yours that they fly with;
+    ``{index: vehicle}``."""
     from .engine.outside import build_outside_vehicles
     from .interfaces import PerVehicle
 
-    if controller is not None:
-        vehicles = build_outside_vehicles(
-            builder, [scenarios[i] for i in members], controller,
-            [_outside_config(configs[i], configs[i].motor_time_constant_s) for i in members],
-            [scenarios[i].allocation for i in members])
-        return dict(zip(members, vehicles, strict=True))
-    taken = [i for i in members
-             if loops[i] is not None and engine_takes_loop(loops[i], scenarios[i], params)]
     out = {}
-    for indices in _per_vehicle_groups(taken, loops).values():
+    for group in _per_vehicle_groups(indices, loops).values():
+        compiled = [_compiled_estimator(loops[i], events) for i in group]
         vehicles = build_outside_vehicles(
-            builder, [scenarios[i] for i in indices],
-            PerVehicle([loops[i].controller for i in indices]),
-            [_outside_config(configs[i], loops[i].motor_time_constant_s) for i in indices],
-            [loops[i].allocation for i in indices],
-            [_plant_world(loops[i].plant) for i in indices],
-            [loops[i].estimator if _window_or_none(loops[i]) else None for i in indices])
-        for i, vehicle in zip(indices, vehicles, strict=True):
-            if not isinstance(loops[i].plant, Plant):  # a plant of yours steps it
-                vehicle.own_plant = loops[i].plant
+            builder, [scenarios[i] for i in group],
+            PerVehicle([loops[i].controller for i in group]),
+            [_outside_config(configs[i], loops[i].motor_time_constant_s) for i in group],
+            [loops[i].allocation for i in group],
+            [_plant_world(loops[i].plant) for i in group],
+            [lp.estimator if c else None for lp, c in
+             zip((loops[i] for i in group), compiled, strict=True)],
+            [loop_flight(loops[i], scenarios[i])[2] for i in group])
+        for i, vehicle, c in zip(group, vehicles, compiled, strict=True):
             if type(loops[i].sensors) is not PerfectSensors:  # read from Python each step
                 vehicle.own_sensors = loops[i].sensors
-            if not _window_or_none(loops[i]):  # an estimator of yours, run from Python
+            if not c and loops[i].estimator is not None:  # run from Python
                 vehicle.own_estimator = loops[i].estimator
-        out.update(zip(indices, vehicles, strict=True))
+        out.update(zip(group, vehicles, strict=True))
     return out

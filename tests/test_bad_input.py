@@ -35,7 +35,6 @@ from quadmanip import (
     VehicleParams,
     simulate_batch,
 )
-from quadmanip.closed_loop import LoopReference
 from quadmanip.control.certifier import certify_gains
 from quadmanip.control.position import AxisGains, PositionGains
 from quadmanip.mujoco_plant import MujocoPlant
@@ -262,24 +261,43 @@ def test_plant_step_accepts_the_largest_step_and_good_states(plants):
         assert np.all(np.isfinite(q1)) and np.all(np.isfinite(v1))
 
 
-def test_closed_loop_refuses_bad_states_references_and_steps():
+class _Stepping:
+    """A plant of yours by its interface (step, set_load_mass, model, rotors), its model and
+    rotors given."""
+
+    def __init__(self, model, rotors) -> None:
+        self.model, self.rotors = model, rotors
+
+    def step(self, q, v, plant_input, dt_s):
+        return q, v
+
+    def set_load_mass(self, mass_kg):
+        pass
+
+
+def test_a_loop_refuses_bad_parts_naming_them():
+    """A loop's parts are checked where it is built or flown, before any step: the value
+    and what is accepted named, nothing flown."""
+    from quadmanip import ClosedLoop
+    from quadmanip.errors import InterfaceError
+
     loop = build_closed_loop(_short())
+    with pytest.raises(ParameterError, match=r"allocation must be one of .*got 'fast'"):
+        ClosedLoop(loop.plant, loop.controller, allocation="fast")
+    with pytest.raises(ParameterError, match=r"motor_lag must be None or a time constant > 0 s; "
+                                             r"got -0.01"):
+        ClosedLoop(loop.plant, loop.controller, motor_lag=-0.01)
     model = loop.plant.model
-    q, v = model.configuration((0.0, 0.0, 1.0)), np.zeros(model.layout.nv)
-    bad = _bad_states(model)
-    with pytest.raises(StateError, match="unit quaternion"):
-        loop.initial_state(bad["non_unit_quaternion"][0], v)
-    state = loop.initial_state(q, v)
-    ref = LoopReference(np.array([0.0, 0.0, 1.0]))
-    for case in ("nan_position", "inf_arm_rate"):
-        with pytest.raises(StateError, match="finite"):
-            loop.step(state, bad[case][0], bad[case][1], ref, 1e-3)
-    with pytest.raises(StateError, match="LoopReference must be finite.*nan"):
-        loop.step(state, q, v, LoopReference(np.array([0.0, math.nan, 1.0])), 1e-3)
-    with pytest.raises(StateError, match="LoopReference must be finite.*inf"):
-        loop.step(state, q, v, LoopReference(np.zeros(3), 0.0, np.array([0.0, math.inf, 0])), 1e-3)
-    with pytest.raises(IntegrationError, match="got 0.0"):
-        loop.step(state, q, v, ref, 0.0)
+    with pytest.raises(InterfaceError, match=r"_Stepping.model must be a "
+                                             r"quadmanip.QuadManipModel .* got str"):
+        ClosedLoop(_Stepping("a model", loop.plant.rotors), loop.controller)
+    with pytest.raises(InterfaceError, match=r"_Stepping.rotors must be a "
+                                             r"quadmanip.params.RotorParams .* got dict"):
+        ClosedLoop(_Stepping(model, {"b": 1e-5}), loop.controller)
+    changed = ClosedLoop(_Stepping(model, loop.plant.rotors), loop.controller)
+    changed.plant.rotors = None  # changed after the loop was built: refused before flying
+    with pytest.raises(InterfaceError, match=r"_Stepping.rotors must be .* got NoneType"):
+        simulate_batch([_short()], loops=[changed])
 
 
 # ----------------------------------------------------------------- scenarios and runner

@@ -1,6 +1,7 @@
 """Python controllers on the engine's compiled plant step, N vehicles at once: the
 BatchController protocol, the PerVehicle adapter of single-vehicle controllers, and their
-equality with the per-component loop and with their runs alone (quadmanip.engine.outside)."""
+equality with the same flights by other paths and with their runs alone
+(quadmanip.engine.outside)."""
 
 from __future__ import annotations
 
@@ -11,14 +12,12 @@ import pytest
 from test_outside_controller import MASS_KG, HoverPD
 
 import quadmanip as qm
-from quadmanip import engine
 from quadmanip.closed_loop import ClosedLoop
-from quadmanip.engine.components import ComponentVehicle
 from quadmanip.errors import InterfaceError
 from quadmanip.interfaces import PerVehicle, Signal
 from quadmanip.scenario.dated_events import Disturbance, LoadMassChange, RotorFault
 from quadmanip.series import LOOP_SERIES, SERIES
-from quadmanip.simulation import engine_takes_loop
+from quadmanip.simulation import loop_flight
 
 G = 9.81
 ALL_SERIES = ("t_s", "q", "v", *(s.name for s in SERIES))
@@ -98,14 +97,13 @@ def _eventful(base, rng, i):
     return base.replace(**changes)
 
 
-def test_hover_pd_on_the_engine_equals_its_flight_on_the_per_component_loop():
-    """simulate(loop=...) of HoverPD (Pinocchio's plant, perfect sensors, no estimator)
-    flies on the engine; the same loop forced onto the per-component loop (ComponentVehicle,
-    its Python mixer, motors and plant.step) agrees on every recorded series to 1e-9 of the
-    series' scale. Not necessarily to the bit: the compiled mixer and plant step and the
-    Python Mixer and Plant.step may order their sums differently."""
-    rng = np.random.default_rng(11)
-    scenario = qm.Scenario(
+class _PythonStepped(qm.Plant):
+    """Pinocchio's plant under another type: a plant of yours, its Plant.step called from
+    Python each step where the engine's compiled plant step flies a Plant."""
+
+
+def _eventful_hover(rng):
+    return qm.Scenario(
         name="outside_eventful", duration_s=2.0, estimate_load=False, record_every=3,
         initial=_start(rng, 0.3), yaw_rad=0.3,
         disturbances=(Disturbance(force_world_N=(0.8, 0.4, -0.2), start_s=0.5,
@@ -113,40 +111,76 @@ def test_hover_pd_on_the_engine_equals_its_flight_on_the_per_component_loop():
         rotor_faults=(RotorFault(time_s=1.0, rotor=1, thrust_factor=0.85),),
         load_mass_changes=(LoadMassChange(time_s=1.5, mass_kg=0.15),),
     )
+
+
+def test_hover_pd_on_the_compiled_plant_equals_its_flight_on_plant_step():
+    """simulate(loop=...) of HoverPD on Pinocchio's plant flies the engine's compiled plant
+    step; the same loop on the same plant under another type takes each step through
+    Plant.step from Python (the push, the rotor fault and the load change handed to it as a
+    PlantInput and set_load_mass): every recorded series agrees to 1e-9 of the series'
+    scale (the compiled step and Plant.step may order their sums differently)."""
+    scenario = _eventful_hover(np.random.default_rng(11))
     loop = _loop(scenario)
-    assert engine_takes_loop(loop, scenario, qm.VehicleParams())
+    assert loop_flight(loop, scenario)[2] is None  # the compiled plant step
     on_engine = qm.simulate(scenario, loop=loop)
-    alone = ComponentVehicle(scenario, _loop(scenario))
-    on_components = alone.result(engine.fly([alone]))
-    _assert_results_equal(on_engine, on_components, 1e-9)
+    model = qm.QuadManipModel.from_params()
+    python = ClosedLoop(_PythonStepped(model), HoverPD())
+    assert loop_flight(python, scenario)[2] is python.plant  # its own step
+    _assert_results_equal(on_engine, qm.simulate(scenario, loop=python), 1e-9)
     assert np.ptp(on_engine.torque_cmd_Nm[:, 0]) > 1e-3  # it flew: the attitude law worked
     assert np.all(np.isnan(on_engine.quat_desired_wxyz))  # the built-in laws' series: none
     assert not on_engine.arm_torque_saturated.any()
     assert np.ptp(on_engine.load_mass_true_kg) > 0  # the load changed on the engine's plant
 
 
-class _OwnPlant(qm.Plant):
-    """Pinocchio's plant under another name: a plant of yours (the engine does not take it)."""
-
-
-def test_loops_the_engine_does_not_take_fly_as_python_components():
-    scenario = qm.Scenario(name="outside_hover", duration_s=0.05, estimate_load=False)
-    params = qm.VehicleParams()
+def test_every_loop_flies_on_the_engine_as_loop_flight_says(tmp_path):
+    """No loop is left out: a plant subclass, a plant without rotor gyroscopic terms and a
+    model read from a URDF file take their plant steps from Python; a loop of other vehicle
+    parameters flies that vehicle (compiled); quadmanip's own controller objects fly as any
+    controller. A controller that declares a series the loop records itself is refused when
+    the loop is built."""
+    scenario = qm.Scenario(name="outside_turning", duration_s=0.3, estimate_load=False,
+                           pd_world_m=(0.3, -0.2, 1.0), yaw_rad=0.3)  # it tilts and yaws
     model = qm.QuadManipModel.from_params()
-    assert not engine_takes_loop(ClosedLoop(_OwnPlant(model), HoverPD()), scenario, params)
+    reference = qm.simulate(scenario, loop=ClosedLoop(qm.Plant(model), HoverPD()))
+
     class Declares(HoverPD):
         log_signals = ("rotor_speed_rad_s",)  # a series the loop records itself
 
-    assert not engine_takes_loop(ClosedLoop(qm.Plant(model), Declares()), scenario, params)
-    other = qm.Plant(model, rotor_gyroscopic=False)
-    assert not engine_takes_loop(ClosedLoop(other, HoverPD()), scenario, params)
-    # quadmanip's own controllers in a loop keep their per-component flight
-    loop = qm.simulation.build_closed_loop(scenario.replace(estimate_load=False))
-    assert not engine_takes_loop(loop, scenario, params)
-    # both paths give the same flight (the own plant flies as components)
-    a = qm.simulate(scenario, loop=ClosedLoop(_OwnPlant(model), HoverPD()))
-    b = qm.simulate(scenario, loop=_loop(scenario))
-    _assert_results_equal(a, b, 1e-9)
+    with pytest.raises(InterfaceError, match=r"Declares.log_signals names 'rotor_speed_rad_s'"
+                                             r", a series the loop records itself"):
+        ClosedLoop(qm.Plant(model), Declares())
+    # without the rotors' gyroscopic torque: its own step, another flight (the rotors spin
+    # at different speeds while the vehicle turns)
+    plain = ClosedLoop(qm.Plant(model, rotor_gyroscopic=False), HoverPD())
+    assert loop_flight(plain, scenario)[2] is plain.plant
+    without = qm.simulate(scenario, loop=plain)
+    assert without.diagnostic is None and 0.0 < np.abs(without.q - reference.q).max() < 1e-3
+    # a model from a URDF file (no VehicleParams): its own step, the same vehicle's flight
+    urdf = qm.QuadManipModel.from_urdf(qm.write_urdf(tmp_path / "v.urdf", qm.VehicleParams()))
+    assert urdf.params is None
+    read = ClosedLoop(qm.Plant(urdf), HoverPD())
+    assert loop_flight(read, scenario)[2] is read.plant
+    _assert_results_equal(qm.simulate(scenario, loop=read), reference, 1e-9)
+    # another vehicle (a heavier body): that vehicle flies, compiled, as its Plant.step
+    from dataclasses import replace
+
+    heavy_params = replace(qm.VehicleParams(), body=replace(qm.VehicleParams().body,
+                                                            mass_kg=0.62))
+    heavy = qm.QuadManipModel.from_params(heavy_params)
+    compiled = ClosedLoop(qm.Plant(heavy), HoverPD())
+    flown_params, _, own = loop_flight(compiled, scenario)
+    assert flown_params == heavy_params and own is None
+    heavier = qm.simulate(scenario, loop=compiled)
+    _assert_results_equal(
+        heavier, qm.simulate(scenario, loop=ClosedLoop(_PythonStepped(heavy), HoverPD())), 1e-9)
+    assert heavier.q[-1, 2] < reference.q[-1, 2] - 1e-4  # HoverPD's 0.79 kg: it sinks
+    # quadmanip's own controller objects in a loop, Python-called, as the compiled laws (to
+    # round-off: the objects and the compiled step order a few sums differently)
+    builtin = qm.simulation.build_closed_loop(scenario)
+    objects = qm.simulate(scenario, loop=builtin)
+    _assert_results_equal(objects, qm.simulate(scenario), 1e-12)
+    assert np.isfinite(objects.quat_desired_wxyz).all()  # the objects' own series
 
 
 def test_64_hover_pd_vehicles_each_equal_their_run_alone():

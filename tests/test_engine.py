@@ -2,10 +2,12 @@
 
 * The controller's Pinocchio quantities read from the joint-space inertia matrix (affine in
   the load) equal Pinocchio's own centre-of-mass, gravity and inverse-inertia algorithms.
-* The fused engine flies the built-in scenarios as the per-component loop does (the paper's
-  controller, estimator, mixer and plant as separate Python components), to round-off: to
-  1e-9 until 0.5 s before a tumble (which amplifies round-off), with the same stop.
-* Sensor noise on the engine reads the same draws as the per-component loop's
+* The fused engine flies the built-in scenarios as their split flight does (:func:`_split`:
+  the variant's controller and estimator objects called from Python, the plant's
+  ``Plant.step`` called from Python, the noise drawn by a Python
+  :class:`~quadmanip.sensors.NoisySensors`), to round-off: to 1e-9 until 0.5 s before a
+  tumble (which amplifies round-off), with the same stop.
+* Sensor noise on the engine reads the same draws as a Python
   :class:`~quadmanip.sensors.NoisySensors` (the same generator, in blocks), to 1e-12.
 * Every vehicle of a mixed batch equals its own run alone: exactly where ABA runs per vehicle,
   to 1e-12 where it runs as ``pin.abaInParallel``.
@@ -97,7 +99,7 @@ def test_controller_quantities_of_the_pivot_bench_equal_its_own_model():
 
 
 def test_the_engine_flies_every_variant_on_the_pivot_bench():
-    """No variant is left to the per-component loop on the pivot bench: those that feed the
+    """Every variant flies on the pivot bench compiled: those that feed the
     arm's reaction wrench forward (their controller has an ArmReaction) read it from the free
     flyer's rows (the test below compares them with the pivot model's own RNEA)."""
     from quadmanip.controllers import VARIANTS
@@ -121,10 +123,11 @@ PIVOT_REACTION_VARIANTS = ("dynamic_coupling", "stiff_observer", "yaw_last", "fa
 
 @pytest.mark.parametrize(
     "variant", ["paper", "geometric", "disturbance_observer", *PIVOT_REACTION_VARIANTS])
-def test_engine_flies_the_pivot_bench_as_the_per_component_loop(variant):
+def test_engine_flies_the_pivot_bench_as_its_split_flight(variant):
     """The pivot bench (spherical root at O) on the engine, its arm moved, a push on the load
-    and a rotor at 80 %: every recorded series equals the per-component loop's (the pivot
-    model's own ABA, sensors and controller quantities) to 1e-9, and the base never moves."""
+    and a rotor at 80 %: every recorded series equals the split flight's (the pivot
+    model's own Plant.step, the controller objects' quantities) to 1e-9, and the base never
+    moves."""
     sc = qm.load_scenario("paper").replace(
         plant="pivot", pd_world_m=(0.0, 0.0, 0.0), controller=variant, duration_s=4.0,
         estimate_load=False, record_every=2,
@@ -133,7 +136,7 @@ def test_engine_flies_the_pivot_bench_as_the_per_component_loop(variant):
                                   duration_s=0.2),))
     sc = sc.replace(rotor_faults=(RotorFault(time_s=3.0, rotor=1, thrust_factor=0.8),))
     fused = qm.simulate(sc)
-    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    split = _split(sc)
     assert fused.diagnostic is None and split.diagnostic is None
     assert fused.q.shape[1] == 7  # the bench's own layout (quaternion, arm)
     worst = _series_diff(fused, split, np.inf)
@@ -177,6 +180,55 @@ def test_arm_reaction_from_the_inertia_matrix_equals_pinocchio_rnea():
     assert largest > 1e-3  # the velocity terms are there: M[base, arm] θ̈ alone is not RNEA
 
 
+class _PythonStepped(qm.Plant):
+    """Pinocchio's plant under another type: its ``Plant.step`` called from Python each step
+    (a plant of yours to the engine), where the compiled plant step flies a ``Plant``."""
+
+
+class _NoiseFromTheFirstStep:
+    """A Python :class:`~quadmanip.sensors.NoisySensors` of ``noise`` from the first step on
+    (the exact initial state for the controller's initial state), as the scenario's noise
+    that the engine draws from t = 0."""
+
+    def __init__(self, layout, noise) -> None:
+        self.layout, self.noise, self.noisy = layout, noise, None
+
+    def measure(self, q, v):
+        from quadmanip.sensors import NoisySensors, measure_state
+
+        if self.noisy is None:
+            self.noisy = NoisySensors(self.layout, self.noise)
+            return measure_state(self.layout, q, v)
+        return self.noisy.measure(q, v)
+
+
+def _split(sc, config=None, params=None):
+    """``sc``'s split flight: its variant's controller and estimator objects
+    (``build_closed_loop``) called from Python, its plant's ``Plant.step`` called from Python
+    (in the same world: integrator, ground, air) and its sensor noise drawn by a Python
+    NoisySensors; on the engine's clock, mixer, motors and stop rule."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # a variant without estimator: said
+        loop = qm.build_closed_loop(sc, params, config)
+    p = loop.plant
+    plant = _PythonStepped(p.model, p.rotors, p.integrator, p.rotor_gyroscopic,
+                           ground=None if p.contact is None else p.contact.ground, aero=p.aero)
+    sensors, flown = None, sc
+    if sc.noise.enabled:
+        sensors = _NoiseFromTheFirstStep(p.model.layout, sc.noise)
+        flown = sc.replace(noise=MeasurementNoise())
+    split = qm.ClosedLoop(plant, loop.controller, loop.estimator, sensors=sensors,
+                          allocation=loop.allocation, motor_lag=loop.motor_time_constant_s)
+    assert qm.simulation.loop_flight(split, flown)[2] is plant  # Plant.step from Python
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        result = qm.simulate(flown, config=config, loop=split)
+    result.scenario = sc
+    return result
+
+
 def _series_diff(a, b, upto_s):
     mask = a.t_s <= upto_s
     worst = {}
@@ -193,10 +245,10 @@ def _series_diff(a, b, upto_s):
 
 
 @pytest.mark.parametrize("name", qm.builtin_scenarios())
-def test_engine_flies_the_scenario_as_the_per_component_loop(name):
+def test_engine_flies_the_scenario_as_its_split_flight(name):
     sc = qm.load_scenario(name).replace(record_every=5)
     fused = qm.simulate(sc)
-    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    split = _split(sc)
     assert fused.n_samples == split.n_samples
     assert np.array_equal(fused.t_s, split.t_s)
     assert (fused.diagnostic is None) == (split.diagnostic is None)
@@ -248,7 +300,7 @@ def test_every_vehicle_of_a_batch_equals_its_run_alone(n_copies):
         assert np.array_equal(batch[i].final_q, alone.final_q) or tolerance > 0
         if n_copies == 1 and (sc.noise.enabled or sc.integrator != "rkmk4"):
             # the rows the engine flew only since it flies noise and Euler: as the loop does
-            split = qm.simulate(sc, config=cfg, loop=qm.build_closed_loop(sc, config=cfg))
+            split = _split(sc, cfg)
             worst = _series_diff(batch[i], split, np.inf)
             assert max(worst.values()) <= 1e-12, (i, worst)
 
@@ -256,17 +308,16 @@ def test_every_vehicle_of_a_batch_equals_its_run_alone(n_copies):
 @pytest.mark.parametrize(
     "variant", ["no_feedforward", "no_estimation", "pivot_literal", "online_estimation"]
 )
-def test_engine_flies_the_setting_variants_as_the_per_component_loop(variant):
+def test_engine_flies_the_setting_variants_as_its_split_flight(variant):
     sc = qm.load_scenario("paper").replace(
         controller=variant, duration_s=12.0, record_every=5,
         arm_targets=(ArmTarget(10.5, (0.3, 0.9, 0.6)),), disturbances=())
     fused = qm.simulate(sc)
-    loop = qm.build_closed_loop(sc)
     if variant == "no_estimation":  # a loop without estimator on estimate_load = true is said
         with pytest.warns(UserWarning, match="no load estimator"):
-            split = qm.simulate(sc, loop=loop)
-    else:
-        split = qm.simulate(sc, loop=loop)
+            qm.simulate(sc.replace(duration_s=10.0, arm_targets=()),
+                        loop=qm.build_closed_loop(sc))
+    split = _split(sc)
     worst = _series_diff(fused, split, np.inf)
     assert max(worst.values()) <= 1e-9, worst
     paper = qm.simulate(sc.replace(controller="paper"))
@@ -274,13 +325,13 @@ def test_engine_flies_the_setting_variants_as_the_per_component_loop(variant):
     assert np.max(np.abs(paper.q[:n] - fused.q[:n])) > 1e-6  # the variant flies differently
 
 
-def test_engine_flies_motor_lag_and_prioritised_allocation_as_the_per_component_loop():
+def test_engine_flies_motor_lag_and_prioritised_allocation_as_its_split_flight():
     sc = qm.load_scenario("paper").replace(
         duration_s=12.0, record_every=5, allocation="attitude_first",
         arm_targets=(ArmTarget(10.5, (0.3, 0.9, 0.6)),), disturbances=())
     config = qm.ControllerConfig(motor_time_constant_s=0.03)
     fused = qm.simulate(sc, config=config)
-    split = qm.simulate(sc, loop=qm.build_closed_loop(sc, config=config))
+    split = _split(sc, config)
     worst = _series_diff(fused, split, np.inf)
     assert max(worst.values()) <= 1e-9, worst
     instant = qm.simulate(sc)
@@ -296,14 +347,14 @@ the engine compiles."""
 
 @pytest.mark.parametrize("scenario", ["paper", "paper_rotor_fault", "paper_load_drop"])
 @pytest.mark.parametrize("variant", COMPOSED_VARIANTS)
-def test_engine_flies_the_composed_variants_as_the_per_component_loop(variant, scenario):
+def test_engine_flies_the_composed_variants_as_its_split_flight(variant, scenario):
     """The first 31 s (the arm moves, the rotor fault at 20 s, the drop at 22 s, the push at
-    30 s) against the ComposedController on the per-component loop, to 1e-9 relative (until
+    30 s) against the ComposedController's split flight, to 1e-9 relative (until
     0.5 s before a tumble)."""
     sc = qm.load_scenario(scenario).replace(controller=variant, duration_s=31.0,
                                             record_every=5)
     fused = qm.simulate(sc)
-    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    split = _split(sc)
     assert fused.n_samples == split.n_samples
     assert (fused.diagnostic is None) == (split.diagnostic is None)
     upto = np.inf
@@ -367,14 +418,14 @@ def test_noise_rows_in_blocks_are_the_draws_of_one_measurement_at_a_time():
 
 
 @pytest.mark.parametrize("variant", ["paper", "disturbance_observer", "online_estimation"])
-def test_engine_flies_sensor_noise_as_the_per_component_loop(variant):
+def test_engine_flies_sensor_noise_as_its_split_flight(variant):
     """paper_noise (attitude and rate noise) with position and velocity noise too, 8 s (the
-    window estimate, the switch, an arm move, a push): the engine equals the per-component
-    loop with its NoisySensors to 1e-12, and the noise acts."""
+    window estimate, the switch, an arm move, a push): the engine equals the split flight
+    with a Python NoisySensors to 1e-12, and the noise acts."""
     noise = MeasurementNoise(0.005, 0.02, 0.01, 0.02, seed=1)
     sc = _short("paper_noise", controller=variant, noise=noise)
     fused = qm.simulate(sc)
-    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    split = _split(sc)
     assert fused.diagnostic is None and split.diagnostic is None
     worst = _series_diff(fused, split, np.inf)
     assert max(worst.values()) <= 1e-12, worst
@@ -391,13 +442,13 @@ def test_two_seeds_give_two_runs_and_one_seed_one_run_on_the_engine():
     assert np.max(np.abs(first.torque_cmd_Nm - other.torque_cmd_Nm)) > 1e-3
 
 
-def test_engine_flies_the_semi_implicit_euler_integrator_as_the_per_component_loop():
+def test_engine_flies_the_semi_implicit_euler_integrator_as_its_split_flight():
     """paper with the semi-implicit Euler integrator, 8 s (the window estimate, the switch, an
-    arm move, a push): the engine (one ABA a step) equals the per-component loop's
+    arm move, a push): the engine (one ABA a step) equals the split flight's
     ``Plant.step`` to 1e-12, and the integrator is not RKMK4."""
     sc = _short("paper", integrator="semi_implicit_euler")
     fused = qm.simulate(sc)
-    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    split = _split(sc)
     assert fused.diagnostic is None and split.diagnostic is None
     worst = _series_diff(fused, split, np.inf)
     assert max(worst.values()) <= 1e-12, worst
@@ -416,21 +467,21 @@ LATER_SPAN_S = 31.0
 @pytest.mark.parametrize(
     "scenario", ["paper", "paper_rotor_fault", "paper_push_2N", "paper_load_drop"])
 @pytest.mark.parametrize("variant", LATER_VARIANTS)
-def test_engine_flies_the_later_variants_as_the_per_component_loop(variant, scenario):
-    """Against the variant's Python controller on the per-component loop
-    (``build_closed_loop``), to 1e-12 relative on q, v and every recorded signal until the
-    plant's load changes, a push starts or 0.5 s before a tumble, to 1e-9 to the end of the
-    run, with the same stop (time and cause). (The engine flies the paper's controller the
-    same way: equal to the last bit until the arm moves; the drop's step leaves a 1e-13
-    difference and the stiff gains' saturations after a push a 1e-11 one, which the flight
-    after them grows.) After the tight span the rotor speeds are compared through the wrench
-    they produce (the applied thrust and torque): a rotor the push brings near standstill
-    turns at the square root of a tiny s², which makes a 1e-11 difference of s² a 1e-6 rad/s
-    one of its speed."""
+def test_engine_flies_the_later_variants_as_its_split_flight(variant, scenario):
+    """Against the variant's split flight (its Python controller objects,
+    ``build_closed_loop``, and ``Plant.step``), to 1e-12 relative on q, v and every recorded
+    signal until the plant's load changes, a push starts or 0.5 s before a tumble, to 1e-9 to
+    the end of the run, with the same stop (time and cause). (The engine flies the paper's
+    controller the same way: equal to the last bit until the arm moves; the drop's step
+    leaves a 1e-13 difference and the stiff gains' saturations after a push a 1e-11 one,
+    which the flight after them grows.) After the tight span the rotor speeds are compared
+    through the wrench they produce (the applied thrust and torque): a rotor the push brings
+    near standstill turns at the square root of a tiny s², which makes a 1e-11 difference of
+    s² a 1e-6 rad/s one of its speed."""
     sc = qm.load_scenario(scenario).replace(controller=variant, record_every=5,
                                             duration_s=LATER_SPAN_S)
     fused = qm.simulate(sc)
-    split = qm.simulate(sc, loop=qm.build_closed_loop(sc))
+    split = _split(sc)
     assert fused.n_samples == split.n_samples
     assert np.array_equal(fused.t_s, split.t_s)
     assert (fused.diagnostic is None) == (split.diagnostic is None)

@@ -4,7 +4,8 @@ or stop on the way, and a session that is over.
 
 The batch is test_batch_loop's mixed batch (loads, a push, a rotor fault, a load change, a
 waypoint, tilted and diverging starts, a shorter horizon) with sensor noise and the
-semi-implicit Euler integrator added, and a vehicle of Python components beside them.
+semi-implicit Euler integrator added, and a vehicle of a Python controller beside them
+(quadmanip's own controller objects in a loop).
 """
 
 from __future__ import annotations
@@ -15,9 +16,8 @@ import pytest
 import quadmanip as qm
 from quadmanip import engine
 from quadmanip.engine import Session, build_vehicles
-from quadmanip.engine.components import ComponentVehicle
 from quadmanip.series import SERIES
-from quadmanip.simulation import build_closed_loop
+from quadmanip.simulation import build_closed_loop, loop_vehicles
 
 
 def _batch():
@@ -35,10 +35,12 @@ def _short(duration_s: float, **changes):
 
 
 def _vehicles(scenarios, configs, params, with_components: bool):
-    vehicles = build_vehicles(scenarios, configs, params)
-    if with_components:  # a vehicle of Python components, flown beside the compiled ones
+    builder = engine.VehicleBuilder(params)
+    vehicles = builder.build(scenarios, configs)
+    if with_components:  # a vehicle of a Python controller, flown beside the compiled ones
         sc = scenarios[0]
-        vehicles.append(ComponentVehicle(sc, build_closed_loop(sc, params, configs[0]), ()))
+        vehicles += loop_vehicles(builder, [sc], [build_closed_loop(sc, params, configs[0])],
+                                  [configs[0]])
     return vehicles
 
 

@@ -153,25 +153,44 @@ def test_build_closed_loop_gives_an_outside_controller_the_scenarios_load_estima
     assert result.load_mass_estimate_kg[-1] == pytest.approx(0.110, rel=0.01)
 
 
-def test_an_estimating_loop_flies_on_the_engine_as_on_its_loop_of_components():
+class PythonWindow:
+    """The window estimator under another type: run from Python after each compute (the
+    interfaces' hand-over rule) where the engine compiles the window estimator."""
+
+    def __init__(self, window) -> None:
+        self.window = window
+
+    def initial_state(self):
+        return self.window.initial_state()
+
+    def update(self, state, t_s, thrust_N, measurement):
+        return self.window.update(state, t_s, thrust_N, measurement)
+
+    def estimate(self, state):
+        return self.window.estimate(state)
+
+    def unclipped_estimate(self, state):
+        return self.window.unclipped_estimate(state)
+
+
+def test_an_estimating_loop_flies_the_compiled_window_estimator_as_its_python_twin():
     """build_closed_loop's window estimator with a controller of one's own flies on the
-    engine (its compiled estimator on the controller's thrust, each estimate handed to the
-    controller's switch_load_estimate): the per-component loop's run to the bit, alone and as
-    rows of a batch of 6 (different starts) beside the paper's vehicle."""
-    from quadmanip import engine
-    from quadmanip.engine.components import ComponentVehicle
-    from quadmanip.simulation import build_closed_loop, engine_takes_loop
+    engine's compiled estimator on the controller's thrust, each estimate handed to the
+    controller's switch_load_estimate: the same flight, estimates and unclipped estimates to
+    the bit as the estimator run from Python (ThrustAverageEstimator under another type),
+    alone and as rows of a batch of 6 (different starts) beside the paper's vehicle."""
+    from quadmanip.simulation import build_closed_loop
 
     base = _estimating_scenario().replace(duration_s=11.0)
     scenarios = [base.replace(initial=qm.scenario.InitialState(
         position_world_m=(0.0, 0.0, 0.02 * i))) for i in range(6)]
     loops = [build_closed_loop(sc, controller=_HoverWithEstimate()) for sc in scenarios]
-    assert engine_takes_loop(loops[0], scenarios[0], qm.VehicleParams())
     batch = qm.simulate_batch(scenarios + ["paper"], loops=loops + [None])
     for sc, result in zip(scenarios, batch, strict=False):
-        parts = ComponentVehicle(sc, build_closed_loop(sc, controller=_HoverWithEstimate()))
-        engine.fly([parts])
-        reference = parts.result(0.0)
+        compiled = build_closed_loop(sc, controller=_HoverWithEstimate())
+        python = ClosedLoop(compiled.plant, compiled.controller,
+                            PythonWindow(compiled.estimator))
+        reference = qm.simulate(sc, loop=python)
         for name in ("q", "v", "thrust_cmd_N", "rotor_speed_rad_s", "load_mass_estimate_kg",
                      "load_mass_estimate_unclipped_kg"):
             assert np.array_equal(getattr(result, name), getattr(reference, name),
@@ -226,8 +245,8 @@ def test_the_optional_controller_attributes_are_read_once_and_checked():
     the loop takes the vehicle's mass and the paper's bound; present, they are checked, and a
     bad value is refused naming it before anything flies; the motor lag starts the rotors at
     the speeds that hover the declared mass."""
+    from quadmanip.engine import paper_step as ps
     from quadmanip.interfaces import ControllerOptions, controller_options
-    from quadmanip.run_setup import initial_configuration
 
     assert controller_options(HoverPD()) == ControllerOptions(None, None)
 
@@ -255,6 +274,8 @@ def test_the_optional_controller_attributes_are_read_once_and_checked():
     for controller, mass in ((Declared(), 0.7), (HoverPD(), model.total_mass_kg
                                                  - model.load_mass_kg)):
         loop = ClosedLoop(qm.Plant(model), controller, motor_lag=0.02)
-        state = loop.initial_state(*initial_configuration(model, scenario), 0.0)
+        session = qm.simulation.open_session(scenario, loop=loop)  # before its first step
+        speed = session.data.x[0, ps.X_SPEED:ps.X_SPEED + 4]
+        session.close()
         hover = math.sqrt(mass * model.gravity_m_s2 / (4.0 * rotors.thrust_coefficient_N_s2))
-        assert np.allclose(state.rotor_speed_rad_s, min(hover, rotors.max_speed_rad_s))
+        assert np.allclose(speed, min(hover, rotors.max_speed_rad_s))

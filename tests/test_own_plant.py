@@ -87,6 +87,35 @@ def test_a_plant_of_yours_that_is_pinocchios_gives_the_engines_run_to_the_bit(na
         assert plant.loads == [] and plant.model.load_mass_kg == sc.load_mass_true_kg
 
 
+class CountingPlant(qm.Plant):
+    """Pinocchio's plant as a subclass of yours (its contact is Plant's): counts its steps."""
+
+    steps = 0
+
+    def step(self, q, v, inp, dt_s):
+        self.steps += 1
+        return super().step(q, v, inp, dt_s)
+
+
+def test_a_plant_subclass_that_starts_on_the_ground_steps_once_a_step():
+    """The paper's vehicle starts on the ground: a subclass of Plant (a plant of yours whose
+    ground contact the engine sees) takes exactly one step per step of the run, and the run
+    is the engine's own to the bit."""
+    sc = _short("paper", 3.0, estimate_load=False)
+    made: list = []
+
+    def factory(model, integrator):
+        made.append(CountingPlant(model, integrator=integrator, ground=sc.ground, aero=sc.aero))
+        return made[-1]
+
+    ours = qm.simulate(sc, plant_factory=factory)
+    assert made[0].contact is not None and made[0].steps == sc.n_steps
+    engine_run = qm.simulate(sc)
+    for field in ("q", "v", "thrust_cmd_N", "rotor_speed_rad_s"):
+        assert np.array_equal(getattr(ours, field), getattr(engine_run, field)), field
+    assert engine_run.q[0, 2] < 0.25  # it started within the ground's reach
+
+
 def test_your_controller_on_your_plant_flies_on_the_engine_as_on_pinocchios():
     """A loop of your own controller and your plant (the engine's outside-controller path):
     the same trajectory as the loop with Pinocchio's plant, alone and in a batch of 8."""

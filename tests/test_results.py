@@ -284,30 +284,6 @@ def test_shapes_are_checked_and_truncation_keeps_the_prefix():
     assert short.final_t_s == res.final_t_s
 
 
-def test_record_fills_one_row_from_a_step_log():
-    from types import SimpleNamespace
-
-    sc = _scenario()
-    res = SimulationResult.allocate(sc, LAYOUT, n_samples=3)
-    rng = np.random.default_rng(5)
-    log = SimpleNamespace(
-        **{
-            s.name: (rng.random(s.shape) > 0.5 if s.dtype is bool else rng.normal(size=s.shape))
-            for s in SERIES
-            if s.name != "load_mass_true_kg"
-        }
-    )
-    q, v = rng.normal(size=10), rng.normal(size=9)
-    res.record(1, 0.02, q, v, log, 0.11)
-    assert res.t_s[1] == 0.02 and res.load_mass_true_kg[1] == 0.11
-    np.testing.assert_array_equal(res.q[1], q)
-    np.testing.assert_array_equal(res.v[1], v)
-    for s in SERIES:
-        if s.name != "load_mass_true_kg":
-            np.testing.assert_array_equal(getattr(res, s.name)[1], getattr(log, s.name))
-    assert np.isnan(res.q[0]).all() and not res.rotor_saturated[2].any()
-
-
 def test_divergence_cause():
     sc = _scenario()
     q = np.zeros(10)

@@ -5,8 +5,10 @@
   per vehicle and step, composed from the law kernels of :mod:`quadmanip.kernels`;
 * :mod:`.build`: scenario + vehicle + gains → packed per-vehicle rows and plant pools by true
   load (every scenario: each controller variant, noise, both integrators, both plants);
-* :mod:`.runner`: the step loop (:func:`fly`), which also steps vehicles of Python components
-  (:mod:`.components`: your controller, plant, sensors, estimator, events) on the same clock;
+* :mod:`.runner`: the step loop (:func:`fly`, :class:`Session`), the one runner;
+* :mod:`.outside`: Python controllers in the compiled step (a batch controller, or your
+  loops' controllers through :class:`~quadmanip.interfaces.PerVehicle`), with sensors,
+  estimators and plants of yours read from Python;
 * :mod:`.native` and :mod:`.native_step`: Pinocchio's ABA, CRBA and forward kinematics called
   from the compiled step (a C++ library built at install), and the run between the steps that
   need Python in one compiled call; :mod:`.shards`: a large batch in threads, a session each.

@@ -6,9 +6,10 @@
 Euler, free flyer or pivot bench; motor lag, both allocations, pushes, gusts, rotor faults and
 load changes included): it packs each vehicle's settings into a
 :data:`~quadmanip.engine.paper_step.P` row and its state into an
-:data:`~quadmanip.engine.paper_step.X` row, from the same objects the per-component loop uses
-(the variant's builder in :data:`quadmanip.controllers.VARIANTS`), so both fly the same
-gains. The plant models are looked up by true load in a :class:`PlantPool`.
+:data:`~quadmanip.engine.paper_step.X` row, from the controller objects the variant's
+builder makes (:data:`quadmanip.controllers.VARIANTS`), so the compiled laws and those
+objects, flown in a loop (:class:`quadmanip.closed_loop.ClosedLoop`), fly the same gains. The
+plant models are looked up by true load in a :class:`PlantPool`.
 """
 
 from __future__ import annotations
@@ -276,7 +277,7 @@ class Vehicle:
 
     # ------------------------------------------------------------------ after the run
     def result(self, wall_time_s: float) -> SimulationResult:
-        """The vehicle's :class:`SimulationResult`, as the per-component loop records it."""
+        """The vehicle's :class:`SimulationResult`."""
         sc = self.scenario
         result = SimulationResult.allocate(sc, self.series_layout, limits=self.limits)
         n = self.count

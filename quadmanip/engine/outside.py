@@ -26,19 +26,17 @@ scenario's ``load_mass_estimate_initial_kg``), the loop's window estimator (the 
 of the built-in laws on the controller's thrust) or an estimator of yours (run from Python:
 :meth:`ControllerGroup.set_estimator`), each new estimate going to the controller's
 ``switch_load_estimate`` after that step's ``compute`` (:meth:`ControllerGroup.switch`); the
-engine's plant (free flyer) in the world of the loop's plant (its integrator, ground and air:
-a ``Plant(model)`` has no ground, whatever the scenario says, as on the per-component loop), a
-plant of yours (:attr:`~.build.Vehicle.own_plant`) or, for a batch controller, the scenario's;
-the scenario's events (pushes, gusts, rotor faults, load changes). The built-in laws still run
+engine's plant (free flyer or pivot bench) in the world of the loop's plant (its integrator,
+ground and air: a ``Plant(model)`` has no ground, whatever the scenario says), a plant of
+yours (:attr:`~.build.Vehicle.own_plant`) or, for a batch controller, the scenario's; the
+scenario's events (pushes, gusts, rotor faults, load changes). The built-in laws still run
 in the row (their state is never read), and their outputs cannot reach the command: the
-``wrench`` level replaces the
-wrench and the arm torques (the arm's effort limits of the row are set to infinity, so the
-arm torques pass unclipped, as the per-component loop passes them); the result keeps only the
-series the loop records itself (:data:`quadmanip.series.LOOP_SERIES`) and the controller's own
-signals, the others NaN / False as :class:`quadmanip.recorder.Recorder` leaves them. The
-runner computes no CRBA for these rows (the built-in laws read the start's, once): the truth
-diagnostics (true S, ζc, Γarm) are computed after the run from the recorded states, as the
-per-component loop computes them (:func:`quadmanip.recorder.fill_truth_diagnostics`).
+``wrench`` level replaces the wrench and the arm torques (the arm's effort limits of the row
+are set to infinity, so the arm torques pass unclipped); the result keeps only the series the
+loop records itself (:data:`quadmanip.series.LOOP_SERIES`) and the controller's own signals,
+the others NaN / False. The runner computes no CRBA for these rows (the built-in laws read
+the start's, once): the truth diagnostics (true S, ζc, Γarm) are computed after the run from
+the recorded states on the vehicle's true model (:func:`fill_truth_diagnostics`).
 
 ABA: these vehicles' plant steps run ``pin.aba`` one vehicle at a time, never
 ``pin.abaInParallel`` (whose round-off differs by about 1e-12), so a vehicle flown among N
@@ -67,7 +65,6 @@ from ..interfaces import (
     is_builtin,
 )
 from ..kernels import kernel
-from ..recorder import fill_truth_diagnostics
 from ..results import ControlLimits
 from ..series import _SERIES_BY_NAME, LOOP_SERIES, SERIES
 from . import paper_step as ps
@@ -76,7 +73,8 @@ from .step import STATE_OBSERVATION_SIZE, observe_all, observe_sensed, vehicle_t
 
 X_ACTION = ps.X_ACTION  # a module constant for the compiled kernels
 
-__all__ = ["ControllerGroup", "OutsideVehicle", "OutsideControl", "build_outside_vehicles"]
+__all__ = ["ControllerGroup", "OutsideVehicle", "OutsideControl", "build_outside_vehicles",
+           "fill_truth_diagnostics"]
 
 
 class ControllerGroup:
@@ -121,7 +119,7 @@ class ControllerGroup:
         """Vehicle ``position`` runs ``estimator`` (a load estimator of yours) from Python:
         after each step's ``compute``, a sample of the controller's thrust and measurement,
         its new estimates handed to the controller (:func:`~quadmanip.interfaces.
-        estimator_sample`, the per-component loop's rule)."""
+        estimator_sample`, the hand-over rule)."""
         self.estimators[position] = estimator
         self._own_estimators = [j for j, e in enumerate(self.estimators) if e is not None]
         self._own_active()
@@ -164,7 +162,7 @@ class ControllerGroup:
         self.every_common = int(self.every[0]) if np.all(self.every == self.every[0]) else 0
         observe_all(data.q, data.v, self.rows, self.obs)
         self._measure_own(data, self._own_sensors)
-        for j in self._own_estimators:  # as the per-component loop, once a run
+        for j in self._own_estimators:  # their initial states, once a run
             estimator = self.estimators[j]
             self._est[j] = [estimator.initial_state(), False,
                             float(self.vehicles[j].scenario.load_mass_estimate_initial_kg),
@@ -319,10 +317,11 @@ class OutsideVehicle(Vehicle):
     :meth:`ControllerGroup.switch`), or ``None``. The result names ``scenario``."""
 
     def __init__(self, index, scenario, config, params, pool, templates, group, position,
-                 allocation, world=None, estimator=None) -> None:
+                 allocation, world=None, estimator=None, own_plant=None) -> None:
         flown = scenario.replace(controller="paper", estimate_load=False, **(world or {}))
         super().__init__(index, flown, config, params, pool, templates)
         self.result_scenario = scenario
+        self.own_plant = own_plant
         self.group, self.position = group, position
         group.vehicles[position] = self
         p, x = self.p, self.x
@@ -338,9 +337,8 @@ class OutsideVehicle(Vehicle):
         p[ps.P_ATT_FIRST] = 1.0 if allocation == "attitude_first" else 0.0
         controller = group.controller
         mass = controller.mass_without_load_kg
-        if mass is None:  # as the per-component loop: the true model without its load
-            true = pool.get(flown.load_mass_true_kg, flown.ground, flown.aero,
-                            flown.integrator).model
+        if mass is None:  # the vehicle's own mass: its true model without its load
+            true = self.truth_model
             mass = true.total_mass_kg - true.load_mass_kg
         rotors = params.rotors
         x[ps.X_SPEED:ps.X_SPEED + 4] = rotors.hover_speed_rad_s(mass, self.model.gravity_m_s2)
@@ -348,6 +346,12 @@ class OutsideVehicle(Vehicle):
         self.limits = ControlLimits(
             tuple(limit) if limit is not None else ControlLimits().torque_bound_Nm,
             rotors.max_thrust_N)
+
+    @property
+    def truth_model(self):
+        """The model of the vehicle's true dynamics (a plant of yours: its own): its mass
+        without load starts the rotors, and the truth diagnostics are computed on it."""
+        return self.model if self.own_plant is None else self.own_plant.model
 
     def take_log(self, data, n: int, copy: bool = True) -> None:
         super().take_log(data, n, copy)
@@ -375,27 +379,51 @@ class OutsideVehicle(Vehicle):
             else:
                 own[s.name], declared[s.name] = values, s
         result.signals, result.signal_declarations = own, declared
-        fill_truth_diagnostics(result, self.model)
+        fill_truth_diagnostics(result, self.truth_model)
         return result
 
 
+
+def fill_truth_diagnostics(result, model) -> None:
+    """Fill ``first_moment_true_kg_m`` [kg·m], ``com_offset_true_m`` [m] and
+    ``gamma_arm_true_Nm`` [N·m] (base frame) of every sample of ``result`` from its state,
+    true load and applied thrust (free-flight form), on a copy of ``model`` (the vehicle's
+    true model, which is not touched)."""
+    if result.n_samples == 0:
+        return
+    work = model.copy()
+    arm_q = model.layout.arm_q
+    loads = result.load_mass_true_kg
+    for load in np.unique(loads):
+        work.set_load_mass(float(load))
+        for k in np.nonzero(loads == load)[0]:
+            s = work.arm_first_moment(result.q[k, arm_q])
+            result.first_moment_true_kg_m[k] = s
+            result.com_offset_true_m[k] = s / work.arm_mass_kg
+            result.gamma_arm_true_Nm[k] = work.gamma_arm_from_first_moment(
+                s, thrust_N=float(result.thrust_applied_N[k]))
+
 def build_outside_vehicles(builder, scenarios, controller, configs, allocations, worlds=None,
-                           estimators=None):
+                           estimators=None, plants=None):
     """One :class:`OutsideVehicle` per scenario, all flown by ``controller`` (a
     :class:`~quadmanip.interfaces.BatchController`, row ``i`` for ``scenarios[i]``), built
     by ``builder`` (:class:`~.build.VehicleBuilder`: the session's pool); ``configs``: one
     :class:`~quadmanip.simulation.ControllerConfig` per scenario (its motor lag),
     ``allocations``: one mixer method per scenario; ``worlds``: one plant world per scenario
     (:class:`OutsideVehicle`), or ``None``: the scenarios' own; ``estimators``: one window
-    load estimator (or ``None``) per scenario, or ``None``: none."""
+    load estimator (or ``None``) per scenario, or ``None``: none; ``plants``: one plant of
+    yours (:attr:`~.build.Vehicle.own_plant`) or ``None`` per scenario, or ``None``: the
+    engine's."""
     group = ControllerGroup(controller, len(scenarios))
-    worlds = [None] * len(scenarios) if worlds is None else worlds
-    estimators = [None] * len(scenarios) if estimators is None else estimators
+    none = [None] * len(scenarios)
+    worlds = none if worlds is None else worlds
+    estimators = none if estimators is None else estimators
+    plants = none if plants is None else plants
     return [
         OutsideVehicle(i, sc, cfg, builder.params, builder.pool, builder.templates, group, i,
-                       allocation, world, estimator)
-        for i, (sc, cfg, allocation, world, estimator) in enumerate(
-            zip(scenarios, configs, allocations, worlds, estimators, strict=True))
+                       allocation, world, estimator, plant)
+        for i, (sc, cfg, allocation, world, estimator, plant) in enumerate(
+            zip(scenarios, configs, allocations, worlds, estimators, plants, strict=True))
     ]
 
 

@@ -36,6 +36,7 @@ from ..sensors import NOISE_ROW_SIZE, NoisySensors, PerfectSensors
 from . import native
 from . import paper_step as ps
 from . import step as st
+from .build import Vehicle
 from .native import JOINTS_MAX, PUSH_COLUMNS, PUSH_MAX
 
 __all__ = ["EngineData", "Session", "fly"]
@@ -255,7 +256,8 @@ class _Runner:
         contact = _contact(self.plants[n])
         if contact is not None and contact.may_touch(veh.q, veh.v, veh.dt):
             self.near_ground.add(n)
-            self.forced.append(n)
+            if n not in self.forced:  # (a plant of yours is forced already)
+                self.forced.append(n)
 
     def restart(self, n: int, veh, k: int) -> None:
         """Vehicle ``veh`` takes row ``n``, its first step at the session's step ``k``."""
@@ -560,7 +562,7 @@ class _Runner:
                 d.flags[n] = st.SCREEN_CHECK
         elif n in self.near_ground:
             self.near_ground.discard(n)
-            if not world.external_forces:
+            if not world.external_forces and n not in self.own:  # yours: always its own step
                 self.leaving.append(n)
 
     def _check_command(self, n: int) -> None:
@@ -645,9 +647,10 @@ class Session:
     vehicles' logs and final states. :func:`fly` is ``Session(...).run()``: stepping by hand
     gives the same trajectories to the bit (``tests/test_engine_session.py``).
 
-    ``vehicles`` mixes built vehicles (:func:`~quadmanip.engine.build.build_vehicles`: the
-    compiled step over all of them) and :class:`~quadmanip.engine.components.ComponentVehicle`
-    (Python components, one call each per step). ``on_sample(t_s, q)`` follows
+    ``vehicles`` are built vehicles (:func:`~quadmanip.engine.build.build_vehicles`: the
+    built-in controllers; :func:`~quadmanip.engine.outside.build_outside_vehicles`: Python
+    controllers, your loops among them), one compiled step over all of them.
+    ``on_sample(t_s, q)`` follows
     ``vehicles[0]``, every ``sample_period_s`` of simulated time; ``n_threads``: threads of
     ABA (and CRBA with the native library, :mod:`quadmanip.engine.native`);
     ``native_slot``: the first of that library's Pinocchio data its steps use (``n_threads``
@@ -667,14 +670,19 @@ class Session:
 
     def __init__(self, vehicles, *, n_threads: int = 1, on_sample=None,
                  sample_period_s: float = 1.0 / 30.0, native_slot: int = 0) -> None:
-        from .components import ComponentVehicle
-
         vehicles = list(vehicles)
         if not vehicles:
             raise ValueError("a session needs at least one vehicle; got none")
+        for i, veh in enumerate(vehicles):
+            if not isinstance(veh, Vehicle):
+                raise ValueError(f"vehicles[{i}] is {veh!r}; accepted: vehicles built by "
+                                 f"quadmanip.engine.build_vehicles or build_outside_vehicles")
+        designs = {veh.pool.params for veh in vehicles}
+        if len(designs) != 1:
+            raise ValueError(f"the vehicles of one session must be of one vehicle design "
+                             f"(VehicleParams); got {len(designs)}")
         self.vehicles = vehicles
-        self.built = [veh for veh in vehicles if not isinstance(veh, ComponentVehicle)]
-        self.parts = [veh for veh in vehicles if isinstance(veh, ComponentVehicle)]
+        self.built = list(vehicles)
         dts = {veh.dt for veh in vehicles}
         if len(dts) != 1:
             raise ValueError(f"the vehicles of one run need one time step; got {sorted(dts)}")
@@ -683,9 +691,8 @@ class Session:
         self._n_threads = n_threads
         self._on_sample = on_sample
         self._sample_period_s = float(sample_period_s)
-        self._run = _Runner(self.built) if self.built else None
-        if self._run is not None:
-            self._run.slot = int(native_slot)
+        self._run = _Runner(self.built)
+        self._run.slot = int(native_slot)
         if n_threads > 1 or native_slot > 0:
             native.reserve_threads(native_slot + n_threads)
         self.cancel = None
@@ -693,9 +700,8 @@ class Session:
         :class:`quadmanip.errors.Cancelled` at its next check (every 1000 steps)."""
         self._position = {id(veh): i for i, veh in enumerate(vehicles)}  # index in vehicles
         self._row = {id(veh): n for n, veh in enumerate(self.built)}  # row in the engine data
-        self._first_row = self._row.get(id(vehicles[0]))
+        self._first_row = 0
         self._ends = sorted({veh.n_steps for veh in self.built})  # session steps of the ends
-        self._parts_active = list(self.parts)
         self._next_sample_t = 0.0
         self.k = 0
         self.closed = False
@@ -710,22 +716,16 @@ class Session:
     def active(self) -> list[int]:
         """Indices into ``vehicles`` of the vehicles still flying."""
         position = self._position
-        out = [] if self._run is None else [position[id(self.built[n])] for n in self._run.active]
-        out += [position[id(veh)] for veh in self._parts_active]
-        return sorted(out)
+        return sorted(position[id(self.built[n])] for n in self._run.active)
 
     @property
     def done(self) -> bool:
         """Whether no vehicle is flying any more (each reached its end or stopped)."""
-        return not self._parts_active and (self._run is None or not self._run.active)
+        return not self._run.active
 
     def state(self, index: int) -> tuple[np.ndarray, np.ndarray]:
         """``(q, v)`` of ``vehicles[index]`` now (copies; its last state once it stopped)."""
-        veh = self.vehicles[index]
-        n = self._row.get(id(veh))
-        if n is None:  # a vehicle of Python components holds its own state
-            return veh.q.copy(), veh.v.copy()
-        return self._run.plant_state(n)
+        return self._run.plant_state(self.row(index))
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> bool:
@@ -741,24 +741,12 @@ class Session:
         t = k * dt
         on_sample = self._on_sample
         sample_due = on_sample is not None and t + 1e-12 >= self._next_sample_t
-        if run is not None and run.active:
+        if run.active:
             first_row = self._first_row
             sample_row = first_row if sample_due and first_row in run.active else None
             _engine_step(run, built, k, h, c, self._n_threads, on_sample, sample_row)
             if sample_row is not None:
                 self._next_sample_t += self._sample_period_s
-        parts_active = self._parts_active
-        if parts_active:
-            first = self.vehicles[0]
-            for veh in list(parts_active):
-                if k >= veh.n_steps:
-                    parts_active.remove(veh)
-                    continue
-                sample = on_sample if sample_due and veh is first else None
-                if not veh.step(k, sample):
-                    parts_active.remove(veh)
-                elif sample is not None:
-                    self._next_sample_t += self._sample_period_s
         self.k = k = k + 1
         return self._after_step(k)
 
@@ -812,17 +800,11 @@ class Session:
         """The engine's data (:class:`EngineData`: one row per built vehicle, in the order of
         ``vehicles``; a component that writes a row between steps, e.g. an environment's
         action into ``x``, does it here). Only the built vehicles have rows."""
-        if self._run is None:
-            raise ValueError("this session has no built vehicle, hence no engine data")
         return self._run.data
 
     def row(self, index: int) -> int:
-        """The engine data's row of ``vehicles[index]`` (a built vehicle)."""
-        n = self._row.get(id(self.vehicles[index]))
-        if n is None:
-            raise ValueError(f"vehicles[{index}] is a vehicle of Python components; only "
-                             f"built vehicles have a row of the engine's data")
-        return n
+        """The engine data's row of ``vehicles[index]``."""
+        return self._row[id(self.vehicles[index])]
 
     def restart(self, index: int, vehicle) -> None:
         """``vehicle`` (built with the same vehicle parameters and step as this session's:
@@ -872,10 +854,8 @@ class Session:
 
     def _end_all(self) -> None:
         """Every vehicle still flying ends here, at its current state."""
-        if self._run is not None:
-            for n in list(self._run.active):
-                self._end(n)
-        self._parts_active.clear()
+        for n in list(self._run.active):
+            self._end(n)
 
     def run(self, progress_bar=None) -> float:
         """Step to the end of every vehicle's scenario (or its stop), then :meth:`close`;
@@ -884,7 +864,7 @@ class Session:
         n_max = self.n_steps_max
         if self.closed:
             raise RuntimeError("this session is closed; start a new one to fly again")
-        if not self.parts and self._on_sample is None:
+        if self._on_sample is None:
             self._run_built(progress_bar)
         while self.step():
             k = self.k - 1
@@ -905,9 +885,8 @@ class Session:
             return
         self.closed = True
         self._end_all()
-        if self._run is not None:
-            for n, veh in enumerate(self.built):
-                veh.take_log(self._run.data, n, copy=False)
+        for n, veh in enumerate(self.built):
+            veh.take_log(self._run.data, n, copy=False)
 
 
 def fly(vehicles, *, n_threads: int = 1, progress_bar=None, on_sample=None,

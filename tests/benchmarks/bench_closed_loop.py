@@ -1,4 +1,6 @@
-"""Microseconds per closed-loop step (plant RKMK4 + controllers + mixer), and its parts.
+"""Microseconds per closed-loop step of the paper's controller objects in a loop you build
+(``ClosedLoop``, flown on the engine: the controller called from Python, mixer and RKMK4 plant
+compiled), and its parts called alone.
 
 Run: ``python tests/benchmarks/bench_closed_loop.py``. Prints medians of repeated timings.
 """
@@ -10,8 +12,9 @@ import time
 
 import numpy as np
 
+import quadmanip as qm
 from quadmanip import Plant, PlantInput, QuadManipModel
-from quadmanip.closed_loop import ClosedLoop, LoopReference
+from quadmanip.closed_loop import ClosedLoop
 from quadmanip.control import ArmServo, FlightController, FlightReference, PaperController
 from quadmanip.estimation import ThrustAverageEstimator
 
@@ -39,31 +42,34 @@ def main() -> None:
     loop = ClosedLoop(plant, PaperController(flight, servo), estimator)
     q = model.configuration(arm_angles_rad=(0.3, 0.8, 0.4))
     v = np.zeros(model.layout.nv)
-    state = loop.initial_state(q, v)
-    ref = LoopReference(np.array([0.0, 0.0, 1.0]), 0.0, np.array([0.3, 0.8, 0.4]))
+    ref = qm.interfaces.Reference(np.array([0.0, 0.0, 1.0]), 0.0, np.array([0.3, 0.8, 0.4]))
 
-    # Whole step along a real trajectory (state evolves).
-    for _ in range(500):
-        q, v, state, _ = loop.step(state, q, v, ref, DT)
+    # Whole steps along a real trajectory (a hover with the arm held out), 2000 steps a run.
+    scenario = qm.Scenario(name="bench_loop", duration_s=2.0, estimate_load=False,
+                           load_mass_estimate_initial_kg=0.110,  # known: an arm held out
+                           disturbances=(), arm_targets=(),
+                           initial=qm.scenario.InitialState(position_world_m=(0.0, 0.0, 1.0),
+                                                            arm_angles_rad=(0.3, 0.8, 0.4)))
+    qm.simulate(scenario.replace(duration_s=0.01), loop=loop)  # the kernels loaded
     samples = []
     for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(2000):
-            q, v, state, _ = loop.step(state, q, v, ref, DT)
-        samples.append((time.perf_counter() - t0) / 2000 * 1e6)
+        result = qm.simulate(scenario, loop=loop)
+        assert result.diagnostic is None, result.diagnostic
+        samples.append(result.wall_time_s / scenario.n_steps * 1e6)
     step_us = statistics.median(samples)
 
     fstate = flight.initial_state(0.11)
     fref = FlightReference(np.array([0.0, 0.0, 1.0]), 0.0)
     sstate = servo.initial_state(q)
     cmd, _ = flight.compute_from_measurement(fstate, flight.measure(q, v), fref, DT)
-    mix = loop.mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm]))
+    mixer = qm.Mixer(plant.rotors)
+    mix = mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm]))
     inp = PlantInput(mix.speed_rad_s, np.zeros(3))
     parts = {
         "flight controller": lambda: flight.compute_from_measurement(
             fstate, flight.measure(q, v), fref, DT),
         "arm servo": lambda: servo.compute(sstate, q, v, ref.arm_targets_rad, DT),
-        "mixer": lambda: loop.mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm])),
+        "mixer": lambda: mixer.allocate(np.array([cmd.thrust_N, *cmd.torque_body_Nm])),
         "plant step (rkmk4)": lambda: plant.step(q, v, inp, DT),
     }
     print(

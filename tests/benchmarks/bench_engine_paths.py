@@ -1,5 +1,6 @@
 """Real-time factor of ``paper_noise`` and of ``paper`` with the semi-implicit Euler integrator,
-the per-component loop and the engine side by side, in one process.
+the controller objects in a loop (``build_closed_loop``: called from Python on the engine)
+and the compiled laws side by side, in one process.
 
 Run: ``python tests/benchmarks/bench_engine_paths.py [--repeat N]``. Each case first flies
 once on both paths (the process loads the kernels), then ``N`` more times (default 2) on each,
@@ -31,7 +32,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=2, help="timed runs per path and case")
     args = parser.parse_args()
     print(f"quadmanip kernels: {qm.kernels.ACTIVE}")
-    print(f"{'scenario':30s} {'per-component loop':>22s} {'engine':>18s}  max |Δq| (rel.)")
+    print(f"{'scenario':30s} {'controller objects':>22s} {'compiled':>18s}  max |Δq| (rel.)")
     for name, sc in _cases().items():
         runs = {"loop": [], "engine": []}
         last = {}

@@ -1,6 +1,7 @@
 """What the ground and the air cost: a hover at 1 m (nothing touches) with the ground on and
-off, with and without aerodynamics, on the engine and on the per-component loop; and a
-vehicle resting on the ground (every step evaluates the contact).
+off, with and without aerodynamics, with the compiled laws and with the controller objects in
+a loop (called from Python on the engine); and a vehicle resting on the ground (every step
+evaluates the contact).
 
 Run: ``python tests/benchmarks/bench_ground.py``. Prints µs per step (best of 3, runs
 alternated so that the machine's load hits them alike) and the ratios.
@@ -35,7 +36,7 @@ def main(rounds: int = 5) -> None:
     cases = {"neither": (False, False), "ground": (True, False), "air": (False, True),
              "both": (True, True)}
     for component in (False, True):
-        path = "per-component loop" if component else "engine"
+        path = "controller objects in a loop" if component else "compiled laws"
         best = dict.fromkeys(cases, float("inf"))
         for _ in range(rounds):  # alternated: the machine's load hits every case alike
             for name, (ground, air) in cases.items():

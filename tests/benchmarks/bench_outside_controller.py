@@ -1,8 +1,9 @@
 """Wall time per vehicle of a 20 s HoverPD flight (``tests/test_outside_controller.py``): the
-per-component loop (``ComponentVehicle``), the engine's compiled plant step at N = 1
-(``simulate(loop=...)``) and at N = 64 (``simulate_batch(loops=[...])``, one
-``PerVehicle`` group), and the vectorised PD of ``tests/test_batch_controller.py``
-(``simulate_batch(controller=VectorPD())``) at N = 1 and N = 64.
+engine's compiled plant step at N = 1 (``simulate(loop=...)``), the same loop with its plant
+stepped from Python (``Plant.step``, a plant of yours) and at N = 64
+(``simulate_batch(loops=[...])``, one ``PerVehicle`` group), and the vectorised PD of
+``tests/test_batch_controller.py`` (``simulate_batch(controller=VectorPD())``) at N = 1 and
+N = 64.
 
 Run: ``python tests/benchmarks/bench_outside_controller.py [--repeat N] [--duration S]``
 (it imports the two controllers from ``tests``). Each case flies once
@@ -20,24 +21,21 @@ from pathlib import Path
 import numpy as np
 
 import quadmanip as qm
-from quadmanip import engine
 from quadmanip.closed_loop import ClosedLoop
-from quadmanip.engine.components import ComponentVehicle
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' controllers
 from test_batch_controller import VectorPD  # noqa: E402
 from test_outside_controller import HoverPD  # noqa: E402
 
 
-def _loop(scenario):
+class _PythonStepped(qm.Plant):
+    """Pinocchio's plant under another type: stepped from Python (Plant.step)."""
+
+
+def _loop(scenario, plant_type=qm.Plant):
     model = qm.QuadManipModel.from_params()
     model.set_load_mass(scenario.load_mass_true_kg)
-    return ClosedLoop(qm.Plant(model), HoverPD())
-
-
-def _components(scenarios):
-    vehicle = ComponentVehicle(scenarios[0], _loop(scenarios[0]))
-    return vehicle.result(engine.fly([vehicle])).wall_time_s
+    return ClosedLoop(plant_type(model), HoverPD())
 
 
 def main() -> None:
@@ -51,7 +49,8 @@ def main() -> None:
         float(x) for x in np.array([0.0, 0.0, 1.0]) + 0.1 * rng.normal(size=3))))
         for _ in range(64)]
     cases = {
-        "per-component loop, N = 1": _components,
+        "engine, HoverPD on Plant.step, N = 1":
+            lambda s: qm.simulate(s[0], loop=_loop(s[0], _PythonStepped)).wall_time_s,
         "engine, PerVehicle(HoverPD), N = 1":
             lambda s: qm.simulate(s[0], loop=_loop(s[0])).wall_time_s,
         "engine, PerVehicle(HoverPD), N = 64":

@@ -1,12 +1,12 @@
-"""Real-time factor of controller variants on the 40 s ``paper`` scenario, per-component loop
-against the engine, side by side in one process.
+"""Real-time factor of controller variants on the 40 s ``paper`` scenario, the controller objects
+in a loop against the compiled laws, side by side in one process.
 
-Each variant flies the scenario (1 kHz, recorded every step) on the per-component loop
-(``qm.simulate(sc, loop=qm.build_closed_loop(sc))``: the variant's Python controller) and on
-the engine (``qm.simulate(sc)``), each a process's second run on its path: a 2 s flight of the
-same scenario on each path first loads the kernels. The real-time factor is simulated time
-over wall time. The machine may be shared: compare the figures of one run (the load average
-is printed before and after).
+Each variant flies the scenario (1 kHz, recorded every step) as the variant's controller
+objects in a loop (``qm.simulate(sc, loop=qm.build_closed_loop(sc))``: called from Python on
+the engine) and on the compiled laws (``qm.simulate(sc)``), each a process's second run on
+its path: a 2 s flight of the same scenario on each path first loads the kernels. The
+real-time factor is simulated time over wall time. The machine may be shared: compare the
+figures of one run (the load average is printed before and after).
 
     python tests/benchmarks/bench_variants.py [VARIANT ...]
     (default: dynamic_coupling geometric fault_aware)
@@ -35,7 +35,7 @@ def _rtf(scenario, per_component: bool) -> float:
 
 def main(variants) -> None:
     print(f"kernels: {kernels.ACTIVE}; load average before: {os.getloadavg()}")
-    print(f"{'variant':<20} {'per-component RTF':>18} {'engine RTF':>11} {'speed-up':>9}")
+    print(f"{'variant':<20} {'objects RTF':>18} {'compiled RTF':>11} {'speed-up':>9}")
     for name in variants:
         sc = qm.load_scenario("paper").replace(controller=name)
         warm = sc.replace(duration_s=2.0, arm_targets=(), disturbances=(), estimate_load=False)
