@@ -236,3 +236,52 @@ def test_the_engine_data_are_numpy_views_of_its_arenas_with_numpys_dtypes():
         Plant.step, Plant.check_arguments = step, check
     assert len(steps) > 250  # it stood on the ground: the contact step, every step
     assert not checked
+
+
+@pytest.mark.parametrize("with_loop", [False, True])
+def test_open_session_steps_the_run_of_simulate_to_the_bit(with_loop):
+    """quadmanip.simulation.open_session: the run simulate flies, stepped by hand (the
+    built-in controller, or quadmanip's controller objects in a loop), with a push of yours:
+    the same result to the bit, and the state between steps is the recorded one."""
+    from quadmanip.simulation import open_session
+
+    sc = _short(0.3).replace(record_every=1)
+    push = (qm.Push((0.4, 0.0, 0.0), start_s=0.1, duration_s=0.05),)
+
+    def loop():
+        return build_closed_loop(sc) if with_loop else None
+
+    flown = qm.simulate(sc, loop=loop(), events=push)
+    session = open_session(sc, loop=loop(), events=push)
+    states = []
+    while True:
+        states.append(session.state(0))
+        if not session.step():
+            break
+    session.close()
+    stepped = session.log_of(0)
+    _assert_same(flown, stepped)
+    q = np.array([s[0] for s in states[:flown.n_samples]])
+    assert np.array_equal(q, flown.q)
+    assert np.abs(flown.q[-1, 0] - flown.q[0, 0]) > 1e-4  # the push moved it
+
+
+def test_loop_vehicles_refuses_a_loop_of_another_vehicle():
+    from quadmanip.errors import ParameterError
+
+    heavy = qm.VehicleParams().body.__class__(mass_kg=0.7)
+    params = qm.VehicleParams().__class__(body=heavy)
+    model = qm.QuadManipModel.from_params(params)
+    from test_outside_controller import HoverPD
+
+    loop = qm.ClosedLoop(qm.Plant(model), HoverPD())
+    builder = engine.VehicleBuilder(qm.VehicleParams())
+    with pytest.raises(ParameterError, match=r"loops\[0\] flies another vehicle than the "
+                                             r"builder's"):
+        loop_vehicles(builder, [_short(0.1)], [loop])
+    [vehicle] = loop_vehicles(engine.VehicleBuilder(params), [_short(0.1)], [loop])
+    session = Session([vehicle])
+    session.run()
+    assert session.log_of(0).n_samples == 100
+    with pytest.raises(ParameterError, match="loops must be one ClosedLoop per scenario"):
+        loop_vehicles(builder, [_short(0.1)], [])
