@@ -344,3 +344,49 @@ def test_flight_control_kernel_equals_the_flight_controller(model, rng, form, ga
     assert all(s == {True, False} for s in flags.values()), flags
 
 
+
+
+_ALLOCATION_BALANCE = """
+import gc, json, sys
+import quadmanip as qm
+from numba.core.runtime import rtsys
+
+sc = qm.load_scenario("paper").replace(duration_s=12.0, arm_targets=(), disturbances=())
+runs = [lambda: qm.simulate(sc), lambda: qm.simulate_batch([sc] * 3),
+        lambda: qm.simulate(sc.replace(integrator="semi_implicit_euler"))]
+for run in runs:
+    run()  # the kernels loaded (or compiled) before the count
+gc.collect()
+before = rtsys.get_allocation_stats()
+for run in runs:
+    result = run()
+    del result
+gc.collect()
+after = rtsys.get_allocation_stats()
+print(json.dumps({"alloc": after.alloc - before.alloc, "free": after.free - before.free}))
+"""
+
+
+@pytest.mark.parametrize("native", ["1", "0"])
+def test_entry_points_without_reference_counting_leave_no_allocation_behind(native):
+    """The engine's entry points compiled without numba's reference counting
+    (``@kernel(refcount=False)``: the step on the arena, with and without the native library,
+    both integrators, N = 1 and a batch) free every array their callees allocate: a process
+    that flies them counts as many frees as allocations (numba's allocation statistics), and
+    it allocated some (the laws' scratch arrays), so the count was live."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from quadmanip import kernels
+
+    if kernels.ACTIVE != "fast":
+        pytest.skip("the compiled kernels' reference counting: the plain-Python path has none")
+    env = dict(os.environ, NUMBA_NRT_STATS="1", QUADMANIP_NATIVE=native)
+    done = subprocess.run([sys.executable, "-c", _ALLOCATION_BALANCE], capture_output=True,
+                          text=True, env=env, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    counts = json.loads(done.stdout.strip().splitlines()[-1])
+    assert counts["alloc"] > 1000, counts
+    assert counts["free"] == counts["alloc"], counts

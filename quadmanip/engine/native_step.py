@@ -69,7 +69,7 @@ _crba_rows = types.ExternalFunction(
     types.void(_i64, _ptr, _ptr, _ptr, _ptr, _i64, _ptr, _ptr, _i64, _i64, _i64, _i64))
 
 
-@kernel(nogil=True)
+@kernel(nogil=True, refcount=False)
 def native_before(F, I, H, n_crba, noise_rows, k, dt_s, n_threads, slot):
     """The CRBA of the controllers of the vehicles ``H[H_CRBA, :n_crba]`` (models
     ``H[H_MODEL0]``, ``H[H_MODEL1]``) into the arena's ``m0`` and ``m1``, then
@@ -121,7 +121,7 @@ def _aba(F, I, H, count, n_threads, slot, X, XN, P, W, PF):
                  PF.ctypes.data, W.ctypes.data, W.shape[1] * 6)
 
 
-@kernel(nogil=True)
+@kernel(nogil=True, refcount=False)
 def native_dynamics(F, I, H, h, c, n_threads, slot, X, XN, P, W, PF):
     """The rest of the step (``h`` [s] the step, ``c`` half of it) after
     :func:`native_before`: the first ABA of every batched vehicle (the only one of the
@@ -149,7 +149,7 @@ stopped before its dynamics for a load switch; step ``k - 1`` flagged ``status[1
 vehicles."""
 
 
-@kernel(nogil=True)
+@kernel(nogil=True, refcount=False)
 def native_steps(F, I, H, n_crba, noise_rows, k, k_stop, h, c, n_threads, slot, status, X, XN,
                  P, W, PF):
     """The session's steps ``k`` to ``k_stop - 1`` (:func:`native_before` and

@@ -211,7 +211,7 @@ def vehicle_time_s(k, k0, dt_s):
     return (k - k0) * dt_s
 
 
-@kernel
+@kernel(refcount=False)
 def before_dynamics(F, I, noise_rows, k, dt_s):
     """Everything of the session's step ``k`` before the first ABA, in one call on the arena
     (``F``, ``I``: :func:`float_arrays`, :func:`int_arrays`): :func:`noise_all` and
@@ -242,7 +242,7 @@ def before_dynamics(F, I, noise_rows, k, dt_s):
     return n_new
 
 
-@kernel
+@kernel(refcount=False)
 def stage_step(F, I, stage, c):
     """RKMK4 stage ``stage + 1`` of the batched RKMK4 vehicles on the arena, from the ABA
     columns: :func:`stage_all` (``c`` [s]: h/2, h/2, h)."""
@@ -253,14 +253,14 @@ def stage_step(F, I, stage, c):
               block(F, I, B_VC).reshape(s[B_VC]), block(F, I, B_TAUC).reshape(s[B_TAUC]))
 
 
-@kernel
+@kernel(refcount=False)
 def rkmk4_end(F, I, h):
     """:func:`final_all` of the batched RKMK4 vehicles on the arena (``h`` [s]: the step),
     into the state arrays; returns how many are flagged."""
     return _end(F, I, h, False)
 
 
-@kernel
+@kernel(refcount=False)
 def euler_end(F, I, h):
     """:func:`euler_final_all` of the batched semi-implicit Euler vehicles on the arena (their
     ABA columns follow the RKMK4 ones), into the state arrays; returns how many are

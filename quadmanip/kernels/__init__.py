@@ -115,19 +115,27 @@ def numba_version() -> str | None:
     return None if _numba is None else str(_numba.__version__)
 
 
-def kernel(func: F | None = None, *, nogil: bool = False):
+def kernel(func: F | None = None, *, nogil: bool = False, refcount: bool = True):
     """Compile ``func`` with ``numba.njit(cache=True)`` on the fast path; identity otherwise.
 
     The function must be plain Python on floats, tuples and float64 arrays (nopython mode):
     no objects, no dataclasses, no numpy calls on small arrays. ``@kernel(nogil=True)``: the
     compiled call releases Python's lock while it runs (for a kernel that other threads may
     run at the same time on data of their own).
+
+    ``@kernel(refcount=False)``: compiled without numba's reference counting (``_nrt=False``),
+    for an entry point called from Python on preallocated arrays (the engine's arena) that
+    allocates no array and returns none (only numbers). Its arguments then carry no
+    reference-counted memory record, so the views it and its callees make cost no atomic
+    count (about a fifth of a vehicle's step); its callees may still allocate scratch arrays
+    and free them themselves. ``tests/test_kernels.py`` checks that a flight through such
+    entry points leaves no allocation behind.
     """
     if func is None:
-        return lambda f: kernel(f, nogil=nogil)
+        return lambda f: kernel(f, nogil=nogil, refcount=refcount)
     if _numba is None:
         return func
-    dispatcher = _numba.njit(cache=True, nogil=nogil)(func)
+    dispatcher = _numba.njit(cache=True, nogil=nogil, _nrt=refcount)(func)
     _heal_cache_of(dispatcher)
     _tie_cache_to_package(dispatcher)
     return dispatcher
