@@ -22,6 +22,7 @@ plots read from it (S, ζc, Γarm, inertias), so that each has one definition.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -331,6 +332,15 @@ class QuadManipModel:
         params = params or VehicleParams()
         if not isinstance(params, VehicleParams):
             raise ParameterError(f"params must be a VehicleParams or None; got {params!r}")
+        if root not in ROOT_TYPES:
+            raise ParameterError(f"root must be one of {ROOT_TYPES}; got {root!r}")
+        if cls is not QuadManipModel:  # a subclass builds its own
+            return cls._build(params, root)
+        return _prototype(params, root).copy()
+
+    @classmethod
+    def _build(cls, params: VehicleParams, root: str):
+        """The model of ``params`` on ``root``, parsed from its URDF (about 3 ms)."""
         if params == VehicleParams():
             shipped = urdf_mod.shipped_urdf_text()
             if shipped is not None:
@@ -628,3 +638,12 @@ class QuadManipModel:
     def _arm_angles(self, arm_angles_rad: Any) -> np.ndarray:
         """Arm angles as a finite float array of shape (3,) [rad], or :class:`StateError`."""
         return val.array("arm angles", arm_angles_rad, (3,), StateError, "[rad]")
+
+
+@functools.lru_cache(maxsize=32)
+def _prototype(params: VehicleParams, root: str) -> QuadManipModel:
+    """The model of ``params`` on ``root`` as parsed once per process (the 32 latest
+    designs): :meth:`QuadManipModel.from_params` hands out copies (:meth:`~QuadManipModel.copy`,
+    about 60 µs against 3 ms for a parse), never this one, so no model it gave shares
+    mutable state with another."""
+    return QuadManipModel._build(params, root)

@@ -439,3 +439,30 @@ def test_model_construction_refuses_what_is_not_a_urdf_or_parameters(model, capf
     assert capfd.readouterr().err == ""  # refused before Pinocchio's parser prints
     with pytest.raises(StateError, match="quat_wxyz"):
         model.gamma_arm([0.0, 0.0, 0.0], quat_wxyz="abcd", form="pivot")
+
+
+def test_from_params_hands_out_independent_copies_of_one_parse():
+    """from_params parses a design once per process and hands out copies: each is the
+    parsed model (the same inertias, masses, limits and dynamics), and changing one (its
+    load, its Pinocchio inertias) changes no other, nor the next from_params."""
+    import pinocchio as pin
+
+    params = VehicleParams()
+    fresh = QuadManipModel._build(params, "free_flyer")
+    a, b = QuadManipModel.from_params(params), QuadManipModel.from_params(params)
+    assert a.model is not b.model and a.data is not b.data
+    rng = np.random.default_rng(2)
+    q = pin.randomConfiguration(fresh.model, -np.ones(fresh.model.nq), np.ones(fresh.model.nq))
+    v, tau = rng.normal(size=fresh.model.nv), rng.normal(size=fresh.model.nv)
+    expected = pin.aba(fresh.model, fresh.data, q, v, tau).copy()
+    assert np.array_equal(pin.aba(a.model, a.data, q, v, tau), expected)
+    a.set_load_mass(0.5)
+    a.model.inertias[1] = pin.Inertia.Random()
+    assert b.load_mass_kg == fresh.load_mass_kg and b.total_mass_kg == fresh.total_mass_kg
+    assert np.array_equal(pin.aba(b.model, b.data, q, v, tau), expected)
+    c = QuadManipModel.from_params(params)
+    assert c.load_mass_kg == fresh.load_mass_kg
+    assert np.array_equal(pin.aba(c.model, c.data, q, v, tau), expected)
+    assert not np.array_equal(pin.aba(a.model, a.data, q, v, tau), expected)
+    pivot = QuadManipModel.from_params(params, root="pivot")
+    assert pivot.root == "pivot" and pivot.model.nq == 7
