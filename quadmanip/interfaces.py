@@ -136,7 +136,9 @@ class Controller(Protocol):
     """A controller of the whole vehicle (flight and arm).
 
     ``log_signals`` names the recorded series (of :data:`quadmanip.results.SERIES`) that
-    :attr:`Command.log` fills; the others stay NaN / False.
+    :attr:`Command.log` fills; the others stay NaN / False. The series the loop records
+    itself (:data:`quadmanip.series.LOOP_SERIES`: the command, the rotors, the load estimate,
+    the truth) are not the controller's to fill (:func:`check_log_signals` refuses them).
 
     Two attributes are optional, with the defaults of :class:`ControllerOptions`:
     ``mass_without_load_kg`` and ``torque_limit_body_Nm``. The loops read them once, through
