@@ -437,9 +437,8 @@ def _one_vehicle(scenario, params, config, loop, events, plant_factory):
     arguments checked."""
     from . import engine
 
-    for name, callback in (("plant_factory", plant_factory),):
-        if callback is not None and not callable(callback):
-            raise ParameterError(f"{name} must be callable or None; got {callback!r}")
+    if plant_factory is not None and not callable(plant_factory):
+        raise ParameterError(f"plant_factory must be callable or None; got {plant_factory!r}")
     if isinstance(events, (str, bytes)) or not isinstance(events, (tuple, list)):
         raise ParameterError(f"events must be a tuple of events; got {events!r}")
     if loop is not None and not isinstance(loop, ClosedLoop):

@@ -682,7 +682,7 @@ class Session:
             raise ValueError(f"the vehicles of one session must be of one vehicle design "
                              f"(VehicleParams); got {len(designs)}")
         self.vehicles = vehicles
-        self.built = list(vehicles)
+        self.built = vehicles  # vehicles[i] flies in row i of the engine's data
         dts = {veh.dt for veh in vehicles}
         if len(dts) != 1:
             raise ValueError(f"the vehicles of one run need one time step; got {sorted(dts)}")
@@ -698,9 +698,6 @@ class Session:
         self.cancel = None
         """A ``threading.Event`` (or None): when set, :meth:`run` raises
         :class:`quadmanip.errors.Cancelled` at its next check (every 1000 steps)."""
-        self._position = {id(veh): i for i, veh in enumerate(vehicles)}  # index in vehicles
-        self._row = {id(veh): n for n, veh in enumerate(self.built)}  # row in the engine data
-        self._first_row = 0
         self._ends = sorted({veh.n_steps for veh in self.built})  # session steps of the ends
         self._next_sample_t = 0.0
         self.k = 0
@@ -715,8 +712,7 @@ class Session:
     @property
     def active(self) -> list[int]:
         """Indices into ``vehicles`` of the vehicles still flying."""
-        position = self._position
-        return sorted(position[id(self.built[n])] for n in self._run.active)
+        return sorted(self._run.active)
 
     @property
     def done(self) -> bool:
@@ -742,8 +738,8 @@ class Session:
         on_sample = self._on_sample
         sample_due = on_sample is not None and t + 1e-12 >= self._next_sample_t
         if run.active:
-            first_row = self._first_row
-            sample_row = first_row if sample_due and first_row in run.active else None
+            # on_sample follows vehicles[0], the engine data's row 0
+            sample_row = 0 if sample_due and 0 in run.active else None
             _engine_step(run, built, k, h, c, self._n_threads, on_sample, sample_row)
             if sample_row is not None:
                 self._next_sample_t += self._sample_period_s
@@ -804,7 +800,7 @@ class Session:
 
     def row(self, index: int) -> int:
         """The engine data's row of ``vehicles[index]``."""
-        return self._row[id(self.vehicles[index])]
+        return range(len(self.vehicles))[index]
 
     def restart(self, index: int, vehicle) -> None:
         """``vehicle`` (built with the same vehicle parameters and step as this session's:
@@ -819,13 +815,8 @@ class Session:
             raise ValueError(f"a vehicle of step {vehicle.dt} s cannot join a session of step "
                              f"{self.dt_s} s; accepted: the session's step")
         run = self._run
-        old = self.built[n]
         run.restart(n, vehicle, self.k)
-        del self._position[id(old)], self._row[id(old)]
-        self.vehicles[index] = vehicle
-        self.built[n] = vehicle
-        self._position[id(vehicle)] = index
-        self._row[id(vehicle)] = n
+        self.vehicles[n] = vehicle
         end = self.k + vehicle.n_steps
         self.n_steps_max = max(self.n_steps_max, end)
         if end not in self._ends:
